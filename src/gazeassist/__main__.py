@@ -1,0 +1,3 @@
+from gazeassist.cli import main
+
+main()

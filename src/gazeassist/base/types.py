@@ -1,0 +1,190 @@
+"""Typed containers for the canonical data (DESIGN.md, "Canonical files").
+
+Plain frozen dataclasses over numpy arrays: numpy inside, pandas only at the I/O boundary.
+Every container keeps the extra columns it was read with in ``extra`` (name -> array of
+the same length), so nothing a recording carried is lost on a round trip.
+
+Times are float seconds (``_s``), image positions are world-camera pixels (``_px``, origin
+top-left as in OpenCV).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+#: Event names used in per-sample event streams. Detectors may add others.
+FIXATION, SACCADE, NOISE = "fixation", "saccade", "noise"
+PSO, PURSUIT, BLINK = "pso", "pursuit", "blink"
+#: Label of a fixation that looks at no keypoint.
+NONE_LABEL = "none"
+
+
+def _as_float(a, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    return arr
+
+
+def _check_lengths(n: int, arrays: Mapping[str, np.ndarray], what: str) -> None:
+    for name, arr in arrays.items():
+        if len(arr) != n:
+            raise ValueError(f"{what}: column '{name}' has {len(arr)} values, expected {n}")
+
+
+@dataclass(frozen=True)
+class GazeSamples:
+    """Gaze in world-camera pixels, one row per sample.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) float, seconds, strictly increasing.
+    x_px, y_px: (n,) float, pixels; NaN marks a lost sample.
+    confidence: (n,) float in [0, 1].
+    extra: further columns (e.g. per-eye data), kept as read.
+    """
+
+    timestamp_s: np.ndarray
+    x_px: np.ndarray
+    y_px: np.ndarray
+    confidence: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("timestamp_s", "x_px", "y_px", "confidence"):
+            object.__setattr__(self, name, _as_float(getattr(self, name), name))
+        n = len(self.timestamp_s)
+        _check_lengths(n, {"x_px": self.x_px, "y_px": self.y_px, "confidence": self.confidence}, "gaze")
+        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "gaze")
+
+    def __len__(self) -> int:
+        return len(self.timestamp_s)
+
+    @property
+    def xy_px(self) -> np.ndarray:
+        """(n, 2) pixel positions."""
+        return np.column_stack([self.x_px, self.y_px])
+
+    @property
+    def lost(self) -> np.ndarray:
+        """(n,) bool: position missing (NaN)."""
+        return ~(np.isfinite(self.x_px) & np.isfinite(self.y_px))
+
+    def slice(self, index) -> "GazeSamples":
+        """Rows selected by a slice, boolean mask or index array."""
+        return GazeSamples(
+            self.timestamp_s[index],
+            self.x_px[index],
+            self.y_px[index],
+            self.confidence[index],
+            {k: np.asarray(v)[index] for k, v in self.extra.items()},
+        )
+
+
+@dataclass(frozen=True)
+class Fixations:
+    """Fixations, one row each, in time order.
+
+    Attributes
+    ----------
+    start_s, end_s: (m,) float, seconds; ``start_s <= end_s``; intervals do not overlap.
+    x_px, y_px: (m,) float, mean gaze position over the fixation, pixels.
+    extra: further columns (``fixation_id``, ``duration_s``, ``n_samples``, labels ...).
+    """
+
+    start_s: np.ndarray
+    end_s: np.ndarray
+    x_px: np.ndarray
+    y_px: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("start_s", "end_s", "x_px", "y_px"):
+            object.__setattr__(self, name, _as_float(getattr(self, name), name))
+        n = len(self.start_s)
+        _check_lengths(n, {"end_s": self.end_s, "x_px": self.x_px, "y_px": self.y_px}, "fixations")
+        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "fixations")
+
+    def __len__(self) -> int:
+        return len(self.start_s)
+
+    @property
+    def duration_s(self) -> np.ndarray:
+        return self.end_s - self.start_s
+
+    @classmethod
+    def empty(cls) -> "Fixations":
+        z = np.zeros(0)
+        return cls(z, z, z, z)
+
+
+@dataclass(frozen=True)
+class KeypointTracks:
+    """Scene keypoints in world-camera pixels, long format: one row per object per frame.
+
+    A missing row means the object was not visible in that frame.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) float, seconds (non-decreasing).
+    name: (n,) str, object name (e.g. ``end_effector``, ``morsel_0``).
+    x_px, y_px: (n,) float, pixels.
+    extra: further columns.
+    """
+
+    timestamp_s: np.ndarray
+    name: np.ndarray
+    x_px: np.ndarray
+    y_px: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for col in ("timestamp_s", "x_px", "y_px"):
+            object.__setattr__(self, col, _as_float(getattr(self, col), col))
+        object.__setattr__(self, "name", np.asarray(self.name, dtype=object).astype(str))
+        n = len(self.timestamp_s)
+        _check_lengths(n, {"name": self.name, "x_px": self.x_px, "y_px": self.y_px}, "keypoints")
+        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "keypoints")
+
+    def __len__(self) -> int:
+        return len(self.timestamp_s)
+
+    @property
+    def names(self) -> list[str]:
+        """Distinct keypoint names, in order of first appearance."""
+        _, first = np.unique(self.name, return_index=True)
+        return [str(self.name[i]) for i in np.sort(first)]
+
+    def track(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(timestamp_s (k,), xy_px (k, 2)) of one keypoint, in time order."""
+        sel = self.name == name
+        order = np.argsort(self.timestamp_s[sel], kind="stable")
+        t = self.timestamp_s[sel][order]
+        xy = np.column_stack([self.x_px[sel][order], self.y_px[sel][order]])
+        return t, xy
+
+
+@dataclass(frozen=True)
+class SampleEvents:
+    """Per-sample event labels: one row per gaze sample, same order.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) float, seconds.
+    event: (n,) str, one of ``fixation``, ``saccade``, ``noise`` (detectors may add
+        ``pso``, ``pursuit``, ``blink``).
+    """
+
+    timestamp_s: np.ndarray
+    event: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timestamp_s", _as_float(self.timestamp_s, "timestamp_s"))
+        object.__setattr__(self, "event", np.asarray(self.event, dtype=object).astype(str))
+        _check_lengths(len(self.timestamp_s), {"event": self.event}, "events")
+
+    def __len__(self) -> int:
+        return len(self.timestamp_s)

@@ -1,0 +1,29 @@
+"""Command line: ``gazeassist``. Composes the layers; no algorithm lives here."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.cli._app import app, err_console
+
+# Each module registers its commands on ``app`` / ``bench_app`` when imported.
+from gazeassist.cli import version  # noqa: E402,F401
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, DataWarning):
+        err_console.print(f"[yellow]warning:[/yellow] {message}", highlight=False)
+    else:
+        err_console.print(f"[yellow]{category.__name__}:[/yellow] {message}", highlight=False)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: runs the app; a :class:`GazeassistError` prints one line and exits 2."""
+    warnings.showwarning = _show_warning
+    try:
+        app(args=argv)
+    except GazeassistError as exc:
+        err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+        sys.exit(2)

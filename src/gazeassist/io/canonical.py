@@ -1,0 +1,269 @@
+"""The canonical files of DESIGN.md: CSV or Parquet by extension, validated on read.
+
+Readers check what a downstream algorithm relies on and name the file, row and column of
+the first problem (rows are 1-based data rows, the header not counted). Usable-but-imperfect
+data (lost samples) is kept and counted in a :class:`~gazeassist.base.errors.DataWarning`.
+Extra columns are kept in the container's ``extra`` and written back out.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.types import Fixations, GazeSamples, KeypointTracks, SampleEvents
+
+CSV_SUFFIXES = (".csv", ".tsv", ".txt")
+PARQUET_SUFFIXES = (".parquet", ".pq")
+
+GAZE_COLUMNS = ("timestamp_s", "x_px", "y_px", "confidence")
+KEYPOINT_COLUMNS = ("timestamp_s", "name", "x_px", "y_px")
+FIXATION_COLUMNS = ("start_s", "end_s", "x_px", "y_px")
+EVENT_COLUMNS = ("timestamp_s", "event")
+
+
+# ---------------------------------------------------------------------------- tables
+def _format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix in CSV_SUFFIXES:
+        return "csv"
+    if suffix in PARQUET_SUFFIXES:
+        return "parquet"
+    raise GazeassistError(
+        f"unknown file type '{suffix}': use one of {', '.join(CSV_SUFFIXES + PARQUET_SUFFIXES)}", file=path
+    )
+
+
+def read_table(path: str | Path, required: Iterable[str] = ()) -> pd.DataFrame:
+    """Read a CSV or Parquet table and check that it has the required columns.
+
+    Raises :class:`GazeassistError` for a missing file, an unreadable or empty table, or a
+    missing column (naming the columns that are there).
+    """
+    path = Path(path)
+    fmt = _format(path)
+    if not path.exists():
+        raise GazeassistError("file not found", file=path)
+    try:
+        if fmt == "csv":
+            sep = "\t" if path.suffix.lower() == ".tsv" else ","
+            df = pd.read_csv(path, sep=sep)
+        else:
+            df = pd.read_parquet(path)
+    except pd.errors.EmptyDataError:
+        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError, OSError, ValueError) as exc:
+        raise GazeassistError(f"cannot read as {fmt}: {exc}", file=path) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise GazeassistError(
+            f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0]
+        )
+    return df
+
+
+def write_table(df: pd.DataFrame, path: str | Path) -> Path:
+    """Write a table as CSV or Parquet by extension, creating parent folders."""
+    path = Path(path)
+    fmt = _format(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if fmt == "csv":
+        df.to_csv(path, index=False, sep="\t" if path.suffix.lower() == ".tsv" else ",")
+    else:
+        df.to_parquet(path, index=False)
+    return path
+
+
+def _numeric(df: pd.DataFrame, column: str, path: Path, *, allow_nan: bool = False) -> np.ndarray:
+    """A column as float64; the first non-numeric, infinite or (unless allowed) NaN cell is an error."""
+    raw = df[column]
+    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=np.float64)
+    bad_text = np.isnan(values) & raw.notna().to_numpy()
+    if bad_text.any():
+        i = int(np.flatnonzero(bad_text)[0])
+        raise GazeassistError(f"not a number: {raw.iloc[i]!r}", file=path, row=i + 1, column=column)
+    bad = np.isinf(values) if allow_nan else ~np.isfinite(values)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        what = "infinite value" if np.isinf(values[i]) else "missing value (NaN)"
+        raise GazeassistError(f"{what} ({int(bad.sum())} such rows)", file=path, row=i + 1, column=column)
+    return values
+
+
+def _extras(df: pd.DataFrame, known: Iterable[str]) -> dict[str, np.ndarray]:
+    known = set(known)
+    return {c: df[c].to_numpy() for c in df.columns if c not in known}
+
+
+def _check_increasing(t: np.ndarray, path: Path, column: str, *, strict: bool) -> None:
+    d = np.diff(t)
+    bad = (d <= 0) if strict else (d < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        kind = "duplicate" if d[i] == 0 else "decreasing"
+        raise GazeassistError(
+            f"timestamps must be strictly increasing: {kind} value {t[i + 1]!r} after {t[i]!r} "
+            f"({int(bad.sum())} such rows)",
+            file=path,
+            row=i + 2,
+            column=column,
+        )
+
+
+# ---------------------------------------------------------------------------- gaze
+def gaze_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> GazeSamples:
+    """Validate a canonical gaze table and build :class:`GazeSamples`.
+
+    Errors: missing columns, empty table, non-numeric cells, NaN/inf timestamps,
+    non-increasing or duplicate timestamps, confidence outside [0, 1]. Lost samples
+    (NaN position) are kept and counted in a :class:`DataWarning`.
+    """
+    path = Path(path)
+    missing = [c for c in GAZE_COLUMNS if c not in df.columns]
+    if missing:
+        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    if len(df) == 0:
+        raise GazeassistError("no gaze samples (header only)", file=path)
+    t = _numeric(df, "timestamp_s", path)
+    x = _numeric(df, "x_px", path, allow_nan=True)
+    y = _numeric(df, "y_px", path, allow_nan=True)
+    conf = _numeric(df, "confidence", path)
+    _check_increasing(t, path, "timestamp_s", strict=True)
+    out = (conf < 0) | (conf > 1)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        raise GazeassistError(f"confidence must be in [0, 1], got {conf[i]!r} ({int(out.sum())} such rows)", file=path, row=i + 1, column="confidence")
+    lost = np.isnan(x) | np.isnan(y)
+    if lost.any():
+        warnings.warn(f"{path}: {int(lost.sum())} of {len(t)} gaze samples have no position (lost); kept as lost samples", DataWarning, stacklevel=3)
+    return GazeSamples(t, x, y, conf, _extras(df, GAZE_COLUMNS))
+
+
+def read_gaze(path: str | Path) -> GazeSamples:
+    """Read a canonical gaze file (``timestamp_s, x_px, y_px, confidence``)."""
+    return gaze_from_frame(read_table(path, GAZE_COLUMNS), path)
+
+
+def gaze_to_frame(gaze: GazeSamples) -> pd.DataFrame:
+    df = pd.DataFrame({"timestamp_s": gaze.timestamp_s, "x_px": gaze.x_px, "y_px": gaze.y_px, "confidence": gaze.confidence})
+    for k, v in gaze.extra.items():
+        df[k] = v
+    return df
+
+
+def write_gaze(gaze: GazeSamples, path: str | Path) -> Path:
+    return write_table(gaze_to_frame(gaze), path)
+
+
+# ---------------------------------------------------------------------------- keypoints
+def keypoints_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> KeypointTracks:
+    """Validate a canonical keypoints table (long format) and build :class:`KeypointTracks`.
+
+    Errors: missing columns, non-numeric or non-finite values, empty names, timestamps that
+    go backwards, and duplicate rows for one object in one frame (same name and timestamp).
+    """
+    path = Path(path)
+    missing = [c for c in KEYPOINT_COLUMNS if c not in df.columns]
+    if missing:
+        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    if len(df) == 0:
+        raise GazeassistError("no keypoint rows (header only)", file=path)
+    t = _numeric(df, "timestamp_s", path)
+    x = _numeric(df, "x_px", path)
+    y = _numeric(df, "y_px", path)
+    names = df["name"]
+    empty = names.isna().to_numpy() | (names.astype(str).str.strip() == "").to_numpy()
+    if empty.any():
+        i = int(np.flatnonzero(empty)[0])
+        raise GazeassistError("empty keypoint name", file=path, row=i + 1, column="name")
+    names = names.astype(str).to_numpy()
+    _check_increasing(t, path, "timestamp_s", strict=False)
+    dup = pd.DataFrame({"t": t, "n": names}).duplicated().to_numpy()
+    if dup.any():
+        i = int(np.flatnonzero(dup)[0])
+        raise GazeassistError(
+            f"duplicate row for keypoint '{names[i]}' at timestamp {t[i]!r} ({int(dup.sum())} duplicate rows)",
+            file=path, row=i + 1, column="name",
+        )
+    return KeypointTracks(t, names, x, y, _extras(df, KEYPOINT_COLUMNS))
+
+
+def read_keypoints(path: str | Path) -> KeypointTracks:
+    """Read a canonical keypoints file (``timestamp_s, name, x_px, y_px``)."""
+    return keypoints_from_frame(read_table(path, KEYPOINT_COLUMNS), path)
+
+
+def keypoints_to_frame(kp: KeypointTracks) -> pd.DataFrame:
+    df = pd.DataFrame({"timestamp_s": kp.timestamp_s, "name": kp.name, "x_px": kp.x_px, "y_px": kp.y_px})
+    for k, v in kp.extra.items():
+        df[k] = v
+    return df
+
+
+def write_keypoints(kp: KeypointTracks, path: str | Path) -> Path:
+    return write_table(keypoints_to_frame(kp), path)
+
+
+# ---------------------------------------------------------------------------- fixations
+def fixations_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Fixations:
+    """Validate a canonical fixations table: finite values, start <= end, time order, no overlap."""
+    path = Path(path)
+    missing = [c for c in FIXATION_COLUMNS if c not in df.columns]
+    if missing:
+        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    start = _numeric(df, "start_s", path)
+    end = _numeric(df, "end_s", path)
+    x = _numeric(df, "x_px", path)
+    y = _numeric(df, "y_px", path)
+    neg = end < start
+    if neg.any():
+        i = int(np.flatnonzero(neg)[0])
+        raise GazeassistError(f"end_s {end[i]!r} is before start_s {start[i]!r}", file=path, row=i + 1, column="end_s")
+    if len(start) > 1:
+        overlap = start[1:] < end[:-1]
+        if overlap.any():
+            i = int(np.flatnonzero(overlap)[0])
+            raise GazeassistError(
+                f"fixations must be in time order without overlap: starts at {start[i + 1]!r} before the previous one ends at {end[i]!r}",
+                file=path, row=i + 2, column="start_s",
+            )
+    return Fixations(start, end, x, y, _extras(df, FIXATION_COLUMNS))
+
+
+def read_fixations(path: str | Path) -> Fixations:
+    """Read a canonical fixations file (``start_s, end_s, x_px, y_px`` + extras, e.g. ``label``)."""
+    return fixations_from_frame(read_table(path, FIXATION_COLUMNS), path)
+
+
+def fixations_to_frame(fix: Fixations) -> pd.DataFrame:
+    df = pd.DataFrame({"start_s": fix.start_s, "end_s": fix.end_s, "x_px": fix.x_px, "y_px": fix.y_px})
+    for k, v in fix.extra.items():
+        df[k] = v
+    return df
+
+
+def write_fixations(fix: Fixations, path: str | Path) -> Path:
+    return write_table(fixations_to_frame(fix), path)
+
+
+# ---------------------------------------------------------------------------- events
+def read_events(path: str | Path) -> SampleEvents:
+    """Read a per-sample events file (``timestamp_s, event``)."""
+    path = Path(path)
+    df = read_table(path, EVENT_COLUMNS)
+    t = _numeric(df, "timestamp_s", path)
+    ev = df["event"]
+    if ev.isna().any():
+        i = int(np.flatnonzero(ev.isna().to_numpy())[0])
+        raise GazeassistError("missing event name", file=path, row=i + 1, column="event")
+    return SampleEvents(t, ev.astype(str).to_numpy())
+
+
+def write_events(events: SampleEvents, path: str | Path) -> Path:
+    return write_table(pd.DataFrame({"timestamp_s": events.timestamp_s, "event": events.event}), path)
