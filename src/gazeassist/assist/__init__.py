@@ -1,0 +1,1 @@
+"""assist layer (see DESIGN.md)."""

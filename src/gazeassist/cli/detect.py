@@ -1,0 +1,1 @@
+"""``gazeassist detect`` and ``gazeassist bench events``: fixation/saccade detection (events/)."""

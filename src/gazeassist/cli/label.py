@@ -1,0 +1,1 @@
+"""``gazeassist label`` and ``gazeassist bench labeling``: semantic gaze labeling (labeling/)."""

@@ -1,0 +1,1 @@
+"""``gazeassist live`` and ``gazeassist bench live``: live streams (live/)."""

@@ -1,0 +1,1 @@
+"""``gazeassist info`` and ``gazeassist convert``: real recordings (io/)."""

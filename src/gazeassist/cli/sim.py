@@ -1,0 +1,1 @@
+"""``gazeassist demo``, ``gazeassist simulate`` and ``gazeassist bench sim``: the simulated eating task (sim/, study/, report/)."""
