@@ -2,7 +2,7 @@
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError, DataWarning
-from gazeassist.base.types import Fixations, GazeSamples, KeypointTracks, SampleEvents
+from gazeassist.base.types import Fixations, GazeSamples, JoystickLog, KeypointTracks, RobotLog, SampleEvents
 
 __all__ = [
     "CameraModel",
@@ -10,6 +10,8 @@ __all__ = [
     "Fixations",
     "GazeSamples",
     "GazeassistError",
+    "JoystickLog",
     "KeypointTracks",
+    "RobotLog",
     "SampleEvents",
 ]

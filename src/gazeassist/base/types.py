@@ -188,3 +188,69 @@ class SampleEvents:
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
+
+
+@dataclass(frozen=True)
+class JoystickLog:
+    """Joystick input over time: a 2-axis stick plus the control mode it drives.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) float, seconds, non-decreasing.
+    axis_0, axis_1: (n,) float in [-1, 1]; axis_0 is left/right (right positive),
+        axis_1 is forward/back (forward positive), as in ada_teleoperation.
+    mode: (n,) int, the modal control mode in force (0: x/y, 1: z/yaw, 2: rotation).
+    extra: further columns (buttons, raw values).
+    """
+
+    timestamp_s: np.ndarray
+    axis_0: np.ndarray
+    axis_1: np.ndarray
+    mode: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for col in ("timestamp_s", "axis_0", "axis_1"):
+            object.__setattr__(self, col, _as_float(getattr(self, col), col))
+        object.__setattr__(self, "mode", np.asarray(self.mode, dtype=np.int64))
+        n = len(self.timestamp_s)
+        _check_lengths(n, {"axis_0": self.axis_0, "axis_1": self.axis_1, "mode": self.mode}, "joystick")
+        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "joystick")
+
+    def __len__(self) -> int:
+        return len(self.timestamp_s)
+
+
+#: Number of arm joints in a robot log (Kinova Mico: 6).
+N_JOINTS = 6
+
+
+@dataclass(frozen=True)
+class RobotLog:
+    """Robot state over time, in the robot base frame.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) float, seconds, non-decreasing.
+    q_rad: (n, 6) joint angles, radians.
+    ee_pos_m: (n, 3) end-effector (tool tip) position, metres.
+    ee_quat_xyzw: (n, 4) end-effector orientation, scipy (x, y, z, w) order.
+    extra: further columns.
+    """
+
+    timestamp_s: np.ndarray
+    q_rad: np.ndarray
+    ee_pos_m: np.ndarray
+    ee_quat_xyzw: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "timestamp_s", _as_float(self.timestamp_s, "timestamp_s"))
+        n = len(self.timestamp_s)
+        for col, width in (("q_rad", N_JOINTS), ("ee_pos_m", 3), ("ee_quat_xyzw", 4)):
+            arr = np.asarray(getattr(self, col), dtype=np.float64).reshape(n, width)
+            object.__setattr__(self, col, arr)
+        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "robot")
+
+    def __len__(self) -> int:
+        return len(self.timestamp_s)

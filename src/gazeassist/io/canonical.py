@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from gazeassist.base.errors import DataWarning, GazeassistError
-from gazeassist.base.types import Fixations, GazeSamples, KeypointTracks, SampleEvents
+from gazeassist.base.types import Fixations, GazeSamples, JoystickLog, KeypointTracks, RobotLog, SampleEvents
 
 CSV_SUFFIXES = (".csv", ".tsv", ".txt")
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -267,3 +267,72 @@ def read_events(path: str | Path) -> SampleEvents:
 
 def write_events(events: SampleEvents, path: str | Path) -> Path:
     return write_table(pd.DataFrame({"timestamp_s": events.timestamp_s, "event": events.event}), path)
+
+
+# ---------------------------------------------------------------------------- joystick and robot logs
+JOYSTICK_COLUMNS = ("timestamp_s", "axis_0", "axis_1", "mode")
+ROBOT_COLUMNS = (
+    ("timestamp_s",)
+    + tuple(f"q{i}_rad" for i in range(6))
+    + ("ee_x_m", "ee_y_m", "ee_z_m", "ee_qx", "ee_qy", "ee_qz", "ee_qw")
+)
+
+
+def read_joystick(path: str | Path) -> JoystickLog:
+    """Read a canonical joystick log (``timestamp_s, axis_0, axis_1, mode``); axes in [-1, 1]."""
+    path = Path(path)
+    df = read_table(path, JOYSTICK_COLUMNS)
+    t = _numeric(df, "timestamp_s", path)
+    _check_increasing(t, path, "timestamp_s", strict=False)
+    axes = {}
+    for col in ("axis_0", "axis_1"):
+        a = _numeric(df, col, path)
+        bad = np.abs(a) > 1.0
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise GazeassistError(f"joystick axis must be in [-1, 1], got {a[i]!r}", file=path, row=i + 1, column=col)
+        axes[col] = a
+    mode = _numeric(df, "mode", path)
+    bad = (mode != np.round(mode)) | (mode < 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GazeassistError(f"mode must be a non-negative integer, got {mode[i]!r}", file=path, row=i + 1, column="mode")
+    return JoystickLog(t, axes["axis_0"], axes["axis_1"], mode.astype(np.int64), _extras(df, JOYSTICK_COLUMNS))
+
+
+def write_joystick(log: JoystickLog, path: str | Path) -> Path:
+    df = pd.DataFrame({"timestamp_s": log.timestamp_s, "axis_0": log.axis_0, "axis_1": log.axis_1, "mode": log.mode})
+    for k, v in log.extra.items():
+        df[k] = v
+    return write_table(df, path)
+
+
+def read_robot(path: str | Path) -> RobotLog:
+    """Read a canonical robot log: ``timestamp_s, q0_rad..q5_rad, ee_x_m, ee_y_m, ee_z_m, ee_qx..ee_qw``."""
+    path = Path(path)
+    df = read_table(path, ROBOT_COLUMNS)
+    cols = {c: _numeric(df, c, path) for c in ROBOT_COLUMNS}
+    _check_increasing(cols["timestamp_s"], path, "timestamp_s", strict=False)
+    q = np.column_stack([cols[f"q{i}_rad"] for i in range(6)])
+    pos = np.column_stack([cols["ee_x_m"], cols["ee_y_m"], cols["ee_z_m"]])
+    quat = np.column_stack([cols["ee_qx"], cols["ee_qy"], cols["ee_qz"], cols["ee_qw"]])
+    norm = np.linalg.norm(quat, axis=1)
+    bad = np.abs(norm - 1.0) > 1e-3
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GazeassistError(f"end-effector quaternion is not unit (norm {norm[i]:.4f})", file=path, row=i + 1, column="ee_qw")
+    return RobotLog(cols["timestamp_s"], q, pos, quat, _extras(df, ROBOT_COLUMNS))
+
+
+def write_robot(log: RobotLog, path: str | Path) -> Path:
+    data = {"timestamp_s": log.timestamp_s}
+    for i in range(6):
+        data[f"q{i}_rad"] = log.q_rad[:, i]
+    for j, c in enumerate(("ee_x_m", "ee_y_m", "ee_z_m")):
+        data[c] = log.ee_pos_m[:, j]
+    for j, c in enumerate(("ee_qx", "ee_qy", "ee_qz", "ee_qw")):
+        data[c] = log.ee_quat_xyzw[:, j]
+    df = pd.DataFrame(data)
+    for k, v in log.extra.items():
+        df[k] = v
+    return write_table(df, path)
