@@ -1,0 +1,353 @@
+"""Pupil Player raw-data exports (``exports/<NNN>/``) -> :class:`~gazeassist.io.formats.Recording`.
+
+Files read (all optional except ``gaze_positions.csv``; columns located by header name,
+extra columns tolerated):
+
+- ``gaze_positions.csv``: ``gaze_timestamp`` (``timestamp`` in old exports), ``world_index``,
+  ``confidence``, ``norm_pos_x``, ``norm_pos_y``, ``base_data``, ``gaze_point_3d_x/y/z``,
+  ``eye_center{0,1}_3d_x/y/z``, ``gaze_normal{0,1}_x/y/z``;
+- ``pupil_positions.csv``: one row per eye image *and detector method* (2d and 3d), so two
+  rows per pupil sample; kept long with a ``method`` column (see :func:`pupil_rows`);
+- ``fixations.csv`` (``duration`` in milliseconds), ``blinks.csv`` (``duration`` in seconds);
+- ``world_timestamps.csv`` (header ``# timestamps [seconds],pts``), ``export_info.csv``.
+
+``norm_pos`` has its origin at the bottom-left of the world image, so pixels are
+(x W, (1 - y) H). ``gaze_point_3d`` is in the world-camera frame (x right, y down,
+z forward, millimetres), so projecting it through the camera intrinsics must give the same
+pixels: :func:`projection_residual_px` checks that.
+
+A Player export carries no intrinsics. The camera is taken, in order, from the ``camera``
+argument, from ``world.intrinsics`` of the recording the export sits in
+(``<recording>/exports/<NNN>/``), or else Pupil's own default for the Core world camera
+("Pupil Cam1 ID2" at 1280x720, :data:`PUPIL_CORE_DEFAULT_CAMERA`), with a warning.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.types import Fixations, GazeSamples
+from gazeassist.io.camera_files import load_camera
+from gazeassist.io.formats import (
+    Recording,
+    RowFilter,
+    first_column,
+    norm_to_pixels,
+    require_columns,
+    sort_dedupe,
+    to_float,
+)
+
+#: Pupil's built-in default intrinsics for the Core world camera "Pupil Cam1 ID2" at
+#: (1280, 720), as shipped in Pupil's ``camera_models.py`` (radial, 5 coefficients). Pupil
+#: Capture uses them when no calibration was recorded, so exports made that way project
+#: ``gaze_point_3d`` through exactly this model.
+PUPIL_CORE_DEFAULT_CAMERA = CameraModel(
+    1280,
+    720,
+    np.array([[829.3510515270362, 0.0, 659.9293047259697], [0.0, 799.5709408845464, 373.0776462356668], [0.0, 0.0, 1.0]]),
+    np.array([-0.43738542863224966, 0.190570781428104, -0.00125233833830639, 0.0018723428760170056, -0.039219091259637684]),
+    "radial",
+)
+PUPIL_CORE_DEFAULT_NAME = "Pupil default intrinsics for 'Pupil Cam1 ID2' at 1280x720"
+
+GAZE_FILE = "gaze_positions.csv"
+#: 3-D columns of a gaze export and the canonical extra-column names they become.
+_GAZE_3D = {
+    **{f"gaze_point_3d_{a}": f"gaze_point_3d_{a}_mm" for a in "xyz"},
+    **{f"eye_center{e}_3d_{a}": f"eye_center{e}_3d_{a}_mm" for e in "01" for a in "xyz"},
+    **{f"gaze_normal{e}_{a}": f"gaze_normal{e}_{a}" for e in "01" for a in "xyz"},
+}
+
+
+def is_pupil_export(path: Path) -> bool:
+    """A folder with a Pupil ``gaze_positions.csv`` whose header has ``norm_pos_x``."""
+    f = Path(path) / GAZE_FILE
+    if not f.is_file():
+        return False
+    with open(f, encoding="utf-8", errors="replace") as fh:
+        header = fh.readline()
+    return "norm_pos_x" in header and ("gaze_timestamp" in header or "timestamp" in header)
+
+
+def read_pupil_export(
+    folder: str | Path,
+    *,
+    camera: CameraModel | None = None,
+    gaze_file: str = GAZE_FILE,
+) -> Recording:
+    """Read a Pupil Player export folder.
+
+    Parameters
+    ----------
+    folder: the export folder (holding ``gaze_positions.csv``).
+    camera: world-camera intrinsics to use; by default ``world.intrinsics`` two folders
+        up, else :data:`PUPIL_CORE_DEFAULT_CAMERA` (warned).
+    gaze_file: name of the gaze CSV inside ``folder``.
+
+    Returns
+    -------
+    A :class:`Recording` with gaze (pixels; extras ``world_index``, ``eyes`` ("0", "1" or
+    "01": the eyes the datum was mapped from), ``gaze_point_3d_*_mm``,
+    ``eye_center{0,1}_3d_*_mm``, ``gaze_normal{0,1}_*``), fixations, blinks, pupil table
+    and world timestamps when the export has them. Times are Pupil time, seconds.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise GazeassistError("Pupil export folder not found", file=folder)
+    camera, camera_source = _choose_camera(folder, camera)
+    gaze = read_pupil_gaze_csv(folder / gaze_file, camera.resolution)
+    meta = {"clock": "pupil time (s)", "export_info": read_export_info(folder / "export_info.csv")}
+    return Recording(
+        source=folder,
+        format="pupil_export",
+        gaze=gaze,
+        camera=camera,
+        camera_source=camera_source,
+        fixations=_maybe(read_pupil_fixations_csv, folder / "fixations.csv", camera.resolution),
+        blinks=_maybe(read_pupil_blinks_csv, folder / "blinks.csv"),
+        pupil=_maybe(read_pupil_positions_csv, folder / "pupil_positions.csv"),
+        world_timestamps_s=_maybe(read_world_timestamps_csv, folder / "world_timestamps.csv"),
+        meta=meta,
+    )
+
+
+def _maybe(fn, path: Path, *args):
+    return fn(path, *args) if path.is_file() else None
+
+
+def _choose_camera(folder: Path, camera: CameraModel | None) -> tuple[CameraModel, str]:
+    if camera is not None:
+        return camera, "given"
+    # A Player export lives in <recording>/exports/<NNN>/; the recording holds world.intrinsics.
+    for candidate in (folder / "world.intrinsics", folder.parent.parent / "world.intrinsics"):
+        if candidate.is_file():
+            try:
+                return load_camera(candidate), str(candidate)
+            except GazeassistError:
+                # Several resolutions in one file: Pupil Core records at 1280x720 by default.
+                return load_camera(candidate, resolution=(1280, 720)), str(candidate)
+    warnings.warn(
+        f"{folder}: no world.intrinsics found for this export; assuming the {PUPIL_CORE_DEFAULT_NAME} "
+        "(pass a camera to override)",
+        DataWarning,
+        stacklevel=3,
+    )
+    return PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise GazeassistError("file not found", file=path)
+    try:
+        df = pd.read_csv(path, dtype={"base_data": str, "method": str})
+    except pd.errors.EmptyDataError:
+        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    return df
+
+
+def read_pupil_gaze_csv(path: str | Path, resolution: tuple[int, int]) -> GazeSamples:
+    """Read a Pupil ``gaze_positions.csv`` (Player export or HARMONIC copy) into pixel gaze.
+
+    Rows with an unreadable timestamp, confidence or position, or a confidence outside
+    [0, 1], are skipped and counted in a :class:`DataWarning`; duplicate timestamps keep
+    the most confident datum (counted too).
+    """
+    path = Path(path)
+    df = _read_csv(path)
+    t_col = first_column(df, ("gaze_timestamp", "timestamp"), path, "gaze timestamp")
+    require_columns(df, ("confidence", "norm_pos_x", "norm_pos_y"), path)
+    if len(df) == 0:
+        raise GazeassistError("no gaze samples (header only)", file=path)
+    rows = RowFilter(len(df), path)
+    values = {}
+    for col in (t_col, "confidence", "norm_pos_x", "norm_pos_y"):
+        v, bad = to_float(df, col)
+        rows.flag_text(df, col, bad)
+        values[col] = v
+    rows.flag(~np.isfinite(values[t_col]), t_col, "missing timestamp")
+    conf = values["confidence"]
+    rows.flag(~np.isfinite(conf), "confidence", "missing confidence")
+    rows.flag((conf < 0) | (conf > 1), "confidence", "confidence outside [0, 1]")
+    keep = rows.finish("gaze rows")
+    w, h = resolution
+    x, y = norm_to_pixels(values["norm_pos_x"], values["norm_pos_y"], w, h, origin="bottom-left")
+    extra: dict[str, np.ndarray] = {}
+    if "world_index" in df.columns:
+        extra["world_index"] = to_float(df, "world_index")[0]
+    if "base_data" in df.columns:
+        extra["eyes"] = np.array([_eyes_of(b) for b in df["base_data"].fillna("")], dtype=object)
+    for src, dst in _GAZE_3D.items():
+        if src in df.columns:
+            extra[dst] = to_float(df, src)[0]
+    t = values[t_col][keep]
+    order = sort_dedupe(t, conf[keep], path)
+    idx = np.flatnonzero(keep)[order]
+    return GazeSamples(
+        values[t_col][idx], x[idx], y[idx], conf[idx], {k: np.asarray(v)[idx] for k, v in extra.items()}
+    )
+
+
+def _eyes_of(base_data: str) -> str:
+    """"329367.890963-0 329367.904825-1" -> "01": the eye ids a gaze datum was mapped from."""
+    ids = sorted({tok.rsplit("-", 1)[-1] for tok in str(base_data).split() if "-" in tok})
+    return "".join(ids)
+
+
+def read_pupil_fixations_csv(path: str | Path, resolution: tuple[int, int]) -> Fixations:
+    """Pupil Player ``fixations.csv`` -> :class:`Fixations` (``duration`` there is milliseconds).
+
+    Extras: ``fixation_id``, ``duration_s``, ``n_samples`` (gaze data in ``base_data``),
+    ``dispersion_deg``, ``confidence``, ``method``, ``gaze_point_3d_*_mm``,
+    ``start_frame_index``, ``end_frame_index``.
+    """
+    path = Path(path)
+    df = _read_csv(path)
+    require_columns(df, ("start_timestamp", "duration", "norm_pos_x", "norm_pos_y"), path)
+    if len(df) == 0:
+        return Fixations.empty()
+    rows = RowFilter(len(df), path)
+    vals = {}
+    for col in ("start_timestamp", "duration", "norm_pos_x", "norm_pos_y"):
+        v, bad = to_float(df, col)
+        rows.flag_text(df, col, bad)
+        rows.flag(~np.isfinite(v), col, "missing value")
+        vals[col] = v
+    rows.flag(vals["duration"] < 0, "duration", "negative duration")
+    keep = rows.finish("fixation rows")
+    start = vals["start_timestamp"]
+    dur_s = vals["duration"] / 1000.0
+    x, y = norm_to_pixels(vals["norm_pos_x"], vals["norm_pos_y"], *resolution, origin="bottom-left")
+    extra: dict[str, np.ndarray] = {"duration_s": dur_s}
+    if "id" in df.columns:
+        extra["fixation_id"] = to_float(df, "id")[0]
+    if "base_data" in df.columns:
+        extra["n_samples"] = df["base_data"].fillna("").str.split().str.len().to_numpy(dtype=float)
+    for src, dst in (("dispersion", "dispersion_deg"), ("confidence", "confidence"), ("start_frame_index", "start_frame_index"), ("end_frame_index", "end_frame_index")):
+        if src in df.columns:
+            extra[dst] = to_float(df, src)[0]
+    if "method" in df.columns:
+        extra["method"] = df["method"].astype(str).to_numpy()
+    for a in "xyz":
+        if f"gaze_point_3d_{a}" in df.columns:
+            extra[f"gaze_point_3d_{a}_mm"] = to_float(df, f"gaze_point_3d_{a}")[0]
+    order = np.argsort(start[keep], kind="stable")
+    idx = np.flatnonzero(keep)[order]
+    return Fixations(start[idx], start[idx] + dur_s[idx], x[idx], y[idx], {k: np.asarray(v)[idx] for k, v in extra.items()})
+
+
+def read_pupil_blinks_csv(path: str | Path) -> pd.DataFrame:
+    """Pupil Player ``blinks.csv`` -> table ``start_s, end_s, duration_s, confidence, blink_id``."""
+    path = Path(path)
+    df = _read_csv(path)
+    require_columns(df, ("start_timestamp",), path)
+    rows = RowFilter(len(df), path)
+    start, bad = to_float(df, "start_timestamp")
+    rows.flag_text(df, "start_timestamp", bad)
+    rows.flag(~np.isfinite(start), "start_timestamp", "missing value")
+    if "end_timestamp" in df.columns:
+        end, bad = to_float(df, "end_timestamp")
+        rows.flag_text(df, "end_timestamp", bad)
+    else:
+        require_columns(df, ("duration",), path)
+        end = start + to_float(df, "duration")[0]  # blinks.csv gives duration in seconds
+    rows.flag(~np.isfinite(end), "end_timestamp", "missing value")
+    rows.flag(end < start, "end_timestamp", "blink ends before it starts")
+    keep = rows.finish("blink rows") if len(df) else np.zeros(0, bool)
+    out = pd.DataFrame({"start_s": start, "end_s": end, "duration_s": end - start})
+    if "confidence" in df.columns:
+        out["confidence"] = to_float(df, "confidence")[0]
+    if "id" in df.columns:
+        out["blink_id"] = to_float(df, "id")[0]
+    return out[keep].sort_values("start_s", kind="stable").reset_index(drop=True)
+
+
+#: pupil_positions.csv columns renamed to carry their units.
+_PUPIL_RENAME = {"pupil_timestamp": "timestamp_s", "timestamp": "timestamp_s", "id": "eye_id", "diameter": "diameter_px", "diameter_3d": "diameter_3d_mm", "theta": "theta_rad", "phi": "phi_rad"}
+
+
+def read_pupil_positions_csv(path: str | Path) -> pd.DataFrame:
+    """Pupil ``pupil_positions.csv`` (or HARMONIC ``pupil_eye0.csv``) as a long table.
+
+    One row per eye image and detector (Pupil writes a 2d and a 3d row per sample; the
+    ``method`` column tells them apart). Columns renamed with units: ``timestamp_s``,
+    ``eye_id``, ``diameter_px``, ``diameter_3d_mm``, ``theta_rad``, ``phi_rad``; all others
+    kept as read. Rows with an unreadable timestamp are skipped and counted.
+    """
+    path = Path(path)
+    df = _read_csv(path)
+    t_col = first_column(df, ("pupil_timestamp", "timestamp"), path, "pupil timestamp")
+    df = df.rename(columns={k: v for k, v in _PUPIL_RENAME.items() if k in df.columns and (k != "timestamp" or t_col == "timestamp")})
+    if len(df) == 0:
+        return df
+    rows = RowFilter(len(df), path)
+    t, bad = to_float(df, "timestamp_s")
+    rows.flag_text(df, "timestamp_s", bad)
+    rows.flag(~np.isfinite(t), t_col, "missing timestamp")
+    keep = rows.finish("pupil rows")
+    df = df[keep].copy()
+    df["timestamp_s"] = t[keep]
+    return df.sort_values("timestamp_s", kind="stable").reset_index(drop=True)
+
+
+def pupil_rows(pupil: pd.DataFrame, method: str = "3d") -> pd.DataFrame:
+    """The rows of one detector: ``method="3d"`` (``3d c++``, ``pye3d ...``) or ``"2d"``."""
+    if "method" not in pupil.columns:
+        return pupil
+    m = pupil["method"].astype(str).str.lower()
+    sel = m.str.contains("3d") if method == "3d" else ~m.str.contains("3d")
+    return pupil[sel.to_numpy()].reset_index(drop=True)
+
+
+def read_world_timestamps_csv(path: str | Path) -> np.ndarray:
+    """``world_timestamps.csv`` (header ``# timestamps [seconds],pts``) -> (k,) seconds."""
+    path = Path(path)
+    df = _read_csv(path)
+    col = df.columns[0]
+    t, bad = to_float(df, col)
+    rows = RowFilter(len(df), path)
+    rows.flag_text(df, col, bad)
+    rows.flag(~np.isfinite(t), col, "missing timestamp")
+    keep = rows.finish("world frame rows") if len(df) else np.zeros(0, bool)
+    return t[keep]
+
+
+def read_export_info(path: str | Path) -> dict[str, str]:
+    """``export_info.csv`` (``key,value`` rows) -> dict; empty when the file is absent."""
+    path = Path(path)
+    if not path.is_file():
+        return {}
+    df = _read_csv(path)
+    if df.shape[1] < 2:
+        return {}
+    return {str(k).strip(): str(v).strip() for k, v in zip(df.iloc[:, 0], df.iloc[:, 1])}
+
+
+def projection_residual_px(gaze: GazeSamples, camera: CameraModel) -> np.ndarray:
+    """Distance between each gaze pixel and its ``gaze_point_3d`` projected through ``camera``.
+
+    Parameters
+    ----------
+    gaze: gaze with extras ``gaze_point_3d_{x,y,z}_mm`` (as read from a Pupil export).
+    camera: the world-camera model.
+
+    Returns
+    -------
+    (n,) pixels; NaN where the 3-D point is missing or behind the camera. Near zero
+    everywhere when ``camera`` is the model Pupil mapped the gaze with.
+    """
+    cols = [f"gaze_point_3d_{a}_mm" for a in "xyz"]
+    if not all(c in gaze.extra for c in cols):
+        raise GazeassistError("gaze has no gaze_point_3d columns to project", column=cols[0])
+    p3 = np.column_stack([np.asarray(gaze.extra[c], dtype=float) for c in cols])
+    proj = camera.rays_to_pixels(p3)
+    return np.linalg.norm(proj - gaze.xy_px, axis=1)
