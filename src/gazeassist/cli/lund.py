@@ -1,1 +1,130 @@
 """``gazeassist bench lund``: event detection against the human-labelled Lund 2013 data."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import bench_app, console
+
+
+def _value(text: str) -> Any:
+    """A parameter value from the command line: bool, none, int, float, else the string."""
+    low = text.strip().lower()
+    if low in ("true", "yes", "on"):
+        return True
+    if low in ("false", "no", "off"):
+        return False
+    if low in ("none", "null"):
+        return None
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_params(items: list[str], methods: list[str]) -> dict[str, dict[str, Any]]:
+    """``key=value`` (every method) or ``method.key=value`` (one method) -> method -> params."""
+    out: dict[str, dict[str, Any]] = {m: {} for m in methods}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise GazeassistError(f"--param '{item}': expected key=value or method.key=value", column="--param")
+        scope, dot, name = key.partition(".")
+        targets = methods
+        if dot:
+            if scope not in methods:
+                raise GazeassistError(f"--param '{item}': method '{scope}' is not being run ({', '.join(methods)})", column="--param")
+            targets, key = [scope], name
+        for m in targets:
+            out[m][key] = _value(value)
+    return out
+
+
+def _fmt(pair: tuple[float, float]) -> str:
+    return " / ".join("–" if (v is None or (isinstance(v, float) and math.isnan(v))) else f"{v:.2f}" for v in pair)
+
+
+@bench_app.command("lund")
+def bench_lund(
+    folder: Optional[Path] = typer.Argument(
+        None, help="The lund2013 folder (img/, dots/ ...). Default: $GAZEASSIST_DATA/lund2013 or ../shared/data/lund2013 beside the repository."
+    ),
+    method: Optional[list[str]] = typer.Option(None, "--method", "-m", help="Detector to run (ivt, idt, ibmm); repeat for several. Default: all."),
+    param: Optional[list[str]] = typer.Option(
+        None, "--param", "-p", help="Detector parameter key=value (all methods) or method.key=value (one method), in the detector's units (e.g. ivt.velocity_threshold_deg_s=45)."
+    ),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table (kappa per event type and stimulus) to this CSV file."),
+    fixed: bool = typer.Option(False, "--fixed", help="Use the Zemblys (2018) corrected MN file (the paper used the original)."),
+) -> None:
+    """Cohen's kappa of each detector against the two human coders of Lund 2013.
+
+    Scored as Andersson et al. (2017): per event type (event vs not), pooled over the
+    files of a stimulus type (images, moving dots), the detector's labels stacked twice
+    against coder MN stacked on coder RA. Also fixation-or-pursuit (the seed's notion of
+    a fixation). Sample times are index / 500 Hz; x = y = 0 samples are lost. The
+    paper's rows are printed beside ours.
+    """
+    from gazeassist.bench.lund import METHOD_ROWS, PAPER_SETTINGS, available_methods, must_target_failures, results_frame, run_lund_benchmark
+    from gazeassist.io.lund import lund_data_dir, read_lund
+
+    folder = lund_data_dir() if folder is None else folder
+    recordings = read_lund(folder, use_fixed=fixed)
+    known = available_methods()
+    methods = list(method) if method else list(known)
+    for m in methods:
+        if m not in known:
+            raise GazeassistError(
+                f"unknown detector '{m}'; available: {', '.join(known) or 'none (gazeassist.events has no detectors yet)'}", column="--method"
+            )
+    params = parse_params(list(param or []), methods)
+    # Every method starts from the paper's settings (I-VT at 45 deg/s); --param adds to them.
+    merged = {m: {**PAPER_SETTINGS.get(m, {}), **params[m]} for m in methods}
+
+    with Progress(
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True
+    ) as progress:
+        task = progress.add_task("Lund 2013", total=len(recordings) * len(methods))
+
+        def tick(m: str, name: str) -> None:
+            progress.update(task, advance=1, description=f"{m} {name}")
+
+        scores, warned = run_lund_benchmark(recordings, methods, merged, on_file=tick)
+
+    df = results_frame(scores)
+    n_img = sum(r.stimulus == "img" for r in recordings)
+    n_dots = sum(r.stimulus == "dots" for r in recordings)
+    table = Table(title=f"Lund 2013 sample-level Cohen's kappa (images / dots; {n_img} / {n_dots} recordings; ref = MN stacked on RA)")
+    table.add_column("kappa (images / dots)")
+    for t in ("fixation", "saccade", "fixation or pursuit", "PSO"):
+        table.add_column(t, justify="center")
+    table.add_column("detect time (s)", justify="right")
+    for _, row in df.iterrows():
+        cells = [_fmt((row[f"{t}_img"], row[f"{t}_dots"])) for t in ("fixation", "saccade", "fixation_or_pursuit", "pso")]
+        secs = "" if row["source"] == "paper" or row["method"] == "human" else f"{row.get('seconds_img', 0) + row.get('seconds_dots', 0):.2f}"
+        style = "dim" if row["source"] == "paper" else None
+        table.add_row(str(row["row"]), *cells, secs, style=style)
+    console.print(table)
+    for m in methods:
+        if warned.get(m):
+            console.print(f"[yellow]{METHOD_ROWS.get(m, m)}: {warned[m]} data warnings from the detector (lost samples and the like)[/yellow]")
+    if "ibmm" in methods:
+        fails = must_target_failures(scores, "ibmm")
+        if fails:
+            console.print("[red]Must targets missed:[/red] " + "; ".join(fails))
+        else:
+            console.print("[green]Must targets met[/green] (I-BMM saccade kappa above the paper's IVT on images and dots; fixation kappa >= .67 on images)")
+    if csv is not None:
+        from gazeassist.io.canonical import write_table
+
+        write_table(df, csv)
+        console.print(f"wrote {csv}")

@@ -108,7 +108,7 @@ def _check_increasing(t: np.ndarray, path: Path, column: str, *, strict: bool) -
         i = int(np.flatnonzero(bad)[0])
         kind = "duplicate" if d[i] == 0 else "decreasing"
         raise GazeassistError(
-            f"timestamps must be strictly increasing: {kind} value {t[i + 1]!r} after {t[i]!r} "
+            f"timestamps must be strictly increasing: {kind} value {float(t[i + 1])!r} after {float(t[i])!r} "
             f"({int(bad.sum())} such rows)",
             file=path,
             row=i + 2,
@@ -138,7 +138,7 @@ def gaze_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> GazeSampl
     out = (conf < 0) | (conf > 1)
     if out.any():
         i = int(np.flatnonzero(out)[0])
-        raise GazeassistError(f"confidence must be in [0, 1], got {conf[i]!r} ({int(out.sum())} such rows)", file=path, row=i + 1, column="confidence")
+        raise GazeassistError(f"confidence must be in [0, 1], got {float(conf[i])!r} ({int(out.sum())} such rows)", file=path, row=i + 1, column="confidence")
     lost = np.isnan(x) | np.isnan(y)
     if lost.any():
         warnings.warn(f"{path}: {int(lost.sum())} of {len(t)} gaze samples have no position (lost); kept as lost samples", DataWarning, stacklevel=3)
@@ -188,7 +188,7 @@ def keypoints_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Keyp
     if dup.any():
         i = int(np.flatnonzero(dup)[0])
         raise GazeassistError(
-            f"duplicate row for keypoint '{names[i]}' at timestamp {t[i]!r} ({int(dup.sum())} duplicate rows)",
+            f"duplicate row for keypoint '{names[i]}' at timestamp {float(t[i])!r} ({int(dup.sum())} duplicate rows)",
             file=path, row=i + 1, column="name",
         )
     return KeypointTracks(t, names, x, y, _extras(df, KEYPOINT_COLUMNS))
@@ -224,13 +224,13 @@ def fixations_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Fixa
     neg = end < start
     if neg.any():
         i = int(np.flatnonzero(neg)[0])
-        raise GazeassistError(f"end_s {end[i]!r} is before start_s {start[i]!r}", file=path, row=i + 1, column="end_s")
+        raise GazeassistError(f"end_s {float(end[i])!r} is before start_s {float(start[i])!r}", file=path, row=i + 1, column="end_s")
     if len(start) > 1:
         overlap = start[1:] < end[:-1]
         if overlap.any():
             i = int(np.flatnonzero(overlap)[0])
             raise GazeassistError(
-                f"fixations must be in time order without overlap: starts at {start[i + 1]!r} before the previous one ends at {end[i]!r}",
+                f"fixations must be in time order without overlap: starts at {float(start[i + 1])!r} before the previous one ends at {float(end[i])!r}",
                 file=path, row=i + 2, column="start_s",
             )
     return Fixations(start, end, x, y, _extras(df, FIXATION_COLUMNS))
@@ -290,13 +290,13 @@ def read_joystick(path: str | Path) -> JoystickLog:
         bad = np.abs(a) > 1.0
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise GazeassistError(f"joystick axis must be in [-1, 1], got {a[i]!r}", file=path, row=i + 1, column=col)
+            raise GazeassistError(f"joystick axis must be in [-1, 1], got {float(a[i])!r}", file=path, row=i + 1, column=col)
         axes[col] = a
     mode = _numeric(df, "mode", path)
     bad = (mode != np.round(mode)) | (mode < 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise GazeassistError(f"mode must be a non-negative integer, got {mode[i]!r}", file=path, row=i + 1, column="mode")
+        raise GazeassistError(f"mode must be a non-negative integer, got {float(mode[i])!r}", file=path, row=i + 1, column="mode")
     return JoystickLog(t, axes["axis_0"], axes["axis_1"], mode.astype(np.int64), _extras(df, JOYSTICK_COLUMNS))
 
 
