@@ -1,0 +1,218 @@
+"""Pupil Labs Neon recordings exported from Pupil Cloud (or with ``pl-rec-export``).
+
+A "Timeseries Data" export folder holds (columns located by header name, extras kept):
+
+- ``gaze.csv``: ``section id, recording id, timestamp [ns], gaze x [px], gaze y [px], worn,
+  fixation id, blink id, azimuth [deg], elevation [deg]``; the local ``pl-rec-export``
+  variant has a ``file`` column instead of the ids;
+- ``fixations.csv``: ``fixation id, start timestamp [ns], end timestamp [ns], duration [ms],
+  fixation x [px], fixation y [px], azimuth [deg], elevation [deg]``;
+- ``blinks.csv``: ``blink id, start timestamp [ns], end timestamp [ns], duration [ms]``;
+- ``world_timestamps.csv``: ``timestamp [ns]``; ``scene_camera.json``; ``info.json``.
+
+Gaze is already in scene-camera pixels (origin top-left). ``worn`` (headset on the face)
+becomes the confidence (1 or 0); positions are kept either way. Times are converted from
+UTC nanoseconds to UTC seconds (float64 keeps ~0.25 µs at today's epoch, far finer than
+Neon's 200 Hz); ``meta["start_time_ns"]`` keeps the exact integer start.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.types import Fixations, GazeSamples
+from gazeassist.io.camera_files import NEON_SCENE_RESOLUTION, load_camera
+from gazeassist.io.formats import Recording, RowFilter, require_columns, sort_dedupe, to_float
+
+TS = "timestamp [ns]"
+GAZE_COLUMNS = (TS, "gaze x [px]", "gaze y [px]")
+#: Extra gaze columns and the names they take (units in names).
+_GAZE_EXTRAS = {"worn": "worn", "fixation id": "fixation_id", "blink id": "blink_id", "azimuth [deg]": "azimuth_deg", "elevation [deg]": "elevation_deg"}
+
+
+def is_neon_export(path: Path) -> bool:
+    """A folder whose ``gaze.csv`` header has ``timestamp [ns]`` and ``gaze x [px]``."""
+    f = Path(path) / "gaze.csv"
+    if not f.is_file():
+        return False
+    with open(f, encoding="utf-8", errors="replace") as fh:
+        header = fh.readline()
+    return TS in header and "gaze x [px]" in header
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise GazeassistError("file not found", file=path)
+    try:
+        df = pd.read_csv(path, dtype={TS: str, "start timestamp [ns]": str, "end timestamp [ns]": str})
+    except pd.errors.EmptyDataError:
+        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    return df
+
+
+def _ns(df: pd.DataFrame, column: str, rows: RowFilter) -> np.ndarray:
+    """An integer-nanosecond column as int64 (exact); unreadable cells flagged on ``rows``."""
+    raw = df[column].astype(str).str.strip()
+    ok = raw.str.fullmatch(r"-?\d+").to_numpy()
+    rows.flag(~ok, column, "not an integer nanosecond timestamp")
+    out = np.zeros(len(df), dtype=np.int64)
+    out[ok] = raw[ok].astype(np.int64).to_numpy()
+    return out
+
+
+def _select_recording(df: pd.DataFrame, recording_id: str | None, path: Path) -> pd.DataFrame:
+    if "recording id" not in df.columns:
+        return df
+    ids = list(dict.fromkeys(df["recording id"].astype(str)))
+    if recording_id is not None:
+        if recording_id not in ids:
+            raise GazeassistError(f"no recording id {recording_id!r}; the file has {ids}", file=path, column="recording id")
+        return df[df["recording id"].astype(str) == recording_id].reset_index(drop=True)
+    if len(ids) > 1:
+        raise GazeassistError(f"{len(ids)} recordings in one file ({ids}); pass recording_id", file=path, column="recording id")
+    return df
+
+
+def read_neon_gaze_csv(path: str | Path, *, recording_id: str | None = None) -> tuple[GazeSamples, int]:
+    """Read a Neon ``gaze.csv``; returns the gaze and the first timestamp in integer ns."""
+    path = Path(path)
+    df = _select_recording(_read_csv(path), recording_id, path)
+    require_columns(df, GAZE_COLUMNS, path)
+    if len(df) == 0:
+        raise GazeassistError("no gaze samples (header only)", file=path)
+    rows = RowFilter(len(df), path)
+    t_ns = _ns(df, TS, rows)
+    xy = {}
+    for col in ("gaze x [px]", "gaze y [px]"):
+        v, bad = to_float(df, col)
+        rows.flag_text(df, col, bad)
+        xy[col] = v
+    if "worn" in df.columns:
+        worn_raw = df["worn"].astype(str).str.strip().str.lower()
+        worn = worn_raw.map({"1": 1.0, "0": 0.0, "true": 1.0, "false": 0.0, "1.0": 1.0, "0.0": 0.0}).to_numpy(dtype=float)
+        rows.flag(np.isnan(worn), "worn", "worn must be 1/0 or True/False")
+    else:
+        worn = np.ones(len(df))
+    keep = rows.finish("gaze rows")
+    t0_ns = int(t_ns[keep].min())
+    t_s = (t_ns - t0_ns) / 1e9 + t0_ns / 1e9
+    extra = {}
+    for src, dst in _GAZE_EXTRAS.items():
+        if src in df.columns and src != "worn":
+            extra[dst] = to_float(df, src)[0]
+    for src in ("section id", "recording id", "file"):
+        if src in df.columns:
+            extra[src.replace(" ", "_")] = df[src].astype(str).to_numpy()
+    idx = np.flatnonzero(keep)[sort_dedupe(t_s[keep], worn[keep], path)]
+    conf = np.nan_to_num(worn, nan=0.0)
+    gaze = GazeSamples(t_s[idx], xy["gaze x [px]"][idx], xy["gaze y [px]"][idx], conf[idx], {k: np.asarray(v)[idx] for k, v in extra.items()})
+    return gaze, t0_ns
+
+
+def read_neon_fixations_csv(path: str | Path, *, recording_id: str | None = None) -> Fixations:
+    """Neon ``fixations.csv`` -> :class:`Fixations` (extras ``fixation_id``, ``duration_s``,
+    ``azimuth_deg``, ``elevation_deg``). Newer exports also list saccades in their own file."""
+    path = Path(path)
+    df = _select_recording(_read_csv(path), recording_id, path)
+    require_columns(df, ("start timestamp [ns]", "end timestamp [ns]", "fixation x [px]", "fixation y [px]"), path)
+    if len(df) == 0:
+        return Fixations.empty()
+    rows = RowFilter(len(df), path)
+    start = _ns(df, "start timestamp [ns]", rows)
+    end = _ns(df, "end timestamp [ns]", rows)
+    xy = {}
+    for col in ("fixation x [px]", "fixation y [px]"):
+        v, bad = to_float(df, col)
+        rows.flag_text(df, col, bad)
+        rows.flag(~np.isfinite(v), col, "missing value")
+        xy[col] = v
+    rows.flag(end < start, "end timestamp [ns]", "fixation ends before it starts")
+    keep = rows.finish("fixation rows")
+    extra = {"duration_s": (end - start) / 1e9}
+    for src, dst in (("fixation id", "fixation_id"), ("azimuth [deg]", "azimuth_deg"), ("elevation [deg]", "elevation_deg")):
+        if src in df.columns:
+            extra[dst] = to_float(df, src)[0]
+    idx = np.flatnonzero(keep)[np.argsort(start[keep], kind="stable")]
+    return Fixations(start[idx] / 1e9, end[idx] / 1e9, xy["fixation x [px]"][idx], xy["fixation y [px]"][idx], {k: v[idx] for k, v in extra.items()})
+
+
+def read_neon_blinks_csv(path: str | Path, *, recording_id: str | None = None) -> pd.DataFrame:
+    """Neon ``blinks.csv`` -> table ``start_s, end_s, duration_s, blink_id``."""
+    path = Path(path)
+    df = _select_recording(_read_csv(path), recording_id, path)
+    require_columns(df, ("start timestamp [ns]", "end timestamp [ns]"), path)
+    rows = RowFilter(len(df), path)
+    start = _ns(df, "start timestamp [ns]", rows)
+    end = _ns(df, "end timestamp [ns]", rows)
+    rows.flag(end < start, "end timestamp [ns]", "blink ends before it starts")
+    keep = rows.finish("blink rows") if len(df) else np.zeros(0, bool)
+    out = pd.DataFrame({"start_s": start / 1e9, "end_s": end / 1e9, "duration_s": (end - start) / 1e9})
+    if "blink id" in df.columns:
+        out["blink_id"] = to_float(df, "blink id")[0]
+    return out[keep].sort_values("start_s", kind="stable").reset_index(drop=True)
+
+
+def read_neon_export(folder: str | Path, *, camera: CameraModel | None = None, recording_id: str | None = None) -> Recording:
+    """Read a Neon / Pupil Cloud timeseries export folder.
+
+    Parameters
+    ----------
+    folder: the folder holding ``gaze.csv``.
+    camera: scene-camera intrinsics; by default the folder's ``scene_camera.json``
+        (1600x1200 px). Without either, gaze is read and ``camera`` is ``None`` (warned).
+    recording_id: which recording, when a file holds several.
+
+    Returns
+    -------
+    A :class:`Recording`; times are UTC seconds.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise GazeassistError("Neon export folder not found", file=folder)
+    gaze, t0_ns = read_neon_gaze_csv(folder / "gaze.csv", recording_id=recording_id)
+    camera_source = "given" if camera is not None else ""
+    if camera is None and (folder / "scene_camera.json").is_file():
+        camera = load_camera(folder / "scene_camera.json")
+        camera_source = str(folder / "scene_camera.json")
+    elif camera is None:
+        warnings.warn(f"{folder}: no scene_camera.json; gaze pixels are read without a camera model", DataWarning, stacklevel=2)
+    meta = {"clock": "UTC (s)", "start_time_ns": t0_ns}
+    info_path = folder / "info.json"
+    if info_path.is_file():
+        try:
+            info = json.loads(info_path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise GazeassistError(f"not valid JSON ({exc})", file=info_path) from None
+        if isinstance(info, dict):
+            meta.update({f"info_{k}": v for k, v in info.items() if isinstance(v, (str, int, float, bool))})
+    world_ts = None
+    if (folder / "world_timestamps.csv").is_file():
+        df = _select_recording(_read_csv(folder / "world_timestamps.csv"), recording_id, folder / "world_timestamps.csv")
+        require_columns(df, (TS,), folder / "world_timestamps.csv")
+        rows = RowFilter(len(df), folder / "world_timestamps.csv")
+        ns = _ns(df, TS, rows)
+        keep = rows.finish("world frame rows") if len(df) else np.zeros(0, bool)
+        world_ts = ns[keep] / 1e9
+    if camera is not None and (camera.width, camera.height) != NEON_SCENE_RESOLUTION:
+        meta["note"] = f"camera is {camera.width}x{camera.height}, not Neon's {NEON_SCENE_RESOLUTION}"
+    return Recording(
+        source=folder,
+        format="neon_export",
+        gaze=gaze,
+        camera=camera,
+        camera_source=camera_source,
+        fixations=read_neon_fixations_csv(folder / "fixations.csv", recording_id=recording_id) if (folder / "fixations.csv").is_file() else None,
+        blinks=read_neon_blinks_csv(folder / "blinks.csv", recording_id=recording_id) if (folder / "blinks.csv").is_file() else None,
+        world_timestamps_s=world_ts,
+        meta=meta,
+    )
