@@ -1,0 +1,483 @@
+"""Where a simulated user looks, sample by sample: fixations, saccades, pursuit and VOR in 3-D.
+
+The model follows the seed's Sec. 3.2.4 findings (DESIGN.md, "Thesis gaze behaviour"):
+
+- most fixations land on the end-effector or the fork (``p_tool`` ≈ 68 %);
+- at the start, while the arm is still, a *planning glance* end-effector -> goal ->
+  end-effector happens in ``p_planning_glance`` ≈ 76 % of trials;
+- while the arm moves, *monitoring glances* check the goal, more often in the translation
+  modes than in the rotation mode;
+- the obstacle draws glances when the tool is close to it, the stuck joint draws them
+  during a kinematic failure, and a few glances go off task;
+- fixations last about 200–1200 ms; saccades follow the main sequence.
+
+Gaze is a 3-D target point per sample. A fixation keeps the eye on a point attached to an
+object, so when the object moves the eye pursues it (smooth pursuit), and when the head
+moves the eye counter-rotates (VOR) — both fall out of "look at a 3-D point" without extra
+machinery. The eye tracker (:mod:`gazeassist.sim.eyetracker`) turns the point into a ray in
+the head camera and adds the device's errors.
+
+Fixation targets form a simple chain: after a tool fixation the next one leaves the tool
+with probability ``a = (1 - p_tool) / p_tool``, and every off-tool fixation is followed by
+a tool fixation. The stationary share of tool fixations is then exactly ``p_tool``
+whatever the context decides about *which* off-tool object is looked at, so the
+configured share holds in every phase of a trial (the planning glance is one such
+tool -> goal -> tool excursion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Ground-truth per-sample event names (same vocabulary as :mod:`gazeassist.base.types`).
+FIXATION, SACCADE, PURSUIT = "fixation", "saccade", "pursuit"
+#: Keypoints that count as "the end-effector or the tool".
+TOOL_TARGETS = ("end_effector", "fork_tip")
+#: Target name of an off-task glance at no keypoint.
+NONE_TARGET = "none"
+
+
+@dataclass(frozen=True)
+class GazeParams:
+    """One simulated user's gaze behaviour.
+
+    Attributes
+    ----------
+    p_tool: share of fixations on the end-effector or fork (thesis: 0.681 ± 0.021).
+    p_planning_glance: probability of a planning glance at the start (thesis: 0.76).
+    p_fork_tip: among tool fixations, the share on the fork tip rather than the wrist.
+    fixation_median_s: median fixation duration, seconds (log-normal).
+    fixation_sigma: log-normal shape of fixation durations.
+    min_fixation_s, max_fixation_s: fixation durations are clipped to this range, seconds.
+    goal_weight_translation, goal_weight_rotation, goal_weight_still: weight of a goal
+        check among off-tool glances, by what the arm is doing. Translation > rotation
+        gives the thesis' "more monitoring glances in translation".
+    other_morsel_weight: weight of a glance at a non-goal morsel.
+    off_task_weight: weight of an off-task glance (at no keypoint).
+    obstacle_weight: weight of an obstacle glance when the tool is far from it.
+    obstacle_worry_weight, obstacle_worry_distance_m: weight when the tool is within this
+        distance of the obstacle, metres.
+    stuck_weight: weight of a glance at the stuck joint during a kinematic failure.
+    landing_error_deg: s.d. of the saccade landing point around the object, degrees.
+    drift_deg: s.d. of fixational drift (slow random walk), degrees.
+    saccade_v0_deg_s, saccade_c_deg: main sequence ``v_peak = v0 (1 - exp(-A / c))``.
+    pursuit_threshold_deg_s: ground truth calls a fixation "pursuit" while its target
+        moves faster than this (direction from the eye, world frame), degrees/second.
+    """
+
+    p_tool: float = 0.68
+    p_planning_glance: float = 0.76
+    p_fork_tip: float = 0.5
+    fixation_median_s: float = 0.42
+    fixation_sigma: float = 0.45
+    min_fixation_s: float = 0.2
+    max_fixation_s: float = 1.2
+    goal_weight_translation: float = 0.70
+    goal_weight_rotation: float = 0.20
+    goal_weight_still: float = 0.50
+    other_morsel_weight: float = 0.12
+    off_task_weight: float = 0.12
+    obstacle_weight: float = 0.04
+    obstacle_worry_weight: float = 1.5
+    obstacle_worry_distance_m: float = 0.12
+    stuck_weight: float = 3.0
+    landing_error_deg: float = 0.3
+    drift_deg: float = 0.08
+    saccade_v0_deg_s: float = 700.0
+    saccade_c_deg: float = 15.0
+    pursuit_threshold_deg_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not 0.5 <= self.p_tool < 1.0:
+            # below 0.5 the chain "every off-tool fixation returns to the tool" cannot
+            # reach the share; the thesis' value is 0.68
+            raise ValueError(f"p_tool must be in [0.5, 1), got {self.p_tool}")
+        if not 0.0 <= self.p_planning_glance <= 1.0:
+            raise ValueError(f"p_planning_glance must be in [0, 1], got {self.p_planning_glance}")
+        if not 0 < self.min_fixation_s < self.max_fixation_s:
+            raise ValueError("need 0 < min_fixation_s < max_fixation_s")
+
+
+def sample_gaze_params(rng: np.random.Generator) -> GazeParams:
+    """A population member's gaze parameters, around the thesis' numbers."""
+    return GazeParams(
+        p_tool=float(np.clip(rng.normal(0.68, 0.021), 0.55, 0.85)),
+        p_planning_glance=float(np.clip(rng.normal(0.76, 0.08), 0.4, 1.0)),
+        p_fork_tip=float(rng.uniform(0.35, 0.65)),
+        fixation_median_s=float(rng.uniform(0.35, 0.5)),
+        goal_weight_translation=float(rng.uniform(0.6, 0.8)),
+        goal_weight_rotation=float(rng.uniform(0.12, 0.28)),
+        landing_error_deg=float(rng.uniform(0.2, 0.4)),
+    )
+
+
+def main_sequence_peak_deg_s(amplitude_deg, v0_deg_s: float = 700.0, c_deg: float = 15.0):
+    """Peak saccade velocity from amplitude, ``v0 (1 - exp(-A / c))``, degrees/second."""
+    return v0_deg_s * (1.0 - np.exp(-np.asarray(amplitude_deg, dtype=float) / c_deg))
+
+
+#: Minimum-jerk position profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ has peak slope 15/8.
+_MINJERK_PEAK = 1.875
+
+
+def saccade_duration_s(amplitude_deg: float, v0_deg_s: float = 700.0, c_deg: float = 15.0) -> float:
+    """Duration of a minimum-jerk saccade whose peak velocity is on the main sequence, seconds."""
+    a = max(float(amplitude_deg), 1e-3)
+    return _MINJERK_PEAK * a / float(main_sequence_peak_deg_s(a, v0_deg_s, c_deg))
+
+
+def _minjerk(tau: float) -> float:
+    tau = min(max(tau, 0.0), 1.0)
+    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else v
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(np.clip(np.dot(_unit(a), _unit(b)), -1.0, 1.0))
+    return float(np.degrees(np.arccos(c)))
+
+
+def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    a, b = _unit(a), _unit(b)
+    omega = np.arccos(float(np.clip(np.dot(a, b), -1.0, 1.0)))
+    if omega < 1e-9:
+        return b
+    so = np.sin(omega)
+    return (np.sin((1 - s) * omega) / so) * a + (np.sin(s * omega) / so) * b
+
+
+@dataclass
+class GazeContext:
+    """What the gaze model needs to know about the world at one instant.
+
+    Attributes
+    ----------
+    t_s: time, seconds.
+    eye_m: (3,) eye (head camera) centre in the robot base frame, metres.
+    points_m: keypoint name -> (3,) world position, metres.
+    phase: the user's phase: ``planning`` (still, before the first move), ``moving``,
+        ``still`` (a pause or mode switch), ``done`` (spearing / finished).
+    mode: joystick mode in force (0 x/y, 1 z/yaw, 2 rotation).
+    goal: name of the morsel the user wants.
+    stuck_joint: keypoint name of a joint in kinematic failure, or ``None``.
+    """
+
+    t_s: float
+    eye_m: np.ndarray
+    points_m: dict[str, np.ndarray]
+    phase: str = "moving"
+    mode: int = 0
+    goal: str = "morsel_0"
+    stuck_joint: str | None = None
+
+
+@dataclass
+class GazeSampleBatch:
+    """Gaze model output for a run of samples.
+
+    Attributes
+    ----------
+    timestamp_s: (n,) sample times, seconds.
+    point_m: (n, 3) looked-at 3-D point, robot base frame, metres.
+    eye_m: (n, 3) eye centre, metres.
+    target: (n,) object looked at (keypoint name or ``none``); during a saccade the
+        object the saccade is heading for.
+    event: (n,) ``fixation``, ``pursuit`` or ``saccade``.
+    fixation_id: (n,) index of the fixation (dwell) a sample belongs to; -1 in saccades.
+    """
+
+    timestamp_s: np.ndarray
+    point_m: np.ndarray
+    eye_m: np.ndarray
+    target: np.ndarray
+    event: np.ndarray
+    fixation_id: np.ndarray
+
+
+@dataclass
+class FixationRecord:
+    """One ground-truth fixation (dwell) as planned by the model."""
+
+    fixation_id: int
+    target: str
+    start_s: float
+    planned_end_s: float
+    reason: str  # tool, planning, goal_check, obstacle, stuck, other_morsel, off_task
+    phase: str
+    mode: int
+    end_s: float = float("nan")
+
+
+@dataclass
+class SaccadeRecord:
+    """One ground-truth saccade: its amplitude and the main-sequence peak velocity it used."""
+
+    start_s: float
+    duration_s: float
+    amplitude_deg: float
+    peak_deg_s: float
+
+
+class GazeModel:
+    """Generate 120 Hz gaze target points for one trial, online.
+
+    Call :meth:`reset` once, then :meth:`advance` after every world step with the
+    context at the new time; each call returns the samples whose times fall between the
+    previous context and this one, with object positions and eye position interpolated
+    linearly between the two (so pursuit is smooth, not stepped at the control rate).
+
+    Parameters
+    ----------
+    params: the user's gaze behaviour.
+    rng: random generator (the trial's; the model draws from it only).
+    rate_hz: sample rate, Hz (Pupil Core eye cameras: 120).
+    """
+
+    def __init__(self, params: GazeParams, rng: np.random.Generator, *, rate_hz: float = 120.0) -> None:
+        self.params = params
+        self.rng = rng
+        self.rate_hz = float(rate_hz)
+        self.fixations: list[FixationRecord] = []
+        self.saccades: list[SaccadeRecord] = []
+        self.planning_glance = False
+        self._prev: GazeContext | None = None
+        self._next_k = 0
+        self._t0 = 0.0
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, context: GazeContext, *, planning_s: float) -> None:
+        """Start a trial at ``context``; the user stays still for ``planning_s`` seconds.
+
+        A planning glance (tool -> goal -> tool) is drawn with probability
+        ``p_planning_glance`` and timed to end before the arm starts moving.
+        """
+        p = self.params
+        self.fixations, self.saccades = [], []
+        self._prev = context
+        self._t0 = context.t_s
+        self._next_k = 0
+        self._queue: list[tuple[str, str, float]] = []  # (target, reason, duration_s)
+        self._drift = np.zeros(3)
+        self._fix_point_offset = np.zeros(3)
+        self._saccade: dict | None = None
+        self._last_dir: np.ndarray | None = None  # last target base point
+        self._last_depth = 0.6
+        self.planning_glance = bool(self.rng.random() < p.p_planning_glance)
+        first_tool = self._tool_name()
+        self._last_point = context.points_m[first_tool]
+        if self.planning_glance:
+            # tool, goal, tool: three fixations and two saccades (~60 ms each) inside the pause
+            budget = max(planning_s - 0.15, 3 * p.min_fixation_s)
+            d = np.array([self._draw_duration() for _ in range(3)])
+            if d[:2].sum() > budget - p.min_fixation_s:
+                d[:2] *= (budget - p.min_fixation_s) / d[:2].sum()
+                d[:2] = np.maximum(d[:2], p.min_fixation_s)
+            self._queue = [(context.goal, "planning", float(d[1])), (first_tool, "planning", float(d[2]))]
+            self._start_fixation(first_tool, "planning", context.t_s, float(d[0]), context)
+        else:
+            self._start_fixation(first_tool, "tool", context.t_s, self._draw_duration(), context)
+
+    # ------------------------------------------------------------------ choices
+    def _draw_duration(self, scale: float = 1.0) -> float:
+        p = self.params
+        d = p.fixation_median_s * scale * float(np.exp(self.rng.normal(0.0, p.fixation_sigma)))
+        return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))
+
+    def _tool_name(self) -> str:
+        return TOOL_TARGETS[1] if self.rng.random() < self.params.p_fork_tip else TOOL_TARGETS[0]
+
+    def _choose_off_tool(self, ctx: GazeContext) -> tuple[str, str]:
+        """Which object an off-tool glance goes to, given what the arm is doing."""
+        p = self.params
+        options: list[tuple[str, str, float]] = []
+        if ctx.phase == "moving":
+            goal_w = p.goal_weight_rotation if ctx.mode == 2 else p.goal_weight_translation
+        else:
+            goal_w = p.goal_weight_still
+        options.append((ctx.goal, "goal_check", goal_w))
+        others = [n for n in ctx.points_m if n.startswith("morsel_") and n != ctx.goal]
+        for n in others:
+            options.append((n, "other_morsel", p.other_morsel_weight / len(others)))
+        if "obstacle" in ctx.points_m:
+            tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
+            dist = float(np.linalg.norm(ctx.points_m["obstacle"] - tool)) if tool is not None else np.inf
+            w = p.obstacle_worry_weight if dist < p.obstacle_worry_distance_m else p.obstacle_weight
+            options.append(("obstacle", "obstacle", w))
+        if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m:
+            options.append((ctx.stuck_joint, "stuck", p.stuck_weight))
+        options.append((NONE_TARGET, "off_task", p.off_task_weight))
+        w = np.array([o[2] for o in options], dtype=float)
+        i = int(self.rng.choice(len(options), p=w / w.sum()))
+        return options[i][0], options[i][1]
+
+    def _next_target(self, ctx: GazeContext) -> tuple[str, str, float]:
+        if self._queue:
+            return self._queue.pop(0)
+        p = self.params
+        current = self.fixations[-1].target if self.fixations else TOOL_TARGETS[0]
+        leave = (1.0 - p.p_tool) / p.p_tool
+        if current in TOOL_TARGETS and self.rng.random() < leave:
+            target, reason = self._choose_off_tool(ctx)
+            # glances away from the tool are checks: a little shorter than tool fixations
+            return target, reason, self._draw_duration(0.8)
+        return self._tool_name(), "tool", self._draw_duration()
+
+    def _off_task_point(self, ctx: GazeContext) -> np.ndarray:
+        """A point on the table away from every keypoint (an off-task glance)."""
+        centre = ctx.points_m.get(ctx.goal, next(iter(ctx.points_m.values())))
+        pts = np.array(list(ctx.points_m.values()))
+        best, best_gap = None, -1.0
+        for _ in range(8):
+            ang = self.rng.uniform(0, 2 * np.pi)
+            r = self.rng.uniform(0.2, 0.35)
+            cand = centre + np.array([r * np.cos(ang), r * np.sin(ang), 0.0])
+            gap = min(_angle_deg(cand - ctx.eye_m, q - ctx.eye_m) for q in pts)
+            if gap > best_gap:
+                best, best_gap = cand, gap
+            if gap > 8.0:
+                break
+        return best
+
+    def _start_fixation(self, target: str, reason: str, t_s: float, duration_s: float, ctx: GazeContext,
+                        *, offset: np.ndarray | None = None, fixed_point: np.ndarray | None = None) -> None:
+        """Begin a fixation; ``offset``/``fixed_point`` carry over what a saccade aimed at."""
+        p = self.params
+        self.fixations.append(
+            FixationRecord(len(self.fixations), target, t_s, t_s + duration_s, reason, ctx.phase, ctx.mode)
+        )
+        depth = self._last_depth
+        if target == NONE_TARGET:
+            self._fixed_point = fixed_point if fixed_point is not None else self._off_task_point(ctx)
+            depth = float(np.linalg.norm(self._fixed_point - ctx.eye_m))
+        else:
+            self._fixed_point = None
+            if target in ctx.points_m:
+                depth = float(np.linalg.norm(ctx.points_m[target] - ctx.eye_m))
+        if offset is None:
+            # landing error: a fixed offset on the object, scaled by its distance
+            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * depth, 3)
+        self._fix_point_offset = offset
+        self._drift = np.zeros(3)
+        self._last_dir = None
+
+    def _refixation_offset(self, line_of_sight: np.ndarray) -> np.ndarray:
+        """Landing offset of a refixation 1.5–3° from the current landing point on the object."""
+        los = _unit(line_of_sight)
+        depth = float(np.linalg.norm(line_of_sight))
+        u = np.cross(los, self.rng.normal(size=3))
+        u = _unit(u)
+        step = np.tan(np.radians(self.rng.uniform(1.5, 3.0))) * depth
+        new = self._fix_point_offset + u * step
+        if np.linalg.norm(new) > step:
+            new = self._fix_point_offset - u * step  # stay on the object: step back across it
+        return new
+
+    def _target_point(self, target: str, points: dict[str, np.ndarray]) -> np.ndarray:
+        if target == NONE_TARGET or target not in points:
+            return self._fixed_point if self._fixed_point is not None else self._last_point
+        return points[target]
+
+    # ------------------------------------------------------------------ generation
+    def advance(self, context: GazeContext) -> GazeSampleBatch:
+        """Samples with times in [previous context time, ``context.t_s``)."""
+        if self._prev is None:
+            raise RuntimeError("GazeModel.advance called before reset")
+        prev = self._prev
+        dt_ctx = context.t_s - prev.t_s
+        times = []
+        while True:
+            t = self._t0 + self._next_k / self.rate_hz
+            if t >= context.t_s:
+                break
+            times.append(t)
+            self._next_k += 1
+        n = len(times)
+        out_pt = np.zeros((n, 3))
+        out_eye = np.zeros((n, 3))
+        targets, events, ids = [], [], np.zeros(n, dtype=np.int64)
+        names = list(context.points_m)
+        for i, t in enumerate(times):
+            a = 0.0 if dt_ctx <= 0 else (t - prev.t_s) / dt_ctx
+            pts = {k: (1 - a) * prev.points_m[k] + a * context.points_m[k] for k in names if k in prev.points_m}
+            eye = (1 - a) * prev.eye_m + a * context.eye_m
+            pt, target, event, fid = self._sample(t, pts, eye, context)
+            out_pt[i], out_eye[i] = pt, eye
+            targets.append(target)
+            events.append(event)
+            ids[i] = fid
+        self._prev = context
+        return GazeSampleBatch(np.array(times), out_pt, out_eye, np.array(targets, dtype=object),
+                               np.array(events, dtype=object), ids)
+
+    def _sample(self, t: float, pts: dict[str, np.ndarray], eye: np.ndarray, ctx: GazeContext):
+        p = self.params
+        dt = 1.0 / self.rate_hz
+        if self._saccade is not None:
+            s = self._saccade
+            if t < s["start"] + s["duration"]:
+                goal_dir = self._target_point(s["target"], pts) + self._fix_point_offset - eye
+                tau = (t - s["start"]) / s["duration"]
+                d = _slerp(s["from_dir"], goal_dir, _minjerk(tau))
+                depth = (1 - tau) * s["from_depth"] + tau * float(np.linalg.norm(goal_dir))
+                pt = eye + d * depth
+                self._last_point = pt
+                return pt, s["target"], SACCADE, -1
+            # saccade over: the fixation it was heading for starts now
+            self._saccade = None
+            self._start_fixation(s["target"], s["reason"], t, s["fix_duration"], ctx,
+                                 offset=self._fix_point_offset, fixed_point=s["fixed_point"])
+        fix = self.fixations[-1]
+        if t >= fix.planned_end_s:
+            fix.end_s = t
+            target, reason, duration = self._next_target(ctx)
+            cur_pt = self._last_point
+            next_pt = self._target_point(target, pts) if target != NONE_TARGET else self._off_task_point(ctx)
+            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * float(np.linalg.norm(next_pt - eye)), 3)
+            if target == fix.target and target != NONE_TARGET:
+                # a refixation on the same object (a catch-up saccade in pursuit): a small
+                # saccade to a new landing point, so that the dwell boundary is visible
+                offset = self._refixation_offset(next_pt - eye)
+            amp = _angle_deg(cur_pt - eye, next_pt + offset - eye)
+            if amp < 0.5:
+                # same object again: a refixation without a visible saccade
+                self._start_fixation(target, reason, t, duration, ctx, offset=offset,
+                                     fixed_point=next_pt if target == NONE_TARGET else None)
+            else:
+                dur = saccade_duration_s(amp, p.saccade_v0_deg_s, p.saccade_c_deg)
+                self.saccades.append(SaccadeRecord(t, dur, amp, float(main_sequence_peak_deg_s(amp, p.saccade_v0_deg_s, p.saccade_c_deg))))
+                self._saccade = dict(start=t, duration=dur, target=target, reason=reason, fix_duration=duration,
+                                     from_dir=_unit(cur_pt - eye), from_depth=float(np.linalg.norm(cur_pt - eye)),
+                                     fixed_point=next_pt if target == NONE_TARGET else None)
+                if target == NONE_TARGET:
+                    self._fixed_point = next_pt
+                self._fix_point_offset = offset
+                return self._sample(t, pts, eye, ctx)
+            fix = self.fixations[-1]
+        # fixation: object point + landing offset + slow drift
+        depth = max(float(np.linalg.norm(self._target_point(fix.target, pts) - eye)), 0.05)
+        self._drift += self.rng.normal(0.0, np.radians(p.drift_deg) * depth * np.sqrt(dt / 0.5), 3)
+        self._drift *= 1.0 - dt / 0.5  # mean-reverting: drift stays around drift_deg
+        base = self._target_point(fix.target, pts)
+        pt = base + self._fix_point_offset + self._drift
+        event = FIXATION
+        if self._last_dir is not None and fix.target != NONE_TARGET:
+            # the target's own motion as seen from the eye; the eye's (head's) motion is
+            # left out, because a fixation on a still point during head motion is VOR
+            speed = _angle_deg(self._last_dir - eye, base - eye) / dt
+            if speed > p.pursuit_threshold_deg_s:
+                event = PURSUIT
+        self._last_dir = base.copy()
+        self._last_point = pt
+        self._last_depth = depth
+        return pt, fix.target, event, fix.fixation_id
+
+    def finish(self, t_s: float) -> None:
+        """Close the last fixation at the end of the trial."""
+        if self.fixations and not np.isfinite(self.fixations[-1].end_s):
+            self.fixations[-1].end_s = float(t_s)
