@@ -13,18 +13,106 @@ live in :mod:`gazeassist.io.camera_files`.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from gazeassist.base.errors import GazeassistError
+from gazeassist.base.errors import DataWarning, GazeassistError
 
 #: Distortion models understood, and the coefficient counts each accepts.
 RADIAL_COEFFS = (0, 4, 5, 8)
 FISHEYE_COEFFS = (4,)
 #: Stop criteria for the iterative undistortion: (type, max iterations, epsilon).
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+#: An undistorted point is accepted when it re-distorts to within this distance of the
+#: observed one, in normalised image coordinates (about 1e-6 px for f ~ 1000 px).
+_UNDISTORT_TOL = 1e-9
+_NEWTON_STEPS = 30
+
+
+def _distort_normalized(xy: np.ndarray, dist: np.ndarray, model: str) -> np.ndarray:
+    """Apply the distortion to (n, 2) normalised undistorted coordinates x/z, y/z (OpenCV's formulas)."""
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    if model == "fisheye":
+        r = np.sqrt(r2)
+        theta = np.arctan(r)
+        t2 = theta * theta
+        k1, k2, k3, k4 = dist
+        theta_d = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+        scale = np.where(r > 1e-12, theta_d / np.where(r > 1e-12, r, 1.0), 1.0)
+        return xy * scale[:, None]
+    k = np.zeros(8)
+    k[: dist.size] = dist
+    k1, k2, p1, p2, k3, k4, k5, k6 = k
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.column_stack([xd, yd])
+
+
+@lru_cache(maxsize=64)
+def _fold_radius(dist: tuple[float, ...], model: str) -> float:
+    """Largest normalised radius r = |(x/z, y/z)| up to which the radial distortion is monotonic.
+
+    Beyond it the distortion polynomial folds back (and may even flip sign), so rays out
+    there would land on pixels that belong to other rays: those rays and pixels are
+    outside what the calibration describes. Tangential terms are small and ignored here.
+    """
+    d = np.asarray(dist, dtype=np.float64)
+    if model == "fisheye":
+        theta = np.linspace(0.0, np.pi / 2, 20001)
+        t2 = theta * theta
+        k1, k2, k3, k4 = d
+        g = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+        bad = np.flatnonzero(np.diff(g) <= 0)
+        if bad.size == 0:
+            return float("inf")
+        return float(np.tan(theta[bad[0]]))
+    k = np.zeros(8)
+    k[: d.size] = d
+    k1, k2, _, _, k3, k4, k5, k6 = k
+    r = np.linspace(0.0, 20.0, 200001)  # 20 = 87 degrees off axis
+    r2 = r * r
+    den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+    g = r * (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / np.where(den > 0, den, np.nan)
+    bad = np.flatnonzero(~(np.diff(g) > 0))
+    return float("inf") if bad.size == 0 else float(r[bad[0]])
+
+
+def _newton_undistort(target: np.ndarray, start: np.ndarray, dist: np.ndarray, model: str) -> tuple[np.ndarray, np.ndarray]:
+    """Solve distort(u) = target by damped Newton steps from ``start``; returns (u, ok).
+
+    ``ok`` is False where no undistorted point re-distorts onto the target, or where the
+    solution lies beyond the fold of the distortion polynomial (Jacobian determinant <= 0):
+    such pixels are outside the region the calibration describes.
+    """
+    u = start.copy()
+    h = 1e-7
+    for _ in range(_NEWTON_STEPS):
+        f = _distort_normalized(u, dist, model) - target
+        if np.all(np.abs(f) < _UNDISTORT_TOL * 1e-2):
+            break
+        fx = (_distort_normalized(u + [h, 0.0], dist, model) - _distort_normalized(u - [h, 0.0], dist, model)) / (2 * h)
+        fy = (_distort_normalized(u + [0.0, h], dist, model) - _distort_normalized(u - [0.0, h], dist, model)) / (2 * h)
+        det = fx[:, 0] * fy[:, 1] - fy[:, 0] * fx[:, 1]
+        safe = np.where(np.abs(det) > 1e-12, det, np.nan)
+        step = np.column_stack([(fy[:, 1] * f[:, 0] - fy[:, 0] * f[:, 1]) / safe, (-fx[:, 1] * f[:, 0] + fx[:, 0] * f[:, 1]) / safe])
+        # Damping keeps a step from jumping over the fold into the spurious outer branch.
+        norm = np.linalg.norm(u, axis=1) + 0.1
+        too_big = np.linalg.norm(step, axis=1) > 0.5 * norm
+        step[too_big] *= (0.5 * norm[too_big] / np.linalg.norm(step[too_big], axis=1))[:, None]
+        u = u - np.nan_to_num(step)
+    f = _distort_normalized(u, dist, model) - target
+    fx = (_distort_normalized(u + [h, 0.0], dist, model) - _distort_normalized(u - [h, 0.0], dist, model)) / (2 * h)
+    fy = (_distort_normalized(u + [0.0, h], dist, model) - _distort_normalized(u - [0.0, h], dist, model)) / (2 * h)
+    det = fx[:, 0] * fy[:, 1] - fy[:, 0] * fx[:, 1]
+    inside = np.linalg.norm(u, axis=1) < _fold_radius(tuple(dist.tolist()), model)
+    ok = np.all(np.isfinite(u), axis=1) & (np.linalg.norm(f, axis=1) < _UNDISTORT_TOL) & (det > 0) & inside
+    return u, ok
 
 
 @dataclass(frozen=True)
@@ -116,7 +204,9 @@ class CameraModel:
 
         Parameters
         ----------
-        xy_px: (n, 2) or (2,) pixel positions; NaN rows give NaN rays.
+        xy_px: (n, 2) or (2,) pixel positions; NaN rows give NaN rays, and so do pixels
+            that no ray reaches under the distortion model (image corners of strongly
+            distorted lenses; counted in a DataWarning).
 
         Returns
         -------
@@ -131,24 +221,60 @@ class CameraModel:
         ok = np.all(np.isfinite(xy), axis=1)
         if ok.any():
             pts = np.ascontiguousarray(xy[ok].reshape(-1, 1, 2))
-            if self.model == "fisheye":
-                norm = cv2.fisheye.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
-            elif self.dist.size == 0 or not np.any(self.dist):
-                norm = (pts - self.K[:2, 2]) / np.array([self.fx, self.fy])
+            if self.dist.size == 0 or not np.any(self.dist):
+                norm = ((pts - self.K[:2, 2]) / np.array([self.fx, self.fy])).reshape(-1, 2)
             else:
-                norm = cv2.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
-            norm = norm.reshape(-1, 2)
+                norm = self._undistort(pts)
             rays = np.column_stack([norm, np.ones(len(norm))])
             out[ok] = rays / np.linalg.norm(rays, axis=1, keepdims=True)
         return out[0] if single else out
 
-    def rays_to_pixels(self, rays: np.ndarray) -> np.ndarray:
+    def _undistort(self, pts: np.ndarray) -> np.ndarray:
+        """(n, 1, 2) distorted pixels -> (n, 2) normalised undistorted coordinates (NaN where none).
+
+        OpenCV's undistortion is a fixed-point iteration that diverges near the image
+        corners of strongly distorted lenses (e.g. Pupil Core's default world camera) and
+        then returns points that are off by up to hundreds of pixels without saying so.
+        Every result is therefore checked by distorting it again; points that miss are
+        re-solved by Newton's method, and points no ray can reach (outside the region
+        the calibration describes) become NaN and are counted in a DataWarning.
+        """
+        if self.model == "fisheye":
+            norm = cv2.fisheye.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
+        else:
+            norm = cv2.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
+        norm = norm.reshape(-1, 2)
+        target = (pts.reshape(-1, 2) - self.K[:2, 2]) / np.array([self.fx, self.fy])
+        # Skew (K[0, 1]) is folded into the target the way OpenCV does.
+        target[:, 0] -= self.K[0, 1] / self.fx * target[:, 1]
+        fold = _fold_radius(tuple(self.dist.tolist()), self.model)
+        miss = ~(np.linalg.norm(_distort_normalized(norm, self.dist, self.model) - target, axis=1) < _UNDISTORT_TOL)
+        miss |= ~(np.linalg.norm(norm, axis=1) < fold)
+        if miss.any():
+            fixed, good = _newton_undistort(target[miss], target[miss], self.dist, self.model)
+            fixed[~good] = np.nan
+            norm[miss] = fixed
+            if not good.all():
+                warnings.warn(
+                    f"{int((~good).sum())} of {len(norm)} pixel positions lie outside the region the camera's "
+                    f"distortion model describes (no ray maps onto them); their rays are NaN",
+                    DataWarning,
+                    stacklevel=3,
+                )
+        return norm
+
+    def rays_to_pixels(self, rays: np.ndarray, *, strict: bool = False) -> np.ndarray:
         """Pixel positions of camera-frame directions or points (x right, y down, z forward).
 
         Parameters
         ----------
         rays: (n, 3) or (3,) directions (need not be unit) or 3-D points in the camera frame.
             Rows with z <= 0 (behind the camera) or NaN give NaN pixels.
+        strict: also give NaN for rays beyond the radius where the distortion polynomial
+            folds back. Such rays are outside the calibrated field of view, yet OpenCV's
+            formula (and so Pupil's own ``norm_pos``) puts some of them on pixels inside
+            the image, where they would pose as other rays. Default False: agree with
+            OpenCV ``projectPoints``; use True to place scene objects in the image.
 
         Returns
         -------
@@ -161,6 +287,11 @@ class CameraModel:
             raise ValueError(f"rays_to_pixels expects (n, 3) rays, got shape {r.shape}")
         out = np.full((len(r), 2), np.nan)
         ok = np.all(np.isfinite(r), axis=1) & (r[:, 2] > 0)
+        if strict and np.any(self.dist) and ok.any():
+            # Rays beyond the fold of the distortion polynomial would land on other rays' pixels.
+            fold = _fold_radius(tuple(self.dist.tolist()), self.model)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ok &= np.hypot(r[:, 0], r[:, 1]) / r[:, 2] < fold
         if ok.any():
             pts = np.ascontiguousarray(r[ok].reshape(-1, 1, 3))
             zero = np.zeros(3)
