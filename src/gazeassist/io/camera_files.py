@@ -41,13 +41,20 @@ def load_camera(path: str | Path, resolution: tuple[int, int] | None = None) -> 
         raise GazeassistError("camera file is empty", file=path)
     try:
         data = json.loads(raw.decode("utf-8"))
-        cam = _from_json(data, path)
+        is_json = True
     except (UnicodeDecodeError, json.JSONDecodeError):
         try:
             data = msgpack.unpackb(raw, raw=False, strict_map_key=False)
         except Exception as exc:  # msgpack raises several unrelated types
             raise GazeassistError(f"camera file is neither JSON nor Pupil msgpack intrinsics ({exc})", file=path) from None
-        cam = _from_pupil_intrinsics(data, path, resolution)
+        is_json = False
+    try:
+        cam = _from_json(data, path) if is_json else _from_pupil_intrinsics(data, path, resolution)
+    except GazeassistError:
+        raise
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        # Wrong types inside a well-formed file (a string for a matrix, a ragged list ...).
+        raise GazeassistError(f"malformed camera entry: {type(exc).__name__}: {exc}", file=path) from None
     if resolution is not None and tuple(resolution) != cam.resolution:
         raise GazeassistError(
             f"camera is {cam.width}x{cam.height} px but the data is {resolution[0]}x{resolution[1]} px", file=path
@@ -68,6 +75,8 @@ def _build(path: Path, **kwargs) -> CameraModel:
         return CameraModel(**kwargs)
     except GazeassistError as exc:
         raise GazeassistError(exc.reason, file=path, column=exc.column) from None
+    except (ValueError, TypeError) as exc:
+        raise GazeassistError(f"malformed camera values: {exc}", file=path) from None
 
 
 def _from_json(data, path: Path) -> CameraModel:
