@@ -1,0 +1,89 @@
+"""Decoders against brute force over all label sequences."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from gazeassist.labeling.decoding import costs, forward_backward, greedy, viterbi
+
+
+def chain_cost(path, unary, pairwise, link):
+    c = sum(unary[t, s] for t, s in enumerate(path))
+    c += sum(pairwise[t, path[t - 1], path[t]] for t in range(1, len(path)) if link[t])
+    return c
+
+
+def random_case(seed, m=5, n=3, with_inf=True, with_breaks=True):
+    rng = np.random.default_rng(seed)
+    unary = rng.uniform(0, 1, size=(m, n))
+    pairwise = rng.uniform(0, 1, size=(m, n, n))
+    if with_inf:
+        unary[rng.uniform(size=(m, n)) < 0.2] = np.inf
+        unary[np.all(~np.isfinite(unary), axis=1), 0] = 0.3  # keep one state possible
+    link = np.ones(m, dtype=bool)
+    link[0] = False
+    if with_breaks:
+        link[rng.integers(1, m)] = False
+    return unary, pairwise, link
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_viterbi_equals_brute_force(seed):
+    unary, pairwise, link = random_case(seed)
+    m, n = unary.shape
+    best = min(itertools.product(range(n), repeat=m), key=lambda p: chain_cost(p, unary, pairwise, link))
+    path = viterbi(unary, pairwise, link)
+    assert chain_cost(path, unary, pairwise, link) == pytest.approx(chain_cost(best, unary, pairwise, link))
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("tau", [0.05, 0.5, 5.0])
+def test_forward_backward_equals_brute_force_marginals(seed, tau):
+    unary, pairwise, link = random_case(seed, m=4, n=3)
+    m, n = unary.shape
+    marg = np.zeros((m, n))
+    for p in itertools.product(range(n), repeat=m):
+        w = np.exp(-chain_cost(p, unary, pairwise, link) / tau)
+        for t, s in enumerate(p):
+            marg[t, s] += w
+    marg /= marg.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(forward_backward(unary, pairwise, link, tau), marg, atol=1e-10)
+
+
+def test_forward_backward_survives_extreme_cost_ratios():
+    # exp(−2 / 1e-4) underflows; log space must still give finite, normalised marginals.
+    unary = np.array([[0.0, 2.0], [np.inf, 0.0], [0.0, 2.0]])
+    pairwise = np.zeros((3, 2, 2))
+    pairwise[1] = [[2.0, 2.0], [0.0, 0.0]]
+    link = np.array([False, True, True])
+    p = forward_backward(unary, pairwise, link, 1e-4)
+    assert np.all(np.isfinite(p))
+    np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    assert p[1, 1] == 1.0
+
+
+def test_greedy_sequential_uses_its_own_previous_label():
+    unary = np.array([[0.0, 0.1], [0.5, 0.5], [0.5, 0.5]])
+    pairwise = np.zeros((3, 2, 2))
+    pairwise[1] = [[0.0, 1.0], [1.0, 0.0]]  # stay is free
+    pairwise[2] = [[1.0, 0.0], [0.0, 1.0]]  # switch is free
+    link = np.array([False, True, True])
+    labels, proba = greedy(unary, pairwise, link, temperature=0.1)
+    assert labels.tolist() == [0, 0, 1]
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0)
+    # The oracle conditions on the given previous labels instead.
+    labels_o, _ = greedy(unary, pairwise, link, 0.1, previous=np.array([-1, 1, 1]))
+    assert labels_o.tolist() == [0, 1, 0]
+
+
+def test_costs_weights_and_keeps_invisible_out_even_at_gamma_zero():
+    position = np.array([[0.1, np.inf]])
+    velocity = np.ones((1, 2, 2))
+    unary, pairwise = costs(position, velocity, np.array([True]), 0.0)
+    assert unary[0, 0] == 0.0 and unary[0, 1] == np.inf
+    np.testing.assert_allclose(pairwise, 1.0)
+    unary, pairwise = costs(position, velocity, np.array([False]), 0.25)
+    assert unary[0, 0] == pytest.approx(0.025) and np.all(pairwise == 0)

@@ -1,0 +1,207 @@
+"""Labelers on synthetic recordings: accuracy ordering, fit, persistence, none handling."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.types import Fixations, GazeSamples, KeypointTracks
+from gazeassist.labeling import LABELERS, label_fixations, make_labeler
+from gazeassist.labeling.labelers import ChainLabeler
+from gazeassist.labeling.synthetic import GAP_S
+
+
+def accuracy(labeler, d, **kw):
+    truth = d.fixations.extra["label"]
+    extra = {"true_labels": truth} if labeler.method == "oracle" else {}
+    return float(np.mean(labeler.predict(d.fixations, d.gaze, d.keypoints, d.camera, **extra) == truth))
+
+
+@pytest.mark.parametrize("method", sorted(LABELERS))
+def test_every_labeler_is_exact_without_offset(method, synth_clean):
+    lab = make_labeler(method, max_gap_s=GAP_S / 2)
+    assert accuracy(lab, synth_clean) > 0.99
+
+
+def test_chain_labelers_beat_position_only_under_a_large_offset(synth_offset):
+    d = synth_offset
+    acc = {m: accuracy(make_labeler(m, max_gap_s=GAP_S / 2), d) for m in LABELERS}
+    assert acc["position"] < 0.7
+    assert acc["viterbi"] > acc["position"] + 0.25
+    assert acc["viterbi"] >= acc["oracle"] - 0.03
+    assert acc["offset"] >= acc["viterbi"] - 0.005
+    assert acc["offset"] > 0.97
+
+
+def test_predict_proba_rows_are_distributions_agreeing_with_labels(synth_offset):
+    d = synth_offset
+    lab = make_labeler("viterbi", max_gap_s=GAP_S / 2)
+    labels, proba = lab.label(d.fixations, d.gaze, d.keypoints, d.camera)
+    assert proba.shape == (len(d.fixations), 4)
+    assert lab.classes_ == d.names
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0)
+    # Marginal argmax and the Viterbi path agree on nearly every fixation.
+    assert np.mean(np.asarray(lab.classes_)[proba.argmax(axis=1)] == labels) > 0.95
+
+
+def test_fit_cross_validates_gamma_and_round_trips(synth_offset):
+    d = synth_offset
+    lab = make_labeler("viterbi", max_gap_s=GAP_S / 2, gamma_grid=(0.02, 0.3, 1.0), temperature_grid=(1e-6, 2e-5, 1e-3), n_folds=3)
+    lab.fit(d.fixations, d.gaze, d.keypoints, d.camera, d.fixations.extra["label"])
+    assert set(lab.cv_results_) == {0.02, 0.3, 1.0}
+    assert lab.gamma_ == 0.02  # the position feature is corrupted by the offset
+    assert lab.cv_results_[0.02] > lab.cv_results_[1.0] + 0.2
+    assert lab.temperature_ in (1e-6, 2e-5, 1e-3)
+    again = type(lab).from_dict(json.loads(json.dumps(lab.to_dict())))
+    assert again.gamma_ == lab.gamma_ and again.temperature_ == lab.temperature_ and again.classes_ == lab.classes_
+    np.testing.assert_array_equal(
+        again.predict(d.fixations, d.gaze, d.keypoints, d.camera), lab.predict(d.fixations, d.gaze, d.keypoints, d.camera)
+    )
+
+
+def test_fit_rejects_unknown_label_naming_the_row(synth_clean):
+    d = synth_clean
+    labels = d.fixations.extra["label"].astype(object).copy()
+    labels[3] = "spoon"
+    with pytest.raises(GazeassistError, match="row 4.*'spoon'"):
+        make_labeler("viterbi").fit(d.fixations, d.gaze, d.keypoints, d.camera, labels)
+
+
+def test_oracle_needs_the_truth(synth_clean):
+    d = synth_clean
+    with pytest.raises(GazeassistError, match="true labels"):
+        make_labeler("oracle").predict(d.fixations, d.gaze, d.keypoints, d.camera)
+
+
+def test_make_labeler_rejects_unknown_method_and_params():
+    with pytest.raises(GazeassistError, match="unknown labeling method 'hmm'"):
+        make_labeler("hmm")
+    with pytest.raises(GazeassistError, match="bandwidth_s"):
+        make_labeler("viterbi", bandwidth_s=3.0)
+    with pytest.raises(GazeassistError, match="gamma must be in"):
+        make_labeler("viterbi", gamma=1.5)
+
+
+def test_label_fixations_output_columns(synth_clean):
+    d = synth_clean
+    out = label_fixations(d.fixations, d.gaze, d.keypoints, d.camera)
+    assert isinstance(out, Fixations) and len(out) == len(d.fixations)
+    assert set(f"p_{n}" for n in d.names) <= set(out.extra)
+    np.testing.assert_array_equal(out.extra["label"], d.fixations.extra["label"])
+    assert "label" not in d.fixations.extra or d.fixations.extra["label"] is not out.extra["label"]
+    with pytest.raises(GazeassistError, match="gamma"):
+        label_fixations(d.fixations, d.gaze, d.keypoints, d.camera, method="position", gamma=0.5)
+
+
+def test_times_alone_select_the_samples(synth_offset):
+    # start_index/end_index are only a shortcut: dropping them must not change anything.
+    d = synth_offset
+    f = d.fixations
+    bare = Fixations(f.start_s, f.end_s, f.x_px, f.y_px)
+    a = label_fixations(f, d.gaze, d.keypoints, d.camera)
+    b = label_fixations(bare, d.gaze, d.keypoints, d.camera)
+    np.testing.assert_array_equal(a.extra["label"], b.extra["label"])
+    np.testing.assert_allclose(a.extra["p_kp0"], b.extra["p_kp0"], atol=1e-9)
+    # Inconsistent indices are ignored, not trusted.
+    wrong = Fixations(f.start_s, f.end_s, f.x_px, f.y_px, {"start_index": f.extra["start_index"] + 3, "end_index": f.extra["end_index"] + 3})
+    c = label_fixations(wrong, d.gaze, d.keypoints, d.camera)
+    np.testing.assert_array_equal(a.extra["label"], c.extra["label"])
+
+
+# ---------------------------------------------------------------------------- small hand-made scenes
+def scene(hidden: dict | None = None, far_fixation: bool = False):
+    """3 fixations of 0.2 s at 30 Hz; keypoints 'a' at (300, 300) and 'b' at (900, 300)."""
+    from gazeassist.base.camera import CameraModel
+
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    t = np.arange(0, 1.0, 1 / 30)
+    targets = [(300, 300), (900, 300), (300, 300)]
+    spans = [(0.0, 0.2), (0.3, 0.5), (0.6, 0.8)]
+    x = np.full(len(t), np.nan)
+    y = np.full(len(t), np.nan)
+    for (s, e), (tx, ty) in zip(spans, targets):
+        sel = (t >= s) & (t <= e)
+        x[sel], y[sel] = tx + 3, ty - 2
+    if far_fixation:
+        sel = (t >= 0.3) & (t <= 0.5)
+        x[sel], y[sel] = 640, 700
+    gaze = GazeSamples(t, x, y, np.ones(len(t)))
+    rows = []
+    for ti in t:
+        for name, pos in (("a", (300, 300)), ("b", (900, 300))):
+            if hidden and any(name == h and lo <= ti <= hi for h, (lo, hi) in hidden.items()):
+                continue
+            rows.append((ti, name, *pos))
+    kp = KeypointTracks(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows], float), np.array([r[3] for r in rows], float))
+    s = np.array([sp[0] for sp in spans])
+    e = np.array([sp[1] for sp in spans])
+    fx = Fixations(s, e, np.zeros(3), np.zeros(3))
+    return fx, gaze, kp, cam
+
+
+def test_scene_labels_by_position():
+    fx, gaze, kp, cam = scene()
+    out = label_fixations(fx, gaze, kp, cam, method="position")
+    assert out.extra["label"].tolist() == ["a", "b", "a"]
+
+
+def test_invisible_keypoint_is_excluded_for_that_fixation():
+    fx, gaze, kp, cam = scene(hidden={"b": (0.25, 0.55)})
+    out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "a", "a"]
+    assert out.extra["p_b"][1] == 0.0 and out.extra["p_a"][1] == 1.0
+
+
+def test_fixation_without_visible_keypoint_is_none_with_warning():
+    fx, gaze, kp, cam = scene(hidden={"a": (0.25, 0.55), "b": (0.25, 0.55)})
+    with pytest.warns(DataWarning, match="1 of 3 fixations have no visible keypoint"):
+        out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
+    assert out.extra["p_a"][1] == 0.0 and out.extra["p_b"][1] == 0.0
+
+
+def test_none_threshold_marks_off_task_glances():
+    fx, gaze, kp, cam = scene(far_fixation=True)
+    assert label_fixations(fx, gaze, kp, cam).extra["label"][1] != "none"  # default off
+    out = label_fixations(fx, gaze, kp, cam, none_threshold=10.0)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
+
+
+def test_duplicate_keypoint_rows_are_an_error():
+    fx, gaze, kp, cam = scene()
+    dup = KeypointTracks(np.r_[kp.timestamp_s, kp.timestamp_s[:1]], np.r_[kp.name, kp.name[:1]], np.r_[kp.x_px, kp.x_px[:1]], np.r_[kp.y_px, kp.y_px[:1]])
+    with pytest.raises(GazeassistError, match="duplicate keypoint rows.*'a'.*1 duplicate"):
+        label_fixations(fx, gaze, dup, cam)
+
+
+def test_keypoints_on_another_clock_are_an_error():
+    fx, gaze, kp, cam = scene()
+    late = KeypointTracks(kp.timestamp_s + 1000.0, kp.name, kp.x_px, kp.y_px)
+    with pytest.raises(GazeassistError, match="do not overlap"):
+        label_fixations(fx, gaze, late, cam)
+
+
+def test_requested_keypoint_name_that_never_appears_is_an_error():
+    fx, gaze, kp, cam = scene()
+    with pytest.raises(GazeassistError, match=r"\['fork'\] never appear"):
+        make_labeler("viterbi", keypoint_names=["a", "fork"]).predict(fx, gaze, kp, cam)
+
+
+def test_keypoint_never_visible_during_fixations_warns():
+    fx, gaze, kp, cam = scene(hidden={"b": (0.0, 0.9)})
+    with pytest.warns(DataWarning, match=r"\['b'\] are never visible"):
+        out = label_fixations(fx, gaze, kp, cam)
+    assert set(out.extra["label"]) == {"a"}
+
+
+def test_fixations_outside_gaze_range_warn_and_use_their_own_position():
+    fx, gaze, kp, cam = scene()
+    early = gaze.slice(gaze.timestamp_s < 0.55)  # the last fixation has no samples
+    fx2 = Fixations(fx.start_s, fx.end_s, np.array([0, 0, 301.0]), np.array([0, 0, 299.0]))
+    with pytest.warns(DataWarning, match="1 of 3 fixations have no gaze samples \\(1 lie outside the gaze time range"):
+        out = label_fixations(fx2, early, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "b", "a"]
