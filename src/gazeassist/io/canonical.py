@@ -39,8 +39,21 @@ def _format(path: Path) -> str:
     )
 
 
-def read_table(path: str | Path, required: Iterable[str] = ()) -> pd.DataFrame:
+#: Columns that hold names, read from CSV as text so that ``01`` stays ``01`` and ``NA``
+#: or ``none`` stay names instead of turning into numbers or missing values.
+TEXT_COLUMNS = ("name", "event", "label")
+#: What pandas reads as missing in the other columns (its defaults).
+_NA_VALUES = ["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND", "1.#QNAN", "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null"]
+
+
+def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[str] = TEXT_COLUMNS) -> pd.DataFrame:
     """Read a CSV or Parquet table and check that it has the required columns.
+
+    Parameters
+    ----------
+    path: ``.csv``/``.tsv``/``.txt`` or ``.parquet``/``.pq``.
+    required: columns that must be present.
+    text: columns read from CSV as text (only an empty cell is missing there).
 
     Raises :class:`GazeassistError` for a missing file, an unreadable or empty table, or a
     missing column (naming the columns that are there).
@@ -49,16 +62,26 @@ def read_table(path: str | Path, required: Iterable[str] = ()) -> pd.DataFrame:
     fmt = _format(path)
     if not path.exists():
         raise GazeassistError("file not found", file=path)
+    if path.is_dir():
+        raise GazeassistError("is a folder, not a file", file=path)
     try:
         if fmt == "csv":
             sep = "\t" if path.suffix.lower() == ".tsv" else ","
-            df = pd.read_csv(path, sep=sep)
+            header = pd.read_csv(path, sep=sep, nrows=0).columns
+            text_cols = {c for c in header if str(c).strip() in set(text)}
+            df = pd.read_csv(
+                path,
+                sep=sep,
+                dtype={c: str for c in text_cols},
+                keep_default_na=False,
+                na_values={c: ([""] if c in text_cols else _NA_VALUES) for c in header},
+            )
         else:
             df = pd.read_parquet(path)
     except pd.errors.EmptyDataError:
         raise GazeassistError("file is empty (no header, no rows)", file=path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError, OSError, ValueError) as exc:
-        raise GazeassistError(f"cannot read as {fmt}: {exc}", file=path) from None
+    except Exception as exc:  # pandas/pyarrow raise many types for unreadable content
+        raise GazeassistError(f"cannot read as {fmt}: {type(exc).__name__}: {exc}", file=path) from None
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in required if c not in df.columns]
     if missing:
@@ -257,7 +280,10 @@ def read_events(path: str | Path) -> SampleEvents:
     """Read a per-sample events file (``timestamp_s, event``)."""
     path = Path(path)
     df = read_table(path, EVENT_COLUMNS)
+    if len(df) == 0:
+        raise GazeassistError("no event rows (header only)", file=path)
     t = _numeric(df, "timestamp_s", path)
+    _check_increasing(t, path, "timestamp_s", strict=True)
     ev = df["event"]
     if ev.isna().any():
         i = int(np.flatnonzero(ev.isna().to_numpy())[0])
@@ -282,6 +308,8 @@ def read_joystick(path: str | Path) -> JoystickLog:
     """Read a canonical joystick log (``timestamp_s, axis_0, axis_1, mode``); axes in [-1, 1]."""
     path = Path(path)
     df = read_table(path, JOYSTICK_COLUMNS)
+    if len(df) == 0:
+        raise GazeassistError("no joystick rows (header only)", file=path)
     t = _numeric(df, "timestamp_s", path)
     _check_increasing(t, path, "timestamp_s", strict=False)
     axes = {}
@@ -311,6 +339,8 @@ def read_robot(path: str | Path) -> RobotLog:
     """Read a canonical robot log: ``timestamp_s, q0_rad..q5_rad, ee_x_m, ee_y_m, ee_z_m, ee_qx..ee_qw``."""
     path = Path(path)
     df = read_table(path, ROBOT_COLUMNS)
+    if len(df) == 0:
+        raise GazeassistError("no robot rows (header only)", file=path)
     cols = {c: _numeric(df, c, path) for c in ROBOT_COLUMNS}
     _check_increasing(cols["timestamp_s"], path, "timestamp_s", strict=False)
     q = np.column_stack([cols[f"q{i}_rad"] for i in range(6)])
