@@ -1,0 +1,91 @@
+"""Gaze streams of one recording (world gaze and, when present, each eye) and vote fusion.
+
+Per-eye column convention (extra columns of the gaze file, all optional; eye ``e`` is 0 or 1)
+-------------------------------------------------------------------------------------------
+``gaze_normal{e}_x, gaze_normal{e}_y, gaze_normal{e}_z``
+    Eye ``e``'s gaze direction in the world-camera frame (x right, y down, z forward); not
+    necessarily unit. These are the column names of Pupil Player's ``gaze_positions.csv``.
+``eye{e}_x_px, eye{e}_y_px``
+    Eye ``e``'s own gaze point in world-camera pixels (used when the normals are absent).
+``eye{e}_confidence``
+    Confidence of eye ``e``'s data in [0, 1]; without it the row's ``confidence`` is used.
+
+Every stream is classified on the world gaze rows, sample by sample, with the same
+detector. The labels are then fused by vote onto the world gaze timestamps (as ibmmpy
+does): among the streams that have a fixation or saccade label for a row, the majority
+wins; a tie goes to the world stream. A row whose world gaze is unusable is noise (its
+position is needed for the fixation mean). One eye's glitch is thus outvoted by the other
+eye and the world stream, and does not break a fixation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import GazeSamples
+from gazeassist.events.postprocess import FIX, NOISE, SAC
+
+WORLD = "world"
+EYES = ("eye0", "eye1")
+
+
+def _column(gaze: GazeSamples, name: str) -> np.ndarray:
+    try:
+        return np.asarray(gaze.extra[name], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise GazeassistError("per-eye column must be numeric", column=name) from None
+
+
+def _valid(rays: np.ndarray, conf: np.ndarray, min_confidence: float) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return np.all(np.isfinite(rays), axis=1) & (conf >= min_confidence)
+
+
+def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence."""
+    rays = camera.pixels_to_rays(gaze.xy_px) if len(gaze) else np.zeros((0, 3))
+    return rays, _valid(rays, gaze.confidence, min_confidence)
+
+
+def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per-eye (rays, valid) found by the column convention above; empty if monocular."""
+    out = {}
+    for e, name in enumerate(EYES):
+        normal = [f"gaze_normal{e}_{c}" for c in "xyz"]
+        pixels = [f"eye{e}_x_px", f"eye{e}_y_px"]
+        if all(c in gaze.extra for c in normal):
+            v = np.column_stack([_column(gaze, c) for c in normal])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rays = v / np.linalg.norm(v, axis=1, keepdims=True)
+        elif all(c in gaze.extra for c in pixels):
+            rays = camera.pixels_to_rays(np.column_stack([_column(gaze, c) for c in pixels]))
+        else:
+            continue
+        conf_col = f"eye{e}_confidence"
+        conf = _column(gaze, conf_col) if conf_col in gaze.extra else gaze.confidence
+        out[name] = (rays, _valid(rays, conf, min_confidence))
+    return out
+
+
+def fuse_votes(world: np.ndarray, others: list[np.ndarray]) -> np.ndarray:
+    """Fuse per-stream labels by majority onto the world rows (ties: the world label).
+
+    Parameters
+    ----------
+    world : (n,) int labels of the world stream (``FIX``, ``SAC``, ``NOISE``).
+    others : per-eye label arrays of the same length.
+
+    Returns
+    -------
+    (n,) int8 fused labels; ``NOISE`` wherever the world label is noise.
+    """
+    if not others:
+        return np.asarray(world, dtype=np.int8)
+    allv = [world] + list(others)
+    n_fix = sum((a == FIX).astype(np.int8) for a in allv)
+    n_sac = sum((a == SAC).astype(np.int8) for a in allv)
+    out = np.where(n_fix > n_sac, FIX, np.where(n_sac > n_fix, SAC, world)).astype(np.int8)
+    out[world == NOISE] = NOISE
+    return out

@@ -1,0 +1,292 @@
+"""The detector contract, the registry of detectors by name, and the detection result.
+
+A detector is configured in ``__init__`` (keyword-only parameters, units in names),
+learns in :meth:`Detector.fit` (the nominal sample period, and for I-BMM the mixture),
+and answers in :meth:`Detector.predict`. Subclasses supply only the per-sample
+classification, in two forms that implement the same rule: ``classify`` over arrays
+(batch) and ``stream_classifier`` sample by sample (see :mod:`gazeassist.events.streaming`).
+Everything after the classification is :mod:`gazeassist.events.postprocess`.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, ClassVar
+
+import numpy as np
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.types import Fixations, GazeSamples, SampleEvents
+from gazeassist.events.binocular import WORLD, eye_streams, fuse_votes, world_stream
+from gazeassist.events.postprocess import EVENT_NAMES, NOISE, PostProcessParams, postprocess
+
+#: Detectors by name, filled by :func:`register`.
+REGISTRY: dict[str, type["Detector"]] = {}
+#: Format tag of saved detector files.
+FORMAT = "gazeassist-detector/1"
+
+
+def register(name: str) -> Callable[[type], type]:
+    """Class decorator: make a detector available to ``make_detector(name)``."""
+
+    def deco(cls: type) -> type:
+        cls.name = name
+        REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+@dataclass(frozen=True)
+class DetectionResult:
+    """What a detector found in one gaze recording.
+
+    Attributes
+    ----------
+    fixations : Fixations
+        In time order; ``extra`` holds ``fixation_id`` (int), ``duration_s``,
+        ``n_samples`` (rows spanned, int), ``start_index`` and ``end_index`` (int, rows of
+        the input gaze, end exclusive).
+    events : SampleEvents
+        One row per input gaze row, same order: ``fixation``, ``saccade`` or ``noise``.
+    """
+
+    fixations: Fixations
+    events: SampleEvents
+
+
+def sample_period_s(timestamp_s: np.ndarray) -> float:
+    """Nominal sample period: the median time step, seconds (0.01 for fewer than 2 samples)."""
+    if len(timestamp_s) < 2:
+        return 0.01
+    return float(np.median(np.diff(timestamp_s)))
+
+
+def check_gaze(gaze: GazeSamples) -> None:
+    """Reject gaze a detector cannot use: bad timestamps or confidence (names the row)."""
+    t = gaze.timestamp_s
+    bad = ~np.isfinite(t)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GazeassistError(f"timestamp is not finite ({int(bad.sum())} such rows)", row=i + 1, column="timestamp_s")
+    if len(t) > 1:
+        d = np.diff(t)
+        if (d <= 0).any():
+            i = int(np.flatnonzero(d <= 0)[0])
+            raise GazeassistError(
+                f"timestamps must be strictly increasing: {t[i + 1]!r} after {t[i]!r}", row=i + 2, column="timestamp_s"
+            )
+    c = gaze.confidence
+    bad = ~(np.isfinite(c) & (c >= 0) & (c <= 1))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise GazeassistError(f"confidence must be in [0, 1], got {c[i]!r}", row=i + 1, column="confidence")
+    inf = np.isinf(gaze.x_px) | np.isinf(gaze.y_px)
+    if inf.any():
+        i = int(np.flatnonzero(inf)[0])
+        raise GazeassistError("gaze position is infinite (use NaN for a lost sample)", row=i + 1, column="x_px")
+
+
+def _fixations(fb, n_rows: int) -> Fixations:
+    n = len(fb.start_index)
+    return Fixations(
+        fb.start_s,
+        fb.end_s,
+        fb.x_px,
+        fb.y_px,
+        {
+            "fixation_id": np.arange(n, dtype=np.int64),
+            "duration_s": fb.end_s - fb.start_s,
+            "n_samples": (fb.end_index - fb.start_index).astype(np.int64),
+            "start_index": fb.start_index.astype(np.int64),
+            "end_index": fb.end_index.astype(np.int64),
+        },
+    )
+
+
+def _event_names(codes: np.ndarray) -> np.ndarray:
+    return EVENT_NAMES[codes]
+
+
+class Detector:
+    """Base class of the fixation detectors (I-VT, I-DT, I-BMM).
+
+    Parameters (all keyword-only; see :class:`~gazeassist.events.postprocess.PostProcessParams`)
+    ----------
+    min_confidence : float, default 0.6
+        Samples with lower confidence are noise.
+    max_gap_s : float, default 0.075
+        Longest gap (blink, loss, dropped rows) a fixation may span, seconds.
+    max_hole_s : float, default 0.012
+        Longest saccade blip filled inside a fixation / fixation blip inside a saccade, s.
+    merge_angle_deg : float, default 0.75
+        Largest direction change between two fixation fragments that merge, degrees.
+    merge_window_s : float, default 0.05
+        Stretch at a fragment's end/start whose mean direction is compared, seconds.
+    min_duration_s : float, default 0.1
+        Shortest fixation kept, seconds.
+    max_duration_s : float, default 1.0
+        Longer fixations are cut into pieces no longer than this, seconds.
+    binocular : bool, default True
+        Also classify per-eye streams when the gaze has per-eye columns, and fuse by vote
+        (:mod:`gazeassist.events.binocular`). Streaming is always monocular.
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        *,
+        min_confidence: float = 0.6,
+        max_gap_s: float = 0.075,
+        max_hole_s: float = 0.012,
+        merge_angle_deg: float = 0.75,
+        merge_window_s: float = 0.05,
+        min_duration_s: float = 0.1,
+        max_duration_s: float = 1.0,
+        binocular: bool = True,
+    ) -> None:
+        self.post = PostProcessParams(
+            min_confidence=float(min_confidence),
+            max_gap_s=float(max_gap_s),
+            max_hole_s=float(max_hole_s),
+            merge_angle_deg=float(merge_angle_deg),
+            merge_window_s=float(merge_window_s),
+            min_duration_s=float(min_duration_s),
+            max_duration_s=float(max_duration_s),
+        )
+        self.binocular = bool(binocular)
+        self.sample_period_s_: float | None = None
+
+    # ------------------------------------------------------------------ parameters
+    @classmethod
+    def param_names(cls) -> list[str]:
+        """Every keyword parameter the detector takes (its own and the shared ones)."""
+        names: list[str] = []
+        for klass in cls.__mro__:
+            if "__init__" in klass.__dict__:
+                for p in inspect.signature(klass.__dict__["__init__"]).parameters.values():
+                    if p.kind is p.KEYWORD_ONLY and p.name not in names:
+                        names.append(p.name)
+        return names
+
+    def get_params(self) -> dict:
+        out = self.post.to_dict()
+        out["binocular"] = self.binocular
+        out.update(self._own_params())
+        return out
+
+    def _own_params(self) -> dict:
+        return {}
+
+    # ------------------------------------------------------------------ the contract
+    @property
+    def is_fitted(self) -> bool:
+        return self.sample_period_s_ is not None
+
+    def _streams(self, gaze: GazeSamples, camera: CameraModel) -> dict:
+        streams = {WORLD: world_stream(gaze, camera, self.post.min_confidence)}
+        if self.binocular:
+            streams.update(eye_streams(gaze, camera, self.post.min_confidence))
+        return streams
+
+    def fit(self, gaze: GazeSamples, camera: CameraModel) -> "Detector":
+        """Learn the nominal sample period (and the detector's own state) from ``gaze``."""
+        check_gaze(gaze)
+        self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
+        self._fit_streams(self._streams(gaze, camera), gaze.timestamp_s)
+        return self
+
+    def _fit_streams(self, streams: dict, timestamp_s: np.ndarray) -> None:
+        """Fit the detector's own state (nothing for fixed-threshold detectors)."""
+
+    def classify(self, stream: str, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray) -> np.ndarray:
+        """Raw per-sample labels (``FIX``, ``SAC``, ``NOISE``) of one stream."""
+        raise NotImplementedError
+
+    def stream_classifier(self):
+        """Sample-by-sample twin of :meth:`classify` for the world stream (see streaming.py)."""
+        raise NotImplementedError
+
+    def raw_labels(self, gaze: GazeSamples, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+        """(fused raw labels (n,), world rays (n, 3)) before post-processing."""
+        self._require_fitted()
+        check_gaze(gaze)
+        streams = self._streams(gaze, camera)
+        t = gaze.timestamp_s
+        labels = {name: self.classify(name, rays, valid, t) for name, (rays, valid) in streams.items()}
+        world = labels.pop(WORLD)
+        return fuse_votes(world, list(labels.values())), streams[WORLD][0]
+
+    def predict(self, gaze: GazeSamples, camera: CameraModel) -> DetectionResult:
+        """Fixations and per-sample events of ``gaze`` (the detector must be fitted)."""
+        labels, rays = self.raw_labels(gaze, camera)
+        codes, fb = postprocess(labels, gaze.timestamp_s, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
+        n_noise = int(np.count_nonzero(labels == NOISE))
+        if len(gaze) and n_noise == len(gaze):
+            warnings.warn(f"all {len(gaze)} gaze samples are lost or below min_confidence={self.post.min_confidence}: no fixations", DataWarning, stacklevel=2)
+        return DetectionResult(_fixations(fb, len(gaze)), SampleEvents(gaze.timestamp_s, _event_names(codes)))
+
+    def _require_fitted(self) -> None:
+        if not self.is_fitted:
+            raise GazeassistError(f"the {self.name} detector is not fitted: call fit(gaze, camera) first")
+
+    # ------------------------------------------------------------------ persistence
+    def _fitted_state(self) -> dict:
+        return {"sample_period_s": self.sample_period_s_}
+
+    def _set_fitted_state(self, state: dict) -> None:
+        self.sample_period_s_ = None if state.get("sample_period_s") is None else float(state["sample_period_s"])
+
+    def save(self, path: str | Path) -> Path:
+        """Write parameters and fitted state as JSON."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        doc = {"format": FORMAT, "method": self.name, "params": self.get_params(), "fitted": self._fitted_state()}
+        path.write_text(json.dumps(doc, indent=2))
+        return path
+
+    def load(self, path: str | Path) -> "Detector":
+        """Restore parameters and fitted state saved by :meth:`save` (in place; returns self)."""
+        path = Path(path)
+        try:
+            doc = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise GazeassistError("file not found", file=path) from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise GazeassistError(f"not a detector file (invalid JSON: {exc})", file=path) from None
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+            raise GazeassistError(f"not a detector file (format must be '{FORMAT}')", file=path, column="format")
+        if doc.get("method") != self.name:
+            raise GazeassistError(f"detector file holds method '{doc.get('method')}', not '{self.name}'", file=path, column="method")
+        try:
+            fresh = type(self)(**doc["params"])
+            fresh._set_fitted_state(doc.get("fitted", {}))
+        except (TypeError, KeyError, ValueError) as exc:
+            raise GazeassistError(f"bad detector parameters or state: {exc}", file=path) from None
+        self.__dict__.update(fresh.__dict__)
+        return self
+
+
+def make_detector(method: str, **params) -> Detector:
+    """A detector by name (``ibmm``, ``ivt``, ``idt``) configured with keyword parameters.
+
+    Raises :class:`GazeassistError` for an unknown method or parameter (listing the valid ones).
+    """
+    cls = REGISTRY.get(method)
+    if cls is None:
+        raise GazeassistError(f"unknown detection method '{method}': use one of {sorted(REGISTRY)}", column="method")
+    allowed = cls.param_names()
+    unknown = [k for k in params if k not in allowed]
+    if unknown:
+        raise GazeassistError(f"unknown parameter(s) {unknown} for method '{method}'; valid: {allowed}", column=unknown[0])
+    for k, v in params.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise GazeassistError(f"parameter {k} must be finite, got {v}", column=k)
+    return cls(**params)

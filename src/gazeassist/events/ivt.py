@@ -1,0 +1,138 @@
+"""I-VT: a sample is a saccade when its angular velocity reaches a threshold.
+
+:class:`VelocityThresholdDetector` holds what I-VT and I-BMM share: the velocity
+(:mod:`gazeassist.events.velocity`, optional Savitzky-Golay smoothing given in seconds so
+that one setting means the same at 120 Hz and 500 Hz) and the one comparison
+``velocity >= threshold`` that both the batch and the streaming path make.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.events.detector import Detector, register
+from gazeassist.events.postprocess import FIX, NOISE, SAC
+from gazeassist.events.velocity import (
+    VelocityStream,
+    _check_window,
+    link_mask,
+    savgol_window_samples,
+    smooth_rays,
+    velocity_from_links,
+)
+
+
+def labels_from_velocity(v: np.ndarray, threshold_deg_s: float) -> np.ndarray:
+    """Batch rule: NaN velocity -> noise, ``v >= threshold`` -> saccade, else fixation."""
+    out = np.where(v >= threshold_deg_s, SAC, FIX).astype(np.int8)
+    out[np.isnan(v)] = NOISE
+    return out
+
+
+def label_from_velocity(v: float, threshold_deg_s: float) -> int:
+    """Streaming rule, the same as :func:`labels_from_velocity` on one float."""
+    if v != v:  # NaN
+        return NOISE
+    return SAC if v >= threshold_deg_s else FIX
+
+
+class VelocityStreamClassifier:
+    """Velocity stream plus the threshold rule: ``push`` -> list of ``(index, label)``."""
+
+    __slots__ = ("_vs", "_thr")
+
+    def __init__(self, savgol_window: int | None, max_gap_s: float, threshold_deg_s: float) -> None:
+        self._vs = VelocityStream(savgol_window, max_gap_s)
+        self._thr = float(threshold_deg_s)
+
+    def push(self, t: float, rx: float, ry: float, rz: float, valid: bool) -> list:
+        r = self._vs.push(t, rx, ry, rz, valid)
+        if not r:
+            return r
+        thr = self._thr
+        return [(i, label_from_velocity(v, thr)) for i, v in r]
+
+    def flush(self) -> list:
+        thr = self._thr
+        return [(i, label_from_velocity(v, thr)) for i, v in self._vs.flush()]
+
+
+class VelocityThresholdDetector(Detector):
+    """Shared base of I-VT and I-BMM (velocity, then one threshold per stream).
+
+    Parameters
+    ----------
+    savgol_window_s : float or None, default None
+        Savitzky-Golay smoothing window for the gaze rays, seconds (rounded to an odd
+        number of samples; no smoothing under 5 samples). None: no smoothing.
+    **kwargs
+        Shared parameters of :class:`~gazeassist.events.detector.Detector`.
+    """
+
+    def __init__(self, *, savgol_window_s: float | None = None, **kwargs) -> None:
+        super().__init__(**kwargs)
+        if savgol_window_s is not None and not (math.isfinite(savgol_window_s) and savgol_window_s >= 0):
+            raise GazeassistError(f"savgol_window_s must be a non-negative number of seconds, got {savgol_window_s}", column="savgol_window_s")
+        self.savgol_window_s = None if savgol_window_s is None else float(savgol_window_s)
+
+    def _own_params(self) -> dict:
+        return {"savgol_window_s": self.savgol_window_s}
+
+    @property
+    def savgol_window(self) -> int | None:
+        """The smoothing window in samples at the fitted sample period."""
+        if self.sample_period_s_ is None:
+            self._require_fitted()
+        return savgol_window_samples(self.savgol_window_s, self.sample_period_s_)
+
+    def threshold_deg_s(self, stream: str = "world") -> float:
+        raise NotImplementedError
+
+    def velocity(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray) -> np.ndarray:
+        """Angular velocity (deg/s) of one stream, as the detector sees it."""
+        link = link_mask(valid, timestamp_s, self.post.max_gap_s)
+        coeffs = _check_window(self.savgol_window)
+        return velocity_from_links(smooth_rays(rays, link, coeffs), timestamp_s, link)
+
+    def classify(self, stream, rays, valid, timestamp_s):
+        return labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))
+
+    def stream_classifier(self) -> VelocityStreamClassifier:
+        self._require_fitted()
+        return VelocityStreamClassifier(self.savgol_window, self.post.max_gap_s, self.threshold_deg_s("world"))
+
+
+@register("ivt")
+class IVTDetector(VelocityThresholdDetector):
+    """I-VT (Salvucci & Goldberg 2000): saccade where velocity >= a fixed threshold.
+
+    Parameters
+    ----------
+    velocity_threshold_deg_s : float, default 45.0
+        Saccade threshold, degrees per second (45 deg/s is the IVT of Andersson et al. 2017).
+    savgol_window_s : float or None, default None
+        Smoothing window, seconds (see :class:`VelocityThresholdDetector`).
+    **kwargs
+        Shared parameters of :class:`~gazeassist.events.detector.Detector`.
+
+    Examples
+    --------
+    >>> from gazeassist.events import make_detector
+    >>> make_detector("ivt", velocity_threshold_deg_s=30.0).threshold_deg_s()
+    30.0
+    """
+
+    def __init__(self, *, velocity_threshold_deg_s: float = 45.0, savgol_window_s: float | None = None, **kwargs) -> None:
+        super().__init__(savgol_window_s=savgol_window_s, **kwargs)
+        if not (math.isfinite(velocity_threshold_deg_s) and velocity_threshold_deg_s > 0):
+            raise GazeassistError(f"velocity_threshold_deg_s must be positive, got {velocity_threshold_deg_s}", column="velocity_threshold_deg_s")
+        self.velocity_threshold_deg_s = float(velocity_threshold_deg_s)
+
+    def _own_params(self) -> dict:
+        return {**super()._own_params(), "velocity_threshold_deg_s": self.velocity_threshold_deg_s}
+
+    def threshold_deg_s(self, stream: str = "world") -> float:
+        return self.velocity_threshold_deg_s

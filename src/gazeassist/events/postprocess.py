@@ -1,0 +1,506 @@
+"""Post-processing shared by every detector: from raw sample labels to fixations.
+
+A detector labels each sample ``fixation``, ``saccade`` or ``noise`` (lost, low
+confidence, or no velocity). These rules then turn runs of labels into fixations:
+
+1. **Noise.** Lost samples and samples below ``min_confidence`` are noise; they never
+   contribute a position, and no velocity or dispersion is computed across them.
+2. **Saccade holes (ABA).** A fixation run no longer than ``max_hole_s`` that directly
+   follows a saccade is part of that saccade (a velocity dip inside a saccade).
+3. **Merging fragments.** Two consecutive fixation runs become one fixation when what lies
+   between them is only noise and at most ``max_hole_s`` of saccade samples (a noise
+   spike), the time from the end of the first to the start of the second is at most
+   ``max_gap_s``, and the mean gaze direction over the last ``merge_window_s`` of the first
+   and the first ``merge_window_s`` of the second differ by at most ``merge_angle_deg``.
+   Absorbed saccade samples become fixation samples; noise samples stay noise (they carry
+   no position) but lie inside the fixation's interval. So a fixation never spans a gap
+   (blink, tracking loss, dropped frames) longer than ``max_gap_s``.
+4. **Maximum duration.** A fixation is cut as soon as it would last longer than
+   ``max_duration_s`` (greedy, as ibmmpy): the first sample beyond starts a new fixation.
+   Cutting greedily keeps the streaming delay bounded.
+5. **Minimum duration.** A fixation (or piece) shorter than ``min_duration_s`` is dropped;
+   its samples become noise (neither fixation nor saccade: typically post-saccadic
+   oscillation or an unstable stretch).
+
+Durations of runs (rules 2, 3) count samples times the nominal sample period; durations of
+fixations (4, 5) are ``end_s - start_s`` (timestamps of the first and last sample).
+
+Smooth pursuit and VOR are fixations here: their velocity is low compared with saccades
+and they keep one object on the fovea, which is what the labeling layer needs (the seed's
+choice). Rule 4 keeps a long pursuit from smearing into one huge fixation.
+
+Two drivers apply the same rules: :func:`postprocess` (vectorised over whole arrays, for
+batch) and :class:`PostProcessStream` (one sample at a time, plain Python floats, emits a
+fixation once it is closed). The rule predicates (:func:`hole_ok`, :func:`merge_ok`,
+:func:`long_enough`, :func:`is_saccade_dip`) are single functions that both drivers call
+on arrays and on floats respectively; tests feed the same data both ways and compare.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left, bisect_right
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from gazeassist.base.errors import GazeassistError
+
+#: Integer codes of the raw and final sample labels.
+FIX, SAC, NOISE = 0, 1, 2
+EVENT_NAMES = np.array(["fixation", "saccade", "noise"])
+
+
+@dataclass(frozen=True)
+class PostProcessParams:
+    """Parameters of the post-processing rules (see module doc). Units in names.
+
+    Attributes
+    ----------
+    min_confidence : float
+        Samples with confidence below this (0-1) are noise.
+    max_gap_s : float
+        Longest gap (noise, blink, missing rows) a fixation may span, seconds.
+    max_hole_s : float
+        Longest saccade blip inside a fixation, and longest fixation blip inside a saccade,
+        that is treated as a hole and filled, seconds.
+    merge_angle_deg : float
+        Largest direction change between two fragments that are merged, degrees.
+    merge_window_s : float
+        Stretch at each fragment's end/start whose mean direction is compared, seconds.
+    min_duration_s : float
+        Shortest fixation kept, seconds.
+    max_duration_s : float
+        Longest fixation; longer ones are cut, seconds.
+    """
+
+    min_confidence: float = 0.6
+    max_gap_s: float = 0.075
+    max_hole_s: float = 0.012
+    merge_angle_deg: float = 0.75
+    merge_window_s: float = 0.05
+    min_duration_s: float = 0.1
+    max_duration_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        checks = {
+            "min_confidence": 0.0 <= self.min_confidence <= 1.0,
+            "max_gap_s": self.max_gap_s >= 0,
+            "max_hole_s": self.max_hole_s >= 0,
+            "merge_angle_deg": self.merge_angle_deg >= 0,
+            "merge_window_s": self.merge_window_s > 0,
+            "min_duration_s": self.min_duration_s >= 0,
+            "max_duration_s": self.max_duration_s > 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(value)):
+                raise GazeassistError(f"invalid post-processing parameter {name}={value!r}", column=name)
+        if self.max_duration_s < self.min_duration_s:
+            raise GazeassistError(
+                f"max_duration_s ({self.max_duration_s}) must be >= min_duration_s ({self.min_duration_s})",
+                column="max_duration_s",
+            )
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# ---------------------------------------------------------------------------- shared rules
+def is_saccade_dip(n_samples, after_saccade, p: PostProcessParams, sample_period_s: float):
+    """Rule 2: a fixation run of ``n_samples`` right after a saccade is part of it."""
+    return after_saccade & (n_samples * sample_period_s <= p.max_hole_s)
+
+
+def hole_ok(n_saccade, gap_s, p: PostProcessParams, sample_period_s: float):
+    """Rule 3, first half: what separates two fixation runs may be filled."""
+    return (n_saccade * sample_period_s <= p.max_hole_s) & (gap_s <= p.max_gap_s)
+
+
+def angle_deg(ax, ay, az, bx, by, bz, atan2=np.arctan2, sqrt=np.sqrt):
+    """Angle between two (not necessarily unit) direction vectors, degrees."""
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
+    return atan2(sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz) * (180.0 / math.pi)
+
+
+def merge_ok(angle_between_deg, p: PostProcessParams):
+    """Rule 3, second half: the two fragments look at the same place."""
+    return angle_between_deg <= p.merge_angle_deg
+
+
+def long_enough(duration_s, p: PostProcessParams):
+    """Rule 5: a fixation is kept."""
+    return duration_s >= p.min_duration_s
+
+
+# ---------------------------------------------------------------------------- batch
+@dataclass(frozen=True)
+class BatchFixations:
+    """Fixations as row ranges of the input: ``[start_index, end_index)``, plus means."""
+
+    start_index: np.ndarray
+    end_index: np.ndarray
+    start_s: np.ndarray
+    end_s: np.ndarray
+    x_px: np.ndarray
+    y_px: np.ndarray
+
+
+def _cumsum0(a: np.ndarray) -> np.ndarray:
+    out = np.empty(len(a) + 1)
+    out[0] = 0.0
+    np.cumsum(a, out=out[1:])
+    return out
+
+
+def postprocess(
+    labels: np.ndarray,
+    timestamp_s: np.ndarray,
+    x_px: np.ndarray,
+    y_px: np.ndarray,
+    rays: np.ndarray,
+    p: PostProcessParams,
+    sample_period_s: float,
+) -> tuple[np.ndarray, BatchFixations]:
+    """Apply the rules to whole arrays (vectorised; loops only over over-long fixations).
+
+    Parameters
+    ----------
+    labels : (n,) int
+        Raw labels (``FIX``, ``SAC``, ``NOISE``); noise samples carry no position.
+    timestamp_s : (n,) float
+        Seconds, strictly increasing.
+    x_px, y_px : (n,) float
+        Gaze position used for the fixation means, pixels.
+    rays : (n, 3) float
+        Gaze rays used to compare fragment directions.
+    p : PostProcessParams
+    sample_period_s : float
+        Nominal sample period, seconds (run durations count samples times this).
+
+    Returns
+    -------
+    events : (n,) int8
+        Final per-sample labels.
+    fixations : BatchFixations
+    """
+    lab = np.asarray(labels, dtype=np.int8)
+    t = np.asarray(timestamp_s, dtype=np.float64)
+    n = len(lab)
+    ints = np.zeros(0, dtype=np.int64)
+    floats = np.zeros(0)
+    empty = BatchFixations(ints, ints, floats, floats, floats, floats)
+    if n == 0:
+        return lab.copy(), empty
+
+    # Runs of equal labels, also broken where the recording jumps in time.
+    change = np.empty(n, dtype=bool)
+    change[0] = True
+    jump = np.zeros(n, dtype=bool)
+    if n > 1:
+        jump[1:] = np.diff(t) > p.max_gap_s
+        change[1:] = (lab[1:] != lab[:-1]) | jump[1:]
+    start = np.flatnonzero(change)
+    end = np.empty_like(start)
+    end[:-1] = start[1:]
+    end[-1] = n
+    rl = lab[start].copy()
+    cnt = end - start
+
+    # Rule 2: short fixation runs right after a saccade join it.
+    after_sac = np.zeros(len(start), dtype=bool)
+    after_sac[1:] = (rl[:-1] == SAC) & ~jump[start[1:]]
+    dip = (rl == FIX) & is_saccade_dip(cnt, after_sac, p, sample_period_s)
+    rl[dip] = SAC
+
+    events = np.repeat(rl, cnt)
+    events[lab == NOISE] = NOISE
+    fi = np.flatnonzero(rl == FIX)
+    if len(fi) == 0:
+        return events, empty
+
+    # Rule 3: merge consecutive fixation runs.
+    pos_ok = lab != NOISE
+    w = pos_ok.astype(np.float64)
+    rays0 = np.where(pos_ok[:, None], rays, 0.0)
+    crx, cry, crz = _cumsum0(rays0[:, 0]), _cumsum0(rays0[:, 1]), _cumsum0(rays0[:, 2])
+    fs, fe = start[fi], end[fi]
+    if len(fi) > 1:
+        sac_cnt = np.where(rl == SAC, cnt, 0)
+        cs = np.concatenate([[0], np.cumsum(sac_cnt)])
+        a, b = fi[:-1], fi[1:]
+        n_sac = cs[b] - cs[a + 1]
+        a_last = fe[:-1] - 1
+        gap = t[fs[1:]] - t[a_last]
+        k = np.maximum(np.searchsorted(t, t[a_last] - p.merge_window_s, side="left"), fs[:-1])
+        j = np.minimum(np.searchsorted(t, t[fs[1:]] + p.merge_window_s, side="right"), fe[1:])
+        ang = angle_deg(
+            crx[fe[:-1]] - crx[k], cry[fe[:-1]] - cry[k], crz[fe[:-1]] - crz[k],
+            crx[j] - crx[fs[1:]], cry[j] - cry[fs[1:]], crz[j] - crz[fs[1:]],
+        )
+        merge = hole_ok(n_sac, gap, p, sample_period_s) & merge_ok(ang, p)
+    else:
+        merge = np.zeros(0, dtype=bool)
+    first = np.concatenate([[True], ~merge])
+    last = np.concatenate([~merge, [True]])
+    gs, ge = fs[first], fe[last]
+
+    # Rule 4: cut over-long fixations greedily.
+    long = (t[ge - 1] - t[gs]) > p.max_duration_s
+    if long.any():
+        ps, pe = [], []
+        li = set(np.flatnonzero(long).tolist())
+        for g in range(len(gs)):
+            s, e = int(gs[g]), int(ge[g])
+            if g in li:
+                while t[e - 1] - t[s] > p.max_duration_s:
+                    cut = int(np.searchsorted(t, t[s] + p.max_duration_s, side="right"))
+                    ps.append(s)
+                    pe.append(cut)
+                    s = cut
+            ps.append(s)
+            pe.append(e)
+        gs, ge = np.asarray(ps, dtype=np.int64), np.asarray(pe, dtype=np.int64)
+
+    # Rule 5: drop short fixations.
+    dur = t[ge - 1] - t[gs]
+    cn = _cumsum0(w)
+    # A piece made only of noise samples (possible when max_gap_s > max_duration_s) has
+    # no position and is dropped like a short one.
+    keep = long_enough(dur, p) & ((cn[ge] - cn[gs]) > 0)
+    mark = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(mark, gs[keep], 1)
+    np.add.at(mark, ge[keep], -1)
+    inside = np.cumsum(mark[:-1]) > 0
+    events[inside & pos_ok] = FIX
+    if (~keep).any():
+        mark[:] = 0
+        np.add.at(mark, gs[~keep], 1)
+        np.add.at(mark, ge[~keep], -1)
+        events[np.cumsum(mark[:-1]) > 0] = NOISE
+
+    gs, ge = gs[keep], ge[keep]
+    cx = _cumsum0(np.where(pos_ok, x_px, 0.0))
+    cy = _cumsum0(np.where(pos_ok, y_px, 0.0))
+    m = cn[ge] - cn[gs]
+    fix = BatchFixations(gs, ge, t[gs], t[ge - 1], (cx[ge] - cx[gs]) / m, (cy[ge] - cy[gs]) / m)
+    return events, fix
+
+
+# ---------------------------------------------------------------------------- streaming
+class PostProcessStream:
+    """The rules applied one labelled sample at a time (see module doc).
+
+    :meth:`push` takes the samples in order, ``index`` counting from 0 with no holes, and
+    returns the fixations closed by that sample as tuples ``(start_index, end_index,
+    start_s, end_s, x_px, y_px)``; :meth:`flush` closes the last one. A fixation is
+    returned at most about ``max(max_gap_s, max_hole_s) + merge_window_s`` after its last
+    sample (``max_duration_s`` for one still running).
+    """
+
+    def __init__(self, p: PostProcessParams, sample_period_s: float) -> None:
+        self.p = p
+        self.period = float(sample_period_s)
+        # Cumulative sums C[i] over samples before i, kept from index ``base`` on.
+        self.base = 0
+        self.T: list[float] = []
+        self.CX = [0.0]
+        self.CY = [0.0]
+        self.CN = [0.0]
+        self.CRX = [0.0]
+        self.CRY = [0.0]
+        self.CRZ = [0.0]
+        self.sx = self.sy = self.sn = self.srx = self.sry = self.srz = 0.0
+        self.n = 0
+        self.last_t = -math.inf
+        self.last_label = None  # effective label of the last closed run
+        # The open run.
+        self.run_label = None
+        self.run_start = 0
+        self.run_n = 0
+        self.run_after_sac = False
+        self.r2 = "kept"  # fixation run: "pending" (may be a saccade dip), "kept", "dip"
+        self.role = None  # kept fixation run: "pending" (merge undecided) or "C"
+        # Fixation candidate C = [c0, c1) and what follows it (B).
+        self.has_c = False
+        self.c0 = self.c1 = 0
+        self.tail = (0.0, 0.0, 0.0)  # direction sums over the tail window of C's last run
+        self.b_nsac = 0
+
+    # -- lookups by global sample index
+    def _t(self, i: int) -> float:
+        return self.T[i - self.base]
+
+    def _c(self, arr: list, i: int) -> float:
+        return arr[i - self.base]
+
+    def push(self, index: int, t: float, label: int, x: float, y: float, rx: float, ry: float, rz: float) -> list:
+        out: list = []
+        if label != NOISE:
+            self.sx += x
+            self.sy += y
+            self.sn += 1.0
+            self.srx += rx
+            self.sry += ry
+            self.srz += rz
+        self.T.append(t)
+        self.CX.append(self.sx)
+        self.CY.append(self.sy)
+        self.CN.append(self.sn)
+        self.CRX.append(self.srx)
+        self.CRY.append(self.sry)
+        self.CRZ.append(self.srz)
+        self.n = index + 1
+        jump = t - self.last_t > self.p.max_gap_s
+        self.last_t = t
+        if self.run_label is None:
+            self._open(label, index, jump, out)
+        elif label != self.run_label or jump:
+            self._close(index, out)
+            self._open(label, index, jump, out)
+        else:
+            self.run_n += 1
+        self._advance(index, t, out)
+        if index - self.base > 8192:
+            self._trim()
+        return out
+
+    def flush(self) -> list:
+        out: list = []
+        if self.run_label is not None:
+            self._close(self.n, out)
+            self.run_label = None
+        if self.has_c:
+            self._finalize(out)
+        return out
+
+    # -- run handling
+    def _open(self, label: int, i: int, jump: bool, out: list) -> None:
+        self.run_label = label
+        self.run_start = i
+        self.run_n = 1
+        self.run_after_sac = self.last_label == SAC and not jump
+        self.role = None
+        if label == FIX:
+            self.r2 = "pending" if self.run_after_sac else "kept"
+            if self.r2 == "kept":
+                self._start_fix_run(out)
+
+    def _start_fix_run(self, out: list) -> None:
+        """A fixation run is known to be a fixation run: start C or wait for the merge test."""
+        if not self.has_c:
+            self.has_c = True
+            self.c0 = self.run_start
+            self.c1 = self.run_start + 1
+            self.b_nsac = 0
+            self.role = "C"
+        else:
+            self.role = "pending"
+
+    def _advance(self, i: int, t: float, out: list) -> None:
+        p = self.p
+        lab = self.run_label
+        if lab == FIX and self.r2 == "pending":
+            if not is_saccade_dip(self.run_n, True, p, self.period):
+                self.r2 = "kept"
+                self._start_fix_run(out)
+            else:
+                return
+        if lab == FIX and self.r2 == "kept":
+            if self.role == "C":
+                self.c1 = i + 1
+                self._cut(out)
+            elif self.role == "pending":
+                t0 = self._t(self.run_start)
+                if t > t0 + p.merge_window_s:
+                    j = bisect_right(self.T, t0 + p.merge_window_s, self.run_start - self.base) + self.base
+                    self._decide(j, i + 1, out)
+            return
+        if self.has_c:
+            # Saccade or noise after C: once no later fixation run could merge, close C.
+            n_sac = self.b_nsac + (self.run_n if lab == SAC else 0)
+            if n_sac * self.period > p.max_hole_s or t - self._t(self.c1 - 1) >= p.max_gap_s:
+                self._finalize(out)
+
+    def _close(self, end: int, out: list) -> None:
+        """The open run ends just before sample ``end``."""
+        lab = self.run_label
+        eff = lab
+        if lab == FIX and self.r2 == "pending":
+            eff = SAC  # rule 2: a dip inside a saccade
+        if eff == FIX:
+            if self.role == "pending":
+                self._decide(end, end, out)
+            # Tail window of this run for the next merge test.
+            tl = self._t(end - 1) - self.p.merge_window_s
+            k = max(bisect_left(self.T, tl, self.run_start - self.base) + self.base, self.run_start)
+            self.tail = (
+                self._c(self.CRX, end) - self._c(self.CRX, k),
+                self._c(self.CRY, end) - self._c(self.CRY, k),
+                self._c(self.CRZ, end) - self._c(self.CRZ, k),
+            )
+        elif eff == SAC and self.has_c:
+            self.b_nsac += self.run_n
+            if self.b_nsac * self.period > self.p.max_hole_s:
+                self._finalize(out)
+        self.last_label = eff
+
+    def _decide(self, j: int, c1: int, out: list) -> None:
+        """Merge test for the open fixation run against C (head window ``[run_start, j)``)."""
+        p = self.p
+        s = self.run_start
+        gap = self._t(s) - self._t(self.c1 - 1)
+        ok = bool(hole_ok(self.b_nsac, gap, p, self.period))
+        if ok:
+            hx = self._c(self.CRX, j) - self._c(self.CRX, s)
+            hy = self._c(self.CRY, j) - self._c(self.CRY, s)
+            hz = self._c(self.CRZ, j) - self._c(self.CRZ, s)
+            tx, ty, tz = self.tail
+            ok = bool(merge_ok(angle_deg(tx, ty, tz, hx, hy, hz, math.atan2, math.sqrt), p))
+        if not ok:
+            self._finalize(out)
+            self.has_c = True
+            self.c0 = s
+        self.c1 = c1
+        self.b_nsac = 0
+        self.role = "C"
+        self._cut(out)
+
+    def _cut(self, out: list) -> None:
+        """Rule 4: emit pieces while C lasts longer than ``max_duration_s``."""
+        p = self.p
+        while self._t(self.c1 - 1) - self._t(self.c0) > p.max_duration_s:
+            cut = bisect_right(self.T, self._t(self.c0) + p.max_duration_s, self.c0 - self.base) + self.base
+            self._emit(self.c0, cut, out)
+            self.c0 = cut
+
+    def _finalize(self, out: list) -> None:
+        if self.has_c:
+            self._emit(self.c0, self.c1, out)
+            self.has_c = False
+        self.b_nsac = 0
+
+    def _emit(self, s: int, e: int, out: list) -> None:
+        ts, te = self._t(s), self._t(e - 1)
+        if not long_enough(te - ts, self.p):
+            return
+        m = self._c(self.CN, e) - self._c(self.CN, s)
+        if m == 0:
+            return
+        out.append((s, e, ts, te,
+                    (self._c(self.CX, e) - self._c(self.CX, s)) / m,
+                    (self._c(self.CY, e) - self._c(self.CY, s)) / m))
+
+    def _trim(self) -> None:
+        """Forget samples no rule can look at any more (keeps memory bounded)."""
+        keep = self.run_start
+        if self.has_c:
+            keep = min(keep, self.c0)
+        drop = keep - self.base - 1
+        if drop > 4096:
+            del self.T[:drop]
+            for arr in (self.CX, self.CY, self.CN, self.CRX, self.CRY, self.CRZ):
+                del arr[:drop]
+            self.base += drop

@@ -1,0 +1,182 @@
+"""Streaming fixation detection: push one gaze sample at a time, get each fixation once.
+
+:class:`StreamingDetector` wraps a *fitted* detector and runs the same math as its batch
+``predict``: the detector's sample-by-sample classifier (velocity and threshold, or
+dispersion) feeds :class:`~gazeassist.events.postprocess.PostProcessStream`, the streaming
+driver of the shared post-processing rules. For the same fitted detector and input, the
+fixations equal the batch ones (tests check this). Streaming is monocular: it uses the
+world gaze only (the per-eye vote needs all streams; see ``binocular.py``).
+
+Delay: a fixation is returned by the push of a sample at most about
+``max(max_gap_s, max_hole_s) + merge_window_s`` (plus the classifier's own delay: half a
+smoothing window + 1 sample, or one I-DT window) after the fixation's last sample; one
+longer than ``max_duration_s`` is cut and returned piece by piece while it goes on.
+
+The per-sample path uses plain Python floats (no numpy arrays per sample) so a push costs
+microseconds; only distorted cameras call OpenCV per sample to undistort.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import Fixations
+from gazeassist.events.detector import Detector
+from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream
+
+
+def _fixations(rows: list, first_id: int) -> Fixations:
+    if not rows:
+        return _EMPTY_FIX
+    a = np.array(rows, dtype=np.float64).reshape(-1, 6)
+    s = a[:, 0].astype(np.int64)
+    e = a[:, 1].astype(np.int64)
+    return Fixations(
+        a[:, 2], a[:, 3], a[:, 4], a[:, 5],
+        {
+            "fixation_id": np.arange(first_id, first_id + len(a), dtype=np.int64),
+            "duration_s": a[:, 3] - a[:, 2],
+            "n_samples": e - s,
+            "start_index": s,
+            "end_index": e,
+        },
+    )
+
+
+def _empty_fix() -> Fixations:
+    z = np.zeros(0)
+    i = np.zeros(0, dtype=np.int64)
+    return Fixations(z, z, z, z, {"fixation_id": i, "duration_s": z, "n_samples": i, "start_index": i, "end_index": i})
+
+
+_EMPTY_FIX = _empty_fix()
+
+
+class StreamingDetector:
+    """Online fixation detection with a fitted detector.
+
+    Parameters
+    ----------
+    detector : Detector
+        A fitted detector from :func:`gazeassist.events.make_detector` (fit it on a
+        calibration segment, or load a saved one).
+    camera : CameraModel
+        The camera the gaze pixels belong to.
+    **params
+        Overrides of the shared post-processing parameters (``min_confidence``,
+        ``max_gap_s``, ``max_hole_s``, ``merge_angle_deg``, ``merge_window_s``,
+        ``min_duration_s``, ``max_duration_s``); by default the detector's. Results equal
+        the batch ones only with the detector's own values.
+
+    Examples
+    --------
+    >>> sd = StreamingDetector(detector, camera)                    # doctest: +SKIP
+    >>> for t, x, y, c in samples:                                   # doctest: +SKIP
+    ...     for_each_closed = sd.push(t, x, y, c)
+    >>> last = sd.flush()                                            # doctest: +SKIP
+    """
+
+    def __init__(self, detector: Detector, camera: CameraModel, **params) -> None:
+        if not isinstance(detector, Detector):
+            raise GazeassistError(f"StreamingDetector needs a detector from make_detector(), got {type(detector).__name__}")
+        if not detector.is_fitted:
+            raise GazeassistError(f"the {detector.name} detector is not fitted: call fit(gaze, camera) on a calibration segment first")
+        base = detector.post.to_dict()
+        unknown = [k for k in params if k not in base]
+        if unknown:
+            raise GazeassistError(f"unknown streaming parameter(s) {unknown}; valid: {sorted(base)}", column=unknown[0])
+        base.update(params)
+        self.params = PostProcessParams(**base)
+        self.detector = detector
+        self.camera = camera
+        self._classifier = detector.stream_classifier()
+        self._post = PostProcessStream(self.params, detector.sample_period_s_)
+        self._min_conf = self.params.min_confidence
+        self._pending: deque = deque()  # (t, x, y, rx, ry, rz) of samples awaiting a label
+        self._n = 0
+        self._n_fix = 0
+        self._last_t = -math.inf
+        K = camera.K
+        self._pinhole = camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist))
+        self._fx, self._fy = float(K[0, 0]), float(K[1, 1])
+        self._cx, self._cy = float(K[0, 2]), float(K[1, 2])
+
+    @property
+    def n_pushed(self) -> int:
+        return self._n
+
+    def _ray(self, x: float, y: float):
+        if self._pinhole:
+            nx = (x - self._cx) / self._fx
+            ny = (y - self._cy) / self._fy
+            norm = math.sqrt(nx * nx + ny * ny + 1.0)
+            return nx / norm, ny / norm, 1.0 / norm
+        r = self.camera.pixels_to_rays(np.array([x, y]))
+        return float(r[0]), float(r[1]), float(r[2])
+
+    def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float) -> Fixations:
+        """Add one gaze sample; return the fixations this sample closed (often none).
+
+        ``x_px``/``y_px`` NaN marks a lost sample. Timestamps must increase strictly.
+        """
+        t = float(timestamp_s)
+        if not t > self._last_t:
+            raise GazeassistError(
+                f"streaming timestamps must increase strictly: {t!r} after {self._last_t!r}", row=self._n + 1, column="timestamp_s"
+            )
+        self._last_t = t
+        x = float(x_px)
+        y = float(y_px)
+        c = float(confidence)
+        valid = x == x and y == y and c >= self._min_conf
+        if valid:
+            rx, ry, rz = self._ray(x, y)
+            valid = math.isfinite(rx)
+        else:
+            rx = ry = rz = math.nan
+        self._pending.append((t, x, y, rx, ry, rz))
+        self._n += 1
+        done = self._classifier.push(t, rx, ry, rz, valid)
+        if not done:
+            return _EMPTY_FIX
+        return self._feed(done)
+
+    def _feed(self, done: list) -> Fixations:
+        rows: list = []
+        post = self._post
+        pend = self._pending
+        for i, label in done:
+            t, x, y, rx, ry, rz = pend.popleft()
+            if label == NOISE:
+                x = y = rx = ry = rz = 0.0
+            r = post.push(i, t, label, x, y, rx, ry, rz)
+            if r:
+                rows.extend(r)
+        if not rows:
+            return _EMPTY_FIX
+        out = _fixations(rows, self._n_fix)
+        self._n_fix += len(rows)
+        return out
+
+    def flush(self) -> Fixations:
+        """End of stream: finish the samples still in the pipeline; return the last fixations."""
+        fix = self._feed(self._classifier.flush())
+        rows = self._post.flush()
+        if not rows:
+            return fix
+        last = _fixations(rows, self._n_fix)
+        self._n_fix += len(rows)
+        if len(fix) == 0:
+            return last
+        return Fixations(
+            np.concatenate([fix.start_s, last.start_s]),
+            np.concatenate([fix.end_s, last.end_s]),
+            np.concatenate([fix.x_px, last.x_px]),
+            np.concatenate([fix.y_px, last.y_px]),
+            {k: np.concatenate([fix.extra[k], last.extra[k]]) for k in fix.extra},
+        )
