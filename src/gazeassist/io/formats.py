@@ -201,3 +201,261 @@ def find_data_root(env: str = "GAZEASSIST_DATA") -> Path | None:
     repo = Path(__file__).resolve().parents[3]
     p = repo.parent / "shared" / "data"
     return p if p.is_dir() else None
+
+
+# ---------------------------------------------------------------------------- detection and dispatch
+def _canonical_gaze_file(path: Path) -> bool:
+    if path.suffix.lower() not in (".csv", ".tsv", ".parquet", ".pq"):
+        return False
+    if path.suffix.lower() in (".parquet", ".pq"):
+        try:
+            import pyarrow.parquet as pq
+
+            names = set(pq.read_schema(path).names)
+        except Exception:  # not a readable parquet file: not this format
+            return False
+    else:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            names = {c.strip() for c in fh.readline().replace("\t", ",").split(",")}
+    return {"timestamp_s", "x_px", "y_px", "confidence"} <= names
+
+
+def _read_canonical(path: Path, camera: CameraModel | None = None) -> Recording:
+    from gazeassist.io.canonical import read_gaze
+
+    return Recording(source=path, format="canonical", gaze=read_gaze(path), camera=camera, camera_source="given" if camera else "", meta={"clock": "as in file (s)"})
+
+
+def _reader(name: str) -> Callable[..., Recording]:
+    # Imported lazily: the vendor modules import this one for Recording and the helpers.
+    if name == "pupil_export":
+        from gazeassist.io.pupil_export import read_pupil_export as fn
+    elif name == "pupil_recording":
+        from gazeassist.io.pupil_recording import read_pupil_recording as fn
+    elif name == "neon_export":
+        from gazeassist.io.neon import read_neon_export as fn
+    elif name == "tobii_g2":
+        from gazeassist.io.tobii import read_tobii_g2 as fn
+    elif name == "tobii_g3":
+        from gazeassist.io.tobii import read_tobii_g3 as fn
+    elif name == "harmonic":
+        from gazeassist.io.harmonic import read_harmonic_run as fn
+    elif name == "canonical":
+        fn = _read_canonical
+    else:
+        raise GazeassistError(f"unknown format {name!r}; known formats: {', '.join(FORMATS)}", column="format")
+    return fn
+
+
+#: Format names and what they read.
+FORMATS = {
+    "pupil_recording": "Pupil Capture/Player raw recording folder (info.player.json, *.pldata)",
+    "pupil_export": "Pupil Player raw-data export folder (gaze_positions.csv ...)",
+    "neon_export": "Neon / Pupil Cloud timeseries export folder (gaze.csv with 'timestamp [ns]')",
+    "tobii_g2": "Tobii Pro Glasses 2 recording folder or livedata.json[.gz]",
+    "tobii_g3": "Tobii Pro Glasses 3 recording folder or gazedata[.gz]",
+    "harmonic": "HARMONIC dataset run folder (text_data/, stats/, processed/)",
+    "canonical": "canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet)",
+}
+
+
+def detect_format(path: str | Path) -> str:
+    """Name the format of a recording file or folder (a key of :data:`FORMATS`).
+
+    Raises :class:`GazeassistError` naming what was looked for when nothing matches.
+    """
+    from gazeassist.io.harmonic import is_harmonic_run
+    from gazeassist.io.neon import is_neon_export
+    from gazeassist.io.pupil_export import is_pupil_export
+    from gazeassist.io.pupil_recording import is_pupil_recording
+    from gazeassist.io.tobii import is_tobii_g2, is_tobii_g3
+
+    path = Path(path)
+    if not path.exists():
+        raise GazeassistError("recording not found", file=path)
+    if path.is_file():
+        if is_tobii_g2(path):
+            return "tobii_g2"
+        if is_tobii_g3(path):
+            return "tobii_g3"
+        if path.name == "info.player.json":
+            return "pupil_recording"
+        if _canonical_gaze_file(path):
+            return "canonical"
+        raise GazeassistError(
+            "unrecognised recording file: expected livedata.json[.gz] (Tobii G2), gazedata[.gz] (Tobii G3) or a "
+            "canonical gaze CSV/Parquet; pass a folder for Pupil, Neon and HARMONIC recordings",
+            file=path,
+        )
+    checks = (
+        ("pupil_recording", is_pupil_recording),
+        ("pupil_export", is_pupil_export),
+        ("neon_export", is_neon_export),
+        ("tobii_g3", is_tobii_g3),
+        ("tobii_g2", is_tobii_g2),
+        ("harmonic", is_harmonic_run),
+    )
+    for name, check in checks:
+        if check(path):
+            return name
+    raise GazeassistError(
+        "unrecognised recording folder: looked for info.player.json (Pupil recording), gaze_positions.csv "
+        "(Pupil export), gaze.csv with 'timestamp [ns]' (Neon), recording.g3/gazedata.gz (Tobii G3), "
+        "livedata.json[.gz] (Tobii G2), text_data/ada_joy.csv (HARMONIC)",
+        file=path,
+    )
+
+
+def read_recording(path: str | Path, *, format: str | None = None, camera: CameraModel | None = None) -> Recording:
+    """Read any supported recording; the format is detected unless given."""
+    path = Path(path)
+    name = format or detect_format(path)
+    fn = _reader(name)
+    if not path.exists():
+        raise GazeassistError("recording not found", file=path)
+    return fn(path, camera=camera)
+
+
+# ---------------------------------------------------------------------------- summary
+def summarize(rec: Recording, *, gap_s: float = 0.1, min_confidence: float = 0.6) -> dict:
+    """Facts about a recording for ``gazeassist info``.
+
+    Parameters
+    ----------
+    rec: the recording.
+    gap_s: a pause between consecutive gaze samples longer than this is a gap, seconds.
+    min_confidence: threshold for the "confident" share (Pupil's usual 0.6).
+
+    Returns
+    -------
+    dict with ``format, source, n_samples, start_s, end_s, duration_s, rate_hz`` (from the
+    median sample interval), ``confidence_mean, confidence_median, confident_fraction,
+    lost_fraction, n_gaps, longest_gap_s, gap_time_s``, the camera, counts of fixations,
+    blinks, joystick and robot rows, and, when the gaze carries ``gaze_point_3d``,
+    ``projection_residual_median_px`` / ``_max_px`` (gaze pixels vs the 3-D gaze point
+    projected through the camera).
+    """
+    out: dict = {"format": rec.format, "source": str(rec.source)}
+    g = rec.gaze
+    if g is not None and len(g):
+        t = g.timestamp_s
+        dt = np.diff(t)
+        med = float(np.median(dt)) if len(dt) else float("nan")
+        gaps = dt[dt > gap_s]
+        out.update(
+            n_samples=len(g),
+            start_s=float(t[0]),
+            end_s=float(t[-1]),
+            duration_s=float(t[-1] - t[0]),
+            rate_hz=float(1.0 / med) if med > 0 else float("nan"),
+            confidence_mean=float(np.mean(g.confidence)),
+            confidence_median=float(np.median(g.confidence)),
+            confident_fraction=float(np.mean(g.confidence >= min_confidence)),
+            lost_fraction=float(np.mean(g.lost)),
+            n_gaps=int(len(gaps)),
+            longest_gap_s=float(gaps.max()) if len(gaps) else 0.0,
+            gap_time_s=float(gaps.sum()),
+        )
+        if rec.camera is not None and all(f"gaze_point_3d_{a}_mm" in g.extra for a in "xyz"):
+            p3 = np.column_stack([np.asarray(g.extra[f"gaze_point_3d_{a}_mm"], dtype=float) for a in "xyz"])
+            res = np.linalg.norm(rec.camera.rays_to_pixels(p3) - g.xy_px, axis=1)
+            res = res[np.isfinite(res)]
+            if len(res):
+                out["projection_residual_median_px"] = float(np.median(res))
+                out["projection_residual_max_px"] = float(np.max(res))
+    else:
+        out["n_samples"] = 0
+    if rec.camera is not None:
+        c = rec.camera
+        out["camera"] = f"{c.width}x{c.height} {c.model} fx={c.fx:.1f} fy={c.fy:.1f} ({rec.camera_source})"
+    for name in ("fixations", "blinks", "joystick", "robot", "keypoints", "pupil"):
+        v = getattr(rec, name)
+        if v is not None:
+            out[f"n_{name}"] = len(v)
+    if rec.world_timestamps_s is not None:
+        out["n_world_frames"] = len(rec.world_timestamps_s)
+    for k, v in rec.tables.items():
+        out[f"n_{k}"] = len(v)
+    out["clock"] = rec.meta.get("clock", "")
+    return out
+
+
+# ---------------------------------------------------------------------------- convert
+def convert(rec: Recording, out_dir: str | Path, *, table_format: str = "csv") -> dict[str, Path]:
+    """Write a recording as canonical files in ``out_dir``.
+
+    Files (those the recording has): ``gaze``, ``fixations``, ``keypoints``, ``joystick``,
+    ``robot``, ``blinks``, ``pupil``, ``world_timestamps``, one per extra table (e.g.
+    ``goal_probabilities``), ``camera.json`` and ``recording.json`` (format, source, meta,
+    summary). ``table_format`` is ``csv`` or ``parquet``.
+
+    Returns
+    -------
+    dict name -> path written.
+    """
+    import json
+
+    from gazeassist.io.camera_files import save_camera
+    from gazeassist.io.canonical import write_fixations, write_gaze, write_joystick, write_keypoints, write_robot, write_table
+
+    if table_format not in ("csv", "parquet"):
+        raise GazeassistError(f"table format must be 'csv' or 'parquet', got {table_format!r}", column="format")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ext = "." + table_format
+    written: dict[str, Path] = {}
+    if rec.gaze is not None:
+        written["gaze"] = write_gaze(rec.gaze, out / f"gaze{ext}")
+    if rec.fixations is not None:
+        written["fixations"] = write_fixations(rec.fixations, out / f"fixations{ext}")
+    if rec.keypoints is not None:
+        written["keypoints"] = write_keypoints(rec.keypoints, out / f"keypoints{ext}")
+    if rec.joystick is not None:
+        written["joystick"] = write_joystick(rec.joystick, out / f"joystick{ext}")
+    if rec.robot is not None:
+        written["robot"] = write_robot(rec.robot, out / f"robot{ext}")
+    if rec.blinks is not None:
+        written["blinks"] = write_table(rec.blinks, out / f"blinks{ext}")
+    if rec.pupil is not None:
+        written["pupil"] = write_table(_plain(rec.pupil), out / f"pupil{ext}")
+    if rec.world_timestamps_s is not None:
+        written["world_timestamps"] = write_table(pd.DataFrame({"timestamp_s": rec.world_timestamps_s}), out / f"world_timestamps{ext}")
+    for name, table in rec.tables.items():
+        written[name] = write_table(_plain(table), out / f"{name}{ext}")
+    if rec.camera is not None:
+        written["camera"] = save_camera(rec.camera, out / "camera.json")
+    doc = {
+        "format": rec.format,
+        "source": str(rec.source),
+        "camera_source": rec.camera_source,
+        "meta": _jsonable(rec.meta),
+        "summary": _jsonable(summarize(rec)),
+        "files": {k: p.name for k, p in written.items()},
+    }
+    p = out / "recording.json"
+    p.write_text(json.dumps(doc, indent=2))
+    written["recording"] = p
+    return written
+
+
+def _plain(df: pd.DataFrame) -> pd.DataFrame:
+    """Object columns of mixed types as strings, so Parquet can store them."""
+    df = df.copy()
+    for c in df.columns:
+        if df[c].dtype == object:
+            df[c] = df[c].map(lambda v: v if v is None or isinstance(v, str) else str(v))
+    return df
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return None if not np.isfinite(v) else float(v)
+    if isinstance(v, (str, int, bool)) or v is None:
+        return v
+    return str(v)
