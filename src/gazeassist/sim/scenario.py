@@ -1,0 +1,392 @@
+"""Scenarios of the simulated eating task: TOML files shipped in ``gazeassist/sim/scenarios``.
+
+A scenario fixes the scene (table, plate, nominal morsel positions, optional obstacle), the
+arm's start pose, the user's head and world camera, and the ranges things are randomised
+over. It holds no random state: :class:`~gazeassist.sim.world.EatingWorld` draws the
+per-trial morsel positions and head sway from its seed.
+
+Every key has a default (the values of ``default.toml``), so a scenario file only states
+what differs. Unknown keys, values of the wrong shape, morsels off the plate or out of the
+arm's reach and an obstacle inside the table raise :class:`GazeassistError` naming the file
+and the key (``column`` = ``"section.key"``).
+
+Geometry is in the robot base frame, metres: z up, the table top at z = 0 (the arm's base
+stands on it; the table top is 0.75 m above the floor).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.sim import mico
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: Folder of the scenario files shipped with the package.
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+#: Height of the table top above the floor, m (the seed's setup).
+TABLE_HEIGHT_M = 0.75
+
+# Defaults, section -> key -> value. A file may override any of them and nothing else.
+_DEFAULTS: dict[str, dict[str, Any]] = {
+    "scenario": {"name": "default", "description": ""},
+    "table": {"size_m": [1.2, 1.3, 0.04], "center_xy_m": [0.0, -0.35]},
+    "plate": {"center_xy_m": [0.0, -0.45], "radius_m": 0.12, "height_m": 0.02},
+    "morsels": {
+        "nominal_xy_m": [[-0.05, -0.42], [0.05, -0.40], [0.0, -0.52]],
+        "radius_m": 0.015,
+        "randomize": True,
+        "placement_radius_m": 0.08,
+        "min_separation_m": 0.045,
+        "goal_height_m": 0.04,
+        "goal_yaw_deg": 90.0,
+    },
+    "obstacle": {"enabled": False, "center_m": [0.0, -0.25, 0.06], "size_m": [0.06, 0.06, 0.12]},
+    "robot": {"start_q_deg": [351.1, 230.0, 83.3, 230.5, 102.7, 290.6]},
+    "head": {
+        "position_m": [0.15, -0.95, 0.45],
+        "look_at_m": [-0.03, -0.38, 0.13],
+        "sway_m": 0.01,
+        "sway_deg": 1.5,
+        "sway_timescale_s": 2.0,
+    },
+    "camera": {
+        "width_px": 1280,
+        "height_px": 720,
+        "fx_px": 830.0,
+        "fy_px": 830.0,
+        "cx_px": 640.0,
+        "cy_px": 360.0,
+        "dist": [-0.12, 0.03, 0.0, 0.0, 0.0],
+    },
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One eating-task scene (base frame, metres; angles as named).
+
+    Attributes
+    ----------
+    name, description: identification.
+    source: the file it was read from (``None`` when built in code).
+    table_size_m: (3,) table top box: length x, depth y, thickness (top at z = 0).
+    table_center_xy_m: (2,) table top centre.
+    plate_center_m: (3,) plate centre on the table (z = 0).
+    plate_radius_m, plate_height_m: plate cylinder.
+    morsel_nominal_m: (3, 3) nominal morsel centres (resting on the plate).
+    morsel_radius_m: morsel sphere radius.
+    randomize_morsels: draw morsel positions per trial (uniform within
+        ``placement_radius_m`` of the plate centre, at least ``min_separation_m`` apart).
+    placement_radius_m, min_separation_m: randomisation ranges.
+    goal_height_m: the goal puts the fork tip this far above the morsel centre.
+    goal_yaw_deg: heading of the fork-down goal frame (its x axis, about world z).
+    obstacle_center_m, obstacle_size_m: (3,) box centre and full size, or ``None``.
+    start_q_deg: (6,) start ("ready") joint angles of a trial, Kinova angles, degrees.
+    head_position_m: (3,) nominal world-camera centre (the user's eyes).
+    head_look_at_m: (3,) point the camera looks at in the nominal pose.
+    head_sway_m, head_sway_deg: standard deviation of the smooth random head translation
+        (per axis) and rotation (per axis).
+    head_sway_timescale_s: correlation time of the sway.
+    camera_width_px, camera_height_px, camera_K, camera_dist: world-camera intrinsics.
+    """
+
+    name: str
+    description: str
+    source: Path | None
+    table_size_m: np.ndarray
+    table_center_xy_m: np.ndarray
+    plate_center_m: np.ndarray
+    plate_radius_m: float
+    plate_height_m: float
+    morsel_nominal_m: np.ndarray
+    morsel_radius_m: float
+    randomize_morsels: bool
+    placement_radius_m: float
+    min_separation_m: float
+    goal_height_m: float
+    goal_yaw_deg: float
+    obstacle_center_m: np.ndarray | None
+    obstacle_size_m: np.ndarray | None
+    start_q_deg: np.ndarray
+    head_position_m: np.ndarray
+    head_look_at_m: np.ndarray
+    head_sway_m: float
+    head_sway_deg: float
+    head_sway_timescale_s: float
+    camera_width_px: int
+    camera_height_px: int
+    camera_K: np.ndarray
+    camera_dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+
+    @property
+    def has_obstacle(self) -> bool:
+        return self.obstacle_center_m is not None
+
+    @property
+    def start_q_rad(self) -> np.ndarray:
+        return np.deg2rad(self.start_q_deg)
+
+    def goal_rotation(self) -> Rotation:
+        """Orientation of every goal: fork (tool z) pointing straight down, heading ``goal_yaw_deg``."""
+        down = Rotation.from_matrix(np.diag([1.0, -1.0, -1.0]))
+        return Rotation.from_euler("z", self.goal_yaw_deg, degrees=True) * down
+
+    def goal_position(self, morsel_center_m: np.ndarray) -> np.ndarray:
+        """Fork-tip goal above a morsel centre, m."""
+        return np.asarray(morsel_center_m, dtype=np.float64) + np.array([0.0, 0.0, self.goal_height_m])
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise GazeassistError("scenario file not found", file=p)
+        return p
+    shipped = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not shipped.exists():
+        raise GazeassistError(
+            f"unknown scenario '{name_or_path}' (shipped: {', '.join(list_scenarios())}; or give a .toml path)"
+        )
+    return shipped
+
+
+def load_scenario(name_or_path: str | Path = "default") -> Scenario:
+    """Read and check a scenario: a shipped name (``default``, ``obstacle``, ``stuck``) or a TOML path.
+
+    Raises
+    ------
+    GazeassistError
+        Unknown section or key, wrong value type/shape, morsels off the plate or out of
+        reach, obstacle inside the table or off it; the message names file and key.
+    """
+    path = _resolve(name_or_path)
+    try:
+        with open(path, "rb") as fh:
+            raw = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise GazeassistError(f"not valid TOML: {exc}", file=path) from None
+    return scenario_from_dict(raw, source=path)
+
+
+def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Scenario:
+    """Build and check a :class:`Scenario` from parsed TOML (see :func:`load_scenario`)."""
+    cfg = {sec: dict(vals) for sec, vals in _DEFAULTS.items()}
+    for sec, vals in raw.items():
+        if sec not in _DEFAULTS:
+            raise GazeassistError(
+                f"unknown section [{sec}] (known: {', '.join(_DEFAULTS)})", file=source, column=sec
+            )
+        if not isinstance(vals, dict):
+            raise GazeassistError(f"[{sec}] must be a table of keys", file=source, column=sec)
+        for key, val in vals.items():
+            if key not in _DEFAULTS[sec]:
+                raise GazeassistError(
+                    f"unknown key '{key}' in [{sec}] (known: {', '.join(_DEFAULTS[sec])})",
+                    file=source,
+                    column=f"{sec}.{key}",
+                )
+            cfg[sec][key] = val
+    # An [obstacle] section in a file switches the obstacle on unless it says otherwise.
+    if "obstacle" in raw and "enabled" not in raw["obstacle"]:
+        cfg["obstacle"]["enabled"] = True
+
+    def num(sec: str, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
+        v = cfg[sec][key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise GazeassistError(f"must be a number, got {v!r}", file=source, column=f"{sec}.{key}")
+        if positive and v <= 0:
+            raise GazeassistError(f"must be positive, got {v}", file=source, column=f"{sec}.{key}")
+        if nonneg and v < 0:
+            raise GazeassistError(f"must not be negative, got {v}", file=source, column=f"{sec}.{key}")
+        return float(v)
+
+    def vec(sec: str, key: str, shape: tuple[int, ...]) -> np.ndarray:
+        v = cfg[sec][key]
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != shape or not np.all(np.isfinite(a)):
+            raise GazeassistError(
+                f"must be {'x'.join(map(str, shape))} numbers, got {v!r}", file=source, column=f"{sec}.{key}"
+            )
+        return a
+
+    def flag(sec: str, key: str) -> bool:
+        v = cfg[sec][key]
+        if not isinstance(v, bool):
+            raise GazeassistError(f"must be true or false, got {v!r}", file=source, column=f"{sec}.{key}")
+        return v
+
+    def text(sec: str, key: str) -> str:
+        v = cfg[sec][key]
+        if not isinstance(v, str):
+            raise GazeassistError(f"must be a string, got {v!r}", file=source, column=f"{sec}.{key}")
+        return v
+
+    table_size = vec("table", "size_m", (3,))
+    if np.any(table_size <= 0):
+        raise GazeassistError("table sizes must be positive", file=source, column="table.size_m")
+    table_c = vec("table", "center_xy_m", (2,))
+    plate_xy = vec("plate", "center_xy_m", (2,))
+    plate_r = num("plate", "radius_m", positive=True)
+    plate_h = num("plate", "height_m", positive=True)
+    half = table_size[:2] / 2
+    if np.any(np.abs(plate_xy - table_c) + plate_r > half + 1e-9):
+        raise GazeassistError("the plate is not on the table", file=source, column="plate.center_xy_m")
+    morsel_r = num("morsels", "radius_m", positive=True)
+    nominal_xy = vec("morsels", "nominal_xy_m", (3, 2))
+    for j, xy in enumerate(nominal_xy):
+        if np.linalg.norm(xy - plate_xy) + morsel_r > plate_r + 1e-9:
+            raise GazeassistError(
+                f"morsel {j} at {xy.tolist()} is not on the plate (centre {plate_xy.tolist()}, radius {plate_r} m)",
+                file=source,
+                column="morsels.nominal_xy_m",
+            )
+    placement_r = num("morsels", "placement_radius_m", nonneg=True)
+    if placement_r + morsel_r > plate_r + 1e-9:
+        raise GazeassistError(
+            f"placement radius {placement_r} m plus morsel radius exceeds the plate radius {plate_r} m",
+            file=source,
+            column="morsels.placement_radius_m",
+        )
+    min_sep = num("morsels", "min_separation_m", nonneg=True)
+    randomize = flag("morsels", "randomize")
+    if randomize and min_sep > placement_r * np.sqrt(3) * 0.9:
+        raise GazeassistError(
+            f"{min_sep} m separation cannot be met for 3 morsels within {placement_r} m",
+            file=source,
+            column="morsels.min_separation_m",
+        )
+    morsel_z = plate_h + morsel_r
+    nominal = np.column_stack([nominal_xy, np.full(3, morsel_z)])
+
+    obstacle_c = obstacle_s = None
+    if flag("obstacle", "enabled"):
+        obstacle_c = vec("obstacle", "center_m", (3,))
+        obstacle_s = vec("obstacle", "size_m", (3,))
+        if np.any(obstacle_s <= 0):
+            raise GazeassistError("obstacle sizes must be positive", file=source, column="obstacle.size_m")
+        bottom = obstacle_c[2] - obstacle_s[2] / 2
+        if bottom < -1e-9:
+            raise GazeassistError(
+                f"obstacle reaches {bottom:.3f} m below the table top (z = 0): it is inside the table",
+                file=source,
+                column="obstacle.center_m",
+            )
+        if np.any(np.abs(obstacle_c[:2] - table_c) > half):
+            raise GazeassistError("obstacle centre is off the table", file=source, column="obstacle.center_m")
+        # Obstacle footprint against the plate (a circle): closest point of the box to the centre.
+        closest = np.clip(plate_xy, obstacle_c[:2] - obstacle_s[:2] / 2, obstacle_c[:2] + obstacle_s[:2] / 2)
+        if np.linalg.norm(closest - plate_xy) < plate_r and bottom < plate_h:
+            raise GazeassistError("obstacle overlaps the plate", file=source, column="obstacle.center_m")
+
+    start_q = vec("robot", "start_q_deg", (6,))
+    lim = np.rad2deg(mico.JOINT_LIMITS_RAD)
+    for i in range(6):
+        if not (lim[i, 0] <= start_q[i] <= lim[i, 1]):
+            raise GazeassistError(
+                f"joint_{i + 1} start angle {start_q[i]} deg is outside its limits {lim[i].tolist()} deg",
+                file=source,
+                column="robot.start_q_deg",
+            )
+    tip, _ = mico.tool_pose_fk(np.deg2rad(start_q))
+    if tip[2] <= 0:
+        raise GazeassistError("the start pose puts the fork into the table", file=source, column="robot.start_q_deg")
+
+    head_p = vec("head", "position_m", (3,))
+    look = vec("head", "look_at_m", (3,))
+    if np.linalg.norm(look - head_p) < 0.05:
+        raise GazeassistError("head look-at point coincides with the head", file=source, column="head.look_at_m")
+    K = np.array(
+        [
+            [num("camera", "fx_px", positive=True), 0.0, num("camera", "cx_px")],
+            [0.0, num("camera", "fy_px", positive=True), num("camera", "cy_px")],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    dist = np.asarray(cfg["camera"]["dist"], dtype=np.float64).ravel()
+    if dist.size not in (0, 4, 5, 8) or not np.all(np.isfinite(dist)):
+        raise GazeassistError("camera.dist takes 0, 4, 5 or 8 numbers", file=source, column="camera.dist")
+    w = num("camera", "width_px", positive=True)
+    h = num("camera", "height_px", positive=True)
+
+    sc = Scenario(
+        name=text("scenario", "name"),
+        description=text("scenario", "description"),
+        source=source,
+        table_size_m=table_size,
+        table_center_xy_m=table_c,
+        plate_center_m=np.array([plate_xy[0], plate_xy[1], 0.0]),
+        plate_radius_m=plate_r,
+        plate_height_m=plate_h,
+        morsel_nominal_m=nominal,
+        morsel_radius_m=morsel_r,
+        randomize_morsels=randomize,
+        placement_radius_m=placement_r,
+        min_separation_m=min_sep,
+        goal_height_m=num("morsels", "goal_height_m", positive=True),
+        goal_yaw_deg=num("morsels", "goal_yaw_deg"),
+        obstacle_center_m=obstacle_c,
+        obstacle_size_m=obstacle_s,
+        start_q_deg=start_q,
+        head_position_m=head_p,
+        head_look_at_m=look,
+        head_sway_m=num("head", "sway_m", nonneg=True),
+        head_sway_deg=num("head", "sway_deg", nonneg=True),
+        head_sway_timescale_s=num("head", "sway_timescale_s", positive=True),
+        camera_width_px=int(w),
+        camera_height_px=int(h),
+        camera_K=K,
+        camera_dist=dist,
+    )
+    _check_reach(sc, source)
+    return sc
+
+
+def reach_check_points(sc: Scenario) -> list[tuple[str, np.ndarray]]:
+    """(key, morsel centre) pairs whose goals must be reachable: nominal morsels, and the
+    rim of the placement disc when positions are randomised."""
+    pts = [("morsels.nominal_xy_m", p) for p in sc.morsel_nominal_m]
+    if sc.randomize_morsels and sc.placement_radius_m > 0:
+        z = sc.morsel_nominal_m[0, 2]
+        for ang in np.deg2rad([0.0, 90.0, 180.0, 270.0]):
+            xy = sc.plate_center_m[:2] + sc.placement_radius_m * np.array([np.cos(ang), np.sin(ang)])
+            pts.append(("morsels.placement_radius_m", np.array([xy[0], xy[1], z])))
+    return pts
+
+
+def _check_reach(sc: Scenario, source: Path | None) -> None:
+    """Every goal the scenario can produce must be reachable by the arm (IK from the start pose)."""
+    R = sc.goal_rotation()
+    q_start = sc.start_q_rad
+    # Solve the plate centre first, then each point from there: nearby goals converge fast.
+    q_c, ok_c = mico.solve_ik(sc.goal_position(sc.plate_center_m + [0, 0, sc.morsel_nominal_m[0, 2]]), R, q_start)
+    for key, p in reach_check_points(sc):
+        goal = sc.goal_position(p)
+        q, ok = mico.solve_ik(goal, R, q_c if ok_c else q_start)
+        if not ok:
+            q, ok = mico.solve_ik(goal, R, q_start)
+        if not ok:
+            raise GazeassistError(
+                f"a morsel at {np.round(p[:2], 3).tolist()} m is out of the arm's reach with the fork pointing down "
+                f"(goal {np.round(goal, 3).tolist()} m)",
+                file=source,
+                column=key,
+            )

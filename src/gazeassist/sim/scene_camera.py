@@ -1,0 +1,136 @@
+"""The user's head-mounted world camera: intrinsics, head pose with sway, projection.
+
+The camera sits at the user's eyes (a Pupil Core-like 1280x720 world camera) and looks at
+the plate. The head is not still: it sways smoothly by a few millimetres to centimetres and
+a degree or two, like a seated person's head. The sway is a sum of sinusoids with random
+frequencies and phases drawn from a seed, so ``pose(t)`` is a pure function of time that
+can be asked at any rate (120 Hz gaze, 30 Hz keypoints) and gives the same answer twice.
+
+Frames: the camera frame has x right, y down, z forward (DESIGN.md); the pose is the
+camera centre in the base frame and the camera->base rotation (``p_base = R @ p_cam + c``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gazeassist.base.camera import CameraModel
+
+#: Number of sinusoids summed per sway coordinate.
+_N_SINES = 3
+
+
+def look_at_rotation(eye_m: np.ndarray, target_m: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> Rotation:
+    """Camera->base rotation of a camera at ``eye_m`` looking at ``target_m`` with the image upright.
+
+    Camera axes: z toward the target, x to the right (``z x up``), y down (``z x x``).
+    """
+    f = np.asarray(target_m, dtype=np.float64) - np.asarray(eye_m, dtype=np.float64)
+    f = f / np.linalg.norm(f)
+    right = np.cross(f, up)
+    if np.linalg.norm(right) < 1e-9:
+        raise ValueError("camera looks straight along the up vector; the roll is undefined")
+    right /= np.linalg.norm(right)
+    down = np.cross(f, right)
+    return Rotation.from_matrix(np.column_stack([right, down, f]))
+
+
+class HeadCamera:
+    """World camera on a swaying head.
+
+    Parameters
+    ----------
+    camera: intrinsics.
+    position_m: (3,) nominal camera centre, base frame.
+    look_at_m: (3,) point the nominal camera looks at.
+    sway_m: standard deviation of the head translation per axis, m.
+    sway_deg: standard deviation of the head rotation per axis (camera frame), degrees.
+    sway_timescale_s: typical period / (2 pi) of the sway, s.
+    seed: sway draw.
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        position_m: np.ndarray,
+        look_at_m: np.ndarray,
+        *,
+        sway_m: float = 0.01,
+        sway_deg: float = 1.5,
+        sway_timescale_s: float = 2.0,
+        seed: int = 0,
+    ) -> None:
+        self.camera = camera
+        self.position_m = np.asarray(position_m, dtype=np.float64)
+        self.look_at_m = np.asarray(look_at_m, dtype=np.float64)
+        self.nominal_rotation = look_at_rotation(self.position_m, self.look_at_m)
+        self.sway_m = float(sway_m)
+        self.sway_deg = float(sway_deg)
+        self.sway_timescale_s = float(sway_timescale_s)
+        # Field of view in normalised (undistorted) coordinates, from the image corners,
+        # with 5 % slack for the curvature of the distorted image border.
+        corners = camera.pixels_to_rays(np.array([[0.0, 0.0], [camera.width, camera.height]], dtype=np.float64))
+        self._fov_lo = 1.05 * corners[0, :2] / corners[0, 2]
+        self._fov_hi = 1.05 * corners[1, :2] / corners[1, 2]
+        self.reseed(seed)
+
+    def reseed(self, seed: int) -> None:
+        """Draw a new sway (frequencies, phases, amplitudes) from ``seed``."""
+        rng = np.random.default_rng([int(seed), 0x4EAD])
+        # Six coordinates (3 translation, 3 rotation) x N sinusoids. Angular frequencies
+        # around 1/timescale (0.4x .. 1.6x); amplitudes so that each coordinate's standard
+        # deviation is the configured one (a sinusoid of amplitude A has std A/sqrt 2).
+        self._omega = rng.uniform(0.4, 1.6, size=(6, _N_SINES)) / self.sway_timescale_s
+        self._phase = rng.uniform(0.0, 2 * np.pi, size=(6, _N_SINES))
+        weights = rng.uniform(0.5, 1.0, size=(6, _N_SINES))
+        weights /= np.sqrt(np.sum(weights**2, axis=1, keepdims=True) / 2.0)
+        std = np.array([self.sway_m] * 3 + [np.deg2rad(self.sway_deg)] * 3)
+        self._amp = weights * std[:, None]
+
+    def _sway(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        # (n, 6): sum over sinusoids.
+        return np.einsum("ck,nck->nc", self._amp, np.sin(self._omega[None] * t[:, None, None] + self._phase[None]))
+
+    def pose(self, t_s: float) -> tuple[np.ndarray, Rotation]:
+        """Camera centre (3,) in the base frame (m) and the camera->base rotation at ``t_s``."""
+        s = self._sway(t_s)[0]
+        return self.position_m + s[:3], self.nominal_rotation * Rotation.from_rotvec(s[3:])
+
+    def poses(self, t_s: np.ndarray) -> tuple[np.ndarray, Rotation]:
+        """Vectorised :meth:`pose`: centres (n, 3) and a stack of n rotations."""
+        s = self._sway(t_s)
+        return self.position_m + s[:, :3], self.nominal_rotation * Rotation.from_rotvec(s[:, 3:])
+
+    def project(self, points_m: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels of base-frame points at time ``t_s`` and whether each is in front and in the image.
+
+        Parameters
+        ----------
+        points_m: (n, 3) base-frame points, m.
+        t_s: time, s (head pose).
+
+        Returns
+        -------
+        (xy_px (n, 2), in_view (n,) bool). Points behind the camera give NaN pixels.
+        """
+        c, R = self.pose(t_s)
+        return self.project_from(points_m, c, R)
+
+    def project_from(self, points_m: np.ndarray, center_m: np.ndarray, R_cam_to_base: Rotation) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`project` for a given camera pose."""
+        p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
+        p_cam = (p - center_m) @ R_cam_to_base.as_matrix()  # = R^T (p - c), row-wise
+        xy = self.camera.rays_to_pixels(p_cam)
+        front = p_cam[:, 2] > 1e-6
+        ok = front & np.all(np.isfinite(xy), axis=1)
+        inside = np.zeros(len(p), dtype=bool)
+        if ok.any():
+            inside[ok] = self.camera.in_image(xy[ok])
+        # Strong radial distortion can fold far off-axis points back into the image; only
+        # points whose undistorted direction lies within the image's field of view count.
+        if ok.any() and np.any(self.camera.dist):
+            norm = p_cam[ok, :2] / p_cam[ok, 2:3]
+            inside[ok] &= np.all((norm >= self._fov_lo) & (norm <= self._fov_hi), axis=1)
+        return xy, inside

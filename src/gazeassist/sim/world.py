@@ -1,0 +1,447 @@
+"""The simulated eating world: the Mico arm, table, plate, morsels, obstacle and the user's head camera.
+
+:class:`EatingWorld` consumes end-effector twists (from the modal joystick, possibly
+blended by assistance) and produces the robot state, collision and "stuck" flags, goal
+errors and the scene keypoints as the user's world camera sees them.
+
+Simulation is kinematic: a twist becomes joint velocities by damped least squares
+(:mod:`gazeassist.sim.control`), which are integrated over the step. The Mico's own
+velocity controller tracks joint velocities, so this is what the arm does (minus its
+acceleration limits), and it is stable and fast: one step is a handful of MuJoCo
+position-stage calls (kinematics, com positions, collision) and a 6x6 solve.
+
+Collisions: a step whose new configuration penetrates the table, the plate, the obstacle
+or another part of the arm deeper than the configuration before is not taken (the arm
+stops at the surface, as the real arm's collision stop would); the step reports
+``collision`` and what it hit. A step is ``stuck`` when a non-zero command makes less
+than half of the commanded progress: blocked by a contact, a joint held at its position
+limit, or the command lying (nearly) in the directions a singular arm cannot move in.
+``stuck_joint`` names the joint responsible (a keypoint name, see :attr:`StepInfo`).
+
+Frames: robot base frame, metres, z up; the table top is at z = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import GazeassistError
+from gazeassist.sim import mico
+from gazeassist.sim.control import DLSController, DLSResult
+from gazeassist.sim.scenario import Scenario
+from gazeassist.sim.scene_camera import HeadCamera
+
+#: A goal counts as reached within this distance (Javdani's value), m.
+GOAL_TOLERANCE_M = 0.01
+#: ... and this angle, rad.
+GOAL_TOLERANCE_RAD = np.pi / 48
+#: Commands whose gain-weighted norm is below this share of full deflection are "no command".
+_MIN_COMMAND = 0.05
+#: A step is stuck when less than this share of the commanded motion is realised.
+_STUCK_PROGRESS = 0.5
+#: Penetration increase (m) tolerated before a step counts as driving into a contact.
+_PENETRATION_SLACK_M = 1e-5
+#: How far short of an arm keypoint a ray may hit the arm and the point still count as
+#: visible (the keypoint lies inside its link's capsule), m.
+_ARM_KEYPOINT_TOLERANCE_M = 0.06
+#: Same for points that are not on the arm (morsels, obstacle) and the fork tip, m.
+_POINT_TOLERANCE_M = 0.01
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What happened in one :meth:`EatingWorld.step`.
+
+    Attributes
+    ----------
+    collision: the commanded motion ran into something (the step was not taken).
+    contact_with: names of what the arm touched: ``table``, ``plate``, ``obstacle``, or
+        ``self`` for arm-arm contact; sorted, no duplicates.
+    stuck: a non-zero command achieved less than half of the commanded progress.
+    stuck_joint: keypoint name of the responsible joint when stuck: ``joint_k`` for a joint
+        held at its limit, the lowest joint whose link is in contact, or the joint whose
+        motion would most relieve a singularity; ``end_effector`` when the hand or the
+        fork is in contact; ``None`` when not stuck.
+    manipulability: Yoshikawa manipulability ``sqrt(det(J J^T))`` at the start of the step.
+    joint_limited: names of joints clamped at a position limit this step.
+    progress: share of the commanded (gain-weighted) twist realised; ``nan`` for no command.
+    """
+
+    collision: bool
+    contact_with: tuple[str, ...]
+    stuck: bool
+    stuck_joint: str | None
+    manipulability: float
+    joint_limited: tuple[str, ...]
+    progress: float = float("nan")
+
+
+#: Weights that make a twist's norm "share of full joystick deflection".
+_GAIN_WEIGHTS = np.array([1 / 0.2] * 3 + [1 / 0.4] * 3)
+
+
+class EatingWorld:
+    """The simulated eating task (seed Sec. 3.2.2).
+
+    Parameters
+    ----------
+    scenario: scene description (:func:`gazeassist.sim.scenario.load_scenario`).
+    seed: draws the morsel positions (when the scenario randomises them) and the head sway.
+
+    Raises
+    ------
+    GazeassistError
+        The scenario's start pose collides with the scene.
+    """
+
+    def __init__(self, scenario: Scenario, *, seed: int = 0) -> None:
+        self.scenario = scenario
+        self.camera: CameraModel = CameraModel(
+            scenario.camera_width_px, scenario.camera_height_px, scenario.camera_K, scenario.camera_dist
+        )
+        self._head = HeadCamera(
+            self.camera,
+            scenario.head_position_m,
+            scenario.head_look_at_m,
+            sway_m=scenario.head_sway_m,
+            sway_deg=scenario.head_sway_deg,
+            sway_timescale_s=scenario.head_sway_timescale_s,
+            seed=seed,
+        )
+        geometry = mico.SceneGeometry(
+            table_size_m=tuple(scenario.table_size_m),
+            table_center_xy_m=tuple(scenario.table_center_xy_m),
+            plate_center_m=tuple(scenario.plate_center_m),
+            plate_radius_m=scenario.plate_radius_m,
+            plate_height_m=scenario.plate_height_m,
+            morsel_radius_m=scenario.morsel_radius_m,
+            morsel_positions_m=tuple(tuple(p) for p in scenario.morsel_nominal_m),
+            obstacle_center_m=None if scenario.obstacle_center_m is None else tuple(scenario.obstacle_center_m),
+            obstacle_size_m=None if scenario.obstacle_size_m is None else tuple(scenario.obstacle_size_m),
+            head_position_m=tuple(scenario.head_position_m),
+        )
+        self.model = mujoco.MjModel.from_xml_string(mico.build_mjcf(geometry))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._site_tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "fork_tip")
+        self._site_ee = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "frame_6")
+        self._site_frames = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"frame_{i}") for i in range(7)]
+        self._site_kp = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"kp_joint_{i}") for i in range(1, 7)]
+        self._link_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link_{i}") for i in range(1, 7)]
+        self._body_to_joint = {b: i for i, b in enumerate(self._link_bodies)}
+        self._hand_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("hand", "fork", "tines")}
+        self._arm_geoms = np.array([m.geom_bodyid[g] in self._body_to_joint for g in range(m.ngeom)])
+        self._geom_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}" for g in range(m.ngeom)]
+        self._mocap = [int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"morsel_{j}")]) for j in range(3)]
+        # Ray casts for occlusion only see the arm (geom group 1).
+        self._arm_group = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)
+        self._ray_geomid = np.zeros(1, dtype=np.int32)
+        self.controller = DLSController(mico.JOINT_LIMITS_RAD, mico.JOINT_VEL_LIMITS_RAD_S)
+        self._jacp = np.zeros((3, m.nv))
+        self._jacr = np.zeros((3, m.nv))
+        self.morsel_names: list[str] = [f"morsel_{j}" for j in range(3)]
+        self._seed = int(seed)
+        self._morsels = scenario.morsel_nominal_m.copy()
+        self.reset(seed)
+        contacts = self._contacts()
+        if contacts[0]:
+            raise GazeassistError(
+                f"the start pose touches {', '.join(contacts[1])}",
+                file=scenario.source,
+                column="robot.start_q_deg",
+            )
+
+    # ------------------------------------------------------------------ state
+    def reset(self, seed: int | None = None) -> None:
+        """Back to the start pose at t = 0; with a ``seed``, draw new morsel positions and head sway."""
+        if seed is not None:
+            self._seed = int(seed)
+            self._head.reseed(self._seed)
+            self._morsels = self._draw_morsels(self._seed)
+            for j, mid in enumerate(self._mocap):
+                self.data.mocap_pos[mid] = self._morsels[j]
+        self.time_s = 0.0
+        self.data.qpos[:] = self.scenario.start_q_rad
+        self.data.qvel[:] = 0.0
+        self._update_kinematics()
+        self._last_qdot = np.zeros(6)
+
+    @property
+    def seed(self) -> int:
+        return self._seed
+
+    def _draw_morsels(self, seed: int) -> np.ndarray:
+        sc = self.scenario
+        if not sc.randomize_morsels or sc.placement_radius_m <= 0:
+            return sc.morsel_nominal_m.copy()
+        rng = np.random.default_rng([seed, 0x5EED])
+        z = sc.morsel_nominal_m[0, 2]
+        centre = sc.plate_center_m[:2]
+        for _ in range(1000):
+            r = sc.placement_radius_m * np.sqrt(rng.uniform(size=3))
+            a = rng.uniform(0, 2 * np.pi, size=3)
+            xy = centre + np.column_stack([r * np.cos(a), r * np.sin(a)])
+            d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(3)
+            if d.min() >= sc.min_separation_m:
+                return np.column_stack([xy, np.full(3, z)])
+        raise GazeassistError(  # pragma: no cover - the scenario check makes this unreachable
+            "could not place 3 morsels apart", file=sc.source, column="morsels.min_separation_m"
+        )
+
+    def _update_kinematics(self) -> None:
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    @property
+    def q_rad(self) -> np.ndarray:
+        """(6,) joint angles (Kinova convention), rad."""
+        return self.data.qpos[:6].copy()
+
+    def set_q(self, q_rad: np.ndarray) -> None:
+        """Put the arm in a configuration (tests, scenario setup). Time is unchanged."""
+        self.data.qpos[:6] = np.asarray(q_rad, dtype=np.float64)
+        self._update_kinematics()
+
+    @property
+    def morsel_positions_m(self) -> np.ndarray:
+        """(3, 3) morsel centres of this trial, m."""
+        return self._morsels.copy()
+
+    def jacobian(self) -> np.ndarray:
+        """(6, 6) fork-tip Jacobian (linear rows, then angular), base frame, from MuJoCo."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._site_tip)
+        return np.vstack([self._jacp[:, :6], self._jacr[:, :6]])
+
+    # ------------------------------------------------------------------ contacts
+    def _contacts(self) -> tuple[bool, tuple[str, ...], float, set[int]]:
+        """Run collision detection at the current configuration.
+
+        Returns (any contact, sorted names of what the arm touches, total penetration m,
+        set of joint indices whose links are in contact; 6 = hand/fork).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_collision(m, d)
+        n = d.ncon
+        if n == 0:
+            return False, (), 0.0, set()
+        names: set[str] = set()
+        joints: set[int] = set()
+        depth = 0.0
+        for i in range(n):
+            c = d.contact[i]
+            if c.dist >= 0:
+                continue
+            g1, g2 = int(c.geom1), int(c.geom2)
+            a1, a2 = self._arm_geoms[g1], self._arm_geoms[g2]
+            if a1 and a2:
+                names.add("self")
+            else:
+                other = g2 if a1 else g1
+                names.add(self._geom_names[other])
+            for g, is_arm in ((g1, a1), (g2, a2)):
+                if is_arm:
+                    joints.add(6 if g in self._hand_geoms else self._body_to_joint[int(m.geom_bodyid[g])])
+            depth += -float(c.dist)
+        return bool(names), tuple(sorted(names)), depth, joints
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, twist: np.ndarray, dt_s: float) -> StepInfo:
+        """Move the arm for ``dt_s`` seconds under a commanded fork-tip twist.
+
+        Parameters
+        ----------
+        twist: (6,) ``[vx, vy, vz, wx, wy, wz]``, base frame, about the fork tip (m/s, rad/s).
+        dt_s: step length, s (> 0).
+        """
+        if not dt_s > 0:
+            raise ValueError(f"dt_s must be positive, got {dt_s}")
+        t = np.asarray(twist, dtype=np.float64).reshape(6)
+        if not np.all(np.isfinite(t)):
+            raise ValueError(f"twist must be finite, got {t}")
+        d = self.data
+        q0 = d.qpos[:6].copy()
+        J = self.jacobian()
+        res: DLSResult = self.controller.solve(J, t, q0, dt_s)
+        command = float(np.linalg.norm(t * _GAIN_WEIGHTS))
+        commanded = command > _MIN_COMMAND
+        limited = tuple(mico.JOINT_NAMES[k] for k in res.limited_joints)
+
+        _, _, depth0, _ = self._contacts() if self._in_contact_before else (False, (), 0.0, set())
+        q1 = q0 + res.qdot_rad_s * dt_s
+        lo, hi = mico.JOINT_LIMITS_RAD[:, 0], mico.JOINT_LIMITS_RAD[:, 1]
+        q1 = np.clip(q1, lo, hi)
+        d.qpos[:6] = q1
+        self._update_kinematics()
+        hit, names, depth1, contact_joints = self._contacts()
+        collision = hit and depth1 > depth0 + _PENETRATION_SLACK_M
+        if collision:
+            d.qpos[:6] = q0
+            self._update_kinematics()
+            self._last_qdot = np.zeros(6)
+            progress = 0.0 if commanded else float("nan")
+        else:
+            self._last_qdot = res.qdot_rad_s
+            progress = res.direction_progress if commanded else float("nan")
+        self._in_contact_before = hit and not collision
+        self.time_s += dt_s
+
+        stuck = bool(commanded and (collision or progress < _STUCK_PROGRESS))
+        stuck_joint = None
+        if stuck:
+            if collision:
+                arm = sorted(contact_joints)
+                stuck_joint = "end_effector" if arm and arm[0] == 6 else (mico.JOINT_NAMES[arm[0]] if arm else None)
+            elif res.limited_joints:
+                stuck_joint = mico.JOINT_NAMES[res.limited_joints[0]]
+            else:
+                stuck_joint = mico.JOINT_NAMES[self._singular_joint(q0)]
+        return StepInfo(
+            collision=bool(collision),
+            contact_with=names if collision else (),
+            stuck=stuck,
+            stuck_joint=stuck_joint,
+            manipulability=res.manipulability,
+            joint_limited=limited,
+            progress=progress,
+        )
+
+    _in_contact_before = False
+
+    @staticmethod
+    def _singular_joint(q: np.ndarray, eps_rad: float = 1e-3) -> int:
+        """The joint whose motion most raises the manipulability (the one "at" the singularity)."""
+        base = abs(np.linalg.det(mico.tool_jacobian_fk(q)[1]))
+        gains = np.zeros(6)
+        for i in range(6):
+            dq = np.zeros(6)
+            dq[i] = eps_rad
+            up = abs(np.linalg.det(mico.tool_jacobian_fk(q + dq)[1]))
+            down = abs(np.linalg.det(mico.tool_jacobian_fk(q - dq)[1]))
+            gains[i] = max(up, down) - base
+        return int(np.argmax(gains))
+
+    # ------------------------------------------------------------------ poses
+    def tool_pose(self) -> tuple[np.ndarray, Rotation]:
+        """Fork-tip position (3,) in m and tool orientation (z axis = fork direction), base frame."""
+        d = self.data
+        return d.site_xpos[self._site_tip].copy(), Rotation.from_matrix(d.site_xmat[self._site_tip].reshape(3, 3))
+
+    def ee_rotation(self) -> Rotation:
+        """End-effector (DH frame 6) orientation, base frame: the frame the modal mode 2 rotates in."""
+        return Rotation.from_matrix(self.data.site_xmat[self._site_ee].reshape(3, 3))
+
+    def ee_position(self) -> np.ndarray:
+        """End-effector (DH frame 6) origin, base frame, m."""
+        return self.data.site_xpos[self._site_ee].copy()
+
+    def keypoints_world(self) -> dict[str, np.ndarray]:
+        """3-D keypoints (base frame, m).
+
+        ``joint_1`` .. ``joint_6``: the joints as one sees them, i.e. the actuator centres
+        on each joint's axis (joint 1: top of the base; 2: shoulder; 3: elbow; 4, 5, 6:
+        the wrist actuators); ``end_effector``: the hand centre (DH frame 6 origin);
+        ``fork_tip``; ``morsel_0`` .. ``morsel_2`` (centres); ``obstacle`` (box centre),
+        only when the scenario has one.
+        """
+        d = self.data
+        out = {mico.JOINT_NAMES[i]: d.site_xpos[self._site_kp[i]].copy() for i in range(6)}
+        out["end_effector"] = d.site_xpos[self._site_ee].copy()
+        out["fork_tip"] = d.site_xpos[self._site_tip].copy()
+        for j, name in enumerate(self.morsel_names):
+            out[name] = self._morsels[j].copy()
+        if self.scenario.obstacle_center_m is not None:
+            out["obstacle"] = np.asarray(self.scenario.obstacle_center_m, dtype=np.float64).copy()
+        return out
+
+    @property
+    def keypoint_names(self) -> list[str]:
+        """Names of :meth:`keypoints_world`, in order."""
+        names = [*mico.JOINT_NAMES, "end_effector", "fork_tip", *self.morsel_names]
+        return names + (["obstacle"] if self.scenario.obstacle_center_m is not None else [])
+
+    # ------------------------------------------------------------------ goals
+    def goal_pose(self, name: str) -> tuple[np.ndarray, Rotation]:
+        """Goal for a morsel: fork tip ``goal_height_m`` above its centre, fork pointing down."""
+        if name not in self.morsel_names:
+            raise KeyError(f"unknown morsel '{name}' (have {self.morsel_names})")
+        j = self.morsel_names.index(name)
+        return self.scenario.goal_position(self._morsels[j]), self.scenario.goal_rotation()
+
+    def goal_error(self, name: str) -> tuple[float, float]:
+        """(position error m, rotation angle error rad) of the tool to a morsel's goal."""
+        p_goal, R_goal = self.goal_pose(name)
+        p, R = self.tool_pose()
+        return float(np.linalg.norm(p - p_goal)), float((R_goal.inv() * R).magnitude())
+
+    def goal_reached(self, name: str) -> bool:
+        """Tool within 1 cm and pi/48 of the morsel's goal."""
+        e_p, e_r = self.goal_error(name)
+        return e_p <= GOAL_TOLERANCE_M and e_r <= GOAL_TOLERANCE_RAD
+
+    # ------------------------------------------------------------------ camera
+    def head_pose(self, t_s: float) -> tuple[np.ndarray, Rotation]:
+        """Camera centre (3,) in m and camera->base rotation at time ``t_s`` (head sway)."""
+        return self._head.pose(t_s)
+
+    @property
+    def head_camera(self) -> HeadCamera:
+        return self._head
+
+    def project(self, points_world: np.ndarray, t_s: float, *, arm_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Project base-frame points into the world camera at time ``t_s``.
+
+        Parameters
+        ----------
+        points_world: (n, 3) points, m.
+        t_s: time for the head pose, s. Occlusion uses the arm's current configuration.
+        arm_points: (n,) bool, points that lie on the arm (their own link does not hide
+            them); default all False.
+
+        Returns
+        -------
+        (xy_px (n, 2), visible (n,) bool): visible = in front of the camera, inside the
+        image and not hidden behind the arm.
+        """
+        p = np.atleast_2d(np.asarray(points_world, dtype=np.float64))
+        c, R = self._head.pose(t_s)
+        xy, visible = self._head.project_from(p, c, R)
+        on_arm = np.zeros(len(p), dtype=bool) if arm_points is None else np.asarray(arm_points, dtype=bool)
+        for i in np.flatnonzero(visible):
+            v = p[i] - c
+            dist = float(np.linalg.norm(v))
+            hit = mujoco.mj_ray(self.model, self.data, c, v / dist, self._arm_group, 1, -1, self._ray_geomid)
+            tol = _ARM_KEYPOINT_TOLERANCE_M if on_arm[i] else _POINT_TOLERANCE_M
+            if hit >= 0 and hit < dist - tol:
+                visible[i] = False
+        return xy, visible
+
+    def keypoints_image(self, t_s: float | None = None) -> dict[str, tuple[np.ndarray, bool]]:
+        """Every keypoint's pixel position (2,) and visibility at ``t_s`` (default: now)."""
+        t = self.time_s if t_s is None else float(t_s)
+        kp = self.keypoints_world()
+        names = list(kp)
+        pts = np.array([kp[n] for n in names])
+        on_arm = np.array([n.startswith("joint_") or n == "end_effector" for n in names])
+        xy, vis = self.project(pts, t, arm_points=on_arm)
+        return {n: (xy[i], bool(vis[i])) for i, n in enumerate(names)}
+
+    # ------------------------------------------------------------------ logs
+    def robot_state(self) -> dict:
+        """Current state for a :class:`gazeassist.base.types.RobotLog` row.
+
+        Keys: ``timestamp_s``, ``q_rad`` (6,), ``ee_pos_m`` (3,) fork-tip position,
+        ``ee_quat_xyzw`` (4,) tool orientation, ``qdot_rad_s`` (6,) last joint velocities.
+        """
+        p, R = self.tool_pose()
+        return {
+            "timestamp_s": self.time_s,
+            "q_rad": self.q_rad,
+            "ee_pos_m": p,
+            "ee_quat_xyzw": R.as_quat(),
+            "qdot_rad_s": self._last_qdot.copy(),
+        }
