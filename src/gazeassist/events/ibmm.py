@@ -63,7 +63,7 @@ class IBMMDetector(VelocityThresholdDetector):
         calibration segment); None: on all of it.
     max_fit_samples : int, default 200000
         At most this many velocity samples (evenly spaced) are used for the fit.
-    min_threshold_deg_s, max_threshold_deg_s : float, default 20.0 and 300.0
+    min_threshold_deg_s, max_threshold_deg_s : float, default 40.0 and 300.0
         The learned threshold is clipped to this range, deg/s.
     savgol_window_s : float or None, default 0.02
         Smoothing window, seconds (see :class:`~gazeassist.events.ivt.VelocityThresholdDetector`).
@@ -79,7 +79,7 @@ class IBMMDetector(VelocityThresholdDetector):
         log_velocity: bool = True,
         fit_window_s: float | None = None,
         max_fit_samples: int = 200_000,
-        min_threshold_deg_s: float = 20.0,
+        min_threshold_deg_s: float = 40.0,
         max_threshold_deg_s: float = 300.0,
         savgol_window_s: float | None = 0.02,
         random_state: int = 0,
@@ -140,7 +140,14 @@ class IBMMDetector(VelocityThresholdDetector):
             if len(v) > self.max_fit_samples:
                 v = v[np.linspace(0, len(v) - 1, self.max_fit_samples).astype(np.int64)]
             f = self._feature(v).reshape(-1, 1)
-            gm = GaussianMixture(n_components=2, covariance_type="full", random_state=self.random_state, max_iter=200, reg_covar=1e-6)
+            # Start the slow component at the median and the fast one in the top tail:
+            # saccades are a small minority of samples, and k-means initialisation tends
+            # to split the fixation hump instead.
+            init = np.percentile(f, [50.0, 98.0]).reshape(-1, 1)
+            gm = GaussianMixture(
+                n_components=2, covariance_type="full", means_init=init, random_state=self.random_state,
+                max_iter=200, reg_covar=1e-6,
+            )
             gm.fit(f)
             order = np.argsort(gm.means_.ravel())
             means = gm.means_.ravel()[order]

@@ -7,7 +7,10 @@ confidence, or no velocity). These rules then turn runs of labels into fixations
    contribute a position, and no velocity or dispersion is computed across them.
 2. **Saccade holes (ABA).** A fixation run no longer than ``max_hole_s`` that directly
    follows a saccade is part of that saccade (a velocity dip inside a saccade).
-3. **Merging fragments.** Two consecutive fixation runs become one fixation when what lies
+3. **Blink edges.** A saccade run that touches lost data (a noise run or a time jump
+   right before or after it) is noise: the tracker's last and first samples around a
+   blink or loss are wild, not saccades (human coders label them blink).
+4. **Merging fragments.** Two consecutive fixation runs become one fixation when what lies
    between them is only noise and at most ``max_hole_s`` of saccade samples (a noise
    spike), the time from the end of the first to the start of the second is at most
    ``max_gap_s``, and the mean gaze direction over the last ``merge_window_s`` of the first
@@ -15,19 +18,19 @@ confidence, or no velocity). These rules then turn runs of labels into fixations
    Absorbed saccade samples become fixation samples; noise samples stay noise (they carry
    no position) but lie inside the fixation's interval. So a fixation never spans a gap
    (blink, tracking loss, dropped frames) longer than ``max_gap_s``.
-4. **Maximum duration.** A fixation is cut as soon as it would last longer than
+5. **Maximum duration.** A fixation is cut as soon as it would last longer than
    ``max_duration_s`` (greedy, as ibmmpy): the first sample beyond starts a new fixation.
    Cutting greedily keeps the streaming delay bounded.
-5. **Minimum duration.** A fixation (or piece) shorter than ``min_duration_s`` is dropped;
+6. **Minimum duration.** A fixation (or piece) shorter than ``min_duration_s`` is dropped;
    its samples become noise (neither fixation nor saccade: typically post-saccadic
    oscillation or an unstable stretch).
 
-Durations of runs (rules 2, 3) count samples times the nominal sample period; durations of
-fixations (4, 5) are ``end_s - start_s`` (timestamps of the first and last sample).
+Durations of runs (rules 2, 4) count samples times the nominal sample period; durations of
+fixations (5, 6) are ``end_s - start_s`` (timestamps of the first and last sample).
 
 Smooth pursuit and VOR are fixations here: their velocity is low compared with saccades
 and they keep one object on the fovea, which is what the labeling layer needs (the seed's
-choice). Rule 4 keeps a long pursuit from smearing into one huge fixation.
+choice). Rule 5 keeps a long pursuit from smearing into one huge fixation.
 
 Two drivers apply the same rules: :func:`postprocess` (vectorised over whole arrays, for
 batch) and :class:`PostProcessStream` (one sample at a time, plain Python floats, emits a
@@ -112,8 +115,13 @@ def is_saccade_dip(n_samples, after_saccade, p: PostProcessParams, sample_period
     return after_saccade & (n_samples * sample_period_s <= p.max_hole_s)
 
 
+def touches_loss(is_saccade, noise_or_jump_before, noise_or_jump_after):
+    """Rule 3: a saccade run next to lost data is a blink edge (noise)."""
+    return is_saccade & (noise_or_jump_before | noise_or_jump_after)
+
+
 def hole_ok(n_saccade, gap_s, p: PostProcessParams, sample_period_s: float):
-    """Rule 3, first half: what separates two fixation runs may be filled."""
+    """Rule 4, first half: what separates two fixation runs may be filled."""
     return (n_saccade * sample_period_s <= p.max_hole_s) & (gap_s <= p.max_gap_s)
 
 
@@ -126,12 +134,12 @@ def angle_deg(ax, ay, az, bx, by, bz, atan2=np.arctan2, sqrt=np.sqrt):
 
 
 def merge_ok(angle_between_deg, p: PostProcessParams):
-    """Rule 3, second half: the two fragments look at the same place."""
+    """Rule 4, second half: the two fragments look at the same place."""
     return angle_between_deg <= p.merge_angle_deg
 
 
 def long_enough(duration_s, p: PostProcessParams):
-    """Rule 5: a fixation is kept."""
+    """Rule 6: a fixation is kept."""
     return duration_s >= p.min_duration_s
 
 
@@ -215,14 +223,24 @@ def postprocess(
     dip = (rl == FIX) & is_saccade_dip(cnt, after_sac, p, sample_period_s)
     rl[dip] = SAC
 
+    # Rule 3: saccade runs touching lost data are blink edges.
+    before = np.ones(len(start), dtype=bool)
+    before[1:] = (rl[:-1] == NOISE) | jump[start[1:]]
+    after = np.zeros(len(start), dtype=bool)
+    after[:-1] = (rl[1:] == NOISE) | jump[start[1:]]
+    before[0] = False
+    rl[touches_loss(rl == SAC, before, after)] = NOISE
+
     events = np.repeat(rl, cnt)
     events[lab == NOISE] = NOISE
+    # Positions and directions of a fixation come from the samples the classifier called
+    # fixation (not from filled holes or blink edges inside it).
+    pos_ok = lab == FIX
     fi = np.flatnonzero(rl == FIX)
     if len(fi) == 0:
         return events, empty
 
-    # Rule 3: merge consecutive fixation runs.
-    pos_ok = lab != NOISE
+    # Rule 4: merge consecutive fixation runs.
     w = pos_ok.astype(np.float64)
     rays0 = np.where(pos_ok[:, None], rays, 0.0)
     crx, cry, crz = _cumsum0(rays0[:, 0]), _cumsum0(rays0[:, 1]), _cumsum0(rays0[:, 2])
@@ -247,7 +265,7 @@ def postprocess(
     last = np.concatenate([~merge, [True]])
     gs, ge = fs[first], fe[last]
 
-    # Rule 4: cut over-long fixations greedily.
+    # Rule 5: cut over-long fixations greedily.
     long = (t[ge - 1] - t[gs]) > p.max_duration_s
     if long.any():
         ps, pe = [], []
@@ -264,7 +282,7 @@ def postprocess(
             pe.append(e)
         gs, ge = np.asarray(ps, dtype=np.int64), np.asarray(pe, dtype=np.int64)
 
-    # Rule 5: drop short fixations.
+    # Rule 6: drop short fixations.
     dur = t[ge - 1] - t[gs]
     cn = _cumsum0(w)
     # A piece made only of noise samples (possible when max_gap_s > max_duration_s) has
@@ -274,7 +292,7 @@ def postprocess(
     np.add.at(mark, gs[keep], 1)
     np.add.at(mark, ge[keep], -1)
     inside = np.cumsum(mark[:-1]) > 0
-    events[inside & pos_ok] = FIX
+    events[inside & (events != NOISE)] = FIX
     if (~keep).any():
         mark[:] = 0
         np.add.at(mark, gs[~keep], 1)
@@ -321,6 +339,7 @@ class PostProcessStream:
         self.run_start = 0
         self.run_n = 0
         self.run_after_sac = False
+        self.run_after_loss = False
         self.r2 = "kept"  # fixation run: "pending" (may be a saccade dip), "kept", "dip"
         self.role = None  # kept fixation run: "pending" (merge undecided) or "C"
         # Fixation candidate C = [c0, c1) and what follows it (B).
@@ -338,7 +357,7 @@ class PostProcessStream:
 
     def push(self, index: int, t: float, label: int, x: float, y: float, rx: float, ry: float, rz: float) -> list:
         out: list = []
-        if label != NOISE:
+        if label == FIX:
             self.sx += x
             self.sy += y
             self.sn += 1.0
@@ -358,7 +377,7 @@ class PostProcessStream:
         if self.run_label is None:
             self._open(label, index, jump, out)
         elif label != self.run_label or jump:
-            self._close(index, out)
+            self._close(index, out, label == NOISE or jump)
             self._open(label, index, jump, out)
         else:
             self.run_n += 1
@@ -370,7 +389,7 @@ class PostProcessStream:
     def flush(self) -> list:
         out: list = []
         if self.run_label is not None:
-            self._close(self.n, out)
+            self._close(self.n, out, False)
             self.run_label = None
         if self.has_c:
             self._finalize(out)
@@ -382,6 +401,7 @@ class PostProcessStream:
         self.run_start = i
         self.run_n = 1
         self.run_after_sac = self.last_label == SAC and not jump
+        self.run_after_loss = self.last_label == NOISE or jump
         self.role = None
         if label == FIX:
             self.r2 = "pending" if self.run_after_sac else "kept"
@@ -420,16 +440,20 @@ class PostProcessStream:
             return
         if self.has_c:
             # Saccade or noise after C: once no later fixation run could merge, close C.
-            n_sac = self.b_nsac + (self.run_n if lab == SAC else 0)
+            # (An open saccade run is not counted yet: it may still turn out a blink edge.)
+            n_sac = self.b_nsac
             if n_sac * self.period > p.max_hole_s or t - self._t(self.c1 - 1) >= p.max_gap_s:
                 self._finalize(out)
 
-    def _close(self, end: int, out: list) -> None:
-        """The open run ends just before sample ``end``."""
+    def _close(self, end: int, out: list, loss_after: bool) -> None:
+        """The open run ends just before sample ``end``; ``loss_after``: noise or a jump follows."""
         lab = self.run_label
         eff = lab
         if lab == FIX and self.r2 == "pending":
             eff = SAC  # rule 2: a dip inside a saccade
+        self.last_label = eff
+        if eff == SAC and touches_loss(True, self.run_after_loss, loss_after):
+            eff = NOISE  # rule 3: a blink edge
         if eff == FIX:
             if self.role == "pending":
                 self._decide(end, end, out)
@@ -445,7 +469,6 @@ class PostProcessStream:
             self.b_nsac += self.run_n
             if self.b_nsac * self.period > self.p.max_hole_s:
                 self._finalize(out)
-        self.last_label = eff
 
     def _decide(self, j: int, c1: int, out: list) -> None:
         """Merge test for the open fixation run against C (head window ``[run_start, j)``)."""
