@@ -42,8 +42,8 @@ PAPER_ROWS: dict[str, dict[str, tuple[float, float] | None]] = {
 PAPER_SETTINGS: dict[str, dict[str, Any]] = {"ivt": {"velocity_threshold_deg_s": 45.0}}
 
 #: Row names of our detectors in the report.
-METHOD_ROWS = {"ivt": "ours I-VT (45°/s)", "idt": "ours I-DT", "ibmm": "ours I-BMM"}
-HUMAN_ROW = "ours: human MN vs RA"
+METHOD_ROWS = {"ivt": "ours I-VT", "idt": "ours I-DT", "ibmm": "ours I-BMM"}
+HUMAN_ROW = "ours: MN vs RA"
 
 
 @dataclass(frozen=True)
@@ -146,13 +146,44 @@ def detect_events(recording: LundRecording, method: str, params: Mapping[str, An
     return events
 
 
+@dataclass(frozen=True)
+class LundBenchResult:
+    """What :func:`run_lund_benchmark` found.
+
+    Attributes
+    ----------
+    scores: human row first, then one per method and stimulus type.
+    labels: method -> per recording, (n,) detector event names.
+    data_warnings: method -> number of DataWarnings the detector raised (collected
+        instead of printed once per file).
+    """
+
+    scores: list[LundScore]
+    labels: dict[str, list[np.ndarray]]
+    data_warnings: dict[str, int]
+
+
+def confusion_frame(recordings: Sequence[LundRecording], labels: Sequence[np.ndarray], *, coder: str = "MN", stimulus: str | None = None) -> pd.DataFrame:
+    """Sample counts: the coder's label (rows) against the detector's (columns), pooled.
+
+    Shows where a detector's disagreements come from (PSO called saccade, blink
+    artefacts called saccade, pursuit called saccade ...).
+    """
+    idx = [i for i, r in enumerate(recordings) if stimulus is None or r.stimulus == stimulus]
+    if not idx:
+        return pd.DataFrame()
+    human = np.concatenate([recordings[i].labels[coder] for i in idx])
+    algo = np.concatenate([np.asarray(labels[i]).astype(str) for i in idx])
+    return pd.crosstab(pd.Series(human, name=coder), pd.Series(algo, name="detector"))
+
+
 def run_lund_benchmark(
     recordings: Sequence[LundRecording],
     methods: Sequence[str],
     params: Mapping[str, Mapping[str, Any]] | None = None,
     *,
     on_file: Callable[[str, str], None] | None = None,
-) -> tuple[list[LundScore], dict[str, int]]:
+) -> LundBenchResult:
     """Run detectors on every recording and score them; also the human row.
 
     Parameters
@@ -165,12 +196,12 @@ def run_lund_benchmark(
 
     Returns
     -------
-    (scores: human row first, then one per method and stimulus type;
-    warnings: DataWarning message count per method, collected instead of printed per file).
+    LundBenchResult
     """
     params = dict(params or {})
     scores = human_scores(recordings)
     warned: dict[str, int] = {}
+    all_labels: dict[str, list[np.ndarray]] = {}
     for method in methods:
         p = dict(params.get(method, PAPER_SETTINGS.get(method, {})))
         labels, seconds = [], []
@@ -189,7 +220,8 @@ def run_lund_benchmark(
         scores += score_labels(
             recordings, labels, row=METHOD_ROWS.get(method, f"ours {method}"), method=method, seconds_per_recording=seconds, params=p
         )
-    return scores, warned
+        all_labels[method] = labels
+    return LundBenchResult(scores, all_labels, warned)
 
 
 def results_frame(scores: Sequence[LundScore], *, include_paper: bool = True) -> pd.DataFrame:

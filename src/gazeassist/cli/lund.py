@@ -8,6 +8,7 @@ from typing import Any, Optional
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.console import Console
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
@@ -51,7 +52,7 @@ def parse_params(items: list[str], methods: list[str]) -> dict[str, dict[str, An
 
 
 def _fmt(pair: tuple[float, float]) -> str:
-    return " / ".join("–" if (v is None or (isinstance(v, float) and math.isnan(v))) else f"{v:.2f}" for v in pair)
+    return "/".join("–" if (v is None or (isinstance(v, float) and math.isnan(v))) else f"{v:.2f}" for v in pair)
 
 
 @bench_app.command("lund")
@@ -65,6 +66,7 @@ def bench_lund(
     ),
     csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table (kappa per event type and stimulus) to this CSV file."),
     fixed: bool = typer.Option(False, "--fixed", help="Use the Zemblys (2018) corrected MN file (the paper used the original)."),
+    confusion: bool = typer.Option(False, "--confusion", help="Also print, per detector and stimulus, sample counts of coder MN's labels against the detector's."),
 ) -> None:
     """Cohen's kappa of each detector against the two human coders of Lund 2013.
 
@@ -98,22 +100,43 @@ def bench_lund(
         def tick(m: str, name: str) -> None:
             progress.update(task, advance=1, description=f"{m} {name}")
 
-        scores, warned = run_lund_benchmark(recordings, methods, merged, on_file=tick)
+        result = run_lund_benchmark(recordings, methods, merged, on_file=tick)
+    scores, warned = result.scores, result.data_warnings
 
     df = results_frame(scores)
     n_img = sum(r.stimulus == "img" for r in recordings)
     n_dots = sum(r.stimulus == "dots" for r in recordings)
-    table = Table(title=f"Lund 2013 sample-level Cohen's kappa (images / dots; {n_img} / {n_dots} recordings; ref = MN stacked on RA)")
-    table.add_column("kappa (images / dots)")
-    for t in ("fixation", "saccade", "fixation or pursuit", "PSO"):
-        table.add_column(t, justify="center")
-    table.add_column("detect time (s)", justify="right")
+    table = Table(
+        title=f"Lund 2013: sample-level Cohen's kappa, images / dots ({n_img} / {n_dots} recordings; reference MN stacked on RA)",
+        caption="fix|purs: fixation-or-pursuit (the seed's fixation). Paper: Andersson et al. 2017.",
+    )
+    table.add_column("kappa (img / dots)", no_wrap=True)
+    for t in ("fixation", "saccade", "fix|purs", "PSO"):
+        table.add_column(t, justify="center", no_wrap=True)
+    table.add_column("detect s", justify="right", no_wrap=True)
     for _, row in df.iterrows():
         cells = [_fmt((row[f"{t}_img"], row[f"{t}_dots"])) for t in ("fixation", "saccade", "fixation_or_pursuit", "pso")]
         secs = "" if row["source"] == "paper" or row["method"] == "human" else f"{row.get('seconds_img', 0) + row.get('seconds_dots', 0):.2f}"
         style = "dim" if row["source"] == "paper" else None
         table.add_row(str(row["row"]), *cells, secs, style=style)
-    console.print(table)
+    # At least 100 columns, so the table stays whole when piped (rich assumes 80 then).
+    wide = Console(width=max(console.width, 100), file=console.file, force_terminal=console.is_terminal, no_color=console.no_color)
+    wide.print(table)
+    if confusion:
+        from gazeassist.bench.lund import confusion_frame
+
+        for m in methods:
+            for st in ("img", "dots"):
+                cf = confusion_frame(recordings, result.labels[m], stimulus=st)
+                if cf.empty:
+                    continue
+                ct = Table(title=f"{METHOD_ROWS.get(m, m)} on {st}: samples by coder MN label (rows) and detector label")
+                ct.add_column("MN \\ detector", no_wrap=True)
+                for c in cf.columns:
+                    ct.add_column(str(c), justify="right")
+                for label, counts in cf.iterrows():
+                    ct.add_row(str(label), *[str(int(v)) for v in counts])
+                console.print(ct)
     for m in methods:
         if warned.get(m):
             console.print(f"[yellow]{METHOD_ROWS.get(m, m)}: {warned[m]} data warnings from the detector (lost samples and the like)[/yellow]")

@@ -1,0 +1,145 @@
+"""The Lund 2013 benchmark harness: scoring, report table, targets; the real run is slow."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from gazeassist.base import CameraModel, GazeSamples
+from gazeassist.bench.lund import (
+    HUMAN_ROW,
+    PAPER_ROWS,
+    LundScore,
+    available_methods,
+    confusion_frame,
+    human_scores,
+    must_target_failures,
+    results_frame,
+    run_lund_benchmark,
+    score_labels,
+)
+from gazeassist.cli.lund import parse_params
+from gazeassist.base import GazeassistError
+from gazeassist.io.lund import LundRecording
+
+CAM = CameraModel.from_screen(1024, 768, 0.38, 0.30, 0.67)
+
+
+def synthetic_recording(name: str, stimulus: str, seed: int) -> LundRecording:
+    """Fixations joined by 20 ms saccades of 10 degrees at 500 Hz, labelled by two 'coders'."""
+    rng = np.random.default_rng(seed)
+    n_fix, fix_len, sac_len = 8, 150, 10
+    x, labels = [], []
+    pos = 200.0
+    px_per_deg = CAM.fx * np.pi / 180
+    for k in range(n_fix):
+        x += list(pos + rng.normal(0, 0.3, fix_len))
+        labels += ["fixation"] * fix_len
+        step = (1 if k % 2 == 0 else -1) * 10 * px_per_deg
+        x += list(pos + step * (0.5 - 0.5 * np.cos(np.linspace(0, np.pi, sac_len + 2)[1:-1])))
+        labels += ["saccade"] * sac_len
+        pos += step
+    x = np.array(x)
+    n = len(x)
+    gaze = GazeSamples(np.arange(n) / 500.0, x, np.full(n, 384.0) + rng.normal(0, 0.3, n), np.ones(n))
+    mn = np.array(labels)
+    ra = mn.copy()
+    ra[np.flatnonzero(mn == "saccade")[::5]] = "pso"  # the second coder differs a little
+    return LundRecording(name, name[:4], stimulus, gaze, CAM, {"MN": mn, "RA": ra}, {}, 500.0)
+
+
+RECS = [synthetic_recording("AA11_img_a", "img", 0), synthetic_recording("BB22_img_b", "img", 1), synthetic_recording("CC33_trial1", "dots", 2)]
+
+
+def test_score_labels_perfect_and_human_row():
+    perfect = score_labels(RECS, [r.labels["MN"] for r in RECS], row="mn", method="mn", reference_coders=("MN",))
+    assert {s.stimulus for s in perfect} == {"img", "dots"}
+    for s in perfect:
+        assert s.kappa["fixation"] == 1.0 and s.kappa["saccade"] == 1.0
+    img = next(s for s in perfect if s.stimulus == "img")
+    assert img.n_files == 2 and img.n_samples == sum(len(r) for r in RECS[:2])
+    human = human_scores(RECS)
+    assert all(s.row == HUMAN_ROW for s in human)
+    assert all(0.5 < s.kappa["saccade"] < 1.0 for s in human)  # RA calls a fifth of saccade samples PSO
+
+
+def test_score_labels_rejects_wrong_lengths():
+    with pytest.raises(GazeassistError, match="labellings for"):
+        score_labels(RECS, [RECS[0].labels["MN"]], row="x", method="x")
+    with pytest.raises(GazeassistError, match="labels for"):
+        score_labels(RECS, [r.labels["MN"][:-1] for r in RECS], row="x", method="x")
+
+
+def test_results_frame_and_targets():
+    scores = [
+        LundScore("ours I-BMM", "ibmm", "img", {"fixation": 0.7, "saccade": 0.8, "fixation_or_pursuit": 0.7, "pso": 0.0}, 2, 10),
+        LundScore("ours I-BMM", "ibmm", "dots", {"fixation": 0.1, "saccade": 0.64, "fixation_or_pursuit": 0.7, "pso": 0.0}, 1, 5),
+    ]
+    df = results_frame(scores)
+    assert list(df.columns[:5]) == ["row", "source", "method", "fixation_img", "fixation_dots"]
+    ours = df[df.source == "ours"].iloc[0]
+    assert ours.saccade_img == 0.8 and ours.saccade_dots == 0.64
+    paper = df[df.source == "paper"]
+    assert len(paper) == len(PAPER_ROWS)
+    ivt = paper[paper.method == "IVT (45°/s)"].iloc[0]
+    assert (ivt.fixation_img, ivt.fixation_dots, ivt.saccade_img, ivt.saccade_dots) == (0.67, 0.03, 0.75, 0.63)
+    assert np.isnan(paper[paper.method == "LNS (best saccades)"].iloc[0].fixation_img)
+    assert must_target_failures(scores) == []
+    worse = [LundScore("b", "ibmm", "img", {"fixation": 0.6, "saccade": 0.75}, 1, 1), LundScore("b", "ibmm", "dots", {"fixation": 0, "saccade": 0.7}, 1, 1)]
+    fails = must_target_failures(worse)
+    assert len(fails) == 2 and "img is 0.750, not above IVT's 0.75" in fails[0] and "below 0.67" in fails[1]
+    assert must_target_failures([]) == ["ibmm was not scored on img", "ibmm was not scored on dots"]
+
+
+def test_confusion_frame_counts_samples():
+    cf = confusion_frame(RECS, [r.labels["RA"] for r in RECS], stimulus="img")
+    n_sac = sum(int((r.labels["MN"] == "saccade").sum()) for r in RECS[:2])
+    assert cf.loc["saccade"].sum() == n_sac
+    assert cf.loc["saccade", "pso"] == sum(int((r.labels["RA"] == "pso").sum()) for r in RECS[:2])
+    assert cf.loc["fixation", "fixation"] == sum(int((r.labels["MN"] == "fixation").sum()) for r in RECS[:2])
+
+
+def test_parse_params():
+    got = parse_params(["min_duration_s=0.05", "ivt.velocity_threshold_deg_s=30", "ibmm.log_velocity=false", "ivt.savgol_window_s=none"], ["ivt", "ibmm"])
+    assert got == {
+        "ivt": {"min_duration_s": 0.05, "velocity_threshold_deg_s": 30, "savgol_window_s": None},
+        "ibmm": {"min_duration_s": 0.05, "log_velocity": False},
+    }
+    with pytest.raises(GazeassistError, match="expected key=value"):
+        parse_params(["nonsense"], ["ivt"])
+    with pytest.raises(GazeassistError, match="method 'idt' is not being run"):
+        parse_params(["idt.x=1"], ["ivt"])
+
+
+@pytest.mark.skipif("ivt" not in available_methods(), reason="detectors not available yet")
+def test_run_benchmark_on_synthetic_recordings():
+    progress = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_lund_benchmark(RECS, ["ivt"], {"ivt": {"velocity_threshold_deg_s": 45.0}}, on_file=lambda m, r: progress.append((m, r)))
+    assert progress == [("ivt", r.recording) for r in RECS]
+    assert [len(a) for a in result.labels["ivt"]] == [len(r) for r in RECS]
+    ivt = {s.stimulus: s for s in result.scores if s.method == "ivt"}
+    # Clean 10-degree saccades between long fixations: I-VT agrees well with the truth.
+    assert ivt["img"].kappa["saccade"] > 0.6 and ivt["img"].kappa["fixation"] > 0.6
+    assert ivt["img"].params == {"velocity_threshold_deg_s": 45.0}
+    assert result.scores[0].method == "human"
+
+
+# ------------------------------------------------------------------ the real data (slow)
+@pytest.mark.slow
+def test_lund_must_targets_on_real_data(lund_dir):
+    """Issue 2's Must: I-BMM saccade kappa above the paper's IVT (.75 / .63), fixation >= .67 on images."""
+    if "ibmm" not in available_methods():
+        pytest.skip("detectors not available yet")
+    from gazeassist.io.lund import read_lund
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        recs = read_lund(lund_dir)
+        result = run_lund_benchmark(recs, ["ibmm"])
+    human = {s.stimulus: s.kappa for s in result.scores if s.method == "human"}
+    assert round(human["img"]["saccade"], 2) == 0.91 and round(human["dots"]["saccade"], 2) == 0.81
+    assert must_target_failures(result.scores, "ibmm") == []
