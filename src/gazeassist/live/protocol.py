@@ -1,0 +1,112 @@
+"""The Pupil Capture network API on the wire, and decoded live samples.
+
+Pupil Remote is a ZMQ REP socket (default port 50020) answering plain-text requests:
+``SUB_PORT`` and ``PUB_PORT`` (ports of the IPC backbone), ``t`` (current Pupil time,
+seconds), ``T <seconds>`` (reset Pupil time), ``v`` (version). Data arrive on a SUB socket
+connected to ``SUB_PORT``, as multipart messages ``[topic, msgpack(datum), *raw frames]``;
+gaze topics start with ``gaze.`` (``gaze.3d.01.``, ``gaze.2d.0.`` ...), pupil topics with
+``pupil.``. A gaze datum is a map with at least ``timestamp`` (Pupil time, s),
+``norm_pos`` [x, y] (origin bottom-left) and ``confidence``.
+
+:func:`decode_gaze` turns one message into a :class:`LiveSample` or raises
+:class:`MalformedMessage` saying what is wrong; it never lets a bad payload crash a loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import msgpack
+
+DEFAULT_REMOTE_PORT = 50020
+
+
+class MalformedMessage(ValueError):
+    """A message that is not a usable datum; ``reason`` says why."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class LiveSample:
+    """One gaze datum as received.
+
+    Attributes
+    ----------
+    timestamp_s: Pupil time of the datum, seconds.
+    x_px, y_px: world-camera pixels (origin top-left).
+    confidence: in [0, 1].
+    topic: the message topic (e.g. ``gaze.3d.01.``).
+    recv_time_s: local wall-clock time of reception (``time.time()``), seconds.
+    recv_perf_s: local ``time.perf_counter()`` at reception (for latency), seconds.
+    norm_x, norm_y: the original ``norm_pos``.
+    extra: other scalar fields worth keeping (e.g. the publisher's send time).
+    """
+
+    timestamp_s: float
+    x_px: float
+    y_px: float
+    confidence: float
+    topic: str
+    recv_time_s: float
+    recv_perf_s: float
+    norm_x: float
+    norm_y: float
+    extra: dict = field(default_factory=dict)
+
+
+def encode_gaze(datum: dict, topic: str | None = None) -> list[bytes]:
+    """The multipart frames Pupil Capture publishes for a gaze datum."""
+    topic = topic or datum.get("topic", "gaze.3d.01.")
+    return [topic.encode("utf-8"), msgpack.packb(datum, use_bin_type=True)]
+
+
+def decode_gaze(frames: list[bytes], resolution: tuple[int, int], recv_time_s: float, recv_perf_s: float) -> LiveSample:
+    """Decode one multipart gaze message into pixels.
+
+    Parameters
+    ----------
+    frames: ``[topic, payload, *raw]`` as received.
+    resolution: (width, height) of the world camera, pixels.
+    recv_time_s, recv_perf_s: reception time (``time.time()``, ``time.perf_counter()``).
+
+    Raises
+    ------
+    MalformedMessage: wrong frame count, undecodable topic or payload, missing or
+        non-finite ``timestamp``/``norm_pos``/``confidence``, confidence outside [0, 1].
+    """
+    if len(frames) < 2:
+        raise MalformedMessage(f"expected [topic, payload] frames, got {len(frames)} frame(s)")
+    try:
+        topic = bytes(frames[0]).decode("utf-8")
+    except UnicodeDecodeError:
+        raise MalformedMessage("topic is not UTF-8") from None
+    try:
+        d = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MalformedMessage(f"payload is not msgpack ({type(exc).__name__}: {exc})") from None
+    if not isinstance(d, dict):
+        raise MalformedMessage(f"payload is a {type(d).__name__}, not a map")
+    try:
+        t = float(d["timestamp"])
+        nx, ny = (float(v) for v in d["norm_pos"])
+        conf = float(d["confidence"])
+    except KeyError as exc:
+        raise MalformedMessage(f"payload lacks field {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise MalformedMessage(f"payload field has the wrong type ({exc})") from None
+    if not (math.isfinite(t) and math.isfinite(conf)):
+        raise MalformedMessage(f"non-finite timestamp or confidence ({t}, {conf})")
+    if not 0.0 <= conf <= 1.0:
+        raise MalformedMessage(f"confidence {conf} outside [0, 1]")
+    w, h = resolution
+    x, y = nx * w, (1.0 - ny) * h  # norm_pos origin is bottom-left
+    if not (math.isfinite(x) and math.isfinite(y)):
+        x = y = math.nan
+    extra = {}
+    if "gazeassist_pub_perf_s" in d:  # set by the loopback server, for latency benchmarks
+        extra["pub_perf_s"] = float(d["gazeassist_pub_perf_s"])
+    return LiveSample(t, x, y, conf, topic, recv_time_s, recv_perf_s, nx, ny, extra)

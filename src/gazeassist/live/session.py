@@ -1,0 +1,259 @@
+"""A live session: Pupil Capture gaze -> pipeline -> logs, surviving tracker faults.
+
+:class:`LiveSession` owns the connection (via :class:`~gazeassist.live.pupil_remote.PupilRemote`),
+the :class:`~gazeassist.live.pipeline.Pipeline` and the :class:`~gazeassist.live.log.LiveLog`.
+Each :meth:`LiveSession.step` polls the SUB socket and handles every message that arrived:
+
+- every message that decodes is logged to ``samples.csv`` *before* anything else, with its
+  status: ``ok`` (fed to the pipeline), ``duplicate`` (same timestamp as the last one fed)
+  or ``out_of_order`` (older than it). The pipeline needs strictly increasing time;
+- a timestamp more than ``clock_reset_s`` older than the last one is a new clock (Pupil
+  restarted or its time was reset): counted, the pipeline is reset, the sample is fed;
+- malformed messages are counted and logged to ``events.jsonl`` with the reason and raw
+  bytes, and skipped;
+- no usable gaze for ``stale_after_s``: gaze is stale (the pipeline is told; a belief stage
+  falls back to the joystick). No message at all for ``reconnect_after_s``: the SUB socket
+  is dropped and the session reconnects (asking Pupil Remote for the SUB port again, which
+  may have changed), retrying with exponential backoff up to ``backoff_max_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import asdict, dataclass
+
+import zmq
+
+from gazeassist.live.log import LiveLog
+from gazeassist.live.pipeline import Pipeline, StageOutput
+from gazeassist.live.protocol import LiveSample, MalformedMessage, decode_gaze
+from gazeassist.live.pupil_remote import PupilRemote, TrackerUnavailable
+
+
+@dataclass
+class SessionStats:
+    """Counters of a live session (all since it started)."""
+
+    received: int = 0  # decoded gaze messages (all of them are in samples.csv)
+    ok: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    malformed: int = 0
+    clock_resets: int = 0
+    connects: int = 0
+    connect_failures: int = 0
+    disconnects: int = 0
+    stale_periods: int = 0
+    outputs: int = 0
+
+
+class LiveSession:
+    """Run the live pipeline on a Pupil Capture gaze stream.
+
+    Parameters
+    ----------
+    remote: the Pupil Remote connection.
+    pipeline: the stages to run on each in-order sample.
+    log: where every sample, output and event goes.
+    resolution: (width, height) of the world camera, pixels (``norm_pos`` -> pixels).
+    topics: topic prefixes to subscribe to (``gaze.``; add ``pupil.`` to log pupil data).
+    stale_after_s: no usable gaze this long -> stale, seconds.
+    reconnect_after_s: no message at all this long -> reconnect, seconds.
+    backoff_initial_s, backoff_max_s: reconnection retry delays (doubling), seconds.
+    clock_reset_s: a timestamp this much older than the last one is a new clock, seconds.
+    on_outputs: called with the list of :class:`StageOutput` of each sample (e.g. to act).
+    """
+
+    def __init__(
+        self,
+        remote: PupilRemote,
+        pipeline: Pipeline,
+        log: LiveLog,
+        *,
+        resolution: tuple[int, int] = (1280, 720),
+        topics=("gaze.",),
+        stale_after_s: float = 0.25,
+        reconnect_after_s: float = 1.0,
+        backoff_initial_s: float = 0.05,
+        backoff_max_s: float = 2.0,
+        clock_reset_s: float = 1.0,
+        on_outputs=None,
+    ) -> None:
+        self.remote = remote
+        self.pipeline = pipeline
+        self.log = log
+        self.resolution = tuple(int(v) for v in resolution)
+        self.topics = tuple(topics)
+        self.stale_after_s = float(stale_after_s)
+        self.reconnect_after_s = float(reconnect_after_s)
+        self.backoff_initial_s = float(backoff_initial_s)
+        self.backoff_max_s = float(backoff_max_s)
+        self.clock_reset_s = float(clock_reset_s)
+        self.on_outputs = on_outputs
+        self.stats = SessionStats()
+        self.stale = True
+        self.connected = False
+        self.clock_offset_s = math.nan  # Pupil time - perf_counter
+        self._sub: zmq.Socket | None = None
+        self._poller = zmq.Poller()
+        self._backoff_s = self.backoff_initial_s
+        self._next_attempt = 0.0
+        self._last_ok_t = -math.inf  # last timestamp fed to the pipeline
+        self._last_ok_perf = -math.inf
+        self._last_any_perf = -math.inf
+        self._ages_ms: deque = deque(maxlen=400)
+        self._closed = False
+
+    # ------------------------------------------------------------------ connection
+    def connect(self) -> bool:
+        """One connection attempt; True on success (logged either way)."""
+        try:
+            port = self.remote.sub_port()
+            offset, rtt = self.remote.clock_offset_s(3)
+        except TrackerUnavailable as exc:
+            self.stats.connect_failures += 1
+            self.log.event("connect_failed", reason=str(exc), retry_in_s=self._backoff_s)
+            self._next_attempt = time.perf_counter() + self._backoff_s
+            self._backoff_s = min(self._backoff_s * 2.0, self.backoff_max_s)
+            return False
+        self._sub = self.remote.subscribe(self.topics, sub_port=port)
+        self._poller = zmq.Poller()
+        self._poller.register(self._sub, zmq.POLLIN)
+        self.clock_offset_s = offset
+        self.connected = True
+        self.stats.connects += 1
+        self._backoff_s = self.backoff_initial_s
+        now = time.perf_counter()
+        # Give the new subscription the full silence allowance before judging it.
+        self._last_any_perf = now
+        self.log.event("connected", host=self.remote.host, port=self.remote.port, sub_port=port, clock_offset_s=offset, round_trip_s=rtt)
+        return True
+
+    def _disconnect(self, reason: str) -> None:
+        if self._sub is not None:
+            self._poller.unregister(self._sub)
+            self._sub.close(linger=0)
+            self._sub = None
+        if self.connected:
+            self.stats.disconnects += 1
+            self.log.event("disconnected", reason=reason)
+        self.connected = False
+        self._next_attempt = time.perf_counter()
+
+    # ------------------------------------------------------------------ loop
+    def step(self, timeout_s: float = 0.05) -> int:
+        """Wait up to ``timeout_s`` for messages and handle all that arrived; returns how many."""
+        now = time.perf_counter()
+        if not self.connected:
+            self._check_stale(now)
+            if now >= self._next_attempt:
+                self.connect()
+            else:
+                time.sleep(min(timeout_s, self._next_attempt - now))
+            return 0
+        n = 0
+        if self._poller.poll(max(0, int(timeout_s * 1000))):
+            while n < 10000:
+                try:
+                    frames = self._sub.recv_multipart(zmq.NOBLOCK, copy=True)
+                except zmq.Again:
+                    break
+                n += 1
+                self._handle(frames)
+        now = time.perf_counter()
+        self._check_stale(now)
+        if now - self._last_any_perf > self.reconnect_after_s:
+            self._disconnect(f"no message for {now - self._last_any_perf:.2f} s")
+        return n
+
+    def _check_stale(self, now: float) -> None:
+        if not self.stale and now - self._last_ok_perf > self.stale_after_s:
+            self.stale = True
+            self.stats.stale_periods += 1
+            self.log.event("stale", silent_s=now - self._last_ok_perf)
+            self._emit(self.pipeline.set_stale(True, time.time()), time.time())
+
+    def _handle(self, frames: list[bytes]) -> None:
+        recv_perf = time.perf_counter()
+        recv_wall = time.time()
+        self._last_any_perf = recv_perf
+        try:
+            s = decode_gaze(frames, self.resolution, recv_wall, recv_perf)
+        except MalformedMessage as exc:
+            self.stats.malformed += 1
+            raw = b"|".join(bytes(f)[:128] for f in frames[:3])
+            self.log.event("malformed", reason=exc.reason, n_frames=len(frames), raw_hex=raw.hex())
+            return
+        self.stats.received += 1
+        t = s.timestamp_s
+        if t <= self._last_ok_t:
+            if t < self._last_ok_t - self.clock_reset_s:
+                self.stats.clock_resets += 1
+                self.log.event("clock_reset", last_timestamp_s=self._last_ok_t, timestamp_s=t)
+                self._emit(self.pipeline.reset(), recv_wall)
+            else:
+                status = "duplicate" if t == self._last_ok_t else "out_of_order"
+                if status == "duplicate":
+                    self.stats.duplicates += 1
+                else:
+                    self.stats.out_of_order += 1
+                self.log.sample(s, status)
+                return
+        self.log.sample(s, "ok")
+        self.stats.ok += 1
+        self._last_ok_t = t
+        self._last_ok_perf = recv_perf
+        if self.stale:
+            self.stale = False
+            self.log.event("fresh", timestamp_s=t)
+            self._emit(self.pipeline.set_stale(False, recv_wall), recv_wall)
+        outputs = self.pipeline.push(s)
+        self._emit(outputs, recv_wall)
+        if math.isfinite(self.clock_offset_s):
+            self._ages_ms.append((recv_perf + self.clock_offset_s - t) * 1000.0)
+
+    def _emit(self, outputs: list[StageOutput], recv_wall: float) -> None:
+        for o in outputs:
+            self.log.output(o.stage, o.kind, recv_wall, o.fields)
+        self.stats.outputs += len(outputs)
+        if outputs and self.on_outputs is not None:
+            self.on_outputs(outputs)
+
+    def run(self, *, duration_s: float | None = None, stop: threading.Event | None = None, status=None, status_interval_s: float = 0.5) -> SessionStats:
+        """Step until ``duration_s`` passed or ``stop`` is set; ``status(dict)`` every interval."""
+        t_end = None if duration_s is None else time.perf_counter() + duration_s
+        next_status = time.perf_counter()
+        try:
+            while not (stop is not None and stop.is_set()):
+                if t_end is not None and time.perf_counter() >= t_end:
+                    break
+                self.step(0.05)
+                if status is not None and time.perf_counter() >= next_status:
+                    status(self.status())
+                    next_status = time.perf_counter() + status_interval_s
+        finally:
+            self.close()
+        return self.stats
+
+    def status(self) -> dict:
+        """Counters plus ``connected``, ``stale`` and the median gaze age (ms) of late samples."""
+        ages = sorted(self._ages_ms)
+        d = asdict(self.stats)
+        d.update(connected=self.connected, stale=self.stale, age_ms=ages[len(ages) // 2] if ages else math.nan)
+        return d
+
+    def close(self) -> None:
+        """Flush the pipeline into the log and close sockets and files (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._emit(self.pipeline.flush(), time.time())
+            self.log.event("closed", **asdict(self.stats))
+        finally:
+            self._disconnect("session closed")
+            self.remote.close()
+            self.log.close()

@@ -1,0 +1,159 @@
+"""Live session against a real loopback ZMQ server: logging, faults, kill/restart, clock reset."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from gazeassist.live.log import LiveLog, read_samples_log
+from gazeassist.live.loopback import LoopbackPupilServer, duplicate_of_last, free_port, malformed_frames, older_than_last
+from gazeassist.live.pipeline import GazeStateStage, Pipeline
+from gazeassist.live.pupil_remote import PupilRemote
+from gazeassist.live.session import LiveSession
+
+
+class RecordingStage:
+    """A real stage that remembers what it was given (in-order samples, staleness, resets)."""
+
+    name = "recorder"
+
+    def __init__(self):
+        self.timestamps = []
+        self.stale_calls = []
+        self.resets = 0
+
+    def push(self, sample, frame):
+        self.timestamps.append(sample.timestamp_s)
+        return [("seen", {"t": sample.timestamp_s})] if len(self.timestamps) % 50 == 0 else []
+
+    def set_stale(self, stale, time_s):
+        self.stale_calls.append(stale)
+        return []
+
+    def reset(self):
+        self.resets += 1
+        return []
+
+    def flush(self):
+        return [("flushed", {"n": len(self.timestamps)})]
+
+
+def make_session(server, log_dir, **kw):
+    remote = PupilRemote("127.0.0.1", server.remote_port, timeout_s=0.15)
+    rec = RecordingStage()
+    gaze = GazeStateStage()
+    params = dict(stale_after_s=0.1, reconnect_after_s=0.3, backoff_initial_s=0.05, backoff_max_s=0.2)
+    params.update(kw)
+    session = LiveSession(remote, Pipeline([gaze, rec]), LiveLog(log_dir), resolution=(1280, 720), **params)
+    return session, gaze, rec
+
+
+def step_for(session, seconds, until=None):
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        session.step(0.02)
+        if until is not None and until():
+            return True
+    return until is None
+
+
+def events(log_dir):
+    return [json.loads(line) for line in (log_dir / "events.jsonl").read_text().splitlines()]
+
+
+def test_kill_and_restart_mid_stream_loses_nothing_received(tmp_path):
+    server = LoopbackPupilServer(rate_hz=200, seed=1).start()
+    session, gaze, rec = make_session(server, tmp_path / "log")
+    try:
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 80)
+        n_before = session.stats.received
+        server.stop()  # the tracker dies mid-stream
+        assert step_for(session, 5.0, until=lambda: session.stats.connect_failures >= 2)
+        assert session.stale and gaze.stale and not session.connected
+        server.start()  # ...and comes back on the same ports
+        assert step_for(session, 10.0, until=lambda: session.stats.received >= n_before + 80)
+    finally:
+        session.close()
+        server.stop()
+    log = read_samples_log(tmp_path / "log" / "samples.csv")
+    st = session.stats
+    # Every received sample is in the log, and every logged sample was really published.
+    assert len(log) == st.received
+    published = set(server.published_timestamps().tolist())
+    assert set(log["timestamp_s"]).issubset(published)
+    assert (log["status"] == "ok").sum() == st.ok == len(rec.timestamps)
+    np.testing.assert_array_equal(log.loc[log["status"] == "ok", "timestamp_s"].to_numpy(), rec.timestamps)
+    assert np.all(np.diff(rec.timestamps) > 0)
+    # Data before and after the outage, and the outage itself in the events log.
+    gap = np.diff(log["timestamp_s"].to_numpy())
+    assert gap.max() > 0.2
+    kinds = [e["event"] for e in events(tmp_path / "log")]
+    assert kinds.count("connected") >= 2 and "disconnected" in kinds and "connect_failed" in kinds and "stale" in kinds
+    assert st.connects >= 2 and st.disconnects >= 1 and st.stale_periods >= 1
+    assert rec.stale_calls[:2] == [False, True] and rec.stale_calls[-1] is False
+    outputs = [json.loads(line) for line in (tmp_path / "log" / "outputs.jsonl").read_text().splitlines()]
+    assert {"stale", "fresh"} <= {o["kind"] for o in outputs if o["stage"] == "gaze"}
+    assert outputs[-1]["kind"] == "flushed" and outputs[-1]["n"] == st.ok
+
+
+def test_duplicates_out_of_order_and_malformed_are_counted_logged_and_skipped(tmp_path):
+    with LoopbackPupilServer(rate_hz=200, seed=2) as server:
+        session, gaze, rec = make_session(server, tmp_path / "log")
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 40)
+        kinds = ["not_msgpack", "not_a_map", "no_norm_pos", "one_frame", "nan_time"]
+        for kind in kinds:
+            server.inject(malformed_frames(kind))
+        for _ in range(3):
+            server.inject(duplicate_of_last)
+        for _ in range(2):
+            server.inject(older_than_last(0.05))
+        assert step_for(session, 5.0, until=lambda: session.stats.malformed >= 5 and session.stats.duplicates >= 3 and session.stats.out_of_order >= 2)
+        step_for(session, 0.1)
+        session.close()
+    st = session.stats
+    assert (st.malformed, st.duplicates, st.out_of_order, st.clock_resets) == (5, 3, 2, 0)
+    log = read_samples_log(tmp_path / "log" / "samples.csv")
+    assert len(log) == st.received and (log["status"] == "duplicate").sum() == 3 and (log["status"] == "out_of_order").sum() == 2
+    assert np.all(np.diff(rec.timestamps) > 0)  # the pipeline only saw in-order samples
+    bad = [e for e in events(tmp_path / "log") if e["event"] == "malformed"]
+    assert len(bad) == 5 and all(e["reason"] and "raw_hex" in e for e in bad)
+    assert session.connected is False  # closed
+
+
+def test_silence_marks_stale_then_reconnects_and_resumes(tmp_path):
+    with LoopbackPupilServer(rate_hz=200, seed=3) as server:
+        session, gaze, rec = make_session(server, tmp_path / "log")
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 40)
+        server.pause()
+        assert step_for(session, 5.0, until=lambda: session.stats.disconnects >= 1)
+        assert gaze.stale
+        n = session.stats.ok
+        server.pause(False)
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= n + 40 and not gaze.stale)
+        session.close()
+    assert session.stats.connects >= 2 and session.stats.stale_periods >= 1
+
+
+def test_clock_reset_resets_the_pipeline_and_keeps_going(tmp_path):
+    with LoopbackPupilServer(rate_hz=200, seed=4) as server:
+        session, gaze, rec = make_session(server, tmp_path / "log")
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 40)
+        PupilRemote("127.0.0.1", server.remote_port, timeout_s=1.0).set_pupil_time(0.0)  # 1000 s back
+        n = session.stats.ok
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= n + 40)
+        session.close()
+    assert session.stats.clock_resets == 1 and rec.resets == 1 and session.stats.out_of_order == 0
+
+
+def test_no_tracker_at_all_backs_off(tmp_path):
+    remote = PupilRemote("127.0.0.1", free_port(), timeout_s=0.05)
+    session = LiveSession(remote, Pipeline([GazeStateStage()]), LiveLog(tmp_path / "log"), backoff_initial_s=0.02, backoff_max_s=0.08)
+    step_for(session, 0.6)
+    session.close()
+    failed = [e for e in events(tmp_path / "log") if e["event"] == "connect_failed"]
+    assert len(failed) >= 3
+    delays = [e["retry_in_s"] for e in failed]
+    assert delays[:3] == pytest.approx([0.02, 0.04, 0.08]) and max(delays) == pytest.approx(0.08)
