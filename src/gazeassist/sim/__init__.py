@@ -12,3 +12,40 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
 ]
+
+# Simulated users, gaze, eye tracker and trials (built on the world above).
+from gazeassist.sim.eyetracker import EyeTracker, TrackerParams, sample_tracker  # noqa: E402
+from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeParams, sample_gaze_params  # noqa: E402
+from gazeassist.sim.trial import (  # noqa: E402
+    ControlPolicy,
+    ControlState,
+    TeleopPolicy,
+    TrialConfig,
+    TrialResult,
+    TrialStreams,
+    load_trial,
+    run_trial,
+)
+from gazeassist.sim.user import SimulatedUser, UserInput, UserParams, sample_user  # noqa: E402
+
+__all__ += [
+    "ControlPolicy",
+    "ControlState",
+    "EyeTracker",
+    "GazeContext",
+    "GazeModel",
+    "GazeParams",
+    "SimulatedUser",
+    "TeleopPolicy",
+    "TrackerParams",
+    "TrialConfig",
+    "TrialResult",
+    "TrialStreams",
+    "UserInput",
+    "UserParams",
+    "load_trial",
+    "run_trial",
+    "sample_gaze_params",
+    "sample_tracker",
+    "sample_user",
+]

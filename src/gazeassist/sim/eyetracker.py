@@ -148,37 +148,6 @@ class EyeTracker:
         self._lowconf_until = -np.inf
         self._last_t: float | None = None
 
-    def _advance_state(self, t: float) -> tuple[bool, bool, float]:
-        """Move the slow processes to time ``t``; returns (in blink, in low-confidence, blink phase)."""
-        p = self.params
-        dt = 1.0 / p.rate_hz if self._last_t is None else max(t - self._last_t, 0.0)
-        self._last_t = t
-        # calibration drift: a slowly turning direction at drift speed, capped in magnitude
-        self._drift_dir = self._drift_dir + self.rng.normal(0.0, 0.05 * np.sqrt(dt), 2)
-        self._drift_dir /= np.linalg.norm(self._drift_dir)
-        self._offset = self._offset + self._drift_dir * (p.drift_deg_per_min / 60.0) * dt
-        mag = np.linalg.norm(self._offset)
-        if mag > p.max_offset_deg:
-            self._offset *= p.max_offset_deg / mag
-            self._drift_dir = -self._drift_dir  # bounce back rather than pin to the cap
-        # correlated noise: AR(1) with stationary s.d. sqrt(1 - white_fraction) * noise
-        sd_c = p.noise_deg * np.sqrt(1.0 - p.white_fraction) / np.sqrt(2.0)  # per axis
-        if not self._colored_started:
-            self._colored = self.rng.normal(0.0, sd_c, 2)
-            self._colored_started = True
-        else:
-            rho = np.exp(-dt / p.noise_tau_s)
-            self._colored = rho * self._colored + self.rng.normal(0.0, sd_c * np.sqrt(1 - rho**2), 2)
-        # blinks and low-confidence stretches start as Poisson events
-        if t >= self._blink_until and self.rng.random() < p.blink_rate_hz * dt:
-            self._blink_start = t
-            self._blink_until = t + self.rng.uniform(*p.blink_duration_s)
-        if t >= self._lowconf_until and self.rng.random() < p.lowconf_rate_hz * dt:
-            self._lowconf_until = t + self.rng.uniform(*p.lowconf_duration_s)
-        in_blink = t < self._blink_until
-        phase = (t - self._blink_start) / (self._blink_until - self._blink_start) if in_blink else -1.0
-        return in_blink, t < self._lowconf_until, phase
-
     def measure(self, timestamp_s: np.ndarray, rays_cam: np.ndarray) -> TrackerOutput:
         """Measure true camera-frame gaze rays at the given times (call in time order).
 
@@ -198,30 +167,65 @@ class EyeTracker:
         blink = np.zeros(n, dtype=bool)
         low = np.zeros(n, dtype=bool)
         drop = np.zeros(n, dtype=bool)
-        sd_w = p.noise_deg * np.sqrt(p.white_fraction) / np.sqrt(2.0)
         lid = np.zeros((n, 2))
-        for i, t in enumerate(t_all):
-            in_blink, in_low, phase = self._advance_state(float(t))
+        # all random numbers of the run at once (one generator call per kind, not per sample)
+        z_drift = self.rng.normal(0.0, 1.0, (n, 2))
+        z_col = self.rng.normal(0.0, 1.0, (n, 2))
+        z_white = self.rng.normal(0.0, 1.0, (n, 2))
+        u = self.rng.random((n, 6))
+        sd_w = p.noise_deg * np.sqrt(p.white_fraction) / np.sqrt(2.0)
+        sd_c = p.noise_deg * np.sqrt(1.0 - p.white_fraction) / np.sqrt(2.0)  # per axis, stationary
+        drift_speed = p.drift_deg_per_min / 60.0
+        for i in range(n):
+            t = float(t_all[i])
+            dt = 1.0 / p.rate_hz if self._last_t is None else max(t - self._last_t, 0.0)
+            self._last_t = t
+            # calibration drift: a slowly turning direction at drift speed, capped in magnitude
+            self._drift_dir = self._drift_dir + 0.05 * np.sqrt(dt) * z_drift[i]
+            self._drift_dir /= np.linalg.norm(self._drift_dir)
+            self._offset = self._offset + self._drift_dir * (drift_speed * dt)
+            mag = np.linalg.norm(self._offset)
+            if mag > p.max_offset_deg:
+                self._offset *= p.max_offset_deg / mag
+                self._drift_dir = -self._drift_dir  # bounce back rather than pin to the cap
+            # correlated noise: AR(1) with stationary s.d. sd_c per axis
+            if not self._colored_started:
+                self._colored = sd_c * z_col[i]
+                self._colored_started = True
+            else:
+                rho = np.exp(-dt / p.noise_tau_s)
+                self._colored = rho * self._colored + sd_c * np.sqrt(1 - rho**2) * z_col[i]
+            # blinks and low-confidence stretches start as Poisson events
+            if t >= self._blink_until and u[i, 0] < p.blink_rate_hz * dt:
+                self._blink_start = t
+                lo, hi = p.blink_duration_s
+                self._blink_until = t + lo + (hi - lo) * u[i, 1]
+            if t >= self._lowconf_until and u[i, 2] < p.lowconf_rate_hz * dt:
+                lo, hi = p.lowconf_duration_s
+                self._lowconf_until = t + lo + (hi - lo) * u[i, 3]
+            in_blink = t < self._blink_until
+            in_low = t < self._lowconf_until
             offset[i] = self._offset
             factor = p.lowconf_noise_factor if in_low else 1.0
-            noise[i] = factor * (self._colored + self.rng.normal(0.0, sd_w, 2))
+            noise[i] = factor * (self._colored + sd_w * z_white[i])
             if in_blink:
+                phase = (t - self._blink_start) / (self._blink_until - self._blink_start)
                 # the first and last fifth of a blink still track, badly: the lid pulls the
                 # pupil estimate down and confidence falls; the middle is lost
                 if 0.2 <= phase <= 0.8:
                     blink[i] = True
-                    conf[i] = self.rng.uniform(0.0, 0.1)
+                    conf[i] = 0.1 * u[i, 4]
                 else:
                     edge = min(phase, 1.0 - phase) / 0.2  # 0 at the lid's lowest, 1 at open
-                    lid[i] = (0.0, 3.0 * (1.0 - edge))
+                    lid[i, 1] = 3.0 * (1.0 - edge)
                     conf[i] = 0.2 + 0.4 * edge
                     low[i] = True
             elif in_low:
                 low[i] = True
-                conf[i] = self.rng.uniform(0.3, 0.6)
+                conf[i] = 0.3 + 0.3 * u[i, 4]
             else:
-                conf[i] = float(np.clip(self.rng.normal(0.95, 0.03), 0.8, 1.0))
-                if self.rng.random() < p.dropout_prob:
+                conf[i] = 0.9 + 0.1 * u[i, 4]  # a good sample: confidence 0.9-1
+                if u[i, 5] < p.dropout_prob:
                     drop[i] = True
                     conf[i] = 0.0
         meas_ang = true_ang + offset + noise + lid

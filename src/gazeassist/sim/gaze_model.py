@@ -401,11 +401,17 @@ class GazeModel:
         out_pt = np.zeros((n, 3))
         out_eye = np.zeros((n, 3))
         targets, events, ids = [], [], np.zeros(n, dtype=np.int64)
-        names = list(context.points_m)
+        names = [k for k in context.points_m if k in prev.points_m]
+        if n:
+            # linear interpolation of every object and the eye between the two contexts
+            a = np.zeros(n) if dt_ctx <= 0 else (np.array(times) - prev.t_s) / dt_ctx
+            p0 = np.array([prev.points_m[k] for k in names])
+            p1 = np.array([context.points_m[k] for k in names])
+            pts_all = (1 - a)[:, None, None] * p0[None] + a[:, None, None] * p1[None]
+            eyes = (1 - a)[:, None] * prev.eye_m[None] + a[:, None] * context.eye_m[None]
         for i, t in enumerate(times):
-            a = 0.0 if dt_ctx <= 0 else (t - prev.t_s) / dt_ctx
-            pts = {k: (1 - a) * prev.points_m[k] + a * context.points_m[k] for k in names if k in prev.points_m}
-            eye = (1 - a) * prev.eye_m + a * context.eye_m
+            pts = dict(zip(names, pts_all[i]))
+            eye = eyes[i]
             pt, target, event, fid = self._sample(t, pts, eye, context)
             out_pt[i], out_eye[i] = pt, eye
             targets.append(target)

@@ -1,0 +1,459 @@
+"""One simulated trial: world + user + gaze + eye tracker -> canonical streams and files.
+
+Rates follow the seed's setup: control at 100 Hz (the world steps, the user acts, the
+joystick and robot are logged), world-camera keypoints at 30 Hz, gaze at 120 Hz.
+
+A control *policy* maps the user's joystick input (and the state) to the twist the arm
+executes. Teleoperation (:class:`TeleopPolicy`) is the modal mapping itself; shared
+autonomy plugs in as another policy with the same two methods, and it sees the
+in-process streams (:class:`TrialStreams`: gaze and keypoints so far) for a closed loop.
+
+Outputs (:class:`TrialResult`), in memory and, with :meth:`TrialResult.save`, as files:
+``gaze.csv``, ``keypoints.csv``, ``camera.json``, ``joystick.csv``, ``robot.csv``,
+``ground_truth.csv`` (per gaze sample: what it really looked at and the true event),
+``fixations_truth.csv`` (the planned dwells) and ``trial.json`` (scenario, user, seed,
+goal, outcome).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Protocol
+
+from scipy.spatial.transform import Rotation
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.assist.modal import twist_from_input
+from gazeassist.base.camera import CameraModel
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import GazeSamples, JoystickLog, KeypointTracks, RobotLog
+from gazeassist.io.camera_files import load_camera, save_camera
+from gazeassist.io.canonical import (
+    read_gaze,
+    read_joystick,
+    read_keypoints,
+    read_robot,
+    read_table,
+    write_gaze,
+    write_joystick,
+    write_keypoints,
+    write_robot,
+    write_table,
+)
+from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
+from gazeassist.sim.gaze_model import GazeContext, GazeModel
+from gazeassist.sim.scenario import Scenario, load_scenario
+from gazeassist.sim.user import SimulatedUser, UserInput, UserParams
+from gazeassist.sim.world import EatingWorld
+
+#: Canonical file names of a trial folder.
+TRIAL_FILES = {
+    "gaze": "gaze.csv",
+    "keypoints": "keypoints.csv",
+    "camera": "camera.json",
+    "joystick": "joystick.csv",
+    "robot": "robot.csv",
+    "ground_truth": "ground_truth.csv",
+    "fixations_truth": "fixations_truth.csv",
+    "trial": "trial.json",
+}
+
+
+@dataclass
+class ControlState:
+    """The arm's state at a control step, handed to the policy.
+
+    Attributes
+    ----------
+    t_s: time, seconds.
+    tool_pos_m: (3,) fork-tip position, base frame, metres.
+    tool_rotation: tool orientation (z axis = fork direction), base frame. The modal
+        joystick's rotation mode turns about this frame's x and y axes (the fork's pitch
+        and roll), so that the fork-down goal is reachable with the modal interface.
+    """
+
+    t_s: float
+    tool_pos_m: np.ndarray
+    tool_rotation: Rotation
+
+
+class ControlPolicy(Protocol):
+    """Maps user input and state to the executed twist (teleoperation, shared autonomy...)."""
+
+    name: str
+
+    def reset(self, world: EatingWorld, *, goal_names: list[str], rng: np.random.Generator) -> None:
+        """Start of a trial: the world in its start state, the candidate goals."""
+
+    def twist(self, user_input: UserInput, state: ControlState, world: EatingWorld, streams: "TrialStreams") -> np.ndarray:
+        """(6,) base-frame fork-tip twist [vx, vy, vz, wx, wy, wz] (m/s, rad/s) to execute now."""
+
+
+class TeleopPolicy:
+    """Plain modal teleoperation: the twist is the joystick mapping D(u) in the tool frame."""
+
+    name = "teleoperation"
+
+    def reset(self, world, *, goal_names, rng) -> None:  # noqa: D102 - nothing to reset
+        pass
+
+    def twist(self, user_input: UserInput, state: ControlState, world, streams) -> np.ndarray:  # noqa: D102
+        return twist_from_input(user_input.axes, user_input.mode, state.tool_rotation)
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """What one trial is.
+
+    Attributes
+    ----------
+    user: the simulated participant.
+    tracker: the eye-tracker error model for the session.
+    seed: seeds the world (morsels, head sway), the user, gaze, tracker and keypoint noise.
+    scenario: a :class:`Scenario`, a shipped scenario name or a TOML path.
+    goal: the morsel wanted at the start; ``None`` draws one from the seed.
+    control_hz, keypoint_hz, gaze_hz: rates, Hz.
+    keypoint_noise_px: s.d. of keypoint detection noise, pixels.
+    keypoint_dropout: probability that a visible keypoint is not detected in a frame.
+    spear_s: length of the autonomous spearing motion after "done", seconds.
+    gaze_chunk_steps: gaze is generated and measured every this many control steps
+        (the closed loop sees it with at most this latency; 8 steps = 80 ms, about a
+        real Pupil pipeline's).
+    trial_id: name used in logs.
+    """
+
+    user: UserParams = field(default_factory=UserParams)
+    tracker: TrackerParams = field(default_factory=TrackerParams)
+    seed: int = 0
+    scenario: Scenario | str | Path = "default"
+    goal: str | None = None
+    control_hz: float = 100.0
+    keypoint_hz: float = 30.0
+    gaze_hz: float = 120.0
+    keypoint_noise_px: float = 1.5
+    keypoint_dropout: float = 0.02
+    spear_s: float = 1.2
+    gaze_chunk_steps: int = 8
+    trial_id: str = "trial_0"
+
+
+class TrialStreams:
+    """The streams of a running trial, growing as it runs (for closed-loop policies).
+
+    Attributes hold lists of per-step arrays; :meth:`gaze` and :meth:`keypoints` give the
+    canonical containers of everything so far.
+    """
+
+    def __init__(self) -> None:
+        self.gaze_t: list[np.ndarray] = []
+        self.gaze_x: list[np.ndarray] = []
+        self.gaze_y: list[np.ndarray] = []
+        self.gaze_conf: list[np.ndarray] = []
+        self.kp_t: list[float] = []
+        self.kp_name: list[str] = []
+        self.kp_x: list[float] = []
+        self.kp_y: list[float] = []
+
+    def gaze(self) -> GazeSamples:
+        """All gaze samples so far."""
+        cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0))
+        return GazeSamples(cat(self.gaze_t), cat(self.gaze_x), cat(self.gaze_y), cat(self.gaze_conf))
+
+    def keypoints(self) -> KeypointTracks:
+        """All keypoint detections so far."""
+        return KeypointTracks(np.array(self.kp_t, dtype=float), np.array(self.kp_name, dtype=object),
+                              np.array(self.kp_x, dtype=float), np.array(self.kp_y, dtype=float))
+
+
+@dataclass
+class TrialResult:
+    """Everything one trial produced.
+
+    Attributes
+    ----------
+    gaze: measured gaze (120 Hz, world-camera pixels).
+    keypoints: detected keypoints (30 Hz, visible rows only).
+    camera: the world camera.
+    joystick: joystick log (100 Hz); extras ``done``, ``mode_button``, ``phase``.
+    robot: robot log (100 Hz); extras ``collision``, ``stuck``, ``manipulability``.
+    ground_truth: per gaze sample ``timestamp_s, target, event, true_x_px, true_y_px,
+        fixation_id, offset_az_deg, offset_el_deg``.
+    fixations_truth: planned dwells ``fixation_id, target, start_s, end_s, reason, phase, mode``.
+    info: trial summary (what ``trial.json`` holds).
+    """
+
+    gaze: GazeSamples
+    keypoints: KeypointTracks
+    camera: CameraModel
+    joystick: JoystickLog
+    robot: RobotLog
+    ground_truth: pd.DataFrame
+    fixations_truth: pd.DataFrame
+    info: dict
+
+    def save(self, folder: str | Path) -> Path:
+        """Write the canonical files into ``folder`` (created); returns the folder."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_gaze(self.gaze, folder / TRIAL_FILES["gaze"])
+        write_keypoints(self.keypoints, folder / TRIAL_FILES["keypoints"])
+        save_camera(self.camera, folder / TRIAL_FILES["camera"])
+        write_joystick(self.joystick, folder / TRIAL_FILES["joystick"])
+        write_robot(self.robot, folder / TRIAL_FILES["robot"])
+        write_table(self.ground_truth, folder / TRIAL_FILES["ground_truth"])
+        write_table(self.fixations_truth, folder / TRIAL_FILES["fixations_truth"])
+        (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=_json_default))
+        return folder
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def load_trial(folder: str | Path) -> TrialResult:
+    """Read a trial folder written by :meth:`TrialResult.save` back with the io readers."""
+    folder = Path(folder)
+    info_path = folder / TRIAL_FILES["trial"]
+    if not info_path.exists():
+        raise GazeassistError("not a trial folder (no trial.json)", file=info_path)
+    import warnings
+
+    from gazeassist.base.errors import DataWarning
+
+    with warnings.catch_warnings():
+        # lost samples are part of a simulated recording; trial.json counts them
+        warnings.simplefilter("ignore", DataWarning)
+        gaze = read_gaze(folder / TRIAL_FILES["gaze"])
+    return TrialResult(
+        gaze=gaze,
+        keypoints=read_keypoints(folder / TRIAL_FILES["keypoints"]),
+        camera=load_camera(folder / TRIAL_FILES["camera"]),
+        joystick=read_joystick(folder / TRIAL_FILES["joystick"]),
+        robot=read_robot(folder / TRIAL_FILES["robot"]),
+        ground_truth=read_table(folder / TRIAL_FILES["ground_truth"], ("timestamp_s", "target", "event")),
+        fixations_truth=read_table(folder / TRIAL_FILES["fixations_truth"], ("fixation_id", "target", "start_s", "end_s")),
+        info=json.loads(info_path.read_text()),
+    )
+
+
+def _scenario(s: Scenario | str | Path) -> Scenario:
+    return s if isinstance(s, Scenario) else load_scenario(s)
+
+
+def run_trial(
+    config: TrialConfig,
+    *,
+    policy: ControlPolicy | None = None,
+    on_step: Callable[[float, TrialStreams], None] | None = None,
+) -> TrialResult:
+    """Simulate one trial.
+
+    Parameters
+    ----------
+    config: the trial.
+    policy: maps user input to the executed twist; teleoperation by default.
+    on_step: called after every control step with (time_s, streams), for live consumers.
+
+    Returns
+    -------
+    TrialResult
+    """
+    policy = policy or TeleopPolicy()
+    scenario = _scenario(config.scenario)
+    ss = np.random.SeedSequence(int(config.seed))
+    rng_user, rng_gaze, rng_tracker, rng_kp, rng_goal, rng_policy = (np.random.default_rng(s) for s in ss.spawn(6))
+    world = EatingWorld(scenario, seed=int(config.seed))
+    morsels = list(world.morsel_names)
+    goal = config.goal if config.goal is not None else morsels[int(rng_goal.integers(len(morsels)))]
+    if goal not in morsels:
+        raise GazeassistError(f"goal '{goal}' is not a morsel of scenario '{scenario.name}' ({', '.join(morsels)})", column="goal")
+    user = SimulatedUser(config.user, rng_user, goal, morsels)
+    gaze_model = GazeModel(config.user.gaze, rng_gaze, rate_hz=config.gaze_hz)
+    camera = world.camera
+    tracker = EyeTracker(camera, config.tracker, rng_tracker)
+    policy.reset(world, goal_names=morsels, rng=rng_policy)
+    streams = TrialStreams()
+
+    dt = 1.0 / config.control_hz
+    kp_dt = 1.0 / config.keypoint_hz
+    next_kp_t = 0.0
+    n_kp_dropped = 0
+
+    def context(t: float, stuck_joint: str | None) -> GazeContext:
+        centre, _ = world.head_pose(t)
+        return GazeContext(t, np.asarray(centre, dtype=float), world.keypoints_world(), user.phase, user.mode,
+                           user.goal, stuck_joint)
+
+    t0 = world.time_s
+    gaze_model.reset(context(t0, None), planning_s=config.user.planning_pause_s)
+
+    # logs, appended per step
+    js_t, js_ax, js_mode, js_done, js_btn, js_phase = [], [], [], [], [], []
+    rb_t, rb_q, rb_pos, rb_quat, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], [], []
+
+    def log_robot(t: float, info, pos, rot) -> None:
+        rb_t.append(t)
+        rb_q.append(np.array(world.q_rad, dtype=float))
+        rb_pos.append(np.asarray(pos, dtype=float))
+        rb_quat.append(rot.as_quat())
+        rb_coll.append(int(bool(info.collision)) if info is not None else 0)
+        rb_stuck.append(int(bool(info.stuck)) if info is not None else 0)
+        rb_manip.append(float(info.manipulability) if info is not None else np.nan)
+
+    def detect_keypoints(t: float) -> None:
+        nonlocal n_kp_dropped
+        for name, (px, visible) in world.keypoints_image(t).items():
+            if not visible:
+                continue
+            if rng_kp.random() < config.keypoint_dropout:
+                n_kp_dropped += 1
+                continue
+            xy = np.asarray(px, dtype=float) + rng_kp.normal(0.0, config.keypoint_noise_px, 2)
+            streams.kp_t.append(t)
+            streams.kp_name.append(name)
+            streams.kp_x.append(float(xy[0]))
+            streams.kp_y.append(float(xy[1]))
+
+    info = None
+    success = False
+    done_error = (np.nan, np.nan)
+    spear_until = None
+    collisions = 0
+    stuck_steps = 0
+    last_stuck_joint: str | None = None
+    gt = {k: [] for k in ("timestamp_s", "target", "event", "true_x_px", "true_y_px", "fixation_id",
+                          "offset_az_deg", "offset_el_deg", "low_confidence")}
+
+    def gaze_chunk(stuck_joint: str | None) -> None:
+        """Gaze samples up to the current time, measured by the tracker."""
+        t_now = world.time_s
+        centre, R = world.head_pose(t_now)
+        centre = np.asarray(centre, dtype=float)
+        batch = gaze_model.advance(GazeContext(t_now, centre, world.keypoints_world(), user.phase, user.mode,
+                                               user.goal, stuck_joint))
+        if not len(batch.timestamp_s):
+            return
+        # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
+        # 80 ms of it is below the tracker's noise
+        rays = (batch.point_m - centre) @ R.as_matrix()
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        out = tracker.measure(batch.timestamp_s, rays)
+        streams.gaze_t.append(batch.timestamp_s)
+        streams.gaze_x.append(out.x_px)
+        streams.gaze_y.append(out.y_px)
+        streams.gaze_conf.append(out.confidence)
+        gt["timestamp_s"].append(batch.timestamp_s)
+        gt["target"].append(batch.target.astype(str))
+        gt["event"].append(np.where(out.blink, "blink", batch.event.astype(str)))
+        gt["true_x_px"].append(out.true_x_px)
+        gt["true_y_px"].append(out.true_y_px)
+        gt["fixation_id"].append(batch.fixation_id)
+        gt["offset_az_deg"].append(out.offset_deg[:, 0])
+        gt["offset_el_deg"].append(out.offset_deg[:, 1])
+        gt["low_confidence"].append(out.low_confidence.astype(int))
+
+    max_steps = int(np.ceil((config.user.patience_s + config.spear_s + 5.0) / dt))
+    step = 0
+    for step in range(max_steps):
+        t = world.time_s
+        while next_kp_t <= t + 1e-9:
+            detect_keypoints(next_kp_t)
+            next_kp_t += kp_dt
+        pos, rot = world.tool_pose()
+        state = ControlState(t, np.asarray(pos, dtype=float), rot)
+        if not user.done:
+            inp = user.act(t, world, stuck=bool(info.stuck) if info is not None else False, tool_rotation=rot)
+            if inp.done:
+                success = (not user.gave_up) and bool(world.goal_reached(user.goal))
+                done_error = world.goal_error(user.goal)
+                spear_until = t + (config.spear_s if success else 0.0)
+        else:
+            inp = UserInput(t, np.zeros(2), user.mode, True)
+        if user.done:
+            if t >= spear_until:
+                break
+            # the autonomous spear: down onto the morsel, then back up
+            vz = -0.04 if spear_until - t > config.spear_s / 2 else 0.04
+            twist = np.array([0.0, 0.0, vz, 0.0, 0.0, 0.0])
+        else:
+            twist = np.asarray(policy.twist(inp, state, world, streams), dtype=float)
+        js_t.append(t)
+        js_ax.append(np.asarray(inp.axes, dtype=float))
+        js_mode.append(inp.mode)
+        js_done.append(int(inp.done))
+        js_btn.append(int(inp.mode_button))
+        js_phase.append(user.phase)
+        log_robot(t, info, pos, rot)
+        info = world.step(twist, dt)
+        collisions += int(bool(info.collision))
+        stuck_steps += int(bool(info.stuck))
+        if info.stuck:
+            last_stuck_joint = info.stuck_joint
+        if (step + 1) % config.gaze_chunk_steps == 0:
+            gaze_chunk(last_stuck_joint)
+            last_stuck_joint = None
+        if on_step is not None:
+            on_step(world.time_s, streams)
+    gaze_chunk(last_stuck_joint)
+    t_end = world.time_s
+    pos, rot = world.tool_pose()
+    log_robot(t_end, info, pos, rot)
+    js_t.append(t_end)
+    js_ax.append(np.zeros(2))
+    js_mode.append(user.mode)
+    js_done.append(int(user.done))
+    js_btn.append(0)
+    js_phase.append(user.phase)
+    gaze_model.finish(t_end)
+
+    gaze = streams.gaze()
+    keypoints = streams.keypoints()
+    js_ax_a = np.array(js_ax)
+    joystick = JoystickLog(np.array(js_t), js_ax_a[:, 0], js_ax_a[:, 1], np.array(js_mode),
+                           {"done": np.array(js_done), "mode_button": np.array(js_btn),
+                            "phase": np.array(js_phase, dtype=object)})
+    robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), np.array(rb_quat),
+                     {"collision": np.array(rb_coll), "stuck": np.array(rb_stuck),
+                      "manipulability": np.array(rb_manip)})
+    ground_truth = pd.DataFrame({k: (np.concatenate(v) if v else np.zeros(0)) for k, v in gt.items()})
+    fixations_truth = pd.DataFrame([asdict(f) for f in gaze_model.fixations])
+    pos_err, ang_err = done_error
+    info_d = {
+        "trial_id": config.trial_id,
+        "scenario": scenario.name,
+        "seed": int(config.seed),
+        "policy": policy.name,
+        "user": config.user.to_dict(),
+        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config.tracker).items()},
+        "goal": goal,
+        "final_goal": user.goal,
+        "goal_changes": [{"t_s": t, "goal": g} for t, g in user.goal_changes],
+        "morsels_m": {n: np.asarray(world.goal_pose(n)[0]).tolist() for n in morsels},
+        "success": bool(success),
+        "gave_up": bool(user.gave_up),
+        "completion_time_s": float(user.done_time_s - t0) if user.done_time_s is not None else None,
+        "first_move_s": user.first_move_s,
+        "duration_s": float(t_end - t0),
+        "n_mode_switches": int(user.n_mode_switches),
+        "planning_glance": bool(gaze_model.planning_glance),
+        "done_pos_error_m": float(pos_err),
+        "done_ang_error_rad": float(ang_err),
+        "collision_steps": int(collisions),
+        "stuck_steps": int(stuck_steps),
+        "n_gaze_samples": int(len(gaze)),
+        "n_gaze_lost": int(gaze.lost.sum()),
+        "n_keypoint_rows": int(len(keypoints)),
+        "n_keypoints_dropped": int(n_kp_dropped),
+        "rates_hz": {"control": config.control_hz, "keypoints": config.keypoint_hz, "gaze": config.gaze_hz},
+    }
+    return TrialResult(gaze, keypoints, camera, joystick, robot, ground_truth, fixations_truth, info_d)

@@ -1,0 +1,289 @@
+"""A simulated participant: joystick commands, mode switches, pauses and a goal, plus gaze parameters.
+
+The user wants one morsel (sometimes changing their mind mid-trial, as the seed reports)
+and drives the fork there with the modal joystick (:mod:`gazeassist.assist.modal`):
+
+- *noisy-rational commands*: every reaction interval the user looks at the remaining
+  pose error, asks which stick deflection in the current mode best reduces it
+  (:func:`~gazeassist.assist.modal.best_input`) and holds that deflection, scaled down
+  near the goal and corrupted by noise proportional to the deflection;
+- *mode switching*: when another mode would remove clearly more of the (weighted) error
+  than the current one, the user lets go, presses the mode button and resumes after a
+  switching delay;
+- *pauses*: a planning pause at the start (while the gaze makes its planning glance),
+  and occasional short pauses while moving;
+- *kinematic failure*: if the arm is stuck for a while the user tries another mode;
+- *done*: once the fork is within the goal tolerance the user presses "done" (after a
+  reaction time); the trial runner then spears autonomously. Out of patience, the user
+  gives up.
+
+Per-user parameters (:class:`UserParams`) are drawn by :func:`sample_user`, so a
+population differs in skill, noise and patience.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gazeassist.assist.modal import N_MODES, best_input, input_basis
+from gazeassist.sim.gaze_model import GazeParams, sample_gaze_params
+
+#: Weights that put position (m) and orientation (rad) errors on one scale: an error of
+#: one goal tolerance (1 cm, π/48 rad; DESIGN.md) counts 1 either way.
+POS_TOL_M = 0.01
+ROT_TOL_RAD = np.pi / 48
+_W = np.array([1 / POS_TOL_M] * 3 + [1 / ROT_TOL_RAD] * 3)
+
+
+@dataclass(frozen=True)
+class UserParams:
+    """One simulated participant.
+
+    Attributes
+    ----------
+    user_id: name used in logs and file names.
+    skill: 0..1; higher = firmer commands (gain) and less hesitation before switching.
+    noise: joystick noise, s.d. as a fraction of the commanded deflection (plus a small floor).
+    patience_s: the user gives up after this long in a trial, seconds.
+    reaction_s: mean interval between command updates (human reaction time), seconds.
+    switch_delay_s: time from letting go to moving again in a new mode, seconds.
+    planning_pause_s: stillness at the start of a trial, seconds.
+    pause_rate_hz: rate of short pauses while moving, per second.
+    pause_s: (low, high) duration of such a pause, seconds.
+    switch_margin: another mode must remove this many times more error to trigger a switch.
+    p_goal_change: probability that the user changes their goal once mid-trial.
+    gain_per_s: how hard the stick is pushed per unit of remaining error (P gain, 1/s).
+    gaze: the user's gaze behaviour.
+    """
+
+    user_id: str = "user_0"
+    skill: float = 0.7
+    noise: float = 0.15
+    patience_s: float = 90.0
+    reaction_s: float = 0.2
+    switch_delay_s: float = 0.6
+    planning_pause_s: float = 1.8
+    pause_rate_hz: float = 0.06
+    pause_s: tuple[float, float] = (0.3, 1.0)
+    switch_margin: float = 1.6
+    p_goal_change: float = 0.1
+    gain_per_s: float = 3.0
+    gaze: GazeParams = field(default_factory=GazeParams)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["pause_s"] = list(self.pause_s)
+        return d
+
+
+def sample_user(rng: np.random.Generator, user_id: str = "user_0") -> UserParams:
+    """Draw a participant from the population: skill, noise, patience, timing and gaze differ."""
+    skill = float(rng.beta(5, 2))  # most users are fairly skilled, a few are not
+    return UserParams(
+        user_id=user_id,
+        skill=skill,
+        noise=float(np.clip(rng.normal(0.25 - 0.15 * skill, 0.04), 0.03, 0.4)),
+        patience_s=float(rng.uniform(60.0, 120.0)),
+        reaction_s=float(rng.uniform(0.15, 0.3)),
+        switch_delay_s=float(np.clip(rng.normal(0.9 - 0.5 * skill, 0.1), 0.25, 1.2)),
+        planning_pause_s=float(rng.uniform(1.3, 2.6)),
+        pause_rate_hz=float(rng.uniform(0.02, 0.1)),
+        switch_margin=float(rng.uniform(1.3, 2.0)),
+        p_goal_change=float(rng.uniform(0.05, 0.2)),
+        gain_per_s=float(2.0 + 2.0 * skill),
+        gaze=sample_gaze_params(rng),
+    )
+
+
+@dataclass
+class UserInput:
+    """What the user does with the joystick at one control step.
+
+    Attributes
+    ----------
+    t_s: time, seconds.
+    axes: (2,) stick deflection in [-1, 1] (axis_0 right, axis_1 forward).
+    mode: modal control mode in force.
+    done: the "done" button has been pressed (this step or earlier).
+    mode_button: the mode button was pressed at this step.
+    """
+
+    t_s: float
+    axes: np.ndarray
+    mode: int
+    done: bool = False
+    mode_button: bool = False
+
+
+def pose_error(world, goal: str, goal_pose=None) -> np.ndarray:
+    """(6,) remaining error to a goal: fork-tip position (m) and rotation vector (rad), base frame."""
+    pos, rot = world.tool_pose()
+    gpos, grot = goal_pose if goal_pose is not None else world.goal_pose(goal)
+    rerr = (grot * rot.inv()).as_rotvec()
+    return np.concatenate([np.asarray(gpos) - np.asarray(pos), rerr])
+
+
+def mode_reduction(desired: np.ndarray, mode: int, frame: Rotation) -> float:
+    """How much of the weighted error ``desired`` a mode's best input can remove (unitless).
+
+    ``frame`` is the rotation the modal mapping's rotation mode turns about (the tool's).
+    """
+    B = np.asarray(input_basis(mode, frame), dtype=float)  # (6, 2) twist per unit input
+    WB = _W[:, None] * B
+    wd = _W * desired
+    u, *_ = np.linalg.lstsq(WB, wd, rcond=None)
+    return float(np.linalg.norm(wd) - np.linalg.norm(wd - WB @ u))
+
+
+class SimulatedUser:
+    """The joystick side of a simulated participant, one trial at a time.
+
+    Parameters
+    ----------
+    params: who the user is.
+    rng: random generator (the trial's).
+    goal: the morsel wanted at the start.
+    morsel_names: all morsels (for a change of mind).
+    start_mode: joystick mode at the start.
+    """
+
+    def __init__(self, params: UserParams, rng: np.random.Generator, goal: str, morsel_names, *, start_mode: int = 0) -> None:
+        self.params = params
+        self.rng = rng
+        self.goal = goal
+        self.initial_goal = goal
+        self.morsel_names = list(morsel_names)
+        self.mode = int(start_mode)
+        self.phase = "planning"
+        self.done = False
+        self.gave_up = False
+        self.done_time_s: float | None = None
+        self.first_move_s: float | None = None
+        self.n_mode_switches = 0
+        self.goal_changes: list[tuple[float, str]] = []
+        self._axes = np.zeros(2)
+        self._next_decision_s = params.planning_pause_s
+        self._still_until_s = params.planning_pause_s
+        self._pending_mode: int | None = None
+        self._press_at_s: float | None = None
+        self._reached_since_s: float | None = None
+        self._stuck_since_s: float | None = None
+        self._escape_until_s = -np.inf
+        self._change_at_s = np.inf
+        self._goal_poses: dict = {}
+        others = [m for m in self.morsel_names if m != goal]
+        if others and rng.random() < params.p_goal_change:
+            self._change_at_s = params.planning_pause_s + rng.uniform(1.5, 6.0)
+            self._change_to = others[int(rng.integers(len(others)))]
+
+    # ------------------------------------------------------------------ helpers
+    def _reaction(self) -> float:
+        return float(max(0.05, self.rng.normal(self.params.reaction_s, 0.25 * self.params.reaction_s)))
+
+    def _best_mode(self, desired: np.ndarray, R: Rotation) -> tuple[int, np.ndarray]:
+        red = np.array([mode_reduction(desired, m, R) for m in range(N_MODES)])
+        return int(np.argmax(red)), red
+
+    def _start_switch(self, t: float, new_mode: int) -> None:
+        # let go, press the button half-way through the delay, resume at the end
+        self._axes = np.zeros(2)
+        self._pending_mode = new_mode
+        delay = self.params.switch_delay_s * float(self.rng.uniform(0.8, 1.2))
+        self._press_at_s = t + 0.5 * delay
+        self._still_until_s = t + delay
+        self.phase = "still"
+
+    # ------------------------------------------------------------------ the policy
+    def act(self, t_s: float, world, stuck: bool = False, tool_rotation: Rotation | None = None) -> UserInput:
+        """The user's joystick at time ``t_s`` given the world now (call once per control step).
+
+        Parameters
+        ----------
+        t_s: time, seconds.
+        world: the :class:`~gazeassist.sim.world.EatingWorld` (read only).
+        stuck: the last world step reported a kinematic failure.
+        tool_rotation: the frame the rotation mode turns about (default: the tool's, read
+            from the world); passing it saves a pose computation.
+        """
+        p = self.params
+        pressed = False
+        if self.done:
+            return UserInput(t_s, np.zeros(2), self.mode, True)
+        if t_s >= self._change_at_s:
+            self._change_at_s = np.inf
+            self.goal = self._change_to
+            self.goal_changes.append((t_s, self.goal))
+            # a change of mind is a short pause before steering to the new morsel
+            self._axes = np.zeros(2)
+            self._still_until_s = t_s + self._reaction() + 0.3
+            self._reached_since_s = None
+            self.phase = "still"
+        if self._press_at_s is not None and t_s >= self._press_at_s:
+            if self._pending_mode is not None and self._pending_mode != self.mode:
+                self.mode = self._pending_mode
+                self.n_mode_switches += 1
+                pressed = True
+            self._press_at_s = None
+            self._pending_mode = None
+        if self._reached_since_s is not None and t_s >= self._reached_since_s:
+            # the goal looked reached a reaction time ago: press done if it still is
+            if world.goal_reached(self.goal):
+                self.done, self.done_time_s, self.phase = True, t_s, "done"
+                return UserInput(t_s, np.zeros(2), self.mode, True)
+            self._reached_since_s = None
+        if t_s >= p.patience_s:
+            self.done, self.gave_up, self.done_time_s, self.phase = True, True, t_s, "done"
+            return UserInput(t_s, np.zeros(2), self.mode, True)
+        if t_s < self._still_until_s:
+            return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+        if self.phase in ("planning", "still"):
+            self.phase = "moving"
+            self._next_decision_s = t_s
+        # a kinematic failure that lasts: try another mode for a while
+        if stuck:
+            self._stuck_since_s = t_s if self._stuck_since_s is None else self._stuck_since_s
+        else:
+            self._stuck_since_s = None
+        if t_s >= self._next_decision_s:
+            self._next_decision_s = t_s + self._reaction()
+            if self._reached_since_s is None and world.goal_reached(self.goal):
+                # let go and press done after a reaction time
+                self._axes = np.zeros(2)
+                self._reached_since_s = t_s + self._reaction()
+                self.phase = "still"
+                self._still_until_s = self._reached_since_s + 0.5
+                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+            R = tool_rotation if tool_rotation is not None else world.tool_pose()[1]
+            if self.goal not in self._goal_poses:
+                self._goal_poses[self.goal] = world.goal_pose(self.goal)
+            err = pose_error(world, self.goal, self._goal_poses[self.goal])
+            desired = err * p.gain_per_s
+            if self._stuck_since_s is not None and t_s - self._stuck_since_s > 0.6 and t_s > self._escape_until_s:
+                _, red = self._best_mode(desired, R)
+                red[self.mode] = -np.inf
+                self._escape_until_s = t_s + 2.0
+                self._stuck_since_s = None
+                self._start_switch(t_s, int(np.argmax(red)))
+                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+            best, red = self._best_mode(desired, R)
+            cur = red[self.mode]
+            if t_s > self._escape_until_s and best != self.mode and red[best] > p.switch_margin * max(cur, 0.0) + 0.5:
+                self._start_switch(t_s, best)
+                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+            if self.rng.random() < p.pause_rate_hz * p.reaction_s:
+                self._axes = np.zeros(2)
+                self._still_until_s = t_s + float(self.rng.uniform(*p.pause_s))
+                self.phase = "still"
+                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+            u = np.asarray(best_input(desired, self.mode, R), dtype=float)
+            # the firmer the skilled user, the closer to the ideal deflection
+            u = u * (0.6 + 0.4 * p.skill)
+            mag = float(np.linalg.norm(u))
+            u = u + self.rng.normal(0.0, p.noise * mag + 0.02, 2)
+            self._axes = np.clip(u, -1.0, 1.0)
+            if self.first_move_s is None and np.any(self._axes != 0):
+                self.first_move_s = t_s
+        return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
