@@ -230,7 +230,12 @@ class Detector:
         codes, fb = postprocess(labels, gaze.timestamp_s, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
         n_noise = int(np.count_nonzero(labels == NOISE))
         if len(gaze) and n_noise == len(gaze):
-            warnings.warn(f"all {len(gaze)} gaze samples are lost or below min_confidence={self.post.min_confidence}: no fixations", DataWarning, stacklevel=2)
+            warnings.warn(
+                f"all {len(gaze)} gaze samples are noise (lost, below min_confidence={self.post.min_confidence}, "
+                "or without a usable neighbour): no fixations",
+                DataWarning,
+                stacklevel=2,
+            )
         return DetectionResult(_fixations(fb, len(gaze)), SampleEvents(gaze.timestamp_s, _event_names(codes)))
 
     def _require_fitted(self) -> None:

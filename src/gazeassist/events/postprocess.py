@@ -266,14 +266,16 @@ def postprocess(
     gs, ge = fs[first], fe[last]
 
     # Rule 5: cut over-long fixations greedily.
-    long = (t[ge - 1] - t[gs]) > p.max_duration_s
+    # "Too long" is written as last > first + max, the same expression the cut position
+    # is searched with, so a cut always falls strictly inside the fixation.
+    long = t[ge - 1] > t[gs] + p.max_duration_s
     if long.any():
         ps, pe = [], []
         li = set(np.flatnonzero(long).tolist())
         for g in range(len(gs)):
             s, e = int(gs[g]), int(ge[g])
             if g in li:
-                while t[e - 1] - t[s] > p.max_duration_s:
+                while t[e - 1] > t[s] + p.max_duration_s:
                     cut = int(np.searchsorted(t, t[s] + p.max_duration_s, side="right"))
                     ps.append(s)
                     pe.append(cut)
@@ -494,7 +496,7 @@ class PostProcessStream:
     def _cut(self, out: list) -> None:
         """Rule 4: emit pieces while C lasts longer than ``max_duration_s``."""
         p = self.p
-        while self._t(self.c1 - 1) - self._t(self.c0) > p.max_duration_s:
+        while self._t(self.c1 - 1) > self._t(self.c0) + p.max_duration_s:
             cut = bisect_right(self.T, self._t(self.c0) + p.max_duration_s, self.c0 - self.base) + self.base
             self._emit(self.c0, cut, out)
             self.c0 = cut

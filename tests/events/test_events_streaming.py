@@ -1,0 +1,104 @@
+"""StreamingDetector: same fixations as batch, each emitted once, with bounded delay."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gazeassist.base import CameraModel, GazeSamples
+from gazeassist.base.errors import GazeassistError
+from gazeassist.events import METHODS, StreamingDetector, make_detector
+
+from conftest import intervals
+
+
+def stream_all(sd, gaze):
+    got, closed_at = [], []
+    for i in range(len(gaze)):
+        f = sd.push(gaze.timestamp_s[i], gaze.x_px[i], gaze.y_px[i], gaze.confidence[i])
+        got += intervals(f)
+        closed_at += [i] * len(f)
+        assert list(f.extra["fixation_id"]) == list(range(len(got) - len(f), len(got)))
+    f = sd.flush()
+    got += intervals(f)
+    closed_at += [len(gaze)] * len(f)
+    return got, closed_at
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("data", ["gaze120", "gaze500"])
+def test_streaming_equals_batch(method, data, camera, request):
+    gaze, _ = request.getfixturevalue(data)
+    det = make_detector(method).fit(gaze, camera)
+    batch = det.predict(gaze, camera).fixations
+    got, _ = stream_all(StreamingDetector(det, camera), gaze)
+    assert got == intervals(batch)
+
+
+def test_streaming_positions_equal_batch(gaze500, camera):
+    gaze, _ = gaze500
+    det = make_detector("ibmm").fit(gaze, camera)
+    batch = det.predict(gaze, camera).fixations
+    sd = StreamingDetector(det, camera)
+    xs, ts = [], []
+    for i in range(len(gaze)):
+        f = sd.push(gaze.timestamp_s[i], gaze.x_px[i], gaze.y_px[i], gaze.confidence[i])
+        xs += list(f.x_px)
+        ts += list(f.start_s)
+    f = sd.flush()
+    xs += list(f.x_px)
+    ts += list(f.start_s)
+    np.testing.assert_allclose(xs, batch.x_px, atol=1e-6)
+    np.testing.assert_array_equal(ts, batch.start_s)
+
+
+def test_streaming_with_a_distorted_camera_equals_batch(gaze120):
+    cam = CameraModel(1280, 720, np.array([[900.0, 0, 640], [0, 900.0, 360], [0, 0, 1]]), np.array([-0.2, 0.05, 0.0, 0.0, 0.0]))
+    gaze, _ = gaze120
+    part = gaze.slice(slice(0, 3000))
+    det = make_detector("ivt").fit(part, cam)
+    got, _ = stream_all(StreamingDetector(det, cam), part)
+    assert got == intervals(det.predict(part, cam).fixations)
+
+
+def test_delay_is_bounded(gaze500, camera):
+    gaze, _ = gaze500
+    det = make_detector("ibmm").fit(gaze, camera)
+    got, closed_at = stream_all(StreamingDetector(det, camera), gaze)
+    p = det.post
+    bound_s = max(p.max_gap_s, p.max_hole_s) + p.merge_window_s + 0.05
+    t = gaze.timestamp_s
+    for (s, e), c in zip(got, closed_at):
+        if c < len(gaze):
+            assert t[c] - t[e - 1] <= bound_s
+
+
+def test_long_fixation_is_emitted_while_it_lasts(camera):
+    t = np.arange(2000) / 500.0  # 4 s of steady gaze
+    gaze = GazeSamples(t, np.full(2000, 640.0), np.full(2000, 360.0), np.ones(2000))
+    det = make_detector("ivt").fit(gaze, camera)
+    got, closed_at = stream_all(StreamingDetector(det, camera), gaze)
+    assert len(got) == 4
+    assert closed_at[0] < 600  # the first 1 s piece comes out ~1 s in, not at the end
+
+
+def test_needs_a_fitted_detector_and_increasing_time(camera):
+    with pytest.raises(GazeassistError, match="not fitted"):
+        StreamingDetector(make_detector("ivt"), camera)
+    gaze = GazeSamples(np.arange(10) * 0.01, np.full(10, 600.0), np.full(10, 300.0), np.ones(10))
+    sd = StreamingDetector(make_detector("ivt").fit(gaze, camera), camera)
+    sd.push(0.0, 1.0, 1.0, 1.0)
+    with pytest.raises(GazeassistError, match="increase"):
+        sd.push(0.0, 1.0, 1.0, 1.0)
+    with pytest.raises(GazeassistError, match="unknown streaming parameter"):
+        StreamingDetector(make_detector("ivt").fit(gaze, camera), camera, bogus=1)
+
+
+def test_lost_and_low_confidence_pushes(camera):
+    gaze = GazeSamples(np.arange(10) * 0.01, np.full(10, 600.0), np.full(10, 300.0), np.ones(10))
+    sd = StreamingDetector(make_detector("ivt").fit(gaze, camera), camera)
+    for i in range(100):
+        assert len(sd.push(i * 0.01, math.nan, math.nan, 0.0)) == 0
+    for i in range(100, 200):
+        sd.push(i * 0.01, 600.0, 300.0, 0.1)  # below min_confidence
+    assert len(sd.flush()) == 0
