@@ -212,7 +212,12 @@ class JoystickLog:
     def __post_init__(self) -> None:
         for col in ("timestamp_s", "axis_0", "axis_1"):
             object.__setattr__(self, col, _as_float(getattr(self, col), col))
-        object.__setattr__(self, "mode", np.asarray(self.mode, dtype=np.int64))
+        mode = np.asarray(self.mode)
+        if mode.dtype.kind == "f":
+            # Casting would silently turn a mode of 1.5 into 1.
+            if not np.all(np.isfinite(mode) & (mode == np.round(mode))):
+                raise ValueError("joystick mode must be whole numbers")
+        object.__setattr__(self, "mode", mode.astype(np.int64))
         n = len(self.timestamp_s)
         _check_lengths(n, {"axis_0": self.axis_0, "axis_1": self.axis_1, "mode": self.mode}, "joystick")
         _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "joystick")
