@@ -19,11 +19,23 @@ R_EE = Rotation.from_euler("xyz", [0.3, -0.7, 1.2])
         pytest.param(0, [1, 0], [0.2, 0, 0, 0, 0, 0], id="mode0-axis0-is-x"),
         pytest.param(0, [0, -1], [0, -0.2, 0, 0, 0, 0], id="mode0-axis1-is-y"),
         pytest.param(1, [0, 1], [0, 0, 0.2, 0, 0, 0], id="mode1-axis1-is-z"),
-        pytest.param(1, [1, 0], [0, 0, 0, 0, 0, -0.4], id="mode1-axis0-is-minus-yaw"),
     ],
 )
-def test_translation_and_yaw_modes(mode, axes, expected):
+def test_translation_modes_are_in_the_base_frame(mode, axes, expected):
     np.testing.assert_allclose(modal.twist_from_input(np.array(axes, float), mode, R_EE), expected, atol=1e-12)
+
+
+def test_mode1_yaw_turns_about_the_end_effector_z_axis():
+    tw = modal.twist_from_input(np.array([1.0, 0.0]), 1, R_EE)
+    np.testing.assert_allclose(tw[:3], 0, atol=1e-12)
+    np.testing.assert_allclose(R_EE.inv().apply(tw[3:]), [0, 0, -0.4], atol=1e-12)
+    # With the hand upright (identity), that is a yaw about the base z axis.
+    np.testing.assert_allclose(modal.twist_from_input(np.array([1.0, 0.0]), 1, Rotation.identity()), [0, 0, 0, 0, 0, -0.4])
+
+
+def test_rotating_modes_together_span_all_rotations():
+    B = np.hstack([modal.input_basis(1, R_EE)[3:, :1], modal.input_basis(2, R_EE)[3:]])
+    assert np.linalg.matrix_rank(B) == 3
 
 
 def test_rotation_mode_turns_in_the_end_effector_frame():
@@ -35,13 +47,14 @@ def test_rotation_mode_turns_in_the_end_effector_frame():
     np.testing.assert_allclose(R_EE.inv().apply(tw[3:]), [0, -0.2, 0], atol=1e-12)
 
 
-def test_rotation_mode_ignores_ee_rotation_only_in_modes_0_and_1():
+def test_translations_ignore_the_end_effector_rotation():
     other = Rotation.from_euler("z", 1.0)
-    for mode in (0, 1):
-        np.testing.assert_allclose(
-            modal.twist_from_input(np.array([0.3, -0.6]), mode, R_EE),
-            modal.twist_from_input(np.array([0.3, -0.6]), mode, other),
-        )
+    np.testing.assert_allclose(
+        modal.twist_from_input(np.array([0.3, -0.6]), 0, R_EE), modal.twist_from_input(np.array([0.3, -0.6]), 0, other)
+    )
+    np.testing.assert_allclose(
+        modal.twist_from_input(np.array([0.0, -0.6]), 1, R_EE), modal.twist_from_input(np.array([0.0, -0.6]), 1, other)
+    )
     assert not np.allclose(
         modal.twist_from_input(np.array([0.3, -0.6]), 2, R_EE), modal.twist_from_input(np.array([0.3, -0.6]), 2, other)
     )
@@ -80,4 +93,8 @@ def test_best_input_projects_and_clips_outside_the_span():
 def test_mode_share_picks_the_mode_holding_the_motion():
     share = modal.mode_share(np.array([0, 0, 0.1, 0, 0, 0.0]), R_EE)
     assert np.argmax(share) == 1 and share[1] == pytest.approx(1.0)
+    share = modal.mode_share(np.concatenate([[0, 0, 0], R_EE.apply([0.2, 0.1, 0])]), R_EE)
+    assert np.argmax(share) == 2 and share[2] == pytest.approx(1.0)
+    share = modal.mode_share(np.array([0.1, 0, 0, 0, 0, 0.0]), R_EE)
+    assert np.argmax(share) == 0 and share[0] == pytest.approx(1.0)
     np.testing.assert_allclose(modal.mode_share(np.zeros(6), R_EE), 0)

@@ -173,3 +173,158 @@ def test_modal_input_drives_the_world(world):
     for _ in range(20):
         world.step(tw, 0.01)
     np.testing.assert_allclose(world.tool_pose()[0] - p0, [0, 0, 0.04], atol=1e-3)
+
+
+# ---------------------------------------------------------------------------- stuck
+def _servo(world, name, steps=1500):
+    """A perfect operator: proportional twist toward the goal, full 6-DOF."""
+    p_goal, R_goal = world.goal_pose(name)
+    infos = []
+    for _ in range(steps):
+        p, R = world.tool_pose()
+        v = np.clip(2.0 * (p_goal - p), -0.2, 0.2)
+        w = np.clip(2.0 * (R_goal * R.inv()).as_rotvec(), -0.4, 0.4)
+        infos.append(world.step(np.concatenate([v, w]), 0.01))
+        if world.goal_reached(name):
+            break
+    return infos
+
+
+def test_stuck_scenario_folds_the_elbow_down_arm_onto_itself():
+    w = EatingWorld(load_scenario("stuck"), seed=0)
+    infos = _servo(w, "morsel_1")
+    assert not w.goal_reached("morsel_1")
+    stuck = [i for i in infos if i.stuck]
+    assert len(stuck) > 0.5 * len(infos)
+    assert stuck[0].collision and stuck[0].contact_with == ("self",)
+    assert stuck[0].stuck_joint is not None and stuck[0].stuck_joint.startswith("joint_")
+    # The same arm reaches the other morsels: the failure is the configuration, not reach.
+    w.reset()
+    assert not any(i.stuck for i in _servo(w, "morsel_0"))
+    assert w.goal_reached("morsel_0")
+
+
+def test_stuck_at_a_joint_limit_names_the_joint():
+    w = EatingWorld(load_scenario("stuck"), seed=0)
+    q = w.q_rad
+    q[1] = mico.JOINT_LIMITS_RAD[1, 1]
+    w.set_q(q)
+    J = w.jacobian()
+    # The part of joint 2's motion no other joint can make (weighted like the controller).
+    wts = np.array([1, 1, 1, 0.25, 0.25, 0.25])
+    Jw = J * wts[:, None]
+    others = np.delete(Jw, 1, axis=1)
+    P = others @ np.linalg.pinv(others)
+    tw = ((np.eye(6) - P) @ Jw[:, 1]) / wts
+    tw = 0.1 * tw / np.linalg.norm(tw)
+    info = w.step(tw, 0.01)
+    assert info.joint_limited == ("joint_2",)
+    assert info.stuck and info.stuck_joint == "joint_2" and not info.collision
+    assert w.q_rad[1] <= mico.JOINT_LIMITS_RAD[1, 1] + 1e-12
+    # The opposite command moves freely.
+    info = w.step(-tw, 0.01)
+    assert not info.stuck and info.joint_limited == ()
+
+
+def test_stuck_at_a_singularity_names_the_elbow(world):
+    # Straight up ("candle" pose) with the wrist bent: the elbow is stretched; going further
+    # up lies in the directions the arm cannot move in.
+    q = mico.READY_Q_RAD.copy()
+    q[4] += 0.5
+    world.set_q(q)
+    info = world.step(np.array([0, 0, 0.1, 0, 0, 0]), 0.01)
+    assert info.stuck and not info.collision and info.joint_limited == ()
+    assert info.stuck_joint == "joint_3"
+    assert info.manipulability < 1e-9
+
+
+def test_no_command_is_never_stuck(world):
+    info = world.step(np.zeros(6), 0.01)
+    assert not info.stuck and np.isnan(info.progress)
+
+
+# ---------------------------------------------------------------------------- camera
+def test_camera_is_pupil_like(world):
+    cam = world.camera
+    assert cam.resolution == (1280, 720)
+    assert cam.fx == pytest.approx(830) and cam.fy == pytest.approx(830)
+    assert cam.dist[0] < 0  # slight barrel distortion
+
+
+def test_point_on_the_camera_axis_projects_to_the_principal_point(world):
+    for t in (0.0, 1.7, 5.3):
+        c, R = world.head_pose(t)
+        p = c + 0.3 * R.apply([0, 0, 1])
+        xy, vis = world.project(p[None], t)
+        np.testing.assert_allclose(xy[0], world.camera.K[:2, 2], atol=1e-6)
+
+
+def test_projection_matches_the_camera_model(world):
+    t = 2.0
+    c, R = world.head_pose(t)
+    pts = np.array(list(world.keypoints_world().values()))
+    xy, _ = world.project(pts, t)
+    np.testing.assert_allclose(xy, world.camera.rays_to_pixels(R.inv().apply(pts - c)), atol=1e-9)
+
+
+def test_points_behind_or_outside_are_not_visible(world):
+    c, R = world.head_pose(0.0)
+    behind = c - 0.5 * R.apply([0, 0, 1])
+    far_right = c + R.apply([3.0, 0, 1.0])
+    xy, vis = world.project(np.array([behind, far_right]), 0.0)
+    assert not vis.any()
+    assert np.all(np.isnan(xy[0]))
+
+
+def test_points_hidden_by_the_arm_are_flagged(world):
+    t = 0.0
+    c, _ = world.head_pose(t)
+    kp = world.keypoints_world()
+    # A point beyond the upper arm's middle, on the line of sight through it, is hidden; the
+    # same line of sight in front of the arm is not.
+    mid = 0.5 * (kp["joint_2"] + kp["joint_3"])
+    ray = mid - c
+    behind = c + 1.4 * ray
+    front = c + 0.6 * ray
+    _, vis = world.project(np.array([behind, front]), t)
+    assert vis.tolist() == [False, True]
+    # The morsels are in view and nothing hides them at the start.
+    img = world.keypoints_image(t)
+    assert all(img[m][1] for m in world.morsel_names)
+    assert img["fork_tip"][1]
+
+
+def test_keypoints_image_covers_all_keypoints(world):
+    img = world.keypoints_image()
+    assert list(img) == world.keypoint_names
+    for name, (xy, vis) in img.items():
+        assert xy.shape == (2,)
+        if vis:
+            assert 0 <= xy[0] < 1280 and 0 <= xy[1] < 720
+
+
+def test_head_sway_is_small_smooth_and_seeded(default_scenario):
+    w = EatingWorld(default_scenario, seed=3)
+    t = np.arange(0, 60, 1 / 30)
+    c, R = w.head_camera.poses(t)
+    dev = c - default_scenario.head_position_m
+    # A few millimetres to centimetres, standard deviation near the configured one.
+    assert np.all(np.abs(dev) < 0.05)
+    np.testing.assert_allclose(dev.std(axis=0), default_scenario.head_sway_m, rtol=0.5)
+    ang = np.rad2deg((w.head_camera.nominal_rotation.inv() * R).magnitude())
+    assert ang.max() < 8 and ang.std() > 0.2
+    # Smooth: frame-to-frame motion is tiny.
+    assert np.max(np.linalg.norm(np.diff(c, axis=0), axis=1)) < 2e-3
+    # pose(t) is a function of (seed, t).
+    np.testing.assert_allclose(w.head_pose(12.5)[0], c[int(12.5 * 30)], atol=1e-12)
+    other = EatingWorld(default_scenario, seed=4)
+    assert not np.allclose(other.head_pose(12.5)[0], w.head_pose(12.5)[0])
+
+
+def test_look_at_rotation_keeps_the_image_upright():
+    from gazeassist.sim.scene_camera import look_at_rotation
+
+    R = look_at_rotation(np.array([0.0, -1.0, 0.5]), np.array([0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(R.apply([0, 0, 1]), np.array([0, 1, -0.5]) / np.linalg.norm([0, 1, -0.5]))
+    assert abs(R.apply([1, 0, 0])[2]) < 1e-12  # x (right) stays horizontal
+    assert R.apply([0, 1, 0])[2] < 0  # y points down

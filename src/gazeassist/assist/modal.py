@@ -3,10 +3,17 @@
 Same mapping as ada_teleoperation (Javdani et al.; seed Fig. 3.2), DESIGN.md "Reference
 numbers":
 
-* mode 0 (translation x/y): ``vx = g_lin * axis_0``, ``vy = g_lin * axis_1``;
-* mode 1 (z / yaw): ``vz = g_lin * axis_1``, ``wz = -g_ang * axis_0``;
-* mode 2 (pitch / roll): angular velocity ``g_ang * (axis_1, -axis_0, 0)`` expressed in the
-  end-effector frame, rotated into the base frame with the current end-effector rotation.
+* mode 0 (translation x/y): ``vx = g_lin * axis_0``, ``vy = g_lin * axis_1`` (base frame);
+* mode 1 (z / yaw): ``vz = g_lin * axis_1`` (base frame) and angular velocity
+  ``g_ang * (0, 0, -axis_0)`` in the end-effector frame (about the hand's own z axis);
+* mode 2 (pitch / roll): angular velocity ``g_ang * (axis_1, -axis_0, 0)`` in the
+  end-effector frame.
+
+Translations are in the base frame; every rotation goes through the end-effector frame,
+as ada_teleoperation's ``rotation_input_conversion`` does for both rotating modes
+(``UserInputMapper.py``: mode 1 builds ``[0, 0, -axes[0]]`` and mode 2
+``[axes[1], -axes[0], 0]``, both rotated by ``ee_trans[:3, :3]``). So modes 1 and 2
+together span all rotations, whatever the hand's orientation.
 
 Gains: ``g_lin = 0.2 m/s``, ``g_ang = 0.4 rad/s``. Axes are in [-1, 1]: ``axis_0``
 left/right (right positive), ``axis_1`` back/forward (forward positive), as in
@@ -47,7 +54,7 @@ def input_basis(mode: int, ee_rotation: Rotation) -> np.ndarray:
     Parameters
     ----------
     mode: 0, 1 or 2.
-    ee_rotation: end-effector orientation in the base frame (used by mode 2 only).
+    ee_rotation: end-effector orientation in the base frame (for the rotations of modes 1, 2).
 
     Returns
     -------
@@ -60,7 +67,8 @@ def input_basis(mode: int, ee_rotation: Rotation) -> np.ndarray:
         B[1, 1] = LINEAR_GAIN_M_S
     elif m == 1:
         B[2, 1] = LINEAR_GAIN_M_S
-        B[5, 0] = -ANGULAR_GAIN_RAD_S
+        # Local angular velocity (0, 0, -axis_0): yaw about the end effector's z axis.
+        B[3:, 0] = -ANGULAR_GAIN_RAD_S * ee_rotation.as_matrix()[:, 2]
     else:
         R = ee_rotation.as_matrix()
         # Local angular velocity (axis_1, -axis_0, 0): axis_0 turns about -y_ee, axis_1 about x_ee.

@@ -122,8 +122,13 @@ class DLSController:
         for _ in range(n):
             resid = tw - Jw[:, ~free] @ qdot[~free]
             Jf = Jw[:, free]
-            A = Jf @ Jf.T + (lam**2) * np.eye(6)
-            qf = Jf.T @ np.linalg.solve(A, resid)
+            # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
+            # and still well posed when clamped joints leave fewer columns than rows.
+            A = Jf.T @ Jf + (lam**2) * np.eye(Jf.shape[1])
+            try:
+                qf = np.linalg.solve(A, Jf.T @ resid)
+            except np.linalg.LinAlgError:
+                qf = np.linalg.lstsq(Jf, resid, rcond=None)[0]
             qdot[free] = qf
             viol = free & ((qdot < lo - 1e-12) | (qdot > hi + 1e-12))
             if not viol.any():

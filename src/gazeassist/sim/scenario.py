@@ -292,9 +292,10 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
             )
         if np.any(np.abs(obstacle_c[:2] - table_c) > half):
             raise GazeassistError("obstacle centre is off the table", file=source, column="obstacle.center_m")
-        # Obstacle footprint against the plate (a circle): closest point of the box to the centre.
+        # The obstacle stands on the table beside the plate, never on it: its footprint
+        # must not overlap the plate's circle (closest point of the box to the centre).
         closest = np.clip(plate_xy, obstacle_c[:2] - obstacle_s[:2] / 2, obstacle_c[:2] + obstacle_s[:2] / 2)
-        if np.linalg.norm(closest - plate_xy) < plate_r and bottom < plate_h:
+        if np.linalg.norm(closest - plate_xy) < plate_r:
             raise GazeassistError("obstacle overlaps the plate", file=source, column="obstacle.center_m")
 
     start_q = vec("robot", "start_q_deg", (6,))
@@ -373,17 +374,24 @@ def reach_check_points(sc: Scenario) -> list[tuple[str, np.ndarray]]:
 
 
 def _check_reach(sc: Scenario, source: Path | None) -> None:
-    """Every goal the scenario can produce must be reachable by the arm (IK from the start pose)."""
+    """Every goal the scenario can produce must be reachable by the arm.
+
+    Reachability is a property of the arm, not of the start pose, so IK is seeded from the
+    scenario's start pose and from the default (elbow-up) start pose; a goal is out of
+    reach when neither converges.
+    """
     R = sc.goal_rotation()
-    q_start = sc.start_q_rad
-    # Solve the plate centre first, then each point from there: nearby goals converge fast.
-    q_c, ok_c = mico.solve_ik(sc.goal_position(sc.plate_center_m + [0, 0, sc.morsel_nominal_m[0, 2]]), R, q_start)
+    seeds = [sc.start_q_rad, np.deg2rad(_DEFAULTS["robot"]["start_q_deg"])]
+    centre = sc.plate_center_m + [0, 0, sc.morsel_nominal_m[0, 2]]
+    # Solve the plate centre first; nearby goals then converge in a few iterations.
+    for q0 in list(seeds):
+        q_c, ok_c = mico.solve_ik(sc.goal_position(centre), R, q0)
+        if ok_c:
+            seeds.insert(0, q_c)
+            break
     for key, p in reach_check_points(sc):
         goal = sc.goal_position(p)
-        q, ok = mico.solve_ik(goal, R, q_c if ok_c else q_start)
-        if not ok:
-            q, ok = mico.solve_ik(goal, R, q_start)
-        if not ok:
+        if not any(mico.solve_ik(goal, R, q0)[1] for q0 in seeds):
             raise GazeassistError(
                 f"a morsel at {np.round(p[:2], 3).tolist()} m is out of the arm's reach with the fork pointing down "
                 f"(goal {np.round(goal, 3).tolist()} m)",

@@ -64,9 +64,9 @@ class StepInfo:
         ``self`` for arm-arm contact; sorted, no duplicates.
     stuck: a non-zero command achieved less than half of the commanded progress.
     stuck_joint: keypoint name of the responsible joint when stuck: ``joint_k`` for a joint
-        held at its limit, the lowest joint whose link is in contact, or the joint whose
-        motion would most relieve a singularity; ``end_effector`` when the hand or the
-        fork is in contact; ``None`` when not stuck.
+        held at its limit, the joint nearest to the (deepest) contact, or the joint whose
+        motion would most relieve a singularity; ``end_effector`` when the contact is
+        nearest the hand or the fork; ``None`` when not stuck.
     manipulability: Yoshikawa manipulability ``sqrt(det(J J^T))`` at the start of the step.
     joint_limited: names of joints clamped at a position limit this step.
     progress: share of the commanded (gain-weighted) twist realised; ``nan`` for no command.
@@ -222,7 +222,7 @@ class EatingWorld:
         """Run collision detection at the current configuration.
 
         Returns (any contact, sorted names of what the arm touches, total penetration m,
-        set of joint indices whose links are in contact; 6 = hand/fork).
+        {index of the joint nearest the deepest contact; 6 = hand/fork}).
         """
         m, d = self.model, self.data
         mujoco.mj_collision(m, d)
@@ -230,7 +230,8 @@ class EatingWorld:
         if n == 0:
             return False, (), 0.0, set()
         names: set[str] = set()
-        joints: set[int] = set()
+        deepest = 0.0
+        where: np.ndarray | None = None
         depth = 0.0
         for i in range(n):
             c = d.contact[i]
@@ -243,10 +244,17 @@ class EatingWorld:
             else:
                 other = g2 if a1 else g1
                 names.add(self._geom_names[other])
-            for g, is_arm in ((g1, a1), (g2, a2)):
-                if is_arm:
-                    joints.add(6 if g in self._hand_geoms else self._body_to_joint[int(m.geom_bodyid[g])])
             depth += -float(c.dist)
+            if -c.dist >= deepest:
+                deepest = -float(c.dist)
+                where = np.array(c.pos)
+        # The part of the arm that is blocked: the joint keypoint (or the hand) nearest to
+        # the deepest contact, which is where a person looks when the arm hits something.
+        joints: set[int] = set()
+        if where is not None:
+            kp = np.array([d.site_xpos[s] for s in self._site_kp] + [d.site_xpos[self._site_ee], d.site_xpos[self._site_tip]])
+            k = int(np.argmin(np.linalg.norm(kp - where, axis=1)))
+            joints.add(min(k, 6))
         return bool(names), tuple(sorted(names)), depth, joints
 
     # ------------------------------------------------------------------ stepping

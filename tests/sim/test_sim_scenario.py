@@ -1,0 +1,110 @@
+"""Scenario files: the shipped ones load; bad ones fail with the file and the key named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.sim.scenario import SCENARIO_DIR, list_scenarios, load_scenario
+from gazeassist.sim.world import EatingWorld
+
+
+def test_shipped_scenarios_load_and_build():
+    assert {"default", "obstacle", "stuck"} <= set(list_scenarios())
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        assert sc.name == name
+        assert sc.source == SCENARIO_DIR / f"{name}.toml"
+        EatingWorld(sc, seed=0)
+
+
+def test_default_values():
+    sc = load_scenario()
+    assert sc.camera_width_px == 1280 and sc.camera_height_px == 720
+    assert sc.camera_K[0, 0] == pytest.approx(830.0)
+    assert not sc.has_obstacle
+    assert load_scenario("obstacle").has_obstacle
+    assert sc.morsel_nominal_m.shape == (3, 3)
+    np.testing.assert_allclose(sc.morsel_nominal_m[:, 2], sc.plate_height_m + sc.morsel_radius_m)
+    np.testing.assert_allclose(sc.goal_rotation().apply([0, 0, 1]), [0, 0, -1], atol=1e-12)
+
+
+def test_a_path_loads_too(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text('[scenario]\nname = "mine"\n[morsels]\nrandomize = false\n')
+    sc = load_scenario(p)
+    assert sc.name == "mine" and not sc.randomize_morsels and sc.source == p
+    assert load_scenario(str(p)).name == "mine"
+
+
+def _write(tmp_path, text: str):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize(
+    "text, column, words",
+    [
+        pytest.param("[morsels]\nradius = 0.01\n", "morsels.radius", "unknown key", id="unknown-key"),
+        pytest.param("[robots]\nstart_q_deg = [0, 0, 0, 0, 0, 0]\n", "robots", "unknown section", id="unknown-section"),
+        pytest.param("[morsels]\nradius_m = 'big'\n", "morsels.radius_m", "number", id="wrong-type"),
+        pytest.param("[morsels]\nnominal_xy_m = [[0, -0.45], [0.05, -0.4]]\n", "morsels.nominal_xy_m", "3x2", id="wrong-shape"),
+        pytest.param(
+            "[morsels]\nnominal_xy_m = [[0, -0.45], [0.05, -0.4], [0.2, -0.45]]\n",
+            "morsels.nominal_xy_m", "not on the plate", id="morsel-off-plate",
+        ),
+        pytest.param(
+            "[table]\nsize_m = [3.0, 3.0, 0.04]\ncenter_xy_m = [0.0, -1.0]\n"
+            "[plate]\ncenter_xy_m = [0.0, -1.3]\n"
+            "[morsels]\nnominal_xy_m = [[0, -1.3], [0.05, -1.28], [-0.05, -1.32]]\n",
+            "morsels.nominal_xy_m", "out of the arm's reach", id="morsel-out-of-reach",
+        ),
+        pytest.param(
+            "[morsels]\nplacement_radius_m = 0.11\n", "morsels.placement_radius_m", "exceeds the plate", id="placement-too-wide",
+        ),
+        pytest.param(
+            "[obstacle]\ncenter_m = [0.0, -0.25, 0.03]\nsize_m = [0.06, 0.06, 0.12]\n",
+            "obstacle.center_m", "inside the table", id="obstacle-in-table",
+        ),
+        pytest.param(
+            "[obstacle]\ncenter_m = [0.0, -0.45, 0.08]\nsize_m = [0.06, 0.06, 0.12]\n",
+            "obstacle.center_m", "overlaps the plate", id="obstacle-on-plate",
+        ),
+        pytest.param("[plate]\ncenter_xy_m = [0.0, -1.0]\n", "plate.center_xy_m", "not on the table", id="plate-off-table"),
+        pytest.param("[robot]\nstart_q_deg = [0, 20, 180, 0, 0, 0]\n", "robot.start_q_deg", "outside its limits", id="start-beyond-limit"),
+        pytest.param("[morsels]\nrandomize = 1\n", "morsels.randomize", "true or false", id="flag-not-bool"),
+    ],
+)
+def test_bad_scenarios_name_file_and_key(tmp_path, text, column, words):
+    p = _write(tmp_path, text)
+    with pytest.raises(GazeassistError) as exc:
+        load_scenario(p)
+    assert exc.value.column == column
+    assert exc.value.file == str(p)
+    assert words in str(exc.value)
+    assert str(p) in str(exc.value)
+
+
+def test_invalid_toml_names_the_file(tmp_path):
+    p = _write(tmp_path, "[morsels\nradius_m = 1\n")
+    with pytest.raises(GazeassistError, match="not valid TOML") as exc:
+        load_scenario(p)
+    assert exc.value.file == str(p)
+
+
+def test_unknown_name_lists_the_shipped_ones():
+    with pytest.raises(GazeassistError, match="default"):
+        load_scenario("no_such_scenario")
+    with pytest.raises(GazeassistError, match="not found"):
+        load_scenario("missing.toml")
+
+
+def test_start_pose_in_contact_is_rejected_by_the_world(tmp_path):
+    # Joint 2 at its lower stop swings the arm down into the table.
+    p = _write(tmp_path, "[robot]\nstart_q_deg = [322.9, 47.0, 286.0, 277.3, 94.5, 162.1]\n")
+    sc = load_scenario(p)
+    with pytest.raises(GazeassistError, match="start pose touches") as exc:
+        EatingWorld(sc)
+    assert exc.value.column == "robot.start_q_deg"
