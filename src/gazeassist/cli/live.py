@@ -1,1 +1,140 @@
 """``gazeassist live`` and ``gazeassist bench live``: live streams (live/)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.progress import Progress
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, bench_app, console, err_console
+
+
+def _static_keypoints_from_file(path: Path) -> dict[str, tuple[float, float]]:
+    """Median pixel position per keypoint name of a canonical keypoints file."""
+    import numpy as np
+
+    from gazeassist.io.canonical import read_keypoints
+
+    kp = read_keypoints(path)
+    out = {}
+    for name in kp.names:
+        _, xy = kp.track(name)
+        out[name] = (float(np.median(xy[:, 0])), float(np.median(xy[:, 1])))
+    return out
+
+
+@app.command("live")
+def live_command(
+    pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
+    log: Path = typer.Option(..., "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
+    camera: Optional[Path] = typer.Option(None, "--camera", help="World camera file (JSON, world.intrinsics); default Pupil Core 1280x720."),
+    method: str = typer.Option("ivt", "--method", help="Fixation detector: ivt, idt or ibmm."),
+    calibration_s: float = typer.Option(2.0, "--calibration-s", help="Seconds of live gaze the detector is fitted on before streaming."),
+    keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file; median positions become static targets for the streaming labeler."),
+    duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Stop after this many seconds (default: until Ctrl-C)."),
+    pupil_topics: bool = typer.Option(False, "--pupil-data", help="Also subscribe to pupil.* (logged with the rest)."),
+    stale_after_s: float = typer.Option(0.25, "--stale-after-s", help="No usable gaze this long marks gaze stale, seconds."),
+    reconnect_after_s: float = typer.Option(1.0, "--reconnect-after-s", help="No message this long triggers a reconnect, seconds."),
+    loopback: bool = typer.Option(False, "--loopback", help="Start a simulated Pupil Capture on 127.0.0.1 and connect to it (no hardware needed)."),
+) -> None:
+    """Run the streaming pipeline on a live Pupil Capture gaze stream, logging everything."""
+    from gazeassist.io.camera_files import load_camera
+    from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA
+    from gazeassist.live import DetectorStage, GazeStateStage, LabelerStage, LiveLog, LiveSession, LoopbackPupilServer, Pipeline, PupilRemote, parse_address, static_keypoints
+
+    cam = load_camera(camera) if camera is not None else PUPIL_CORE_DEFAULT_CAMERA
+    server = None
+    if loopback:
+        server = LoopbackPupilServer(rate_hz=200.0).start()
+        host, port = "127.0.0.1", server.remote_port
+        err_console.print(f"loopback Pupil Capture on 127.0.0.1:{port}")
+    else:
+        host, port = parse_address(pupil)
+    stages = [GazeStateStage(), DetectorStage(cam, method=method, calibration_s=calibration_s)]
+    if keypoints is not None:
+        from gazeassist.labeling import StreamingLabeler
+
+        targets = _static_keypoints_from_file(keypoints)
+        stages.append(LabelerStage(StreamingLabeler(cam, list(targets)), static_keypoints(targets)))
+    topics = ("gaze.", "pupil.") if pupil_topics else ("gaze.",)
+    session = LiveSession(
+        PupilRemote(host, port), Pipeline(stages), LiveLog(log), resolution=cam.resolution, topics=topics,
+        stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s,
+    )
+    stop = threading.Event()
+    try:
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    except ValueError:  # not the main thread (e.g. called from a test runner thread)
+        pass
+    tty = err_console.is_terminal
+
+    def status(d: dict) -> None:
+        state = "STALE" if d["stale"] else "fresh"
+        conn = "connected" if d["connected"] else "reconnecting"
+        age = "" if not math.isfinite(d["age_ms"]) else f" age {d['age_ms']:.1f} ms"
+        line = (
+            f"{conn} {state} | samples {d['received']} ok {d['ok']} dup {d['duplicates']} ooo {d['out_of_order']} "
+            f"bad {d['malformed']} | fixations {stages[1].n_fixations} | reconnects {max(0, d['connects'] - 1)}{age}"
+        )
+        if tty:
+            err_console.print(line.ljust(110), end="\r", highlight=False)
+        else:
+            err_console.print(line, highlight=False)
+
+    try:
+        stats = session.run(duration_s=duration_s, stop=stop, status=status, status_interval_s=0.5 if tty else 5.0)
+    except KeyboardInterrupt:
+        session.close()
+        stats = session.stats
+    finally:
+        if server is not None:
+            server.stop()
+    if tty:
+        err_console.print()
+    console.print(
+        f"received {stats.received} samples ({stats.ok} in order, {stats.duplicates} duplicates, {stats.out_of_order} out of order), "
+        f"{stats.malformed} malformed, {stats.outputs} outputs, {stats.connects} connects; logs in {log}"
+    )
+
+
+@bench_app.command("live")
+def bench_live_command(
+    rate_hz: float = typer.Option(200.0, "--rate-hz", help="Gaze rate of the loopback server, Hz."),
+    seconds: float = typer.Option(6.0, "--seconds", help="Measured seconds per variant (split over rounds)."),
+    rounds: int = typer.Option(3, "--rounds", help="Alternating baseline/pipeline rounds."),
+    method: str = typer.Option("ivt", "--method", help="Detector in the pipeline: ivt, idt or ibmm."),
+    labeler: bool = typer.Option(True, "--labeler/--no-labeler", help="Include the streaming labeler stage."),
+    server: str = typer.Option("process", "--server", help="Run the loopback Pupil server in its own 'process' (like Capture) or in a 'thread'."),
+) -> None:
+    """End-to-end latency publish -> pipeline updated on loopback, against raw ZMQ (p50/p99)."""
+    from gazeassist.bench.live import bench_live
+
+    if server not in ("process", "thread"):
+        raise GazeassistError(f"--server must be 'process' or 'thread', got {server!r}", column="server")
+    if rate_hz <= 0 or seconds <= 0 or rounds < 1:
+        raise GazeassistError("rate_hz and seconds must be positive and rounds at least 1", column="rate_hz")
+    with Progress(console=err_console, transient=True) as progress:
+        task = progress.add_task("bench live", total=2 * rounds)
+        res = bench_live(rate_hz=rate_hz, seconds=seconds, rounds=rounds, method=method, labeler=labeler, server=server, progress=lambda d, t: progress.update(task, completed=d))
+    b, p = res["baseline"], res["pipeline"]
+    table = Table(title=f"live latency, publish -> updated, {rate_hz:g} Hz on loopback, server in a {server} ({rounds} alternating rounds)")
+    for col in ("variant", "samples", "p50 ms", "p99 ms", "max ms", "p50 / baseline", "p99 / baseline"):
+        table.add_column(col, justify="right" if col != "variant" else "left")
+    table.add_row("baseline: raw ZMQ SUB + msgpack", str(b["n"]), f"{b['p50_ms']:.3f}", f"{b['p99_ms']:.3f}", f"{b['max_ms']:.3f}", "1.00", "1.00")
+    ratio = p["p99_ms"] / b["p99_ms"] if b["p99_ms"] > 0 else float("nan")
+    ratio50 = p["p50_ms"] / b["p50_ms"] if b["p50_ms"] > 0 else float("nan")
+    stages = f"log + gaze state + {res['method']}" + (" + labeler" if res["labeler"] else "")
+    table.add_row(f"pipeline: {stages}", str(p["n"]), f"{p['p50_ms']:.3f}", f"{p['p99_ms']:.3f}", f"{p['max_ms']:.3f}", f"{ratio50:.2f}", f"{ratio:.2f}")
+    console.print(table)
+    verdict = "meets" if p["p99_ms"] < 5.0 else "misses"
+    console.print(
+        f"pipeline p99 {p['p99_ms']:.3f} ms {verdict} the 5 ms target; detector calibration push (buffer replay, "
+        f"once per session, not in the table): {res['calibration_push_ms']:.1f} ms; fixations found: {res['n_fixations']}"
+    )
