@@ -1,1 +1,91 @@
 """``gazeassist label`` and ``gazeassist bench labeling``: semantic gaze labeling (labeling/)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, bench_app, console
+
+_METHODS = ("viterbi", "offset", "sequential", "position")
+
+
+def _detect(gaze, camera):
+    """Fixations from the default event detector (events/)."""
+    try:
+        from gazeassist.events import detect_fixations
+    except ImportError:
+        raise GazeassistError(
+            "no event detector is available in this installation: pass --fixations with a canonical fixations file"
+        ) from None
+    return detect_fixations(gaze, camera).fixations
+
+
+@app.command("label")
+def label_command(
+    gaze: Path = typer.Option(..., "--gaze", help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet."),
+    keypoints: Path = typer.Option(..., "--keypoints", help="Canonical keypoints file (timestamp_s, name, x_px, y_px)."),
+    camera: Path = typer.Option(..., "--camera", help="Camera file: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json."),
+    output: Path = typer.Option(..., "-o", "--output", help="Labeled fixations file to write (.csv or .parquet)."),
+    fixations: Optional[Path] = typer.Option(None, "--fixations", help="Canonical fixations file; without it the default event detector runs first."),
+    method: str = typer.Option("viterbi", "--method", help=f"Labeler: {', '.join(_METHODS)}."),
+    gamma: Optional[float] = typer.Option(None, "--gamma", help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity); default chosen on the synthetic benchmark."),
+    none_threshold_deg: Optional[float] = typer.Option(None, "--none-threshold-deg", help="Label 'none' when the fixation is farther than this from every keypoint, degrees (default: off)."),
+    glances: bool = typer.Option(False, "--glances", help="Fuse adjacent fixations with the same label into glances before writing."),
+) -> None:
+    """Label each fixation with the scene keypoint it looks at.
+
+    Writes the canonical labeled-fixations file: the fixation columns plus ``label`` (a
+    keypoint name or ``none``) and one ``p_<name>`` marginal-probability column per
+    keypoint, rows in time order.
+    """
+    from gazeassist.io import load_camera, read_fixations, read_gaze, read_keypoints, write_fixations
+    from gazeassist.labeling import fuse_glances, label_fixations
+
+    if method not in _METHODS:
+        raise GazeassistError(f"unknown --method '{method}'; choose one of {', '.join(_METHODS)}", column="method")
+    g = read_gaze(gaze)
+    kp = read_keypoints(keypoints)
+    cam = load_camera(camera)
+    fx = read_fixations(fixations) if fixations is not None else _detect(g, cam)
+    try:
+        labeled = label_fixations(fx, g, kp, cam, method=method, gamma=gamma, none_threshold=none_threshold_deg)
+    except GazeassistError as exc:
+        # The library does not know file names: point keypoint problems at the file.
+        if exc.file is None and exc.column in ("name", "timestamp_s"):
+            raise GazeassistError(exc.reason, file=keypoints, row=exc.row, column=exc.column) from None
+        raise
+    if glances:
+        labeled = fuse_glances(labeled)
+    write_fixations(labeled, output)
+    counts = {}
+    for lab in labeled.extra["label"]:
+        counts[lab] = counts.get(lab, 0) + 1
+    summary = ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+    what = "glances" if glances else "fixations"
+    console.print(f"labeled {len(labeled)} {what} ({method}): {summary} -> {output}")
+
+
+@bench_app.command("labeling")
+def bench_labeling_command(
+    out: Path = typer.Option(Path("bench_labeling"), "--out", help="Folder for the CSV tables and the PNG plot."),
+    trajectories: int = typer.Option(200, "--trajectories", min=1, help="Synthetic trajectories per offset (seed: 200 of 1000 samples)."),
+    quick: bool = typer.Option(False, "--quick", help="Small run: coarse offset steps, 10 k fixations for the speed section."),
+    speed_fixations: Optional[int] = typer.Option(None, "--speed-fixations", min=100, help="Fixations for the speed section (default 100 000; 10 000 with --quick)."),
+    skip_speed: bool = typer.Option(False, "--skip-speed", help="Only the accuracy sweep."),
+    seed: int = typer.Option(0, "--seed", help="Random seed (fixed so runs are reproducible)."),
+) -> None:
+    """Labeling accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
+
+    Accuracy: position-only, sequential, oracle, Viterbi and offset-estimating Viterbi on
+    the seed's synthetic trajectories, on the true segmentation and on fixations found by
+    the event detector; CSV + PNG. Speed: Viterbi + marginals on many fixations x 10
+    keypoints beside the in-run cost of the position features; streaming per-fixation
+    latency.
+    """
+    from gazeassist.bench.labeling import run_labeling_benchmark
+
+    run_labeling_benchmark(out, trajectories=trajectories, quick=quick, speed_fixations=speed_fixations, skip_speed=skip_speed, seed=seed, console=console)

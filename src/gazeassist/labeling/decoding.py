@@ -8,8 +8,9 @@ with ``unary = gamma · position`` (+inf for keypoints not visible) and
 ``pairwise = (1 − gamma) · velocity``. ``link[t]`` False cuts the chain before t (first
 fixation, gaps, segment boundaries), so independent recordings can be decoded in one call.
 
-The single-step functions (:func:`viterbi_step`, :func:`forward_step`) are the only place
-the recursions are written; the batch loops and the streaming labeler both call them.
+The single-step functions (:func:`viterbi_step`, :func:`forward_step` over
+:func:`transfer_matrices`) are the only place the recursions are written; the batch loops
+and the streaming labeler both call them.
 """
 
 from __future__ import annotations
@@ -46,34 +47,61 @@ def viterbi_step(delta: np.ndarray, unary_t: np.ndarray, pairwise_t: np.ndarray)
     return s[back, np.arange(len(back))] + unary_t, back
 
 
-def _logsumexp0(x: np.ndarray) -> np.ndarray:
-    """log Σ_i exp(x[i, j]) over axis 0, safe for all −inf columns."""
-    mx = np.max(x, axis=0)
-    safe = np.where(np.isfinite(mx), mx, 0.0)
-    with np.errstate(divide="ignore"):
-        return np.log(np.sum(np.exp(x - safe), axis=0)) + safe
+#: Smallest weight a possible (finite-cost) transition keeps in the exp-space recursions.
+#: Weights below it (cost ratios beyond exp(−690)) are raised to it so that a state
+#: reachable only through such a transition never leaves an all-zero distribution; the
+#: distortion is on probabilities < 1e-300.
+WEIGHT_FLOOR = 1e-300
+#: Fixations per block in :func:`transfer_matrices`.
+_BLOCK = 16384
 
 
-def _normalise_log(la: np.ndarray) -> np.ndarray:
-    mx = np.max(la)
-    if not np.isfinite(mx):
-        return la
-    with np.errstate(divide="ignore"):
-        return la - (np.log(np.sum(np.exp(la - mx))) + mx)
+def transfer_matrices(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:
+    """Scaled weights M[t, i, j] ∝ exp(−(link[t]·pairwise[t, i, j] + unary[t, j]) / temperature).
 
+    Each matrix is scaled so its largest entry is 1 (the scale cancels in normalised
+    recursions); possible transitions keep at least :data:`WEIGHT_FLOOR`; impossible ones
+    (unary +inf: keypoint not visible) are exactly 0. Unlinked rows have identical rows, so
+    the forward step restarts the chain from softmax(−unary / temperature).
 
-def forward_step(log_alpha: np.ndarray, unary_t: np.ndarray, pairwise_t: np.ndarray, temperature: float) -> np.ndarray:
-    """One normalised log-space forward step: log p(l_t | observations up to t).
+    Parameters
+    ----------
+    unary: (m, n); pairwise: (m, n, n); link: (m,) bool; temperature: cost units.
 
-    ``log_alpha`` is the (n,) normalised log filtered distribution at t−1.
+    Returns
+    -------
+    (m, n, n) float.
     """
-    x = log_alpha[:, None] - pairwise_t / temperature
-    return _normalise_log(_logsumexp0(x) - unary_t / temperature)
+    tau = float(temperature)
+    lk = np.asarray(link, dtype=np.float64)
+    possible = np.isfinite(unary)
+    u = np.where(possible, unary, 0.0)
+    out = np.empty(pairwise.shape)
+    # Blocks bound the temporaries (a few (block, n, n) arrays) for long recordings.
+    for lo in range(0, len(unary), _BLOCK):
+        hi = lo + _BLOCK
+        logw = (pairwise[lo:hi] * lk[lo:hi, None, None] + u[lo:hi, None, :]) * (-1.0 / tau)
+        logw -= logw.max(axis=(1, 2), keepdims=True)
+        w = np.exp(logw, out=logw)
+        np.maximum(w, WEIGHT_FLOOR, out=w)
+        w *= possible[lo:hi, None, :]
+        out[lo:hi] = w
+    return out
 
 
-def initial_log_alpha(unary_0: np.ndarray, temperature: float) -> np.ndarray:
-    """Normalised log distribution of a chain's first fixation: softmax(−unary / temperature)."""
-    return _normalise_log(-unary_0 / temperature)
+def forward_step(alpha: np.ndarray, transfer_t: np.ndarray) -> np.ndarray:
+    """One normalised forward (filtering) step: p(l_t | observations up to t).
+
+    ``alpha`` is the (n,) filtered distribution at t−1 (uniform before a chain's first
+    fixation); ``transfer_t`` one matrix of :func:`transfer_matrices`.
+    """
+    a = alpha @ transfer_t
+    return a / a.sum()
+
+
+def initial_alpha(n: int) -> np.ndarray:
+    """The distribution before the first fixation: uniform over n states."""
+    return np.full(n, 1.0 / n)
 
 
 # ---------------------------------------------------------------------------- chains
@@ -111,34 +139,33 @@ def viterbi(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray) -> np.nda
 
 
 def forward_backward(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:
-    """Per-fixation marginals of p(l) ∝ exp(−C(l) / temperature), in log space.
+    """Per-fixation marginals of p(l) ∝ exp(−C(l) / temperature).
+
+    Scaled exp-space recursions over :func:`transfer_matrices` (each step renormalised,
+    so nothing under- or overflows), O(m n²).
 
     Returns
     -------
-    (m, n) probabilities, rows summing to 1 (all zeros where no state is possible).
+    (m, n) probabilities, rows summing to 1.
     """
     m, n = unary.shape
     if m == 0:
         return np.zeros((0, n))
-    tau = float(temperature)
-    la = np.empty((m, n))
-    lb = np.zeros((m, n))
-    la[0] = initial_log_alpha(unary[0], tau)
-    for t in range(1, m):
-        la[t] = forward_step(la[t - 1], unary[t], pairwise[t], tau) if link[t] else initial_log_alpha(unary[t], tau)
-    # Backward: lb[t][i] = log Σ_j exp(−(pw[t+1, i, j] + u[t+1, j]) / tau + lb[t+1, j]).
-    for t in range(m - 2, -1, -1):
-        if link[t + 1]:
-            x = (lb[t + 1] - unary[t + 1] / tau)[None, :] - pairwise[t + 1] / tau
-            mx = np.max(x, axis=1)
-            safe = np.where(np.isfinite(mx), mx, 0.0)
-            with np.errstate(divide="ignore"):
-                lb[t] = np.log(np.sum(np.exp(x - safe[:, None]), axis=1)) + safe
-            top = np.max(lb[t])
-            if np.isfinite(top):
-                lb[t] -= top
-        # unlinked: the future does not depend on l_t; lb[t] stays 0.
-    return _rows_softmax(la + lb)
+    M = transfer_matrices(unary, pairwise, link, temperature)
+    alpha = np.empty((m, n))
+    beta = np.empty((m, n))
+    a = initial_alpha(n)
+    for t in range(m):
+        a = forward_step(a, M[t])
+        alpha[t] = a
+    b = np.ones(n)
+    beta[m - 1] = b
+    for t in range(m - 1, 0, -1):
+        b = M[t] @ b
+        b = b / b.max()
+        beta[t - 1] = b
+    post = alpha * beta
+    return post / post.sum(axis=1, keepdims=True)
 
 
 def _rows_softmax(logp: np.ndarray) -> np.ndarray:

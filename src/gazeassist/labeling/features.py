@@ -69,19 +69,24 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> Rotation:
     """
     a = np.atleast_2d(np.asarray(a, dtype=np.float64))
     b = np.atleast_2d(np.asarray(b, dtype=np.float64))
-    cross = np.cross(a, b)
-    s = np.linalg.norm(cross, axis=-1)
+    # Written out rather than np.cross, whose axis juggling dominates for small batches.
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    cross = np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+    s = np.sqrt(np.einsum("...k,...k->...", cross, cross))
     c = np.einsum("...k,...k->...", a, b)
     angle = np.arctan2(s, c)
-    # Parallel rays: no axis and no rotation. Antiparallel: any axis orthogonal to a.
-    axis = np.divide(cross, s[..., None], out=np.zeros_like(cross), where=s[..., None] > 1e-300)
-    anti = (s <= 1e-300) & (c < 0)
-    if np.any(anti):
+    # rotvec = unit axis * angle = cross * (angle / |cross|); angle / s -> 1 as s -> 0.
+    ok = s > 1e-300
+    rotvec = cross * np.where(ok, angle / np.where(ok, s, 1.0), 1.0)[..., None]
+    anti = ~ok & (c < 0)
+    if anti.any():
+        # Antiparallel rays: a half turn about any axis orthogonal to a.
         ortho = np.cross(a[anti], np.array([1.0, 0.0, 0.0]))
         small = np.linalg.norm(ortho, axis=-1) < 1e-6
         ortho[small] = np.cross(a[anti][small], np.array([0.0, 1.0, 0.0]))
-        axis[anti] = ortho / np.linalg.norm(ortho, axis=-1, keepdims=True)
-    return Rotation.from_rotvec(axis * angle[..., None])
+        rotvec[anti] = np.pi * ortho / np.linalg.norm(ortho, axis=-1, keepdims=True)
+    return Rotation.from_rotvec(rotvec)
 
 
 def rotation_distance(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -141,6 +146,33 @@ def velocity_distance(
         hi = min(m, lo + _VELOCITY_BLOCK)
         out[lo:hi] = _velocity_block(g0[lo:hi], g1[lo:hi], k0[lo:hi], k1[lo:hi])
     return out[0] if single else out
+
+
+def velocity_distance_one(prev_gaze_ray: np.ndarray, gaze_ray: np.ndarray, prev_keypoint_rays: np.ndarray, keypoint_rays: np.ndarray) -> np.ndarray:
+    """:func:`velocity_distance` for a single transition, with one Rotation call (streaming).
+
+    Same math (:func:`rotation_between`, :func:`rotation_distance`), same result;
+    ``(n, 3)`` keypoint rays with NaN rows for invisible keypoints; returns (n, n).
+    """
+    k0 = np.asarray(prev_keypoint_rays, dtype=np.float64)
+    k1 = np.asarray(keypoint_rays, dtype=np.float64)
+    n = len(k1)
+    if not (np.isfinite(prev_gaze_ray[0]) and np.isfinite(gaze_ray[0])):
+        return np.full((n, n), np.nan)
+    # Every (i, j) pair plus the gaze pair in one Rotation; NaN rays (invisible keypoints)
+    # give NaN quaternions and so NaN features, as in the batch path.
+    a = np.empty((n * n + 1, 3))
+    b = np.empty((n * n + 1, 3))
+    a[0], b[0] = prev_gaze_ray, gaze_ray
+    a[1:] = np.repeat(k0, n, axis=0)
+    b[1:] = np.tile(k1, (n, 1))
+    bad = ~(np.isfinite(a[:, 0]) & np.isfinite(b[:, 0]))
+    if bad.any():
+        a[bad] = b[bad] = (0.0, 0.0, 1.0)
+    q = rotation_between(a, b).as_quat()
+    out = rotation_distance(q[0], q[1:])
+    out[bad[1:]] = np.nan
+    return out.reshape(n, n)
 
 
 def _velocity_block(g0: np.ndarray, g1: np.ndarray, k0: np.ndarray, k1: np.ndarray) -> np.ndarray:

@@ -34,14 +34,14 @@ from gazeassist.labeling.fixation_rays import FixationFeatures, FixationRays, co
 #: Position weight used without labelled data. Chosen on the synthetic benchmark (seed
 #: Fig. 4.4 set-up): with both features on the same quadratic scale, a small gamma keeps
 #: Viterbi at the oracle over the whole offset sweep (see ``gazeassist bench labeling``).
-DEFAULT_GAMMA = 0.1
+DEFAULT_GAMMA = 0.01
 #: Temperature of the marginals' softmax, in cost units (1 − cos θ ≈ θ²/2). Chosen on the
 #: synthetic benchmark by log-loss; ``fit`` re-tunes it on labelled data.
-DEFAULT_TEMPERATURE = 2e-5
+DEFAULT_TEMPERATURE = 2e-3
 #: Candidate gammas for cross-validation in ``fit``.
-GAMMA_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
+GAMMA_GRID = (0.003, 0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
 #: Candidate temperatures (cost units) for ``fit``.
-TEMPERATURE_GRID = tuple(float(x) for x in np.geomspace(1e-6, 1e-2, 13))
+TEMPERATURE_GRID = tuple(float(x) for x in np.geomspace(1e-6, 1e-1, 16))
 
 
 def _none_mask(features: FixationFeatures, none_threshold_deg: float | None) -> np.ndarray:

@@ -15,10 +15,16 @@ with the same step functions and features as the batch labelers. Guarantees (tes
 Input record
 ------------
 One :class:`FixationRecord` per closed fixation: its times, the gaze samples inside it
-(pixels, lost samples as NaN rows) and, per keypoint name, the pixel positions of the
-frames in which that keypoint was visible during the fixation (missing name or empty array
-= not visible). :func:`records_from_recording` cuts recorded data into such records with
-the batch selection rules.
+(pixels, lost samples as NaN rows) and the keypoints seen during it, either
+
+- as an ``(f, n, 2)`` array: the f world frames inside the fixation x the labeler's n
+  keypoints in its ``keypoint_names`` order, pixels, NaN where a keypoint was not visible
+  in a frame (what a live scene tracker produces; the fast path), or
+- as a mapping ``name -> (f_i, 2)`` of the frames in which that keypoint was visible
+  (a missing name or an empty array = not visible).
+
+:func:`records_from_recording` cuts recorded data into array-form records with the batch
+selection rules.
 """
 
 from __future__ import annotations
@@ -31,8 +37,8 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
-from gazeassist.labeling.decoding import costs, forward_step, initial_log_alpha, viterbi_step
-from gazeassist.labeling.features import position_distance, velocity_distance
+from gazeassist.labeling.decoding import costs, forward_step, initial_alpha, transfer_matrices, viterbi_step
+from gazeassist.labeling.features import position_distance, velocity_distance_one
 from gazeassist.labeling.fixation_rays import _check_duplicates, _gaze_index_shortcut, _grouped_tracks
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_positive
 
@@ -45,8 +51,9 @@ class FixationRecord:
     ----------
     start_s, end_s: fixation interval, seconds.
     gaze_xy_px: (k, 2) gaze samples inside the fixation, pixels (NaN rows = lost).
-    keypoint_xy_px: name -> (f, 2) pixel positions of that keypoint in the frames inside
-        the fixation; a missing name or an empty array means not visible.
+    keypoint_xy_px: (f, n, 2) array, frames x keypoints (labeler order) x pixels, NaN
+        where not visible; or a mapping name -> (f_i, 2) pixel positions of that keypoint
+        in the frames inside the fixation (missing name or empty array: not visible).
     x_px, y_px: the fixation's own mean gaze, pixels, used when ``gaze_xy_px`` has no
         valid sample (NaN: none).
     """
@@ -54,7 +61,7 @@ class FixationRecord:
     start_s: float
     end_s: float
     gaze_xy_px: np.ndarray
-    keypoint_xy_px: Mapping[str, np.ndarray] = field(default_factory=dict)
+    keypoint_xy_px: Mapping[str, np.ndarray] | np.ndarray = field(default_factory=dict)
     x_px: float = float("nan")
     y_px: float = float("nan")
 
@@ -124,7 +131,7 @@ class StreamingLabeler:
     def reset(self) -> None:
         """Forget all fixations (a new recording)."""
         self._delta = None
-        self._log_alpha = None
+        self._alpha = None
         self._prev = None  # (end_s, gaze_ray, keypoint_rays, none)
         self._back: list[np.ndarray] = []
         self._none: list[bool] = []
@@ -132,32 +139,54 @@ class StreamingLabeler:
     # ------------------------------------------------------------------ rays of one record
     def _rays(self, record: FixationRecord) -> tuple[np.ndarray, np.ndarray]:
         n = len(self.keypoint_names)
-        gaze = np.asarray(record.gaze_xy_px, dtype=np.float64).reshape(-1, 2)
+        gaze = np.asarray(record.gaze_xy_px, dtype=np.float64)
+        if gaze.ndim != 2:
+            gaze = gaze.reshape(-1, 2)
+        kxy = record.keypoint_xy_px
+        dense = isinstance(kxy, np.ndarray)
+        chunks, owners, counts = [gaze], [], []
+        if dense:
+            if kxy.ndim != 3 or kxy.shape[1:] != (n, 2):
+                raise GazeassistError(
+                    f"keypoint_xy_px array must be (frames, {n}, 2) in the order {list(self.keypoint_names)}, got shape {kxy.shape}",
+                    column="keypoint_xy_px",
+                )
+            chunks.append(np.asarray(kxy, dtype=np.float64).reshape(-1, 2))
+        else:
+            for name, xy in kxy.items():
+                k = self._index.get(name)
+                if k is None:
+                    raise GazeassistError(f"keypoint '{name}' is not one of this labeler's names {list(self.keypoint_names)}", column="name")
+                xy = np.asarray(xy, dtype=np.float64)
+                if xy.ndim != 2:
+                    xy = xy.reshape(-1, 2)
+                if len(xy):
+                    chunks.append(xy)
+                    owners.append(k)
+                    counts.append(len(xy))
+        # One camera call for the gaze and all keypoints of the fixation.
+        rays = self.camera.pixels_to_rays(np.concatenate(chunks)) if sum(map(len, chunks)) else np.zeros((0, 3))
+        k_gaze = len(gaze)
         g = np.full(3, np.nan)
-        if len(gaze):
-            r = self.camera.pixels_to_rays(gaze)
+        if k_gaze:
+            r = rays[:k_gaze]
             r = r[np.isfinite(r[:, 0])]
             if len(r):
-                s = r.sum(axis=0)
-                g = s / np.linalg.norm(s)
+                sg = r.sum(axis=0)
+                g = sg / np.sqrt(sg @ sg)
         if not np.isfinite(g[0]) and np.isfinite(record.x_px) and np.isfinite(record.y_px):
             g = self.camera.pixels_to_rays(np.array([record.x_px, record.y_px]))
         kp = np.full((n, 3), np.nan)
-        chunks, owners = [], []
-        for name, xy in record.keypoint_xy_px.items():
-            k = self._index.get(str(name))
-            if k is None:
-                raise GazeassistError(f"keypoint '{name}' is not one of this labeler's names {list(self.keypoint_names)}", column="name")
-            xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-            if len(xy):
-                chunks.append(xy)
-                owners.append(k)
-        if chunks:
-            # One camera call for all keypoints of the fixation.
-            counts = np.array([len(c) for c in chunks])
-            rays = self.camera.pixels_to_rays(np.concatenate(chunks))
-            sums = np.add.reduceat(rays, np.concatenate([[0], np.cumsum(counts)[:-1]]), axis=0)
-            kp[owners] = sums / np.linalg.norm(sums, axis=1, keepdims=True)
+        if dense:
+            r = rays[k_gaze:].reshape(-1, n, 3)
+            seen = np.isfinite(r[:, :, 0])
+            sums = np.where(seen[:, :, None], r, 0.0).sum(axis=0)
+            vis = seen.any(axis=0)
+            kp[vis] = sums[vis] / np.sqrt(np.einsum("ij,ij->i", sums[vis], sums[vis]))[:, None]
+        elif owners:
+            starts = np.concatenate([[k_gaze], k_gaze + np.cumsum(counts)[:-1]])
+            sums = np.add.reduceat(rays, starts, axis=0)
+            kp[owners] = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
         return g, kp
 
     # ------------------------------------------------------------------ one step
@@ -174,7 +203,7 @@ class StreamingLabeler:
         if linked and self.max_gap_s is not None:
             linked = (record.start_s - prev[0]) <= self.max_gap_s
         if linked:
-            v = velocity_distance(prev[1], g, prev[2], kp)
+            v = velocity_distance_one(prev[1], g, prev[2], kp)
             velocity = np.where(np.isfinite(v), v, 0.0)[None]
         else:
             velocity = self._zero[None]
@@ -182,19 +211,19 @@ class StreamingLabeler:
         unary, pairwise = unary[0], pairwise[0]
         if none:
             unary = np.zeros_like(unary)
-        tau = self.temperature
+        transfer = transfer_matrices(unary[None], pairwise[None], np.array([linked]), self.temperature)[0]
         if self._delta is None:
             self._delta = unary.copy()
-            self._log_alpha = initial_log_alpha(unary, tau)
+            self._alpha = forward_step(initial_alpha(len(unary)), transfer)
             back = np.zeros(len(unary), dtype=np.int64)
         elif linked:
             self._delta, back = viterbi_step(self._delta, unary, pairwise)
-            self._log_alpha = forward_step(self._log_alpha, unary, pairwise, tau)
+            self._alpha = forward_step(self._alpha, transfer)
         else:
             best = int(np.argmin(self._delta))
-            self._delta, back = viterbi_step(self._delta, unary, self._zero)
+            self._delta, _ = viterbi_step(self._delta, unary, self._zero)
             back = np.full(len(unary), best, dtype=np.int64)
-            self._log_alpha = initial_log_alpha(unary, tau)
+            self._alpha = forward_step(self._alpha, transfer)
         self._back.append(back)
         self._none.append(none)
         self._prev = (record.end_s, g, kp, none)
@@ -203,9 +232,7 @@ class StreamingLabeler:
             label, proba = NONE_LABEL, np.zeros(len(unary))
         else:
             label = self.keypoint_names[int(np.argmin(self._delta))]
-            mx = np.max(self._log_alpha)
-            e = np.exp(self._log_alpha - mx)
-            proba = e / e.sum()
+            proba = self._alpha.copy()
         settled_index = settled_label = None
         if self.lag > 0 and t >= self.lag:
             s = int(np.argmin(self._delta))
@@ -259,16 +286,19 @@ def records_from_recording(
         else:
             lo = int(np.searchsorted(gaze.timestamp_s, s, side="left"))
             hi = int(np.searchsorted(gaze.timestamp_s, e, side="right"))
-        kps = {}
         mid = 0.5 * (s + e)
-        for name in names:
+        frames = {}  # timestamp -> {keypoint column: (x, y)}
+        for k, name in enumerate(names):
             t_k, xy_k = tracks.get(name, (np.zeros(0), np.zeros((0, 2))))
             a = int(np.searchsorted(t_k, s, side="left"))
             b = int(np.searchsorted(t_k, e, side="right"))
-            if b > a:
-                kps[name] = xy_k[a:b]
-            elif len(t_k):
+            if b <= a and len(t_k):
                 j = int(np.argmin(np.abs(t_k - mid)))
-                if abs(t_k[j] - mid) <= frame_tolerance_s:
-                    kps[name] = xy_k[j : j + 1]
+                a, b = (j, j + 1) if abs(t_k[j] - mid) <= frame_tolerance_s else (0, 0)
+            for j in range(a, b):
+                frames.setdefault(float(t_k[j]), {})[k] = xy_k[j]
+        kps = np.full((len(frames), len(names), 2), np.nan)
+        for row, ts in enumerate(sorted(frames)):
+            for k, xy in frames[ts].items():
+                kps[row, k] = xy
         yield FixationRecord(s, e, gxy[lo:hi], kps, float(fixations.x_px[i]), float(fixations.y_px[i]))

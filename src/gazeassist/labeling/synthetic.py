@@ -69,7 +69,9 @@ def make_synthetic(
     noise_deg: float = 0.5,
     walk_px: float = 4.0,
     median_fixation_s: float = 0.4,
+    fixation_range_s: tuple[float, float] = (0.2, 1.2),
     saccade_samples: int = 1,
+    offset_model: str = "pixels",
     camera: CameraModel | None = None,
     seed: int = 0,
 ) -> SyntheticLabelingData:
@@ -86,7 +88,11 @@ def make_synthetic(
         image centre).
     walk_px: standard deviation of the keypoints' random-walk step per frame, pixels.
     median_fixation_s: median fixation duration, seconds.
+    fixation_range_s: (shortest, longest) fixation, seconds.
     saccade_samples: samples of saccade between fixations.
+    offset_model: ``"pixels"`` (the seed: a constant image shift of f·tan(offset) pixels,
+        the size the offset has at the image centre) or ``"rotation"`` (a constant rotation
+        of the gaze rays by ``offset_deg``, as a calibration error of the eye model).
     camera: default :func:`default_camera`.
     seed: random seed (every draw except the offset magnitude is independent of
         ``offset_deg``).
@@ -116,7 +122,7 @@ def make_synthetic(
         bounds = []
         i = 0
         while i < n_samples:
-            dur = float(np.clip(rng.lognormal(np.log(median_fixation_s), 0.4), 0.2, 1.2))
+            dur = float(np.clip(rng.lognormal(np.log(median_fixation_s), 0.4), *fixation_range_s))
             k = max(1, int(round(dur * rate_hz)))
             j = min(n_samples, i + k)
             target = int(rng.integers(n_keypoints))
@@ -127,11 +133,17 @@ def make_synthetic(
         phi = rng.uniform(0, 2 * np.pi)
         axis = np.array([np.cos(phi), np.sin(phi), 0.0])
         noise = rng.normal(0.0, noise_px, size=(n_samples, 2))
-        rot = Rotation.from_rotvec(axis * np.deg2rad(offset_deg))
         fix = labels >= 0
         xy = np.full((n_samples, 2), np.nan)
         target_xy = pos[np.flatnonzero(fix), labels[fix]]
-        xy[fix] = cam.rays_to_pixels(rot.apply(cam.pixels_to_rays(target_xy)))
+        if offset_model == "rotation":
+            rot = Rotation.from_rotvec(axis * np.deg2rad(offset_deg))
+            xy[fix] = cam.rays_to_pixels(rot.apply(cam.pixels_to_rays(target_xy)))
+        elif offset_model == "pixels":
+            shift = cam.fx * np.tan(np.deg2rad(offset_deg)) * np.array([axis[1], -axis[0]])
+            xy[fix] = target_xy + shift
+        else:
+            raise ValueError(f"offset_model must be 'pixels' or 'rotation', got {offset_model!r}")
         # Saccade samples: linear between the neighbouring fixations' clean gaze.
         for a, b in zip(bounds[:-1], bounds[1:]):
             gap = np.arange(a[1], b[0])

@@ -1,0 +1,100 @@
+"""``gazeassist label`` on canonical files written to disk."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gazeassist.cli import main
+from gazeassist.io import read_fixations, save_camera, write_fixations, write_gaze, write_keypoints
+from gazeassist.labeling.synthetic import make_synthetic
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = make_synthetic(n_trajectories=1, n_samples=600, offset_deg=8.0, seed=21)
+    root = tmp_path_factory.mktemp("label_cli")
+    write_gaze(d.gaze, root / "gaze.csv")
+    write_keypoints(d.keypoints, root / "keypoints.parquet")
+    save_camera(d.camera, root / "camera.json")
+    f = d.fixations
+    truth = f.extra["label"]
+    bare = type(f)(f.start_s, f.end_s, f.x_px, f.y_px, {"fixation_id": f.extra["fixation_id"]})
+    write_fixations(bare, root / "fixations.csv")
+    return root, truth, d.names
+
+
+def run(args):
+    """Exit status of ``gazeassist ARGS`` (typer exits 0 on success)."""
+    try:
+        main(args)
+    except SystemExit as exc:
+        return exc.code or 0
+    return 0
+
+
+def err(capsys) -> str:
+    """stderr with rich's line wrapping undone."""
+    return " ".join(capsys.readouterr().err.split())
+
+
+def test_label_with_given_fixations_writes_canonical_labeled_file(files, capsys):
+    root, truth, names = files
+    out = root / "labeled.csv"
+    assert run(["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "--fixations", str(root / "fixations.csv"), "-o", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert list(df.columns[:4]) == ["start_s", "end_s", "x_px", "y_px"]
+    assert {"label", "fixation_id", *[f"p_{n}" for n in names]} <= set(df.columns)
+    assert np.all(np.diff(df["start_s"]) > 0)
+    assert np.mean(df["label"].to_numpy() == truth) > 0.97
+    np.testing.assert_allclose(df[[f"p_{n}" for n in names]].sum(axis=1), 1.0, atol=1e-9)
+    assert "labeled" in capsys.readouterr().out
+    # The output is itself a readable canonical fixations file.
+    assert len(read_fixations(out)) == len(truth)
+
+
+def test_label_methods_gamma_and_glances(files):
+    root, truth, names = files
+    base = ["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "--fixations", str(root / "fixations.csv")]
+    assert run(base + ["--method", "position", "-o", str(root / "pos.parquet")]) == 0
+    pos = pd.read_parquet(root / "pos.parquet")
+    assert run(base + ["--method", "sequential", "--gamma", "0.2", "-o", str(root / "seq.csv")]) == 0
+    assert len(pd.read_csv(root / "seq.csv")) == len(pos)
+    assert run(base + ["--glances", "-o", str(root / "glances.csv")]) == 0
+    g = pd.read_csv(root / "glances.csv")
+    assert g["n_fixations"].sum() == len(truth)
+    assert np.all(g["label"].to_numpy()[1:] != g["label"].to_numpy()[:-1])
+
+
+def test_label_without_fixations_runs_the_detector(files):
+    root, truth, names = files
+    out = root / "detected.csv"
+    assert run(["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "-o", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert len(df) > 10 and set(df["label"]) <= set(names) | {"none"}
+    assert {"start_index", "end_index"} <= set(df.columns)
+
+
+def test_label_user_errors_exit_2(files, tmp_path, capsys):
+    root, _, _ = files
+    base = ["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "--fixations", str(root / "fixations.csv"), "-o", str(tmp_path / "x.csv")]
+    assert run(base + ["--method", "hmm"]) == 2
+    assert "unknown --method 'hmm'" in err(capsys)
+    assert run(base + ["--gamma", "2"]) == 2
+    assert "gamma must be in [0, 1]" in err(capsys)
+    # Keypoints on another clock: a clear error, not silent labels.
+    kp = pd.read_parquet(root / "keypoints.parquet")
+    kp["timestamp_s"] += 5000.0
+    kp.to_csv(tmp_path / "late.csv", index=False)
+    bad = list(base)
+    bad[bad.index(str(root / "keypoints.parquet"))] = str(tmp_path / "late.csv")
+    assert run(bad) == 2
+    msg = err(capsys)
+    assert "do not overlap" in msg and "late.csv" in msg
+    # Duplicate keypoint rows are rejected naming the file and row.
+    dup = pd.concat([kp.iloc[:1], kp]).assign(timestamp_s=lambda d: d["timestamp_s"] - 5000.0)
+    dup.to_csv(tmp_path / "dup.csv", index=False)
+    bad[bad.index(str(tmp_path / "late.csv"))] = str(tmp_path / "dup.csv")
+    assert run(bad) == 2
+    assert "duplicate" in err(capsys)

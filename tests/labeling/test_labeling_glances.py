@@ -1,0 +1,35 @@
+"""Fusing adjacent same-label fixations into glances."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import Fixations
+from gazeassist.labeling import fuse_glances
+
+
+def test_fuse_runs_with_duration_weighted_means():
+    f = Fixations(
+        np.array([0.0, 1.0, 2.0, 4.0]),
+        np.array([0.5, 1.5, 3.0, 4.2]),
+        np.array([10.0, 20.0, 50.0, 70.0]),
+        np.array([0.0, 0.0, 5.0, 5.0]),
+        {"label": np.array(["a", "a", "b", "a"]), "p_a": np.array([1.0, 0.5, 0.0, 1.0]), "p_b": np.array([0.0, 0.5, 1.0, 0.0]), "fixation_id": np.arange(4)},
+    )
+    g = fuse_glances(f)
+    assert g.extra["label"].tolist() == ["a", "b", "a"]
+    assert g.extra["n_fixations"].tolist() == [2, 1, 1]
+    assert g.extra["first_fixation"].tolist() == [0, 2, 3]
+    np.testing.assert_allclose(g.start_s, [0.0, 2.0, 4.0])
+    np.testing.assert_allclose(g.end_s, [1.5, 3.0, 4.2])
+    np.testing.assert_allclose(g.extra["duration_s"], [1.5, 1.0, 0.2])
+    np.testing.assert_allclose(g.x_px, [15.0, 50.0, 70.0])  # equal durations: plain mean
+    np.testing.assert_allclose(g.extra["p_a"], [0.75, 0.0, 1.0])
+    assert "fixation_id" not in g.extra
+
+
+def test_fuse_needs_labels():
+    with pytest.raises(GazeassistError, match="'label'"):
+        fuse_glances(Fixations.empty())

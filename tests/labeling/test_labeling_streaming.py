@@ -1,0 +1,70 @@
+"""Streaming Viterbi against the batch decoders on the same data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import Fixations
+from gazeassist.labeling import FixationRecord, StreamingLabeler, make_labeler, records_from_recording
+from gazeassist.labeling.decoding import forward_backward
+from gazeassist.labeling.labelers import chain_inputs, subset_features
+from gazeassist.labeling.synthetic import GAP_S, make_synthetic
+
+
+@pytest.fixture(scope="module")
+def small():
+    # Two trajectories (a chain break between them) with a 15° offset.
+    return make_synthetic(n_trajectories=2, n_samples=450, offset_deg=15.0, seed=11)
+
+
+def test_streaming_equals_batch(small):
+    d = small
+    gamma, tau, gap = 0.1, 2e-5, GAP_S / 2
+    batch = make_labeler("viterbi", gamma=gamma, temperature=tau, max_gap_s=gap)
+    feats = batch.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    batch.classes_ = feats.names
+    full_labels, _ = batch.decode_features(feats)
+
+    stream = StreamingLabeler(d.camera, d.names, gamma=gamma, temperature=tau, max_gap_s=gap, lag=3)
+    results = [stream.push_fixation(r) for r in records_from_recording(d.fixations, d.gaze, d.keypoints)]
+    assert len(results) == len(d.fixations) and not feats.link.all()
+
+    np.testing.assert_array_equal(stream.best_path(), full_labels)
+    for t, res in enumerate(results):
+        assert res.index == t
+        prefix = subset_features(feats, slice(0, t + 1))
+        prefix.rays.link[0] = feats.link[0]
+        labels_t, _ = batch.decode_features(prefix)
+        u, p, lk, _ = chain_inputs(prefix, gamma)
+        filtered = forward_backward(u, p, lk, tau)[-1]
+        assert res.label == labels_t[-1]
+        np.testing.assert_allclose(res.probabilities, filtered, atol=1e-8)
+        if t >= 3:
+            assert res.settled_index == t - 3 and res.settled_label == labels_t[t - 3]
+        else:
+            assert res.settled_label is None
+
+
+def test_streaming_none_and_invisible_keypoints():
+    from gazeassist.base.camera import CameraModel
+
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    s = StreamingLabeler(cam, ["a", "b"], none_threshold=10.0, temperature=1e-4)
+    r0 = s.push_fixation(FixationRecord(0.0, 0.2, np.array([[301.0, 300.0], [299.0, 301.0]]), {"a": np.array([[300.0, 300.0]]), "b": np.array([[900.0, 300.0]])}))
+    assert r0.label == "a" and r0.probabilities[0] > 0.99
+    # Only 'b' visible: it must be chosen whatever the gaze says (within the threshold).
+    r1 = s.push_fixation(FixationRecord(0.3, 0.5, np.array([[700.0, 300.0]]), {"b": np.array([[800.0, 300.0], [810.0, 300.0]])}))
+    assert r1.label == "b" and r1.probabilities.tolist() == [0.0, 1.0]
+    # Far from everything: none, zero probabilities.
+    r2 = s.push_fixation(FixationRecord(0.6, 0.8, np.array([[640.0, 710.0]]), {"a": np.array([[300.0, 300.0]]), "b": np.array([[900.0, 300.0]])}))
+    assert r2.label == "none" and not r2.probabilities.any()
+    # No gaze samples: the record's own mean position is used.
+    r3 = s.push_fixation(FixationRecord(0.9, 1.0, np.full((2, 2), np.nan), {"a": np.array([[300.0, 300.0]]), "b": np.array([[900.0, 300.0]])}, x_px=905.0, y_px=300.0))
+    assert r3.label == "b"
+    assert s.best_path().tolist() == ["a", "b", "none", "b"]
+    with pytest.raises(GazeassistError, match="'fork' is not one of"):
+        s.push_fixation(FixationRecord(1.1, 1.2, np.zeros((1, 2)), {"fork": np.zeros((1, 2))}))
+    s.reset()
+    assert s.best_path().size == 0
