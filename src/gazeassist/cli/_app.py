@@ -30,4 +30,4 @@ app.add_typer(bench_app, name="bench")
 
 #: Output for people (progress, tables); errors go to ``err_console``.
 console = Console()
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=True)
