@@ -93,6 +93,34 @@ def check_gaze(gaze: GazeSamples) -> None:
         raise GazeassistError("gaze position is infinite (use NaN for a lost sample)", row=i + 1, column="x_px")
 
 
+#: Gaze farther outside the image than this fraction of its size is implausible.
+OUTSIDE_MARGIN = 0.5
+#: More than this fraction of implausible samples means the camera does not fit the gaze.
+OUTSIDE_FRACTION = 0.05
+
+
+def check_camera_matches(gaze: GazeSamples, camera: CameraModel) -> None:
+    """Reject a camera whose image the gaze does not fit (wrong resolution or camera).
+
+    Raises :class:`GazeassistError` when more than 5 % of the gaze positions lie beyond
+    half an image width/height outside the image, naming the counts and ranges found.
+    (A little outside is normal: gaze near the edge, calibration extrapolation.)
+    """
+    ok = ~gaze.lost
+    if not ok.any():
+        return
+    x, y = gaze.x_px[ok], gaze.y_px[ok]
+    mx, my = OUTSIDE_MARGIN * camera.width, OUTSIDE_MARGIN * camera.height
+    far = (x < -mx) | (x > camera.width + mx) | (y < -my) | (y > camera.height + my)
+    if far.mean() > OUTSIDE_FRACTION:
+        first = int(np.flatnonzero(ok)[np.flatnonzero(far)[0]])
+        raise GazeassistError(
+            f"camera ({camera.width}x{camera.height} px) does not match the gaze: {int(far.sum())} of {int(ok.sum())} "
+            f"gaze positions lie far outside the image (x {np.min(x):.0f}..{np.max(x):.0f}, y {np.min(y):.0f}..{np.max(y):.0f} px); "
+            f"first at gaze row {first + 1}. Is it the camera of this recording, at this resolution?"
+        )
+
+
 def _fixations(fb, n_rows: int) -> Fixations:
     n = len(fb.start_index)
     return Fixations(

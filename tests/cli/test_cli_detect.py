@@ -1,0 +1,122 @@
+"""``gazeassist detect`` end to end on real files, and its bad-input paths (exit 2, one message)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gazeassist.base import CameraModel
+from gazeassist.events.synthetic import synthetic_gaze
+from gazeassist.io.canonical import read_events, read_fixations, write_gaze
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["COLUMNS"] = "400"
+    return subprocess.run([sys.executable, "-m", "gazeassist", *args], capture_output=True, text=True, timeout=120, env=env)
+
+
+def run_in_process(*args: str):
+    """Success paths run in-process (fast); error paths use a real subprocess (exit code 2)."""
+    from typer.testing import CliRunner
+
+    from gazeassist.cli import app
+
+    res = CliRunner().invoke(app, list(args), catch_exceptions=False)
+    return subprocess.CompletedProcess(args, res.exit_code, res.stdout, res.stderr)
+
+
+def user_error(proc, *needles):
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, proc.stderr
+    for n in needles:
+        assert n in errors[0], (n, errors[0])
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("detect")
+    cam = CameraModel.pinhole(1280, 720, 900.0)
+    gaze, truth = synthetic_gaze(20.0, 120.0, cam, seed=5, blink_rate_hz=0.2)
+    write_gaze(gaze, d / "gaze.csv")
+    (d / "camera.json").write_text(json.dumps(cam.to_dict()))
+    return d, gaze, truth
+
+
+@pytest.mark.parametrize("method", ["ibmm", "ivt", "idt"])
+def test_detect_writes_fixations_and_per_sample_events(files, method):
+    d, gaze, truth = files
+    out, ev = d / f"fix_{method}.parquet", d / f"ev_{method}.csv"
+    with pytest.warns(UserWarning, match="lost"):  # the reader counts the blink samples
+        proc = run_in_process("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"), "--method", method, "-o", str(out), "--samples-out", str(ev))
+    assert proc.returncode == 0, proc.stderr
+    fix = read_fixations(out)
+    events = read_events(ev)
+    assert len(events) == len(gaze)
+    np.testing.assert_allclose(events.timestamp_s, gaze.timestamp_s)
+    assert set(events.event) <= {"fixation", "saccade", "noise"}
+    assert abs(len(fix) - len(truth.fixation_start_s)) <= 4
+    for col in ("fixation_id", "duration_s", "n_samples", "start_index", "end_index"):
+        assert col in fix.extra
+
+
+@pytest.mark.filterwarnings("ignore::gazeassist.base.errors.DataWarning")
+def test_detect_parameters_change_the_result_and_detector_round_trips(files):
+    d, gaze, _ = files
+    a, b, c = d / "a.csv", d / "b.csv", d / "c.csv"
+    base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"))
+    assert run_in_process(*base, "--method", "ivt", "-o", str(a)).returncode == 0
+    assert run_in_process(*base, "--method", "ivt", "--min-duration-s", "0.5", "-o", str(b)).returncode == 0
+    assert len(pd.read_csv(b)) < len(pd.read_csv(a))
+    det = d / "det.json"
+    assert run_in_process(*base, "--save-detector", str(det), "-o", str(a)).returncode == 0
+    assert json.loads(det.read_text())["method"] == "ibmm"
+    proc = run_in_process(*base, "--load-detector", str(det), "-o", str(c))
+    assert proc.returncode == 0, proc.stderr
+    pd.testing.assert_frame_equal(pd.read_csv(a), pd.read_csv(c))
+
+
+def test_help_explains_parameters_with_units():
+    out = run("detect", "--help").stdout
+    for needle in ("--velocity-threshold-deg-s", "degrees per second", "--max-gap-s", "seconds", "--samples-out", "--dispersion-threshold-deg"):
+        assert needle in out
+
+
+def test_camera_that_does_not_match_the_gaze(files, tmp_path):
+    d, _, _ = files
+    small = CameraModel.pinhole(320, 240, 225.0)
+    (tmp_path / "small.json").write_text(json.dumps(small.to_dict()))
+    user_error(run("detect", str(d / "gaze.csv"), "--camera", str(tmp_path / "small.json"), "-o", str(tmp_path / "f.csv")), "small.json", "does not match", "320x240")
+
+
+def test_bad_gaze_file_names_row_and_column(tmp_path, files):
+    d, _, _ = files
+    bad = tmp_path / "bad.csv"
+    bad.write_text("timestamp_s,x_px,y_px,confidence\n0.0,1,1,1\n0.01,1,1,2\n")
+    user_error(run("detect", str(bad), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "bad.csv", "row 2", "confidence")
+    missing = tmp_path / "missing.csv"
+    missing.write_text("timestamp_s,x_px\n0,1\n")
+    user_error(run("detect", str(missing), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "missing.csv", "y_px")
+
+
+def test_parameter_for_another_method_and_bad_values(files, tmp_path):
+    d, _, _ = files
+    base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv"))
+    user_error(run(*base, "--method", "idt", "--velocity-threshold-deg-s", "30"), "--velocity-threshold-deg-s", "idt")
+    user_error(run(*base, "--method", "hmm", "--min-confidence", "2"), "unknown --method")
+
+
+def test_too_short_for_ibmm(tmp_path, files):
+    d, _, _ = files
+    short = tmp_path / "short.csv"
+    short.write_text("timestamp_s,x_px,y_px,confidence\n0.0,600,300,1\n0.01,601,300,1\n")
+    user_error(run("detect", str(short), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "at least 20")
