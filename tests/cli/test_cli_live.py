@@ -92,3 +92,15 @@ def test_live_bad_address_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["live", "--pupil", "localhost:notaport", "--log", str(tmp_path / "log")])
     assert exc.value.code == 2 and "port" in capsys.readouterr().err
+
+
+def test_live_neon_without_the_optional_package_exits_2(tmp_path, capsys):
+    try:
+        import pupil_labs.realtime_api  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("pupil-labs-realtime-api is installed")
+    with pytest.raises(SystemExit) as exc:
+        main(["live", "--neon", "127.0.0.1", "--log", str(tmp_path / "log"), "--duration-s", "0.1"])
+    assert exc.value.code == 2 and "pupil-labs-realtime-api" in capsys.readouterr().err

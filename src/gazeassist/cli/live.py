@@ -43,15 +43,38 @@ def live_command(
     stale_after_s: float = typer.Option(0.25, "--stale-after-s", help="No usable gaze this long marks gaze stale, seconds."),
     reconnect_after_s: float = typer.Option(1.0, "--reconnect-after-s", help="No message this long triggers a reconnect, seconds."),
     loopback: bool = typer.Option(False, "--loopback", help="Start a simulated Pupil Capture on 127.0.0.1 and connect to it (no hardware needed)."),
+    neon: Optional[str] = typer.Option(None, "--neon", help="Stream from a Neon Companion device HOST[:PORT] instead (needs the optional pupil-labs-realtime-api)."),
 ) -> None:
     """Run the streaming pipeline on a live Pupil Capture gaze stream, logging everything."""
     from gazeassist.io.camera_files import load_camera
     from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA
     from gazeassist.live import DetectorStage, GazeStateStage, LabelerStage, LiveLog, LiveSession, LoopbackPupilServer, Pipeline, PupilRemote, parse_address, static_keypoints
 
-    cam = load_camera(camera) if camera is not None else PUPIL_CORE_DEFAULT_CAMERA
     server = None
-    if loopback:
+    if neon is not None and loopback:
+        raise GazeassistError("use either --neon or --loopback, not both", column="neon")
+    if camera is not None:
+        cam = load_camera(camera)
+    elif neon is not None:
+        from gazeassist.base.camera import CameraModel
+
+        # Neon's nominal scene camera (1600x1200, f ~ 886 px); pass --camera scene_camera.json for the real one.
+        cam = CameraModel.pinhole(1600, 1200, 886.0)
+        err_console.print("[yellow]warning:[/yellow] no --camera: assuming Neon's nominal 1600x1200 pinhole camera", highlight=False)
+    else:
+        cam = PUPIL_CORE_DEFAULT_CAMERA
+    if neon is not None:
+        from gazeassist.live.neon import NeonBridge
+
+        nhost, _, nport = neon.partition(":")
+        try:
+            bridge_port = int(nport) if nport else 8080
+        except ValueError:
+            raise GazeassistError(f"bad Neon address {neon!r}: HOST[:PORT]", column="neon") from None
+        server = NeonBridge(nhost, bridge_port).start()
+        host, port = "127.0.0.1", server.remote_port
+        err_console.print(f"Neon {neon} bridged to a local Pupil Remote on 127.0.0.1:{port}")
+    elif loopback:
         server = LoopbackPupilServer(rate_hz=200.0).start()
         host, port = "127.0.0.1", server.remote_port
         err_console.print(f"loopback Pupil Capture on 127.0.0.1:{port}")

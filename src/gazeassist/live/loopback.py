@@ -16,6 +16,7 @@ malformed payloads, duplicates, out-of-order datums). Every datum published is k
 from __future__ import annotations
 
 import math
+import queue
 import socket
 import threading
 import time
@@ -39,14 +40,16 @@ class LoopbackPupilServer:
 
     Parameters
     ----------
-    rate_hz: gaze datums per second.
+    rate_hz: synthetic gaze datums per second; ``None``: publish only what :meth:`feed`
+        is given (a bridge from another tracker, e.g. Neon).
     remote_port, sub_port, pub_port: ports (free ones by default); kept across restarts.
     fixation_s: how long each synthetic fixation lasts, seconds.
     seed: random seed of the gaze pattern.
     """
 
-    def __init__(self, rate_hz: float = 200.0, *, remote_port: int | None = None, sub_port: int | None = None, pub_port: int | None = None, fixation_s: float = 0.3, seed: int = 0) -> None:
-        self.rate_hz = float(rate_hz)
+    def __init__(self, rate_hz: float | None = 200.0, *, remote_port: int | None = None, sub_port: int | None = None, pub_port: int | None = None, fixation_s: float = 0.3, seed: int = 0) -> None:
+        self.rate_hz = None if rate_hz is None else float(rate_hz)
+        self._feed: "queue.Queue[dict]" = queue.Queue()
         self.remote_port = remote_port or free_port()
         self.sub_port = sub_port or free_port()
         self.pub_port = pub_port or free_port()
@@ -107,6 +110,10 @@ class LoopbackPupilServer:
             self._paused.set()
         else:
             self._paused.clear()
+
+    def feed(self, datum: dict, topic: str = "gaze.3d.01.") -> None:
+        """Publish this gaze datum (``timestamp``, ``norm_pos``, ``confidence`` ...) as soon as possible."""
+        self._feed.put((topic, dict(datum, topic=topic)))
 
     def inject(self, frames) -> None:
         """Publish these raw frames next (after the datum in progress).
@@ -174,45 +181,58 @@ class LoopbackPupilServer:
         pub.setsockopt(zmq.SNDHWM, 100000)
         pub.bind(f"tcp://127.0.0.1:{self.sub_port}")
         ready.wait(timeout=5)
-        period = 1.0 / self.rate_hz
-        next_t = time.perf_counter()
         try:
-            while not self._stop.is_set():
-                now = time.perf_counter()
-                if now < next_t:
-                    # Sleep most of the wait, spin the last 0.3 ms: keeps 200 Hz regular.
-                    if next_t - now > 0.0005:
-                        time.sleep(next_t - now - 0.0003)
-                    continue
-                next_t += period
-                if next_t < now - 10 * period:  # fell far behind (paused machine): resync
-                    next_t = now + period
-                with self._lock:
-                    injected, self._inject = self._inject, []
-                for frames in injected:
-                    if callable(frames):
-                        frames = frames(self.published[-1][1] if self.published else None)
-                        if frames is None:
-                            continue
-                    pub.send_multipart(frames)
-                if self._paused.is_set():
-                    continue
-                t = self.pupil_time()
-                nx, ny = self._gaze_norm(t)
-                datum = {
-                    "topic": "gaze.3d.01.",
-                    "norm_pos": [nx, ny],
-                    "confidence": 0.95,
-                    "timestamp": t,
-                    "gaze_point_3d": [float((nx - 0.5) * 600), float((0.5 - ny) * 340), 500.0],
-                    "base_data": [],
-                    "gazeassist_pub_perf_s": time.perf_counter(),
-                }
-                with self._lock:
-                    self.published.append(("gaze.3d.01.", datum))
-                pub.send_multipart(encode_gaze(datum))
+            if self.rate_hz is None:
+                while not self._stop.is_set():
+                    try:
+                        topic, datum = self._feed.get(timeout=0.02)
+                    except queue.Empty:
+                        continue
+                    with self._lock:
+                        self.published.append((topic, datum))
+                    pub.send_multipart(encode_gaze(datum, topic))
+                return
+            self._synthetic(pub)
         finally:
             pub.close(linger=0)
+
+    def _synthetic(self, pub) -> None:
+        period = 1.0 / self.rate_hz
+        next_t = time.perf_counter()
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            if now < next_t:
+                # Sleep most of the wait, spin the last 0.3 ms: keeps 200 Hz regular.
+                if next_t - now > 0.0005:
+                    time.sleep(next_t - now - 0.0003)
+                continue
+            next_t += period
+            if next_t < now - 10 * period:  # fell far behind (paused machine): resync
+                next_t = now + period
+            with self._lock:
+                injected, self._inject = self._inject, []
+            for frames in injected:
+                if callable(frames):
+                    frames = frames(self.published[-1][1] if self.published else None)
+                    if frames is None:
+                        continue
+                pub.send_multipart(frames)
+            if self._paused.is_set():
+                continue
+            t = self.pupil_time()
+            nx, ny = self._gaze_norm(t)
+            datum = {
+                "topic": "gaze.3d.01.",
+                "norm_pos": [nx, ny],
+                "confidence": 0.95,
+                "timestamp": t,
+                "gaze_point_3d": [float((nx - 0.5) * 600), float((0.5 - ny) * 340), 500.0],
+                "base_data": [],
+                "gazeassist_pub_perf_s": time.perf_counter(),
+            }
+            with self._lock:
+                self.published.append(("gaze.3d.01.", datum))
+            pub.send_multipart(encode_gaze(datum))
 
     # ------------------------------------------------------------------ helpers for tests
     def published_timestamps(self) -> np.ndarray:
