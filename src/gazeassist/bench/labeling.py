@@ -170,7 +170,7 @@ def plot_accuracy(rows: list[dict], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     segs = [s for s in ("true", "detector") if any(r["segmentation"] == s for r in rows)]
-    fig, axes = plt.subplots(1, len(segs), figsize=(6.4 * len(segs), 4.8), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(segs), figsize=(6.4 * len(segs), 5.4), squeeze=False, sharey=True)
     styles = {
         "position": ("tab:gray", "o", "--"),
         "sequential": ("tab:orange", "s", "-"),
@@ -193,8 +193,9 @@ def plot_accuracy(rows: list[dict], path: Path) -> Path:
         ax.set_ylim(0, 102)
         ax.grid(True, alpha=0.3)
     axes[0][0].set_ylabel("fixations labelled correctly (%)")
-    axes[0][-1].legend(loc="lower left", fontsize=8, framealpha=0.9)
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0.11, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -311,13 +312,14 @@ def run_labeling_benchmark(
     speed_fixations: int | None = None,
     skip_speed: bool = False,
     seed: int = 0,
+    step_deg: float | None = None,
     console: Console | None = None,
 ) -> dict:
     """Run both sections, write CSV/PNG into ``out``, print tables; returns the numbers."""
     console = console or Console()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    step = 5.0 if quick else 2.5
+    step = step_deg if step_deg is not None else (5.0 if quick else 2.5)
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
         rows, gamma_rows = accuracy_sweep(trajectories=trajectories, step_deg=step, seed=seed, progress=progress)
         speed_rows, streaming = ([], None)

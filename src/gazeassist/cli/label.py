@@ -77,6 +77,7 @@ def bench_labeling_command(
     speed_fixations: Optional[int] = typer.Option(None, "--speed-fixations", min=100, help="Fixations for the speed section (default 100 000; 10 000 with --quick)."),
     skip_speed: bool = typer.Option(False, "--skip-speed", help="Only the accuracy sweep."),
     seed: int = typer.Option(0, "--seed", help="Random seed (fixed so runs are reproducible)."),
+    step_deg: Optional[float] = typer.Option(None, "--step-deg", min=0.1, help="Offset step of the sweep, degrees (default 2.5; 5 with --quick)."),
 ) -> None:
     """Labeling accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
 
@@ -88,4 +89,4 @@ def bench_labeling_command(
     """
     from gazeassist.bench.labeling import run_labeling_benchmark
 
-    run_labeling_benchmark(out, trajectories=trajectories, quick=quick, speed_fixations=speed_fixations, skip_speed=skip_speed, seed=seed, console=console)
+    run_labeling_benchmark(out, trajectories=trajectories, quick=quick, speed_fixations=speed_fixations, skip_speed=skip_speed, seed=seed, step_deg=step_deg, console=console)

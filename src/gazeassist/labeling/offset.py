@@ -4,9 +4,10 @@ The error the velocity feature fights is a calibration offset between gaze and s
 rotation of the gaze rays that drifts slowly. This decoder alternates, EM style:
 
 1. decode labels (Viterbi on the current gaze rays);
-2. for every labelled fixation, the residual rotation from the chosen keypoint's ray to
-   the gaze ray (a rotation vector, radians); the offset at time t is a robust,
-   box-windowed mean of the residuals within ``bandwidth_s`` of t (within one chain);
+2. fit the offset: the rotation that best maps the chosen keypoints' rays onto the gaze
+   rays (Wahba's problem, :meth:`scipy.spatial.transform.Rotation.align_vectors`), per
+   chain, or on windows of ``bandwidth_s`` for a drifting offset, with one robust
+   (Cauchy) re-weighting against fixations the labels got wrong;
 3. un-rotate the gaze rays by the offset and recompute both features,
 
 and after ``n_iter`` rounds decodes once more with position weight ``gamma_corrected``:
@@ -16,6 +17,8 @@ offset, so the chain still protects against a wrong first estimate.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -29,36 +32,62 @@ from gazeassist.labeling.labelers import ViterbiLabeler, _check_gamma, _check_po
 DEFAULT_GAMMA_CORRECTED = 0.5
 
 
-def smooth_offsets(mid_s: np.ndarray, chain: np.ndarray, residual: np.ndarray, weight: np.ndarray, half_width_s: float | None) -> np.ndarray:
-    """Weighted box-window mean of residual rotation vectors, per chain.
+def _align(gaze: np.ndarray, keypoint: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Rotation vector (radians) of the rotation R minimising Σ w |gaze − R keypoint|² (Wahba).
+
+    Solved by :meth:`scipy.spatial.transform.Rotation.align_vectors`; with fewer than two
+    weighted pairs the problem is underdetermined and the minimal rotation of the single
+    pair (or none) is used.
+    """
+    use = weight > 0
+    if use.sum() == 0:
+        return np.zeros(3)
+    if use.sum() == 1:
+        return rotation_between(keypoint[use], gaze[use]).as_rotvec()[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # near-degenerate sets: still the best fit
+        rot, _ = Rotation.align_vectors(gaze[use], keypoint[use], weights=weight[use])
+    return rot.as_rotvec()
+
+
+def fit_offsets(
+    mid_s: np.ndarray,
+    chain: np.ndarray,
+    gaze: np.ndarray,
+    keypoint: np.ndarray,
+    weight: np.ndarray,
+    half_width_s: float | None,
+) -> np.ndarray:
+    """Offset rotation per fixation: the best rotation of keypoint rays onto gaze rays.
 
     Parameters
     ----------
     mid_s: (m,) fixation midpoints, seconds, increasing within each chain.
-    chain: (m,) int chain ids, contiguous and non-decreasing.
-    residual: (m, 3) rotation vectors, radians (rows with weight 0 are ignored).
+    chain: (m,) int chain ids (contiguous runs); offsets never mix chains.
+    gaze, keypoint: (m, 3) unit rays (the gaze and the labelled keypoint); rows with
+        weight 0 are ignored.
     weight: (m,) non-negative weights.
-    half_width_s: window half-width, seconds; None = the whole chain (a constant offset).
+    half_width_s: None: one rotation per chain (a constant calibration offset). Otherwise
+        the rotation is fitted on a box window of this half-width around grid points
+        every ``half_width_s`` seconds and interpolated linearly (as rotation vectors)
+        in between, so it can drift.
 
     Returns
     -------
-    (m, 3) offset rotation vectors, radians (zero where the window holds no weight).
+    (m, 3) rotation vectors, radians.
     """
     m = len(mid_s)
-    if m == 0:
-        return np.zeros((0, 3))
-    span = float(mid_s.max() - mid_s.min()) + 1.0
-    hw = span if half_width_s is None else min(float(half_width_s), span)
-    # One increasing key over all chains, with chains further apart than any window.
-    key = (mid_s - mid_s.min()) + chain.astype(np.float64) * (3.0 * span + 3.0)
-    lo = np.searchsorted(key, key - hw, side="left")
-    hi = np.searchsorted(key, key + hw, side="right")
-    wr = np.concatenate([np.zeros((1, 3)), np.cumsum(residual * weight[:, None], axis=0)])
-    ws = np.concatenate([[0.0], np.cumsum(weight)])
-    total = ws[hi] - ws[lo]
     out = np.zeros((m, 3))
-    ok = total > 0
-    out[ok] = (wr[hi] - wr[lo])[ok] / total[ok, None]
+    bounds = np.flatnonzero(np.r_[True, chain[1:] != chain[:-1], True])
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        t, g, k, w = mid_s[a:b], gaze[a:b], keypoint[a:b], weight[a:b]
+        if half_width_s is None or t[-1] - t[0] <= half_width_s:
+            out[a:b] = _align(g, k, w)
+            continue
+        grid = np.arange(t[0], t[-1] + half_width_s, half_width_s)
+        rv = np.array([_align(g, k, w * (np.abs(t - c) <= half_width_s)) for c in grid])
+        for j in range(3):
+            out[a:b, j] = np.interp(t, grid, rv[:, j])
     return out
 
 
@@ -95,17 +124,20 @@ class OffsetViterbiLabeler(ViterbiLabeler):
         chain = np.cumsum(~rays.link) - 1
         kp = rays.keypoint_ray[np.arange(m), index]
         ok = ~none & np.all(np.isfinite(kp), axis=1) & rays.has_gaze
-        residual = np.zeros((m, 3))
-        if ok.any():
-            residual[ok] = rotation_between(kp[ok], rays.gaze_ray[ok]).as_rotvec()
+        g = np.where(ok[:, None], rays.gaze_ray, 0.0)
+        k = np.where(ok[:, None], kp, 0.0)
         weight = ok.astype(np.float64)
-        offset = smooth_offsets(rays.mid_s, chain, residual, weight, self.bandwidth_s)
-        # One robust re-weighting (Cauchy): fixations the labels got wrong have residuals far
-        # from the offset and should not pull it.
-        dev = np.linalg.norm(residual - offset, axis=1)
-        scale = max(2.0 * float(np.median(dev[ok])) if ok.any() else 0.0, 1e-4)
-        weight = np.where(ok, 1.0 / (1.0 + (dev / scale) ** 2), 0.0)
-        return smooth_offsets(rays.mid_s, chain, residual, weight, self.bandwidth_s)
+        offset = fit_offsets(rays.mid_s, chain, g, k, weight, self.bandwidth_s)
+        # One robust re-weighting (Cauchy on the residual angle after the fit): fixations the
+        # labels got wrong sit far from the offset and should not pull it.
+        if ok.any():
+            fitted = Rotation.from_rotvec(offset[ok]).apply(k[ok])
+            dev = np.zeros(m)
+            dev[ok] = np.arccos(np.clip(np.einsum("ij,ij->i", fitted, g[ok]), -1.0, 1.0))
+            scale = max(2.0 * float(np.median(dev[ok])), 1e-4)
+            weight = np.where(ok, 1.0 / (1.0 + (dev / scale) ** 2), 0.0)
+            offset = fit_offsets(rays.mid_s, chain, g, k, weight, self.bandwidth_s)
+        return offset
 
     @staticmethod
     def corrected(features: FixationFeatures, offset_rotvec: np.ndarray) -> FixationFeatures:

@@ -71,7 +71,7 @@ def make_synthetic(
     median_fixation_s: float = 0.4,
     fixation_range_s: tuple[float, float] = (0.2, 1.2),
     saccade_samples: int = 1,
-    offset_model: str = "pixels",
+    offset_model: str = "rotation",
     camera: CameraModel | None = None,
     seed: int = 0,
 ) -> SyntheticLabelingData:
@@ -90,9 +90,11 @@ def make_synthetic(
     median_fixation_s: median fixation duration, seconds.
     fixation_range_s: (shortest, longest) fixation, seconds.
     saccade_samples: samples of saccade between fixations.
-    offset_model: ``"pixels"`` (the seed: a constant image shift of f·tan(offset) pixels,
-        the size the offset has at the image centre) or ``"rotation"`` (a constant rotation
-        of the gaze rays by ``offset_deg``, as a calibration error of the eye model).
+    offset_model: ``"rotation"`` (default: a constant rotation of the gaze rays by
+        ``offset_deg``, what an eye-tracker calibration error is) or ``"pixels"`` (a
+        constant image shift of f·tan(offset) pixels, the size the offset has at the
+        image centre; far from the centre it is a smaller angle and distorts the gaze's
+        angular motion, so the velocity feature suffers too).
     camera: default :func:`default_camera`.
     seed: random seed (every draw except the offset magnitude is independent of
         ``offset_deg``).

@@ -1,0 +1,67 @@
+"""The offset-estimating decoder's pieces: smoothing, correction, recovery of a known offset."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from gazeassist.labeling import make_labeler
+from gazeassist.labeling.fixation_rays import FixationRays, features_from_rays
+from gazeassist.labeling.offset import OffsetViterbiLabeler, fit_offsets
+from gazeassist.labeling.synthetic import GAP_S, make_synthetic
+
+
+def test_fit_offsets_per_chain_and_windowed():
+    rng = np.random.default_rng(0)
+    k = rng.normal(size=(40, 3)) * 0.3
+    k[:, 2] = 1.0
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    r1 = Rotation.from_rotvec([0.0, 0.2, 0.0])
+    r2 = Rotation.from_rotvec([0.1, 0.0, 0.05])
+    g = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    mid = np.r_[np.arange(20.0), 100 + np.arange(20.0)]
+    chain = np.r_[np.zeros(20, int), np.ones(20, int)]
+    est = fit_offsets(mid, chain, g, k, np.ones(40), None)
+    np.testing.assert_allclose(est[:20], np.tile(r1.as_rotvec(), (20, 1)), atol=1e-9)
+    np.testing.assert_allclose(est[20:], np.tile(r2.as_rotvec(), (20, 1)), atol=1e-9)
+    # Zero weight rows are ignored; a window follows a change within a chain.
+    w = np.ones(40)
+    w[:10] = 0.0
+    np.testing.assert_allclose(fit_offsets(mid, chain, g, k, w, None)[0], r1.as_rotvec(), atol=1e-9)
+    g2 = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    est_w = fit_offsets(np.arange(40.0), np.zeros(40, int), g2, k, np.ones(40), 4.0)
+    np.testing.assert_allclose(est_w[2], r1.as_rotvec(), atol=1e-9)
+    np.testing.assert_allclose(est_w[37], r2.as_rotvec(), atol=1e-9)
+
+
+def test_estimate_offset_recovers_a_known_rotation_and_correction_undoes_it():
+    d = make_synthetic(n_trajectories=1, n_samples=600, offset_deg=0.0, noise_deg=0.0, seed=5)
+    lab = make_labeler("offset")
+    clean = lab.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    truth = lab._label_index(d.fixations.extra["label"], clean.names)
+    rot = Rotation.from_rotvec([0.0, np.deg2rad(12.0), 0.0])
+    r = clean.rays
+    shifted = features_from_rays(FixationRays(r.names, r.mid_s, rot.apply(r.gaze_ray), r.keypoint_ray, r.link))
+    est = lab.estimate_offset(shifted, truth, np.zeros(len(truth), bool))
+    np.testing.assert_allclose(est, np.tile(rot.as_rotvec(), (len(truth), 1)), atol=1e-9)
+    undone = OffsetViterbiLabeler.corrected(shifted, est)
+    assert np.max(np.abs(undone.position - clean.position)) < 1e-12
+
+
+def test_offset_decoder_tracks_a_drifting_offset_with_a_window():
+    # Offset grows from 0 to 30°: a constant estimate is wrong at both ends, a window is not.
+    d = make_synthetic(n_trajectories=1, n_samples=3000, offset_deg=0.0, seed=6)
+    lab_const = make_labeler("offset", max_gap_s=GAP_S / 2)
+    lab_win = make_labeler("offset", max_gap_s=GAP_S / 2, bandwidth_s=10.0)
+    clean = lab_const.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    r = clean.rays
+    frac = (r.mid_s - r.mid_s.min()) / np.ptp(r.mid_s)
+    rot = Rotation.from_rotvec(np.outer(frac, [np.deg2rad(30.0), 0.0, 0.0]))
+    drifting = features_from_rays(FixationRays(r.names, r.mid_s, rot.apply(r.gaze_ray), r.keypoint_ray, r.link))
+    truth = d.fixations.extra["label"]
+    for lab in (lab_const, lab_win):
+        lab.classes_ = clean.names
+    acc_const = np.mean(lab_const.decode_features(drifting)[0] == truth)
+    acc_win = np.mean(lab_win.decode_features(drifting)[0] == truth)
+    acc_pos = np.mean(make_labeler("position").decode_features(drifting)[0] == truth)
+    assert acc_win > 0.97 and acc_win >= acc_const and acc_win > acc_pos + 0.2
