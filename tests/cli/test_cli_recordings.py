@@ -56,3 +56,48 @@ def test_errors_exit_2_with_the_file_named(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["convert", str(write_neon(tmp_path / "neon")), "-o", str(tmp_path / "o"), "--as", "xlsx"])
     assert exc.value.code == 2
+
+
+def write_harmonic(root: Path, *, consistent: bool = True) -> Path:
+    """A minimal HARMONIC run whose fork-tip positions come from the Mico forward kinematics."""
+    import numpy as np
+
+    from gazeassist.sim.mico import READY_Q_RAD, tool_pose_fk
+
+    run = root / "p100" / "run" / "000"
+    text = run / "text_data"
+    text.mkdir(parents=True)
+    (text / "ada_joy.csv").write_text("timestamp,axes_x,axes_y,axes_z,buttons_0,buttons_1\n0.0,0.1,0.2,0,0,0\n0.1,0.0,0.3,0,0,0\n")
+    jl = ["timestamp," + ",".join(f"mico_joint_{k}_pos" for k in range(1, 7))]
+    pl = ["timestamp,mico_link_base_x,mico_link_base_y,mico_link_base_z,mico_fork_tip_x,mico_fork_tip_y,mico_fork_tip_z"]
+    for i in range(5):
+        q = READY_Q_RAD + np.deg2rad([5.0 * i, -3.0 * i, 4.0 * i, 10.0 * i, -8.0 * i, 6.0 * i])
+        p, _ = tool_pose_fk(q)
+        if not consistent:
+            p = p + np.array([0.3, 0.0, 0.0])
+        jl.append(f"{0.1 * i}," + ",".join(repr(float(v)) for v in q))
+        pl.append(f"{0.1 * i},0,0,0," + ",".join(repr(float(v)) for v in p))
+    (text / "joint_positions.csv").write_text("\n".join(jl) + "\n")
+    (text / "robot_position.csv").write_text("\n".join(pl) + "\n")
+    return run
+
+
+@pytest.mark.filterwarnings("ignore::gazeassist.base.errors.DataWarning")
+def test_convert_harmonic_fills_orientation_from_fk_when_positions_agree(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    from gazeassist.io.canonical import read_robot
+    from gazeassist.sim.mico import tool_pose_fk
+
+    run = write_harmonic(tmp_path / "h")
+    res = runner.invoke(app, ["convert", str(run), "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert "forward kinematics" in res.output
+    robot = read_robot(tmp_path / "out" / "robot.csv")
+    _, R = tool_pose_fk(robot.q_rad[3])
+    assert (Rotation.from_quat(robot.ee_quat_xyzw[3]).inv() * R).magnitude() < 1e-9
+    assert robot.extra["fk_tip_error_m"].max() < 1e-9
+    # Positions from another frame: no orientation is invented.
+    run2 = write_harmonic(tmp_path / "h2", consistent=False)
+    res = runner.invoke(app, ["convert", str(run2), "-o", str(tmp_path / "out2")])
+    assert res.exit_code == 0 and "left empty" in res.output

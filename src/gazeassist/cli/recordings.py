@@ -49,6 +49,42 @@ def info_command(
     console.print(table)
 
 
+def _robot_orientation_from_fk(rec, tolerance_m: float = 0.02):
+    """Fill a robot log's missing tool orientation (HARMONIC) from the Mico forward kinematics.
+
+    Only when the FK tool-tip positions agree with the recorded ones (median distance under
+    ``tolerance_m``), which checks that the joint angles and the position frame are the ones
+    the model assumes. Returns (recording, message).
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from gazeassist.sim.mico import tool_pose_fk
+
+    robot = rec.robot
+    if robot is None or len(robot) == 0 or np.all(np.isfinite(robot.ee_quat_xyzw)):
+        return rec, ""
+    pos = np.empty((len(robot), 3))
+    quat = np.empty((len(robot), 4))
+    for i, q in enumerate(robot.q_rad):
+        p, R = tool_pose_fk(q)
+        pos[i], quat[i] = p, R.as_quat()
+    rec_pos = robot.ee_pos_m
+    if all(f"mico_link_base_{a}_m" in robot.extra for a in "xyz"):
+        rec_pos = rec_pos - np.column_stack([robot.extra[f"mico_link_base_{a}_m"] for a in "xyz"])
+    err = np.linalg.norm(pos - rec_pos, axis=1)
+    med = float(np.nanmedian(err)) if np.any(np.isfinite(err)) else float("nan")
+    if not (med < tolerance_m):
+        return rec, (
+            f"robot orientation left empty: Mico forward kinematics puts the tool tip {med:.3f} m (median) from the "
+            f"recorded one (tolerance {tolerance_m} m), so the joint or frame conventions differ; robot file has NaN ee_q*"
+        )
+    extra = dict(robot.extra, ee_quat_source=np.full(len(robot), "mico_fk", dtype=object), fk_tip_error_m=err)
+    filled = dataclasses.replace(robot, ee_quat_xyzw=quat, extra=extra)
+    return dataclasses.replace(rec, robot=filled), f"robot orientation from Mico forward kinematics (tool tip agrees to {med * 1000:.1f} mm median)"
+
+
 @app.command("convert")
 def convert_command(
     src: Path = typer.Argument(..., help="Recording file or folder."),
@@ -56,9 +92,14 @@ def convert_command(
     format: Optional[str] = typer.Option(None, "--format", "-f", help=_FORMAT_HELP),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file to use instead of the recording's."),
     table_format: str = typer.Option("csv", "--as", help="Table files as 'csv' or 'parquet'."),
+    robot_fk: bool = typer.Option(True, "--robot-fk/--no-robot-fk", help="Fill a missing robot orientation (HARMONIC) from the Mico forward kinematics when the FK tip positions match the recorded ones."),
 ) -> None:
     """Convert a recording to canonical files (gaze, fixations, camera.json, joystick, robot ...)."""
     rec = _read(src, format, camera)
+    if robot_fk:
+        rec, note = _robot_orientation_from_fk(rec)
+        if note:
+            console.print(note)
     written = convert(rec, out, table_format=table_format)
     console.print(f"{rec.format}: wrote {len(written)} files to {out}")
     for name, path in written.items():
