@@ -22,7 +22,7 @@ def test_trial_reaches_the_goal_and_logs_at_the_right_rates(trial):
     assert info["done_pos_error_m"] <= 0.01 and info["done_ang_error_rad"] <= np.pi / 48
     assert 3.0 < info["completion_time_s"] < info["user"]["patience_s"]
     assert info["n_mode_switches"] >= 2  # the fork-down goal needs translation and rotation
-    assert set(np.unique(trial.joystick.mode)) >= {0, 2}
+    assert 0 in set(trial.joystick.mode) and set(trial.joystick.mode) & {1, 2}
     dur = info["duration_s"]
     assert len(trial.gaze) == pytest.approx(dur * 120, abs=3)
     assert np.allclose(np.diff(trial.gaze.timestamp_s), 1 / 120)

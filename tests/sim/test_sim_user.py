@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gazeassist.assist.modal import input_basis
 from gazeassist.sim.scenario import load_scenario
 from gazeassist.sim.trial import TrialConfig, run_trial
 from gazeassist.sim.user import SimulatedUser, UserParams, mode_reduction, pose_error, sample_user
@@ -27,16 +28,19 @@ def test_population_differs_and_is_reproducible():
 def test_the_mode_that_removes_most_error_is_preferred():
     world = EatingWorld(load_scenario("default"), seed=0)
     goal = world.morsel_names[0]
-    _, R = world.tool_pose()
+    R = world.ee_rotation()
     err = pose_error(world, goal)
     pure_xy = np.zeros(6)
     pure_xy[:2] = err[:2]
     red = [mode_reduction(pure_xy, m, R) for m in range(3)]
     assert int(np.argmax(red)) == 0 and red[2] == pytest.approx(0.0, abs=1e-9)
-    rot_only = np.zeros(6)
-    rot_only[3:] = err[3:]
-    red = [mode_reduction(rot_only, m, R) for m in range(3)]
-    assert int(np.argmax(red)) == 2  # the fork-down rotation is a pitch of the fork
+    # a motion inside one mode's span is removed completely by that mode, not by the others
+    for mode in (1, 2):
+        desired = input_basis(mode, R) @ np.array([0.3, -0.5])
+        red = [mode_reduction(desired, m, R) for m in range(3)]
+        full = np.linalg.norm(desired * np.array([100.0] * 3 + [48 / np.pi] * 3))
+        assert red[mode] == pytest.approx(full, rel=1e-9)
+        assert int(np.argmax(red)) == mode
 
 
 def test_planning_pause_switch_delay_and_done():

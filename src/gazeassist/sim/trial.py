@@ -63,7 +63,6 @@ TRIAL_FILES = {
 }
 
 
-@dataclass
 class ControlState:
     """The arm's state at a control step, handed to the policy.
 
@@ -71,14 +70,21 @@ class ControlState:
     ----------
     t_s: time, seconds.
     tool_pos_m: (3,) fork-tip position, base frame, metres.
-    tool_rotation: tool orientation (z axis = fork direction), base frame. The modal
-        joystick's rotation mode turns about this frame's x and y axes (the fork's pitch
-        and roll), so that the fork-down goal is reachable with the modal interface.
+    ee_rotation: end-effector (DH frame 6) orientation, base frame: the frame the modal
+        joystick's rotations turn in.
+    tool_rotation: tool orientation (z axis = fork direction), base frame; the fork is
+        rigid on the hand, so it is ``ee_rotation * ee_to_tool``.
     """
 
-    t_s: float
-    tool_pos_m: np.ndarray
-    tool_rotation: Rotation
+    def __init__(self, t_s: float, tool_pos_m: np.ndarray, ee_rotation: Rotation, ee_to_tool: Rotation) -> None:
+        self.t_s = t_s
+        self.tool_pos_m = tool_pos_m
+        self.ee_rotation = ee_rotation
+        self._ee_to_tool = ee_to_tool
+
+    @property
+    def tool_rotation(self) -> Rotation:
+        return self.ee_rotation * self._ee_to_tool
 
 
 class ControlPolicy(Protocol):
@@ -94,7 +100,7 @@ class ControlPolicy(Protocol):
 
 
 class TeleopPolicy:
-    """Plain modal teleoperation: the twist is the joystick mapping D(u) in the tool frame."""
+    """Plain modal teleoperation: the twist is the joystick mapping D(u)."""
 
     name = "teleoperation"
 
@@ -102,7 +108,7 @@ class TeleopPolicy:
         pass
 
     def twist(self, user_input: UserInput, state: ControlState, world, streams) -> np.ndarray:  # noqa: D102
-        return twist_from_input(user_input.axes, user_input.mode, state.tool_rotation)
+        return twist_from_input(user_input.axes, user_input.mode, state.ee_rotation)
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,12 @@ class TrialConfig:
     control_hz, keypoint_hz, gaze_hz: rates, Hz.
     keypoint_noise_px: s.d. of keypoint detection noise, pixels.
     keypoint_dropout: probability that a visible keypoint is not detected in a frame.
+    robot_keypoints_from_fk: robot keypoints (joints, end-effector, fork tip) come from
+        the arm's forward kinematics projected into the camera, as in the seed's data set
+        (camera pose from tags, joints from the robot): they are reported whenever they
+        fall inside the image, also when the arm hides them from the camera. Morsels and
+        the obstacle are detected in the image and vanish when the arm occludes them.
+        ``False`` applies the world's occlusion to every keypoint.
     spear_s: length of the autonomous spearing motion after "done", seconds.
     gaze_chunk_steps: gaze is generated and measured every this many control steps
         (the closed loop sees it with at most this latency; 8 steps = 80 ms, about a
@@ -136,6 +148,7 @@ class TrialConfig:
     gaze_hz: float = 120.0
     keypoint_noise_px: float = 1.5
     keypoint_dropout: float = 0.02
+    robot_keypoints_from_fk: bool = True
     spear_s: float = 1.2
     gaze_chunk_steps: int = 8
     trial_id: str = "trial_0"
@@ -287,6 +300,7 @@ def run_trial(
     dt = 1.0 / config.control_hz
     kp_dt = 1.0 / config.keypoint_hz
     next_kp_t = 0.0
+    robot_names = {n for n in world.keypoint_names if n.startswith("joint_")} | {"end_effector", "fork_tip"}
     n_kp_dropped = 0
 
     def context(t: float, stuck_joint: str | None) -> GazeContext:
@@ -301,18 +315,39 @@ def run_trial(
     js_t, js_ax, js_mode, js_done, js_btn, js_phase = [], [], [], [], [], []
     rb_t, rb_q, rb_pos, rb_quat, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], [], []
 
-    def log_robot(t: float, info, pos, rot) -> None:
+    # the fork is rigid on the hand: one rotation conversion per step (the hand's) gives
+    # both frames; the tool quaternions of the log are composed in one batch at the end
+    _, tool_rot0 = world.tool_pose()
+    ee_to_tool = world.ee_rotation().inv() * tool_rot0
+
+    def log_robot(t: float, info, pos, ee_rot) -> None:
         rb_t.append(t)
         rb_q.append(np.array(world.q_rad, dtype=float))
         rb_pos.append(np.asarray(pos, dtype=float))
-        rb_quat.append(rot.as_quat())
+        rb_quat.append(ee_rot.as_quat())
         rb_coll.append(int(bool(info.collision)) if info is not None else 0)
         rb_stuck.append(int(bool(info.stuck)) if info is not None else 0)
         rb_manip.append(float(info.manipulability) if info is not None else np.nan)
 
+    def keypoints_now(t: float) -> list[tuple[str, np.ndarray, bool]]:
+        if not config.robot_keypoints_from_fk:
+            return [(n, px, vis) for n, (px, vis) in world.keypoints_image(t).items()]
+        # robot keypoints: projected from kinematics, no occlusion test (so no ray casts);
+        # scene objects: the world's projection with occlusion by the arm
+        kp = world.keypoints_world()
+        rob = [n for n in kp if n in robot_names]
+        env = [n for n in kp if n not in robot_names]
+        centre, R = world.head_pose(t)
+        xy_r, vis_r = world.head_camera.project_from(np.array([kp[n] for n in rob]), centre, R)
+        out = [(n, xy_r[i], bool(vis_r[i])) for i, n in enumerate(rob)]
+        if env:
+            xy_e, vis_e = world.project(np.array([kp[n] for n in env]), t)
+            out += [(n, xy_e[i], bool(vis_e[i])) for i, n in enumerate(env)]
+        return out
+
     def detect_keypoints(t: float) -> None:
         nonlocal n_kp_dropped
-        for name, (px, visible) in world.keypoints_image(t).items():
+        for name, px, visible in keypoints_now(t):
             if not visible:
                 continue
             if rng_kp.random() < config.keypoint_dropout:
@@ -369,10 +404,11 @@ def run_trial(
         while next_kp_t <= t + 1e-9:
             detect_keypoints(next_kp_t)
             next_kp_t += kp_dt
-        pos, rot = world.tool_pose()
-        state = ControlState(t, np.asarray(pos, dtype=float), rot)
+        pos = world.keypoints_world()["fork_tip"]
+        ee_rot = world.ee_rotation()
+        state = ControlState(t, pos, ee_rot, ee_to_tool)
         if not user.done:
-            inp = user.act(t, world, stuck=bool(info.stuck) if info is not None else False, tool_rotation=rot)
+            inp = user.act(t, world, stuck=bool(info.stuck) if info is not None else False)
             if inp.done:
                 success = (not user.gave_up) and bool(world.goal_reached(user.goal))
                 done_error = world.goal_error(user.goal)
@@ -393,7 +429,7 @@ def run_trial(
         js_done.append(int(inp.done))
         js_btn.append(int(inp.mode_button))
         js_phase.append(user.phase)
-        log_robot(t, info, pos, rot)
+        log_robot(t, info, pos, ee_rot)
         info = world.step(twist, dt)
         collisions += int(bool(info.collision))
         stuck_steps += int(bool(info.stuck))
@@ -406,8 +442,7 @@ def run_trial(
             on_step(world.time_s, streams)
     gaze_chunk(last_stuck_joint)
     t_end = world.time_s
-    pos, rot = world.tool_pose()
-    log_robot(t_end, info, pos, rot)
+    log_robot(t_end, info, world.keypoints_world()["fork_tip"], world.ee_rotation())
     js_t.append(t_end)
     js_ax.append(np.zeros(2))
     js_mode.append(user.mode)
@@ -422,7 +457,8 @@ def run_trial(
     joystick = JoystickLog(np.array(js_t), js_ax_a[:, 0], js_ax_a[:, 1], np.array(js_mode),
                            {"done": np.array(js_done), "mode_button": np.array(js_btn),
                             "phase": np.array(js_phase, dtype=object)})
-    robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), np.array(rb_quat),
+    tool_quat = (Rotation.from_quat(np.array(rb_quat)) * ee_to_tool).as_quat()
+    robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), tool_quat,
                      {"collision": np.array(rb_coll), "stuck": np.array(rb_stuck),
                       "manipulability": np.array(rb_manip)})
     ground_truth = pd.DataFrame({k: (np.concatenate(v) if v else np.zeros(0)) for k, v in gt.items()})

@@ -129,7 +129,7 @@ def pose_error(world, goal: str, goal_pose=None) -> np.ndarray:
 def mode_reduction(desired: np.ndarray, mode: int, frame: Rotation) -> float:
     """How much of the weighted error ``desired`` a mode's best input can remove (unitless).
 
-    ``frame`` is the rotation the modal mapping's rotation mode turns about (the tool's).
+    ``frame`` is the end-effector rotation the modal mapping's rotations turn in.
     """
     B = np.asarray(input_basis(mode, frame), dtype=float)  # (6, 2) twist per unit input
     WB = _W[:, None] * B
@@ -197,7 +197,7 @@ class SimulatedUser:
         self.phase = "still"
 
     # ------------------------------------------------------------------ the policy
-    def act(self, t_s: float, world, stuck: bool = False, tool_rotation: Rotation | None = None) -> UserInput:
+    def act(self, t_s: float, world, stuck: bool = False) -> UserInput:
         """The user's joystick at time ``t_s`` given the world now (call once per control step).
 
         Parameters
@@ -205,8 +205,6 @@ class SimulatedUser:
         t_s: time, seconds.
         world: the :class:`~gazeassist.sim.world.EatingWorld` (read only).
         stuck: the last world step reported a kinematic failure.
-        tool_rotation: the frame the rotation mode turns about (default: the tool's, read
-            from the world); passing it saves a pose computation.
         """
         p = self.params
         pressed = False
@@ -256,7 +254,7 @@ class SimulatedUser:
                 self.phase = "still"
                 self._still_until_s = self._reached_since_s + 0.5
                 return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
-            R = tool_rotation if tool_rotation is not None else world.tool_pose()[1]
+            R = world.ee_rotation()  # the modal rotations turn in the end-effector frame
             if self.goal not in self._goal_poses:
                 self._goal_poses[self.goal] = world.goal_pose(self.goal)
             err = pose_error(world, self.goal, self._goal_poses[self.goal])
