@@ -212,3 +212,14 @@ def test_real_binocular_export_agrees_with_default_core_camera():
     assert len(rec.fixations) == 36 and np.all(rec.fixations.duration_s < 1.5)
     assert np.all(np.isin(rec.fixations.extra["method"], ["3d gaze"]))
     assert len(rec.blinks) == 3
+
+
+@pytest.mark.skipif(not (REAL_EXPORT / "gaze_positions_tutorial01.csv").is_file(), reason="shared Pupil export not present")
+def test_real_tutorial_gaze_file_agrees_with_default_core_camera():
+    rec = read_pupil_export(REAL_EXPORT, camera=PUPIL_CORE_DEFAULT_CAMERA, gaze_file="gaze_positions_tutorial01.csv")
+    g = rec.gaze
+    assert len(g) == 9302
+    res = projection_residual_px(g, rec.camera)
+    z = g.extra["gaze_point_3d_z_mm"]
+    assert np.array_equal(~np.isfinite(res), z <= 0)
+    assert np.nanmax(res) < 1e-6

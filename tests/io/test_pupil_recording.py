@@ -154,3 +154,22 @@ def test_old_style_recording_is_explained(tmp_path):
     (tmp_path / "info.csv").write_text("key,value\n")
     with pytest.raises(GazeassistError, match="Pupil Player to upgrade"):
         read_pupil_recording(tmp_path)
+
+
+def test_offline_fixations_and_blinks(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    off = rec_dir / "offline_data"
+    off.mkdir()
+    fix = [("fixations", {"topic": "fixations", "id": 0, "timestamp": 5000.02, "duration": 120.0, "norm_pos": [0.5, 0.25], "dispersion": 1.1, "confidence": 0.9}),
+           ("fixations", {"topic": "fixations", "id": 1, "timestamp": 5000.20, "duration": 80.0, "norm_pos": [0.25, 0.5], "dispersion": 0.9, "confidence": 0.8}),
+           ("fixations", {"topic": "fixations", "id": 2})]
+    write_pldata(off / "fixations.pldata", fix, timestamps=[5000.02, 5000.2, 5000.3])
+    write_pldata(off / "blinks.pldata", [("blinks", {"start_timestamp": 5000.5, "end_timestamp": 5000.7, "confidence": 0.6, "timestamp": 5000.5})])
+    with pytest.warns(DataWarning, match="skipped 1 of 3 fixation datums"):
+        rec = read_pupil_recording(rec_dir)
+    f = rec.fixations
+    np.testing.assert_allclose(f.start_s, [5000.02, 5000.2])
+    np.testing.assert_allclose(f.duration_s, [0.12, 0.08])  # duration is milliseconds in Pupil
+    np.testing.assert_allclose(f.x_px, [640, 320])
+    np.testing.assert_allclose(f.y_px, [540, 360])
+    assert rec.blinks["duration_s"].iloc[0] == pytest.approx(0.2)

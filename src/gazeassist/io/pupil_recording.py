@@ -10,7 +10,9 @@ A recording folder (meta_version 2.0-2.3) holds:
   ``gaze.3d.1.``, ``gaze.2d.*``; ``pupil.pldata`` holds ``pupil.0.2d``, ``pupil.0.3d`` ...;
 - ``world.intrinsics`` (msgpack camera, read by :func:`~gazeassist.io.camera_files.load_camera`),
   ``world_timestamps.npy``;
-- ``offline_data/gaze-mappings/<mapper>-<id>.pldata`` when gaze was mapped offline in Player.
+- ``offline_data/gaze-mappings/<mapper>-<id>.pldata`` when gaze was mapped offline in Player;
+  ``offline_data/fixations.pldata`` and ``offline_data/blinks.pldata`` when Player's
+  fixation and blink detectors ran.
 
 Times stay Pupil time (``start_time_synced_s`` is the recording start on that clock).
 """
@@ -27,7 +29,7 @@ import pandas as pd
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
-from gazeassist.base.types import GazeSamples
+from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import load_camera
 from gazeassist.io.formats import Recording, norm_to_pixels, sort_dedupe
 from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
@@ -262,6 +264,48 @@ def pupil_from_data(topics, data, timestamps_s) -> pd.DataFrame:
     return df.sort_values("timestamp_s", kind="stable").reset_index(drop=True) if len(df) else df
 
 
+def fixations_from_data(data, resolution: tuple[int, int], path: Path) -> Fixations:
+    """Pupil Player fixation datums (``offline_data/fixations.pldata``) -> :class:`Fixations`.
+
+    A datum has ``timestamp`` (start, s), ``duration`` (ms), ``norm_pos``, ``dispersion``
+    (deg), ``confidence``, ``id``; malformed ones are skipped and counted.
+    """
+    rows, bad, first = [], 0, None
+    for i, d in enumerate(data):
+        try:
+            start = float(d["timestamp"])
+            dur_s = float(d["duration"]) / 1000.0
+            nx, ny = (float(v) for v in d["norm_pos"])
+        except (KeyError, TypeError, ValueError) as exc:
+            bad += 1
+            first = first or (i + 1, f"missing or malformed field {exc}")
+            continue
+        rows.append((start, start + dur_s, nx, ny, dur_s, float(d.get("dispersion", np.nan)), float(d.get("confidence", np.nan)), float(d.get("id", i))))
+    if bad:
+        warnings.warn(f"{path}: skipped {bad} of {len(data)} fixation datums (first: item {first[0]}: {first[1]})", DataWarning, stacklevel=3)
+    if not rows:
+        return Fixations.empty()
+    a = np.array(sorted(rows))
+    x, y = norm_to_pixels(a[:, 2], a[:, 3], *resolution, origin="bottom-left")
+    return Fixations(a[:, 0], a[:, 1], x, y, {"duration_s": a[:, 4], "dispersion_deg": a[:, 5], "confidence": a[:, 6], "fixation_id": a[:, 7]})
+
+
+def blinks_from_data(data, path: Path) -> pd.DataFrame:
+    """Pupil Player blink datums (``offline_data/blinks.pldata``: ``start_timestamp``,
+    ``end_timestamp``, ``confidence``) -> table ``start_s, end_s, duration_s, confidence``."""
+    rows, bad = [], 0
+    for d in data:
+        try:
+            rows.append((float(d["start_timestamp"]), float(d["end_timestamp"]), float(d.get("confidence", np.nan))))
+        except (KeyError, TypeError, ValueError):
+            bad += 1
+    if bad:
+        warnings.warn(f"{path}: skipped {bad} of {len(data)} blink datums without start/end timestamps", DataWarning, stacklevel=3)
+    df = pd.DataFrame(sorted(rows), columns=["start_s", "end_s", "confidence"])
+    df.insert(2, "duration_s", df["end_s"] - df["start_s"])
+    return df
+
+
 def offline_gaze_files(folder: str | Path) -> list[Path]:
     """Offline gaze mappings made in Pupil Player (``offline_data/gaze-mappings/*.pldata``)."""
     d = Path(folder) / "offline_data" / "gaze-mappings"
@@ -287,8 +331,8 @@ def read_pupil_recording(
 
     Returns
     -------
-    A :class:`Recording` (gaze, camera, pupil table, world timestamps; meta from
-    ``info.player.json``). Times are Pupil time, seconds.
+    A :class:`Recording` (gaze, camera, pupil table, world timestamps, and Player's offline
+    fixations and blinks when present; meta from ``info.player.json``). Times are Pupil time, seconds.
     """
     folder = Path(folder)
     info = read_info(folder)
@@ -309,6 +353,13 @@ def read_pupil_recording(
     if (folder / "pupil.pldata").is_file():
         pt, pd_, pts, _ = read_pldata(folder / "pupil.pldata")
         pupil = pupil_from_data(pt, pd_, pts)
+    fixations = blinks = None
+    fix_path = folder / "offline_data" / "fixations.pldata"
+    if fix_path.is_file():
+        fixations = fixations_from_data(read_pldata(fix_path)[1], camera.resolution, fix_path)
+    blink_path = folder / "offline_data" / "blinks.pldata"
+    if blink_path.is_file():
+        blinks = blinks_from_data(read_pldata(blink_path)[1], blink_path)
     world_ts = None
     if (folder / "world_timestamps.npy").is_file():
         world_ts = np.load(folder / "world_timestamps.npy").astype(np.float64).ravel()
@@ -323,6 +374,8 @@ def read_pupil_recording(
         gaze=gaze,
         camera=camera,
         camera_source=camera_source,
+        fixations=fixations,
+        blinks=blinks,
         pupil=pupil,
         world_timestamps_s=world_ts,
         meta=meta,
