@@ -104,3 +104,26 @@ def test_live_neon_without_the_optional_package_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["live", "--neon", "127.0.0.1", "--log", str(tmp_path / "log"), "--duration-s", "0.1"])
     assert exc.value.code == 2 and "pupil-labs-realtime-api" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs POSIX FIFOs")
+def test_live_logs_a_joystick(tmp_path):
+    import threading
+
+    from gazeassist.io.canonical import read_joystick
+    from gazeassist.live.joystick import JS_AXIS, js_event
+
+    fifo = tmp_path / "js0"
+    os.mkfifo(fifo)
+
+    def write():
+        with open(fifo, "wb", buffering=0) as fh:
+            for i in range(5):
+                fh.write(js_event(-6000 * i, JS_AXIS, 1))
+                time.sleep(0.05)
+
+    threading.Thread(target=write, daemon=True).start()
+    res = runner.invoke(app, ["live", "--loopback", "--duration-s", "1.0", "--joystick", str(fifo), "--log", str(tmp_path / "log")])
+    assert res.exit_code == 0, res.output
+    j = read_joystick(tmp_path / "log" / "joystick.csv")
+    assert len(j) == 5 and j.axis_1[-1] == pytest.approx(24000 / 32767)

@@ -43,6 +43,7 @@ def live_command(
     stale_after_s: float = typer.Option(0.25, "--stale-after-s", help="No usable gaze this long marks gaze stale, seconds."),
     reconnect_after_s: float = typer.Option(1.0, "--reconnect-after-s", help="No message this long triggers a reconnect, seconds."),
     loopback: bool = typer.Option(False, "--loopback", help="Start a simulated Pupil Capture on 127.0.0.1 and connect to it (no hardware needed)."),
+    joystick: Optional[Path] = typer.Option(None, "--joystick", help="Linux joystick device (e.g. /dev/input/js0); logged to joystick.csv, button 0 cycles the mode."),
     neon: Optional[str] = typer.Option(None, "--neon", help="Stream from a Neon Companion device HOST[:PORT] instead (needs the optional pupil-labs-realtime-api)."),
 ) -> None:
     """Run the streaming pipeline on a live Pupil Capture gaze stream, logging everything."""
@@ -87,9 +88,16 @@ def live_command(
         targets = _static_keypoints_from_file(keypoints)
         stages.append(LabelerStage(StreamingLabeler(cam, list(targets)), static_keypoints(targets)))
     topics = ("gaze.", "pupil.") if pupil_topics else ("gaze.",)
+    js = None
+    if joystick is not None:
+        from gazeassist.live.joystick import LinuxJoystick
+
+        if not joystick.exists():
+            raise GazeassistError("joystick device not found", file=joystick)
+        js = LinuxJoystick(joystick).start()
     session = LiveSession(
         PupilRemote(host, port), Pipeline(stages), LiveLog(log), resolution=cam.resolution, topics=topics,
-        stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s,
+        stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s, joystick=js,
     )
     stop = threading.Event()
     try:
@@ -119,11 +127,13 @@ def live_command(
     finally:
         if server is not None:
             server.stop()
+        if js is not None:
+            js.stop()
     if tty:
         err_console.print()
     console.print(
         f"received {stats.received} samples ({stats.ok} in order, {stats.duplicates} duplicates, {stats.out_of_order} out of order), "
-        f"{stats.malformed} malformed, {stats.outputs} outputs, {stats.connects} connects; logs in {log}"
+        f"{stats.malformed} malformed, {stats.joystick} joystick states, {stats.outputs} outputs, {stats.connects} connects; logs in {log}"
     )
 
 

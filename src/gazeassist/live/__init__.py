@@ -10,10 +10,13 @@ Public API:
 - :class:`Pipeline` ``(stages)`` and the stages :class:`GazeStateStage`,
   :class:`DetectorStage`, :class:`LabelerStage` (:func:`static_keypoints` for fixed scenes)
 - :class:`LiveLog` ``(folder)``, :func:`read_samples_log`
+- :class:`LinuxJoystick` ``(path, *, mode_button, n_modes)`` (``/dev/input/js*``), :class:`JoystickState`
+- :class:`NeonBridge` in :mod:`gazeassist.live.neon` (optional ``pupil-labs-realtime-api``)
 - :class:`LoopbackPupilServer` (a Pupil Capture stand-in on 127.0.0.1) for tests, demos, benchmarks
 - :func:`decode_gaze`, :func:`encode_gaze`, :class:`LiveSample`, :class:`MalformedMessage`
 """
 
+from gazeassist.live.joystick import JoystickState, LinuxJoystick
 from gazeassist.live.log import LiveLog, read_samples_log
 from gazeassist.live.loopback import LoopbackPupilServer, free_port
 from gazeassist.live.pipeline import DetectorStage, GazeStateStage, LabelerStage, Pipeline, StageOutput, static_keypoints
@@ -24,6 +27,8 @@ from gazeassist.live.session import LiveSession, SessionStats
 __all__ = [
     "DetectorStage",
     "GazeStateStage",
+    "JoystickState",
+    "LinuxJoystick",
     "LabelerStage",
     "LiveLog",
     "LiveSample",

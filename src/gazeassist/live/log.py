@@ -1,12 +1,14 @@
 """Append-only, flushed logs of a live session.
 
-Three files in the log folder, opened for appending (a restarted session adds to them):
+Files in the log folder, opened for appending (a restarted session adds to them):
 
 - ``samples.csv``: every message received that decoded to a gaze datum, one line each:
   ``recv_time_s, timestamp_s, topic, x_px, y_px, confidence, norm_x, norm_y, status``
   with ``status`` = ``ok`` (fed to the pipeline), ``duplicate`` or ``out_of_order``;
 - ``outputs.jsonl``: every pipeline output (one JSON object a line: ``recv_time_s``,
   ``stage``, ``kind`` and the stage's fields);
+- ``joystick.csv`` (when a joystick is attached): ``timestamp_s, axis_0, axis_1, mode,
+  buttons``, readable by :func:`gazeassist.io.read_joystick`;
 - ``events.jsonl``: connection events (connected, stale, fresh, disconnected, reconnect
   attempts, clock offset) and every malformed message with its reason and raw bytes (hex).
 
@@ -59,6 +61,8 @@ class LiveLog:
         self.n_samples = 0
         self.n_outputs = 0
         self.n_events = 0
+        self.n_joystick = 0
+        self._joystick = None
 
     def sample(self, s: LiveSample, status: str) -> None:
         """Log one received datum with its handling status."""
@@ -74,6 +78,19 @@ class LiveLog:
         self._outputs.write(json.dumps({"recv_time_s": recv_time_s, "stage": stage, "kind": kind, **_jsonable(fields)}) + "\n")
         self.n_outputs += 1
         self._maybe_fsync()
+
+    def joystick(self, state) -> None:
+        """Log one joystick state to ``joystick.csv`` (canonical joystick columns; wall-clock
+        ``timestamp_s``, as ``recv_time_s`` in ``samples.csv``)."""
+        if self._joystick is None:
+            path = self.folder / "joystick.csv"
+            new = not path.exists() or path.stat().st_size == 0
+            self._joystick = open(path, "a", buffering=1, encoding="utf-8", newline="\n")
+            if new:
+                self._joystick.write("timestamp_s,axis_0,axis_1,mode,buttons\n")
+        buttons = " ".join(str(b) for b in state.buttons)
+        self._joystick.write(f"{state.time_s!r},{state.axis_0!r},{state.axis_1!r},{state.mode},{buttons}\n")
+        self.n_joystick += 1
 
     def event(self, kind: str, **fields) -> None:
         """Log a connection or fault event (``time_s`` is added)."""
@@ -91,7 +108,9 @@ class LiveLog:
             self._last_fsync = now
 
     def close(self) -> None:
-        for fh in (self._samples, self._outputs, self._events):
+        for fh in (self._samples, self._outputs, self._events, self._joystick):
+            if fh is None:
+                continue
             if not fh.closed:
                 fh.close()
 

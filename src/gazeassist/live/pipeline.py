@@ -11,7 +11,10 @@ A stage is any object with
   disconnected) or fresh again; a goal-belief stage falls back to joystick-only here;
 - ``reset() -> list[(kind, fields)]``: the stream restarted on a new clock: finish what is
   open and start over;
-- ``flush() -> list[(kind, fields)]``: the session ends.
+- ``flush() -> list[(kind, fields)]``: the session ends;
+- optionally ``on_joystick(state) -> list[(kind, fields)]``: a joystick state
+  (:class:`~gazeassist.live.joystick.JoystickState`), delivered whether or not gaze is
+  fresh, so joystick-driven stages keep working while the tracker is away.
 
 Outputs are ``(kind, fields)`` pairs that the runner logs with the stage name. New stages
 (goal beliefs, assistance) slot in by appending to the list; nothing else changes.
@@ -84,6 +87,16 @@ class Pipeline:
 
     def set_stale(self, stale: bool, time_s: float) -> list[StageOutput]:
         return self._each("set_stale", stale, time_s)
+
+    def push_joystick(self, state) -> list[StageOutput]:
+        """Give a joystick state to the stages that take one (an ``on_joystick(state)`` method)."""
+        out = []
+        for st in self.stages:
+            fn = getattr(st, "on_joystick", None)
+            if fn is not None:
+                for kind, fields in fn(state) or ():
+                    out.append(StageOutput(st.name, kind, fields))
+        return out
 
     def reset(self) -> list[StageOutput]:
         return self._each("reset")

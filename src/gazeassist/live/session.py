@@ -48,6 +48,7 @@ class SessionStats:
     disconnects: int = 0
     stale_periods: int = 0
     outputs: int = 0
+    joystick: int = 0
 
 
 class LiveSession:
@@ -65,6 +66,9 @@ class LiveSession:
     backoff_initial_s, backoff_max_s: reconnection retry delays (doubling), seconds.
     clock_reset_s: a timestamp this much older than the last one is a new clock, seconds.
     on_outputs: called with the list of :class:`StageOutput` of each sample (e.g. to act).
+    joystick: a started :class:`~gazeassist.live.joystick.LinuxJoystick` (or anything with
+        ``drain() -> list[JoystickState]``); its states are logged to ``joystick.csv`` and
+        given to the stages every step, connected to the tracker or not.
     """
 
     def __init__(
@@ -81,6 +85,7 @@ class LiveSession:
         backoff_max_s: float = 2.0,
         clock_reset_s: float = 1.0,
         on_outputs=None,
+        joystick=None,
     ) -> None:
         self.remote = remote
         self.pipeline = pipeline
@@ -93,6 +98,7 @@ class LiveSession:
         self.backoff_max_s = float(backoff_max_s)
         self.clock_reset_s = float(clock_reset_s)
         self.on_outputs = on_outputs
+        self.joystick = joystick
         self.stats = SessionStats()
         self.stale = True
         self.connected = False
@@ -146,6 +152,7 @@ class LiveSession:
     # ------------------------------------------------------------------ loop
     def step(self, timeout_s: float = 0.05) -> int:
         """Wait up to ``timeout_s`` for messages and handle all that arrived; returns how many."""
+        self._joystick_step()
         now = time.perf_counter()
         if not self.connected:
             self._check_stale(now)
@@ -168,6 +175,14 @@ class LiveSession:
         if now - self._last_any_perf > self.reconnect_after_s:
             self._disconnect(f"no message for {now - self._last_any_perf:.2f} s")
         return n
+
+    def _joystick_step(self) -> None:
+        if self.joystick is None:
+            return
+        for state in self.joystick.drain():
+            self.stats.joystick += 1
+            self.log.joystick(state)
+            self._emit(self.pipeline.push_joystick(state), state.time_s)
 
     def _check_stale(self, now: float) -> None:
         if not self.stale and now - self._last_ok_perf > self.stale_after_s:
@@ -251,6 +266,7 @@ class LiveSession:
             return
         self._closed = True
         try:
+            self._joystick_step()
             self._emit(self.pipeline.flush(), time.time())
             self.log.event("closed", **asdict(self.stats))
         finally:
