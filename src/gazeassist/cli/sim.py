@@ -1,1 +1,145 @@
 """``gazeassist demo``, ``gazeassist simulate`` and ``gazeassist bench sim``: the simulated eating task (sim/, study/, report/)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, bench_app, console
+
+
+@app.command("demo")
+def demo(
+    out: Path = typer.Option(Path("out"), "--out", "-o", help="Folder for metrics.json, CSVs, per-trial files and report.html."),
+    users: int = typer.Option(3, "--users", help="Number of simulated users."),
+    trials: int = typer.Option(2, "--trials", help="Trials per user and condition."),
+    seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trials derive from it."),
+    scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
+    condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one."),
+    detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
+    labeler: str = typer.Option("viterbi", "--labeler", help="Gaze labeler (gazeassist.labeling method)."),
+    no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
+) -> None:
+    """Run a small simulated study end to end and write an HTML report.
+
+    Simulated users drive the MuJoCo Mico to a morsel with the modal joystick while a
+    gaze model and an eye-tracker model produce 120 Hz gaze; event detection and gaze
+    labeling run on every trial; the metrics (success, completion time, mode switches,
+    label accuracy, share of fixations on the tool, planning glances) go to
+    OUT/metrics.json and OUT/trials.csv, the plots to OUT/report.html.
+    """
+    from gazeassist.report import write_report
+    from gazeassist.study import CONDITIONS, StudyConfig, available_stages, run_study
+
+    conds = tuple(condition) if condition else tuple(CONDITIONS)
+    cfg = StudyConfig(n_users=users, n_trials=trials, conditions=conds, scenario=scenario, seed=seed,
+                      detector=detector, labeler=labeler)
+    for stage, why in available_stages().items():
+        if why is not None:
+            console.print(f"[yellow]note:[/yellow] {stage} stage skipped: {why}")
+    t0 = time.perf_counter()
+    total = users * trials * len(conds)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=False) as progress:
+        task = progress.add_task("simulating trials", total=total + 1)
+
+        def tick(done: int, n: int, what: str) -> None:
+            progress.update(task, completed=done, description=what)
+
+        study = run_study(cfg, on_trial=tick)
+        progress.update(task, description="writing files and report")
+        study.save(out, trial_files=not no_trial_files)
+        report = write_report(study, out)
+        progress.update(task, completed=total + 1, description="done")
+    wall = time.perf_counter() - t0
+    s = study.summary["overall"]
+    table = Table(title=f"Simulated study: {users} user(s) x {trials} trial(s) x {len(conds)} condition(s)")
+    table.add_column("metric")
+    for c in study.summary["by_condition"]:
+        table.add_column(c, justify="right")
+    rows = [("success rate", "success_rate", "{:.0%}"), ("completion time, mean (s)", "completion_time_s_mean", "{:.1f}"),
+            ("mode switches / trial", "mode_switches_mean", "{:.1f}"),
+            ("fixations on tool, truth", "truth_tool_share", "{:.1%}"), ("fixations on tool, labeled", "detected_tool_share", "{:.1%}"),
+            ("planning glances, truth", "truth_planning_glance_rate", "{:.0%}"),
+            ("planning glances, detected", "detected_planning_glance_rate", "{:.0%}"),
+            ("label accuracy", "label_accuracy", "{:.1%}"), ("label accuracy (EE = fork)", "label_accuracy_tool_merged", "{:.1%}")]
+    for label, key, f in rows:
+        vals = [study.summary["by_condition"][c].get(key) for c in study.summary["by_condition"]]
+        if all(v is None for v in vals):
+            continue
+        table.add_row(label, *["–" if v is None or v != v else f.format(v) for v in vals])
+    console.print(table)
+    for note in study.notes:
+        console.print(f"[yellow]note:[/yellow] {note}")
+    console.print(f"{total} trials in {wall:.1f} s (success {s['success_rate']:.0%}).")
+    console.print(f"Report: [bold]{report.resolve()}[/bold]")
+
+
+@app.command("simulate")
+def simulate(
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for the trial's canonical files."),
+    scenario: str = typer.Option("default", "--scenario", "-s", help="Shipped scenario name or a TOML path."),
+    user: int = typer.Option(0, "--user", "-u", help="Simulated user number (drawn from the population with --seed)."),
+    seed: int = typer.Option(0, "--seed", "-n", help="Seed of the population and the trial."),
+    goal: Optional[str] = typer.Option(None, "--goal", help="Goal morsel (e.g. morsel_1); default drawn from the seed."),
+) -> None:
+    """Simulate one trial and write its canonical files.
+
+    Writes gaze.csv (120 Hz, world-camera pixels), keypoints.csv (30 Hz), camera.json,
+    joystick.csv and robot.csv (100 Hz), ground_truth.csv (per gaze sample: object looked
+    at and true event), fixations_truth.csv and trial.json into OUT.
+    """
+    import numpy as np
+
+    from gazeassist.sim.eyetracker import sample_tracker
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.sim.user import sample_user
+
+    if user < 0:
+        raise GazeassistError(f"--user must be >= 0, got {user}", column="--user")
+    # the same derivation as a study: user k of seed S is the same person in both
+    seqs = np.random.SeedSequence(int(seed)).spawn(user + 1)
+    rng = np.random.default_rng(seqs[user])
+    params = sample_user(rng, f"user_{user}")
+    tracker = sample_tracker(rng)
+    trial_seed = int(rng.integers(0, 2**31 - 1, size=1)[0])
+    t0 = time.perf_counter()
+    with console.status("simulating..."):
+        result = run_trial(TrialConfig(user=params, tracker=tracker, seed=trial_seed, scenario=scenario, goal=goal,
+                                       trial_id=f"user_{user}_seed{seed}"))
+        folder = result.save(out)
+    i = result.info
+    console.print(f"{'success' if i['success'] else 'no success'} after {i['completion_time_s']:.1f} s "
+                  f"({i['n_mode_switches']} mode switches, goal {i['final_goal']}); simulated {i['duration_s']:.1f} s "
+                  f"in {time.perf_counter() - t0:.1f} s.")
+    console.print(f"Wrote {folder.resolve()}")
+
+
+@bench_app.command("sim")
+def bench_sim_cmd(
+    duration: float = typer.Option(30.0, "--duration", help="Simulated task time, seconds."),
+    repeats: int = typer.Option(2, "--repeats", help="Repetitions; the best is reported."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Simulated time / wall time of a ~30 s trial, beside its parts (world.step alone is the baseline)."""
+    from gazeassist.bench.sim import bench_sim
+
+    with console.status("timing..."):
+        rows = bench_sim(duration_s=duration, repeats=repeats, seed=seed)
+    table = Table(title="Simulation speed: simulated s per wall s (full trial target >= 20x)",
+                  caption="full trial = user + world + 30 Hz keypoints + 120 Hz gaze + logs")
+    table.add_column("part", no_wrap=True)
+    table.add_column("simulated s", justify="right")
+    table.add_column("wall s", justify="right")
+    table.add_column("x real time", justify="right")
+    base = rows[0]
+    table.add_column("wall/base", justify="right")
+    for r in rows:
+        table.add_row(r.name, f"{r.sim_s:.1f}", f"{r.wall_s:.2f}", f"{r.ratio:.1f}", f"{(r.wall_s / r.sim_s) / (base.wall_s / base.sim_s):.2f}")
+    console.print(table)

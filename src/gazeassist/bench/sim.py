@@ -1,0 +1,108 @@
+"""``gazeassist bench sim``: how much faster than real time a simulated trial runs.
+
+One trial of about ``duration_s`` of task time at the real rates (100 Hz control, 30 Hz
+keypoints, 120 Hz gaze) is timed whole, and beside it, in the same run and on the same
+machine state, the parts it is made of: ``world.step`` alone (the in-run baseline: the
+physics/kinematics floor no trial can beat), world step + keypoint projection, and
+gaze model + eye tracker alone. Each row reports simulated seconds per wall second.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
+from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeParams
+from gazeassist.sim.scenario import load_scenario
+from gazeassist.sim.trial import TrialConfig, run_trial
+from gazeassist.sim.user import UserParams
+from gazeassist.sim.world import EatingWorld
+
+
+@dataclass
+class BenchRow:
+    """One timed part: simulated seconds, wall seconds, and their ratio."""
+
+    name: str
+    sim_s: float
+    wall_s: float
+
+    @property
+    def ratio(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def _wall(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def bench_sim(*, duration_s: float = 30.0, seed: int = 0, repeats: int = 1, scenario: str = "default") -> list[BenchRow]:
+    """Time a full trial of about ``duration_s`` and its parts; best of ``repeats``.
+
+    The trial's user is slowed (lower gain, longer pauses) so the task takes about
+    ``duration_s``; the part benchmarks run exactly ``duration_s`` of simulated time.
+    """
+    sc = load_scenario(scenario)
+    # a deliberate user: ~30 s per trial, like the seed's participants
+    user = UserParams(gain_per_s=1.2, reaction_s=0.35, switch_delay_s=1.0, planning_pause_s=2.5,
+                      pause_rate_hz=0.15, p_goal_change=0.0, patience_s=duration_s)
+    cfg = TrialConfig(user=user, seed=seed, scenario=sc)
+    run_trial(replace(cfg, user=replace(user, patience_s=2.0)))  # warm-up (imports, model build)
+    rows: dict[str, BenchRow] = {}
+
+    def keep(row: BenchRow) -> None:
+        if row.name not in rows or row.wall_s < rows[row.name].wall_s:
+            rows[row.name] = row
+
+    n = int(round(duration_s * 100))
+    twist = np.array([0.02, -0.03, -0.02, 0.0, 0.1, 0.0])
+    for _ in range(max(1, repeats)):
+        world = EatingWorld(sc, seed=seed)
+
+        def steps():
+            for k in range(n):
+                world.step(twist if (k // 200) % 2 == 0 else -twist, 0.01)
+
+        keep(BenchRow("world.step (baseline)", duration_s, _wall(steps)))
+        world.reset(seed)
+
+        def steps_kp():
+            for k in range(n):
+                world.step(twist if (k // 200) % 2 == 0 else -twist, 0.01)
+                if k % 10 in (0, 3, 7):  # 30 Hz
+                    world.keypoints_image()
+                world.tool_pose()
+
+        keep(BenchRow("world + pose + 30 Hz keypoints", duration_s, _wall(steps_kp)))
+        world.reset(seed)
+        pts = world.keypoints_world()
+        centre, R = world.head_pose(0.0)
+        rng = np.random.default_rng(seed)
+        gm = GazeModel(GazeParams(), rng)
+        et = EyeTracker(world.camera, TrackerParams(), rng)
+
+        def gaze():
+            gm.reset(GazeContext(0.0, centre, pts, "planning", 0, world.morsel_names[0]), planning_s=1.5)
+            Rm = R.as_matrix()
+            for k in range(1, n // 8 + 1):
+                t = k * 0.08
+                moved = dict(pts)
+                moved["fork_tip"] = pts["fork_tip"] + np.array([0.05 * np.sin(t), 0.0, 0.0])
+                b = gm.advance(GazeContext(t, centre, moved, "moving", 0, world.morsel_names[0]))
+                rays = (b.point_m - centre) @ Rm
+                et.measure(b.timestamp_s, rays / np.linalg.norm(rays, axis=1, keepdims=True))
+
+        keep(BenchRow("gaze + eye tracker, 120 Hz", duration_s, _wall(gaze)))
+        holder = {}
+
+        def trial():
+            holder["r"] = run_trial(cfg)
+
+        wall = _wall(trial)
+        keep(BenchRow("full trial", holder["r"].info["duration_s"], wall))
+    return list(rows.values())

@@ -1,0 +1,118 @@
+"""report.html for a simulated study: the summary numbers and the plots, one self-contained page.
+
+Images are PNG files beside the page (relative links), so the folder can be zipped,
+served or opened straight from disk.
+"""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+from gazeassist.report.plots import (
+    plot_gaze_statistics,
+    plot_gaze_timeline,
+    plot_label_accuracy,
+    plot_outcomes,
+    plot_top_view,
+)
+from gazeassist.sim.scenario import load_scenario
+
+_CSS = """
+body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.2em; margin-top: 1.8em; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; margin: 0.5em 0; } td, th { padding: 4px 10px; border-bottom: 1px solid #eee; text-align: right; }
+th { background: #f5f5f5; } td:first-child, th:first-child { text-align: left; }
+img { max-width: 100%; border: 1px solid #eee; margin: 0.4em 0; } .note { color: #a15c00; } .small { color: #666; font-size: 0.9em; }
+"""
+
+_ROWS = [
+    ("n_trials", "trials", "{:.0f}"),
+    ("success_rate", "success rate", "{:.0%}"),
+    ("completion_time_s_mean", "completion time, mean (s, successful)", "{:.1f}"),
+    ("completion_time_s_median", "completion time, median (s)", "{:.1f}"),
+    ("mode_switches_mean", "mode switches per trial", "{:.1f}"),
+    ("truth_tool_share", "fixations on end-effector/fork, truth (thesis 68.1 %)", "{:.1%}"),
+    ("detected_tool_share", "fixations on end-effector/fork, detected + labeled", "{:.1%}"),
+    ("truth_planning_glance_rate", "trials with a planning glance, truth (thesis 76 %)", "{:.0%}"),
+    ("detected_planning_glance_rate", "trials with a planning glance, detected", "{:.0%}"),
+    ("label_accuracy", "fixation label accuracy", "{:.1%}"),
+    ("label_accuracy_tool_merged", "label accuracy, end-effector = fork", "{:.1%}"),
+    ("event_agreement", "sample agreement fixation / not (detector vs truth)", "{:.1%}"),
+]
+
+
+def _fmt(v, f: str) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return f.format(v)
+
+
+def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
+    """Draw the plots of a :class:`~gazeassist.study.runner.StudyResult` and write ``report.html``.
+
+    Parameters
+    ----------
+    study: the study result (in memory).
+    out: output folder (created).
+    n_timelines: how many gaze timelines to draw (one per trial, first trials first).
+
+    Returns
+    -------
+    Path of ``report.html``.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = load_scenario(study.config.scenario)
+    figs: list[tuple[str, str, str]] = []  # (file, title, caption)
+    plot_top_view(study.trials, scenario, out / "top_view.png")
+    figs.append(("top_view.png", "Scene from above", "Fork-tip paths of the first trials over the table and plate; the star is the morsel the user wanted."))
+    for k, (tr, an) in enumerate(list(zip(study.trials, study.analyses))[:n_timelines]):
+        name = f"gaze_timeline_{k}.png"
+        plot_gaze_timeline(tr, out / name, events=an.events if an is not None else None,
+                           fixations=an.fixations if an is not None and an.labeled else None)
+        figs.append((name, f"Gaze timeline: {tr.info['trial_id']}",
+                     "Vertical gaze position in the world camera over time (as in the seed's Fig. 3.4), coloured by the "
+                     "detected event type, over the joystick mode in force; the lines are the fork tip, the hand and the goal "
+                     "morsel in the image. Below: the object really looked at (black) and the fixation labels (red)."))
+    if plot_label_accuracy(study.trials, study.analyses, out / "label_accuracy.png") is not None:
+        figs.append(("label_accuracy.png", "Labeling against ground truth",
+                     "Each detected fixation's label against the object the simulated eye looked at for most of it."))
+    plot_outcomes(study.table, out / "outcomes.png")
+    figs.append(("outcomes.png", "Task outcome", "Success within 1 cm and π/48, completion time and mode switches per condition."))
+    plot_gaze_statistics(study.table, out / "gaze_statistics.png")
+    figs.append(("gaze_statistics.png", "Gaze statistics", "Share of fixations on the end-effector or fork, and trials with a planning glance (end-effector → goal → end-effector before moving)."))
+
+    conds = list(study.summary["by_condition"])
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in conds)
+    body = []
+    for key, label, f in _ROWS:
+        vals = [study.summary["by_condition"][c].get(key) for c in conds]
+        if all(v is None for v in vals):
+            continue
+        body.append(f"<tr><td>{html.escape(label)}</td>" + "".join(f"<td>{_fmt(v, f)}</td>" for v in vals) + "</tr>")
+    cfg = study.config
+    notes = "".join(f"<p class='note'>{html.escape(n)}</p>" for n in study.notes)
+    sections = "".join(f"<h2>{html.escape(t)}</h2><p class='small'>{html.escape(c)}</p><img src='{f}' alt='{html.escape(t)}'>"
+                       for f, t, c in figs)
+    page = f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>gazeassist simulated study</title><style>{_CSS}</style></head>
+<body>
+<h1>gazeassist: simulated eating study</h1>
+<p>{cfg.n_users} simulated user(s) × {cfg.n_trials} trial(s) × {len(cfg.conditions)} condition(s) in scenario
+<b>{html.escape(str(cfg.scenario))}</b>, seed {cfg.seed}; events by <b>{html.escape(cfg.detector)}</b>, labels by
+<b>{html.escape(cfg.labeler)}</b>. Wall time {study.wall_time_s:.1f} s.</p>
+{notes}
+<h2>Summary</h2>
+<table><tr><th>metric</th>{head}</tr>{''.join(body)}</table>
+<p class="small">Per-trial numbers: <a href="trials.csv">trials.csv</a>; all fixations with labels and truth:
+<a href="fixations.csv">fixations.csv</a>; every trial's canonical files: <code>trials/&lt;trial&gt;/</code>;
+all numbers: <a href="metrics.json">metrics.json</a>.</p>
+{sections}
+</body></html>
+"""
+    path = out / "report.html"
+    path.write_text(page, encoding="utf-8")
+    return path

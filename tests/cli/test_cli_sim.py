@@ -1,0 +1,43 @@
+"""``gazeassist demo``, ``simulate`` and ``bench sim`` through the real CLI."""
+
+import json
+
+from typer.testing import CliRunner
+
+from gazeassist.cli import app
+from gazeassist.io import read_joystick, read_keypoints
+
+runner = CliRunner()
+
+
+def test_demo_tiny_study_writes_report_and_metrics(tmp_path):
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["demo", "--out", str(out), "--users", "1", "--trials", "1", "--seed", "3"])
+    assert res.exit_code == 0, res.output
+    assert (out / "report.html").exists() and (out / "metrics.json").exists() and (out / "trials.csv").exists()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["summary"]["overall"]["n_trials"] == 1
+    assert "Report:" in res.output and "report.html" in res.output
+
+
+def test_simulate_writes_one_trial(tmp_path):
+    res = runner.invoke(app, ["simulate", "--scenario", "default", "--user", "1", "--seed", "4", "-o", str(tmp_path / "t")])
+    assert res.exit_code == 0, res.output
+    info = json.loads((tmp_path / "t" / "trial.json").read_text())
+    assert info["user"]["user_id"] == "user_1"
+    assert len(read_joystick(tmp_path / "t" / "joystick.csv")) > 100
+    assert len(read_keypoints(tmp_path / "t" / "keypoints.csv")) > 100
+
+
+def test_simulate_unknown_scenario_is_a_user_error(tmp_path):
+    from gazeassist.base.errors import GazeassistError
+
+    res = runner.invoke(app, ["simulate", "--scenario", "nosuch", "-o", str(tmp_path / "t")])
+    assert res.exit_code != 0
+    assert isinstance(res.exception, GazeassistError) and "unknown scenario" in str(res.exception)
+
+
+def test_bench_sim_prints_ratio_table():
+    res = runner.invoke(app, ["bench", "sim", "--duration", "3", "--repeats", "1"])
+    assert res.exit_code == 0, res.output
+    assert "world.step (baseline)" in res.output and "full trial" in res.output
