@@ -33,7 +33,7 @@ from gazeassist.base.types import GazeSamples, SampleEvents
 from gazeassist.events import idt as _idt  # noqa: F401  (registers "idt")
 from gazeassist.events import ibmm as _ibmm  # noqa: F401  (registers "ibmm")
 from gazeassist.events import ivt as _ivt  # noqa: F401  (registers "ivt")
-from gazeassist.events.detector import REGISTRY, DetectionResult, Detector, check_gaze, make_detector
+from gazeassist.events.detector import REGISTRY, DetectionResult, Detector, check_gaze, make_detector, sample_events
 from gazeassist.events.postprocess import EVENT_NAMES, NOISE, PostProcessParams
 from gazeassist.events.streaming import StreamingDetector, _empty_fix
 from gazeassist.events.velocity import angular_velocity_deg_s
@@ -72,9 +72,9 @@ def detect_fixations(gaze: GazeSamples, camera: CameraModel, *, method: str = "i
             DataWarning,
             stacklevel=2,
         )
-        events = SampleEvents(gaze.timestamp_s, np.full(len(gaze), EVENT_NAMES[NOISE]))
+        events = sample_events(gaze.timestamp_s, np.full(len(gaze), NOISE, dtype=np.int8))
         return DetectionResult(_empty_fix(), events)
-    return det.fit(gaze, camera).predict(gaze, camera)
+    return det.fit_predict(gaze, camera)
 
 
 def load_detector(path) -> Detector:

@@ -43,9 +43,31 @@ def _valid(rays: np.ndarray, conf: np.ndarray, min_confidence: float) -> np.ndar
         return np.all(np.isfinite(rays), axis=1) & (conf >= min_confidence)
 
 
+def pixels_to_rays(camera: CameraModel, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+    """``camera.pixels_to_rays`` with a fast path for undistorted cameras.
+
+    Same pinhole formula as the camera model, written for whole columns without the
+    masking and stacking a general (distorted) camera needs: on hours of gaze this is
+    several times faster. Distorted cameras go through ``camera.pixels_to_rays``.
+    """
+    if camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist)):
+        rays = np.empty((len(x_px), 3))
+        rays[:, 0] = x_px
+        rays[:, 0] -= camera.K[0, 2]
+        rays[:, 0] /= camera.fx
+        rays[:, 1] = y_px
+        rays[:, 1] -= camera.K[1, 2]
+        rays[:, 1] /= camera.fy
+        rays[:, 2] = 1.0
+        norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+        rays /= norm[:, None]
+        return rays
+    return camera.pixels_to_rays(np.column_stack([x_px, y_px])) if len(x_px) else np.zeros((0, 3))
+
+
 def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> tuple[np.ndarray, np.ndarray]:
     """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence."""
-    rays = camera.pixels_to_rays(gaze.xy_px) if len(gaze) else np.zeros((0, 3))
+    rays = pixels_to_rays(camera, gaze.x_px, gaze.y_px)
     return rays, _valid(rays, gaze.confidence, min_confidence)
 
 
@@ -60,7 +82,7 @@ def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -
             with np.errstate(invalid="ignore", divide="ignore"):
                 rays = v / np.linalg.norm(v, axis=1, keepdims=True)
         elif all(c in gaze.extra for c in pixels):
-            rays = camera.pixels_to_rays(np.column_stack([_column(gaze, c) for c in pixels]))
+            rays = pixels_to_rays(camera, _column(gaze, pixels[0]), _column(gaze, pixels[1]))
         else:
             continue
         conf_col = f"eye{e}_confidence"

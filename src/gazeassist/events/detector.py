@@ -138,8 +138,22 @@ def _fixations(fb, n_rows: int) -> Fixations:
     )
 
 
-def _event_names(codes: np.ndarray) -> np.ndarray:
-    return EVENT_NAMES[codes]
+def sample_events(timestamp_s: np.ndarray, codes: np.ndarray) -> SampleEvents:
+    """SampleEvents from label codes.
+
+    The names come from the fixed vocabulary ``EVENT_NAMES``, so the element-wise
+    conversion ``SampleEvents.__post_init__`` does for arbitrary input is skipped (on
+    4.3 M rows it took longer than the whole detection). The array holds the three
+    interned ``str`` objects (dtype object, 8 bytes a row instead of 32 for ``<U8``);
+    comparisons such as ``events.event == "fixation"`` work the same.
+    """
+    ev = object.__new__(SampleEvents)
+    object.__setattr__(ev, "timestamp_s", np.asarray(timestamp_s, dtype=np.float64))
+    object.__setattr__(ev, "event", _EVENT_OBJECTS[codes])
+    return ev
+
+
+_EVENT_OBJECTS = EVENT_NAMES.astype(object)
 
 
 class Detector:
@@ -167,6 +181,8 @@ class Detector:
     """
 
     name: ClassVar[str] = ""
+    #: Whether ``fit`` looks at the gaze itself (I-BMM) or only at its sample period.
+    fits_on_data: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -191,6 +207,8 @@ class Detector:
         )
         self.binocular = bool(binocular)
         self.sample_period_s_: float | None = None
+        # Per-call scratch (e.g. velocities) shared by fit and predict inside fit_predict.
+        self._scratch: dict | None = None
 
     # ------------------------------------------------------------------ parameters
     @classmethod
@@ -228,8 +246,22 @@ class Detector:
         """Learn the nominal sample period (and the detector's own state) from ``gaze``."""
         check_gaze(gaze)
         self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
-        self._fit_streams(self._streams(gaze, camera), gaze.timestamp_s)
+        if self.fits_on_data:
+            self._fit_streams(self._streams(gaze, camera), gaze.timestamp_s)
         return self
+
+    def fit_predict(self, gaze: GazeSamples, camera: CameraModel) -> DetectionResult:
+        """``fit(gaze, camera).predict(gaze, camera)``, computing rays and velocities once."""
+        check_gaze(gaze)
+        self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
+        streams = self._streams(gaze, camera)
+        self._scratch = {}
+        try:
+            if self.fits_on_data:
+                self._fit_streams(streams, gaze.timestamp_s)
+            return self._predict_streams(gaze, streams)
+        finally:
+            self._scratch = None
 
     def _fit_streams(self, streams: dict, timestamp_s: np.ndarray) -> None:
         """Fit the detector's own state (nothing for fixed-threshold detectors)."""
@@ -246,7 +278,9 @@ class Detector:
         """(fused raw labels (n,), world rays (n, 3)) before post-processing."""
         self._require_fitted()
         check_gaze(gaze)
-        streams = self._streams(gaze, camera)
+        return self._raw_labels(gaze, self._streams(gaze, camera))
+
+    def _raw_labels(self, gaze: GazeSamples, streams: dict) -> tuple[np.ndarray, np.ndarray]:
         t = gaze.timestamp_s
         labels = {name: self.classify(name, rays, valid, t) for name, (rays, valid) in streams.items()}
         world = labels.pop(WORLD)
@@ -254,7 +288,13 @@ class Detector:
 
     def predict(self, gaze: GazeSamples, camera: CameraModel) -> DetectionResult:
         """Fixations and per-sample events of ``gaze`` (the detector must be fitted)."""
-        labels, rays = self.raw_labels(gaze, camera)
+        self._require_fitted()
+        check_gaze(gaze)
+        return self._predict_streams(gaze, self._streams(gaze, camera))
+
+    def _predict_streams(self, gaze: GazeSamples, streams: dict) -> DetectionResult:
+        self._require_fitted()
+        labels, rays = self._raw_labels(gaze, streams)
         codes, fb = postprocess(labels, gaze.timestamp_s, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
         n_noise = int(np.count_nonzero(labels == NOISE))
         if len(gaze) and n_noise == len(gaze):
@@ -264,7 +304,7 @@ class Detector:
                 DataWarning,
                 stacklevel=2,
             )
-        return DetectionResult(_fixations(fb, len(gaze)), SampleEvents(gaze.timestamp_s, _event_names(codes)))
+        return DetectionResult(_fixations(fb, len(gaze)), sample_events(gaze.timestamp_s, codes))
 
     def _require_fitted(self) -> None:
         if not self.is_fitted:

@@ -73,6 +73,8 @@ class IBMMDetector(VelocityThresholdDetector):
         Shared parameters of :class:`~gazeassist.events.detector.Detector`.
     """
 
+    fits_on_data = True
+
     def __init__(
         self,
         *,
@@ -124,11 +126,14 @@ class IBMMDetector(VelocityThresholdDetector):
 
     def _fit_streams(self, streams: dict, timestamp_s: np.ndarray) -> None:
         self.mixtures_ = {}
-        sel = slice(None)
+        sel = None
         if self.fit_window_s is not None and len(timestamp_s):
             sel = timestamp_s <= timestamp_s[0] + self.fit_window_s
         for name, (rays, valid) in streams.items():
-            v = self.velocity(rays[sel], valid[sel], timestamp_s[sel])
+            if sel is None:  # whole recording: the velocity is reused by fit_predict
+                v = self.velocity(rays, valid, timestamp_s)
+            else:
+                v = self.velocity(rays[sel], valid[sel], timestamp_s[sel])
             v = v[np.isfinite(v)]
             if len(v) < MIN_FIT_SAMPLES:
                 if name == WORLD:

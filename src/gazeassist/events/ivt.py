@@ -93,9 +93,15 @@ class VelocityThresholdDetector(Detector):
 
     def velocity(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray) -> np.ndarray:
         """Angular velocity (deg/s) of one stream, as the detector sees it."""
+        key = (id(rays), id(valid), id(timestamp_s))
+        if self._scratch is not None and key in self._scratch:
+            return self._scratch[key]
         link = link_mask(valid, timestamp_s, self.post.max_gap_s)
         coeffs = _check_window(self.savgol_window)
-        return velocity_from_links(smooth_rays(rays, link, coeffs), timestamp_s, link)
+        v = velocity_from_links(smooth_rays(rays, link, coeffs), timestamp_s, link)
+        if self._scratch is not None:
+            self._scratch[key] = v
+        return v
 
     def classify(self, stream, rays, valid, timestamp_s):
         return labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))

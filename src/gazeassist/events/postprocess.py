@@ -156,13 +156,6 @@ class BatchFixations:
     y_px: np.ndarray
 
 
-def _cumsum0(a: np.ndarray) -> np.ndarray:
-    out = np.empty(len(a) + 1)
-    out[0] = 0.0
-    np.cumsum(a, out=out[1:])
-    return out
-
-
 def postprocess(
     labels: np.ndarray,
     timestamp_s: np.ndarray,
@@ -240,10 +233,8 @@ def postprocess(
     if len(fi) == 0:
         return events, empty
 
-    # Rule 4: merge consecutive fixation runs.
-    w = pos_ok.astype(np.float64)
-    rays0 = np.where(pos_ok[:, None], rays, 0.0)
-    crx, cry, crz = _cumsum0(rays0[:, 0]), _cumsum0(rays0[:, 1]), _cumsum0(rays0[:, 2])
+    # Rule 4: merge consecutive fixation runs. (Every sample of a fixation run is a raw
+    # fixation sample, so its ray is finite.)
     fs, fe = start[fi], end[fi]
     if len(fi) > 1:
         sac_cnt = np.where(rl == SAC, cnt, 0)
@@ -254,10 +245,9 @@ def postprocess(
         gap = t[fs[1:]] - t[a_last]
         k = np.maximum(np.searchsorted(t, t[a_last] - p.merge_window_s, side="left"), fs[:-1])
         j = np.minimum(np.searchsorted(t, t[fs[1:]] + p.merge_window_s, side="right"), fe[1:])
-        ang = angle_deg(
-            crx[fe[:-1]] - crx[k], cry[fe[:-1]] - cry[k], crz[fe[:-1]] - crz[k],
-            crx[j] - crx[fs[1:]], cry[j] - cry[fs[1:]], crz[j] - crz[fs[1:]],
-        )
+        tail = _segment_sums(rays, k, fe[:-1])
+        head = _segment_sums(rays, fs[1:], j)
+        ang = angle_deg(tail[:, 0], tail[:, 1], tail[:, 2], head[:, 0], head[:, 1], head[:, 2])
         merge = hole_ok(n_sac, gap, p, sample_period_s) & merge_ok(ang, p)
     else:
         merge = np.zeros(0, dtype=bool)
@@ -286,27 +276,44 @@ def postprocess(
 
     # Rule 6: drop short fixations.
     dur = t[ge - 1] - t[gs]
-    cn = _cumsum0(w)
+    m = _segment_sums(pos_ok, gs, ge)
     # A piece made only of noise samples (possible when max_gap_s > max_duration_s) has
     # no position and is dropped like a short one.
-    keep = long_enough(dur, p) & ((cn[ge] - cn[gs]) > 0)
-    mark = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(mark, gs[keep], 1)
-    np.add.at(mark, ge[keep], -1)
-    inside = np.cumsum(mark[:-1]) > 0
-    events[inside & (events != NOISE)] = FIX
+    keep = long_enough(dur, p) & (m > 0)
+    events[_covered(n, gs[keep], ge[keep]) & (events != NOISE)] = FIX
     if (~keep).any():
-        mark[:] = 0
-        np.add.at(mark, gs[~keep], 1)
-        np.add.at(mark, ge[~keep], -1)
-        events[np.cumsum(mark[:-1]) > 0] = NOISE
+        events[_covered(n, gs[~keep], ge[~keep])] = NOISE
 
-    gs, ge = gs[keep], ge[keep]
-    cx = _cumsum0(np.where(pos_ok, x_px, 0.0))
-    cy = _cumsum0(np.where(pos_ok, y_px, 0.0))
-    m = cn[ge] - cn[gs]
-    fix = BatchFixations(gs, ge, t[gs], t[ge - 1], (cx[ge] - cx[gs]) / m, (cy[ge] - cy[gs]) / m)
+    gs, ge, m = gs[keep], ge[keep], m[keep]
+    sx = _segment_sums(np.where(pos_ok, x_px, 0.0), gs, ge)
+    sy = _segment_sums(np.where(pos_ok, y_px, 0.0), gs, ge)
+    fix = BatchFixations(gs, ge, t[gs], t[ge - 1], sx / m, sy / m)
     return events, fix
+
+
+def _segment_sums(values: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Sums of ``values`` over ordered, non-overlapping, non-empty ``[start, end)`` rows.
+
+    One ``np.add.reduceat`` pass (instead of cumulative sums over every sample).
+    """
+    m = len(starts)
+    if m == 0:
+        return np.zeros((0,) + values.shape[1:])
+    idx = np.empty(2 * m, dtype=np.int64)
+    idx[0::2] = starts
+    idx[1::2] = ends
+    if ends[-1] >= len(values):
+        idx = idx[:-1]  # the last segment runs to the end
+    dtype = np.int64 if values.dtype == bool else np.float64
+    return np.add.reduceat(values, idx, axis=0, dtype=dtype)[0::2]
+
+
+def _covered(n: int, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(n,) bool: inside one of the non-overlapping ``[start, end)`` intervals."""
+    mark = np.zeros(n + 1, dtype=np.int8)
+    mark[starts] += 1
+    np.subtract.at(mark, ends, 1)
+    return np.cumsum(mark[:-1], dtype=np.int8) > 0
 
 
 # ---------------------------------------------------------------------------- streaming

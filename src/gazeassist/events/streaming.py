@@ -31,21 +31,35 @@ from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessS
 
 
 def _fixations(rows: list, first_id: int) -> Fixations:
+    """Fixations from the stream's row tuples.
+
+    Built without ``Fixations.__post_init__``: the columns are made here with the right
+    dtypes and lengths, and skipping the generic checks halves the cost of the pushes
+    that close a fixation (they set the p99 latency).
+    """
     if not rows:
         return _EMPTY_FIX
-    a = np.array(rows, dtype=np.float64).reshape(-1, 6)
-    s = a[:, 0].astype(np.int64)
-    e = a[:, 1].astype(np.int64)
-    return Fixations(
-        a[:, 2], a[:, 3], a[:, 4], a[:, 5],
-        {
-            "fixation_id": np.arange(first_id, first_id + len(a), dtype=np.int64),
-            "duration_s": a[:, 3] - a[:, 2],
-            "n_samples": e - s,
-            "start_index": s,
-            "end_index": e,
-        },
-    )
+    if len(rows) == 1:
+        s, e, ts, te, x, y = rows[0]
+        cols = ([s], [e], [ts], [te], [x], [y])
+    else:
+        cols = tuple(zip(*rows))
+    f = np.array
+    start_s, end_s = f(cols[2], dtype=np.float64), f(cols[3], dtype=np.float64)
+    si, ei = f(cols[0], dtype=np.int64), f(cols[1], dtype=np.int64)
+    fix = object.__new__(Fixations)
+    object.__setattr__(fix, "start_s", start_s)
+    object.__setattr__(fix, "end_s", end_s)
+    object.__setattr__(fix, "x_px", f(cols[4], dtype=np.float64))
+    object.__setattr__(fix, "y_px", f(cols[5], dtype=np.float64))
+    object.__setattr__(fix, "extra", {
+        "fixation_id": np.arange(first_id, first_id + len(rows), dtype=np.int64),
+        "duration_s": end_s - start_s,
+        "n_samples": ei - si,
+        "start_index": si,
+        "end_index": ei,
+    })
+    return fix
 
 
 def _empty_fix() -> Fixations:

@@ -5,8 +5,8 @@ the time between them (a central difference, which also halves the noise of a pl
 two-point difference); where a neighbour is missing it falls back to the one-sided
 difference, and a sample with no usable neighbour has no velocity (NaN).
 
-This is a true angular velocity: ``atan2(|a x b|, a . b)`` is the angle between two rays
-and stays accurate for the tiny angles between consecutive samples. ibmmpy feeds
+This is a true angular velocity: ``2 asin(|a - b| / 2)`` is the angle between two unit
+rays and stays accurate for the tiny angles between consecutive samples. ibmmpy feeds
 ``arcsin`` of the cosine *distance* to its mixture instead, which grows like theta^2 / 2
 and is not in deg/s (DESIGN.md, pitfall 4).
 
@@ -105,11 +105,19 @@ def smooth_rays(rays: np.ndarray, link: np.ndarray, coeffs: np.ndarray | None) -
 
 
 def _angle_rad(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cx = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    cy = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    cz = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    dot = a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
-    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), dot)
+    """Angles between unit rays, radians, from the chord: ``2 asin(|a - b| / 2)``.
+
+    Exact for unit vectors, accurate for tiny angles (no 1 - cos cancellation), and
+    cheaper than atan2 of cross and dot products.
+    """
+    d = a - b
+    s = np.einsum("ij,ij->i", d, d)
+    np.sqrt(s, out=s)
+    s *= 0.5
+    np.minimum(s, 1.0, out=s)
+    np.arcsin(s, out=s)
+    s *= 2.0
+    return s
 
 
 def velocity_from_links(rays: np.ndarray, timestamp_s: np.ndarray, link: np.ndarray) -> np.ndarray:
@@ -119,21 +127,20 @@ def velocity_from_links(rays: np.ndarray, timestamp_s: np.ndarray, link: np.ndar
     if n < 2:
         return v
     t = timestamp_s
-    step = _angle_rad(rays[:-1], rays[1:]) * _RAD2DEG  # step[i]: angle between i and i + 1
-    dt = t[1:] - t[:-1]
-    back = np.full(n, np.nan)
-    fwd = np.full(n, np.nan)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        one = step / dt
-    back[1:] = np.where(link[1:], one, np.nan)
-    fwd[:-1] = np.where(link[1:], one, np.nan)
-    both = np.zeros(n, dtype=bool)
-    both[1:-1] = link[1:-1] & link[2:]
-    if both.any():
-        i = np.flatnonzero(both)
-        v[i] = _angle_rad(rays[i - 1], rays[i + 1]) * _RAD2DEG / (t[i + 1] - t[i - 1])
-    rest = ~both
-    v[rest] = np.where(np.isfinite(back[rest]), back[rest], fwd[rest])
+    # step[i]: velocity between samples i and i + 1, where they are linked.
+    step = _angle_rad(rays[:-1], rays[1:])
+    step *= _RAD2DEG
+    step /= np.diff(t)
+    step[~link[1:]] = np.nan
+    v[1:] = step  # backward difference ...
+    back_missing = np.isnan(v[:-1])
+    v[:-1][back_missing] = step[back_missing]  # ... else forward ...
+    if n > 2:
+        both = link[1:-1] & link[2:]  # ... and central where both neighbours are linked
+        central = _angle_rad(rays[:-2], rays[2:])
+        central *= _RAD2DEG
+        central /= t[2:] - t[:-2]
+        v[1:-1][both] = central[both]
     return v
 
 
@@ -289,9 +296,8 @@ def _velocity_py(prev, cur, nxt) -> float:
 
 
 def _angle_py(a, b) -> float:
-    ax, ay, az = a[2], a[3], a[4]
-    bx, by, bz = b[2], b[3], b[4]
-    cx = ay * bz - az * by
-    cy = az * bx - ax * bz
-    cz = ax * by - ay * bx
-    return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz)
+    """The chord angle of :func:`_angle_rad` on two stream tuples."""
+    dx = a[2] - b[2]
+    dy = a[3] - b[3]
+    dz = a[4] - b[4]
+    return 2.0 * math.asin(min(0.5 * math.sqrt(dx * dx + dy * dy + dz * dz), 1.0))
