@@ -92,6 +92,13 @@ class DLSController:
             return 0.0
         return self.max_damping * float(np.sqrt(1.0 - (sigma_min / eps) ** 2))
 
+    @staticmethod
+    def _damped_solve(A: np.ndarray, b: np.ndarray, Jf: np.ndarray, r: np.ndarray) -> np.ndarray:
+        try:
+            return np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:  # singular and undamped: minimum-norm least squares
+            return np.linalg.lstsq(Jf, r, rcond=None)[0]
+
     def solve(self, J: np.ndarray, twist: np.ndarray, q_rad: np.ndarray, dt_s: float) -> DLSResult:
         """Joint velocities realising ``twist`` within the limits over one step of ``dt_s``.
 
@@ -108,37 +115,41 @@ class DLSController:
         n = J.shape[1]
         Jw = J * self._w[:, None]
         tw = t * self._w
-        sv = np.linalg.svd(Jw, compute_uv=False)
-        sigma_min = float(sv[-1])
+        JtJ = Jw.T @ Jw
+        # sigma_min^2 is the smallest eigenvalue of Jw^T Jw (cheaper than a full SVD).
+        sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(JtJ)[0], 0.0))) if n <= 6 else float(
+            np.linalg.svd(Jw, compute_uv=False)[-1]
+        )
         lam = self.damping_for(sigma_min)
-        manip = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        manip = float(abs(np.linalg.det(J))) if J.shape[0] == n else float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 
         # Per-joint velocity bounds from the position limits over this step.
         lo = (self.position_limits_rad[:, 0] - q) / dt_s
         hi = (self.position_limits_rad[:, 1] - q) / dt_s
-        free = np.ones(n, dtype=bool)
-        qdot = np.zeros(n)
+        # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
+        # and still well posed when clamped joints leave fewer columns than rows.
+        qdot = self._damped_solve(JtJ + (lam**2) * np.eye(n), Jw.T @ tw, Jw, tw)
         limited: list[int] = []
-        for _ in range(n):
-            resid = tw - Jw[:, ~free] @ qdot[~free]
-            Jf = Jw[:, free]
-            # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
-            # and still well posed when clamped joints leave fewer columns than rows.
-            A = Jf.T @ Jf + (lam**2) * np.eye(Jf.shape[1])
-            try:
-                qf = np.linalg.solve(A, Jf.T @ resid)
-            except np.linalg.LinAlgError:
-                qf = np.linalg.lstsq(Jf, resid, rcond=None)[0]
-            qdot[free] = qf
-            viol = free & ((qdot < lo - 1e-12) | (qdot > hi + 1e-12))
-            if not viol.any():
-                break
-            # Clamp the worst violator, then re-solve with the others.
-            excess = np.where(viol, np.maximum(lo - qdot, qdot - hi), -np.inf)
-            k = int(np.argmax(excess))
-            qdot[k] = np.clip(qdot[k], lo[k], hi[k])
-            free[k] = False
-            limited.append(k)
+        viol = (qdot < lo - 1e-12) | (qdot > hi + 1e-12)
+        if viol.any():
+            free = np.ones(n, dtype=bool)
+            for _ in range(n):
+                # Clamp the worst violator, then re-solve the rest of the twist with the others.
+                excess = np.where(viol, np.maximum(lo - qdot, qdot - hi), -np.inf)
+                k = int(np.argmax(excess))
+                qdot[k] = np.clip(qdot[k], lo[k], hi[k])
+                free[k] = False
+                limited.append(k)
+                if not free.any():
+                    break
+                resid = tw - Jw[:, ~free] @ qdot[~free]
+                Jf = Jw[:, free]
+                # A little damping always: the remaining columns may be dependent.
+                lam_f = max(lam, 1e-3)
+                qdot[free] = self._damped_solve(Jf.T @ Jf + (lam_f**2) * np.eye(Jf.shape[1]), Jf.T @ resid, Jf, resid)
+                viol = free & ((qdot < lo - 1e-12) | (qdot > hi + 1e-12))
+                if not viol.any():
+                    break
         achieved_w = Jw @ qdot
         tn2 = float(tw @ tw)
         progress = float(achieved_w @ tw / tn2) if tn2 > 1e-18 else float("nan")

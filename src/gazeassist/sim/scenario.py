@@ -49,7 +49,7 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
         "placement_radius_m": 0.08,
         "min_separation_m": 0.045,
         "goal_height_m": 0.04,
-        "goal_yaw_deg": 90.0,
+        "goal_yaw_deg": 135.0,
     },
     "obstacle": {"enabled": False, "center_m": [0.0, -0.25, 0.06], "size_m": [0.06, 0.06, 0.12]},
     "robot": {"start_q_deg": [351.1, 230.0, 83.3, 230.5, 102.7, 290.6]},
@@ -389,9 +389,17 @@ def _check_reach(sc: Scenario, source: Path | None) -> None:
         if ok_c:
             seeds.insert(0, q_c)
             break
+    # IK is local: when the near seeds fail, a fixed spread of configurations is tried
+    # before a goal is called unreachable (a rejected scenario costs a second, a valid
+    # one a few milliseconds).
+    spread = np.random.default_rng(2024).uniform(
+        np.deg2rad([0, 60, 30, 0, 0, 0]), np.deg2rad([360, 300, 330, 360, 360, 360]), size=(12, 6)
+    )
     for key, p in reach_check_points(sc):
         goal = sc.goal_position(p)
-        if not any(mico.solve_ik(goal, R, q0)[1] for q0 in seeds):
+        if not any(mico.solve_ik(goal, R, q0)[1] for q0 in seeds) and not any(
+            mico.solve_ik(goal, R, q0)[1] for q0 in spread
+        ):
             raise GazeassistError(
                 f"a morsel at {np.round(p[:2], 3).tolist()} m is out of the arm's reach with the fork pointing down "
                 f"(goal {np.round(goal, 3).tolist()} m)",

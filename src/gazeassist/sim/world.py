@@ -418,14 +418,22 @@ class EatingWorld:
         p = np.atleast_2d(np.asarray(points_world, dtype=np.float64))
         c, R = self._head.pose(t_s)
         xy, visible = self._head.project_from(p, c, R)
-        on_arm = np.zeros(len(p), dtype=bool) if arm_points is None else np.asarray(arm_points, dtype=bool)
-        for i in np.flatnonzero(visible):
-            v = p[i] - c
-            dist = float(np.linalg.norm(v))
-            hit = mujoco.mj_ray(self.model, self.data, c, v / dist, self._arm_group, 1, -1, self._ray_geomid)
-            tol = _ARM_KEYPOINT_TOLERANCE_M if on_arm[i] else _POINT_TOLERANCE_M
-            if hit >= 0 and hit < dist - tol:
-                visible[i] = False
+        idx = np.flatnonzero(visible)
+        if idx.size:
+            on_arm = np.zeros(len(p), dtype=bool) if arm_points is None else np.asarray(arm_points, dtype=bool)
+            v = p[idx] - c
+            dist = np.sqrt(np.einsum("ij,ij->i", v, v))
+            vec = np.ascontiguousarray((v / dist[:, None]).ravel())
+            geomid = np.zeros(idx.size, dtype=np.int32)
+            hit = np.zeros(idx.size)
+            # One batch of rays from the camera centre; only arm geoms (group 1) can hide.
+            mujoco.mj_multiRay(
+                self.model, self.data, np.asarray(c, dtype=np.float64), vec, self._arm_group, 1, -1,
+                geomid, hit, None, idx.size, float(dist.max() + 1.0),
+            )
+            tol = np.where(on_arm[idx], _ARM_KEYPOINT_TOLERANCE_M, _POINT_TOLERANCE_M)
+            hidden = (geomid >= 0) & (hit >= 0) & (hit < dist - tol)
+            visible[idx[hidden]] = False
         return xy, visible
 
     def keypoints_image(self, t_s: float | None = None) -> dict[str, tuple[np.ndarray, bool]]:
