@@ -120,3 +120,10 @@ def test_too_short_for_ibmm(tmp_path, files):
     short = tmp_path / "short.csv"
     short.write_text("timestamp_s,x_px,y_px,confidence\n0.0,600,300,1\n0.01,601,300,1\n")
     user_error(run("detect", str(short), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "at least 20")
+
+
+def test_bench_events_runs_small_and_prints_both_tables():
+    proc = run("bench", "events", "--hours", "0.01", "--pushes", "3000", "--repeats", "1")
+    assert proc.returncode == 0, proc.stderr
+    for needle in ("numpy baseline", "I-VT", "I-BMM", "I-DT", "p99", "StreamingDetector(ibmm)", "x baseline"):
+        assert needle in proc.stdout

@@ -61,7 +61,7 @@ class IBMMDetector(VelocityThresholdDetector):
     fit_window_s : float or None, default None
         Fit on the first ``fit_window_s`` seconds of the gaze given to ``fit`` (a
         calibration segment); None: on all of it.
-    max_fit_samples : int, default 200000
+    max_fit_samples : int, default 50000
         At most this many velocity samples (evenly spaced) are used for the fit.
     min_threshold_deg_s, max_threshold_deg_s : float, default 40.0 and 300.0
         The learned threshold is clipped to this range, deg/s.
@@ -80,7 +80,7 @@ class IBMMDetector(VelocityThresholdDetector):
         *,
         log_velocity: bool = True,
         fit_window_s: float | None = None,
-        max_fit_samples: int = 200_000,
+        max_fit_samples: int = 50_000,
         min_threshold_deg_s: float = 40.0,
         max_threshold_deg_s: float = 300.0,
         savgol_window_s: float | None = 0.02,

@@ -1,0 +1,168 @@
+"""``gazeassist bench events``: speed of event detection beside in-run baselines.
+
+Batch: the detectors (fit + predict + fixations + per-sample events, via
+:func:`gazeassist.events.detect_fixations`) on hours of synthetic 120 Hz gaze, against a
+plain numpy pass over the same pixel arrays: pinhole pixels -> unit rays -> angle between
+consecutive rays (``atan2(|a x b|, a . b)``) / dt. That is the least any ray-based
+detector has to do, so the ratio says what classification and post-processing cost on top.
+
+Streaming: per-push latency of :class:`gazeassist.events.StreamingDetector` over many
+samples, beside the same loop calling a function that does nothing (the cost of the loop
+and the clock themselves).
+
+Times are the best of ``repeats`` runs (batch) so other load on the machine inflates them
+less; ratios, not absolute times, are the result.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+import warnings
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gazeassist.base import CameraModel, DataWarning
+from gazeassist.events import StreamingDetector, detect_fixations, make_detector
+from gazeassist.events.synthetic import synthetic_gaze
+
+RATE_HZ = 120.0
+#: Targets from the issue: batch ratio to the baseline, and streaming p99.
+TARGET_RATIO = {"ivt": 2.0, "ibmm": 5.0}
+TARGET_P99_US = 50.0
+#: The camera of the synthetic recording (a Pupil Core-like 1280x720 world camera).
+CAMERA = CameraModel.pinhole(1280, 720, 900.0)
+
+
+def numpy_baseline(x_px: np.ndarray, y_px: np.ndarray, timestamp_s: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """Plain numpy angular velocity (deg/s) between consecutive samples, from pixels."""
+    nx = (x_px - camera.K[0, 2]) / camera.fx
+    ny = (y_px - camera.K[1, 2]) / camera.fy
+    r = np.column_stack([nx, ny, np.ones_like(nx)])
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    a, b = r[:-1], r[1:]
+    c = np.cross(a, b)
+    return np.degrees(np.arctan2(np.linalg.norm(c, axis=1), np.einsum("ij,ij->i", a, b))) / np.diff(timestamp_s)
+
+
+def _best_of(fn, repeats: int) -> tuple[float, object]:
+    best, out = np.inf, None
+    for _ in range(repeats):
+        gc.collect()
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _latencies(push, T, X, Y, C) -> np.ndarray:
+    n = len(T)
+    lat = np.empty(n, dtype=np.int64)
+    clock = time.perf_counter_ns
+    for i in range(n):
+        a = clock()
+        push(T[i], X[i], Y[i], C[i])
+        lat[i] = clock() - a
+    return lat
+
+
+def _noop(t, x, y, c):
+    return None
+
+
+def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, console: Console) -> dict:
+    """Run the batch and streaming measurements and print two tables; returns the numbers."""
+    n_batch = int(round(hours * 3600 * RATE_HZ))
+    results: dict = {"batch": {}, "streaming": {}}
+    methods = ("ivt", "ibmm", "idt")
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
+        task = progress.add_task("synthetic gaze", total=2 + len(methods) * (1 + repeats) + 2 * len(methods))
+        gaze, _ = synthetic_gaze(hours * 3600.0, RATE_HZ, CAMERA, seed=seed, blink_rate_hz=0.1)
+        progress.advance(task)
+        x, y, t = gaze.x_px, gaze.y_px, gaze.timestamp_s
+        progress.update(task, description="numpy baseline")
+        base_s, _ = _best_of(lambda: numpy_baseline(x, y, t, CAMERA), repeats)
+        progress.advance(task)
+        results["batch"]["baseline"] = {"seconds": base_s}
+        for m in methods:
+            progress.update(task, description=f"batch {m}")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DataWarning)
+                detect_fixations(gaze.slice(slice(0, 10_000)), CAMERA, method=m)  # warm-up
+                progress.advance(task)
+                secs = np.inf
+                res = None
+                for _ in range(repeats):
+                    s, res = _best_of(lambda: detect_fixations(gaze, CAMERA, method=m), 1)
+                    secs = min(secs, s)
+                    progress.advance(task)
+            results["batch"][m] = {"seconds": secs, "n_fixations": len(res.fixations)}
+
+        # Streaming: the first `pushes` samples (regenerated if the batch data is shorter).
+        if pushes > len(gaze):
+            sgaze, _ = synthetic_gaze(pushes / RATE_HZ + 1.0, RATE_HZ, CAMERA, seed=seed + 1, blink_rate_hz=0.1)
+        else:
+            sgaze = gaze
+        sl = slice(0, pushes)
+        T = sgaze.timestamp_s[sl].tolist()
+        X = sgaze.x_px[sl].tolist()
+        Y = sgaze.y_px[sl].tolist()
+        C = sgaze.confidence[sl].tolist()
+        calib = sgaze.slice(slice(0, min(len(sgaze), int(300 * RATE_HZ))))  # 5 min calibration
+        progress.update(task, description="streaming loop baseline")
+        base_lat = _latencies(_noop, T, X, Y, C)
+        for m in methods:
+            progress.update(task, description=f"streaming {m} ({pushes:,} pushes)")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DataWarning)
+                det = make_detector(m).fit(calib, CAMERA)
+            sd = StreamingDetector(det, CAMERA)
+            progress.advance(task)
+            lat = _latencies(sd.push, T, X, Y, C)
+            n_fix = sd._n_fix + len(sd.flush())
+            progress.advance(task)
+            results["streaming"][m] = {
+                "p50_us": float(np.percentile(lat, 50)) / 1e3,
+                "p99_us": float(np.percentile(lat, 99)) / 1e3,
+                "p999_us": float(np.percentile(lat, 99.9)) / 1e3,
+                "max_us": float(lat.max()) / 1e3,
+                "mean_us": float(lat.mean()) / 1e3,
+                "n_fixations": n_fix,
+            }
+        results["streaming"]["loop"] = {
+            "p50_us": float(np.percentile(base_lat, 50)) / 1e3,
+            "p99_us": float(np.percentile(base_lat, 99)) / 1e3,
+            "p999_us": float(np.percentile(base_lat, 99.9)) / 1e3,
+            "max_us": float(base_lat.max()) / 1e3,
+            "mean_us": float(base_lat.mean()) / 1e3,
+        }
+
+    table = Table(title=f"Batch detection, {n_batch:,} samples of synthetic {RATE_HZ:.0f} Hz gaze ({hours:g} h), best of {repeats}")
+    for col in ("run", "seconds", "M samples/s", "x baseline", "target", "fixations"):
+        table.add_column(col, justify="right" if col != "run" else "left")
+    table.add_row("numpy baseline (pixels -> rays -> velocity)", f"{base_s:.3f}", f"{n_batch / base_s / 1e6:.2f}", "1.00", "", "")
+    names = {"ivt": "I-VT (fit + predict + fixations + events)", "ibmm": "I-BMM (fit + predict + fixations + events)", "idt": "I-DT (fit + predict + fixations + events)"}
+    for m in methods:
+        r = results["batch"][m]
+        ratio = r["seconds"] / base_s
+        r["ratio"] = ratio
+        target = TARGET_RATIO.get(m)
+        tcell = "" if target is None else (f"[green]<= {target:g}x met[/green]" if ratio <= target else f"[red]<= {target:g}x missed[/red]")
+        table.add_row(names[m], f"{r['seconds']:.3f}", f"{n_batch / r['seconds'] / 1e6:.2f}", f"{ratio:.2f}", tcell, f"{r['n_fixations']:,}")
+    console.print(table)
+
+    st = Table(title=f"Streaming: latency per push over {pushes:,} pushes (120 Hz gaze, detector fitted on 5 min)")
+    for col in ("run", "p50 us", "p99 us", "p99.9 us", "max us", "mean us", "target p99", "fixations"):
+        st.add_column(col, justify="right" if col != "run" else "left")
+    lp = results["streaming"]["loop"]
+    st.add_row("loop + clock baseline (no-op push)", f"{lp['p50_us']:.2f}", f"{lp['p99_us']:.2f}", f"{lp['p999_us']:.1f}", f"{lp['max_us']:.0f}", f"{lp['mean_us']:.2f}", "", "")
+    for m in methods:
+        r = results["streaming"][m]
+        ok = r["p99_us"] < TARGET_P99_US
+        tcell = f"[green]< {TARGET_P99_US:g} met[/green]" if ok else f"[red]< {TARGET_P99_US:g} missed[/red]"
+        st.add_row(f"StreamingDetector({m})", f"{r['p50_us']:.2f}", f"{r['p99_us']:.2f}", f"{r['p999_us']:.1f}", f"{r['max_us']:.0f}", f"{r['mean_us']:.2f}", tcell, f"{r['n_fixations']:,}")
+    console.print(st)
+    return results
