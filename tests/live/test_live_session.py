@@ -6,6 +6,7 @@ import json
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from gazeassist.live.log import LiveLog, read_samples_log
@@ -157,3 +158,34 @@ def test_no_tracker_at_all_backs_off(tmp_path):
     assert len(failed) >= 3
     delays = [e["retry_in_s"] for e in failed]
     assert delays[:3] == pytest.approx([0.02, 0.04, 0.08]) and max(delays) == pytest.approx(0.08)
+
+
+def test_pupil_topics_go_to_their_own_log_not_the_gaze_pipeline(tmp_path):
+    with LoopbackPupilServer(rate_hz=200, seed=5, publish_pupil=True) as server:
+        session, gaze, rec = make_session(server, tmp_path / "log", topics=("gaze.", "pupil."))
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 40 and session.stats.pupil >= 40)
+        session.close()
+    pupil = pd.read_csv(tmp_path / "log" / "pupil.csv")
+    assert len(pupil) == session.stats.pupil and set(pupil["topic"]) == {"pupil.0.3d"}
+    assert pupil["diameter_3d_mm"].iloc[0] == 3.4
+    log = read_samples_log(tmp_path / "log" / "samples.csv")
+    assert set(log["topic"]) == {"gaze.3d.01."} and session.stats.out_of_order == 0
+
+
+@pytest.mark.parametrize("window_s, expect_out_of_order", [pytest.param(0.0, 2, id="no-window"), pytest.param(0.02, 0, id="20ms-window")])
+def test_reorder_window_puts_slightly_late_samples_back_in_order(tmp_path, window_s, expect_out_of_order):
+    with LoopbackPupilServer(rate_hz=200, seed=6) as server:
+        session, gaze, rec = make_session(server, tmp_path / "log", reorder_window_s=window_s)
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 40)
+        n = session.stats.received
+        server.inject(older_than_last(0.0025))
+        time.sleep(0.05)
+        server.inject(older_than_last(0.0025))
+        assert step_for(session, 5.0, until=lambda: session.stats.received >= n + 30)
+        session.close()
+    st = session.stats
+    assert st.out_of_order == expect_out_of_order and st.duplicates == 0
+    assert st.ok == st.received - expect_out_of_order == len(rec.timestamps)
+    assert np.all(np.diff(rec.timestamps) > 0)
+    log = read_samples_log(tmp_path / "log" / "samples.csv")
+    assert len(log) == st.received

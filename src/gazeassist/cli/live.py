@@ -42,6 +42,7 @@ def live_command(
     pupil_topics: bool = typer.Option(False, "--pupil-data", help="Also subscribe to pupil.* (logged with the rest)."),
     stale_after_s: float = typer.Option(0.25, "--stale-after-s", help="No usable gaze this long marks gaze stale, seconds."),
     reconnect_after_s: float = typer.Option(1.0, "--reconnect-after-s", help="No message this long triggers a reconnect, seconds."),
+    reorder_window_s: float = typer.Option(0.0, "--reorder-window-s", help="Hold samples this long to put late ones back in order (adds latency), seconds."),
     loopback: bool = typer.Option(False, "--loopback", help="Start a simulated Pupil Capture on 127.0.0.1 and connect to it (no hardware needed)."),
     joystick: Optional[Path] = typer.Option(None, "--joystick", help="Linux joystick device (e.g. /dev/input/js0); logged to joystick.csv, button 0 cycles the mode."),
     neon: Optional[str] = typer.Option(None, "--neon", help="Stream from a Neon Companion device HOST[:PORT] instead (needs the optional pupil-labs-realtime-api)."),
@@ -97,7 +98,7 @@ def live_command(
         js = LinuxJoystick(joystick).start()
     session = LiveSession(
         PupilRemote(host, port), Pipeline(stages), LiveLog(log), resolution=cam.resolution, topics=topics,
-        stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s, joystick=js,
+        stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s, reorder_window_s=reorder_window_s, joystick=js,
     )
     stop = threading.Event()
     try:

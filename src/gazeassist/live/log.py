@@ -7,6 +7,8 @@ Files in the log folder, opened for appending (a restarted session adds to them)
   with ``status`` = ``ok`` (fed to the pipeline), ``duplicate`` or ``out_of_order``;
 - ``outputs.jsonl``: every pipeline output (one JSON object a line: ``recv_time_s``,
   ``stage``, ``kind`` and the stage's fields);
+- ``pupil.csv`` (when ``pupil.`` topics are subscribed): eye-camera data, one row per
+  datum (not fed to the gaze pipeline);
 - ``joystick.csv`` (when a joystick is attached): ``timestamp_s, axis_0, axis_1, mode,
   buttons``, readable by :func:`gazeassist.io.read_joystick`;
 - ``events.jsonl``: connection events (connected, stale, fresh, disconnected, reconnect
@@ -28,6 +30,7 @@ from pathlib import Path
 
 from gazeassist.live.protocol import LiveSample
 
+PUPIL_COLUMNS = ("recv_time_s", "timestamp_s", "topic", "eye_id", "method", "confidence", "norm_x", "norm_y", "diameter_px", "diameter_3d_mm")
 SAMPLE_COLUMNS = ("recv_time_s", "timestamp_s", "topic", "x_px", "y_px", "confidence", "norm_x", "norm_y", "status")
 
 
@@ -63,6 +66,8 @@ class LiveLog:
         self.n_events = 0
         self.n_joystick = 0
         self._joystick = None
+        self.n_pupil = 0
+        self._pupil = None
 
     def sample(self, s: LiveSample, status: str) -> None:
         """Log one received datum with its handling status."""
@@ -78,6 +83,21 @@ class LiveLog:
         self._outputs.write(json.dumps({"recv_time_s": recv_time_s, "stage": stage, "kind": kind, **_jsonable(fields)}) + "\n")
         self.n_outputs += 1
         self._maybe_fsync()
+
+    def pupil(self, row: dict) -> None:
+        """Log one pupil (eye-camera) datum to ``pupil.csv``."""
+        if self._pupil is None:
+            path = self.folder / "pupil.csv"
+            new = not path.exists() or path.stat().st_size == 0
+            self._pupil = open(path, "a", buffering=1, encoding="utf-8", newline="\n")
+            if new:
+                self._pupil.write(",".join(PUPIL_COLUMNS) + "\n")
+        vals = []
+        for c in PUPIL_COLUMNS:
+            v = row.get(c, "")
+            vals.append(_num(v) if isinstance(v, float) else str(v).replace(",", ";"))
+        self._pupil.write(",".join(vals) + "\n")
+        self.n_pupil += 1
 
     def joystick(self, state) -> None:
         """Log one joystick state to ``joystick.csv`` (canonical joystick columns; wall-clock
@@ -108,7 +128,7 @@ class LiveLog:
             self._last_fsync = now
 
     def close(self) -> None:
-        for fh in (self._samples, self._outputs, self._events, self._joystick):
+        for fh in (self._samples, self._outputs, self._events, self._joystick, self._pupil):
             if fh is None:
                 continue
             if not fh.closed:

@@ -45,15 +45,17 @@ class LoopbackPupilServer:
     remote_port, sub_port, pub_port: ports (free ones by default); kept across restarts.
     fixation_s: how long each synthetic fixation lasts, seconds.
     seed: random seed of the gaze pattern.
+    publish_pupil: also publish a ``pupil.0.3d`` datum with every gaze datum.
     """
 
-    def __init__(self, rate_hz: float | None = 200.0, *, remote_port: int | None = None, sub_port: int | None = None, pub_port: int | None = None, fixation_s: float = 0.3, seed: int = 0) -> None:
+    def __init__(self, rate_hz: float | None = 200.0, *, remote_port: int | None = None, sub_port: int | None = None, pub_port: int | None = None, fixation_s: float = 0.3, seed: int = 0, publish_pupil: bool = False) -> None:
         self.rate_hz = None if rate_hz is None else float(rate_hz)
         self._feed: "queue.Queue[dict]" = queue.Queue()
         self.remote_port = remote_port or free_port()
         self.sub_port = sub_port or free_port()
         self.pub_port = pub_port or free_port()
         self.fixation_s = float(fixation_s)
+        self.publish_pupil = bool(publish_pupil)
         self._rng = np.random.default_rng(seed)
         self._t0 = time.perf_counter()
         self._time_offset_s = 1000.0  # Pupil time = perf_counter - t0 + offset
@@ -233,6 +235,10 @@ class LoopbackPupilServer:
             with self._lock:
                 self.published.append(("gaze.3d.01.", datum))
             pub.send_multipart(encode_gaze(datum))
+            if self.publish_pupil:
+                pupil = {"topic": "pupil.0.3d", "id": 0, "method": "pye3d 0.3.0 real-time", "timestamp": t - 0.004, "confidence": 0.97,
+                         "norm_pos": [0.5, 0.5], "diameter": 42.0, "diameter_3d": 3.4}
+                pub.send_multipart(encode_gaze(pupil, "pupil.0.3d"))
 
     # ------------------------------------------------------------------ helpers for tests
     def published_timestamps(self) -> np.ndarray:

@@ -110,3 +110,35 @@ def decode_gaze(frames: list[bytes], resolution: tuple[int, int], recv_time_s: f
     if "gazeassist_pub_perf_s" in d:  # set by the loopback server, for latency benchmarks
         extra["pub_perf_s"] = float(d["gazeassist_pub_perf_s"])
     return LiveSample(t, x, y, conf, topic, recv_time_s, recv_perf_s, nx, ny, extra)
+
+
+def decode_pupil(frames: list[bytes], recv_time_s: float) -> dict:
+    """Decode one ``pupil.*`` message into a flat row (eye-camera data, not world gaze):
+    ``recv_time_s, timestamp_s, topic, eye_id, method, confidence, norm_x, norm_y,
+    diameter_px, diameter_3d_mm``. Raises :class:`MalformedMessage` like :func:`decode_gaze`."""
+    if len(frames) < 2:
+        raise MalformedMessage(f"expected [topic, payload] frames, got {len(frames)} frame(s)")
+    try:
+        topic = bytes(frames[0]).decode("utf-8")
+        d = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MalformedMessage(f"undecodable pupil message ({type(exc).__name__})") from None
+    if not isinstance(d, dict):
+        raise MalformedMessage(f"payload is a {type(d).__name__}, not a map")
+    try:
+        t = float(d["timestamp"])
+        conf = float(d.get("confidence", math.nan))
+        nx, ny = (float(v) for v in d.get("norm_pos", (math.nan, math.nan)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MalformedMessage(f"pupil payload lacks a usable field ({exc})") from None
+    if not math.isfinite(t):
+        raise MalformedMessage("non-finite pupil timestamp")
+
+    def num(key):
+        v = d.get(key)
+        return float(v) if isinstance(v, (int, float)) else math.nan
+
+    return {
+        "recv_time_s": recv_time_s, "timestamp_s": t, "topic": topic, "eye_id": d.get("id", ""), "method": str(d.get("method", "")),
+        "confidence": conf, "norm_x": nx, "norm_y": ny, "diameter_px": num("diameter"), "diameter_3d_mm": num("diameter_3d"),
+    }

@@ -19,6 +19,7 @@ Each :meth:`LiveSession.step` polls the SUB socket and handles every message tha
 
 from __future__ import annotations
 
+import heapq
 import math
 import threading
 import time
@@ -29,7 +30,7 @@ import zmq
 
 from gazeassist.live.log import LiveLog
 from gazeassist.live.pipeline import Pipeline, StageOutput
-from gazeassist.live.protocol import LiveSample, MalformedMessage, decode_gaze
+from gazeassist.live.protocol import LiveSample, MalformedMessage, decode_gaze, decode_pupil
 from gazeassist.live.pupil_remote import PupilRemote, TrackerUnavailable
 
 
@@ -49,6 +50,7 @@ class SessionStats:
     stale_periods: int = 0
     outputs: int = 0
     joystick: int = 0
+    pupil: int = 0  # pupil.* data (logged to pupil.csv, not gaze)
 
 
 class LiveSession:
@@ -65,6 +67,9 @@ class LiveSession:
     reconnect_after_s: no message at all this long -> reconnect, seconds.
     backoff_initial_s, backoff_max_s: reconnection retry delays (doubling), seconds.
     clock_reset_s: a timestamp this much older than the last one is a new clock, seconds.
+    reorder_window_s: hold samples this long (in data time) to put slightly late ones back
+        in order before the pipeline; 0 (default) feeds at once and counts late ones as
+        ``out_of_order``. Adds this much latency.
     on_outputs: called with the list of :class:`StageOutput` of each sample (e.g. to act).
     joystick: a started :class:`~gazeassist.live.joystick.LinuxJoystick` (or anything with
         ``drain() -> list[JoystickState]``); its states are logged to ``joystick.csv`` and
@@ -84,6 +89,7 @@ class LiveSession:
         backoff_initial_s: float = 0.05,
         backoff_max_s: float = 2.0,
         clock_reset_s: float = 1.0,
+        reorder_window_s: float = 0.0,
         on_outputs=None,
         joystick=None,
     ) -> None:
@@ -97,6 +103,10 @@ class LiveSession:
         self.backoff_initial_s = float(backoff_initial_s)
         self.backoff_max_s = float(backoff_max_s)
         self.clock_reset_s = float(clock_reset_s)
+        self.reorder_window_s = float(reorder_window_s)
+        self._heap: list = []
+        self._seq = 0
+        self._newest_t = -math.inf
         self.on_outputs = on_outputs
         self.joystick = joystick
         self.stats = SessionStats()
@@ -185,6 +195,8 @@ class LiveSession:
             self._emit(self.pipeline.push_joystick(state), state.time_s)
 
     def _check_stale(self, now: float) -> None:
+        if self._heap and now - max(e[2].recv_perf_s for e in self._heap) > self.reorder_window_s:
+            self._release(math.inf)  # nothing newer is coming soon: do not sit on samples
         if not self.stale and now - self._last_ok_perf > self.stale_after_s:
             self.stale = True
             self.stats.stale_periods += 1
@@ -195,6 +207,14 @@ class LiveSession:
         recv_perf = time.perf_counter()
         recv_wall = time.time()
         self._last_any_perf = recv_perf
+        if frames and bytes(frames[0]).startswith(b"pupil."):
+            try:
+                self.log.pupil(decode_pupil(frames, recv_wall))
+                self.stats.pupil += 1
+            except MalformedMessage as exc:
+                self.stats.malformed += 1
+                self.log.event("malformed", reason=exc.reason, n_frames=len(frames), raw_hex=b"|".join(bytes(f)[:128] for f in frames[:3]).hex())
+            return
         try:
             s = decode_gaze(frames, self.resolution, recv_wall, recv_perf)
         except MalformedMessage as exc:
@@ -203,6 +223,24 @@ class LiveSession:
             self.log.event("malformed", reason=exc.reason, n_frames=len(frames), raw_hex=raw.hex())
             return
         self.stats.received += 1
+        if self.reorder_window_s <= 0:
+            self._process(s)
+            return
+        if s.timestamp_s < self._newest_t - self.clock_reset_s:
+            self._release(math.inf)  # a new clock: the buffered samples belong to the old one
+            self._newest_t = s.timestamp_s
+        heapq.heappush(self._heap, (s.timestamp_s, self._seq, s))
+        self._seq += 1
+        self._newest_t = max(self._newest_t, s.timestamp_s)
+        self._release(self._newest_t - self.reorder_window_s)
+
+    def _release(self, up_to_t: float) -> None:
+        while self._heap and self._heap[0][0] <= up_to_t:
+            self._process(heapq.heappop(self._heap)[2])
+
+    def _process(self, s: LiveSample) -> None:
+        recv_wall = s.recv_time_s
+        recv_perf = s.recv_perf_s
         t = s.timestamp_s
         if t <= self._last_ok_t:
             if t < self._last_ok_t - self.clock_reset_s:
@@ -267,6 +305,7 @@ class LiveSession:
         self._closed = True
         try:
             self._joystick_step()
+            self._release(math.inf)
             self._emit(self.pipeline.flush(), time.time())
             self.log.event("closed", **asdict(self.stats))
         finally:
