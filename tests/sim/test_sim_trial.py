@@ -109,3 +109,19 @@ def test_policy_plugs_in_and_sees_the_streams():
                             lowconf_rate_hz=0.0, dropout_prob=0.0)
     r2 = run_trial(TrialConfig(seed=3, tracker=perfect, user=UserParams(patience_s=4.0)))
     np.testing.assert_allclose(r2.gaze.x_px, r2.ground_truth["true_x_px"], atol=1e-6)
+
+
+def test_logged_tool_orientation_matches_the_world(trial):
+    """The log's batched kinematic quaternions agree with the MuJoCo world's tool frame."""
+    from scipy.spatial.transform import Rotation
+
+    from gazeassist.sim.scenario import load_scenario
+    from gazeassist.sim.world import EatingWorld
+
+    world = EatingWorld(load_scenario("default"), seed=3)
+    for i in (0, len(trial.robot) // 2, len(trial.robot) - 1):
+        world.set_q(trial.robot.q_rad[i])
+        pos, rot = world.tool_pose()
+        np.testing.assert_allclose(pos, trial.robot.ee_pos_m[i], atol=1e-9)
+        diff = (Rotation.from_quat(trial.robot.ee_quat_xyzw[i]).inv() * rot).magnitude()
+        assert diff < 1e-6

@@ -44,6 +44,7 @@ from gazeassist.io.canonical import (
     write_robot,
     write_table,
 )
+from gazeassist.sim import mico
 from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
 from gazeassist.sim.gaze_model import GazeContext, GazeModel
 from gazeassist.sim.scenario import Scenario, load_scenario
@@ -69,18 +70,31 @@ class ControlState:
     Attributes
     ----------
     t_s: time, seconds.
+    q_rad: (6,) joint angles, radians.
     tool_pos_m: (3,) fork-tip position, base frame, metres.
     ee_rotation: end-effector (DH frame 6) orientation, base frame: the frame the modal
-        joystick's rotations turn in.
+        joystick's rotations turn in. Computed on first use (a rotation-matrix conversion
+        is the costliest thing in a control step), and reused while the arm stands still.
     tool_rotation: tool orientation (z axis = fork direction), base frame; the fork is
         rigid on the hand, so it is ``ee_rotation * ee_to_tool``.
     """
 
-    def __init__(self, t_s: float, tool_pos_m: np.ndarray, ee_rotation: Rotation, ee_to_tool: Rotation) -> None:
+    def __init__(self, t_s: float, q_rad: np.ndarray, tool_pos_m: np.ndarray, world, ee_to_tool: Rotation,
+                 cache: dict | None = None) -> None:
         self.t_s = t_s
+        self.q_rad = q_rad
         self.tool_pos_m = tool_pos_m
-        self.ee_rotation = ee_rotation
+        self._world = world
         self._ee_to_tool = ee_to_tool
+        self._cache = cache if cache is not None else {}
+
+    @property
+    def ee_rotation(self) -> Rotation:
+        key = self.q_rad.tobytes()
+        if self._cache.get("q") != key:
+            self._cache["q"] = key
+            self._cache["R"] = self._world.ee_rotation()
+        return self._cache["R"]
 
     @property
     def tool_rotation(self) -> Rotation:
@@ -108,6 +122,8 @@ class TeleopPolicy:
         pass
 
     def twist(self, user_input: UserInput, state: ControlState, world, streams) -> np.ndarray:  # noqa: D102
+        if not np.any(user_input.axes):
+            return np.zeros(6)  # stick at rest: no motion, whatever the mode
         return twist_from_input(user_input.axes, user_input.mode, state.ee_rotation)
 
 
@@ -259,6 +275,16 @@ def load_trial(folder: str | Path) -> TrialResult:
     )
 
 
+def tool_quaternions(q_rad: np.ndarray) -> np.ndarray:
+    """(n, 4) tool orientations (x, y, z, w) for (n, 6) joint angles, by the DH kinematics.
+
+    One batched rotation conversion for a whole log instead of one per control step.
+    """
+    tip = mico.fork_tip_in_ee()[:3, :3]
+    mats = np.array([mico.forward_kinematics(q)[-1][:3, :3] @ tip for q in np.atleast_2d(q_rad)])
+    return Rotation.from_matrix(mats).as_quat()
+
+
 def _scenario(s: Scenario | str | Path) -> Scenario:
     return s if isinstance(s, Scenario) else load_scenario(s)
 
@@ -313,18 +339,18 @@ def run_trial(
 
     # logs, appended per step
     js_t, js_ax, js_mode, js_done, js_btn, js_phase = [], [], [], [], [], []
-    rb_t, rb_q, rb_pos, rb_quat, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], [], []
+    rb_t, rb_q, rb_pos, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], []
 
-    # the fork is rigid on the hand: one rotation conversion per step (the hand's) gives
-    # both frames; the tool quaternions of the log are composed in one batch at the end
+    # the fork is rigid on the hand, so the tool frame follows from the hand's
     _, tool_rot0 = world.tool_pose()
     ee_to_tool = world.ee_rotation().inv() * tool_rot0
+    rotation_cache: dict = {}
 
-    def log_robot(t: float, info, pos, ee_rot) -> None:
+    def log_robot(t: float, info, pos) -> None:
+        # orientations are computed for the whole log at the end (one batched conversion)
         rb_t.append(t)
         rb_q.append(np.array(world.q_rad, dtype=float))
         rb_pos.append(np.asarray(pos, dtype=float))
-        rb_quat.append(ee_rot.as_quat())
         rb_coll.append(int(bool(info.collision)) if info is not None else 0)
         rb_stuck.append(int(bool(info.stuck)) if info is not None else 0)
         rb_manip.append(float(info.manipulability) if info is not None else np.nan)
@@ -405,8 +431,7 @@ def run_trial(
             detect_keypoints(next_kp_t)
             next_kp_t += kp_dt
         pos = world.keypoints_world()["fork_tip"]
-        ee_rot = world.ee_rotation()
-        state = ControlState(t, pos, ee_rot, ee_to_tool)
+        state = ControlState(t, np.array(world.q_rad, dtype=float), pos, world, ee_to_tool, rotation_cache)
         if not user.done:
             inp = user.act(t, world, stuck=bool(info.stuck) if info is not None else False)
             if inp.done:
@@ -429,7 +454,7 @@ def run_trial(
         js_done.append(int(inp.done))
         js_btn.append(int(inp.mode_button))
         js_phase.append(user.phase)
-        log_robot(t, info, pos, ee_rot)
+        log_robot(t, info, pos)
         info = world.step(twist, dt)
         collisions += int(bool(info.collision))
         stuck_steps += int(bool(info.stuck))
@@ -442,7 +467,7 @@ def run_trial(
             on_step(world.time_s, streams)
     gaze_chunk(last_stuck_joint)
     t_end = world.time_s
-    log_robot(t_end, info, world.keypoints_world()["fork_tip"], world.ee_rotation())
+    log_robot(t_end, info, world.keypoints_world()["fork_tip"])
     js_t.append(t_end)
     js_ax.append(np.zeros(2))
     js_mode.append(user.mode)
@@ -457,7 +482,7 @@ def run_trial(
     joystick = JoystickLog(np.array(js_t), js_ax_a[:, 0], js_ax_a[:, 1], np.array(js_mode),
                            {"done": np.array(js_done), "mode_button": np.array(js_btn),
                             "phase": np.array(js_phase, dtype=object)})
-    tool_quat = (Rotation.from_quat(np.array(rb_quat)) * ee_to_tool).as_quat()
+    tool_quat = tool_quaternions(np.array(rb_q))
     robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), tool_quat,
                      {"collision": np.array(rb_coll), "stuck": np.array(rb_stuck),
                       "manipulability": np.array(rb_manip)})
