@@ -84,6 +84,7 @@ class DLSController:
         self.max_damping = float(max_damping)
         self.angular_weight_m = float(angular_weight_m)
         self._w = np.array([1.0, 1.0, 1.0, angular_weight_m, angular_weight_m, angular_weight_m])
+        self._eye: dict[int, np.ndarray] = {}
 
     def damping_for(self, sigma_min: float) -> float:
         """Adaptive damping lambda for a smallest singular value (0 when well conditioned)."""
@@ -113,6 +114,9 @@ class DLSController:
         t = np.asarray(twist, dtype=np.float64)
         q = np.asarray(q_rad, dtype=np.float64)
         n = J.shape[1]
+        eye = self._eye.get(n)
+        if eye is None:
+            eye = self._eye[n] = np.eye(n)
         Jw = J * self._w[:, None]
         tw = t * self._w
         JtJ = Jw.T @ Jw
@@ -128,7 +132,7 @@ class DLSController:
         hi = (self.position_limits_rad[:, 1] - q) / dt_s
         # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
         # and still well posed when clamped joints leave fewer columns than rows.
-        qdot = self._damped_solve(JtJ + (lam**2) * np.eye(n), Jw.T @ tw, Jw, tw)
+        qdot = self._damped_solve(JtJ + (lam**2) * eye, Jw.T @ tw, Jw, tw)
         limited: list[int] = []
         viol = (qdot < lo - 1e-12) | (qdot > hi + 1e-12)
         if viol.any():

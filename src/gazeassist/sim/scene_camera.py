@@ -77,6 +77,8 @@ class HeadCamera:
 
     def reseed(self, seed: int) -> None:
         """Draw a new sway (frequencies, phases, amplitudes) from ``seed``."""
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._R_nominal = self.nominal_rotation.as_matrix()
         rng = np.random.default_rng([int(seed), 0x4EAD])
         # Six coordinates (3 translation, 3 rotation) x N sinusoids. Angular frequencies
         # around 1/timescale (0.4x .. 1.6x); amplitudes so that each coordinate's standard
@@ -93,10 +95,35 @@ class HeadCamera:
         # (n, 6): sum over sinusoids.
         return np.einsum("ck,nck->nc", self._amp, np.sin(self._omega[None] * t[:, None, None] + self._phase[None]))
 
+    def pose_matrix(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Camera centre (3,) in m and the camera->base rotation as a (3, 3) matrix at ``t_s``.
+
+        The fast path behind :meth:`pose` (no scipy objects). The last few poses asked for
+        are cached: a trial asks for the same instant several times (gaze, keypoints).
+        """
+        key = float(t_s)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit[0].copy(), hit[1].copy()
+        s = self._sway(key)[0]
+        rv = s[3:]
+        theta = float(np.sqrt(rv @ rv))
+        if theta < 1e-12:
+            R_sway = np.eye(3)
+        else:
+            k = rv / theta
+            Kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            R_sway = np.eye(3) + np.sin(theta) * Kx + (1.0 - np.cos(theta)) * (Kx @ Kx)  # Rodrigues
+        out = (self.position_m + s[:3], self._R_nominal @ R_sway)
+        if len(self._cache) >= 16:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = out
+        return out[0].copy(), out[1].copy()
+
     def pose(self, t_s: float) -> tuple[np.ndarray, Rotation]:
         """Camera centre (3,) in the base frame (m) and the camera->base rotation at ``t_s``."""
-        s = self._sway(t_s)[0]
-        return self.position_m + s[:3], self.nominal_rotation * Rotation.from_rotvec(s[3:])
+        c, R = self.pose_matrix(t_s)
+        return c, Rotation.from_matrix(R)
 
     def poses(self, t_s: np.ndarray) -> tuple[np.ndarray, Rotation]:
         """Vectorised :meth:`pose`: centres (n, 3) and a stack of n rotations."""
@@ -115,13 +142,16 @@ class HeadCamera:
         -------
         (xy_px (n, 2), in_view (n,) bool). Points behind the camera give NaN pixels.
         """
-        c, R = self.pose(t_s)
+        c, R = self.pose_matrix(t_s)
         return self.project_from(points_m, c, R)
 
-    def project_from(self, points_m: np.ndarray, center_m: np.ndarray, R_cam_to_base: Rotation) -> tuple[np.ndarray, np.ndarray]:
-        """Like :meth:`project` for a given camera pose."""
+    def project_from(
+        self, points_m: np.ndarray, center_m: np.ndarray, R_cam_to_base: Rotation | np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`project` for a given camera pose (rotation as a ``Rotation`` or a 3x3 matrix)."""
         p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
-        p_cam = (p - center_m) @ R_cam_to_base.as_matrix()  # = R^T (p - c), row-wise
+        Rm = R_cam_to_base.as_matrix() if isinstance(R_cam_to_base, Rotation) else np.asarray(R_cam_to_base)
+        p_cam = (p - center_m) @ Rm  # = R^T (p - c), row-wise
         xy = self.camera.rays_to_pixels(p_cam)
         front = p_cam[:, 2] > 1e-6
         ok = front & np.all(np.isfinite(xy), axis=1)

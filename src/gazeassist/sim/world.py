@@ -142,8 +142,10 @@ class EatingWorld:
         self._arm_group = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)
         self._ray_geomid = np.zeros(1, dtype=np.int32)
         self.controller = DLSController(mico.JOINT_LIMITS_RAD, mico.JOINT_VEL_LIMITS_RAD_S)
-        self._jacp = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
+        # One buffer; its row blocks are C-contiguous views MuJoCo writes into.
+        self._jac = np.zeros((6, m.nv))
+        self._jacp = self._jac[:3]
+        self._jacr = self._jac[3:]
         self.morsel_names: list[str] = [f"morsel_{j}" for j in range(3)]
         self._seed = int(seed)
         self._morsels = scenario.morsel_nominal_m.copy()
@@ -215,7 +217,7 @@ class EatingWorld:
     def jacobian(self) -> np.ndarray:
         """(6, 6) fork-tip Jacobian (linear rows, then angular), base frame, from MuJoCo."""
         mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._site_tip)
-        return np.vstack([self._jacp[:, :6], self._jacr[:, :6]])
+        return self._jac[:, :6].copy()
 
     # ------------------------------------------------------------------ contacts
     def _contacts(self) -> tuple[bool, tuple[str, ...], float, set[int]]:
@@ -416,7 +418,7 @@ class EatingWorld:
         image and not hidden behind the arm.
         """
         p = np.atleast_2d(np.asarray(points_world, dtype=np.float64))
-        c, R = self._head.pose(t_s)
+        c, R = self._head.pose_matrix(t_s)
         xy, visible = self._head.project_from(p, c, R)
         idx = np.flatnonzero(visible)
         if idx.size:
