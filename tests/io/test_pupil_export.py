@@ -209,6 +209,8 @@ def test_real_binocular_export_agrees_with_default_core_camera():
     z = g.extra["gaze_point_3d_z_mm"]
     assert np.array_equal(~finite, z <= 0)
     assert np.max(res[finite]) < 1e-6
+    # Pupil projects those too (OpenCV divides by the negative depth): they agree as well.
+    assert np.max(projection_residual_px(g, rec.camera, project_behind=True)) < 1e-6
     assert len(rec.fixations) == 36 and np.all(rec.fixations.duration_s < 1.5)
     assert np.all(np.isin(rec.fixations.extra["method"], ["3d gaze"]))
     assert len(rec.blinks) == 3
@@ -223,3 +225,4 @@ def test_real_tutorial_gaze_file_agrees_with_default_core_camera():
     z = g.extra["gaze_point_3d_z_mm"]
     assert np.array_equal(~np.isfinite(res), z <= 0)
     assert np.nanmax(res) < 1e-6
+    assert np.max(projection_residual_px(g, rec.camera, project_behind=True)) < 1e-6

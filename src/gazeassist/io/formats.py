@@ -333,7 +333,7 @@ def summarize(rec: Recording, *, gap_s: float = 0.1, min_confidence: float = 0.6
     lost_fraction, n_gaps, longest_gap_s, gap_time_s``, the camera, counts of fixations,
     blinks, joystick and robot rows, and, when the gaze carries ``gaze_point_3d``,
     ``projection_residual_median_px`` / ``_max_px`` (gaze pixels vs the 3-D gaze point
-    projected through the camera).
+    projected through the camera, as Pupil projects it, behind-camera points included).
     """
     out: dict = {"format": rec.format, "source": str(rec.source)}
     g = rec.gaze
@@ -357,8 +357,9 @@ def summarize(rec: Recording, *, gap_s: float = 0.1, min_confidence: float = 0.6
             gap_time_s=float(gaps.sum()),
         )
         if rec.camera is not None and all(f"gaze_point_3d_{a}_mm" in g.extra for a in "xyz"):
-            p3 = np.column_stack([np.asarray(g.extra[f"gaze_point_3d_{a}_mm"], dtype=float) for a in "xyz"])
-            res = np.linalg.norm(rec.camera.rays_to_pixels(p3) - g.xy_px, axis=1)
+            from gazeassist.io.pupil_export import projection_residual_px
+
+            res = projection_residual_px(g, rec.camera, project_behind=True)
             res = res[np.isfinite(res)]
             if len(res):
                 out["projection_residual_median_px"] = float(np.median(res))

@@ -332,17 +332,20 @@ def read_export_info(path: str | Path) -> dict[str, str]:
     return {str(k).strip(): str(v).strip() for k, v in zip(df.iloc[:, 0], df.iloc[:, 1])}
 
 
-def projection_residual_px(gaze: GazeSamples, camera: CameraModel) -> np.ndarray:
+def projection_residual_px(gaze: GazeSamples, camera: CameraModel, *, project_behind: bool = False) -> np.ndarray:
     """Distance between each gaze pixel and its ``gaze_point_3d`` projected through ``camera``.
 
     Parameters
     ----------
     gaze: gaze with extras ``gaze_point_3d_{x,y,z}_mm`` (as read from a Pupil export).
     camera: the world-camera model.
+    project_behind: also project points behind the camera (z <= 0) the way Pupil's mappers
+        do (OpenCV's ``projectPoints`` divides by the negative depth, mirroring the point);
+        by default such points give NaN, as :meth:`CameraModel.rays_to_pixels` does.
 
     Returns
     -------
-    (n,) pixels; NaN where the 3-D point is missing or behind the camera. Near zero
+    (n,) pixels; NaN where the 3-D point is missing (or behind the camera). Near zero
     everywhere when ``camera`` is the model Pupil mapped the gaze with.
     """
     cols = [f"gaze_point_3d_{a}_mm" for a in "xyz"]
@@ -350,4 +353,15 @@ def projection_residual_px(gaze: GazeSamples, camera: CameraModel) -> np.ndarray
         raise GazeassistError("gaze has no gaze_point_3d columns to project", column=cols[0])
     p3 = np.column_stack([np.asarray(gaze.extra[c], dtype=float) for c in cols])
     proj = camera.rays_to_pixels(p3)
+    behind = np.all(np.isfinite(p3), axis=1) & (p3[:, 2] <= 0) & (p3[:, 2] != 0)
+    if project_behind and behind.any():
+        import cv2
+
+        pts = np.ascontiguousarray(p3[behind].reshape(-1, 1, 3))
+        zero = np.zeros(3)
+        if camera.model == "fisheye":
+            px, _ = cv2.fisheye.projectPoints(pts, zero, zero, camera.K, camera.dist)
+        else:
+            px, _ = cv2.projectPoints(pts, zero, zero, camera.K, camera.dist)
+        proj[behind] = np.asarray(px).reshape(-1, 2)
     return np.linalg.norm(proj - gaze.xy_px, axis=1)

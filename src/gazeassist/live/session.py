@@ -307,6 +307,7 @@ class LiveSession:
             self._joystick_step()
             self._release(math.inf)
             self._emit(self.pipeline.flush(), time.time())
+            self._disconnect("session closed")
             self.log.event("closed", **asdict(self.stats))
         finally:
             self._disconnect("session closed")
