@@ -328,3 +328,32 @@ def test_look_at_rotation_keeps_the_image_upright():
     np.testing.assert_allclose(R.apply([0, 0, 1]), np.array([0, 1, -0.5]) / np.linalg.norm([0, 1, -0.5]))
     assert abs(R.apply([1, 0, 0])[2]) < 1e-12  # x (right) stays horizontal
     assert R.apply([0, 1, 0])[2] < 0  # y points down
+
+
+def test_fork_down_onto_the_plate_hits_the_plate(world, default_scenario):
+    above = default_scenario.plate_center_m + [0.0, 0.0, 0.06]
+    q, ok = mico.solve_ik(above, default_scenario.goal_rotation(), world.q_rad)
+    assert ok
+    world.set_q(q)
+    infos = [world.step(np.array([0, 0, -0.05, 0, 0, 0]), 0.01) for _ in range(150)]
+    hits = [i for i in infos if i.collision]
+    assert hits and hits[0].contact_with == ("plate",)
+    assert hits[0].stuck_joint == "end_effector"
+    # The tines stop on the plate's top (z = plate height), within a step.
+    assert world.tool_pose()[0][2] == pytest.approx(default_scenario.plate_height_m, abs=2e-3)
+
+
+def test_moving_out_of_a_contact_is_allowed(world):
+    # Put the arm slightly into the table, then lift: not a collision; pushing deeper is.
+    for _ in range(200):
+        if world.step(np.array([0, 0, -0.2, 0, 0, 0]), 0.01).collision:
+            break
+    q_touch = world.q_rad
+    J = world.jacobian()
+    q_in = q_touch + np.linalg.solve(J, np.array([0, 0, -0.003, 0, 0, 0]))
+    world.set_q(q_in)
+    assert world._contacts()[0]
+    assert world.step(np.array([0, 0, -0.05, 0, 0, 0]), 0.01).collision
+    np.testing.assert_allclose(world.q_rad, q_in)  # blocked: the step was not taken
+    info = world.step(np.array([0, 0, 0.05, 0, 0, 0]), 0.01)
+    assert not info.collision and not info.stuck

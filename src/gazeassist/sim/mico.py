@@ -265,7 +265,10 @@ def build_mjcf(scene: SceneGeometry, *, self_collision_excludes: tuple[tuple[int
     fork_dir = (tip_pos - hc) / np.linalg.norm(tip_pos - hc)
     hand += _capsule("hand", hc - 0.03 * hand_axis, hc + 0.03 * hand_axis, 0.040, f'{_ARM_CLASS} rgba="0.3 0.3 0.35 1"')
     hand += _capsule("fork", hc + 0.045 * fork_dir, tip_pos - 0.01 * fork_dir, 0.006, f'{_ARM_CLASS} rgba="0.8 0.8 0.85 1"')
-    hand += _capsule("tines", tip_pos - 0.01 * fork_dir, tip_pos, 0.004, f'{_ARM_CLASS} rgba="0.8 0.8 0.85 1"')
+    # The tines' capsule ends one radius short of the tip, so its surface ends at the tip.
+    hand += _capsule(
+        "tines", tip_pos - 0.01 * fork_dir, tip_pos - 0.004 * fork_dir, 0.004, f'{_ARM_CLASS} rgba="0.8 0.8 0.85 1"'
+    )
     arm = "".join(bodies_open) + hand + "</body>" * N_JOINTS
 
     tx, ty, tz = scene.table_size_m

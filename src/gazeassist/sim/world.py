@@ -172,6 +172,7 @@ class EatingWorld:
         self.data.qvel[:] = 0.0
         self._update_kinematics()
         self._last_qdot = np.zeros(6)
+        self._depth = self._contacts()[2]  # penetration of the current configuration, m
 
     @property
     def seed(self) -> int:
@@ -208,6 +209,7 @@ class EatingWorld:
         """Put the arm in a configuration (tests, scenario setup). Time is unchanged."""
         self.data.qpos[:6] = np.asarray(q_rad, dtype=np.float64)
         self._update_kinematics()
+        self._depth = self._contacts()[2]
 
     @property
     def morsel_positions_m(self) -> np.ndarray:
@@ -281,7 +283,7 @@ class EatingWorld:
         commanded = command > _MIN_COMMAND
         limited = tuple(mico.JOINT_NAMES[k] for k in res.limited_joints)
 
-        _, _, depth0, _ = self._contacts() if self._in_contact_before else (False, (), 0.0, set())
+        depth0 = self._depth
         q1 = q0 + res.qdot_rad_s * dt_s
         lo, hi = mico.JOINT_LIMITS_RAD[:, 0], mico.JOINT_LIMITS_RAD[:, 1]
         q1 = np.clip(q1, lo, hi)
@@ -297,7 +299,7 @@ class EatingWorld:
         else:
             self._last_qdot = res.qdot_rad_s
             progress = res.direction_progress if commanded else float("nan")
-        self._in_contact_before = hit and not collision
+            self._depth = depth1
         self.time_s += dt_s
 
         stuck = bool(commanded and (collision or progress < _STUCK_PROGRESS))
@@ -319,8 +321,6 @@ class EatingWorld:
             joint_limited=limited,
             progress=progress,
         )
-
-    _in_contact_before = False
 
     @staticmethod
     def _singular_joint(q: np.ndarray, eps_rad: float = 1e-3) -> int:
