@@ -113,3 +113,37 @@ def test_velocity_vectorised_matches_single_and_nan_for_invisible():
     for t in range(6):
         np.testing.assert_allclose(batch[t], velocity_distance(g0[t], g1[t], k0[t], k1[t]), equal_nan=True)
     assert np.all(np.isnan(batch[2, :, 3])) and np.all(np.isfinite(batch[2, :, :3]))
+
+
+def test_velocity_closed_form_equals_explicit_scipy_rotations():
+    # The feature avoids building the n² keypoint rotations; check it against doing so.
+    rng = np.random.default_rng(7)
+    def rays(shape):
+        r = rng.normal(size=shape + (3,)) * 0.5
+        r[..., 2] = 1.0
+        return r / np.linalg.norm(r, axis=-1, keepdims=True)
+    m, n = 20, 5
+    g0, g1, k0, k1 = rays((m,)), rays((m,)), rays((m, n)), rays((m, n))
+    fast = velocity_distance(g0, g1, k0, k1)
+    q_f = rotation_between(g0, g1).as_quat()
+    for t in range(m):
+        for i in range(n):
+            for j in range(n):
+                q_k = rotation_between(k0[t, i], k1[t, j]).as_quat()[0]
+                assert fast[t, i, j] == pytest.approx(rotation_distance(q_f[t], q_k), abs=1e-12)
+
+
+def test_minimal_rotation_quat_matches_scipy():
+    from gazeassist.labeling.features import minimal_rotation_quat
+
+    a = np.stack([ray(0), ray(10, 5), ray(-30, 20), ray(3)])
+    b = np.stack([ray(20), ray(10, 5), ray(40, -10), ray(3.0000001)])
+    q = minimal_rotation_quat(a, b)
+    ref = rotation_between(a, b).as_quat()
+    np.testing.assert_allclose(np.abs(np.sum(q * ref, axis=1)), 1.0, atol=1e-12)  # same rotation
+    np.testing.assert_allclose(Rotation.from_quat(q).apply(a), b, atol=1e-12)
+    # The single-pair path (streaming) is the same formula.
+    for i in range(len(a)):
+        np.testing.assert_allclose(minimal_rotation_quat(a[i], b[i]), q[i], atol=1e-15)
+    # NaN rays (a fixation without gaze) give NaN, not an exception.
+    assert np.all(np.isnan(minimal_rotation_quat(np.full(3, np.nan), b[0])))

@@ -253,7 +253,7 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
     step()
     rows = [
         {"stage": "position features (rays + 1 - cos): baseline", "seconds": t_pos},
-        {"stage": "velocity features (scipy Rotation, n^2 per fixation)", "seconds": t_vel},
+        {"stage": "velocity features (n^2 keypoint rotations per fixation)", "seconds": t_vel},
         {"stage": "Viterbi path", "seconds": t_vit},
         {"stage": "forward-backward marginals", "seconds": t_fb},
         {"stage": "Viterbi + marginals", "seconds": t_vit + t_fb},

@@ -13,19 +13,19 @@ For fixation t and keypoint i (seed Sec. 4.3 / Appendix A, with DESIGN.md pitfal
   the position feature, so that gamma weighs commensurate quantities.
 
 All functions broadcast over leading dimensions; batch labeling and the streaming labeler
-call the same ones. Rotations are built with :class:`scipy.spatial.transform.Rotation`
-(quaternions in scipy's (x, y, z, w) order).
+call the same ones. Quaternions are in scipy's (x, y, z, w) order. The velocity feature
+uses the closed-form quaternion of the minimal rotation between two rays
+(:func:`minimal_rotation_quat`) and never builds the n² keypoint rotations as objects;
+:func:`rotation_between` (:class:`scipy.spatial.transform.Rotation`, vectorised) is the
+reference it is tested against and what the offset decoder uses.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-#: Fixations per block when building velocity features, bounding the memory of the
-#: (block, n, n, 4) quaternion arrays.
-_VELOCITY_BLOCK = 8192
-
 
 def position_distance(gaze_ray: np.ndarray, keypoint_rays: np.ndarray) -> np.ndarray:
     """Position feature 1 − cos θ between unit rays (a distance, not the seed's |cos θ|).
@@ -89,6 +89,40 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> Rotation:
     return Rotation.from_rotvec(rotvec)
 
 
+def minimal_rotation_quat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) of the minimal rotations taking unit rays a onto unit rays b.
+
+    Closed form q = (a × b, 1 + a·b) / √(2(1 + a·b)), equal (up to sign) to
+    ``rotation_between(a, b).as_quat()`` (tested); used where building scipy Rotation
+    objects would dominate the cost (one fixation at a time in the streaming labeler).
+    Antiparallel pairs (never two rays in front of a camera) give NaN.
+
+    Parameters
+    ----------
+    a, b: (..., 3) unit rays.
+
+    Returns
+    -------
+    (..., 4) unit quaternions, scipy's (x, y, z, w) order.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.ndim == 1 and b.ndim == 1:
+        # One pair (the streaming labeler's δf): the same formula on Python floats, which
+        # skips a dozen tiny-array numpy calls.
+        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        one_c = 1.0 + ax * bx + ay * by + az * bz
+        k = 1.0 / math.sqrt(2.0 * one_c) if one_c > 0 else math.nan
+        return np.array([(ay * bz - az * by) * k, (az * bx - ax * bz) * k, (ax * by - ay * bx) * k, one_c * k])
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    one_c = 1.0 + ax * bx + ay * by + az * bz
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k = 1.0 / np.sqrt(2.0 * one_c)
+        return np.stack([(ay * bz - az * by) * k, (az * bx - ax * bz) * k, (ax * by - ay * bx) * k, one_c * k], axis=-1)
+
+
 def rotation_distance(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """d_v(p, q) = 1 − (p·q)² between unit quaternions (sign-invariant).
 
@@ -129,66 +163,36 @@ def velocity_distance(
 
     Returns
     -------
-    (m, n, n) or (n, n): ``[.., i, j]`` compares the gaze rotation with the rotation from
-    keypoint i at t−1 to keypoint j at t. Dimensionless, in [0, 1].
+    (m, n, n) or (n, n): ``[.., i, j]`` compares the gaze rotation δf (fixation t−1 to t)
+    with the minimal rotation δk(i, j) taking keypoint i's ray at t−1 to keypoint j's ray
+    at t. Dimensionless, in [0, 1].
+
+    Notes
+    -----
+    Rotations are minimal rotations between rays, whose quaternion has the closed form
+    q = (a × b, 1 + a·b) / √(2(1 + a·b)) (:func:`minimal_rotation_quat`). δf is built that
+    way and the n² keypoint rotations are never materialised: with δf = (u, w)
+
+        δf·q(i, j) = [a_i·(b_j × u) + w (1 + a_i·b_j)] / √(2(1 + a_i·b_j)),
+
+    two (n, n) matrix products per transition. This equals
+    ``rotation_distance(δf, rotation_between(a_i, b_j).as_quat())`` with scipy Rotation
+    objects (tested to 1e-12) at a fraction of the cost, which the streaming labeler's
+    latency needs.
     """
     g0 = np.asarray(prev_gaze_ray, dtype=np.float64)
-    single = g0.ndim == 1
-    g0 = np.atleast_2d(g0)
-    g1 = np.atleast_2d(np.asarray(gaze_ray, dtype=np.float64))
-    k0 = np.asarray(prev_keypoint_rays, dtype=np.float64)
-    k1 = np.asarray(keypoint_rays, dtype=np.float64)
-    if single:
-        k0, k1 = k0[None], k1[None]
-    m, n = k1.shape[0], k1.shape[1]
-    out = np.full((m, n, n), np.nan)
-    for lo in range(0, m, _VELOCITY_BLOCK):
-        hi = min(m, lo + _VELOCITY_BLOCK)
-        out[lo:hi] = _velocity_block(g0[lo:hi], g1[lo:hi], k0[lo:hi], k1[lo:hi])
-    return out[0] if single else out
-
-
-def velocity_distance_one(prev_gaze_ray: np.ndarray, gaze_ray: np.ndarray, prev_keypoint_rays: np.ndarray, keypoint_rays: np.ndarray) -> np.ndarray:
-    """:func:`velocity_distance` for a single transition, with one Rotation call (streaming).
-
-    Same math (:func:`rotation_between`, :func:`rotation_distance`), same result;
-    ``(n, 3)`` keypoint rays with NaN rows for invisible keypoints; returns (n, n).
-    """
-    k0 = np.asarray(prev_keypoint_rays, dtype=np.float64)
-    k1 = np.asarray(keypoint_rays, dtype=np.float64)
-    n = len(k1)
-    if not (np.isfinite(prev_gaze_ray[0]) and np.isfinite(gaze_ray[0])):
-        return np.full((n, n), np.nan)
-    # Every (i, j) pair plus the gaze pair in one Rotation; NaN rays (invisible keypoints)
-    # give NaN quaternions and so NaN features, as in the batch path.
-    a = np.empty((n * n + 1, 3))
-    b = np.empty((n * n + 1, 3))
-    a[0], b[0] = prev_gaze_ray, gaze_ray
-    a[1:] = np.repeat(k0, n, axis=0)
-    b[1:] = np.tile(k1, (n, 1))
-    bad = ~(np.isfinite(a[:, 0]) & np.isfinite(b[:, 0]))
-    if bad.any():
-        a[bad] = b[bad] = (0.0, 0.0, 1.0)
-    q = rotation_between(a, b).as_quat()
-    out = rotation_distance(q[0], q[1:])
-    out[bad[1:]] = np.nan
-    return out.reshape(n, n)
-
-
-def _velocity_block(g0: np.ndarray, g1: np.ndarray, k0: np.ndarray, k1: np.ndarray) -> np.ndarray:
-    m, n = k1.shape[0], k1.shape[1]
-    out = np.full((m, n, n), np.nan)
-    gaze_ok = np.all(np.isfinite(g0), axis=1) & np.all(np.isfinite(g1), axis=1)
-    if not gaze_ok.any():
-        return out
-    q_gaze = np.full((m, 4), np.nan)
-    q_gaze[gaze_ok] = rotation_between(g0[gaze_ok], g1[gaze_ok]).as_quat()
-    # All (i at t−1) x (j at t) pairs in one vectorised Rotation.
-    a = np.broadcast_to(k0[:, :, None, :], (m, n, n, 3))
-    b = np.broadcast_to(k1[:, None, :, :], (m, n, n, 3))
-    ok = np.all(np.isfinite(a), axis=-1) & np.all(np.isfinite(b), axis=-1) & gaze_ok[:, None, None]
-    if ok.any():
-        q_kp = rotation_between(a[ok], b[ok]).as_quat()
-        qg = np.broadcast_to(q_gaze[:, None, None, :], (m, n, n, 4))[ok]
-        out[ok] = rotation_distance(qg, q_kp)
-    return out
+    g1 = np.asarray(gaze_ray, dtype=np.float64)
+    a = np.asarray(prev_keypoint_rays, dtype=np.float64)
+    b = np.asarray(keypoint_rays, dtype=np.float64)
+    q = minimal_rotation_quat(g0, g1)  # δf, NaN when a gaze ray is missing
+    u = q[..., None, :3]  # (..., 1, 3)
+    w = q[..., 3, None, None]  # (..., 1, 1)
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    b_cross_u = np.stack([by * uz - bz * uy, bz * ux - bx * uz, bx * uy - by * ux], axis=-1)
+    c = np.einsum("...ik,...jk->...ij", a, b)
+    triple = np.einsum("...ik,...jk->...ij", a, b_cross_u)
+    # 1 + a·b > 0 for any two rays in front of a camera; the clip guards the 180° case.
+    one_c = np.maximum(1.0 + c, 1e-300)
+    dot = (triple + w * one_c) / np.sqrt(2.0 * one_c)
+    return np.clip((1.0 - dot) * (1.0 + dot), 0.0, 1.0)

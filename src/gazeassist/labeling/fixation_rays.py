@@ -19,6 +19,9 @@ from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples, KeypointTracks
 from gazeassist.labeling.features import position_distance, velocity_distance
 
+#: Transitions per block when building velocity features.
+_VELOCITY_BLOCK = 8192
+
 
 @dataclass(frozen=True)
 class FixationRays:
@@ -98,9 +101,11 @@ def velocity_features(rays: FixationRays) -> np.ndarray:
     m, n = rays.keypoint_ray.shape[:2]
     v = np.zeros((m, n, n))
     idx = np.flatnonzero(rays.link)
-    if idx.size:
-        vv = velocity_distance(rays.gaze_ray[idx - 1], rays.gaze_ray[idx], rays.keypoint_ray[idx - 1], rays.keypoint_ray[idx])
-        v[idx] = np.where(np.isfinite(vv), vv, 0.0)
+    # Blocks bound the (block, n, n) temporaries on long recordings.
+    for lo in range(0, idx.size, _VELOCITY_BLOCK):
+        t = idx[lo : lo + _VELOCITY_BLOCK]
+        vv = velocity_distance(rays.gaze_ray[t - 1], rays.gaze_ray[t], rays.keypoint_ray[t - 1], rays.keypoint_ray[t])
+        v[t] = np.where(np.isfinite(vv), vv, 0.0)
     return v
 
 

@@ -38,7 +38,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
 from gazeassist.labeling.decoding import costs, forward_step, initial_alpha, transfer_matrices, viterbi_step
-from gazeassist.labeling.features import position_distance, velocity_distance_one
+from gazeassist.labeling.features import position_distance, velocity_distance
 from gazeassist.labeling.fixation_rays import _check_duplicates, _gaze_index_shortcut, _grouped_tracks
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_positive
 
@@ -203,7 +203,7 @@ class StreamingLabeler:
         if linked and self.max_gap_s is not None:
             linked = (record.start_s - prev[0]) <= self.max_gap_s
         if linked:
-            v = velocity_distance_one(prev[1], g, prev[2], kp)
+            v = velocity_distance(prev[1], g, prev[2], kp)
             velocity = np.where(np.isfinite(v), v, 0.0)[None]
         else:
             velocity = self._zero[None]
