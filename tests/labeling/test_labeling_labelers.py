@@ -205,3 +205,10 @@ def test_fixations_outside_gaze_range_warn_and_use_their_own_position():
     with pytest.warns(DataWarning, match="1 of 3 fixations have no gaze samples \\(1 lie outside the gaze time range"):
         out = label_fixations(fx2, early, kp, cam)
     assert out.extra["label"].tolist() == ["a", "b", "a"]
+
+
+@pytest.mark.parametrize("method", ["viterbi", "offset", "sequential", "position"])
+def test_no_fixations_gives_an_empty_labeled_table(method, synth_clean):
+    d = synth_clean
+    out = label_fixations(Fixations.empty(), d.gaze, d.keypoints, d.camera, method=method)
+    assert len(out) == 0 and {"label", "p_kp0"} <= set(out.extra)
