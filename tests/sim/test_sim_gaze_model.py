@@ -75,6 +75,8 @@ def test_planning_glance_rate_and_shape():
         model, _ = run(params, seed, 1.6, planning_s=1.5)
         fx = model.fixations
         seq = [f.target in TOOL_TARGETS for f in fx]
+        goal_before_moving = any(f.target == "morsel_0" for f in fx if f.start_s < 1.5)
+        assert goal_before_moving == model.planning_glance
         if model.planning_glance:
             hits += 1
             # tool -> goal -> tool, and the return to the tool happens while still

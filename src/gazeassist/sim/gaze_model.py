@@ -298,6 +298,9 @@ class GazeModel:
         options: list[tuple[str, str, float]] = []
         if ctx.phase == "moving":
             goal_w = p.goal_weight_rotation if ctx.mode == 2 else p.goal_weight_translation
+        elif ctx.phase == "planning" and not self.planning_glance:
+            # a trial without a planning glance: the goal is not looked at before moving
+            goal_w = 0.0
         else:
             goal_w = p.goal_weight_still
         options.append((ctx.goal, "goal_check", goal_w))
