@@ -108,3 +108,12 @@ def test_start_pose_in_contact_is_rejected_by_the_world(tmp_path):
     with pytest.raises(GazeassistError, match="start pose touches") as exc:
         EatingWorld(sc)
     assert exc.value.column == "robot.start_q_deg"
+
+
+def test_scenario_arrays_are_read_only():
+    sc = load_scenario()
+    with pytest.raises(ValueError):
+        sc.morsel_nominal_m[0, 0] = 1.0
+    w = EatingWorld(sc, seed=0)
+    w.reset(seed=5)
+    np.testing.assert_array_equal(sc.morsel_nominal_m, load_scenario().morsel_nominal_m)

@@ -72,7 +72,7 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
     """One eating-task scene (base frame, metres; angles as named).
 
@@ -128,6 +128,15 @@ class Scenario:
     camera_height_px: int
     camera_K: np.ndarray
     camera_dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+
+    def __post_init__(self) -> None:
+        # Frozen means frozen: the arrays are read-only views, so a world cannot change the
+        # scenario another world shares.
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+                value.flags.writeable = False
+                object.__setattr__(self, name, value)
 
     @property
     def has_obstacle(self) -> bool:
