@@ -101,3 +101,21 @@ def test_convert_harmonic_fills_orientation_from_fk_when_positions_agree(tmp_pat
     run2 = write_harmonic(tmp_path / "h2", consistent=False)
     res = runner.invoke(app, ["convert", str(run2), "-o", str(tmp_path / "out2")])
     assert res.exit_code == 0 and "left empty" in res.output
+
+
+def test_convert_all_walks_a_dataset_and_reports_failures(tmp_path):
+    root = tmp_path / "harmonic"
+    write_harmonic(root)  # p100/run/000
+    run2 = write_harmonic(tmp_path / "tmp2")
+    target = root / "p101" / "run" / "003"
+    target.parent.mkdir(parents=True)
+    run2.rename(target)
+    (target / "text_data" / "joint_positions.csv").write_text("timestamp,mico_joint_1_pos\n0,1\n")  # broken
+    write_neon(root / "extra" / "neon")
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["convert", str(root), "-o", str(out), "--all"])
+    assert res.exit_code == 0, res.output
+    assert "converted 2 of 3 recordings" in res.output and "failed p101" in res.output and "mico_joint_2_pos" in res.output
+    assert (out / "p100" / "run" / "000" / "robot.csv").is_file()
+    assert (out / "p100" / "run" / "000" / "warnings.txt").read_text().strip()
+    assert (out / "extra" / "neon" / "gaze.csv").is_file()

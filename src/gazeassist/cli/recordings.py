@@ -93,8 +93,12 @@ def convert_command(
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file to use instead of the recording's."),
     table_format: str = typer.Option("csv", "--as", help="Table files as 'csv' or 'parquet'."),
     robot_fk: bool = typer.Option(True, "--robot-fk/--no-robot-fk", help="Fill a missing robot orientation (HARMONIC) from the Mico forward kinematics when the FK tip positions match the recorded ones."),
+    all_recordings: bool = typer.Option(False, "--all", help="SRC is a folder of recordings (e.g. a HARMONIC copy): convert each into OUT/<its relative path>."),
 ) -> None:
     """Convert a recording to canonical files (gaze, fixations, camera.json, joystick, robot ...)."""
+    if all_recordings:
+        _convert_all(src, out, format, camera, table_format, robot_fk)
+        return
     rec = _read(src, format, camera)
     if robot_fk:
         rec, note = _robot_orientation_from_fk(rec)
@@ -104,3 +108,38 @@ def convert_command(
     console.print(f"{rec.format}: wrote {len(written)} files to {out}")
     for name, path in written.items():
         console.print(f"  {name}: {path.name}")
+
+
+def _convert_all(src: Path, out: Path, fmt, camera, table_format: str, robot_fk: bool) -> None:
+    import warnings
+
+    from rich.progress import Progress
+
+    from gazeassist.base.errors import DataWarning, GazeassistError
+    from gazeassist.cli._app import err_console
+    from gazeassist.io.formats import find_recordings
+
+    found = [(p, f) for p, f in find_recordings(src) if fmt is None or f == fmt]
+    if not found:
+        raise GazeassistError("no recordings found under this folder", file=src)
+    failed, n_warn = [], 0
+    with Progress(console=err_console, transient=True) as progress:
+        task = progress.add_task("convert", total=len(found))
+        for path, f in found:
+            rel = path.relative_to(src)
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", DataWarning)
+                    rec = _read(path, f, camera)
+                    if robot_fk:
+                        rec, _ = _robot_orientation_from_fk(rec)
+                    convert(rec, out / rel, table_format=table_format)
+                n_warn += sum(issubclass(w.category, DataWarning) for w in caught)
+                if caught:
+                    (out / rel / "warnings.txt").write_text("\n".join(str(w.message) for w in caught) + "\n")
+            except GazeassistError as exc:
+                failed.append((rel, str(exc)))
+            progress.update(task, advance=1)
+    console.print(f"converted {len(found) - len(failed)} of {len(found)} recordings to {out} ({n_warn} data warnings, in each folder's warnings.txt)")
+    for rel, msg in failed:
+        console.print(f"  failed {rel}: {msg}", highlight=False, markup=False)

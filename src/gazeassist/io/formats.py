@@ -306,6 +306,32 @@ def detect_format(path: str | Path) -> str:
     )
 
 
+def find_recordings(root: str | Path, *, max_depth: int = 6) -> list[tuple[Path, str]]:
+    """Every recording folder under ``root`` (e.g. all HARMONIC runs of a dataset copy).
+
+    A folder that is a recording is listed with its format and not searched further;
+    hidden folders are skipped. Sorted by path.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise GazeassistError("not a folder", file=root)
+    found: list[tuple[Path, str]] = []
+
+    def walk(d: Path, depth: int) -> None:
+        try:
+            found.append((d, detect_format(d)))
+            return
+        except GazeassistError:
+            pass
+        if depth >= max_depth:
+            return
+        for sub in sorted(p for p in d.iterdir() if p.is_dir() and not p.name.startswith(".")):
+            walk(sub, depth + 1)
+
+    walk(root, 0)
+    return found
+
+
 def read_recording(path: str | Path, *, format: str | None = None, camera: CameraModel | None = None) -> Recording:
     """Read any supported recording; the format is detected unless given."""
     path = Path(path)
