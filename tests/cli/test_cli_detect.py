@@ -63,7 +63,7 @@ def test_detect_writes_fixations_and_per_sample_events(files, method):
     events = read_events(ev)
     assert len(events) == len(gaze)
     np.testing.assert_allclose(events.timestamp_s, gaze.timestamp_s)
-    assert set(events.event) <= {"fixation", "saccade", "noise"}
+    assert set(events.event) <= {"fixation", "saccade", "noise", "pso"}
     assert abs(len(fix) - len(truth.fixation_start_s)) <= 4
     for col in ("fixation_id", "duration_s", "n_samples", "start_index", "end_index"):
         assert col in fix.extra

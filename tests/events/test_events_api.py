@@ -28,7 +28,7 @@ def test_result_contract(gaze120, camera):
     np.testing.assert_array_equal(gaze.timestamp_s[e - 1], f.end_s)
     assert len(res.events) == len(gaze)
     np.testing.assert_array_equal(res.events.timestamp_s, gaze.timestamp_s)
-    assert set(res.events.event) <= {"fixation", "saccade", "noise"}
+    assert set(res.events.event) <= {"fixation", "saccade", "noise", "pso"}
     # Every fixation's own samples are fixation or noise.
     for a, b in zip(s, e):
         assert set(res.events.event[a:b]) <= {"fixation", "noise"}

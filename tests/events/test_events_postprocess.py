@@ -184,3 +184,29 @@ def test_batch_equals_streaming_and_intervals_are_ordered(spec, period, min_d, m
     # Lost samples are never turned into fixation or saccade.
     assert (ev[labels == NOISE] == NOISE).all()
     assert np.isfinite(fb.x_px).all()
+
+
+def test_pso_tail_is_split_off_a_saccade():
+    from gazeassist.events.postprocess import PSO, label_pso
+
+    ev = np.array([FIX] * 3 + [SAC] * 8 + [FIX] * 3, dtype=np.int8)
+    v = np.array([5, 5, 5, 100, 300, 200, 50, 20, 60, 40, 30, 5, 5, 5], dtype=float)
+    out = label_pso(ev, v, 0.3)
+    # Peak 300; the first rise after falling below 90 deg/s is 20 -> 60: the tail from 60 on is PSO.
+    np.testing.assert_array_equal(out[3:11], [SAC, SAC, SAC, SAC, SAC, PSO, PSO, PSO])
+    np.testing.assert_array_equal(out[:3], ev[:3])
+    # A saccade whose velocity only falls has no PSO.
+    v2 = np.array([5, 5, 5, 100, 300, 200, 100, 80, 60, 40, 30, 5, 5, 5], dtype=float)
+    np.testing.assert_array_equal(label_pso(ev, v2, 0.3), ev)
+
+
+def test_pso_labels_do_not_change_fixations(gaze500, camera):
+    from gazeassist.events import detect_fixations
+
+    gaze, _ = gaze500
+    a = detect_fixations(gaze, camera, method="ibmm")
+    b = detect_fixations(gaze, camera, method="ibmm", pso_velocity_fraction=None)
+    np.testing.assert_array_equal(a.fixations.start_s, b.fixations.start_s)
+    assert "pso" not in set(b.events.event)
+    changed = a.events.event != b.events.event
+    assert set(a.events.event[changed]) <= {"pso"} and set(b.events.event[changed]) <= {"saccade"}

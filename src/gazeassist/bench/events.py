@@ -10,6 +10,9 @@ Streaming: per-push latency of :class:`gazeassist.events.StreamingDetector` over
 samples, beside the same loop calling a function that does nothing (the cost of the loop
 and the clock themselves).
 
+A second, tuned numpy baseline (in place, chord angle) is printed too: it is the stricter
+yardstick, since the plain pass spends time in ``np.cross`` and temporaries.
+
 Times are the best of ``repeats`` runs (batch) so other load on the machine inflates them
 less; ratios, not absolute times, are the result.
 """
@@ -46,6 +49,28 @@ def numpy_baseline(x_px: np.ndarray, y_px: np.ndarray, timestamp_s: np.ndarray, 
     a, b = r[:-1], r[1:]
     c = np.cross(a, b)
     return np.degrees(np.arctan2(np.linalg.norm(c, axis=1), np.einsum("ij,ij->i", a, b))) / np.diff(timestamp_s)
+
+
+def tuned_baseline(x_px: np.ndarray, y_px: np.ndarray, timestamp_s: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """The same velocity as :func:`numpy_baseline`, written for speed (in-place, chord angle).
+
+    A stricter yardstick than the plain pass: what a careful numpy author gets for the
+    velocity alone.
+    """
+    r = np.empty((len(x_px), 3))
+    np.subtract(x_px, camera.K[0, 2], out=r[:, 0])
+    r[:, 0] /= camera.fx
+    np.subtract(y_px, camera.K[1, 2], out=r[:, 1])
+    r[:, 1] /= camera.fy
+    r[:, 2] = 1.0
+    r /= np.sqrt(np.einsum("ij,ij->i", r, r))[:, None]
+    d = r[1:] - r[:-1]
+    a = np.sqrt(np.einsum("ij,ij->i", d, d))
+    a *= 0.5
+    np.arcsin(a, out=a)
+    a *= 2.0 * 180.0 / np.pi
+    a /= np.diff(timestamp_s)
+    return a
 
 
 def _best_of(fn, repeats: int) -> tuple[float, object]:
@@ -85,8 +110,10 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
         x, y, t = gaze.x_px, gaze.y_px, gaze.timestamp_s
         progress.update(task, description="numpy baseline")
         base_s, _ = _best_of(lambda: numpy_baseline(x, y, t, CAMERA), repeats)
+        tuned_s, _ = _best_of(lambda: tuned_baseline(x, y, t, CAMERA), repeats)
         progress.advance(task)
         results["batch"]["baseline"] = {"seconds": base_s}
+        results["batch"]["tuned_baseline"] = {"seconds": tuned_s}
         for m in methods:
             progress.update(task, description=f"batch {m}")
             with warnings.catch_warnings():
@@ -141,9 +168,10 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
         }
 
     table = Table(title=f"Batch detection, {n_batch:,} samples of synthetic {RATE_HZ:.0f} Hz gaze ({hours:g} h), best of {repeats}")
-    for col in ("run", "seconds", "M samples/s", "x baseline", "target", "fixations"):
+    for col in ("run", "seconds", "M samples/s", "x baseline", "x tuned", "target", "fixations"):
         table.add_column(col, justify="right" if col != "run" else "left")
-    table.add_row("numpy baseline (pixels -> rays -> velocity)", f"{base_s:.3f}", f"{n_batch / base_s / 1e6:.2f}", "1.00", "", "")
+    table.add_row("numpy baseline (pixels -> rays -> velocity)", f"{base_s:.3f}", f"{n_batch / base_s / 1e6:.2f}", "1.00", f"{base_s / tuned_s:.2f}", "", "")
+    table.add_row("tuned numpy baseline (same, in place, chord angle)", f"{tuned_s:.3f}", f"{n_batch / tuned_s / 1e6:.2f}", f"{tuned_s / base_s:.2f}", "1.00", "", "")
     names = {"ivt": "I-VT (fit + predict + fixations + events)", "ibmm": "I-BMM (fit + predict + fixations + events)", "idt": "I-DT (fit + predict + fixations + events)"}
     for m in methods:
         r = results["batch"][m]
@@ -151,7 +179,8 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
         r["ratio"] = ratio
         target = TARGET_RATIO.get(m)
         tcell = "" if target is None else (f"[green]<= {target:g}x met[/green]" if ratio <= target else f"[red]<= {target:g}x missed[/red]")
-        table.add_row(names[m], f"{r['seconds']:.3f}", f"{n_batch / r['seconds'] / 1e6:.2f}", f"{ratio:.2f}", tcell, f"{r['n_fixations']:,}")
+        r["ratio_tuned"] = r["seconds"] / tuned_s
+        table.add_row(names[m], f"{r['seconds']:.3f}", f"{n_batch / r['seconds'] / 1e6:.2f}", f"{ratio:.2f}", f"{r['ratio_tuned']:.2f}", tcell, f"{r['n_fixations']:,}")
     console.print(table)
 
     st = Table(title=f"Streaming: latency per push over {pushes:,} pushes (120 Hz gaze, detector fitted on 5 min)")

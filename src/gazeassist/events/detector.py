@@ -54,7 +54,9 @@ class DetectionResult:
         ``n_samples`` (rows spanned, int), ``start_index`` and ``end_index`` (int, rows of
         the input gaze, end exclusive).
     events : SampleEvents
-        One row per input gaze row, same order: ``fixation``, ``saccade`` or ``noise``.
+        One row per input gaze row, same order: ``fixation``, ``saccade`` or ``noise``;
+        velocity detectors also label post-saccadic oscillations ``pso`` (DESIGN.md allows
+        it; ``pso_velocity_fraction=None`` turns it off).
     """
 
     fixations: Fixations
@@ -290,12 +292,24 @@ class Detector:
         """Fixations and per-sample events of ``gaze`` (the detector must be fitted)."""
         self._require_fitted()
         check_gaze(gaze)
-        return self._predict_streams(gaze, self._streams(gaze, camera))
+        own = self._scratch is None
+        if own:
+            self._scratch = {}
+        try:
+            return self._predict_streams(gaze, self._streams(gaze, camera))
+        finally:
+            if own:
+                self._scratch = None
+
+    def _finish_events(self, codes: np.ndarray, gaze: GazeSamples, streams: dict) -> np.ndarray:
+        """Hook for detector-specific refinements of the final per-sample labels."""
+        return codes
 
     def _predict_streams(self, gaze: GazeSamples, streams: dict) -> DetectionResult:
         self._require_fitted()
         labels, rays = self._raw_labels(gaze, streams)
         codes, fb = postprocess(labels, gaze.timestamp_s, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
+        codes = self._finish_events(codes, gaze, streams)
         n_noise = int(np.count_nonzero(labels == NOISE))
         if len(gaze) and n_noise == len(gaze):
             warnings.warn(

@@ -61,12 +61,15 @@ class IBMMDetector(VelocityThresholdDetector):
     fit_window_s : float or None, default None
         Fit on the first ``fit_window_s`` seconds of the gaze given to ``fit`` (a
         calibration segment); None: on all of it.
-    max_fit_samples : int, default 50000
+    max_fit_samples : int, default 20000
         At most this many velocity samples (evenly spaced) are used for the fit.
     min_threshold_deg_s, max_threshold_deg_s : float, default 40.0 and 300.0
         The learned threshold is clipped to this range, deg/s.
     savgol_window_s : float or None, default 0.02
         Smoothing window, seconds (see :class:`~gazeassist.events.ivt.VelocityThresholdDetector`).
+    pso_velocity_fraction : float or None, default 0.3
+        Label post-saccadic oscillations ``pso`` in the per-sample events (see
+        :class:`~gazeassist.events.ivt.VelocityThresholdDetector`); None: off.
     random_state : int, default 0
         Seed of the mixture's initialisation (fits are deterministic).
     **kwargs
@@ -80,14 +83,15 @@ class IBMMDetector(VelocityThresholdDetector):
         *,
         log_velocity: bool = True,
         fit_window_s: float | None = None,
-        max_fit_samples: int = 50_000,
+        max_fit_samples: int = 20_000,
         min_threshold_deg_s: float = 40.0,
         max_threshold_deg_s: float = 300.0,
         savgol_window_s: float | None = 0.02,
+        pso_velocity_fraction: float | None = 0.3,
         random_state: int = 0,
         **kwargs,
     ) -> None:
-        super().__init__(savgol_window_s=savgol_window_s, **kwargs)
+        super().__init__(savgol_window_s=savgol_window_s, pso_velocity_fraction=pso_velocity_fraction, **kwargs)
         if fit_window_s is not None and not (math.isfinite(fit_window_s) and fit_window_s > 0):
             raise GazeassistError(f"fit_window_s must be a positive number of seconds, got {fit_window_s}", column="fit_window_s")
         if int(max_fit_samples) < MIN_FIT_SAMPLES:
@@ -148,10 +152,14 @@ class IBMMDetector(VelocityThresholdDetector):
             # Start the slow component at the median and the fast one in the top tail:
             # saccades are a small minority of samples, and k-means initialisation tends
             # to split the fixation hump instead.
+            # All initial parameters are given, so the cheap "random_from_data" init (whose
+            # draw they override) replaces a k-means run that cost more than the fit.
             init = np.percentile(f, [50.0, 98.0]).reshape(-1, 1)
+            var = max(float(np.var(f)), 1e-6)
             gm = GaussianMixture(
-                n_components=2, covariance_type="full", means_init=init, random_state=self.random_state,
-                max_iter=200, reg_covar=1e-6,
+                n_components=2, covariance_type="diag", means_init=init, weights_init=[0.8, 0.2],
+                precisions_init=np.full((2, 1), 1.0 / var), init_params="random_from_data",
+                random_state=self.random_state, max_iter=200, reg_covar=1e-6,
             )
             gm.fit(f)
             order = np.argsort(gm.means_.ravel())

@@ -14,7 +14,7 @@ import numpy as np
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.events.detector import Detector, register
-from gazeassist.events.postprocess import FIX, NOISE, SAC
+from gazeassist.events.postprocess import FIX, NOISE, SAC, label_pso
 from gazeassist.events.velocity import (
     VelocityStream,
     _check_window,
@@ -68,18 +68,31 @@ class VelocityThresholdDetector(Detector):
     savgol_window_s : float or None, default None
         Savitzky-Golay smoothing window for the gaze rays, seconds (rounded to an odd
         number of samples; no smoothing under 5 samples). None: no smoothing.
+    pso_velocity_fraction : float or None, default 0.3
+        Per-sample events only: a saccade ends at the first velocity minimum after its
+        peak below this fraction of the peak; the rest is labelled ``pso``
+        (post-saccadic oscillation). None: no PSO labels. Fixations are unaffected.
     **kwargs
         Shared parameters of :class:`~gazeassist.events.detector.Detector`.
     """
 
-    def __init__(self, *, savgol_window_s: float | None = None, **kwargs) -> None:
+    def __init__(self, *, savgol_window_s: float | None = None, pso_velocity_fraction: float | None = 0.3, **kwargs) -> None:
         super().__init__(**kwargs)
+        if pso_velocity_fraction is not None and not (0.0 < pso_velocity_fraction < 1.0):
+            raise GazeassistError(f"pso_velocity_fraction must be in (0, 1) or None, got {pso_velocity_fraction}", column="pso_velocity_fraction")
+        self.pso_velocity_fraction = None if pso_velocity_fraction is None else float(pso_velocity_fraction)
         if savgol_window_s is not None and not (math.isfinite(savgol_window_s) and savgol_window_s >= 0):
             raise GazeassistError(f"savgol_window_s must be a non-negative number of seconds, got {savgol_window_s}", column="savgol_window_s")
         self.savgol_window_s = None if savgol_window_s is None else float(savgol_window_s)
 
     def _own_params(self) -> dict:
-        return {"savgol_window_s": self.savgol_window_s}
+        return {"savgol_window_s": self.savgol_window_s, "pso_velocity_fraction": self.pso_velocity_fraction}
+
+    def _finish_events(self, codes, gaze, streams):
+        if self.pso_velocity_fraction is None:
+            return codes
+        rays, valid = streams["world"]
+        return label_pso(codes, self.velocity(rays, valid, gaze.timestamp_s), self.pso_velocity_fraction)
 
     @property
     def savgol_window(self) -> int | None:
@@ -131,8 +144,15 @@ class IVTDetector(VelocityThresholdDetector):
     30.0
     """
 
-    def __init__(self, *, velocity_threshold_deg_s: float = 45.0, savgol_window_s: float | None = None, **kwargs) -> None:
-        super().__init__(savgol_window_s=savgol_window_s, **kwargs)
+    def __init__(
+        self,
+        *,
+        velocity_threshold_deg_s: float = 45.0,
+        savgol_window_s: float | None = None,
+        pso_velocity_fraction: float | None = 0.3,
+        **kwargs,
+    ) -> None:
+        super().__init__(savgol_window_s=savgol_window_s, pso_velocity_fraction=pso_velocity_fraction, **kwargs)
         if not (math.isfinite(velocity_threshold_deg_s) and velocity_threshold_deg_s > 0):
             raise GazeassistError(f"velocity_threshold_deg_s must be positive, got {velocity_threshold_deg_s}", column="velocity_threshold_deg_s")
         self.velocity_threshold_deg_s = float(velocity_threshold_deg_s)

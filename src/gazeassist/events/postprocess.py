@@ -32,6 +32,13 @@ Smooth pursuit and VOR are fixations here: their velocity is low compared with s
 and they keep one object on the fovea, which is what the labeling layer needs (the seed's
 choice). Rule 5 keeps a long pursuit from smearing into one huge fixation.
 
+Optionally (velocity detectors, batch per-sample events only), **post-saccadic
+oscillations** are split off saccades: a saccade ends at the first velocity minimum after
+its peak that is below ``pso_velocity_fraction`` of the peak; the rest of the saccade run
+is labelled ``pso`` (:func:`label_pso`). This changes no fixation (PSO samples are
+treated as saccade samples by every rule above), so streaming, which emits fixations only,
+is unaffected.
+
 Two drivers apply the same rules: :func:`postprocess` (vectorised over whole arrays, for
 batch) and :class:`PostProcessStream` (one sample at a time, plain Python floats, emits a
 fixation once it is closed). The rule predicates (:func:`hole_ok`, :func:`merge_ok`,
@@ -49,9 +56,9 @@ import numpy as np
 
 from gazeassist.base.errors import GazeassistError
 
-#: Integer codes of the raw and final sample labels.
-FIX, SAC, NOISE = 0, 1, 2
-EVENT_NAMES = np.array(["fixation", "saccade", "noise"])
+#: Integer codes of the raw and final sample labels (PSO only ever in final labels).
+FIX, SAC, NOISE, PSO = 0, 1, 2, 3
+EVENT_NAMES = np.array(["fixation", "saccade", "noise", "pso"])
 
 
 @dataclass(frozen=True)
@@ -289,6 +296,47 @@ def postprocess(
     sy = _segment_sums(np.where(pos_ok, y_px, 0.0), gs, ge)
     fix = BatchFixations(gs, ge, t[gs], t[ge - 1], sx / m, sy / m)
     return events, fix
+
+
+def label_pso(events: np.ndarray, velocity_deg_s: np.ndarray, fraction: float) -> np.ndarray:
+    """Split post-saccadic oscillations off saccade runs (see module doc); vectorised.
+
+    Parameters
+    ----------
+    events : (n,) int final labels; saccade runs are examined.
+    velocity_deg_s : (n,) velocity the saccades were found with (NaN allowed).
+    fraction : a saccade's tail starts at the first sample after its peak where velocity
+        has fallen below ``fraction * peak`` and starts rising again.
+
+    Returns
+    -------
+    (n,) int labels with ``PSO`` for those tails.
+    """
+    out = events.copy()
+    sac = np.flatnonzero(events == SAC)
+    if len(sac) < 3:
+        return out
+    v = velocity_deg_s[sac]
+    v = np.where(np.isfinite(v), v, 0.0)
+    new = np.empty(len(sac), dtype=bool)
+    new[0] = True
+    new[1:] = np.diff(sac) != 1  # a new saccade run starts
+    off = np.flatnonzero(new)
+    length = np.diff(np.append(off, len(sac)))
+    peak = np.maximum.reduceat(v, off)
+    k = np.arange(len(sac))
+    peak_rep = np.repeat(peak, length)
+    run_end = np.repeat(off + length, length)
+    big = len(sac) + 1
+    ppos = np.repeat(np.minimum.reduceat(np.where(v == peak_rep, k, big), off), length)
+    cand = np.zeros(len(sac), dtype=bool)
+    cand[:-1] = (k[:-1] + 1 < run_end[:-1]) & (v[1:] > v[:-1]) & (k[:-1] > ppos[:-1]) & (v[:-1] < fraction * peak_rep[:-1])
+    cut = np.minimum.reduceat(np.where(cand, k + 1, big), off)
+    has = cut < big
+    if has.any():
+        tail = _covered(len(sac), cut[has], (off + length)[has])
+        out[sac[tail]] = PSO
+    return out
 
 
 def _segment_sums(values: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
