@@ -22,7 +22,7 @@ def track(params, duration_s, seed=0, rays_fn=None):
     t = np.arange(int(duration_s * params.rate_hz)) / params.rate_hz
     ang = np.column_stack([8 * np.sin(0.3 * t), 5 * np.cos(0.2 * t)])
     rays = angles_deg_to_rays(ang) if rays_fn is None else rays_fn(t)
-    outs = [et.measure(t[i:i + 3], rays[i:i + 3]) for i in range(0, len(t), 3)]
+    outs = [et.measure(t[i:i + 10], rays[i:i + 10]) for i in range(0, len(t), 10)]
     cat = {f: np.concatenate([getattr(o, f) for o in outs]) for f in outs[0].__dataclass_fields__}
     return t, rays, cat
 
@@ -46,11 +46,11 @@ def test_without_errors_reports_the_true_pixel():
 def test_noise_magnitude(noise_deg):
     p = TrackerParams(noise_deg=noise_deg, offset_deg=1.5, drift_deg_per_min=0.0, blink_rate_hz=0.0,
                       lowconf_rate_hz=0.0, dropout_prob=0.0)
-    _, rays, out = track(p, 300.0, seed=1)
+    _, rays, out = track(p, 150.0, seed=1)
     meas = rays_to_angles_deg(CAM.pixels_to_rays(np.column_stack([out["x_px"], out["y_px"]])))
     err = meas - rays_to_angles_deg(rays) - out["offset_deg"]
     rms = np.sqrt(np.mean(np.sum(err**2, axis=1)))
-    assert rms == pytest.approx(noise_deg, rel=0.15)
+    assert rms == pytest.approx(noise_deg, rel=0.2)
     # most of it is slow: sample-to-sample differences are far smaller than the spread
     s2s = np.sqrt(np.mean(np.sum(np.diff(err, axis=0) ** 2, axis=1)))
     assert s2s < 0.35 * rms

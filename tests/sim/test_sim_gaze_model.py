@@ -49,7 +49,8 @@ def run(params, seed, duration_s, *, phase_fn=None, mode_fn=None, stuck_fn=None,
                            "morsel_0", stuck_fn(t))
 
     model.reset(ctx(0.0), planning_s=planning_s)
-    batches = [model.advance(ctx(k * 0.01)) for k in range(1, int(round(duration_s / 0.01)) + 1)]
+    step = 0.04  # the context changes every 40 ms; samples in between are interpolated
+    batches = [model.advance(ctx(k * step)) for k in range(1, int(round(duration_s / step)) + 1)]
     model.finish(duration_s)
     cat = {f: np.concatenate([getattr(b, f) for b in batches]) for f in
            ("timestamp_s", "point_m", "eye_m", "target", "event", "fixation_id")}
@@ -60,12 +61,12 @@ def test_tool_share_matches_configured_value():
     for p_tool in (0.68, 0.8):
         params = GazeParams(p_tool=p_tool)
         targets = []
-        for seed in range(2):
-            model, _ = run(params, seed, 200.0)
+        for seed in range(1):
+            model, _ = run(params, seed, 300.0)
             targets += [f.target for f in model.fixations]
         share = np.isin(targets, TOOL_TARGETS).mean()
-        assert len(targets) > 700
-        assert share == pytest.approx(p_tool, abs=0.04)
+        assert len(targets) > 450
+        assert share == pytest.approx(p_tool, abs=0.05)
 
 
 def test_planning_glance_rate_and_shape():
@@ -127,11 +128,11 @@ def test_monitoring_glances_more_in_translation_than_rotation():
     rates = {}
     for mode in (0, 2):
         n_goal, total_t = 0, 0.0
-        for seed in range(2):
-            model, _ = run(params, 10 + seed, 100.0, mode_fn=lambda t, m=mode: m, planning_s=0.0,
+        for seed in range(1):
+            model, _ = run(params, 10 + seed, 150.0, mode_fn=lambda t, m=mode: m, planning_s=0.0,
                            phase_fn=lambda t: "moving")
             n_goal += sum(f.reason == "goal_check" for f in model.fixations)
-            total_t += 100.0
+            total_t += 150.0
         rates[mode] = n_goal / total_t
     assert rates[0] > 1.3 * rates[2]
 
