@@ -54,8 +54,8 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
     "obstacle": {"enabled": False, "center_m": [0.0, -0.25, 0.06], "size_m": [0.06, 0.06, 0.12]},
     "robot": {"start_q_deg": [351.1, 230.0, 83.3, 230.5, 102.7, 290.6]},
     "head": {
-        "position_m": [0.15, -0.95, 0.45],
-        "look_at_m": [-0.03, -0.38, 0.13],
+        "position_m": [0.2, -1.0, 0.45],
+        "look_at_m": [-0.05, -0.35, 0.17],
         "sway_m": 0.01,
         "sway_deg": 1.5,
         "sway_timescale_s": 2.0,

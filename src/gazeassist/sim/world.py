@@ -46,9 +46,9 @@ _MIN_COMMAND = 0.05
 _STUCK_PROGRESS = 0.5
 #: Penetration increase (m) tolerated before a step counts as driving into a contact.
 _PENETRATION_SLACK_M = 1e-5
-#: How far short of an arm keypoint a ray may hit the arm and the point still count as
-#: visible (the keypoint lies inside its link's capsule), m.
-_ARM_KEYPOINT_TOLERANCE_M = 0.06
+#: How far from an arm keypoint a ray may meet the arm and the point still count as
+#: visible (the keypoint lies inside its actuator housing or the hand), m.
+_ARM_KEYPOINT_TOLERANCE_M = 0.08
 #: Same for points that are not on the arm (morsels, obstacle) and the fork tip, m.
 _POINT_TOLERANCE_M = 0.01
 
@@ -433,8 +433,13 @@ class EatingWorld:
                 self.model, self.data, np.asarray(c, dtype=np.float64), vec, self._arm_group, 1, -1,
                 geomid, hit, None, idx.size, float(dist.max() + 1.0),
             )
+            # Hidden when the ray meets the arm before the point and away from it: a hit
+            # within the tolerance of the point is the surface of the point's own part
+            # (an actuator housing, the hand, the tines) and is what a camera sees there.
             tol = np.where(on_arm[idx], _ARM_KEYPOINT_TOLERANCE_M, _POINT_TOLERANCE_M)
-            hidden = (geomid >= 0) & (hit >= 0) & (hit < dist - tol)
+            u = v / dist[:, None]
+            gap = np.linalg.norm(c + hit[:, None] * u - p[idx], axis=1)
+            hidden = (geomid >= 0) & (hit >= 0) & (hit < dist) & (gap > tol)
             visible[idx[hidden]] = False
         return xy, visible
 
