@@ -33,6 +33,23 @@ def run_in_process(*args: str):
     return subprocess.CompletedProcess(args, res.exit_code, res.stdout, res.stderr)
 
 
+def run_main(*args: str) -> subprocess.CompletedProcess:
+    """The real entry point (``gazeassist.cli.main``) in-process: exit code and stderr."""
+    import contextlib
+    import io
+
+    from gazeassist.cli import main
+
+    err = io.StringIO()
+    code = 0
+    with contextlib.redirect_stderr(err):
+        try:
+            main(list(args))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return subprocess.CompletedProcess(args, code, "", err.getvalue())
+
+
 def user_error(proc, *needles):
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
     assert "Traceback" not in proc.stderr
@@ -85,10 +102,19 @@ def test_detect_parameters_change_the_result_and_detector_round_trips(files):
     pd.testing.assert_frame_equal(pd.read_csv(a), pd.read_csv(c))
 
 
-def test_help_explains_parameters_with_units():
-    out = run("detect", "--help").stdout
-    for needle in ("--velocity-threshold-deg-s", "degrees per second", "--max-gap-s", "seconds", "--samples-out", "--dispersion-threshold-deg"):
-        assert needle in out
+def test_help_explains_every_parameter_with_units():
+    import typer.main
+
+    from gazeassist.cli import app
+
+    cmd = typer.main.get_command(app).commands["detect"]
+    for param in cmd.params:
+        assert param.help and len(param.help) > 20, param.name
+        unit = param.name.rsplit("_", 1)[-1]
+        if unit in ("s", "deg") or param.name.endswith("_deg_s"):
+            words = {"s": "seconds", "deg": "degrees", "deg_s": "degrees per second"}
+            key = "deg_s" if param.name.endswith("_deg_s") else unit
+            assert words[key] in param.help, (param.name, param.help)
 
 
 def test_camera_that_does_not_match_the_gaze(files, tmp_path):
@@ -102,28 +128,31 @@ def test_bad_gaze_file_names_row_and_column(tmp_path, files):
     d, _, _ = files
     bad = tmp_path / "bad.csv"
     bad.write_text("timestamp_s,x_px,y_px,confidence\n0.0,1,1,1\n0.01,1,1,2\n")
-    user_error(run("detect", str(bad), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "bad.csv", "row 2", "confidence")
+    user_error(run_main("detect", str(bad), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "bad.csv", "row 2", "confidence")
     missing = tmp_path / "missing.csv"
     missing.write_text("timestamp_s,x_px\n0,1\n")
-    user_error(run("detect", str(missing), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "missing.csv", "y_px")
+    user_error(run_main("detect", str(missing), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "missing.csv", "y_px")
 
 
 def test_parameter_for_another_method_and_bad_values(files, tmp_path):
     d, _, _ = files
     base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv"))
-    user_error(run(*base, "--method", "idt", "--velocity-threshold-deg-s", "30"), "--velocity-threshold-deg-s", "idt")
-    user_error(run(*base, "--method", "hmm", "--min-confidence", "2"), "unknown --method")
+    user_error(run_main(*base, "--method", "idt", "--velocity-threshold-deg-s", "30"), "--velocity-threshold-deg-s", "idt")
+    user_error(run_main(*base, "--method", "hmm"), "unknown --method")
+    user_error(run_main(*base, "--min-confidence", "2"), "min_confidence")
 
 
 def test_too_short_for_ibmm(tmp_path, files):
     d, _, _ = files
     short = tmp_path / "short.csv"
     short.write_text("timestamp_s,x_px,y_px,confidence\n0.0,600,300,1\n0.01,601,300,1\n")
-    user_error(run("detect", str(short), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "at least 20")
+    user_error(run_main("detect", str(short), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv")), "at least 20")
 
 
 def test_bench_events_runs_small_and_prints_both_tables():
-    proc = run("bench", "events", "--hours", "0.01", "--pushes", "3000", "--repeats", "1")
+    proc = run_in_process("bench", "events", "--hours", "0.01", "--pushes", "3000", "--repeats", "1")
     assert proc.returncode == 0, proc.stderr
-    for needle in ("numpy baseline", "I-VT", "I-BMM", "I-DT", "p99", "StreamingDetector(ibmm)", "x baseline"):
-        assert needle in proc.stdout
+    out = proc.stdout
+    for needle in ("Batch detection", "Streaming", "p99", "baseline"):
+        assert needle in out
+    assert out.count("met") + out.count("missed") >= 5  # 2 batch targets + 3 streaming targets
