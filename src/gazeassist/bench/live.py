@@ -45,12 +45,16 @@ class LatencyProbe:
 
     def __init__(self) -> None:
         self.lat_ms: list[float] = []
+        self.handling_ms: list[float] = []
         self.recording = False
 
     def push(self, sample, frame):
+        now = time.perf_counter()
         pub = sample.extra.get("pub_perf_s")
         if self.recording and pub is not None:
-            self.lat_ms.append((time.perf_counter() - pub) * 1000.0)
+            self.lat_ms.append((now - pub) * 1000.0)
+            # receipt -> updated: decode, log write, ordering checks and every stage
+            self.handling_ms.append((now - sample.recv_perf_s) * 1000.0)
         return []
 
     def set_stale(self, stale, time_s):
@@ -86,7 +90,7 @@ def _baseline_round(server, seconds: float, warmup_s: float) -> list[float]:
     return lat
 
 
-def _pipeline_round(server, seconds: float, warmup_s: float, log_dir: Path, *, method: str, labeler: bool, camera: CameraModel) -> tuple[list[float], float, int]:
+def _pipeline_round(server, seconds: float, warmup_s: float, log_dir: Path, *, method: str, labeler: bool, camera: CameraModel) -> tuple[list[float], list[float], float, int]:
     stages = [GazeStateStage()]
     det = DetectorStage(camera, method=method, calibration_s=min(1.0, warmup_s * 0.8))
     stages.append(det)
@@ -116,7 +120,7 @@ def _pipeline_round(server, seconds: float, warmup_s: float, log_dir: Path, *, m
             session.step(0.05)
     finally:
         session.close()
-    return probe.lat_ms, calib_ms[0], det.n_fixations
+    return probe.lat_ms, probe.handling_ms, calib_ms[0], det.n_fixations
 
 
 def _stats(lat: list[float]) -> dict:
@@ -181,18 +185,20 @@ def bench_live(*, rate_hz: float = 200.0, seconds: float = 6.0, rounds: int = 3,
     Returns
     -------
     dict with ``baseline`` and ``pipeline`` latency stats (``n, p50_ms, p99_ms, max_ms``),
+    ``handling`` (the pipeline's in-process part: receipt -> updated),
     ``calibration_push_ms``, ``n_fixations``, and the settings.
     """
     camera = CameraModel.pinhole(1280, 720, 800.0)
-    base, pipe, calib, nfix = [], [], [], 0
+    base, pipe, handling, calib, nfix = [], [], [], [], 0
     per_round = seconds / max(1, rounds)
     with tempfile.TemporaryDirectory(prefix="gazeassist-bench-live-") as tmp, _server(rate_hz, server) as srv:
         for r in range(rounds):
             base += _baseline_round(srv, per_round, warmup_s=0.3)
             if progress:
                 progress(2 * r + 1, 2 * rounds)
-            lat, c, n = _pipeline_round(srv, per_round, warmup_s, Path(tmp) / f"round{r}", method=method, labeler=labeler, camera=camera)
+            lat, hand, c, n = _pipeline_round(srv, per_round, warmup_s, Path(tmp) / f"round{r}", method=method, labeler=labeler, camera=camera)
             pipe += lat
+            handling += hand
             calib.append(c)
             nfix += n
             if progress:
@@ -206,6 +212,7 @@ def bench_live(*, rate_hz: float = 200.0, seconds: float = 6.0, rounds: int = 3,
         "server": server,
         "baseline": _stats(base),
         "pipeline": _stats(pipe),
+        "handling": _stats(handling),
         "calibration_push_ms": float(np.nanmax(calib)) if np.any(np.isfinite(calib)) else float("nan"),
         "n_fixations": nfix,
     }

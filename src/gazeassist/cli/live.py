@@ -166,6 +166,8 @@ def bench_live_command(
     ratio50 = p["p50_ms"] / b["p50_ms"] if b["p50_ms"] > 0 else float("nan")
     stages = f"log + gaze state + {res['method']}" + (" + labeler" if res["labeler"] else "")
     table.add_row(f"pipeline: {stages}", str(p["n"]), f"{p['p50_ms']:.3f}", f"{p['p99_ms']:.3f}", f"{p['max_ms']:.3f}", f"{ratio50:.2f}", f"{ratio:.2f}")
+    h = res["handling"]
+    table.add_row("  of which in-process: receipt -> updated", str(h["n"]), f"{h['p50_ms']:.3f}", f"{h['p99_ms']:.3f}", f"{h['max_ms']:.3f}", "", "")
     console.print(table)
     verdict = "meets" if p["p99_ms"] < 5.0 else "misses"
     console.print(
