@@ -23,7 +23,7 @@ def detect_command(
     savgol_window_s: Optional[float] = typer.Option(None, help="(ivt and ibmm) Savitzky-Golay smoothing window of the gaze rays, seconds; 0 = off (default: ibmm 0.02, ivt off)."),
     log_velocity: Optional[bool] = typer.Option(None, "--log-velocity/--linear-velocity", help="(ibmm only) Fit the mixture on log10 velocity (default) or on velocity in deg/s."),
     fit_window_s: Optional[float] = typer.Option(None, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
-    min_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 40)."),
+    min_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
     max_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Upper clip of the learned threshold, degrees per second (default 300)."),
     min_confidence: Optional[float] = typer.Option(None, help="Samples with confidence below this (0..1) are noise (default 0.6)."),
     min_duration_s: Optional[float] = typer.Option(None, help="Shortest fixation kept, seconds; for idt also the window length (default 0.1)."),

@@ -63,7 +63,7 @@ class IBMMDetector(VelocityThresholdDetector):
         calibration segment); None: on all of it.
     max_fit_samples : int, default 20000
         At most this many velocity samples (evenly spaced) are used for the fit.
-    min_threshold_deg_s, max_threshold_deg_s : float, default 40.0 and 300.0
+    min_threshold_deg_s, max_threshold_deg_s : float, default 30.0 and 300.0
         The learned threshold is clipped to this range, deg/s.
     savgol_window_s : float or None, default 0.02
         Smoothing window, seconds (see :class:`~gazeassist.events.ivt.VelocityThresholdDetector`).
@@ -84,7 +84,7 @@ class IBMMDetector(VelocityThresholdDetector):
         log_velocity: bool = True,
         fit_window_s: float | None = None,
         max_fit_samples: int = 20_000,
-        min_threshold_deg_s: float = 40.0,
+        min_threshold_deg_s: float = 30.0,
         max_threshold_deg_s: float = 300.0,
         savgol_window_s: float | None = 0.02,
         pso_velocity_fraction: float | None = 0.3,
