@@ -358,17 +358,19 @@ def run_trial(
     def keypoints_now(t: float) -> list[tuple[str, np.ndarray, bool]]:
         if not config.robot_keypoints_from_fk:
             return [(n, px, vis) for n, (px, vis) in world.keypoints_image(t).items()]
-        # robot keypoints: projected from kinematics, no occlusion test (so no ray casts);
-        # scene objects: the world's projection with occlusion by the arm
+        # one projection for all keypoints (the world's, with occlusion by the arm); robot
+        # keypoints then count as seen whenever they fall inside the image, because they
+        # come from the kinematics, not from a detector
         kp = world.keypoints_world()
-        rob = [n for n in kp if n in robot_names]
-        env = [n for n in kp if n not in robot_names]
-        centre, R = world.head_pose(t)
-        xy_r, vis_r = world.head_camera.project_from(np.array([kp[n] for n in rob]), centre, R)
-        out = [(n, xy_r[i], bool(vis_r[i])) for i, n in enumerate(rob)]
-        if env:
-            xy_e, vis_e = world.project(np.array([kp[n] for n in env]), t)
-            out += [(n, xy_e[i], bool(vis_e[i])) for i, n in enumerate(env)]
+        names = list(kp)
+        xy, vis = world.project(np.array([kp[n] for n in names]), t)
+        out = []
+        for i, n in enumerate(names):
+            if n in robot_names:
+                seen = bool(np.all(np.isfinite(xy[i])) and camera.in_image(xy[i])[0])
+            else:
+                seen = bool(vis[i])
+            out.append((n, xy[i], seen))
         return out
 
     def detect_keypoints(t: float) -> None:
