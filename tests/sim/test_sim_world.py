@@ -357,3 +357,23 @@ def test_moving_out_of_a_contact_is_allowed(world):
     np.testing.assert_allclose(world.q_rad, q_in)  # blocked: the step was not taken
     info = world.step(np.array([0, 0, 0.05, 0, 0, 0]), 0.01)
     assert not info.collision and not info.stuck
+
+
+def test_clearance_to_the_obstacle_shrinks_as_the_fork_descends_onto_it():
+    w = EatingWorld(load_scenario("obstacle"), seed=0)
+    d0, near0 = w.clearance("obstacle")
+    assert 0 < d0 < 1.0 and near0 is not None
+    # The fork tip starts above the obstacle's centre: descending brings it closer.
+    tip, _ = w.tool_pose()
+    top = w.scenario.obstacle_center_m[2] + w.scenario.obstacle_size_m[2] / 2
+    assert d0 <= tip[2] - top + 1e-9
+    for _ in range(40):
+        w.step(np.array([0, 0, -0.1, 0, 0, 0]), 0.01)
+    d1, near1 = w.clearance("obstacle")
+    assert d1 < d0 - 0.03
+    assert near1 in ("fork_tip", "end_effector")
+    # No obstacle in the default scene; the table is always there.
+    assert EatingWorld(load_scenario("default")).clearance("obstacle") == (float("inf"), None)
+    assert 0 < w.clearance("table")[0] < tip[2]
+    with pytest.raises(KeyError):
+        w.clearance("head")

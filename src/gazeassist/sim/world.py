@@ -261,6 +261,39 @@ class EatingWorld:
             joints.add(min(k, 6))
         return bool(names), tuple(sorted(names)), depth, joints
 
+    def clearance(self, target: str = "obstacle", *, max_m: float = 1.0) -> tuple[float, str | None]:
+        """Smallest distance between the arm and a scene object, and the arm keypoint nearest to it.
+
+        Parameters
+        ----------
+        target: ``obstacle``, ``table`` or ``plate``.
+        max_m: distances beyond this are reported as ``max_m``.
+
+        Returns
+        -------
+        (distance m (negative when penetrating), name of the keypoint nearest the closest
+        point: ``joint_k``, ``end_effector`` or ``fork_tip``; ``None`` beyond ``max_m``).
+        ``(inf, None)`` when the scenario has no such object.
+        """
+        m, d = self.model, self.data
+        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, target)
+        if gid < 0 or target not in ("obstacle", "table", "plate"):
+            if target in ("obstacle", "table", "plate"):
+                return float("inf"), None
+            raise KeyError(f"clearance target must be obstacle, table or plate, got '{target}'")
+        best, where = float(max_m), None
+        fromto = np.zeros(6)
+        # Link 1 stands on the table by construction (its contacts are excluded too).
+        for g in np.flatnonzero(self._arm_geoms & (m.geom_bodyid != self._link_bodies[0])):
+            dist = mujoco.mj_geomDistance(m, d, int(g), gid, max_m, fromto)
+            if dist < best:
+                best, where = float(dist), fromto[:3].copy()
+        if where is None:
+            return best, None
+        names = [*mico.JOINT_NAMES, "end_effector", "fork_tip"]
+        kp = np.array([d.site_xpos[s] for s in self._site_kp] + [d.site_xpos[self._site_ee], d.site_xpos[self._site_tip]])
+        return best, names[int(np.argmin(np.linalg.norm(kp - where, axis=1)))]
+
     # ------------------------------------------------------------------ stepping
     def step(self, twist: np.ndarray, dt_s: float) -> StepInfo:
         """Move the arm for ``dt_s`` seconds under a commanded fork-tip twist.
