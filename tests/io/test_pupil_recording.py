@@ -173,3 +173,10 @@ def test_offline_fixations_and_blinks(tmp_path):
     np.testing.assert_allclose(f.x_px, [640, 320])
     np.testing.assert_allclose(f.y_px, [540, 360])
     assert rec.blinks["duration_s"].iloc[0] == pytest.approx(0.2)
+
+
+def test_pupil_eye_id_from_topic_when_the_datum_has_none(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    write_pldata(rec_dir / "pupil.pldata", [("pupil.1.2d", {"timestamp": 5000.0, "confidence": 0.9, "norm_pos": [0.4, 0.6], "diameter": 30.0})])
+    rec = read_pupil_recording(rec_dir)
+    assert rec.pupil["eye_id"].tolist() == [1] and rec.pupil["method"].tolist() == ["2d"]

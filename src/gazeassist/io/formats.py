@@ -126,10 +126,11 @@ class RowFilter:
             self.skip |= mask
 
     def flag_text(self, df: pd.DataFrame, column: str, bad_text: np.ndarray) -> None:
-        if bad_text.any():
-            i = int(np.flatnonzero(bad_text & ~self.skip)[0]) if (bad_text & ~self.skip).any() else None
-            if i is not None:
-                self.flag(bad_text, column, f"not a number {df[column].iloc[i]!r}")
+        """Flag cells of ``column`` that held text which is not a number (quoted in the reason)."""
+        fresh = np.asarray(bad_text, dtype=bool) & ~self.skip
+        if fresh.any():
+            i = int(np.flatnonzero(fresh)[0])
+            self.flag(fresh, column, f"not a number {df[column].iloc[i]!r}")
 
     def finish(self, what: str = "rows") -> np.ndarray:
         """The mask of rows kept; warns with the count and the first skipped row's reason."""
@@ -189,18 +190,6 @@ def norm_to_pixels(norm_x: np.ndarray, norm_y: np.ndarray, width: int, height: i
     else:
         raise ValueError(f"origin must be 'bottom-left' or 'top-left', got {origin!r}")
     return x, y
-
-
-def find_data_root(env: str = "GAZEASSIST_DATA") -> Path | None:
-    """The shared data folder: ``$GAZEASSIST_DATA`` or ``../shared/data`` beside the repository."""
-    import os
-
-    if os.environ.get(env):
-        p = Path(os.environ[env])
-        return p if p.is_dir() else None
-    repo = Path(__file__).resolve().parents[3]
-    p = repo.parent / "shared" / "data"
-    return p if p.is_dir() else None
 
 
 # ---------------------------------------------------------------------------- detection and dispatch

@@ -214,6 +214,12 @@ def _topic_eyes(topic: str) -> str:
     return parts[2] if len(parts) >= 3 and parts[2].isdigit() else ""
 
 
+def _pupil_topic_eye(topic: str):
+    """'pupil.0.3d' -> 0; NaN when the topic names no eye."""
+    parts = str(topic).split(".")
+    return int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else np.nan
+
+
 def _get_eye(m, e: int):
     if not isinstance(m, dict):
         return None
@@ -245,7 +251,7 @@ def pupil_from_data(topics, data, timestamps_s) -> pd.DataFrame:
         rows.append(
             {
                 "timestamp_s": t,
-                "eye_id": d.get("id", _topic_eyes(topic.replace("pupil.", "x.x.", 1)) or np.nan),
+                "eye_id": d.get("id", _pupil_topic_eye(topic)),
                 "method": d.get("method", topic.rsplit(".", 1)[-1]),
                 "confidence": d.get("confidence", np.nan),
                 "norm_pos_x": norm[0],
