@@ -130,17 +130,14 @@ class EatingWorld:
         m = self.model
         self._site_tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "fork_tip")
         self._site_ee = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "frame_6")
-        self._site_frames = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"frame_{i}") for i in range(7)]
         self._site_kp = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"kp_joint_{i}") for i in range(1, 7)]
         self._link_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link_{i}") for i in range(1, 7)]
         self._body_to_joint = {b: i for i, b in enumerate(self._link_bodies)}
-        self._hand_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("hand", "fork", "tines")}
         self._arm_geoms = np.array([m.geom_bodyid[g] in self._body_to_joint for g in range(m.ngeom)])
         self._geom_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}" for g in range(m.ngeom)]
         self._mocap = [int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"morsel_{j}")]) for j in range(3)]
         # Ray casts for occlusion only see the arm (geom group 1).
         self._arm_group = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)
-        self._ray_geomid = np.zeros(1, dtype=np.int32)
         self.controller = DLSController(mico.JOINT_LIMITS_RAD, mico.JOINT_VEL_LIMITS_RAD_S)
         # One buffer; its row blocks are C-contiguous views MuJoCo writes into.
         self._jac = np.zeros((6, m.nv))
