@@ -189,3 +189,33 @@ def test_reorder_window_puts_slightly_late_samples_back_in_order(tmp_path, windo
     assert np.all(np.diff(rec.timestamps) > 0)
     log = read_samples_log(tmp_path / "log" / "samples.csv")
     assert len(log) == st.received
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from gazeassist.live.loopback import gaze_frames  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(steps=st.lists(st.sampled_from([0.005, 0.005, 0.005, 0.0, -0.002, -0.3, 0.5]), min_size=1, max_size=80))
+def test_ordering_invariants_for_any_arrival_sequence(tmp_path_factory, steps):
+    """Whatever order messages arrive in: all are logged, the pipeline sees strictly
+    increasing time, and ok + duplicates + out_of_order == received."""
+    log_dir = tmp_path_factory.mktemp("log")
+    rec = RecordingStage()
+    session = LiveSession(PupilRemote("127.0.0.1", free_port(), timeout_s=0.05), Pipeline([GazeStateStage(), rec]), LiveLog(log_dir), clock_reset_s=1e6)
+    t = 100.0
+    sent = []
+    for d in steps:
+        t += d
+        sent.append(t)
+        session.handle(gaze_frames(t))
+    session.close()
+    s = session.stats
+    assert s.received == len(sent) and s.ok + s.duplicates + s.out_of_order == s.received and s.clock_resets == 0
+    assert np.all(np.diff(rec.timestamps) > 0)
+    log = read_samples_log(log_dir / "samples.csv")
+    assert log["timestamp_s"].tolist() == sent
+    # ok = each sample newer than every earlier one
+    expected_ok = [x for i, x in enumerate(sent) if i == 0 or x > max(sent[:i])]
+    assert rec.timestamps == expected_ok

@@ -179,7 +179,7 @@ class LiveSession:
                 except zmq.Again:
                     break
                 n += 1
-                self._handle(frames)
+                self.handle(frames)
         now = time.perf_counter()
         self._check_stale(now)
         if now - self._last_any_perf > self.reconnect_after_s:
@@ -203,7 +203,11 @@ class LiveSession:
             self.log.event("stale", silent_s=now - self._last_ok_perf)
             self._emit(self.pipeline.set_stale(True, time.time()), time.time())
 
-    def _handle(self, frames: list[bytes]) -> None:
+    def handle(self, frames: list[bytes]) -> None:
+        """Handle one message as received (multipart frames): log, order-check, feed the pipeline.
+
+        :meth:`step` calls this for every message off the socket; it is public so recorded
+        messages can be replayed through a session."""
         recv_perf = time.perf_counter()
         recv_wall = time.time()
         self._last_any_perf = recv_perf
