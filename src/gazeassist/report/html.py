@@ -69,7 +69,16 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
     figs: list[tuple[str, str, str]] = []  # (file, title, caption)
     plot_top_view(study.trials, scenario, out / "top_view.png")
     figs.append(("top_view.png", "Scene from above", "Fork-tip paths of the first trials over the table and plate; the star is the morsel the user wanted."))
-    for k, (tr, an) in enumerate(list(zip(study.trials, study.analyses))[:n_timelines]):
+    # one timeline per user first (different people look differently), then more trials
+    pairs = list(zip(study.trials, study.analyses))
+    seen: set[str] = set()
+    firsts = []
+    for i, (tr, _) in enumerate(pairs):
+        if tr.info["user"]["user_id"] not in seen:
+            seen.add(tr.info["user"]["user_id"])
+            firsts.append(i)
+    order = firsts + [i for i in range(len(pairs)) if i not in firsts]
+    for k, (tr, an) in enumerate([pairs[i] for i in order[:n_timelines]]):
         name = f"gaze_timeline_{k}.png"
         plot_gaze_timeline(tr, out / name, events=an.events if an is not None else None,
                            fixations=an.fixations if an is not None and an.labeled else None)
