@@ -100,3 +100,32 @@ def test_real_export_detect_and_summary():
     s = summarize(read_recording(REAL_EXPORT, camera=PUPIL_CORE_DEFAULT_CAMERA))
     assert s["n_samples"] == 2054 and s["projection_residual_max_px"] < 1e-6
     assert s["n_fixations"] == 36 and s["n_blinks"] == 3
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from gazeassist.io.formats import norm_to_pixels, sort_dedupe  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    t=st.lists(st.integers(0, 30).map(lambda v: v * 0.01), min_size=1, max_size=60),
+    seed=st.integers(0, 1000),
+)
+def test_sort_dedupe_gives_increasing_unique_times_keeping_the_most_confident(t, seed):
+    t = np.array(t)
+    conf = np.random.default_rng(seed).uniform(0, 1, len(t))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        idx = sort_dedupe(t, conf, "x")
+    kept = t[idx]
+    assert np.all(np.diff(kept) > 0) and set(kept) == set(t)
+    for v, c in zip(kept, conf[idx]):
+        assert c == conf[t == v].max()
+
+
+@given(x=st.floats(-0.5, 1.5), y=st.floats(-0.5, 1.5))
+def test_norm_to_pixels_origins(x, y):
+    bx, by = norm_to_pixels(np.array([x]), np.array([y]), 1280, 720, origin="bottom-left")
+    tx, ty = norm_to_pixels(np.array([x]), np.array([1 - y]), 1280, 720, origin="top-left")
+    assert bx[0] == pytest.approx(tx[0]) and by[0] == pytest.approx(ty[0], abs=1e-9)
