@@ -72,8 +72,8 @@ def label_command(
 @bench_app.command("labeling")
 def bench_labeling_command(
     out: Path = typer.Option(Path("bench_labeling"), "--out", help="Folder for the CSV tables and the PNG plot."),
-    trajectories: int = typer.Option(200, "--trajectories", min=1, help="Synthetic trajectories per offset (seed: 200 of 1000 samples)."),
-    quick: bool = typer.Option(False, "--quick", help="Small run: coarse offset steps, 10 k fixations for the speed section."),
+    trajectories: Optional[int] = typer.Option(None, "--trajectories", min=1, help="Synthetic trajectories per offset (default 200 of 1000 samples, as the seed; 40 with --quick)."),
+    quick: bool = typer.Option(False, "--quick", help="Small run: 40 trajectories, 5° offset steps, 10 k fixations for the speed section."),
     speed_fixations: Optional[int] = typer.Option(None, "--speed-fixations", min=100, help="Fixations for the speed section (default 100 000; 10 000 with --quick)."),
     skip_speed: bool = typer.Option(False, "--skip-speed", help="Only the accuracy sweep."),
     seed: int = typer.Option(0, "--seed", help="Random seed (fixed so runs are reproducible)."),
@@ -89,4 +89,6 @@ def bench_labeling_command(
     """
     from gazeassist.bench.labeling import run_labeling_benchmark
 
+    if trajectories is None:
+        trajectories = 40 if quick else 200
     run_labeling_benchmark(out, trajectories=trajectories, quick=quick, speed_fixations=speed_fixations, skip_speed=skip_speed, seed=seed, step_deg=step_deg, console=console)

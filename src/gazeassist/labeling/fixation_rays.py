@@ -115,35 +115,38 @@ def features_from_rays(rays: FixationRays) -> FixationFeatures:
 
 
 # ---------------------------------------------------------------------------- from recordings
-def _grouped_tracks(keypoints: KeypointTracks, names: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """name -> (timestamps (k,), pixel rows (k, 2)) in time order, one pass over the table."""
-    uniq, inv = np.unique(keypoints.name, return_inverse=True)
+def keypoint_groups(keypoints: KeypointTracks) -> tuple[list[str], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """Check a keypoint table once and split it by name.
+
+    One string sort and one lexsort over the table (which can hold millions of rows):
+    names in order of first appearance, and name -> (timestamps (k,), pixels (k, 2)) in
+    time order.
+
+    Raises
+    ------
+    GazeassistError
+        Duplicate rows for one object in one frame (same name and timestamp).
+    """
+    if len(keypoints) == 0:
+        return [], {}
+    uniq, first, inv = np.unique(keypoints.name, return_index=True, return_inverse=True)
     order = np.lexsort((keypoints.timestamp_s, inv))
     inv_sorted = inv[order]
-    bounds = np.searchsorted(inv_sorted, np.arange(len(uniq) + 1))
-    xy = np.column_stack([keypoints.x_px, keypoints.y_px])
-    out = {}
-    for code, name in enumerate(uniq):
-        sel = order[bounds[code] : bounds[code + 1]]
-        if name in names:
-            out[str(name)] = (keypoints.timestamp_s[sel], xy[sel])
-    return out
-
-
-def _check_duplicates(keypoints: KeypointTracks) -> None:
-    if len(keypoints) < 2:
-        return
-    uniq, inv = np.unique(keypoints.name, return_inverse=True)
-    order = np.lexsort((keypoints.timestamp_s, inv))
-    same = (inv[order][1:] == inv[order][:-1]) & (keypoints.timestamp_s[order][1:] == keypoints.timestamp_s[order][:-1])
+    t_sorted = keypoints.timestamp_s[order]
+    same = (inv_sorted[1:] == inv_sorted[:-1]) & (t_sorted[1:] == t_sorted[:-1])
     if same.any():
-        first = int(order[1:][same][0])
+        row = int(order[1:][same][0])
         raise GazeassistError(
-            f"duplicate keypoint rows: '{keypoints.name[first]}' appears twice at timestamp "
-            f"{keypoints.timestamp_s[first]!r} ({int(same.sum())} duplicate rows); one row per object per frame",
-            row=first + 1,
+            f"duplicate keypoint rows: '{keypoints.name[row]}' appears twice at timestamp "
+            f"{keypoints.timestamp_s[row]!r} ({int(same.sum())} duplicate rows); one row per object per frame",
+            row=row + 1,
             column="name",
         )
+    bounds = np.searchsorted(inv_sorted, np.arange(len(uniq) + 1))
+    xy = np.column_stack([keypoints.x_px, keypoints.y_px])[order]
+    tracks = {str(name): (t_sorted[bounds[c] : bounds[c + 1]], xy[bounds[c] : bounds[c + 1]]) for c, name in enumerate(uniq)}
+    names = [str(uniq[c]) for c in np.argsort(first, kind="stable")]
+    return names, tracks
 
 
 def _interval_means(t: np.ndarray, rays: np.ndarray, start: np.ndarray, end: np.ndarray, valid: np.ndarray | None = None):
@@ -224,8 +227,7 @@ def fixation_rays(
     m = len(fixations)
     if len(keypoints) == 0:
         raise GazeassistError("no keypoint rows: nothing to label fixations with", column="name")
-    _check_duplicates(keypoints)
-    present = keypoints.names
+    present, tracks = keypoint_groups(keypoints)
     if keypoint_names is None:
         names = list(present)
     else:
@@ -283,7 +285,6 @@ def fixation_rays(
         warnings.warn(msg, DataWarning, stacklevel=3)
 
     # ---- keypoints: mean ray over the frames inside each fixation
-    tracks = _grouped_tracks(keypoints, names)
     if frame_tolerance_s is None:
         ut = np.unique(keypoints.timestamp_s)
         frame_tolerance_s = float(np.median(np.diff(ut))) if len(ut) > 1 else 0.0

@@ -39,7 +39,7 @@ from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
 from gazeassist.labeling.decoding import costs, forward_step, initial_alpha, transfer_matrices, viterbi_step
 from gazeassist.labeling.features import position_distance, velocity_distance
-from gazeassist.labeling.fixation_rays import _check_duplicates, _gaze_index_shortcut, _grouped_tracks
+from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_positive
 
 
@@ -271,9 +271,8 @@ def records_from_recording(
     keypoint frames in the same interval, else the nearest frame within
     ``frame_tolerance_s`` of the midpoint (default: the median frame interval).
     """
-    _check_duplicates(keypoints)
-    names = list(keypoints.names) if keypoint_names is None else [str(n) for n in keypoint_names]
-    tracks = _grouped_tracks(keypoints, names)
+    present, tracks = keypoint_groups(keypoints)
+    names = present if keypoint_names is None else [str(n) for n in keypoint_names]
     if frame_tolerance_s is None:
         ut = np.unique(keypoints.timestamp_s)
         frame_tolerance_s = float(np.median(np.diff(ut))) if len(ut) > 1 else 0.0
