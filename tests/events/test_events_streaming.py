@@ -102,3 +102,17 @@ def test_lost_and_low_confidence_pushes(camera):
     for i in range(100, 200):
         sd.push(i * 0.01, 600.0, 300.0, 0.1)  # below min_confidence
     assert len(sd.flush()) == 0
+
+
+def test_memory_stays_bounded_over_long_loss_and_long_fixation(camera):
+    gaze = GazeSamples(np.arange(100) * 0.01, np.full(100, 600.0), np.full(100, 300.0), np.ones(100))
+    sd = StreamingDetector(make_detector("ivt").fit(gaze, camera), camera)
+    t = 0.0
+    for _ in range(30000):  # ~4 min of tracking loss at 120 Hz
+        t += 1 / 120
+        sd.push(t, math.nan, math.nan, 0.0)
+    assert len(sd._post.T) < 10000
+    for _ in range(30000):  # then ~4 min of steady gaze (cut every max_duration_s)
+        t += 1 / 120
+        sd.push(t, 600.0, 300.0, 1.0)
+    assert len(sd._post.T) < 10000

@@ -516,7 +516,7 @@ class PostProcessStream:
                 self._decide(end, end, out)
             # Tail window of this run for the next merge test.
             tl = self._t(end - 1) - self.p.merge_window_s
-            k = max(bisect_left(self.T, tl, self.run_start - self.base) + self.base, self.run_start)
+            k = max(bisect_left(self.T, tl, max(self.run_start - self.base, 0)) + self.base, self.run_start)
             self.tail = (
                 self._c(self.CRX, end) - self._c(self.CRX, k),
                 self._c(self.CRY, end) - self._c(self.CRY, k),
@@ -575,7 +575,12 @@ class PostProcessStream:
 
     def _trim(self) -> None:
         """Forget samples no rule can look at any more (keeps memory bounded)."""
-        keep = self.run_start
+        # Still needed: C from c0 on (cuts, means), an undecided fixation run from its start
+        # (head window), and the last merge_window_s (the tail window of the open run).
+        recent = bisect_left(self.T, self.last_t - self.p.merge_window_s - 1e-9) + self.base
+        keep = min(recent, self.n - 1)
+        if self.run_label == FIX and self.role != "C":
+            keep = min(keep, self.run_start)
         if self.has_c:
             keep = min(keep, self.c0)
         drop = keep - self.base - 1
