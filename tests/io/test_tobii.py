@@ -116,3 +116,18 @@ def test_g3_camera_errors_name_the_file(tmp_path):
     with pytest.raises(GazeassistError, match="camera-calibration") as exc:
         g3_camera(p)
     assert "recording.g3" in str(exc.value)
+
+
+def test_lines_without_timestamps_are_counted_not_dropped_silently(tmp_path):
+    f = write_g2(tmp_path / "livedata.json", n=3)
+    with open(f, "a") as fh:
+        fh.write(json.dumps({"s": 0, "gidx": 9, "gp": [0.5, 0.5]}) + "\n")
+        fh.write(json.dumps({"ts": 5, "s": 0, "dir": [0, 0, 1]}) + "\n")
+    with pytest.warns(DataWarning, match=r"skipped 1 lines without a numeric 'ts' \(first: line 16\)"):
+        rec = read_tobii_g2(f)
+    assert len(rec.gaze) == 3 and rec.meta["other_lines"] == 1  # the "dir" line (sync lines go to video_sync)
+    folder = write_g3(tmp_path / "g3", n=3)
+    with gzip.open(folder / "gazedata.gz", "at") as fh:
+        fh.write(json.dumps({"type": "gaze", "timestamp": "soon", "data": {}}) + "\n")
+    with pytest.warns(DataWarning, match="skipped 1 gaze lines without a numeric 'timestamp'"):
+        assert len(read_tobii_g3(folder).gaze) == 3

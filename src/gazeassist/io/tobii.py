@@ -111,16 +111,20 @@ def read_tobii_g2(path: str | Path, *, resolution: tuple[int, int] = TOBII_SCENE
         raise GazeassistError("no Tobii Glasses 2 livedata.json(.gz) found", file=path)
     samples: dict[tuple[int, int], dict] = {}
     sync_rows = []
-    counts = {"invalid_status": 0}
+    counts = {"invalid_status": 0, "lines_without_ts": 0, "other_lines": 0}
+    first_no_ts = None
     for seg_i, f in enumerate(files):
         for lineno, obj in _json_lines(f):
             ts = obj.get("ts")
-            if not isinstance(ts, (int, float)):
+            if not isinstance(ts, (int, float)) or isinstance(ts, bool):
+                counts["lines_without_ts"] += 1
+                first_no_ts = first_no_ts or (f, lineno)
                 continue
             if "pts" in obj or "vts" in obj:
                 sync_rows.append({"timestamp_s": ts / 1e6, "pts": obj.get("pts", np.nan), "vts": obj.get("vts", np.nan), "segment": seg_i + 1})
                 continue
             if "gidx" not in obj:
+                counts["other_lines"] += 1  # events, sync signals, direction data: not gaze
                 continue
             s = samples.setdefault((seg_i, int(obj["gidx"])), {"ts": ts, "valid": True})
             ok = obj.get("s", 0) == 0
@@ -139,6 +143,12 @@ def read_tobii_g2(path: str | Path, *, resolution: tuple[int, int] = TOBII_SCENE
                     s[f"{eye}_pc"] = _vec(obj["pc"], 3)
                 if "gd" in obj:
                     s[f"{eye}_gd"] = _vec(obj["gd"], 3)
+    if counts["lines_without_ts"]:
+        warnings.warn(
+            f"{first_no_ts[0]}: skipped {counts['lines_without_ts']} lines without a numeric 'ts' (first: line {first_no_ts[1]})",
+            DataWarning,
+            stacklevel=2,
+        )
     with_gp = [(k, v) for k, v in samples.items() if "gp" in v]
     if not with_gp:
         raise GazeassistError("no gaze ('gp') lines in Tobii Glasses 2 live data", file=files[0])
@@ -244,18 +254,27 @@ def read_tobii_g3(path: str | Path, *, camera: CameraModel | None = None) -> Rec
             pass
     resolution = camera.resolution if camera is not None else TOBII_SCENE_RESOLUTION
     rows = []
-    other_types = 0
+    other_types = no_ts = 0
+    first_no_ts = None
     for lineno, obj in _json_lines(f):
         if obj.get("type") != "gaze":
             other_types += 1
             continue
         ts = obj.get("timestamp")
-        if not isinstance(ts, (int, float)):
+        if not isinstance(ts, (int, float)) or isinstance(ts, bool):
+            no_ts += 1
+            first_no_ts = first_no_ts or lineno
             continue
         d = obj.get("data") or {}
+        if not isinstance(d, dict):
+            no_ts += 1
+            first_no_ts = first_no_ts or lineno
+            continue
         left = d.get("eyeleft") or {}
         right = d.get("eyeright") or {}
         rows.append((float(ts), _vec(d.get("gaze2d"), 2), _vec(d.get("gaze3d"), 3), left, right))
+    if no_ts:
+        warnings.warn(f"{f}: skipped {no_ts} gaze lines without a numeric 'timestamp' or with a non-object 'data' (first: line {first_no_ts})", DataWarning, stacklevel=2)
     if not rows:
         raise GazeassistError("no gaze lines in Tobii Glasses 3 gaze data", file=f)
     t = np.array([r[0] for r in rows])
