@@ -162,7 +162,7 @@ def check_targets(rows: list[dict], segmentation: str = "true") -> dict:
     }
 
 
-def plot_accuracy(rows: list[dict], path: Path) -> Path:
+def plot_accuracy(rows: list[dict], path: Path, subtitle: str | None = None) -> Path:
     """Accuracy (%) vs offset (degrees), one panel per segmentation."""
     import matplotlib
 
@@ -190,9 +190,11 @@ def plot_accuracy(rows: list[dict], path: Path) -> Path:
         ax.axhline(25.0, color="tab:red", linewidth=0.8, linestyle="-.", label="chance (4 keypoints)")
         ax.set_xlabel("gaze offset (degrees)")
         ax.set_title(f"Labeling accuracy, {titles[seg]}")
-        ax.set_ylim(0, 102)
+        ax.set_ylim(20, 101)
         ax.grid(True, alpha=0.3)
     axes[0][0].set_ylabel("fixations labelled correctly (%)")
+    if subtitle:
+        fig.suptitle(subtitle, fontsize=10, color="0.3")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
     fig.tight_layout(rect=(0, 0.11, 1, 1))
@@ -328,7 +330,11 @@ def run_labeling_benchmark(
             speed_rows, streaming = speed_benchmark(n, seed=seed, progress=progress)
     _write_csv(rows, out / "labeling_accuracy.csv")
     _write_csv(gamma_rows, out / "labeling_gamma.csv")
-    png = plot_accuracy(rows, out / "labeling_accuracy.png")
+    png = plot_accuracy(
+        rows, out / "labeling_accuracy.png",
+        subtitle=f"seed Fig. 4.4 set-up: {trajectories} trajectories x 1000 samples at 30 Hz, 4 keypoints, 0.5° gaze noise, "
+        f"constant offset rotation; default parameters (γ = {DEFAULT_GAMMA:g}), seed {seed}",
+    )
 
     results = {"accuracy": rows, "gamma": gamma_rows, "targets": {}}
     for seg in ("true", "detector"):

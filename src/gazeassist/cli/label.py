@@ -38,9 +38,7 @@ def label_command(
 ) -> None:
     """Label each fixation with the scene keypoint it looks at.
 
-    Writes the canonical labeled-fixations file: the fixation columns plus ``label`` (a
-    keypoint name or ``none``) and one ``p_<name>`` marginal-probability column per
-    keypoint, rows in time order.
+    Writes the canonical labeled-fixations file: the fixation columns plus 'label' (a keypoint name or 'none') and one 'p_<name>' marginal-probability column per keypoint, rows in time order.
     """
     from gazeassist.io import load_camera, read_fixations, read_gaze, read_keypoints, write_fixations
     from gazeassist.labeling import fuse_glances, label_fixations
@@ -81,11 +79,9 @@ def bench_labeling_command(
 ) -> None:
     """Labeling accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
 
-    Accuracy: position-only, sequential, oracle, Viterbi and offset-estimating Viterbi on
-    the seed's synthetic trajectories, on the true segmentation and on fixations found by
-    the event detector; CSV + PNG. Speed: Viterbi + marginals on many fixations x 10
-    keypoints beside the in-run cost of the position features; streaming per-fixation
-    latency.
+    Accuracy: position-only, sequential, oracle, Viterbi and offset-estimating Viterbi on the seed's synthetic trajectories, on the true segmentation and on fixations found by the event detector; CSV + PNG.
+
+    Speed: Viterbi + marginals on many fixations x 10 keypoints beside the in-run cost of the position features; streaming per-fixation latency.
     """
     from gazeassist.bench.labeling import run_labeling_benchmark
 
