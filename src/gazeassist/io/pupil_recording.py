@@ -234,15 +234,18 @@ def _vec3(v) -> np.ndarray:
     return a if a.shape == (3,) else np.full(3, np.nan)
 
 
-def pupil_from_data(topics, data, timestamps_s) -> pd.DataFrame:
+def pupil_from_data(topics, data, timestamps_s, path: str | Path = "pupil.pldata") -> pd.DataFrame:
     """Pupil datums -> long table ``timestamp_s, eye_id, method, confidence, norm_pos_x,
     norm_pos_y, diameter_px, diameter_3d_mm, model_confidence, circle_3d_normal_{x,y,z},
     theta_rad, phi_rad`` (NaN where a detector does not report a field)."""
     rows = []
+    n_bad, first_bad = 0, None
     for i, (topic, d) in enumerate(zip(topics, data)):
         try:
             t = float(timestamps_s[i]) if timestamps_s is not None else float(d["timestamp"])
         except (KeyError, TypeError, ValueError):
+            n_bad += 1
+            first_bad = first_bad or i + 1
             continue
         norm = d.get("norm_pos") or (np.nan, np.nan)
         circle = d.get("circle_3d") or {}
@@ -266,6 +269,8 @@ def pupil_from_data(topics, data, timestamps_s) -> pd.DataFrame:
                 "phi_rad": d.get("phi", np.nan),
             }
         )
+    if n_bad:
+        warnings.warn(f"{path}: skipped {n_bad} of {len(data)} pupil datums without a timestamp (first: item {first_bad})", DataWarning, stacklevel=3)
     df = pd.DataFrame(rows)
     return df.sort_values("timestamp_s", kind="stable").reset_index(drop=True) if len(df) else df
 
@@ -358,7 +363,7 @@ def read_pupil_recording(
     pupil = None
     if (folder / "pupil.pldata").is_file():
         pt, pd_, pts, _ = read_pldata(folder / "pupil.pldata")
-        pupil = pupil_from_data(pt, pd_, pts)
+        pupil = pupil_from_data(pt, pd_, pts, folder / "pupil.pldata")
     fixations = blinks = None
     fix_path = folder / "offline_data" / "fixations.pldata"
     if fix_path.is_file():
