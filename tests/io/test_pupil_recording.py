@@ -180,3 +180,14 @@ def test_pupil_eye_id_from_topic_when_the_datum_has_none(tmp_path):
     write_pldata(rec_dir / "pupil.pldata", [("pupil.1.2d", {"timestamp": 5000.0, "confidence": 0.9, "norm_pos": [0.4, 0.6], "diameter": 30.0})])
     rec = read_pupil_recording(rec_dir)
     assert rec.pupil["eye_id"].tolist() == [1] and rec.pupil["method"].tolist() == ["2d"]
+
+
+def test_pupil_datum_without_any_time_is_counted(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    items = [("pupil.0.2d", {"id": 0, "timestamp": 5000.0, "confidence": 0.9, "norm_pos": [0.5, 0.5]}), ("pupil.0.2d", {"id": 0, "confidence": 0.9})]
+    write_pldata(rec_dir / "pupil.pldata", items, timestamps=[5000.0])  # 1 timestamp for 2 items: datum times used
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_recording(rec_dir)
+    msgs = " | ".join(str(w.message) for w in record)
+    assert "1 timestamps for 2 items" in msgs and "skipped 1 of 2 pupil datums without a timestamp (first: item 2)" in msgs
+    assert len(rec.pupil) == 1
