@@ -377,3 +377,31 @@ def test_clearance_to_the_obstacle_shrinks_as_the_fork_descends_onto_it():
     assert 0 < w.clearance("table")[0] < tip[2]
     with pytest.raises(KeyError):
         w.clearance("head")
+
+
+@pytest.mark.parametrize("scenario_name, n_seeds", [("default", 2), ("obstacle", 1)])
+def test_every_goal_is_reachable_with_the_modal_joystick(scenario_name, n_seeds):
+    # A greedy modal operator: stay in a mode while it carries the wanted motion, switch to
+    # the mode that carries most of it otherwise, push the stick as best_input says. The
+    # task must be solvable this way for randomised morsels, without hitting anything.
+    w = EatingWorld(load_scenario(scenario_name), seed=0)
+    for seed in range(n_seeds):
+        for name in w.morsel_names:
+            w.reset(seed=seed)
+            p_goal, R_goal = w.goal_pose(name)
+            mode = 0
+            for _ in range(3000):
+                p, R = w.tool_pose()
+                v = np.clip(3.0 * (p_goal - p), -0.2, 0.2)
+                om = np.clip(3.0 * (R_goal * R.inv()).as_rotvec(), -0.4, 0.4)
+                want = np.concatenate([v, om])
+                share = modal.mode_share(want, w.ee_rotation())
+                if share[mode] < 0.3 and share.max() > 0.5:
+                    mode = int(np.argmax(share))
+                axes = modal.best_input(want, mode, w.ee_rotation())
+                info = w.step(modal.twist_from_input(axes, mode, w.ee_rotation()), 0.01)
+                assert not info.collision, (seed, name, info)
+                if w.goal_reached(name):
+                    break
+            assert w.goal_reached(name), (seed, name, w.goal_error(name))
+            assert w.time_s < 15.0
