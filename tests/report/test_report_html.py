@@ -28,3 +28,12 @@ def test_report_links_only_existing_nonempty_pngs(study, tmp_path):
 def test_timeline_without_pipeline_uses_true_events(study, tmp_path):
     out = plot_gaze_timeline(study.trials[0], tmp_path / "t.png")
     assert out.stat().st_size > 10_000
+
+
+def test_report_without_the_analysis_stage(tmp_path):
+    """Detection/labeling skipped: task and ground-truth gaze numbers still make a report."""
+    st = run_study(StudyConfig(n_users=1, n_trials=1, seed=4, analyse=False))
+    assert "label_accuracy" not in st.table and st.analyses == [None]
+    html = write_report(st, tmp_path).read_text()
+    assert "label_accuracy.png" not in html and "gaze_timeline_0.png" in html
+    assert not (tmp_path / "label_accuracy.png").exists()
