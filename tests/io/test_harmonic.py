@@ -138,3 +138,20 @@ def test_yaml_subset():
         p = Path(d) / "x.yaml"
         p.write_text("# comment\nname: 'run # 1'\nn: 3\nf: 2.5\nok: true\nnothing: null\nnested:\n  a: [1, 2.0, x]\n  b:\n    - 1\n    - key: v\n      other: 2\n")
         assert load_yaml(p) == {"name": "run # 1", "n": 3, "f": 2.5, "ok": True, "nothing": None, "nested": {"a": [1, 2.0, "x"], "b": [1, {"key": "v", "other": 2}]}}
+
+
+@pytest.mark.filterwarnings("ignore::gazeassist.base.errors.DataWarning")
+def test_check_run_and_unread_files(tmp_path):
+    from gazeassist.io.formats import detect_format
+
+    run = tmp_path / "p104" / "check" / "000"
+    text = run / "text_data"
+    text.mkdir(parents=True)
+    (text / "gaze_positions.csv").write_text("timestamp,confidence,norm_pos_x,norm_pos_y\n1.0,0.9,0.5,0.5\n1.1,0.9,0.5,0.5\n")
+    (text / "world_cal_positions.csv").write_text("timestamp,x,y,z,frame\n1.0,0.1,0.2,0.3,a\n")
+    (text / "myo_emg.csv").write_text("timestamp,emg0\n")
+    assert detect_format(run) == "harmonic"
+    rec = read_harmonic_run(run)
+    assert rec.meta["run_kind"] == "check" and rec.joystick is None and rec.robot is None and len(rec.gaze) == 2
+    assert rec.tables["world_cal_positions"].columns.tolist() == ["timestamp_s", "x", "y", "z", "frame"]
+    assert rec.meta["unread_files"] == ["myo_emg.csv"]

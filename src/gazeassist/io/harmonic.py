@@ -44,9 +44,22 @@ JOINTS = tuple(f"mico_joint_{k}" for k in range(1, 7))
 
 
 def is_harmonic_run(path: Path) -> bool:
-    """A folder with ``text_data/ada_joy.csv`` or ``stats/run_info.yaml``."""
+    """A folder with ``stats/run_info.yaml``, or a ``text_data/`` holding ``ada_joy.csv`` (run)
+    or ``gaze_positions.csv``/``world_cal_positions.csv`` (check and calibration runs)."""
     path = Path(path)
-    return (path / "text_data" / "ada_joy.csv").is_file() or (path / "stats" / "run_info.yaml").is_file()
+    text = path / "text_data"
+    if (path / "stats" / "run_info.yaml").is_file():
+        return True
+    return text.is_dir() and any((text / n).is_file() for n in ("ada_joy.csv", "gaze_positions.csv", "world_cal_positions.csv"))
+
+
+#: text_data files this reader turns into canonical data or tables; others are listed in
+#: ``meta["unread_files"]`` (body/hand/face pose, Myo EMG/IMU: outside gazeassist's scope).
+_READ_FILES = {
+    "ada_joy.csv", "joint_positions.csv", "robot_position.csv", "assistance_info.csv", "input_info.csv",
+    "gaze_positions.csv", "pupil_eye0.csv", "pupil_eye1.csv", "morsel.yaml", "control_mode.txt",
+    "world_cal_positions.csv", "pupil_cal_eye0.csv", "pupil_cal_eye1.csv",
+}
 
 
 # ---------------------------------------------------------------------------- YAML (small subset)
@@ -333,6 +346,20 @@ def read_harmonic_robot(text_dir: Path, start_time_s: float | None = None) -> Ro
     return RobotLog(t, q, ee, quat, extra)
 
 
+def _read_timed_table(path: Path, start_time_s) -> pd.DataFrame:
+    """Any text_data table with a ``timestamp`` column, kept as read with ``timestamp_s`` on
+    the run clock (rows with an unreadable time are skipped and counted)."""
+    df = _read_csv(path)
+    if len(df) == 0 or not any(c in df.columns for c in ("timestamp", "time", "timestamp_s", "t")):
+        return df
+    rows = RowFilter(len(df), path)
+    t = _times(df, path, start_time_s, rows)
+    keep = rows.finish("rows")
+    df = df.drop(columns=[c for c in ("timestamp", "time", "t") if c in df.columns]).assign(timestamp_s=t)
+    df = df[["timestamp_s"] + [c for c in df.columns if c != "timestamp_s"]]
+    return df[keep].sort_values("timestamp_s", kind="stable").reset_index(drop=True)
+
+
 def _read_goal_probabilities(path: Path, start_time_s) -> pd.DataFrame:
     df = _read_csv(path)
     rows = RowFilter(len(df), path)
@@ -491,6 +518,9 @@ def read_harmonic_run(folder: str | Path, *, camera: CameraModel | None = None) 
         tables["goal_probabilities"] = _read_goal_probabilities(text / "assistance_info.csv", start_time_s)
     if (text / "morsel.yaml").is_file():
         tables["morsels"] = read_morsels(text / "morsel.yaml")
+    for name, key in (("input_info.csv", "input_info"), ("world_cal_positions.csv", "world_cal_positions"), ("pupil_cal_eye0.csv", "pupil_cal_eye0"), ("pupil_cal_eye1.csv", "pupil_cal_eye1")):
+        if (text / name).is_file():
+            tables[key] = _read_timed_table(text / name, start_time_s)
     proc = folder / "processed"
     if (proc / "world_camera_pose.csv").is_file():
         tables["world_camera_pose"] = _read_pose_table(proc / "world_camera_pose.csv", start_time_s)
@@ -508,6 +538,9 @@ def read_harmonic_run(folder: str | Path, *, camera: CameraModel | None = None) 
         else:
             tables["scene_keypoints"] = k
     meta = {"clock": "seconds since run start_time", "start_time_s": start_time_s, **{f"run_{k}": v for k, v in info.items() if isinstance(v, (str, int, float, bool))}}
+    unread = sorted(p.name for p in text.iterdir() if p.is_file() and p.name not in _READ_FILES)
+    if unread:
+        meta["unread_files"] = unread
     cm = text / "control_mode.txt"
     if cm.is_file():
         meta["control_mode"] = cm.read_text(encoding="utf-8", errors="replace").strip()
