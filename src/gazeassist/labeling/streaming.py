@@ -29,6 +29,7 @@ selection rules.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Iterator, Mapping
 
@@ -170,20 +171,21 @@ class StreamingLabeler:
         g = np.full(3, np.nan)
         if k_gaze:
             r = rays[:k_gaze]
-            r = r[np.isfinite(r[:, 0])]
-            if len(r):
-                sg = r.sum(axis=0)
-                g = sg / np.sqrt(sg @ sg)
+            sg = np.where(r == r, r, 0.0).sum(axis=0)  # lost samples are NaN rays
+            norm = math.sqrt(sg @ sg)
+            if norm > 0:
+                g = sg / norm
         if not np.isfinite(g[0]) and np.isfinite(record.x_px) and np.isfinite(record.y_px):
             g = self.camera.pixels_to_rays(np.array([record.x_px, record.y_px]))
-        kp = np.full((n, 3), np.nan)
         if dense:
+            # NaN pixels give NaN rays; keypoints never seen sum to 0 and divide to NaN.
             r = rays[k_gaze:].reshape(-1, n, 3)
-            seen = np.isfinite(r[:, :, 0])
-            sums = np.where(seen[:, :, None], r, 0.0).sum(axis=0)
-            vis = seen.any(axis=0)
-            kp[vis] = sums[vis] / np.sqrt(np.einsum("ij,ij->i", sums[vis], sums[vis]))[:, None]
-        elif owners:
+            sums = np.where(r == r, r, 0.0).sum(axis=0)
+            with np.errstate(invalid="ignore"):
+                kp = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
+        else:
+            kp = np.full((n, 3), np.nan)
+        if not dense and owners:
             starts = np.concatenate([[k_gaze], k_gaze + np.cumsum(counts)[:-1]])
             sums = np.add.reduceat(rays, starts, axis=0)
             kp[owners] = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
@@ -193,9 +195,8 @@ class StreamingLabeler:
     def push_fixation(self, record: FixationRecord) -> StreamingResult:
         """Add one closed fixation; return its label and filtered probabilities."""
         g, kp = self._rays(record)
-        position = position_distance(g[None, :], kp)
-        position = np.where(np.isfinite(position), position, np.inf)
-        none = not np.isfinite(g[0]) or not np.isfinite(position).any()
+        position = np.nan_to_num(position_distance(g[None, :], kp), nan=np.inf)
+        none = not np.isfinite(g[0]) or not np.isfinite(position.min())
         if not none and self._none_limit is not None:
             none = bool(np.min(position) > self._none_limit)
         prev = self._prev
