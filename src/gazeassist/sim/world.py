@@ -125,7 +125,9 @@ class EatingWorld:
             obstacle_size_m=None if scenario.obstacle_size_m is None else tuple(scenario.obstacle_size_m),
             head_position_m=tuple(scenario.head_position_m),
         )
-        self.model = mujoco.MjModel.from_xml_string(mico.build_mjcf(geometry))
+        #: The MJCF text of this world (write it to a file to inspect it in MuJoCo's viewer).
+        self.mjcf: str = mico.build_mjcf(geometry)
+        self.model = mujoco.MjModel.from_xml_string(self.mjcf)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._site_tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "fork_tip")
