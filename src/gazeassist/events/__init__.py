@@ -6,7 +6,8 @@ Public API (other layers code against exactly this):
 - :class:`DetectionResult` with ``.fixations`` (:class:`~gazeassist.base.Fixations`; extra
   ``fixation_id, duration_s, n_samples, start_index, end_index``) and ``.events``
   (:class:`~gazeassist.base.SampleEvents`, one row per input row: ``fixation``,
-  ``saccade``, ``noise``)
+  ``saccade``, ``noise``, and ``pso`` from the velocity detectors unless
+  ``pso_velocity_fraction=None``)
 - :func:`make_detector` ``(method, **params)``: ``fit(gaze, camera) -> self``,
   ``predict(gaze, camera) -> DetectionResult``, ``save(path)`` / ``load(path)``
 - :class:`StreamingDetector` ``(detector, camera, **params)``: ``push(timestamp_s, x_px,
@@ -29,12 +30,12 @@ import numpy as np
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning
-from gazeassist.base.types import GazeSamples, SampleEvents
+from gazeassist.base.types import GazeSamples
 from gazeassist.events import idt as _idt  # noqa: F401  (registers "idt")
 from gazeassist.events import ibmm as _ibmm  # noqa: F401  (registers "ibmm")
 from gazeassist.events import ivt as _ivt  # noqa: F401  (registers "ivt")
 from gazeassist.events.detector import REGISTRY, DetectionResult, Detector, check_gaze, make_detector, sample_events
-from gazeassist.events.postprocess import EVENT_NAMES, NOISE, PostProcessParams
+from gazeassist.events.postprocess import NOISE, PostProcessParams
 from gazeassist.events.streaming import StreamingDetector, _empty_fix
 from gazeassist.events.velocity import angular_velocity_deg_s
 

@@ -27,6 +27,7 @@ from gazeassist.base.errors import GazeassistError
 from gazeassist.events.binocular import WORLD
 from gazeassist.events.detector import register
 from gazeassist.events.ivt import VelocityThresholdDetector
+from gazeassist.events.postprocess import NOISE
 
 #: Velocities are floored here before the log, deg/s (a still eye has velocity ~0).
 _LOG_FLOOR_DEG_S = 0.1
@@ -185,8 +186,6 @@ class IBMMDetector(VelocityThresholdDetector):
     def classify(self, stream, rays, valid, timestamp_s):
         if stream not in self.mixtures_:
             # Fitted without this eye: it abstains from the vote.
-            from gazeassist.events.postprocess import NOISE
-
             return np.full(len(rays), NOISE, dtype=np.int8)
         return super().classify(stream, rays, valid, timestamp_s)
 
