@@ -124,7 +124,7 @@ def simulate(
 @bench_app.command("sim")
 def bench_sim_cmd(
     duration: float = typer.Option(30.0, "--duration", help="Simulated task time, seconds."),
-    repeats: int = typer.Option(2, "--repeats", help="Repetitions; the best is reported."),
+    repeats: int = typer.Option(3, "--repeats", help="Repetitions; the best of each part is reported (the machine is shared)."),
     seed: int = typer.Option(0, "--seed"),
 ) -> None:
     """Simulated time / wall time of a ~30 s trial, beside its parts (world.step alone is the baseline)."""

@@ -51,6 +51,8 @@ from gazeassist.sim.scenario import Scenario, load_scenario
 from gazeassist.sim.user import SimulatedUser, UserInput, UserParams
 from gazeassist.sim.world import EatingWorld
 
+_IDENTITY = Rotation.identity()
+
 #: Canonical file names of a trial folder.
 TRIAL_FILES = {
     "gaze": "gaze.csv",
@@ -124,7 +126,10 @@ class TeleopPolicy:
     def twist(self, user_input: UserInput, state: ControlState, world, streams) -> np.ndarray:  # noqa: D102
         if not np.any(user_input.axes):
             return np.zeros(6)  # stick at rest: no motion, whatever the mode
-        return twist_from_input(user_input.axes, user_input.mode, state.ee_rotation)
+        # mode 0 translates in the base frame and does not use the hand's rotation, which
+        # is the costliest quantity of a step; modes 1 and 2 rotate in the hand's frame
+        R = _IDENTITY if user_input.mode == 0 else state.ee_rotation
+        return twist_from_input(user_input.axes, user_input.mode, R)
 
 
 @dataclass(frozen=True)
@@ -281,8 +286,10 @@ def tool_quaternions(q_rad: np.ndarray) -> np.ndarray:
     One batched rotation conversion for a whole log instead of one per control step.
     """
     tip = mico.fork_tip_in_ee()[:3, :3]
-    mats = np.array([mico.forward_kinematics(q)[-1][:3, :3] @ tip for q in np.atleast_2d(q_rad)])
-    return Rotation.from_matrix(mats).as_quat()
+    # the arm stands still for much of a trial: each distinct configuration once
+    uq, inverse = np.unique(np.atleast_2d(q_rad), axis=0, return_inverse=True)
+    mats = np.array([mico.forward_kinematics(q)[-1][:3, :3] @ tip for q in uq])
+    return Rotation.from_matrix(mats).as_quat()[np.ravel(inverse)]
 
 
 def _scenario(s: Scenario | str | Path) -> Scenario:
