@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 import warnings
 
+from rich.markup import escape
+
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.cli._app import app, err_console
 
@@ -14,9 +16,9 @@ from gazeassist.cli import detect, label, live, lund, recordings, sim, version  
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     if issubclass(category, DataWarning):
-        err_console.print(f"[yellow]warning:[/yellow] {message}", highlight=False)
+        err_console.print(f"[yellow]warning:[/yellow] {escape(str(message))}", highlight=False)
     else:
-        err_console.print(f"[yellow]{category.__name__}:[/yellow] {message}", highlight=False)
+        err_console.print(f"[yellow]{category.__name__}:[/yellow] {escape(str(message))}", highlight=False)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -25,5 +27,5 @@ def main(argv: list[str] | None = None) -> None:
     try:
         app(args=argv)
     except GazeassistError as exc:
-        err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+        err_console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False)
         sys.exit(2)

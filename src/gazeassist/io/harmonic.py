@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
+import yaml
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
@@ -62,129 +63,14 @@ _READ_FILES = {
 }
 
 
-# ---------------------------------------------------------------------------- YAML (small subset)
+# ---------------------------------------------------------------------------- YAML
 def load_yaml(path: str | Path):
-    """Parse a YAML file: with PyYAML when installed, else a small built-in subset parser.
-
-    The subset covers what HARMONIC writes: nested block mappings and lists, flow lists
-    ``[a, b]``, scalars (numbers, booleans, null, plain or quoted strings), comments.
-    """
+    """Parse a YAML file safely (PyYAML ``safe_load``); a syntax error names the file."""
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
     try:
-        import yaml  # optional
-
-        try:
-            return yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise GazeassistError(f"not valid YAML ({exc})", file=path) from None
-    except ImportError:
-        pass
-    try:
-        lines = []
-        for raw in text.splitlines():
-            stripped = _strip_comment(raw).rstrip()
-            if stripped.strip() and stripped.strip() != "---":
-                lines.append((len(stripped) - len(stripped.lstrip(" ")), stripped.strip()))
-        if not lines:
-            return None
-        value, i = _yaml_block(lines, 0, lines[0][0])
-        if i != len(lines):
-            raise ValueError(f"unexpected indentation at '{lines[i][1]}'")
-        return value
-    except ValueError as exc:
-        raise GazeassistError(f"cannot parse YAML ({exc})", file=path) from None
-
-
-def _strip_comment(line: str) -> str:
-    out, quote = [], None
-    for i, ch in enumerate(line):
-        if quote:
-            quote = None if ch == quote else quote
-        elif ch in "'\"":
-            quote = ch
-        elif ch == "#" and (i == 0 or line[i - 1] in " \t"):
-            break
-        out.append(ch)
-    return "".join(out)
-
-
-def _yaml_block(lines, i, indent):
-    if lines[i][1].startswith("- ") or lines[i][1] == "-":
-        out = []
-        while i < len(lines) and lines[i][0] == indent and (lines[i][1].startswith("- ") or lines[i][1] == "-"):
-            rest = lines[i][1][1:].strip()
-            if not rest:
-                value, i = _yaml_block(lines, i + 1, lines[i + 1][0])
-            elif rest.startswith("- ") or (re.match(r"^[^\[\]{}'\"]+:\s", rest + " ") and not rest.startswith("[")):
-                # "- key: value" starts a mapping inside the list item, "- - x" a nested list
-                sub = [(indent + 2, rest)]
-                j = i + 1
-                while j < len(lines) and lines[j][0] > indent:
-                    sub.append(lines[j])
-                    j += 1
-                value, _ = _yaml_block(sub, 0, indent + 2)
-                i = j
-            else:
-                value, i = _yaml_scalar(rest), i + 1
-            out.append(value)
-        return out, i
-    out = {}
-    while i < len(lines) and lines[i][0] == indent:
-        m = re.match(r"^(\"[^\"]*\"|'[^']*'|[^:]+?)\s*:(\s+(.*))?$", lines[i][1])
-        if not m:
-            raise ValueError(f"expected 'key: value', got '{lines[i][1]}'")
-        key = _yaml_scalar(m.group(1))
-        rest = (m.group(3) or "").strip()
-        if rest:
-            out[key], i = _yaml_scalar(rest), i + 1
-        elif i + 1 < len(lines) and lines[i + 1][0] > indent:
-            out[key], i = _yaml_block(lines, i + 1, lines[i + 1][0])
-        elif i + 1 < len(lines) and lines[i + 1][0] == indent and lines[i + 1][1].startswith("- "):
-            out[key], i = _yaml_block(lines, i + 1, indent)
-        else:
-            out[key], i = None, i + 1
-    return out, i
-
-
-def _yaml_scalar(s: str):
-    s = s.strip()
-    if s.startswith("[") and s.endswith("]"):
-        inner = s[1:-1].strip()
-        return [] if not inner else [_yaml_scalar(p) for p in _split_flow(inner)]
-    if len(s) >= 2 and s[0] == s[-1] and s[0] in "'\"":
-        return s[1:-1]
-    low = s.lower()
-    if low in ("null", "~", ""):
-        return None
-    if low in ("true", "yes"):
-        return True
-    if low in ("false", "no"):
-        return False
-    try:
-        return int(s)
-    except ValueError:
-        pass
-    try:
-        return float(s)
-    except ValueError:
-        return s
-
-
-def _split_flow(s: str) -> list[str]:
-    parts, depth, cur = [], 0, []
-    for ch in s:
-        if ch == "[":
-            depth += 1
-        elif ch == "]":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append("".join(cur))
-            cur = []
-        else:
-            cur.append(ch)
-    parts.append("".join(cur))
-    return parts
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise GazeassistError(f"not valid YAML ({exc})", file=path) from None
 
 
 # ---------------------------------------------------------------------------- tables
