@@ -125,3 +125,15 @@ def test_mjcf_has_limits_only_on_joints_2_and_3(world):
     assert limited == [False, True, True, False, False, False]
     j2 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "joint_2")
     np.testing.assert_allclose(np.rad2deg(m.jnt_range[j2]), [47, 313])
+
+
+def test_model_has_a_head_camera_at_the_eyes(world):
+    cid = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, "head")
+    assert cid >= 0
+    c, R = world.head_camera.position_m, world.head_camera.nominal_rotation.as_matrix()
+    mujoco.mj_camlight(world.model, world.data)  # camera poses are not part of mj_kinematics
+    np.testing.assert_allclose(world.data.cam_xpos[cid], c, atol=1e-9)
+    # MuJoCo's camera looks along its -z: that is our forward (+z of the camera frame).
+    np.testing.assert_allclose(-world.data.cam_xmat[cid].reshape(3, 3)[:, 2], R[:, 2], atol=1e-6)
+    fovy = np.rad2deg(2 * np.arctan(360 / 830))
+    assert world.model.cam_fovy[cid] == pytest.approx(fovy)

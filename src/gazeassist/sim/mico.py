@@ -148,6 +148,11 @@ class SceneGeometry:
     morsel_positions_m: (3, 3) initial morsel centres (moved at run time through mocap).
     obstacle_center_m, obstacle_size_m: box centre and full size, or ``None``.
     head_position_m: (3,) nominal head (camera) position, for drawing the user's head.
+    head_rotation: (3, 3) nominal camera->base rotation (camera x right, y down, z forward),
+        or ``None``. With it and ``camera_fovy_deg`` the model gets a MuJoCo camera
+        ``head`` at the user's eyes (pinhole, for viewing and rendering), and the head
+        sphere sits behind the eyes.
+    camera_fovy_deg: vertical field of view of that camera, degrees.
     """
 
     table_size_m: tuple[float, float, float]
@@ -160,6 +165,8 @@ class SceneGeometry:
     obstacle_center_m: tuple[float, float, float] | None
     obstacle_size_m: tuple[float, float, float] | None
     head_position_m: tuple[float, float, float]
+    head_rotation: tuple[tuple[float, float, float], ...] | None = None
+    camera_fovy_deg: float | None = None
 
 
 def _fmt(v) -> str:
@@ -291,8 +298,18 @@ def build_mjcf(scene: SceneGeometry, *, self_collision_excludes: tuple[tuple[int
             f'pos="{_fmt(scene.obstacle_center_m)}" {env} rgba="0.8 0.2 0.2 1"/>'
         )
     # The user's head: visual only (the arm should never get there in this task).
+    eyes = np.asarray(scene.head_position_m, dtype=np.float64)
+    head_centre = eyes + [0, 0, 0.02]
+    if scene.head_rotation is not None and scene.camera_fovy_deg is not None:
+        R = np.asarray(scene.head_rotation, dtype=np.float64)
+        head_centre = eyes - 0.1 * R[:, 2] + [0, 0, 0.02]
+        # MuJoCo cameras look along their -z with y up: x = our right, y = our up (-down).
+        world.append(
+            f'<camera name="head" mode="fixed" pos="{_fmt(eyes)}" xyaxes="{_fmt(R[:, 0])} {_fmt(-R[:, 1])}" '
+            f'fovy="{scene.camera_fovy_deg:.9g}"/>'
+        )
     world.append(
-        f'<geom name="head" type="sphere" size="0.09" pos="{_fmt(np.asarray(scene.head_position_m) + [0, 0, 0.02])}" '
+        f'<geom name="head" type="sphere" size="0.09" pos="{_fmt(head_centre)}" '
         'contype="0" conaffinity="0" group="3" rgba="0.9 0.75 0.6 0.5"/>'
     )
     morsels = "".join(

@@ -124,6 +124,8 @@ class EatingWorld:
             obstacle_center_m=None if scenario.obstacle_center_m is None else tuple(scenario.obstacle_center_m),
             obstacle_size_m=None if scenario.obstacle_size_m is None else tuple(scenario.obstacle_size_m),
             head_position_m=tuple(scenario.head_position_m),
+            head_rotation=tuple(map(tuple, self._head.nominal_rotation.as_matrix())),
+            camera_fovy_deg=float(np.rad2deg(2 * np.arctan(scenario.camera_height_px / 2 / scenario.camera_K[1, 1]))),
         )
         #: The MJCF text of this world (write it to a file to inspect it in MuJoCo's viewer).
         self.mjcf: str = mico.build_mjcf(geometry)
