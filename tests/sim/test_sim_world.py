@@ -405,3 +405,16 @@ def test_every_goal_is_reachable_with_the_modal_joystick(scenario_name, n_seeds)
                     break
             assert w.goal_reached(name), (seed, name, w.goal_error(name))
             assert w.time_s < 15.0
+
+
+def test_stuck_at_the_wrist_singularity_names_joint_5(world):
+    # Kinova joint 5 at 0: the 60-degree wrist folds joints 4 and 6 onto one axis.
+    q = world.q_rad
+    q[4] = 0.0
+    world.set_q(q)
+    wts = np.array([1, 1, 1, 0.25, 0.25, 0.25])
+    U, S, _ = np.linalg.svd(world.jacobian() * wts[:, None])
+    lost = U[:, -1] / wts  # the twist direction the arm has (almost) lost
+    info = world.step(0.1 * lost / np.linalg.norm(lost), 0.01)
+    assert info.stuck and not info.collision and info.joint_limited == ()
+    assert info.stuck_joint == "joint_5"
