@@ -116,3 +116,35 @@ def test_memory_stays_bounded_over_long_loss_and_long_fixation(camera):
         t += 1 / 120
         sd.push(t, 600.0, 300.0, 1.0)
     assert len(sd._post.T) < 10000
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_interleaved_low_confidence_rows_stream_like_batch(method, gaze500, camera):
+    # Pupil Core's binocular gaze interleaves low-confidence monocular rows; they must not
+    # break velocity, windows or fixations (they are skipped, up to max_gap_s).
+    gaze, truth = gaze500
+    rng = np.random.default_rng(7)
+    c = gaze.confidence.copy()
+    c[rng.random(len(c)) < 0.2] = 0.1
+    g = GazeSamples(gaze.timestamp_s, gaze.x_px, gaze.y_px, c)
+    det = make_detector(method).fit(g, camera)
+    res = det.predict(g, camera)
+    got, _ = stream_all(StreamingDetector(det, camera), g)
+    assert got == intervals(res.fixations)
+    # Still about one fixation per true fixation.
+    assert abs(len(res.fixations) - len(truth.fixation_start_s)) <= 0.1 * len(truth.fixation_start_s) + 2
+    assert (res.events.event[c < 0.6] == "noise").all()
+
+
+def test_fixation_before_a_long_loss_comes_out_during_the_loss(camera):
+    t = np.arange(1000) / 500.0
+    x = np.full(1000, 640.0)
+    x[300:] = np.nan  # 0.6 s of steady gaze, then tracking is lost
+    gaze = GazeSamples(t, x, np.full(1000, 360.0), np.where(np.isnan(x), 0.0, 1.0))
+    sd = StreamingDetector(make_detector("ivt").fit(gaze, camera), camera)
+    closed = None
+    for i in range(1000):
+        if len(sd.push(t[i], x[i], 360.0, gaze.confidence[i])):
+            closed = i
+            break
+    assert closed is not None and t[closed] - t[299] <= 0.1

@@ -24,7 +24,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples, SampleEvents
 from gazeassist.events.binocular import WORLD, eye_streams, fuse_votes, world_stream
-from gazeassist.events.postprocess import EVENT_NAMES, NOISE, PostProcessParams, postprocess
+from gazeassist.events.postprocess import EVENT_NAMES, NOISE, BatchFixations, PostProcessParams, postprocess
 
 #: Detectors by name, filled by :func:`register`.
 REGISTRY: dict[str, type["Detector"]] = {}
@@ -301,15 +301,22 @@ class Detector:
             if own:
                 self._scratch = None
 
-    def _finish_events(self, codes: np.ndarray, gaze: GazeSamples, streams: dict) -> np.ndarray:
-        """Hook for detector-specific refinements of the final per-sample labels."""
+    def _finish_events(self, codes: np.ndarray, sel: np.ndarray, gaze: GazeSamples, streams: dict) -> np.ndarray:
+        """Hook for detector-specific refinements of the final labels of the rows ``sel``."""
         return codes
 
     def _predict_streams(self, gaze: GazeSamples, streams: dict) -> DetectionResult:
         self._require_fitted()
         labels, rays = self._raw_labels(gaze, streams)
-        codes, fb = postprocess(labels, gaze.timestamp_s, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
-        codes = self._finish_events(codes, gaze, streams)
+        # Post-processing runs over the usable world samples; unusable rows are noise and
+        # count only through the time gaps they leave (a fixation spans gaps up to
+        # max_gap_s). The streaming detector skips them the same way.
+        sel = np.flatnonzero(streams[WORLD][1])
+        t = gaze.timestamp_s
+        codes_c, fb = postprocess(labels[sel], t[sel], gaze.x_px[sel], gaze.y_px[sel], rays[sel], self.post, self.sample_period_s_)
+        codes = np.full(len(gaze), NOISE, dtype=np.int8)
+        codes[sel] = self._finish_events(codes_c, sel, gaze, streams)
+        fb = BatchFixations(sel[fb.start_index], sel[fb.end_index - 1] + 1, fb.start_s, fb.end_s, fb.x_px, fb.y_px)
         n_noise = int(np.count_nonzero(labels == NOISE))
         if len(gaze) and n_noise == len(gaze):
             warnings.warn(

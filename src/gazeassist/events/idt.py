@@ -5,7 +5,9 @@ of vertical gaze angle over a window, in degrees; the angles are the ray's azimu
 ``atan2(x, z)`` and elevation ``atan2(y, z)`` in the camera frame, so the threshold means
 the same for any camera or screen geometry.
 
-The window is ``min_duration_s`` long (``round(min_duration_s / sample period) + 1``
+Windows run over the usable samples (valid position, confidence >= ``min_confidence``)
+only, broken where two of them are more than ``max_gap_s`` apart. The window is
+``min_duration_s`` long (``round(min_duration_s / sample period) + 1``
 samples). Every window of linked samples (valid, no time gap) whose dispersion is at most
 ``dispersion_threshold_deg`` marks all its samples as fixation; valid samples in no such
 window are saccades. This "union of windows" form is Salvucci's I-DT without the
@@ -67,7 +69,7 @@ def dispersion_labels(rays: np.ndarray, link: np.ndarray, valid: np.ndarray, w: 
 class DispersionStreamClassifier:
     """Sample-by-sample I-DT labels: ``push`` -> list of ``(index, label)``, delay ``w - 1``."""
 
-    __slots__ = ("_w", "_thr", "_max_gap", "_buf", "_run_len", "_last_t", "_last_valid", "_n", "_last_pass", "_valid")
+    __slots__ = ("_w", "_thr", "_max_gap", "_buf", "_run_len", "_last_t", "_last_valid", "_n", "_last_pass", "_valid", "_next_out")
 
     def __init__(self, w: int, threshold_deg: float, max_gap_s: float) -> None:
         self._w = int(w)
@@ -80,6 +82,7 @@ class DispersionStreamClassifier:
         self._last_valid = False
         self._n = 0
         self._last_pass = -(10**18)  # start index of the latest passing window
+        self._next_out = 0  # next index to label (flush may end a segment early)
 
     def push(self, t: float, rx: float, ry: float, rz: float, valid: bool) -> list:
         link = valid and self._last_valid and (t - self._last_t) <= self._max_gap
@@ -100,8 +103,9 @@ class DispersionStreamClassifier:
             if max(azs) - min(azs) + max(els) - min(els) <= self._thr:
                 self._last_pass = k - w + 1
         s = k - w + 1
-        if s < 0:
+        if s < self._next_out:
             return []
+        self._next_out = s + 1
         return [(s, self._label(s, self._valid.popleft()))]
 
     def _label(self, s: int, valid: bool) -> int:
@@ -115,6 +119,7 @@ class DispersionStreamClassifier:
         while self._valid:
             out.append((s, self._label(s, self._valid.popleft())))
             s += 1
+        self._next_out = self._n
         return out
 
 
@@ -148,8 +153,15 @@ class IDTDetector(Detector):
         return window_samples(self.post.min_duration_s, self.sample_period_s_)
 
     def classify(self, stream, rays, valid, timestamp_s):
-        link = link_mask(valid, timestamp_s, self.post.max_gap_s)
-        return dispersion_labels(rays, link, valid, self.window, self.dispersion_threshold_deg)
+        # Windows run over the usable samples only (as the velocity does), broken where
+        # consecutive usable samples are more than max_gap_s apart.
+        out = np.full(len(rays), NOISE, dtype=np.int8)
+        sel = np.flatnonzero(valid)
+        if len(sel):
+            ones = np.ones(len(sel), dtype=bool)
+            link = link_mask(ones, timestamp_s[sel], self.post.max_gap_s)
+            out[sel] = dispersion_labels(rays[sel], link, ones, self.window, self.dispersion_threshold_deg)
+        return out
 
     def stream_classifier(self) -> DispersionStreamClassifier:
         return DispersionStreamClassifier(self.window, self.dispersion_threshold_deg, self.post.max_gap_s)

@@ -88,11 +88,12 @@ class VelocityThresholdDetector(Detector):
     def _own_params(self) -> dict:
         return {"savgol_window_s": self.savgol_window_s, "pso_velocity_fraction": self.pso_velocity_fraction}
 
-    def _finish_events(self, codes, gaze, streams):
+    def _finish_events(self, codes, sel, gaze, streams):
         if self.pso_velocity_fraction is None:
             return codes
         rays, valid = streams["world"]
-        return label_pso(codes, self.velocity(rays, valid, gaze.timestamp_s), self.pso_velocity_fraction)
+        v = self.velocity(rays, valid, gaze.timestamp_s)[sel]
+        return label_pso(codes, v, self.pso_velocity_fraction)
 
     @property
     def savgol_window(self) -> int | None:
@@ -109,9 +110,16 @@ class VelocityThresholdDetector(Detector):
         key = (id(rays), id(valid), id(timestamp_s))
         if self._scratch is not None and key in self._scratch:
             return self._scratch[key]
-        link = link_mask(valid, timestamp_s, self.post.max_gap_s)
-        coeffs = _check_window(self.savgol_window)
-        v = velocity_from_links(smooth_rays(rays, link, coeffs), timestamp_s, link)
+        v = np.full(len(rays), np.nan)
+        sel = np.flatnonzero(valid)
+        if len(sel):
+            # Computed over the usable samples only: an isolated lost or low-confidence row
+            # (common in Pupil's interleaved binocular gaze) does not break the velocity;
+            # gaps longer than max_gap_s do.
+            rs, ts = (rays, timestamp_s) if len(sel) == len(rays) else (rays[sel], timestamp_s[sel])
+            link = link_mask(np.ones(len(sel), dtype=bool), ts, self.post.max_gap_s)
+            coeffs = _check_window(self.savgol_window)
+            v[sel] = velocity_from_links(smooth_rays(rs, link, coeffs), ts, link)
         if self._scratch is not None:
             self._scratch[key] = v
         return v

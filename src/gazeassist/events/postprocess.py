@@ -381,6 +381,7 @@ class PostProcessStream:
         # Cumulative sums C[i] over samples before i, kept from index ``base`` on.
         self.base = 0
         self.T: list[float] = []
+        self.R: list[int] = []  # caller's row of each sample
         self.CX = [0.0]
         self.CY = [0.0]
         self.CN = [0.0]
@@ -412,8 +413,11 @@ class PostProcessStream:
     def _c(self, arr: list, i: int) -> float:
         return arr[i - self.base]
 
-    def push(self, index: int, t: float, label: int, x: float, y: float, rx: float, ry: float, rz: float) -> list:
+    def push(self, index: int, t: float, label: int, x: float, y: float, rx: float, ry: float, rz: float, row: int | None = None) -> list:
+        """Add sample ``index``; ``row`` is its row in the caller's data (default: ``index``),
+        used for the returned ``start_index``/``end_index``."""
         out: list = []
+        self.R.append(index if row is None else row)
         if label == FIX:
             self.sx += x
             self.sy += y
@@ -441,6 +445,19 @@ class PostProcessStream:
         self._advance(index, t, out)
         if index - self.base > 8192:
             self._trim()
+        return out
+
+    def gap(self, t: float) -> list:
+        """No sample until at least ``t``: once that is a gap longer than ``max_gap_s``, the
+        open run and C are closed now (a later sample could not join them anyway), so a
+        fixation before a long loss comes out during the loss, not after it."""
+        out: list = []
+        if t - self.last_t > self.p.max_gap_s:
+            if self.run_label is not None:
+                self._close(self.n, out, True)
+                self.run_label = None
+            if self.has_c:
+                self._finalize(out)
         return out
 
     def flush(self) -> list:
@@ -569,7 +586,7 @@ class PostProcessStream:
         m = self._c(self.CN, e) - self._c(self.CN, s)
         if m == 0:
             return
-        out.append((s, e, ts, te,
+        out.append((self.R[s - self.base], self.R[e - 1 - self.base] + 1, ts, te,
                     (self._c(self.CX, e) - self._c(self.CX, s)) / m,
                     (self._c(self.CY, e) - self._c(self.CY, s)) / m))
 
@@ -586,6 +603,7 @@ class PostProcessStream:
         drop = keep - self.base - 1
         if drop > 4096:
             del self.T[:drop]
+            del self.R[:drop]
             for arr in (self.CX, self.CY, self.CN, self.CRX, self.CRY, self.CRZ):
                 del arr[:drop]
             self.base += drop

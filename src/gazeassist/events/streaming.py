@@ -115,6 +115,8 @@ class StreamingDetector:
         self._n = 0
         self._n_fix = 0
         self._last_t = -math.inf
+        self._last_valid_t = math.inf  # no usable sample yet: no gap to close
+        self._gap_done = True
         K = camera.K
         self._pinhole = camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist))
         self._fx, self._fy = float(K[0, 0]), float(K[1, 1])
@@ -151,11 +153,26 @@ class StreamingDetector:
         if valid:
             rx, ry, rz = self._ray(x, y)
             valid = math.isfinite(rx)
-        else:
-            rx = ry = rz = math.nan
-        self._pending.append((t, x, y, rx, ry, rz))
+        row = self._n
         self._n += 1
-        done = self._classifier.push(t, rx, ry, rz, valid)
+        if not valid:
+            # Unusable rows are skipped, as in batch: they matter only through the time
+            # gap they leave before the next usable sample. Once that gap exceeds
+            # max_gap_s, the pipeline is finished up to the gap (keeps the delay bounded).
+            if not self._gap_done and t - self._last_valid_t > self.params.max_gap_s:
+                self._gap_done = True
+                fix = self._feed(self._classifier.flush())
+                rows = self._post.gap(t)
+                if rows:
+                    more = _fixations(rows, self._n_fix)
+                    self._n_fix += len(rows)
+                    fix = more if len(fix) == 0 else _concat(fix, more)
+                return fix
+            return _EMPTY_FIX
+        self._last_valid_t = t
+        self._gap_done = False
+        self._pending.append((row, t, x, y, rx, ry, rz))
+        done = self._classifier.push(t, rx, ry, rz, True)
         if not done:
             return _EMPTY_FIX
         return self._feed(done)
@@ -165,10 +182,10 @@ class StreamingDetector:
         post = self._post
         pend = self._pending
         for i, label in done:
-            t, x, y, rx, ry, rz = pend.popleft()
+            row, t, x, y, rx, ry, rz = pend.popleft()
             if label == NOISE:
                 x = y = rx = ry = rz = 0.0
-            r = post.push(i, t, label, x, y, rx, ry, rz)
+            r = post.push(i, t, label, x, y, rx, ry, rz, row)
             if r:
                 rows.extend(r)
         if not rows:
@@ -185,12 +202,14 @@ class StreamingDetector:
             return fix
         last = _fixations(rows, self._n_fix)
         self._n_fix += len(rows)
-        if len(fix) == 0:
-            return last
-        return Fixations(
-            np.concatenate([fix.start_s, last.start_s]),
-            np.concatenate([fix.end_s, last.end_s]),
-            np.concatenate([fix.x_px, last.x_px]),
-            np.concatenate([fix.y_px, last.y_px]),
-            {k: np.concatenate([fix.extra[k], last.extra[k]]) for k in fix.extra},
-        )
+        return last if len(fix) == 0 else _concat(fix, last)
+
+
+def _concat(a: Fixations, b: Fixations) -> Fixations:
+    return Fixations(
+        np.concatenate([a.start_s, b.start_s]),
+        np.concatenate([a.end_s, b.end_s]),
+        np.concatenate([a.x_px, b.x_px]),
+        np.concatenate([a.y_px, b.y_px]),
+        {k: np.concatenate([a.extra[k], b.extra[k]]) for k in a.extra},
+    )
