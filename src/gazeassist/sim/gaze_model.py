@@ -285,8 +285,13 @@ class GazeModel:
 
     # ------------------------------------------------------------------ choices
     def _draw_duration(self, scale: float = 1.0) -> float:
+        """A fixation duration from a log-normal truncated to [min, max] (redrawn, not
+        clipped, so the range ends carry no spike of durations)."""
         p = self.params
-        d = p.fixation_median_s * scale * float(np.exp(self.rng.normal(0.0, p.fixation_sigma)))
+        for _ in range(20):
+            d = p.fixation_median_s * scale * float(np.exp(self.rng.normal(0.0, p.fixation_sigma)))
+            if p.min_fixation_s <= d <= p.max_fixation_s:
+                return d
         return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))
 
     def _tool_name(self) -> str:
