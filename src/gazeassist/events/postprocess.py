@@ -7,9 +7,11 @@ confidence, or no velocity). These rules then turn runs of labels into fixations
    contribute a position, and no velocity or dispersion is computed across them.
 2. **Saccade holes (ABA).** A fixation run no longer than ``max_hole_s`` that directly
    follows a saccade is part of that saccade (a velocity dip inside a saccade).
-3. **Blink edges.** A saccade run that touches lost data (a noise run or a time jump
-   right before or after it) is noise: the tracker's last and first samples around a
-   blink or loss are wild, not saccades (human coders label them blink).
+3. **Blink edges.** A saccade run that touches lost data is noise: the tracker's last and
+   first samples around a blink or loss are wild, not saccades (human coders label them
+   blink). "Lost data" is a noise run or a time step longer than one sample period plus
+   ``max_hole_s`` right before, inside or right after the run; single dropped rows (as in
+   Pupil's interleaved binocular gaze) are not a loss.
 4. **Merging fragments.** Two consecutive fixation runs become one fixation when what lies
    between them is only noise and at most ``max_hole_s`` of saccade samples (a noise
    spike), the time from the end of the first to the start of the second is at most
@@ -223,12 +225,17 @@ def postprocess(
     dip = (rl == FIX) & is_saccade_dip(cnt, after_sac, p, sample_period_s)
     rl[dip] = SAC
 
-    # Rule 3: saccade runs touching lost data are blink edges.
-    before = np.ones(len(start), dtype=bool)
-    before[1:] = (rl[:-1] == NOISE) | jump[start[1:]]
+    # Rule 3: saccade runs touching lost data are blink edges. ``loss[i]``: a time step
+    # longer than a sample plus max_hole_s ends at sample i (includes every jump).
+    loss = np.zeros(n, dtype=bool)
+    if n > 1:
+        loss[1:] = (np.diff(t) > sample_period_s + p.max_hole_s) | jump[1:]
+    inside = np.add.reduceat(loss, start, dtype=np.int64) > 0  # at the run's first sample or within
+    before = np.zeros(len(start), dtype=bool)
+    before[1:] = rl[:-1] == NOISE
+    before |= inside
     after = np.zeros(len(start), dtype=bool)
-    after[:-1] = (rl[1:] == NOISE) | jump[start[1:]]
-    before[0] = False
+    after[:-1] = (rl[1:] == NOISE) | loss[start[1:]]
     rl[touches_loss(rl == SAC, before, after)] = NOISE
 
     events = np.repeat(rl, cnt)
@@ -378,6 +385,8 @@ class PostProcessStream:
     def __init__(self, p: PostProcessParams, sample_period_s: float) -> None:
         self.p = p
         self.period = float(sample_period_s)
+        #: A time step longer than this is lost data for rule 3.
+        self.loss_dt = self.period + p.max_hole_s
         # Cumulative sums C[i] over samples before i, kept from index ``base`` on.
         self.base = 0
         self.T: list[float] = []
@@ -433,15 +442,21 @@ class PostProcessStream:
         self.CRY.append(self.sry)
         self.CRZ.append(self.srz)
         self.n = index + 1
-        jump = t - self.last_t > self.p.max_gap_s
+        dt = t - self.last_t
+        jump = dt > self.p.max_gap_s
+        loss = dt > self.loss_dt or jump
         self.last_t = t
         if self.run_label is None:
             self._open(label, index, jump, out)
+            self.run_after_loss = self.run_after_loss or loss
         elif label != self.run_label or jump:
-            self._close(index, out, label == NOISE or jump)
+            self._close(index, out, label == NOISE or loss)
             self._open(label, index, jump, out)
+            self.run_after_loss = self.run_after_loss or loss
         else:
             self.run_n += 1
+            if loss:
+                self.run_after_loss = True  # a loss inside the run
         self._advance(index, t, out)
         if index - self.base > 8192:
             self._trim()
