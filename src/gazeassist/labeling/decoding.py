@@ -76,17 +76,23 @@ def transfer_matrices(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray,
     lk = np.asarray(link, dtype=np.float64)
     possible = np.isfinite(unary)
     u = np.where(possible, unary, 0.0)
+    if len(unary) <= _BLOCK:
+        return _transfer_block(pairwise, lk, u, possible, tau)
     out = np.empty(pairwise.shape)
     # Blocks bound the temporaries (a few (block, n, n) arrays) for long recordings.
     for lo in range(0, len(unary), _BLOCK):
         hi = lo + _BLOCK
-        logw = (pairwise[lo:hi] * lk[lo:hi, None, None] + u[lo:hi, None, :]) * (-1.0 / tau)
-        logw -= logw.max(axis=(1, 2), keepdims=True)
-        w = np.exp(logw, out=logw)
-        np.maximum(w, WEIGHT_FLOOR, out=w)
-        w *= possible[lo:hi, None, :]
-        out[lo:hi] = w
+        out[lo:hi] = _transfer_block(pairwise[lo:hi], lk[lo:hi], u[lo:hi], possible[lo:hi], tau)
     return out
+
+
+def _transfer_block(pairwise, lk, u, possible, tau):
+    logw = (pairwise * lk[:, None, None] + u[:, None, :]) * (-1.0 / tau)
+    logw -= logw.max(axis=(1, 2), keepdims=True)
+    w = np.exp(logw, out=logw)
+    np.maximum(w, WEIGHT_FLOOR, out=w)
+    w *= possible[:, None, :]
+    return w
 
 
 def forward_step(alpha: np.ndarray, transfer_t: np.ndarray) -> np.ndarray:

@@ -190,9 +190,11 @@ def velocity_distance(
     ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     b_cross_u = np.stack([by * uz - bz * uy, bz * ux - bx * uz, bx * uy - by * ux], axis=-1)
-    c = np.einsum("...ik,...jk->...ij", a, b)
-    triple = np.einsum("...ik,...jk->...ij", a, b_cross_u)
-    # 1 + a·b > 0 for any two rays in front of a camera; the clip guards the 180° case.
+    bt = np.swapaxes(b, -1, -2)
+    c = a @ bt  # a_i·b_j
+    triple = a @ np.swapaxes(b_cross_u, -1, -2)  # a_i·(b_j × u) = u·(a_i × b_j)
+    # 1 + a·b > 0 for any two rays in front of a camera; the floor guards the 180° case.
     one_c = np.maximum(1.0 + c, 1e-300)
     dot = (triple + w * one_c) / np.sqrt(2.0 * one_c)
-    return np.clip((1.0 - dot) * (1.0 + dot), 0.0, 1.0)
+    # (1 − dot)(1 + dot) is in [0, 1] up to rounding (|dot| <= 1 for unit quaternions).
+    return np.maximum((1.0 - dot) * (1.0 + dot), 0.0)
