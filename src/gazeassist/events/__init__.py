@@ -75,7 +75,7 @@ def detect_fixations(gaze: GazeSamples, camera: CameraModel, *, method: str = "i
         )
         events = sample_events(gaze.timestamp_s, np.full(len(gaze), NOISE, dtype=np.int8))
         return DetectionResult(_empty_fix(), events)
-    return det.fit_predict(gaze, camera)
+    return det.fit_predict(gaze, camera, checked=True)
 
 
 def load_detector(path) -> Detector:

@@ -39,8 +39,9 @@ def _column(gaze: GazeSamples, name: str) -> np.ndarray:
 
 
 def _valid(rays: np.ndarray, conf: np.ndarray, min_confidence: float) -> np.ndarray:
+    # A non-finite component makes the row sum non-finite: one pass instead of an axis reduce.
     with np.errstate(invalid="ignore"):
-        return np.all(np.isfinite(rays), axis=1) & (conf >= min_confidence)
+        return np.isfinite(rays[:, 0] + rays[:, 1] + rays[:, 2]) & (conf >= min_confidence)
 
 
 def pixels_to_rays(camera: CameraModel, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:

@@ -252,9 +252,13 @@ class Detector:
             self._fit_streams(self._streams(gaze, camera), gaze.timestamp_s)
         return self
 
-    def fit_predict(self, gaze: GazeSamples, camera: CameraModel) -> DetectionResult:
-        """``fit(gaze, camera).predict(gaze, camera)``, computing rays and velocities once."""
-        check_gaze(gaze)
+    def fit_predict(self, gaze: GazeSamples, camera: CameraModel, *, checked: bool = False) -> DetectionResult:
+        """``fit(gaze, camera).predict(gaze, camera)``, computing rays and velocities once.
+
+        ``checked=True`` skips :func:`check_gaze` when the caller has just run it.
+        """
+        if not checked:
+            check_gaze(gaze)
         self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
         streams = self._streams(gaze, camera)
         self._scratch = {}
@@ -301,6 +305,16 @@ class Detector:
             if own:
                 self._scratch = None
 
+    def _compressed_rays(self, rays: np.ndarray, valid: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """``rays[sel]`` (the usable rows), computed once per call and shared."""
+        key = ("compressed", id(rays), id(valid))
+        if self._scratch is not None and key in self._scratch:
+            return self._scratch[key]
+        out = rays[sel]
+        if self._scratch is not None:
+            self._scratch[key] = out
+        return out
+
     def _finish_events(self, codes: np.ndarray, sel: np.ndarray, gaze: GazeSamples, streams: dict) -> np.ndarray:
         """Hook for detector-specific refinements of the final labels of the rows ``sel``."""
         return codes
@@ -311,12 +325,19 @@ class Detector:
         # Post-processing runs over the usable world samples; unusable rows are noise and
         # count only through the time gaps they leave (a fixation spans gaps up to
         # max_gap_s). The streaming detector skips them the same way.
-        sel = np.flatnonzero(streams[WORLD][1])
+        valid = streams[WORLD][1]
         t = gaze.timestamp_s
-        codes_c, fb = postprocess(labels[sel], t[sel], gaze.x_px[sel], gaze.y_px[sel], rays[sel], self.post, self.sample_period_s_)
-        codes = np.full(len(gaze), NOISE, dtype=np.int8)
-        codes[sel] = self._finish_events(codes_c, sel, gaze, streams)
-        fb = BatchFixations(sel[fb.start_index], sel[fb.end_index - 1] + 1, fb.start_s, fb.end_s, fb.x_px, fb.y_px)
+        if valid.all():  # nothing to skip: no copies
+            sel = np.arange(len(gaze))
+            codes, fb = postprocess(labels, t, gaze.x_px, gaze.y_px, rays, self.post, self.sample_period_s_)
+            codes = self._finish_events(codes, sel, gaze, streams)
+        else:
+            sel = np.flatnonzero(valid)
+            rays_c = self._compressed_rays(rays, valid, sel)
+            codes_c, fb = postprocess(labels[sel], t[sel], gaze.x_px[sel], gaze.y_px[sel], rays_c, self.post, self.sample_period_s_)
+            codes = np.full(len(gaze), NOISE, dtype=np.int8)
+            codes[sel] = self._finish_events(codes_c, sel, gaze, streams)
+            fb = BatchFixations(sel[fb.start_index], sel[fb.end_index - 1] + 1, fb.start_s, fb.end_s, fb.x_px, fb.y_px)
         n_noise = int(np.count_nonzero(labels == NOISE))
         if len(gaze) and n_noise == len(gaze):
             warnings.warn(

@@ -92,7 +92,8 @@ class VelocityThresholdDetector(Detector):
         if self.pso_velocity_fraction is None:
             return codes
         rays, valid = streams["world"]
-        v = self.velocity(rays, valid, gaze.timestamp_s)[sel]
+        v = self.velocity(rays, valid, gaze.timestamp_s)
+        v = v if len(sel) == len(v) else v[sel]
         return label_pso(codes, v, self.pso_velocity_fraction)
 
     @property
@@ -116,7 +117,7 @@ class VelocityThresholdDetector(Detector):
             # Computed over the usable samples only: an isolated lost or low-confidence row
             # (common in Pupil's interleaved binocular gaze) does not break the velocity;
             # gaps longer than max_gap_s do.
-            rs, ts = (rays, timestamp_s) if len(sel) == len(rays) else (rays[sel], timestamp_s[sel])
+            rs, ts = (rays, timestamp_s) if len(sel) == len(rays) else (self._compressed_rays(rays, valid, sel), timestamp_s[sel])
             link = link_mask(np.ones(len(sel), dtype=bool), ts, self.post.max_gap_s)
             coeffs = _check_window(self.savgol_window)
             v[sel] = velocity_from_links(smooth_rays(rs, link, coeffs), ts, link)

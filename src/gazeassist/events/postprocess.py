@@ -210,7 +210,8 @@ def postprocess(
     change[0] = True
     jump = np.zeros(n, dtype=bool)
     if n > 1:
-        jump[1:] = np.diff(t) > p.max_gap_s
+        dt = np.diff(t)
+        jump[1:] = dt > p.max_gap_s
         change[1:] = (lab[1:] != lab[:-1]) | jump[1:]
     start = np.flatnonzero(change)
     end = np.empty_like(start)
@@ -229,7 +230,7 @@ def postprocess(
     # longer than a sample plus max_hole_s ends at sample i (includes every jump).
     loss = np.zeros(n, dtype=bool)
     if n > 1:
-        loss[1:] = (np.diff(t) > sample_period_s + p.max_hole_s) | jump[1:]
+        loss[1:] = (dt > sample_period_s + p.max_hole_s) | jump[1:]
     inside = np.add.reduceat(loss, start, dtype=np.int64) > 0  # at the run's first sample or within
     before = np.zeros(len(start), dtype=bool)
     before[1:] = rl[:-1] == NOISE
@@ -274,19 +275,21 @@ def postprocess(
     # is searched with, so a cut always falls strictly inside the fixation.
     long = t[ge - 1] > t[gs] + p.max_duration_s
     if long.any():
+        # Loop over the long fixations only; their pieces are merged back in time order.
         ps, pe = [], []
-        li = set(np.flatnonzero(long).tolist())
-        for g in range(len(gs)):
+        for g in np.flatnonzero(long):
             s, e = int(gs[g]), int(ge[g])
-            if g in li:
-                while t[e - 1] > t[s] + p.max_duration_s:
-                    cut = int(np.searchsorted(t, t[s] + p.max_duration_s, side="right"))
-                    ps.append(s)
-                    pe.append(cut)
-                    s = cut
+            while t[e - 1] > t[s] + p.max_duration_s:
+                cut = int(np.searchsorted(t, t[s] + p.max_duration_s, side="right"))
+                ps.append(s)
+                pe.append(cut)
+                s = cut
             ps.append(s)
             pe.append(e)
-        gs, ge = np.asarray(ps, dtype=np.int64), np.asarray(pe, dtype=np.int64)
+        gs = np.concatenate([gs[~long], np.asarray(ps, dtype=np.int64)])
+        ge = np.concatenate([ge[~long], np.asarray(pe, dtype=np.int64)])
+        order = np.argsort(gs, kind="stable")
+        gs, ge = gs[order], ge[order]
 
     # Rule 6: drop short fixations.
     dur = t[ge - 1] - t[gs]
