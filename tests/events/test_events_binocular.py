@@ -67,3 +67,19 @@ def test_ibmm_fits_one_mixture_per_stream(gaze500, camera):
     gaze, _ = gaze500
     det = make_detector("ibmm").fit(_binocular(gaze, camera), camera)
     assert sorted(det.mixtures_) == ["eye0", "eye1", "world"]
+
+
+def test_each_eye_is_fitted_on_its_own_data_with_a_fit_window(gaze500, camera):
+    from gazeassist.events import make_detector
+
+    gaze, _ = gaze500
+    g = _binocular(gaze, camera)
+    rng = np.random.default_rng(1)
+    extra = dict(g.extra)
+    for c in "xy":
+        extra[f"gaze_normal1_{c}"] = extra[f"gaze_normal1_{c}"] + rng.normal(0, 0.002, len(gaze))  # a noisier eye
+    g = GazeSamples(gaze.timestamp_s, gaze.x_px, gaze.y_px, gaze.confidence, extra)
+    det = make_detector("ibmm", fit_window_s=10.0).fit(g, camera)
+    m = det.mixtures_
+    assert m["eye0"]["means"] == m["world"]["means"]  # same rays as the world stream
+    assert m["eye1"]["means"][0] > m["eye0"]["means"][0] + 0.1  # its own, noisier velocities

@@ -305,15 +305,25 @@ class Detector:
             if own:
                 self._scratch = None
 
+    def _memo(self, tag: str, args: tuple, compute):
+        """``compute()`` once per fit/predict call for the same argument objects.
+
+        The scratch keeps the argument objects alive next to the result, so their ids
+        cannot be reused by other arrays while the entry exists.
+        """
+        if self._scratch is None:
+            return compute()
+        key = (tag,) + tuple(id(a) for a in args)
+        hit = self._scratch.get(key)
+        if hit is not None and all(x is y for x, y in zip(hit[1], args)):
+            return hit[0]
+        out = compute()
+        self._scratch[key] = (out, args)
+        return out
+
     def _compressed_rays(self, rays: np.ndarray, valid: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """``rays[sel]`` (the usable rows), computed once per call and shared."""
-        key = ("compressed", id(rays), id(valid))
-        if self._scratch is not None and key in self._scratch:
-            return self._scratch[key]
-        out = rays[sel]
-        if self._scratch is not None:
-            self._scratch[key] = out
-        return out
+        return self._memo("compressed", (rays, valid), lambda: rays[sel])
 
     def _finish_events(self, codes: np.ndarray, sel: np.ndarray, gaze: GazeSamples, streams: dict) -> np.ndarray:
         """Hook for detector-specific refinements of the final labels of the rows ``sel``."""

@@ -108,9 +108,9 @@ class VelocityThresholdDetector(Detector):
 
     def velocity(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray) -> np.ndarray:
         """Angular velocity (deg/s) of one stream, as the detector sees it."""
-        key = (id(rays), id(valid), id(timestamp_s))
-        if self._scratch is not None and key in self._scratch:
-            return self._scratch[key]
+        return self._memo("velocity", (rays, valid, timestamp_s), lambda: self._velocity(rays, valid, timestamp_s))
+
+    def _velocity(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray) -> np.ndarray:
         v = np.full(len(rays), np.nan)
         sel = np.flatnonzero(valid)
         if len(sel):
@@ -121,8 +121,6 @@ class VelocityThresholdDetector(Detector):
             link = link_mask(np.ones(len(sel), dtype=bool), ts, self.post.max_gap_s)
             coeffs = _check_window(self.savgol_window)
             v[sel] = velocity_from_links(smooth_rays(rs, link, coeffs), ts, link)
-        if self._scratch is not None:
-            self._scratch[key] = v
         return v
 
     def classify(self, stream, rays, valid, timestamp_s):
