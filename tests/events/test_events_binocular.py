@@ -81,5 +81,5 @@ def test_each_eye_is_fitted_on_its_own_data_with_a_fit_window(gaze500, camera):
     g = GazeSamples(gaze.timestamp_s, gaze.x_px, gaze.y_px, gaze.confidence, extra)
     det = make_detector("ibmm", fit_window_s=10.0).fit(g, camera)
     m = det.mixtures_
-    assert m["eye0"]["means"] == m["world"]["means"]  # same rays as the world stream
+    np.testing.assert_allclose(m["eye0"]["means"], m["world"]["means"], rtol=1e-9)  # same rays as the world stream
     assert m["eye1"]["means"][0] > m["eye0"]["means"][0] + 0.1  # its own, noisier velocities
