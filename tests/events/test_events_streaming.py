@@ -148,3 +148,31 @@ def test_fixation_before_a_long_loss_comes_out_during_the_loss(camera):
             closed = i
             break
     assert closed is not None and t[closed] - t[299] <= 0.1
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    steps=st.lists(
+        st.tuples(st.sampled_from([0.002, 0.002, 0.002, 0.008, 0.03, 0.2]), st.floats(-40, 40), st.floats(-40, 40), st.sampled_from([1.0, 1.0, 1.0, 0.2]), st.booleans()),
+        min_size=30, max_size=400,
+    ),
+    method=st.sampled_from(METHODS),
+)
+def test_streaming_equals_batch_on_arbitrary_gaze(steps, method, camera):
+    # Random walk of fixation-like holds and jumps, with lost rows, low confidence and gaps.
+    t = np.cumsum([s[0] for s in steps])
+    x = 640 + np.cumsum([s[1] if s[4] else 0.0 for s in steps])
+    y = 360 + np.cumsum([s[2] if s[4] else 0.0 for s in steps])
+    c = np.array([s[3] for s in steps])
+    x[c < 0.5] = np.where(np.arange((c < 0.5).sum()) % 2 == 0, np.nan, x[c < 0.5])
+    g = GazeSamples(t, x, y, c)
+    try:
+        det = make_detector(method).fit(g, camera)
+    except GazeassistError:
+        return  # I-BMM with too little usable data
+    batch = det.predict(g, camera).fixations
+    got, _ = stream_all(StreamingDetector(det, camera), g)
+    assert got == intervals(batch)
