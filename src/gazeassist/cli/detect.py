@@ -16,11 +16,12 @@ def detect_command(
     gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet; NaN position = lost sample. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
     camera: Path = typer.Option(..., "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json."),
     output: Path = typer.Option(..., "-o", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
-    samples_out: Optional[Path] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per input row in the same order; event is fixation, saccade or noise."),
+    samples_out: Optional[Path] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per input row in the same order; event is fixation, saccade, pso or noise."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
     velocity_threshold_deg_s: Optional[float] = typer.Option(None, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
     dispersion_threshold_deg: Optional[float] = typer.Option(None, help="(idt only) Largest horizontal + vertical gaze extent within a fixation window, degrees (default 1.0)."),
     savgol_window_s: Optional[float] = typer.Option(None, help="(ivt and ibmm) Savitzky-Golay smoothing window of the gaze rays, seconds; 0 = off (default: ibmm 0.02, ivt off)."),
+    pso_velocity_fraction: Optional[float] = typer.Option(None, help="(ivt and ibmm) In the per-sample events, a saccade ends at its first velocity minimum below this fraction (0..1) of its peak velocity; the rest is labelled pso (post-saccadic oscillation); 0 = no pso labels (default 0.3). Fixations are unaffected."),
     log_velocity: Optional[bool] = typer.Option(None, "--log-velocity/--linear-velocity", help="(ibmm only) Fit the mixture on log10 velocity (default) or on velocity in deg/s."),
     fit_window_s: Optional[float] = typer.Option(None, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
     min_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
@@ -53,6 +54,7 @@ def detect_command(
         "velocity_threshold_deg_s": velocity_threshold_deg_s,
         "dispersion_threshold_deg": dispersion_threshold_deg,
         "savgol_window_s": savgol_window_s,
+        "pso_velocity_fraction": pso_velocity_fraction,
         "log_velocity": log_velocity,
         "fit_window_s": fit_window_s,
         "min_threshold_deg_s": min_threshold_deg_s,
@@ -68,8 +70,9 @@ def detect_command(
     params = {k: v for k, v in given.items() if v is not None}
     if not binocular:
         params["binocular"] = False
-    if params.get("savgol_window_s") == 0:
-        params["savgol_window_s"] = None
+    for off in ("savgol_window_s", "pso_velocity_fraction"):
+        if params.get(off) == 0:
+            params[off] = None
     g = read_gaze(gaze)
     cam = load_camera(camera)
     try:
@@ -105,7 +108,7 @@ def detect_command(
         det.save(save_detector)
     ev = result.events.event
     n = max(len(ev), 1)
-    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "saccade", "noise"))
+    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "saccade", "pso", "noise"))
     console.print(f"{len(result.fixations)} fixations in {len(g)} samples ({share}) -> {output}")
     if samples_out is not None:
         console.print(f"per-sample events -> {samples_out}")
@@ -121,8 +124,9 @@ def bench_events_command(
     """Speed of event detection, side by side with an in-run numpy baseline.
 
     Batch: I-VT, I-DT and I-BMM (fit + predict + fixations) on synthetic 120 Hz gaze,
-    against a plain numpy pass over the same arrays (pixels -> rays -> angular velocity).
-    Targets: I-VT within 2x, I-BMM within 5x of the baseline. Streaming: per-sample push
+    against a plain numpy pass over the same arrays (pixels -> rays -> angular velocity),
+    and a tuned one (in place, chord angle) as the stricter yardstick.
+    Targets: I-VT within 2x, I-BMM within 5x of the plain baseline. Streaming: per-sample push
     latency p50/p99 (target p99 < 50 us), beside a bare Python loop over the same samples.
     """
     from gazeassist.bench.events import run_events_benchmark
