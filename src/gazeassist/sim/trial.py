@@ -146,12 +146,8 @@ class TrialConfig:
     control_hz, keypoint_hz, gaze_hz: rates, Hz.
     keypoint_noise_px: s.d. of keypoint detection noise, pixels.
     keypoint_dropout: probability that a visible keypoint is not detected in a frame.
-    robot_keypoints_from_fk: robot keypoints (joints, end-effector, fork tip) come from
-        the arm's forward kinematics projected into the camera, as in the seed's data set
-        (camera pose from tags, joints from the robot): they are reported whenever they
-        fall inside the image, also when the arm hides them from the camera. Morsels and
-        the obstacle are detected in the image and vanish when the arm occludes them.
-        ``False`` applies the world's occlusion to every keypoint.
+        Visibility is the world's (:meth:`EatingWorld.keypoints_image`): inside the image
+        and not hidden behind another part of the arm; hidden keypoints have no row.
     spear_s: length of the autonomous spearing motion after "done", seconds.
     gaze_chunk_steps: gaze is generated and measured every this many control steps
         (the closed loop sees it with at most this latency; 8 steps = 80 ms, about a
@@ -169,7 +165,6 @@ class TrialConfig:
     gaze_hz: float = 120.0
     keypoint_noise_px: float = 1.5
     keypoint_dropout: float = 0.02
-    robot_keypoints_from_fk: bool = True
     spear_s: float = 1.2
     gaze_chunk_steps: int = 8
     trial_id: str = "trial_0"
@@ -333,7 +328,6 @@ def run_trial(
     dt = 1.0 / config.control_hz
     kp_dt = 1.0 / config.keypoint_hz
     next_kp_t = 0.0
-    robot_names = {n for n in world.keypoint_names if n.startswith("joint_")} | {"end_effector", "fork_tip"}
     n_kp_dropped = 0
 
     def context(t: float, stuck_joint: str | None) -> GazeContext:
@@ -362,27 +356,10 @@ def run_trial(
         rb_stuck.append(int(bool(info.stuck)) if info is not None else 0)
         rb_manip.append(float(info.manipulability) if info is not None else np.nan)
 
-    def keypoints_now(t: float) -> list[tuple[str, np.ndarray, bool]]:
-        if not config.robot_keypoints_from_fk:
-            return [(n, px, vis) for n, (px, vis) in world.keypoints_image(t).items()]
-        # one projection for all keypoints (the world's, with occlusion by the arm); robot
-        # keypoints then count as seen whenever they fall inside the image, because they
-        # come from the kinematics, not from a detector
-        kp = world.keypoints_world()
-        names = list(kp)
-        xy, vis = world.project(np.array([kp[n] for n in names]), t)
-        out = []
-        for i, n in enumerate(names):
-            if n in robot_names:
-                seen = bool(np.all(np.isfinite(xy[i])) and camera.in_image(xy[i])[0])
-            else:
-                seen = bool(vis[i])
-            out.append((n, xy[i], seen))
-        return out
-
     def detect_keypoints(t: float) -> None:
         nonlocal n_kp_dropped
-        for name, px, visible in keypoints_now(t):
+        # the world's visibility: in the image and not hidden by another part of the arm
+        for name, (px, visible) in world.keypoints_image(t).items():
             if not visible:
                 continue
             if rng_kp.random() < config.keypoint_dropout:

@@ -18,6 +18,11 @@ than half of the commanded progress: blocked by a contact, a joint held at its p
 limit, or the command lying (nearly) in the directions a singular arm cannot move in.
 ``stuck_joint`` names the joint responsible (a keypoint name, see :attr:`StepInfo`).
 
+Keypoints (:meth:`EatingWorld.keypoints_image`) are seen by the user's world camera when
+they are in the image and the line of sight meets their own part (:data:`KEYPOINT_PARTS`:
+the link capsules at a joint, the hand, the tines, a morsel, the obstacle) before any other
+part of the arm: one batch of MuJoCo ray casts per frame decides it.
+
 Frames: robot base frame, metres, z up; the table top is at z = 0.
 """
 
@@ -46,11 +51,27 @@ _MIN_COMMAND = 0.05
 _STUCK_PROGRESS = 0.5
 #: Penetration increase (m) tolerated before a step counts as driving into a contact.
 _PENETRATION_SLACK_M = 1e-5
-#: How far from an arm keypoint a ray may meet the arm and the point still count as
-#: visible (the keypoint lies inside its actuator housing or the hand), m.
-_ARM_KEYPOINT_TOLERANCE_M = 0.08
-#: Same for points that are not on the arm (morsels, obstacle) and the fork tip, m.
-_POINT_TOLERANCE_M = 0.01
+#: A hit this close before a point still counts as reaching it (points on a surface), m.
+_SURFACE_EPS_M = 1e-3
+#: The part of the scene each keypoint belongs to: the geoms whose volume holds it (an
+#: actuator centre lies where the two link capsules meeting at that joint end; the hand
+#: centre inside the hand and the end of link 6; the tip on the tines' end). A keypoint
+#: is seen when the line of sight from the camera meets its own part before any other
+#: part of the arm: its own part never hides it, whatever the viewing angle.
+KEYPOINT_PARTS: dict[str, tuple[str, ...]] = {
+    "joint_1": ("link_1",),
+    "joint_2": ("link_1", "link_2"),
+    "joint_3": ("link_2", "link_3"),
+    "joint_4": ("link_3", "link_4"),
+    "joint_5": ("link_4", "link_5"),
+    "joint_6": ("link_5", "link_6"),
+    "end_effector": ("link_6", "hand"),
+    "fork_tip": ("tines",),
+    "morsel_0": ("morsel_0",),
+    "morsel_1": ("morsel_1",),
+    "morsel_2": ("morsel_2",),
+    "obstacle": ("obstacle",),
+}
 
 
 @dataclass(frozen=True)
@@ -142,6 +163,24 @@ class EatingWorld:
         self._mocap = [int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"morsel_{j}")]) for j in range(3)]
         # Ray casts for occlusion only see the arm (geom group 1).
         self._arm_group = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)
+        # Keypoints on the arm, in keypoint order, as sites MuJoCo moves with the links.
+        self._kp_sites = np.array([*self._site_kp, self._site_ee, self._site_tip])
+        # Each keypoint's own part (KEYPOINT_PARTS): the arm geoms that may not hide it,
+        # as a row of a (keypoint, geom) mask, and for points off the arm (morsels, the
+        # obstacle) the geom whose surface the line of sight must reach first.
+        names = self._all_keypoint_names()
+        self._own = np.zeros((len(names) + 1, m.ngeom), dtype=bool)  # last row: no part
+        self._own_entry_geom = np.full(len(names) + 1, -1)
+        for k, name in enumerate(names):
+            for g_name in KEYPOINT_PARTS[name]:
+                g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g_name)
+                if g < 0:  # pragma: no cover - the MJCF and the table above go together
+                    raise RuntimeError(f"keypoint part '{g_name}' of '{name}' is not in the model")
+                if self._arm_geoms[g]:
+                    self._own[k, g] = True
+                else:
+                    self._own_entry_geom[k] = g
+        self._part_index = {name: k for k, name in enumerate(names)}
         self.controller = DLSController(mico.JOINT_LIMITS_RAD, mico.JOINT_VEL_LIMITS_RAD_S)
         # One buffer; its row blocks are C-contiguous views MuJoCo writes into.
         self._jac = np.zeros((6, m.nv))
@@ -402,11 +441,14 @@ class EatingWorld:
             out["obstacle"] = np.asarray(self.scenario.obstacle_center_m, dtype=np.float64).copy()
         return out
 
+    def _all_keypoint_names(self) -> list[str]:
+        names = [*mico.JOINT_NAMES, "end_effector", "fork_tip", *(f"morsel_{j}" for j in range(3))]
+        return names + (["obstacle"] if self.scenario.obstacle_center_m is not None else [])
+
     @property
     def keypoint_names(self) -> list[str]:
         """Names of :meth:`keypoints_world`, in order."""
-        names = [*mico.JOINT_NAMES, "end_effector", "fork_tip", *self.morsel_names]
-        return names + (["obstacle"] if self.scenario.obstacle_center_m is not None else [])
+        return self._all_keypoint_names()
 
     # ------------------------------------------------------------------ goals
     def goal_pose(self, name: str) -> tuple[np.ndarray, Rotation]:
@@ -436,15 +478,20 @@ class EatingWorld:
     def head_camera(self) -> HeadCamera:
         return self._head
 
-    def project(self, points_world: np.ndarray, t_s: float, *, arm_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def project(
+        self, points_world: np.ndarray, t_s: float, *, parts: list[str | None] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Project base-frame points into the world camera at time ``t_s``.
 
         Parameters
         ----------
         points_world: (n, 3) points, m.
         t_s: time for the head pose, s. Occlusion uses the arm's current configuration.
-        arm_points: (n,) bool, points that lie on the arm (their own link does not hide
-            them); default all False.
+        parts: per point, the keypoint name (:data:`KEYPOINT_PARTS`) whose part the point
+            belongs to, or ``None``. A point's own part does not hide it: the point is seen
+            when the line of sight meets its part before any other part of the arm. A
+            point without a part is hidden by any arm surface in front of it. Default:
+            no parts.
 
         Returns
         -------
@@ -452,39 +499,60 @@ class EatingWorld:
         image and not hidden behind the arm.
         """
         p = np.atleast_2d(np.asarray(points_world, dtype=np.float64))
+        if parts is None:
+            rows = np.full(len(p), len(self._own) - 1)
+        else:
+            if len(parts) != len(p):
+                raise ValueError(f"parts has {len(parts)} entries for {len(p)} points")
+            rows = np.array([len(self._own) - 1 if n is None else self._part_index[n] for n in parts], dtype=int)
         c, R = self._head.pose_matrix(t_s)
         xy, visible = self._head.project_from(p, c, R)
         idx = np.flatnonzero(visible)
         if idx.size:
-            on_arm = np.zeros(len(p), dtype=bool) if arm_points is None else np.asarray(arm_points, dtype=bool)
-            v = p[idx] - c
-            dist = np.sqrt(np.einsum("ij,ij->i", v, v))
-            vec = np.ascontiguousarray((v / dist[:, None]).ravel())
-            geomid = np.zeros(idx.size, dtype=np.int32)
-            hit = np.zeros(idx.size)
-            # One batch of rays from the camera centre; only arm geoms (group 1) can hide.
-            mujoco.mj_multiRay(
-                self.model, self.data, np.asarray(c, dtype=np.float64), vec, self._arm_group, 1, -1,
-                geomid, hit, None, idx.size, float(dist.max() + 1.0),
-            )
-            # Hidden when the ray meets the arm before the point and away from it: a hit
-            # within the tolerance of the point is the surface of the point's own part
-            # (an actuator housing, the hand, the tines) and is what a camera sees there.
-            tol = np.where(on_arm[idx], _ARM_KEYPOINT_TOLERANCE_M, _POINT_TOLERANCE_M)
-            u = v / dist[:, None]
-            gap = np.linalg.norm(c + hit[:, None] * u - p[idx], axis=1)
-            hidden = (geomid >= 0) & (hit >= 0) & (hit < dist) & (gap > tol)
-            visible[idx[hidden]] = False
+            visible[idx[self._hidden(c, p[idx], rows[idx])]] = False
         return xy, visible
 
+    def _hidden(self, c: np.ndarray, p: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(n,) bool: the arm hides points ``p`` (part rows ``rows`` of ``self._own``) from ``c``."""
+        v = p - c
+        dist = np.sqrt(np.einsum("ij,ij->i", v, v))
+        u = v / dist[:, None]
+        geomid = np.zeros(len(p), dtype=np.int32)
+        hit = np.zeros(len(p))
+        # One batch of rays from the camera centre; only arm geoms (group 1) can hide.
+        # The first arm surface on each ray decides: if it belongs to the point's own part,
+        # the ray reaches that part before anything else and the point is seen.
+        mujoco.mj_multiRay(
+            self.model, self.data, np.asarray(c, dtype=np.float64), np.ascontiguousarray(u.ravel()),
+            self._arm_group, 1, -1, geomid, hit, None, len(p), float(dist.max() + 1.0),
+        )
+        met = geomid >= 0
+        own = np.zeros(len(p), dtype=bool)
+        own[met] = self._own[rows[met], geomid[met]]
+        # Points off the arm with a surface of their own (a morsel, the obstacle): seen
+        # when the arm is met only beyond that surface.
+        reach = dist - _SURFACE_EPS_M
+        for i in np.flatnonzero(met & (self._own_entry_geom[rows] >= 0)):
+            g = int(self._own_entry_geom[rows[i]])
+            d = self.data
+            entry = mujoco.mju_rayGeom(d.geom_xpos[g], d.geom_xmat[g], self.model.geom_size[g], c, u[i],
+                                       int(self.model.geom_type[g]))
+            if 0 <= entry < reach[i]:
+                reach[i] = entry
+        return met & ~own & (hit < reach)
+
     def keypoints_image(self, t_s: float | None = None) -> dict[str, tuple[np.ndarray, bool]]:
-        """Every keypoint's pixel position (2,) and visibility at ``t_s`` (default: now)."""
+        """Every keypoint's pixel position (2,) and visibility at ``t_s`` (default: now).
+
+        A keypoint is visible when it is in front of the camera, inside the image and the
+        line of sight meets its own part of the scene (:data:`KEYPOINT_PARTS`) before any
+        other part of the arm.
+        """
         t = self.time_s if t_s is None else float(t_s)
         kp = self.keypoints_world()
         names = list(kp)
         pts = np.array([kp[n] for n in names])
-        on_arm = np.array([n.startswith("joint_") or n == "end_effector" for n in names])
-        xy, vis = self.project(pts, t, arm_points=on_arm)
+        xy, vis = self.project(pts, t, parts=names)
         return {n: (xy[i], bool(vis[i])) for i, n in enumerate(names)}
 
     # ------------------------------------------------------------------ logs
