@@ -69,6 +69,24 @@ class Recording:
 
 
 # ---------------------------------------------------------------------------- row helpers for readers
+def read_vendor_csv(path: Path, *, dtype: dict[str, type] | None = None) -> pd.DataFrame:
+    """Read a vendor CSV (Pupil, Neon, HARMONIC) with header names stripped.
+
+    ``dtype`` pins columns that must stay text (nanosecond timestamps, Pupil's
+    ``base_data``). A missing, empty or unparsable file is a :class:`GazeassistError`.
+    """
+    if not path.is_file():
+        raise GazeassistError("file not found", file=path)
+    try:
+        df = pd.read_csv(path, dtype=dtype)
+    except pd.errors.EmptyDataError:
+        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    return df
+
+
 def require_columns(df: pd.DataFrame, columns, path: Path) -> None:
     """Raise :class:`GazeassistError` naming the first missing column and those present."""
     missing = [c for c in columns if c not in df.columns]

@@ -36,7 +36,7 @@ import yaml
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, JoystickLog, KeypointTracks, RobotLog
-from gazeassist.io.formats import Recording, RowFilter, first_column, require_columns, to_float
+from gazeassist.io.formats import Recording, RowFilter, first_column, read_vendor_csv, require_columns, to_float
 from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME, read_pupil_gaze_csv, read_pupil_positions_csv
 
 #: Times above this (seconds) are absolute epoch times, below it relative to the run start.
@@ -75,14 +75,7 @@ def load_yaml(path: str | Path):
 
 # ---------------------------------------------------------------------------- tables
 def _read_csv(path: Path) -> pd.DataFrame:
-    try:
-        df = pd.read_csv(path)
-    except pd.errors.EmptyDataError:
-        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
-    df.columns = [str(c).strip() for c in df.columns]
-    return df
+    return read_vendor_csv(path)
 
 
 def _times(df: pd.DataFrame, path: Path, start_time_s: float | None, rows: RowFilter) -> np.ndarray:

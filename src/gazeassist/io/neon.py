@@ -29,7 +29,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import NEON_SCENE_RESOLUTION, load_camera
-from gazeassist.io.formats import Recording, RowFilter, require_columns, sort_dedupe, to_float
+from gazeassist.io.formats import Recording, RowFilter, read_vendor_csv, require_columns, sort_dedupe, to_float
 
 TS = "timestamp [ns]"
 GAZE_COLUMNS = (TS, "gaze x [px]", "gaze y [px]")
@@ -48,16 +48,7 @@ def is_neon_export(path: Path) -> bool:
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
-    if not path.is_file():
-        raise GazeassistError("file not found", file=path)
-    try:
-        df = pd.read_csv(path, dtype={TS: str, "start timestamp [ns]": str, "end timestamp [ns]": str})
-    except pd.errors.EmptyDataError:
-        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
-    df.columns = [str(c).strip() for c in df.columns]
-    return df
+    return read_vendor_csv(path, dtype={TS: str, "start timestamp [ns]": str, "end timestamp [ns]": str})
 
 
 def _ns(df: pd.DataFrame, column: str, rows: RowFilter) -> np.ndarray:

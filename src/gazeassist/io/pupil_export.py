@@ -39,6 +39,7 @@ from gazeassist.io.formats import (
     RowFilter,
     first_column,
     norm_to_pixels,
+    read_vendor_csv,
     require_columns,
     sort_dedupe,
     to_float,
@@ -143,16 +144,7 @@ def _choose_camera(folder: Path, camera: CameraModel | None) -> tuple[CameraMode
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
-    if not path.is_file():
-        raise GazeassistError("file not found", file=path)
-    try:
-        df = pd.read_csv(path, dtype={"base_data": str, "method": str})
-    except pd.errors.EmptyDataError:
-        raise GazeassistError("file is empty (no header, no rows)", file=path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
-    df.columns = [str(c).strip() for c in df.columns]
-    return df
+    return read_vendor_csv(path, dtype={"base_data": str, "method": str})
 
 
 def read_pupil_gaze_csv(path: str | Path, resolution: tuple[int, int]) -> GazeSamples:
