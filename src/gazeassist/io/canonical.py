@@ -83,12 +83,17 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
     except Exception as exc:  # pandas/pyarrow raise many types for unreadable content
         raise GazeassistError(f"cannot read as {fmt}: {type(exc).__name__}: {exc}", file=path) from None
     df.columns = [str(c).strip() for c in df.columns]
+    _require_columns(df, required, path)
+    return df
+
+
+def _require_columns(df: pd.DataFrame, required: Iterable[str], path: Path) -> None:
+    """Raise naming the first missing column and listing the columns that are there."""
     missing = [c for c in required if c not in df.columns]
     if missing:
         raise GazeassistError(
             f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0]
         )
-    return df
 
 
 def write_table(df: pd.DataFrame, path: str | Path) -> Path:
@@ -148,9 +153,7 @@ def gaze_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> GazeSampl
     (NaN position) are kept and counted in a :class:`DataWarning`.
     """
     path = Path(path)
-    missing = [c for c in GAZE_COLUMNS if c not in df.columns]
-    if missing:
-        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    _require_columns(df, GAZE_COLUMNS, path)
     if len(df) == 0:
         raise GazeassistError("no gaze samples (header only)", file=path)
     t = _numeric(df, "timestamp_s", path)
@@ -192,9 +195,7 @@ def keypoints_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Keyp
     go backwards, and duplicate rows for one object in one frame (same name and timestamp).
     """
     path = Path(path)
-    missing = [c for c in KEYPOINT_COLUMNS if c not in df.columns]
-    if missing:
-        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    _require_columns(df, KEYPOINT_COLUMNS, path)
     if len(df) == 0:
         raise GazeassistError("no keypoint rows (header only)", file=path)
     t = _numeric(df, "timestamp_s", path)
@@ -237,9 +238,7 @@ def write_keypoints(kp: KeypointTracks, path: str | Path) -> Path:
 def fixations_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Fixations:
     """Validate a canonical fixations table: finite values, start <= end, time order, no overlap."""
     path = Path(path)
-    missing = [c for c in FIXATION_COLUMNS if c not in df.columns]
-    if missing:
-        raise GazeassistError(f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0])
+    _require_columns(df, FIXATION_COLUMNS, path)
     start = _numeric(df, "start_s", path)
     end = _numeric(df, "end_s", path)
     x = _numeric(df, "x_px", path)
