@@ -1,0 +1,54 @@
+"""The layer rules of DESIGN.md, checked on the source: imports go one way only."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "gazeassist"
+
+#: Layers in data-flow order; a layer may import only layers before it (and ``base``).
+ORDER = ["base", "io", "live", "scene", "events", "labeling", "intent", "analysis", "assist"]
+#: The core never imports these, whatever the order says.
+CORE = {"events", "labeling", "intent", "assist"}
+NOT_FOR_CORE = {"io", "live", "scene", "sim", "study", "report", "cli", "bench"}
+#: Composing layers may import any core layer. ``live`` holds both the stream clients (a
+#: source, like ``io``) and the real-time loop that runs the core on them, so it composes;
+#: the core still never imports it.
+COMPOSERS = {"sim", "study", "report", "cli", "bench", "live"}
+
+
+def _imported_layers(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    layers = set()
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+        for name in names:
+            parts = name.split(".")
+            if parts[0] == "gazeassist" and len(parts) > 1:
+                layers.add(parts[1])
+    return layers
+
+
+def _files():
+    for path in sorted(SRC.rglob("*.py")):
+        rel = path.relative_to(SRC)
+        if len(rel.parts) > 1:
+            yield pytest.param(rel.parts[0], path, id=str(rel))
+
+
+@pytest.mark.parametrize(("layer", "path"), list(_files()))
+def test_imports_respect_the_layer_order(layer, path):
+    imported = _imported_layers(path) - {layer}
+    if layer in CORE:
+        assert not imported & NOT_FOR_CORE, f"{path.name}: core layer '{layer}' imports {sorted(imported & NOT_FOR_CORE)}"
+    if layer in COMPOSERS or layer not in ORDER:
+        return
+    allowed = set(ORDER[: ORDER.index(layer)])
+    assert imported <= allowed, f"{path.name}: layer '{layer}' imports later layer(s) {sorted(imported - allowed)}"
