@@ -7,7 +7,7 @@ from gazeassist.events import METHODS, detect_fixations, make_detector
 from gazeassist.events.ibmm import mixture_threshold
 from gazeassist.events.postprocess import FIX, NOISE, SAC
 
-from conftest import boundary_errors
+from events_testutil import boundary_errors
 
 
 @pytest.mark.parametrize("method", [pytest.param(m, id=m) for m in METHODS])

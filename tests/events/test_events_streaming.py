@@ -9,7 +9,7 @@ from gazeassist.base import CameraModel, GazeSamples
 from gazeassist.base.errors import GazeassistError
 from gazeassist.events import METHODS, StreamingDetector, make_detector
 
-from conftest import intervals
+from events_testutil import intervals
 
 
 def stream_all(sd, gaze):
