@@ -418,3 +418,39 @@ def test_stuck_at_the_wrist_singularity_names_joint_5(world):
     info = world.step(0.1 * lost / np.linalg.norm(lost), 0.01)
     assert info.stuck and not info.collision and info.joint_limited == ()
     assert info.stuck_joint == "joint_5"
+
+
+# ---------------------------------------------------------------------------- fast paths
+def test_zero_twist_holds_the_arm_and_reports_like_a_moving_step(world):
+    q0 = world.q_rad
+    still = world.step(np.zeros(6), 0.01)
+    np.testing.assert_array_equal(world.q_rad, q0)
+    assert world.time_s == pytest.approx(0.01)
+    assert not still.collision and not still.stuck and still.stuck_joint is None and np.isnan(still.progress)
+    assert still.joint_limited == () and still.contact_with == ()
+    assert still.manipulability == pytest.approx(abs(np.linalg.det(world.jacobian())), rel=1e-12)
+    moving = world.step(np.array([0.01, 0, 0, 0, 0, 0]), 0.01)  # starts from the same configuration
+    assert moving.manipulability == pytest.approx(still.manipulability, rel=1e-9)
+    # after the move the cached manipulability belongs to the new configuration
+    assert world.step(np.zeros(6), 0.01).manipulability == pytest.approx(abs(np.linalg.det(world.jacobian())), rel=1e-12)
+
+
+def test_cached_orientations_follow_the_arm(world):
+    for k in range(3):
+        R_ee = world.ee_rotation()
+        p, R_tool = world.tool_pose()
+        site_ee = world.data.site_xmat[world._site_ee].reshape(3, 3)
+        site_tip = world.data.site_xmat[world._site_tip].reshape(3, 3)
+        np.testing.assert_allclose(R_ee.as_matrix(), site_ee, atol=1e-12)
+        np.testing.assert_allclose(world.ee_rotation_matrix(), site_ee, atol=1e-15)
+        np.testing.assert_allclose(R_tool.as_matrix(), site_tip, atol=1e-12)
+        quat = world.tool_quaternion_xyzw()
+        assert quat[3] >= 0
+        np.testing.assert_allclose(Rotation.from_quat(quat).as_matrix(), site_tip, atol=1e-12)
+        np.testing.assert_array_equal(world.tool_position(), p)
+        world.step(np.array([0.0, 0.0, 0.0, 0.2, -0.1, 0.3]), 0.05)
+    # and a new configuration from outside (set_q) too
+    q = world.q_rad + 0.1
+    world.set_q(q)
+    _, R_fk = mico.tool_pose_fk(q)
+    assert (world.tool_pose()[1].inv() * R_fk).magnitude() < 1e-6  # MJCF numbers carry 9 digits

@@ -23,7 +23,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from scipy.linalg.lapack import dsyev as _dsyev
 
 #: Length that converts radians to metres in the task-space weighting, m/rad.
 ANGULAR_WEIGHT_M = 0.25
@@ -84,6 +87,9 @@ class DLSController:
         self.max_damping = float(max_damping)
         self.angular_weight_m = float(angular_weight_m)
         self._w = np.array([1.0, 1.0, 1.0, angular_weight_m, angular_weight_m, angular_weight_m])
+        self._w_prod = float(np.prod(self._w))
+        self._inv_vel = 1.0 / self.velocity_limits_rad_s
+        self._finite = np.flatnonzero(np.isfinite(self.position_limits_rad).any(axis=1))
         self._eye: dict[int, np.ndarray] = {}
 
     def damping_for(self, sigma_min: float) -> float:
@@ -114,28 +120,43 @@ class DLSController:
         t = np.asarray(twist, dtype=np.float64)
         q = np.asarray(q_rad, dtype=np.float64)
         n = J.shape[1]
-        eye = self._eye.get(n)
-        if eye is None:
-            eye = self._eye[n] = np.eye(n)
         Jw = J * self._w[:, None]
         tw = t * self._w
         JtJ = Jw.T @ Jw
-        # sigma_min^2 is the smallest eigenvalue of Jw^T Jw (cheaper than a full SVD).
-        sigma_min = float(np.sqrt(max(np.linalg.eigvalsh(JtJ)[0], 0.0))) if n <= 6 else float(
-            np.linalg.svd(Jw, compute_uv=False)[-1]
-        )
-        lam = self.damping_for(sigma_min)
-        manip = float(abs(np.linalg.det(J))) if J.shape[0] == n else float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        b = Jw.T @ tw
+        if J.shape[0] == n and self.max_damping > 0:
+            # Square Jacobian: one symmetric eigendecomposition of Jw^T Jw gives sigma_min
+            # (sqrt of the smallest eigenvalue), the manipulability (|det J| = |det Jw| /
+            # prod(w), |det Jw| = sqrt(prod eigenvalues)) and the damped solve
+            # (Jw^T Jw + lambda^2 I)^-1 b = V diag(1 / (e + lambda^2)) V^T b, whose
+            # denominators are never 0: lambda > 0 whenever sigma_min is small.
+            # (LAPACK directly: numpy's wrapper costs more than the 6x6 problem.)
+            evals, V, _ = _dsyev(JtJ)
+            e = np.maximum(evals, 0.0)
+            sigma_min = math.sqrt(e[0])
+            lam = self.damping_for(sigma_min)
+            manip = math.sqrt(float(np.prod(e))) / self._w_prod
+            qdot = V @ ((V.T @ b) / (e + lam * lam))
+        else:
+            eye = self._eye.get(n)
+            if eye is None:
+                eye = self._eye[n] = np.eye(n)
+            sigma_min = float(np.linalg.svd(Jw, compute_uv=False)[-1]) if J.shape[0] < n else float(
+                np.sqrt(max(np.linalg.eigvalsh(JtJ)[0], 0.0)))
+            lam = self.damping_for(sigma_min)
+            manip = float(abs(np.linalg.det(J))) if J.shape[0] == n else float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+            # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
+            # and still well posed when clamped joints leave fewer columns than rows.
+            qdot = self._damped_solve(JtJ + (lam**2) * eye, b, Jw, tw)
 
-        # Per-joint velocity bounds from the position limits over this step.
+        # Per-joint velocity bounds from the position limits over this step (only joints
+        # with finite limits can violate them).
         lo = (self.position_limits_rad[:, 0] - q) / dt_s
         hi = (self.position_limits_rad[:, 1] - q) / dt_s
-        # Column form (J^T J + lambda^2 I)^-1 J^T r: same as J^T (J J^T + lambda^2 I)^-1 r
-        # and still well posed when clamped joints leave fewer columns than rows.
-        qdot = self._damped_solve(JtJ + (lam**2) * eye, Jw.T @ tw, Jw, tw)
         limited: list[int] = []
-        viol = (qdot < lo - 1e-12) | (qdot > hi + 1e-12)
-        if viol.any():
+        fin = self._finite
+        if fin.size and bool(np.any((qdot[fin] < lo[fin] - 1e-12) | (qdot[fin] > hi[fin] + 1e-12))):
+            viol = (qdot < lo - 1e-12) | (qdot > hi + 1e-12)
             free = np.ones(n, dtype=bool)
             for _ in range(n):
                 # Clamp the worst violator, then re-solve the rest of the twist with the others.
@@ -159,7 +180,7 @@ class DLSController:
         progress = float(achieved_w @ tw / tn2) if tn2 > 1e-18 else float("nan")
         # Velocity limits: uniform scaling keeps the twist direction (and the position
         # bounds, which all contain 0 while the arm is inside its limits).
-        ratio = np.max(np.abs(qdot) / self.velocity_limits_rad_s) if n else 0.0
+        ratio = float(np.max(np.abs(qdot) * self._inv_vel)) if n else 0.0
         scale = 1.0 if ratio <= 1.0 else float(1.0 / ratio)
         qdot = qdot * scale
         return DLSResult(

@@ -21,6 +21,7 @@ The true pixel and the errors are returned beside the measurement as ground trut
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,60 +162,67 @@ class EyeTracker:
         rays = np.atleast_2d(np.asarray(rays_cam, dtype=float)).reshape(-1, 3)
         n = len(t_all)
         true_ang = rays_to_angles_deg(rays) if n else np.zeros((0, 2))
-        offset = np.zeros((n, 2))
-        noise = np.zeros((n, 2))
         conf = np.zeros(n)
         blink = np.zeros(n, dtype=bool)
         low = np.zeros(n, dtype=bool)
         drop = np.zeros(n, dtype=bool)
         lid = np.zeros((n, 2))
         # all random numbers of the run at once (one generator call per kind, not per sample)
-        z_drift = self.rng.normal(0.0, 1.0, (n, 2))
-        z_col = self.rng.normal(0.0, 1.0, (n, 2))
-        z_white = self.rng.normal(0.0, 1.0, (n, 2))
-        u = self.rng.random((n, 6))
+        z_drift = self.rng.normal(0.0, 1.0, (n, 2)).tolist()
+        z_col = self.rng.normal(0.0, 1.0, (n, 2)).tolist()
+        z_white = self.rng.normal(0.0, 1.0, (n, 2)).tolist()
+        u = self.rng.random((n, 6)).tolist()
         sd_w = p.noise_deg * np.sqrt(p.white_fraction) / np.sqrt(2.0)
         sd_c = p.noise_deg * np.sqrt(1.0 - p.white_fraction) / np.sqrt(2.0)  # per axis, stationary
         drift_speed = p.drift_deg_per_min / 60.0
-        for i in range(n):
-            t = float(t_all[i])
+        # The recursion runs sample by sample on plain floats (two per 2-vector): numpy's
+        # per-call overhead on 2-vectors would cost more than the arithmetic.
+        dx, dy = (float(v) for v in self._drift_dir)
+        ox, oy = (float(v) for v in self._offset)
+        cx, cy = (float(v) for v in self._colored)
+        offset, noise = [], []
+        for i, t in enumerate(t_all.tolist()):
             dt = 1.0 / p.rate_hz if self._last_t is None else max(t - self._last_t, 0.0)
             self._last_t = t
             # calibration drift: a slowly turning direction at drift speed, capped in magnitude
-            self._drift_dir = self._drift_dir + 0.05 * np.sqrt(dt) * z_drift[i]
-            self._drift_dir /= np.linalg.norm(self._drift_dir)
-            self._offset = self._offset + self._drift_dir * (drift_speed * dt)
-            mag = np.linalg.norm(self._offset)
+            step = 0.05 * math.sqrt(dt)
+            dx, dy = dx + step * z_drift[i][0], dy + step * z_drift[i][1]
+            norm = math.hypot(dx, dy)
+            dx, dy = dx / norm, dy / norm
+            ox, oy = ox + dx * (drift_speed * dt), oy + dy * (drift_speed * dt)
+            mag = math.hypot(ox, oy)
             if mag > p.max_offset_deg:
-                self._offset *= p.max_offset_deg / mag
-                self._drift_dir = -self._drift_dir  # bounce back rather than pin to the cap
+                ox, oy = ox * (p.max_offset_deg / mag), oy * (p.max_offset_deg / mag)
+                dx, dy = -dx, -dy  # bounce back rather than pin to the cap
             # correlated noise: AR(1) with stationary s.d. sd_c per axis
             if not self._colored_started:
-                self._colored = sd_c * z_col[i]
+                cx, cy = sd_c * z_col[i][0], sd_c * z_col[i][1]
                 self._colored_started = True
             else:
-                rho = np.exp(-dt / p.noise_tau_s)
-                self._colored = rho * self._colored + sd_c * np.sqrt(1 - rho**2) * z_col[i]
+                rho = math.exp(-dt / p.noise_tau_s)
+                k = sd_c * math.sqrt(1 - rho**2)
+                cx, cy = rho * cx + k * z_col[i][0], rho * cy + k * z_col[i][1]
+            ui = u[i]
             # blinks and low-confidence stretches start as Poisson events
-            if t >= self._blink_until and u[i, 0] < p.blink_rate_hz * dt:
+            if t >= self._blink_until and ui[0] < p.blink_rate_hz * dt:
                 self._blink_start = t
                 lo, hi = p.blink_duration_s
-                self._blink_until = t + lo + (hi - lo) * u[i, 1]
-            if t >= self._lowconf_until and u[i, 2] < p.lowconf_rate_hz * dt:
+                self._blink_until = t + lo + (hi - lo) * ui[1]
+            if t >= self._lowconf_until and ui[2] < p.lowconf_rate_hz * dt:
                 lo, hi = p.lowconf_duration_s
-                self._lowconf_until = t + lo + (hi - lo) * u[i, 3]
+                self._lowconf_until = t + lo + (hi - lo) * ui[3]
             in_blink = t < self._blink_until
             in_low = t < self._lowconf_until
-            offset[i] = self._offset
+            offset.append((ox, oy))
             factor = p.lowconf_noise_factor if in_low else 1.0
-            noise[i] = factor * (self._colored + sd_w * z_white[i])
+            noise.append((factor * (cx + sd_w * z_white[i][0]), factor * (cy + sd_w * z_white[i][1])))
             if in_blink:
                 phase = (t - self._blink_start) / (self._blink_until - self._blink_start)
                 # the first and last fifth of a blink still track, badly: the lid pulls the
                 # pupil estimate down and confidence falls; the middle is lost
                 if 0.2 <= phase <= 0.8:
                     blink[i] = True
-                    conf[i] = 0.1 * u[i, 4]
+                    conf[i] = 0.1 * ui[4]
                 else:
                     edge = min(phase, 1.0 - phase) / 0.2  # 0 at the lid's lowest, 1 at open
                     lid[i, 1] = 3.0 * (1.0 - edge)
@@ -222,15 +230,24 @@ class EyeTracker:
                     low[i] = True
             elif in_low:
                 low[i] = True
-                conf[i] = 0.3 + 0.3 * u[i, 4]
+                conf[i] = 0.3 + 0.3 * ui[4]
             else:
-                conf[i] = 0.9 + 0.1 * u[i, 4]  # a good sample: confidence 0.9-1
-                if u[i, 5] < p.dropout_prob:
+                conf[i] = 0.9 + 0.1 * ui[4]  # a good sample: confidence 0.9-1
+                if ui[5] < p.dropout_prob:
                     drop[i] = True
                     conf[i] = 0.0
+        self._drift_dir = np.array([dx, dy])
+        self._offset = np.array([ox, oy])
+        self._colored = np.array([cx, cy])
+        offset = np.array(offset, dtype=float).reshape(n, 2)
+        noise = np.array(noise, dtype=float).reshape(n, 2)
         meas_ang = true_ang + offset + noise + lid
-        true_px = self.camera.rays_to_pixels(rays) if n else np.zeros((0, 2))
-        meas_px = self.camera.rays_to_pixels(angles_deg_to_rays(meas_ang)) if n else np.zeros((0, 2))
+        if n:
+            # true and measured rays through the camera model in one call
+            px = self.camera.rays_to_pixels(np.concatenate([rays, angles_deg_to_rays(meas_ang)]))
+            true_px, meas_px = px[:n], px[n:]
+        else:
+            true_px, meas_px = np.zeros((0, 2)), np.zeros((0, 2))
         lost = blink | drop
         meas_px[lost] = np.nan
         return TrackerOutput(meas_px[:, 0], meas_px[:, 1], conf, true_px[:, 0], true_px[:, 1],

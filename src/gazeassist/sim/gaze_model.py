@@ -27,6 +27,7 @@ tool -> goal -> tool excursion).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,23 +134,28 @@ def _minjerk(tau: float) -> float:
     return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
 
 
+def _norm(v: np.ndarray) -> float:
+    """Length of a 3-vector (``np.linalg.norm`` costs several times more on tiny vectors)."""
+    return math.sqrt(float(v @ v))
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v)
+    n = _norm(v)
     return v / n if n > 0 else v
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    c = float(np.clip(np.dot(_unit(a), _unit(b)), -1.0, 1.0))
-    return float(np.degrees(np.arccos(c)))
+    c = min(max(float(_unit(a) @ _unit(b)), -1.0), 1.0)
+    return math.degrees(math.acos(c))
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
     a, b = _unit(a), _unit(b)
-    omega = np.arccos(float(np.clip(np.dot(a, b), -1.0, 1.0)))
+    omega = math.acos(min(max(float(a @ b), -1.0), 1.0))
     if omega < 1e-9:
         return b
-    so = np.sin(omega)
-    return (np.sin((1 - s) * omega) / so) * a + (np.sin(s * omega) / so) * b
+    so = math.sin(omega)
+    return (math.sin((1 - s) * omega) / so) * a + (math.sin(s * omega) / so) * b
 
 
 @dataclass
@@ -314,7 +320,7 @@ class GazeModel:
             options.append((n, "other_morsel", p.other_morsel_weight / len(others)))
         if "obstacle" in ctx.points_m:
             tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
-            dist = float(np.linalg.norm(ctx.points_m["obstacle"] - tool)) if tool is not None else np.inf
+            dist = _norm(ctx.points_m["obstacle"] - tool) if tool is not None else np.inf
             w = p.obstacle_worry_weight if dist < p.obstacle_worry_distance_m else p.obstacle_weight
             options.append(("obstacle", "obstacle", w))
         if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m:
@@ -362,11 +368,11 @@ class GazeModel:
         depth = self._last_depth
         if target == NONE_TARGET:
             self._fixed_point = fixed_point if fixed_point is not None else self._off_task_point(ctx)
-            depth = float(np.linalg.norm(self._fixed_point - ctx.eye_m))
+            depth = _norm(self._fixed_point - ctx.eye_m)
         else:
             self._fixed_point = None
             if target in ctx.points_m:
-                depth = float(np.linalg.norm(ctx.points_m[target] - ctx.eye_m))
+                depth = _norm(ctx.points_m[target] - ctx.eye_m)
         if offset is None:
             # landing error: a fixed offset on the object, scaled by its distance
             offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * depth, 3)
@@ -377,12 +383,12 @@ class GazeModel:
     def _refixation_offset(self, line_of_sight: np.ndarray) -> np.ndarray:
         """Landing offset of a refixation 1.5–3° from the current landing point on the object."""
         los = _unit(line_of_sight)
-        depth = float(np.linalg.norm(line_of_sight))
+        depth = _norm(line_of_sight)
         u = np.cross(los, self.rng.normal(size=3))
         u = _unit(u)
         step = np.tan(np.radians(self.rng.uniform(1.5, 3.0))) * depth
         new = self._fix_point_offset + u * step
-        if np.linalg.norm(new) > step:
+        if _norm(new) > step:
             new = self._fix_point_offset - u * step  # stay on the object: step back across it
         return new
 
@@ -438,7 +444,7 @@ class GazeModel:
                 goal_dir = self._target_point(s["target"], pts) + self._fix_point_offset - eye
                 tau = (t - s["start"]) / s["duration"]
                 d = _slerp(s["from_dir"], goal_dir, _minjerk(tau))
-                depth = (1 - tau) * s["from_depth"] + tau * float(np.linalg.norm(goal_dir))
+                depth = (1 - tau) * s["from_depth"] + tau * _norm(goal_dir)
                 pt = eye + d * depth
                 self._last_point = pt
                 return pt, s["target"], SACCADE, -1
@@ -452,7 +458,7 @@ class GazeModel:
             target, reason, duration = self._next_target(ctx)
             cur_pt = self._last_point
             next_pt = self._target_point(target, pts) if target != NONE_TARGET else self._off_task_point(ctx)
-            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * float(np.linalg.norm(next_pt - eye)), 3)
+            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * _norm(next_pt - eye), 3)
             if target == fix.target and target != NONE_TARGET:
                 # a refixation on the same object (a catch-up saccade in pursuit): a small
                 # saccade to a new landing point, so that the dwell boundary is visible
@@ -466,7 +472,7 @@ class GazeModel:
                 dur = saccade_duration_s(amp, p.saccade_v0_deg_s, p.saccade_c_deg)
                 self.saccades.append(SaccadeRecord(t, dur, amp, float(main_sequence_peak_deg_s(amp, p.saccade_v0_deg_s, p.saccade_c_deg))))
                 self._saccade = dict(start=t, duration=dur, target=target, reason=reason, fix_duration=duration,
-                                     from_dir=_unit(cur_pt - eye), from_depth=float(np.linalg.norm(cur_pt - eye)),
+                                     from_dir=_unit(cur_pt - eye), from_depth=_norm(cur_pt - eye),
                                      fixed_point=next_pt if target == NONE_TARGET else None)
                 if target == NONE_TARGET:
                     self._fixed_point = next_pt
@@ -474,8 +480,8 @@ class GazeModel:
                 return self._sample(t, pts, eye, ctx)
             fix = self.fixations[-1]
         # fixation: object point + landing offset + slow drift
-        depth = max(float(np.linalg.norm(self._target_point(fix.target, pts) - eye)), 0.05)
-        self._drift += self.rng.normal(0.0, np.radians(p.drift_deg) * depth * np.sqrt(dt / 0.5), 3)
+        depth = max(_norm(self._target_point(fix.target, pts) - eye), 0.05)
+        self._drift += self.rng.normal(0.0, math.radians(p.drift_deg) * depth * math.sqrt(dt / 0.5), 3)
         self._drift *= 1.0 - dt / 0.5  # mean-reverting: drift stays around drift_deg
         base = self._target_point(fix.target, pts)
         pt = base + self._fix_point_offset + self._drift

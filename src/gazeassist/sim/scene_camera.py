@@ -12,6 +12,8 @@ camera centre in the base frame and the camera->base rotation (``p_base = R @ p_
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -73,6 +75,7 @@ class HeadCamera:
         corners = camera.pixels_to_rays(np.array([[0.0, 0.0], [camera.width, camera.height]], dtype=np.float64))
         self._fov_lo = 1.05 * corners[0, :2] / corners[0, 2]
         self._fov_hi = 1.05 * corners[1, :2] / corners[1, 2]
+        self._distorted = bool(np.any(camera.dist))
         self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
@@ -105,15 +108,21 @@ class HeadCamera:
         hit = self._cache.get(key)
         if hit is not None:
             return hit[0].copy(), hit[1].copy()
-        s = self._sway(key)[0]
-        rv = s[3:]
-        theta = float(np.sqrt(rv @ rv))
+        s = (self._amp * np.sin(self._omega * key + self._phase)).sum(axis=1).tolist()
+        # Rodrigues' formula on plain floats: numpy's per-call cost on 3x3 arrays would
+        # dominate (a trial asks for a new head pose 40 times a second)
+        x, y, z = s[3], s[4], s[5]
+        theta = math.sqrt(x * x + y * y + z * z)
         if theta < 1e-12:
             R_sway = np.eye(3)
         else:
-            k = rv / theta
-            Kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-            R_sway = np.eye(3) + np.sin(theta) * Kx + (1.0 - np.cos(theta)) * (Kx @ Kx)  # Rodrigues
+            x, y, z = x / theta, y / theta, z / theta
+            st, vt = math.sin(theta), 1.0 - math.cos(theta)
+            R_sway = np.array([
+                [1.0 - vt * (y * y + z * z), vt * x * y - st * z, vt * x * z + st * y],
+                [vt * x * y + st * z, 1.0 - vt * (x * x + z * z), vt * y * z - st * x],
+                [vt * x * z - st * y, vt * y * z + st * x, 1.0 - vt * (x * x + y * y)],
+            ])
         out = (self.position_m + s[:3], self._R_nominal @ R_sway)
         if len(self._cache) >= 16:
             self._cache.pop(next(iter(self._cache)))
@@ -150,17 +159,15 @@ class HeadCamera:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Like :meth:`project` for a given camera pose (rotation as a ``Rotation`` or a 3x3 matrix)."""
         p = np.atleast_2d(np.asarray(points_m, dtype=np.float64))
-        Rm = R_cam_to_base.as_matrix() if isinstance(R_cam_to_base, Rotation) else np.asarray(R_cam_to_base)
+        Rm = R_cam_to_base.as_matrix() if isinstance(R_cam_to_base, Rotation) else R_cam_to_base
         p_cam = (p - center_m) @ Rm  # = R^T (p - c), row-wise
         xy = self.camera.rays_to_pixels(p_cam)
-        front = p_cam[:, 2] > 1e-6
-        ok = front & np.all(np.isfinite(xy), axis=1)
-        inside = np.zeros(len(p), dtype=bool)
-        if ok.any():
-            inside[ok] = self.camera.in_image(xy[ok])
+        z = p_cam[:, 2]
+        # NaN pixels (behind the camera) compare False, so they are never inside
+        inside = (z > 1e-6) & self.camera.in_image(xy)
         # Strong radial distortion can fold far off-axis points back into the image; only
         # points whose undistorted direction lies within the image's field of view count.
-        if ok.any() and np.any(self.camera.dist):
-            norm = p_cam[ok, :2] / p_cam[ok, 2:3]
-            inside[ok] &= np.all((norm >= self._fov_lo) & (norm <= self._fov_hi), axis=1)
+        if self._distorted and inside.any():
+            norm = p_cam[inside, :2] / z[inside, None]
+            inside[inside] = np.all((norm >= self._fov_lo) & (norm <= self._fov_hi), axis=1)
         return xy, inside

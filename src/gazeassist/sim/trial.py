@@ -44,7 +44,6 @@ from gazeassist.io.canonical import (
     write_robot,
     write_table,
 )
-from gazeassist.sim import mico
 from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
 from gazeassist.sim.gaze_model import GazeContext, GazeModel
 from gazeassist.sim.scenario import Scenario, load_scenario
@@ -75,28 +74,21 @@ class ControlState:
     q_rad: (6,) joint angles, radians.
     tool_pos_m: (3,) fork-tip position, base frame, metres.
     ee_rotation: end-effector (DH frame 6) orientation, base frame: the frame the modal
-        joystick's rotations turn in. Computed on first use (a rotation-matrix conversion
-        is the costliest thing in a control step), and reused while the arm stands still.
+        joystick's rotations turn in (the world's, built once per arm configuration).
     tool_rotation: tool orientation (z axis = fork direction), base frame; the fork is
         rigid on the hand, so it is ``ee_rotation * ee_to_tool``.
     """
 
-    def __init__(self, t_s: float, q_rad: np.ndarray, tool_pos_m: np.ndarray, world, ee_to_tool: Rotation,
-                 cache: dict | None = None) -> None:
+    def __init__(self, t_s: float, q_rad: np.ndarray, tool_pos_m: np.ndarray, world, ee_to_tool: Rotation) -> None:
         self.t_s = t_s
         self.q_rad = q_rad
         self.tool_pos_m = tool_pos_m
         self._world = world
         self._ee_to_tool = ee_to_tool
-        self._cache = cache if cache is not None else {}
 
     @property
     def ee_rotation(self) -> Rotation:
-        key = self.q_rad.tobytes()
-        if self._cache.get("q") != key:
-            self._cache["q"] = key
-            self._cache["R"] = self._world.ee_rotation()
-        return self._cache["R"]
+        return self._world.ee_rotation()
 
     @property
     def tool_rotation(self) -> Rotation:
@@ -275,18 +267,6 @@ def load_trial(folder: str | Path) -> TrialResult:
     )
 
 
-def tool_quaternions(q_rad: np.ndarray) -> np.ndarray:
-    """(n, 4) tool orientations (x, y, z, w) for (n, 6) joint angles, by the DH kinematics.
-
-    One batched rotation conversion for a whole log instead of one per control step.
-    """
-    tip = mico.fork_tip_in_ee()[:3, :3]
-    # the arm stands still for much of a trial: each distinct configuration once
-    uq, inverse = np.unique(np.atleast_2d(q_rad), axis=0, return_inverse=True)
-    mats = np.array([mico.forward_kinematics(q)[-1][:3, :3] @ tip for q in uq])
-    return Rotation.from_matrix(mats).as_quat()[np.ravel(inverse)]
-
-
 def _scenario(s: Scenario | str | Path) -> Scenario:
     return s if isinstance(s, Scenario) else load_scenario(s)
 
@@ -340,18 +320,17 @@ def run_trial(
 
     # logs, appended per step
     js_t, js_ax, js_mode, js_done, js_btn, js_phase = [], [], [], [], [], []
-    rb_t, rb_q, rb_pos, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], []
+    rb_t, rb_q, rb_pos, rb_quat, rb_coll, rb_stuck, rb_manip = [], [], [], [], [], [], []
 
     # the fork is rigid on the hand, so the tool frame follows from the hand's
     _, tool_rot0 = world.tool_pose()
     ee_to_tool = world.ee_rotation().inv() * tool_rot0
-    rotation_cache: dict = {}
 
     def log_robot(t: float, info, pos) -> None:
-        # orientations are computed for the whole log at the end (one batched conversion)
         rb_t.append(t)
-        rb_q.append(np.array(world.q_rad, dtype=float))
-        rb_pos.append(np.asarray(pos, dtype=float))
+        rb_q.append(world.q_rad)
+        rb_pos.append(pos)
+        rb_quat.append(world.tool_quaternion_xyzw())
         rb_coll.append(int(bool(info.collision)) if info is not None else 0)
         rb_stuck.append(int(bool(info.stuck)) if info is not None else 0)
         rb_manip.append(float(info.manipulability) if info is not None else np.nan)
@@ -359,17 +338,17 @@ def run_trial(
     def detect_keypoints(t: float) -> None:
         nonlocal n_kp_dropped
         # the world's visibility: in the image and not hidden by another part of the arm
-        for name, (px, visible) in world.keypoints_image(t).items():
-            if not visible:
-                continue
-            if rng_kp.random() < config.keypoint_dropout:
-                n_kp_dropped += 1
-                continue
-            xy = np.asarray(px, dtype=float) + rng_kp.normal(0.0, config.keypoint_noise_px, 2)
+        names, px, visible = world.keypoint_pixels(t)
+        # one draw per keypoint and frame, visible or not, so the noise of one keypoint
+        # does not depend on whether another was seen
+        dropped = rng_kp.random(len(names)) < config.keypoint_dropout
+        xy = px + rng_kp.normal(0.0, config.keypoint_noise_px, (len(names), 2))
+        n_kp_dropped += int(np.count_nonzero(visible & dropped))
+        for i in np.flatnonzero(visible & ~dropped):
             streams.kp_t.append(t)
-            streams.kp_name.append(name)
-            streams.kp_x.append(float(xy[0]))
-            streams.kp_y.append(float(xy[1]))
+            streams.kp_name.append(names[i])
+            streams.kp_x.append(float(xy[i, 0]))
+            streams.kp_y.append(float(xy[i, 1]))
 
     info = None
     success = False
@@ -384,15 +363,14 @@ def run_trial(
     def gaze_chunk(stuck_joint: str | None) -> None:
         """Gaze samples up to the current time, measured by the tracker."""
         t_now = world.time_s
-        centre, R = world.head_pose(t_now)
-        centre = np.asarray(centre, dtype=float)
+        centre, R = world.head_camera.pose_matrix(t_now)
         batch = gaze_model.advance(GazeContext(t_now, centre, world.keypoints_world(), user.phase, user.mode,
                                                user.goal, stuck_joint))
         if not len(batch.timestamp_s):
             return
         # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
         # 80 ms of it is below the tracker's noise
-        rays = (batch.point_m - centre) @ R.as_matrix()
+        rays = (batch.point_m - centre) @ R
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         out = tracker.measure(batch.timestamp_s, rays)
         streams.gaze_t.append(batch.timestamp_s)
@@ -416,8 +394,8 @@ def run_trial(
         while next_kp_t <= t + 1e-9:
             detect_keypoints(next_kp_t)
             next_kp_t += kp_dt
-        pos = world.keypoints_world()["fork_tip"]
-        state = ControlState(t, np.array(world.q_rad, dtype=float), pos, world, ee_to_tool, rotation_cache)
+        pos = world.tool_position()
+        state = ControlState(t, world.q_rad, pos, world, ee_to_tool)
         if not user.done:
             inp = user.act(t, world, stuck=bool(info.stuck) if info is not None else False)
             if inp.done:
@@ -453,7 +431,7 @@ def run_trial(
             on_step(world.time_s, streams)
     gaze_chunk(last_stuck_joint)
     t_end = world.time_s
-    log_robot(t_end, info, world.keypoints_world()["fork_tip"])
+    log_robot(t_end, info, world.tool_position())
     js_t.append(t_end)
     js_ax.append(np.zeros(2))
     js_mode.append(user.mode)
@@ -468,8 +446,7 @@ def run_trial(
     joystick = JoystickLog(np.array(js_t), js_ax_a[:, 0], js_ax_a[:, 1], np.array(js_mode),
                            {"done": np.array(js_done), "mode_button": np.array(js_btn),
                             "phase": np.array(js_phase, dtype=object)})
-    tool_quat = tool_quaternions(np.array(rb_q))
-    robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), tool_quat,
+    robot = RobotLog(np.array(rb_t), np.array(rb_q), np.array(rb_pos), np.array(rb_quat),
                      {"collision": np.array(rb_coll), "stuck": np.array(rb_stuck),
                       "manipulability": np.array(rb_manip)})
     ground_truth = pd.DataFrame({k: (np.concatenate(v) if v else np.zeros(0)) for k, v in gt.items()})

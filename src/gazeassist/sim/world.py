@@ -28,6 +28,7 @@ Frames: robot base frame, metres, z up; the table top is at z = 0.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -181,7 +182,11 @@ class EatingWorld:
                 else:
                     self._own_entry_geom[k] = g
         self._part_index = {name: k for k, name in enumerate(names)}
+        self._kp_rows = np.arange(len(names))
+        self._kp_name_list = names
         self.controller = DLSController(mico.JOINT_LIMITS_RAD, mico.JOINT_VEL_LIMITS_RAD_S)
+        self._goal_rotation = scenario.goal_rotation()
+        self._goal_rotation_inv = self._goal_rotation.inv()
         # One buffer; its row blocks are C-contiguous views MuJoCo writes into.
         self._jac = np.zeros((6, m.nv))
         self._jacp = self._jac[:3]
@@ -207,6 +212,11 @@ class EatingWorld:
             self._morsels = self._draw_morsels(self._seed)
             for j, mid in enumerate(self._mocap):
                 self.data.mocap_pos[mid] = self._morsels[j]
+        # keypoints that do not move with the arm: the morsels, then the obstacle
+        fixed = [self._morsels]
+        if self.scenario.obstacle_center_m is not None:
+            fixed.append(np.asarray(self.scenario.obstacle_center_m, dtype=np.float64)[None])
+        self._fixed_keypoints = np.concatenate(fixed)
         self.time_s = 0.0
         self.data.qpos[:] = self.scenario.start_q_rad
         self.data.qvel[:] = 0.0
@@ -239,6 +249,10 @@ class EatingWorld:
     def _update_kinematics(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
+        # Everything derived from the configuration (rotations, manipulability) is cached
+        # until the arm moves: a trial asks for them many times per step, and the arm
+        # stands still for much of a trial.
+        self._derived: dict = {}
 
     @property
     def q_rad(self) -> np.ndarray:
@@ -348,19 +362,20 @@ class EatingWorld:
         t = np.asarray(twist, dtype=np.float64).reshape(6)
         if not np.all(np.isfinite(t)):
             raise ValueError(f"twist must be finite, got {t}")
+        if not t.any():
+            return self._still_step(dt_s)
         d = self.data
         q0 = d.qpos[:6].copy()
-        J = self.jacobian()
-        res: DLSResult = self.controller.solve(J, t, q0, dt_s)
-        command = float(np.linalg.norm(t * _GAIN_WEIGHTS))
+        mujoco.mj_jacSite(self.model, d, self._jacp, self._jacr, self._site_tip)
+        res: DLSResult = self.controller.solve(self._jac[:, :6], t, q0, dt_s)
+        tg = t * _GAIN_WEIGHTS
+        command = math.sqrt(float(tg @ tg))
         commanded = command > _MIN_COMMAND
         limited = tuple(mico.JOINT_NAMES[k] for k in res.limited_joints)
 
         depth0 = self._depth
         q1 = q0 + res.qdot_rad_s * dt_s
-        lo, hi = mico.JOINT_LIMITS_RAD[:, 0], mico.JOINT_LIMITS_RAD[:, 1]
-        q1 = np.clip(q1, lo, hi)
-        d.qpos[:6] = q1
+        d.qpos[:6] = np.minimum(np.maximum(q1, mico.JOINT_LIMITS_RAD[:, 0]), mico.JOINT_LIMITS_RAD[:, 1])
         self._update_kinematics()
         hit, names, depth1, contact_joints = self._contacts()
         collision = hit and depth1 > depth0 + _PENETRATION_SLACK_M
@@ -395,6 +410,20 @@ class EatingWorld:
             progress=progress,
         )
 
+    def _still_step(self, dt_s: float) -> StepInfo:
+        """A step under a zero twist: the arm holds its configuration, nothing can hit.
+
+        The same outcome as the full step (zero joint velocities, no command, so never
+        stuck), without the solve and the collision check.
+        """
+        manip = self._derived.get("manipulability")
+        if manip is None:
+            manip = self._derived["manipulability"] = float(abs(np.linalg.det(self.jacobian())))
+        self._last_qdot = np.zeros(6)
+        self.time_s += dt_s
+        return StepInfo(collision=False, contact_with=(), stuck=False, stuck_joint=None, manipulability=manip,
+                        joint_limited=(), progress=float("nan"))
+
     @staticmethod
     def _singular_joint(q: np.ndarray, eps_rad: float = 1e-3) -> int:
         """The joint whose motion most raises the manipulability (the one "at" the singularity)."""
@@ -409,14 +438,49 @@ class EatingWorld:
         return int(np.argmax(gains))
 
     # ------------------------------------------------------------------ poses
+    def _site_rotation(self, site: int) -> Rotation:
+        """A site's orientation as a Rotation, built once per configuration.
+
+        Through MuJoCo's own matrix -> quaternion conversion: ``Rotation.from_matrix``
+        re-orthogonalises and costs four times as much, for a matrix MuJoCo keeps
+        orthonormal anyway.
+        """
+        key = ("R", site)
+        R = self._derived.get(key)
+        if R is None:
+            quat_wxyz = np.empty(4)
+            mujoco.mju_mat2Quat(quat_wxyz, self.data.site_xmat[site])
+            R = self._derived[key] = Rotation.from_quat(quat_wxyz[[1, 2, 3, 0]])
+        return R
+
     def tool_pose(self) -> tuple[np.ndarray, Rotation]:
         """Fork-tip position (3,) in m and tool orientation (z axis = fork direction), base frame."""
-        d = self.data
-        return d.site_xpos[self._site_tip].copy(), Rotation.from_matrix(d.site_xmat[self._site_tip].reshape(3, 3))
+        return self.data.site_xpos[self._site_tip].copy(), self._site_rotation(self._site_tip)
+
+    def tool_quaternion_xyzw(self) -> np.ndarray:
+        """(4,) tool orientation as a unit quaternion (x, y, z, w), w >= 0, base frame.
+
+        MuJoCo's conversion of the tool frame's matrix, without building a Rotation: what
+        a robot log records every control step.
+        """
+        quat = self._derived.get("tool_quat")
+        if quat is None:
+            wxyz = np.empty(4)
+            mujoco.mju_mat2Quat(wxyz, self.data.site_xmat[self._site_tip])
+            quat = self._derived["tool_quat"] = (wxyz if wxyz[0] >= 0 else -wxyz)[[1, 2, 3, 0]]
+        return quat.copy()
+
+    def tool_position(self) -> np.ndarray:
+        """Fork-tip position (3,), base frame, m."""
+        return self.data.site_xpos[self._site_tip].copy()
 
     def ee_rotation(self) -> Rotation:
         """End-effector (DH frame 6) orientation, base frame: the frame the modal mode 2 rotates in."""
-        return Rotation.from_matrix(self.data.site_xmat[self._site_ee].reshape(3, 3))
+        return self._site_rotation(self._site_ee)
+
+    def ee_rotation_matrix(self) -> np.ndarray:
+        """(3, 3) end-effector (DH frame 6) -> base rotation matrix (:meth:`ee_rotation` as a matrix)."""
+        return self.data.site_xmat[self._site_ee].reshape(3, 3).copy()
 
     def ee_position(self) -> np.ndarray:
         """End-effector (DH frame 6) origin, base frame, m."""
@@ -456,13 +520,13 @@ class EatingWorld:
         if name not in self.morsel_names:
             raise KeyError(f"unknown morsel '{name}' (have {self.morsel_names})")
         j = self.morsel_names.index(name)
-        return self.scenario.goal_position(self._morsels[j]), self.scenario.goal_rotation()
+        return self.scenario.goal_position(self._morsels[j]), self._goal_rotation
 
     def goal_error(self, name: str) -> tuple[float, float]:
         """(position error m, rotation angle error rad) of the tool to a morsel's goal."""
-        p_goal, R_goal = self.goal_pose(name)
+        p_goal, _ = self.goal_pose(name)
         p, R = self.tool_pose()
-        return float(np.linalg.norm(p - p_goal)), float((R_goal.inv() * R).magnitude())
+        return float(np.linalg.norm(p - p_goal)), float((self._goal_rotation_inv * R).magnitude())
 
     def goal_reached(self, name: str) -> bool:
         """Tool within 1 cm and pi/48 of the morsel's goal."""
@@ -505,6 +569,9 @@ class EatingWorld:
             if len(parts) != len(p):
                 raise ValueError(f"parts has {len(parts)} entries for {len(p)} points")
             rows = np.array([len(self._own) - 1 if n is None else self._part_index[n] for n in parts], dtype=int)
+        return self._project_rows(p, t_s, rows)
+
+    def _project_rows(self, p: np.ndarray, t_s: float, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c, R = self._head.pose_matrix(t_s)
         xy, visible = self._head.project_from(p, c, R)
         idx = np.flatnonzero(visible)
@@ -526,20 +593,20 @@ class EatingWorld:
             self.model, self.data, np.asarray(c, dtype=np.float64), np.ascontiguousarray(u.ravel()),
             self._arm_group, 1, -1, geomid, hit, None, len(p), float(dist.max() + 1.0),
         )
-        met = geomid >= 0
-        own = np.zeros(len(p), dtype=bool)
-        own[met] = self._own[rows[met], geomid[met]]
-        # Points off the arm with a surface of their own (a morsel, the obstacle): seen
-        # when the arm is met only beyond that surface.
-        reach = dist - _SURFACE_EPS_M
-        for i in np.flatnonzero(met & (self._own_entry_geom[rows] >= 0)):
-            g = int(self._own_entry_geom[rows[i]])
-            d = self.data
-            entry = mujoco.mju_rayGeom(d.geom_xpos[g], d.geom_xmat[g], self.model.geom_size[g], c, u[i],
-                                       int(self.model.geom_type[g]))
-            if 0 <= entry < reach[i]:
-                reach[i] = entry
-        return met & ~own & (hit < reach)
+        # Hidden: an arm surface before the point that is not the point's own part and,
+        # for points off the arm with a surface of their own (a morsel, the obstacle),
+        # before that surface too.
+        hidden = (geomid >= 0) & (hit < dist - _SURFACE_EPS_M)
+        if hidden.any():
+            cand = np.flatnonzero(hidden)
+            hidden[cand[self._own[rows[cand], geomid[cand]]]] = False
+            d, m = self.data, self.model
+            for i in cand:
+                g = int(self._own_entry_geom[rows[i]])
+                if g >= 0 and hidden[i]:
+                    entry = mujoco.mju_rayGeom(d.geom_xpos[g], d.geom_xmat[g], m.geom_size[g], c, u[i], int(m.geom_type[g]))
+                    hidden[i] = not 0 <= entry <= hit[i]
+        return hidden
 
     def keypoints_image(self, t_s: float | None = None) -> dict[str, tuple[np.ndarray, bool]]:
         """Every keypoint's pixel position (2,) and visibility at ``t_s`` (default: now).
@@ -548,12 +615,15 @@ class EatingWorld:
         line of sight meets its own part of the scene (:data:`KEYPOINT_PARTS`) before any
         other part of the arm.
         """
-        t = self.time_s if t_s is None else float(t_s)
-        kp = self.keypoints_world()
-        names = list(kp)
-        pts = np.array([kp[n] for n in names])
-        xy, vis = self.project(pts, t, parts=names)
+        names, xy, vis = self.keypoint_pixels(t_s)
         return {n: (xy[i], bool(vis[i])) for i, n in enumerate(names)}
+
+    def keypoint_pixels(self, t_s: float | None = None) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """:meth:`keypoints_image` as arrays: (names, xy_px (n, 2), visible (n,) bool), in :attr:`keypoint_names` order."""
+        t = self.time_s if t_s is None else float(t_s)
+        pts = np.concatenate([self.data.site_xpos[self._kp_sites], self._fixed_keypoints])
+        xy, vis = self._project_rows(pts, t, self._kp_rows)
+        return self._kp_name_list, xy, vis
 
     # ------------------------------------------------------------------ logs
     def robot_state(self) -> dict:
