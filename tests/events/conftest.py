@@ -1,6 +1,5 @@
 """Shared fixtures for the events tests: a camera and synthetic gaze with known truth."""
 
-import numpy as np
 import pytest
 
 from gazeassist.base import CameraModel

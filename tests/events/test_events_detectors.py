@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from gazeassist.base import GazeSamples
 from gazeassist.events import METHODS, detect_fixations, make_detector
 from gazeassist.events.ibmm import mixture_threshold
 from gazeassist.events.postprocess import FIX, NOISE, SAC
@@ -103,3 +104,45 @@ def test_pursuit_counts_as_fixation(camera):
     for method in ("ivt", "idt"):
         res = detect_fixations(gaze, camera, method=method)
         assert (res.events.event == "fixation").mean() > 0.9, method
+
+
+def _drifting_gaze(camera, rate_hz=400.0, duration_s=2.0, drift_deg_s=5.0):
+    """Gaze drifting slowly (a fixation with drift) at ``rate_hz``: (timestamps, x_px, y_px)."""
+    t = np.arange(int(duration_s * rate_hz)) / rate_hz
+    az = np.deg2rad(drift_deg_s * t - 5.0)
+    x = camera.K[0, 2] + camera.fx * np.tan(az)
+    return t, x, np.full(len(t), camera.K[1, 2])
+
+
+def test_idt_window_is_a_duration_not_a_sample_count(camera):
+    # Pupil Core interleaves low-confidence monocular rows with the binocular ones, so the
+    # usable stream is sparser than the median row spacing. The I-DT window must still
+    # last min_duration_s (100 ms: 0.5° of drift here, a fixation), not a fixed number of
+    # samples counted at the median spacing of all rows (41 samples, 300 ms, 1.5°).
+    t, x, y = _drifting_gaze(camera)
+    c = np.where(np.arange(len(t)) % 3 == 0, 1.0, 0.2)
+    interleaved = GazeSamples(t, x, y, c)
+    keep = c >= 0.6
+    stripped = GazeSamples(t[keep], x[keep], y[keep], c[keep])
+    det = make_detector("idt", dispersion_threshold_deg=1.0)
+    lab_i, _ = det.fit(interleaved, camera).raw_labels(interleaved, camera)
+    lab_s, _ = det.fit(stripped, camera).raw_labels(stripped, camera)
+    assert (lab_s == FIX).mean() > 0.95
+    np.testing.assert_array_equal(lab_i[keep], lab_s)
+    assert (lab_i[~keep] == NOISE).all()
+
+
+def test_idt_window_spans_at_least_min_duration_on_irregular_timestamps(camera):
+    # A window is the shortest run of samples lasting at least min_duration_s: 30 ms steps
+    # need 4 samples (90 ms) + 1 for 100 ms; a 0.6° drift over 120 ms passes 1.0°.
+    t = np.array([0.0, 0.03, 0.06, 0.09, 0.12])
+    az = np.deg2rad(np.array([0.0, 0.15, 0.3, 0.45, 0.6]))
+    x = camera.K[0, 2] + camera.fx * np.tan(az)
+    g = GazeSamples(t, x, np.full(5, camera.K[1, 2]), np.ones(5))
+    det = make_detector("idt", dispersion_threshold_deg=1.0)
+    lab, _ = det.fit(g, camera).raw_labels(g, camera)
+    assert (lab == FIX).all()
+    # Four samples last only 90 ms: no window is complete, nothing is a fixation.
+    g4 = GazeSamples(t[:4], x[:4], g.y_px[:4], np.ones(4))
+    lab4, _ = det.fit(g4, camera).raw_labels(g4, camera)
+    assert (lab4 == SAC).all()

@@ -3,17 +3,23 @@
 Dispersion (Salvucci & Goldberg 2000) is ``(max - min)`` of horizontal plus ``(max - min)``
 of vertical gaze angle over a window, in degrees; the angles are the ray's azimuth
 ``atan2(x, z)`` and elevation ``atan2(y, z)`` in the camera frame, so the threshold means
-the same for any camera or screen geometry.
+the same for any camera or screen geometry. (This sum of ranges is larger than the
+largest pairwise angle that Pupil's fixation detector thresholds: by up to 2x, about
+1.4x for isotropic noise.)
 
 Windows run over the usable samples (valid position, confidence >= ``min_confidence``)
-only, broken where two of them are more than ``max_gap_s`` apart. The window is
-``min_duration_s`` long (``round(min_duration_s / sample period) + 1``
-samples). Every window of linked samples (valid, no time gap) whose dispersion is at most
-``dispersion_threshold_deg`` marks all its samples as fixation; valid samples in no such
-window are saccades. This "union of windows" form is Salvucci's I-DT without the
-sequential expansion, which makes it vectorisable and lets slow drift and smooth pursuit
-stay fixation (they keep one object in view; the post-processing's ``max_duration_s``
-splits long ones). The streaming twin decides each sample one window later.
+only, broken where two of them are more than ``max_gap_s`` apart. The window starting at
+sample ``i`` is a *duration*: the shortest run of samples ``[i, j]`` with
+``t[j] - t[i] >= min_duration_s`` (at least 2 samples). On regular sampling that is
+``round(min_duration_s / period) + 1`` samples; where rows were dropped (Pupil Core's
+interleaved low-confidence monocular rows) it is fewer samples, never a longer time.
+A window that runs past a gap or the end of the data is incomplete and does not pass.
+Every window of linked samples whose dispersion is at most ``dispersion_threshold_deg``
+marks all its samples as fixation; valid samples in no such window are saccades. This
+"union of windows" form is Salvucci's I-DT without the sequential expansion, which makes
+it vectorisable and lets slow drift and smooth pursuit stay fixation (they keep one
+object in view; the post-processing's ``max_duration_s`` splits long ones). The
+streaming twin decides each sample once the window starting at it is complete.
 """
 
 from __future__ import annotations
@@ -22,7 +28,6 @@ import math
 from collections import deque
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.events.detector import Detector, register
@@ -30,11 +35,9 @@ from gazeassist.events.postprocess import FIX, NOISE, SAC
 from gazeassist.events.velocity import link_mask
 
 _RAD2DEG = 180.0 / math.pi
-
-
-def window_samples(min_duration_s: float, sample_period_s: float) -> int:
-    """Samples in a window lasting ``min_duration_s`` (at least 2)."""
-    return max(2, int(round(min_duration_s / sample_period_s)) + 1)
+#: Timestamps this close count as equal when a window's duration is compared, seconds
+#: (absorbs rounding in timestamps such as k / 500 or 329367.9 s).
+TIME_TOL_S = 1e-6
 
 
 def gaze_angles_deg(rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -42,84 +45,122 @@ def gaze_angles_deg(rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.arctan2(rays[:, 0], rays[:, 2]) * _RAD2DEG, np.arctan2(rays[:, 1], rays[:, 2]) * _RAD2DEG
 
 
-def dispersion_labels(rays: np.ndarray, link: np.ndarray, valid: np.ndarray, w: int, threshold_deg: float) -> np.ndarray:
-    """Batch I-DT labels (see module doc)."""
+def window_ends(timestamp_s: np.ndarray, min_duration_s: float) -> np.ndarray:
+    """(n,) int: last sample ``j`` of the window starting at each ``i`` (``n`` if none).
+
+    ``j`` is the first sample with ``t[j] >= t[i] + min_duration_s - TIME_TOL_S``, and at
+    least ``i + 1``.
+    """
+    t = np.asarray(timestamp_s, dtype=np.float64)
+    j = np.searchsorted(t, t + (min_duration_s - TIME_TOL_S), side="left")
+    return np.maximum(j, np.arange(1, len(t) + 1))
+
+
+def dispersion_labels(rays: np.ndarray, timestamp_s: np.ndarray, link: np.ndarray, min_duration_s: float, threshold_deg: float) -> np.ndarray:
+    """Batch I-DT labels of valid samples (see module doc): ``FIX`` or ``SAC``.
+
+    Parameters
+    ----------
+    rays : (n, 3) unit gaze rays, all valid.
+    timestamp_s : (n,) seconds, increasing.
+    link : (n,) bool, sample ``i`` is linked to ``i - 1`` (no gap longer than max_gap_s).
+    min_duration_s : window duration, seconds.
+    threshold_deg : largest dispersion of a fixation window, degrees.
+    """
     n = len(rays)
-    out = np.where(valid, SAC, NOISE).astype(np.int8)
-    if n < w:
+    out = np.full(n, SAC, dtype=np.int8)
+    if n < 2:
+        return out
+    j = window_ends(timestamp_s, min_duration_s)
+    run = np.cumsum(~link)
+    complete = np.flatnonzero(j < n)
+    complete = complete[run[j[complete]] == run[complete]]
+    if len(complete) == 0:
         return out
     az, el = gaze_angles_deg(rays)
-    az = np.where(valid, az, 0.0)
-    el = np.where(valid, el, 0.0)
-    idx = np.arange(n)
-    run_start = np.maximum.accumulate(np.where(~link, idx, 0))
-    run_len = idx - run_start + 1
-    h = w // 2
-    # Filter output at c covers [c - w//2, c - w//2 + w): the window starting at c - h.
-    disp = (maximum_filter1d(az, w) - minimum_filter1d(az, w) + maximum_filter1d(el, w) - minimum_filter1d(el, w))[h : n - w + 1 + h]
-    ok = (disp <= threshold_deg) & (run_len[w - 1 :] >= w)  # ok[i]: window [i, i + w) passes
+    # Overlapping windows [i, j] by reduceat over interleaved (start, end + 1) indices;
+    # the odd entries (from end + 1 back to the next start) are discarded. A padded last
+    # element keeps end + 1 = n a valid index.
+    idx = np.empty(2 * len(complete), dtype=np.int64)
+    idx[0::2] = complete
+    idx[1::2] = j[complete] + 1
+    disp = np.zeros(len(complete))
+    for a in (np.append(az, 0.0), np.append(el, 0.0)):
+        disp += np.maximum.reduceat(a, idx)[0::2] - np.minimum.reduceat(a, idx)[0::2]
+    ok = disp <= threshold_deg
     mark = np.zeros(n + 1, dtype=np.int64)
-    s = np.flatnonzero(ok)
-    np.add.at(mark, s, 1)
-    np.add.at(mark, s + w, -1)
-    out[(np.cumsum(mark[:-1]) > 0) & valid] = FIX
+    np.add.at(mark, complete[ok], 1)
+    np.add.at(mark, j[complete[ok]] + 1, -1)
+    out[np.cumsum(mark[:-1]) > 0] = FIX
     return out
 
 
 class DispersionStreamClassifier:
-    """Sample-by-sample I-DT labels: ``push`` -> list of ``(index, label)``, delay ``w - 1``."""
+    """Sample-by-sample I-DT labels: ``push`` -> list of ``(index, label)``.
 
-    __slots__ = ("_w", "_thr", "_max_gap", "_buf", "_run_len", "_last_t", "_last_valid", "_n", "_last_pass", "_valid", "_next_out")
+    Sample ``s`` is labelled when the window starting at it is complete (a sample at least
+    ``min_duration_s`` later arrives) or can no longer complete (a gap, an invalid sample,
+    :meth:`flush`). Windows starting earlier are decided before it, and they end no later
+    than it, so ``FIX`` iff the last sample of some passing window is at or after ``s``.
+    """
 
-    def __init__(self, w: int, threshold_deg: float, max_gap_s: float) -> None:
-        self._w = int(w)
+    __slots__ = ("_dur", "_thr", "_max_gap", "_t", "_az", "_el", "_first", "_last_t", "_last_valid", "_n", "_pass_end")
+
+    def __init__(self, min_duration_s: float, threshold_deg: float, max_gap_s: float) -> None:
+        self._dur = float(min_duration_s) - TIME_TOL_S
         self._thr = float(threshold_deg)
         self._max_gap = float(max_gap_s)
-        self._buf: deque = deque(maxlen=self._w)  # (az, el) of the last w samples
-        self._valid: deque = deque()  # validity of samples not yet labelled
-        self._run_len = 0
+        # Samples of the current linked run from the first undecided one (index _first).
+        self._t: deque = deque()
+        self._az: deque = deque()
+        self._el: deque = deque()
+        self._first = 0
         self._last_t = -math.inf
         self._last_valid = False
         self._n = 0
-        self._last_pass = -(10**18)  # start index of the latest passing window
-        self._next_out = 0  # next index to label (flush may end a segment early)
+        self._pass_end = -1  # last sample of the latest passing window
 
     def push(self, t: float, rx: float, ry: float, rz: float, valid: bool) -> list:
         link = valid and self._last_valid and (t - self._last_t) <= self._max_gap
         self._last_t = t
         self._last_valid = valid
-        self._run_len = self._run_len + 1 if link else (1 if valid else 0)
-        w = self._w
-        if valid:
-            self._buf.append((math.atan2(rx, rz) * _RAD2DEG, math.atan2(ry, rz) * _RAD2DEG))
-        else:
-            self._buf.append((0.0, 0.0))
-        self._valid.append(valid)
+        out = [] if link else self._end_run()
         k = self._n
         self._n += 1
-        if self._run_len >= w:
-            azs = [a for a, _ in self._buf]
-            els = [e for _, e in self._buf]
-            if max(azs) - min(azs) + max(els) - min(els) <= self._thr:
-                self._last_pass = k - w + 1
-        s = k - w + 1
-        if s < self._next_out:
-            return []
-        self._next_out = s + 1
-        return [(s, self._label(s, self._valid.popleft()))]
-
-    def _label(self, s: int, valid: bool) -> int:
         if not valid:
-            return NOISE
-        return FIX if self._last_pass >= s - self._w + 1 else SAC
+            out.append((k, NOISE))
+            self._first = self._n
+            return out
+        self._t.append(t)
+        self._az.append(math.atan2(rx, rz) * _RAD2DEG)
+        self._el.append(math.atan2(ry, rz) * _RAD2DEG)
+        # Complete every undecided window that sample k closes (several after a time jump).
+        while len(self._t) > 1 and t >= self._t[0] + self._dur:
+            azs, els = self._az, self._el
+            if max(azs) - min(azs) + max(els) - min(els) <= self._thr:
+                self._pass_end = k
+            s = self._first
+            out.append((s, FIX if self._pass_end >= s else SAC))
+            self._first += 1
+            self._t.popleft()
+            self._az.popleft()
+            self._el.popleft()
+        return out
+
+    def _end_run(self) -> list:
+        """The current run ends: its undecided samples' windows never complete."""
+        out = []
+        for s in range(self._first, self._first + len(self._t)):
+            out.append((s, FIX if self._pass_end >= s else SAC))
+        self._first += len(self._t)
+        self._t.clear()
+        self._az.clear()
+        self._el.clear()
+        return out
 
     def flush(self) -> list:
-        out = []
-        s = self._n - len(self._valid)
-        while self._valid:
-            out.append((s, self._label(s, self._valid.popleft())))
-            s += 1
-        self._next_out = self._n
+        out = self._end_run()
+        self._last_valid = False
         return out
 
 
@@ -146,12 +187,6 @@ class IDTDetector(Detector):
     def _own_params(self) -> dict:
         return {"dispersion_threshold_deg": self.dispersion_threshold_deg}
 
-    @property
-    def window(self) -> int:
-        """Window length in samples at the fitted sample period."""
-        self._require_fitted()
-        return window_samples(self.post.min_duration_s, self.sample_period_s_)
-
     def classify(self, stream, rays, valid, timestamp_s):
         # Windows run over the usable samples only (as the velocity does), broken where
         # consecutive usable samples are more than max_gap_s apart.
@@ -160,8 +195,9 @@ class IDTDetector(Detector):
         if len(sel):
             ones = np.ones(len(sel), dtype=bool)
             link = link_mask(ones, timestamp_s[sel], self.post.max_gap_s)
-            out[sel] = dispersion_labels(rays[sel], link, ones, self.window, self.dispersion_threshold_deg)
+            out[sel] = dispersion_labels(rays[sel], timestamp_s[sel], link, self.post.min_duration_s, self.dispersion_threshold_deg)
         return out
 
     def stream_classifier(self) -> DispersionStreamClassifier:
-        return DispersionStreamClassifier(self.window, self.dispersion_threshold_deg, self.post.max_gap_s)
+        self._require_fitted()
+        return DispersionStreamClassifier(self.post.min_duration_s, self.dispersion_threshold_deg, self.post.max_gap_s)
