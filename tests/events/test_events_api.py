@@ -161,3 +161,26 @@ def test_no_crash_on_arbitrary_finite_input_and_intervals_are_ordered(rows, meth
     s, e = f.extra["start_index"], f.extra["end_index"]
     assert (s < e).all() and (s[1:] >= e[:-1]).all() and (e <= len(g)).all()
     assert np.isfinite(f.x_px).all() and np.isfinite(f.y_px).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.filterwarnings("ignore:all 200 gaze samples are noise")
+@pytest.mark.parametrize("max_gap_s", [pytest.param(0.005, id="below"), pytest.param(0.01, id="at")])
+def test_max_gap_not_above_the_sample_period_warns_why(method, max_gap_s, camera):
+    # At 100 Hz, max_gap_s <= 10 ms breaks (nearly) every link between samples: every
+    # sample would become noise. The warning must say that max_gap_s is the cause.
+    x = 600.0 + np.where(np.arange(200) < 100, 0.0, 80.0)
+    g = _gaze(200, x=x)
+    with pytest.warns(DataWarning, match=r"max_gap_s=.* not longer than the sample period \(0.01 s"):
+        if method == "ibmm" and max_gap_s < 0.01:  # no velocity to fit on: an error naming the cause
+            with pytest.raises(GazeassistError, match="max_gap_s=.* not longer than the sample period"):
+                detect_fixations(g, camera, method=method, max_gap_s=max_gap_s)
+        else:
+            detect_fixations(g, camera, method=method, max_gap_s=max_gap_s)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DataWarning)
+        det = make_detector(method).fit(g, camera)  # the default is fine: no warning
+    from gazeassist.events import StreamingDetector
+
+    with pytest.warns(DataWarning, match="max_gap_s"):
+        StreamingDetector(det, camera, max_gap_s=max_gap_s)

@@ -70,6 +70,24 @@ def sample_period_s(timestamp_s: np.ndarray) -> float:
     return float(np.median(np.diff(timestamp_s)))
 
 
+def warn_gap_below_period(max_gap_s: float, sample_period_s: float, *, stacklevel: int = 2) -> None:
+    """DataWarning when ``max_gap_s`` is not longer than the sample period (seconds).
+
+    Consecutive samples further apart than ``max_gap_s`` are not linked: with a gap at or
+    below the period (most) steps break the link, so velocity, I-DT windows and fixations
+    are lost and (nearly) every sample becomes noise. Not an error: a recording with a
+    long median step may still be meant that way, and the result stays well defined.
+    """
+    if max_gap_s <= sample_period_s:
+        warnings.warn(
+            f"max_gap_s={max_gap_s:g} s is not longer than the sample period ({sample_period_s:g} s, the median "
+            "time step): consecutive samples are not linked, so (nearly) every sample becomes noise; "
+            f"use max_gap_s > {sample_period_s:g} s (default 0.075)",
+            DataWarning,
+            stacklevel=stacklevel,
+        )
+
+
 def check_gaze(gaze: GazeSamples) -> None:
     """Reject gaze a detector cannot use: bad timestamps or confidence (names the row)."""
     t = gaze.timestamp_s
@@ -247,7 +265,7 @@ class Detector:
     def fit(self, gaze: GazeSamples, camera: CameraModel) -> "Detector":
         """Learn the nominal sample period (and the detector's own state) from ``gaze``."""
         check_gaze(gaze)
-        self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
+        self._learn_period(gaze.timestamp_s)
         if self.fits_on_data:
             self._fit_streams(self._streams(gaze, camera), gaze.timestamp_s)
         return self
@@ -259,7 +277,7 @@ class Detector:
         """
         if not checked:
             check_gaze(gaze)
-        self.sample_period_s_ = sample_period_s(gaze.timestamp_s)
+        self._learn_period(gaze.timestamp_s)
         streams = self._streams(gaze, camera)
         self._scratch = {}
         try:
@@ -268,6 +286,12 @@ class Detector:
             return self._predict_streams(gaze, streams)
         finally:
             self._scratch = None
+
+    def _learn_period(self, timestamp_s: np.ndarray) -> None:
+        """Set ``sample_period_s_``; warn when ``max_gap_s`` makes every sample noise."""
+        self.sample_period_s_ = sample_period_s(timestamp_s)
+        if len(timestamp_s) > 1:
+            warn_gap_below_period(self.post.max_gap_s, self.sample_period_s_, stacklevel=4)
 
     def _fit_streams(self, streams: dict, timestamp_s: np.ndarray) -> None:
         """Fit the detector's own state (nothing for fixed-threshold detectors)."""

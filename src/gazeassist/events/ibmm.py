@@ -142,9 +142,13 @@ class IBMMDetector(VelocityThresholdDetector):
             v = v[np.isfinite(v)]
             if len(v) < MIN_FIT_SAMPLES:
                 if name == WORLD:
+                    why = "too short, or mostly lost / below min_confidence"
+                    if self.sample_period_s_ is not None and self.post.max_gap_s <= self.sample_period_s_:
+                        why = (f"max_gap_s={self.post.max_gap_s:g} s is not longer than the sample period "
+                               f"{self.sample_period_s_:g} s, so consecutive samples are not linked")
                     raise GazeassistError(
                         f"I-BMM needs at least {MIN_FIT_SAMPLES} gaze samples with a velocity to fit its mixture, "
-                        f"got {len(v)} (too short, or mostly lost / below min_confidence)"
+                        f"got {len(v)} ({why})", column="max_gap_s" if why.startswith("max_gap_s") else None
                     )
                 continue  # an eye without enough data is left out of the vote
             if len(v) > self.max_fit_samples:

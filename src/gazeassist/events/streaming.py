@@ -26,7 +26,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import Fixations
-from gazeassist.events.detector import Detector
+from gazeassist.events.detector import Detector, warn_gap_below_period
 from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream
 
 
@@ -106,6 +106,8 @@ class StreamingDetector:
             raise GazeassistError(f"unknown streaming parameter(s) {unknown}; valid: {sorted(base)}", column=unknown[0])
         base.update(params)
         self.params = PostProcessParams(**base)
+        if "max_gap_s" in params:
+            warn_gap_below_period(self.params.max_gap_s, detector.sample_period_s_, stacklevel=2)
         self.detector = detector
         self.camera = camera
         self._classifier = detector.stream_classifier()
