@@ -131,3 +131,51 @@ def test_lines_without_timestamps_are_counted_not_dropped_silently(tmp_path):
         fh.write(json.dumps({"type": "gaze", "timestamp": "soon", "data": {}}) + "\n")
     with pytest.warns(DataWarning, match="skipped 1 gaze lines without a numeric 'timestamp'"):
         assert len(read_tobii_g3(folder).gaze) == 3
+
+
+def test_g2_bad_gidx_and_huge_or_nan_numbers_are_counted_not_crashing(tmp_path):
+    f = write_g2(tmp_path / "livedata.json", n=3)
+    with open(f, "a") as fh:
+        fh.write(json.dumps({"ts": 2_000_000, "s": 0, "gidx": "seven", "gp": [0.5, 0.5]}) + "\n")  # text gidx
+        fh.write(json.dumps({"ts": 2_000_001, "s": 0, "gidx": {"k": 1}, "gp": [0.5, 0.5]}) + "\n")  # object gidx
+        fh.write('{"ts": NaN, "s": 0, "gidx": 11, "gp": [0.5, 0.5]}\n')  # Python's json reads NaN
+        fh.write(json.dumps({"ts": 10**400, "s": 0, "gidx": 12, "gp": [0.5, 0.5]}) + "\n")  # beyond float range
+        fh.write(json.dumps({"ts": 2_000_002, "s": 0, "gidx": 13, "gp": [10**400, 0.5]}) + "\n")
+        fh.write(json.dumps({"ts": 2_000_002, "s": 0, "gidx": 13, "eye": "left", "pd": 10**400}) + "\n")
+    with pytest.warns(DataWarning) as record:
+        rec = read_tobii_g2(f)
+    msgs = " | ".join(str(w.message) for w in record)
+    assert "skipped 2 lines whose 'gidx' is not an integer (first: line 16)" in msgs
+    assert "skipped 2 lines without a numeric 'ts' (first: line 18)" in msgs
+    g = rec.gaze
+    assert len(g) == 4 and np.all(np.isfinite(g.timestamp_s))
+    assert np.isnan(g.x_px[-1]) and g.confidence[-1] == 0 and np.isnan(g.extra["left_pupil_diameter_mm"][-1])
+
+
+def test_g3_byte_order_mark_non_object_eyes_and_bad_calibration(tmp_path):
+    folder = write_g3(tmp_path / "g3", n=3)
+    lines = gzip.decompress((folder / "gazedata.gz").read_bytes()).decode().splitlines()
+    eye_list = {"type": "gaze", "timestamp": 0.1, "data": {"gaze2d": [0.5, 0.5], "eyeleft": [1, 2], "eyeright": "x"}}
+    text = "\ufeff" + "\n".join(lines + [json.dumps(eye_list)]) + "\n"  # BOM from a Windows tool
+    (folder / "gazedata.gz").write_bytes(gzip.compress(text.encode("utf-8")))
+    rec = read_tobii_g3(folder)
+    assert len(rec.gaze) == 4  # the first line is not lost to the BOM
+    assert np.isnan(rec.gaze.extra["left_pupil_diameter_mm"][-1]) and rec.gaze.x_px[-1] == pytest.approx(960)
+    cal = dict(G3_CAL, **{"radial-distortion": "abc"})
+    (folder / "recording.g3").write_text(json.dumps({"scenecamera": {"camera-calibration": cal}}))
+    with pytest.raises(GazeassistError, match="camera-calibration") as exc:
+        read_tobii_g3(folder)
+    assert "recording.g3" in str(exc.value)
+
+
+def test_corrupt_gzip_keeps_the_lines_before_and_warns(tmp_path):
+    f = write_g2(tmp_path / "livedata.json.gz", n=200)
+    raw = bytearray(f.read_bytes())
+    raw[len(raw) // 2 : len(raw) // 2 + 40] = b"\xff" * 40  # a damaged block inside the deflate stream
+    f.write_bytes(bytes(raw))
+    with pytest.warns(DataWarning, match="file ends early"):
+        try:
+            rec = read_tobii_g2(f)
+        except GazeassistError:
+            return  # nothing readable before the damage is a clean error too
+    assert 0 < len(rec.gaze) < 200

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
 import warnings
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +41,10 @@ TOBII_SCENE_RESOLUTION = (1920, 1080)
 
 
 def _open_text(path: Path):
+    # utf-8-sig: a byte-order mark written by a Windows tool would otherwise spoil line 1.
     if path.suffix == ".gz":
-        return gzip.open(path, "rt", encoding="utf-8", errors="replace")
-    return open(path, encoding="utf-8", errors="replace")
+        return gzip.open(path, "rt", encoding="utf-8-sig", errors="replace")
+    return open(path, encoding="utf-8-sig", errors="replace")
 
 
 def _json_lines(path: Path):
@@ -64,18 +67,36 @@ def _json_lines(path: Path):
                     first = first or (lineno, "not a JSON object")
                     continue
                 yield lineno, obj
-    except (OSError, EOFError) as exc:  # gzip stream cut off: keep what was read
+    except (OSError, EOFError, zlib.error) as exc:  # gzip stream cut off or corrupt: keep what was read
         warnings.warn(f"{path}: file ends early ({exc}); kept the lines read before", DataWarning, stacklevel=3)
     if n_bad:
         warnings.warn(f"{path}: skipped {n_bad} malformed lines (first: line {first[0]}: {first[1]})", DataWarning, stacklevel=3)
 
 
-def _vec(v, n: int) -> np.ndarray:
+def _number(v) -> float | None:
+    """A JSON number as a finite float; ``None`` for anything else (text, bool, NaN, inf,
+    or an integer too large for a float, which JSON allows)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
     try:
-        a = np.asarray(v, dtype=np.float64).ravel()
-    except (TypeError, ValueError):
+        f = float(v)
+    except OverflowError:
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _vec(v, n: int) -> np.ndarray:
+    """A JSON array of ``n`` numbers as floats; all NaN unless every entry is a finite number."""
+    if not isinstance(v, list) or len(v) != n:
         return np.full(n, np.nan)
-    return a if a.shape == (n,) else np.full(n, np.nan)
+    a = [_number(x) for x in v]
+    return np.full(n, np.nan) if any(x is None for x in a) else np.array(a, dtype=np.float64)
+
+
+def _sync_value(v) -> float:
+    """A video-sync counter (``pts``/``vts``) as a float; NaN when absent or not a number."""
+    f = _number(v)
+    return np.nan if f is None else f
 
 
 # ---------------------------------------------------------------------------- Glasses 2
@@ -111,22 +132,27 @@ def read_tobii_g2(path: str | Path, *, resolution: tuple[int, int] = TOBII_SCENE
         raise GazeassistError("no Tobii Glasses 2 livedata.json(.gz) found", file=path)
     samples: dict[tuple[int, int], dict] = {}
     sync_rows = []
-    counts = {"invalid_status": 0, "lines_without_ts": 0, "other_lines": 0}
-    first_no_ts = None
+    counts = {"invalid_status": 0, "lines_without_ts": 0, "lines_with_bad_gidx": 0, "other_lines": 0}
+    first_no_ts = first_bad_gidx = None
     for seg_i, f in enumerate(files):
         for lineno, obj in _json_lines(f):
-            ts = obj.get("ts")
-            if not isinstance(ts, (int, float)) or isinstance(ts, bool):
+            ts = _number(obj.get("ts"))
+            if ts is None:
                 counts["lines_without_ts"] += 1
                 first_no_ts = first_no_ts or (f, lineno)
                 continue
             if "pts" in obj or "vts" in obj:
-                sync_rows.append({"timestamp_s": ts / 1e6, "pts": obj.get("pts", np.nan), "vts": obj.get("vts", np.nan), "segment": seg_i + 1})
+                sync_rows.append({"timestamp_s": ts / 1e6, "pts": _sync_value(obj.get("pts")), "vts": _sync_value(obj.get("vts")), "segment": seg_i + 1})
                 continue
             if "gidx" not in obj:
                 counts["other_lines"] += 1  # events, sync signals, direction data: not gaze
                 continue
-            s = samples.setdefault((seg_i, int(obj["gidx"])), {"ts": ts, "valid": True})
+            gidx = _number(obj["gidx"])
+            if gidx is None or gidx != int(gidx):
+                counts["lines_with_bad_gidx"] += 1
+                first_bad_gidx = first_bad_gidx or (f, lineno)
+                continue
+            s = samples.setdefault((seg_i, int(gidx)), {"ts": ts, "valid": True})
             ok = obj.get("s", 0) == 0
             if "gp" in obj:
                 s["ts"] = ts  # the gp line carries the sample's time
@@ -138,7 +164,8 @@ def read_tobii_g2(path: str | Path, *, resolution: tuple[int, int] = TOBII_SCENE
             elif obj.get("eye") in ("left", "right") and ok:
                 eye = obj["eye"]
                 if "pd" in obj:
-                    s[f"{eye}_pd"] = float(obj["pd"]) if isinstance(obj["pd"], (int, float)) else np.nan
+                    pd_mm = _number(obj["pd"])
+                    s[f"{eye}_pd"] = np.nan if pd_mm is None else pd_mm
                 if "pc" in obj:
                     s[f"{eye}_pc"] = _vec(obj["pc"], 3)
                 if "gd" in obj:
@@ -146,6 +173,12 @@ def read_tobii_g2(path: str | Path, *, resolution: tuple[int, int] = TOBII_SCENE
     if counts["lines_without_ts"]:
         warnings.warn(
             f"{first_no_ts[0]}: skipped {counts['lines_without_ts']} lines without a numeric 'ts' (first: line {first_no_ts[1]})",
+            DataWarning,
+            stacklevel=2,
+        )
+    if counts["lines_with_bad_gidx"]:
+        warnings.warn(
+            f"{first_bad_gidx[0]}: skipped {counts['lines_with_bad_gidx']} lines whose 'gidx' is not an integer (first: line {first_bad_gidx[1]})",
             DataWarning,
             stacklevel=2,
         )
@@ -208,7 +241,7 @@ def g3_camera(recording_g3: str | Path) -> CameraModel:
     """The scene camera of a Glasses 3 ``recording.g3`` (``scenecamera.camera-calibration``)."""
     path = Path(recording_g3)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))
     except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
         raise GazeassistError(f"cannot read recording.g3 ({exc})", file=path) from None
     try:
@@ -216,11 +249,11 @@ def g3_camera(recording_g3: str | Path) -> CameraModel:
         fx, fy = (float(v) for v in cal["focal-length"])
         cx, cy = (float(v) for v in cal["principal-point"])
         width, height = (int(v) for v in cal.get("resolution", TOBII_SCENE_RESOLUTION))
-    except (KeyError, TypeError, ValueError) as exc:
+        radial = [float(v) for v in cal.get("radial-distortion", [0, 0, 0])] + [0.0, 0.0, 0.0]
+        tangential = [float(v) for v in cal.get("tangential-distortion", [0, 0])] + [0.0, 0.0]
+        skew = float(cal.get("skew", 0.0) or 0.0)
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise GazeassistError(f"no usable scenecamera.camera-calibration ({exc!r})", file=path, column="scenecamera") from None
-    radial = [float(v) for v in cal.get("radial-distortion", [0, 0, 0])] + [0.0, 0.0, 0.0]
-    tangential = [float(v) for v in cal.get("tangential-distortion", [0, 0])] + [0.0, 0.0]
-    skew = float(cal.get("skew", 0.0) or 0.0)
     K = np.array([[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
     dist = np.array([radial[0], radial[1], tangential[0], tangential[1], radial[2]])  # OpenCV order
     try:
@@ -248,7 +281,7 @@ def read_tobii_g3(path: str | Path, *, camera: CameraModel | None = None) -> Rec
         camera = g3_camera(folder / "recording.g3")
         camera_source = str(folder / "recording.g3")
         try:
-            doc = json.loads((folder / "recording.g3").read_text(encoding="utf-8"))
+            doc = json.loads((folder / "recording.g3").read_text(encoding="utf-8-sig"))
             meta.update({k: doc[k] for k in ("uuid", "name", "created", "duration") if k in doc})
         except json.JSONDecodeError:
             pass
@@ -260,8 +293,8 @@ def read_tobii_g3(path: str | Path, *, camera: CameraModel | None = None) -> Rec
         if obj.get("type") != "gaze":
             other_types += 1
             continue
-        ts = obj.get("timestamp")
-        if not isinstance(ts, (int, float)) or isinstance(ts, bool):
+        ts = _number(obj.get("timestamp"))
+        if ts is None:
             no_ts += 1
             first_no_ts = first_no_ts or lineno
             continue
@@ -270,9 +303,8 @@ def read_tobii_g3(path: str | Path, *, camera: CameraModel | None = None) -> Rec
             no_ts += 1
             first_no_ts = first_no_ts or lineno
             continue
-        left = d.get("eyeleft") or {}
-        right = d.get("eyeright") or {}
-        rows.append((float(ts), _vec(d.get("gaze2d"), 2), _vec(d.get("gaze3d"), 3), left, right))
+        left, right = (e if isinstance(e, dict) else {} for e in (d.get("eyeleft"), d.get("eyeright")))
+        rows.append((ts, _vec(d.get("gaze2d"), 2), _vec(d.get("gaze3d"), 3), left, right))
     if no_ts:
         warnings.warn(f"{f}: skipped {no_ts} gaze lines without a numeric 'timestamp' or with a non-object 'data' (first: line {first_no_ts})", DataWarning, stacklevel=2)
     if not rows:
@@ -292,7 +324,7 @@ def read_tobii_g3(path: str | Path, *, camera: CameraModel | None = None) -> Rec
             extra[f"{side}_gaze_origin_{ax}_mm"] = origin[:, a]
             extra[f"{side}_gaze_direction_{ax}"] = direction[:, a]
         pd_ = [r[k].get("pupildiameter") for r in rows]
-        extra[f"{side}_pupil_diameter_mm"] = np.array([float(v) if isinstance(v, (int, float)) else np.nan for v in pd_])
+        extra[f"{side}_pupil_diameter_mm"] = np.array([np.nan if _number(v) is None else _number(v) for v in pd_])
     lost = int(np.sum(conf == 0))
     if lost:
         warnings.warn(f"{f}: {lost} of {len(t)} gaze samples have no gaze (empty data); kept as lost samples", DataWarning, stacklevel=2)
