@@ -289,9 +289,17 @@ def fixation_rays(
         ut = np.unique(keypoints.timestamp_s)
         frame_tolerance_s = float(np.median(np.diff(ut))) if len(ut) > 1 else 0.0
     kp_ray = np.full((m, n, 3), np.nan)
+    n_unplaced = 0
     for k, name in enumerate(names):
         t_k, xy_k = tracks[name]
         r_k = camera.pixels_to_rays(xy_k)
+        # A row without a ray (NaN pixels, or outside the distortion model) is a frame in
+        # which the keypoint is not visible; left in, it would poison the cumulative sums
+        # for every later fixation.
+        placed = np.all(np.isfinite(r_k), axis=1)
+        if not placed.all():
+            n_unplaced += int((~placed).sum())
+            t_k, r_k = t_k[placed], r_k[placed]
         s, c = _interval_means(t_k, r_k, start, end)
         kp_ray[c > 0, k] = _normalise(s[c > 0])
         empty = np.flatnonzero(c == 0)
@@ -302,6 +310,14 @@ def fixation_rays(
                 j = np.where(left_closer, j - 1, j)
             near = np.abs(t_k[j] - mid[empty]) <= frame_tolerance_s
             kp_ray[empty[near], k] = r_k[j[near]]
+
+    if n_unplaced:
+        warnings.warn(
+            f"{n_unplaced} keypoint row(s) have no position (NaN, or outside the camera model); "
+            "those keypoints count as not visible in those frames",
+            DataWarning,
+            stacklevel=3,
+        )
 
     # ---- chain links
     link = np.zeros(m, dtype=bool)

@@ -1,0 +1,51 @@
+"""Per-fixation mean rays from recordings: which frames count, and bad keypoint rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.base import CameraModel, DataWarning, GazeSamples, KeypointTracks
+from gazeassist.base.types import Fixations
+from gazeassist.labeling.fixation_rays import fixation_rays
+
+CAM = CameraModel.pinhole(1280, 720, 900.0)
+
+
+def _recording(x_a: np.ndarray):
+    t = np.arange(0.0, 3.0, 0.01)
+    gaze = GazeSamples(t, np.full(len(t), 600.0), np.full(len(t), 300.0), np.ones(len(t)))
+    kt = np.arange(90) / 30.0
+    kp = KeypointTracks(
+        np.concatenate([kt, kt]),
+        np.array(["a"] * 90 + ["b"] * 90),
+        np.concatenate([x_a, np.full(90, 900.0)]),
+        np.full(180, 300.0),
+    )
+    fix = Fixations(np.array([0.0, 1.0, 2.0]), np.array([0.5, 1.5, 2.5]), np.full(3, 600.0), np.full(3, 300.0))
+    return fix, gaze, kp
+
+
+def test_a_keypoint_row_without_position_hides_only_its_own_frame():
+    # One NaN keypoint row (a tracker miss, or a pixel outside the distortion model) must
+    # not poison the keypoint for the rest of the recording: it is counted, warned about,
+    # and treated as "not visible in that frame".
+    x_a = np.full(90, 600.0)
+    x_a[5] = np.nan  # t = 0.167 s, inside the first fixation
+    fix, gaze, kp = _recording(x_a)
+    with pytest.warns(DataWarning, match="1 keypoint row"):
+        rays = fixation_rays(fix, gaze, kp, CAM)
+    assert rays.visible.all()
+    expected = CAM.pixels_to_rays(np.array([[600.0, 300.0]]))[0]
+    np.testing.assert_allclose(rays.keypoint_ray[:, 0], np.tile(expected, (3, 1)), atol=1e-12)
+
+
+def test_nearest_frame_fallback_skips_frames_without_position():
+    # A fixation shorter than a frame uses the nearest frame; a NaN frame is not a frame.
+    x_a = np.full(90, 600.0)
+    x_a[30] = np.nan  # t = 1.0 s
+    _, gaze, kp = _recording(x_a)
+    short = Fixations(np.array([0.995]), np.array([1.005]), np.array([600.0]), np.array([300.0]))
+    with pytest.warns(DataWarning, match="1 keypoint row"):
+        rays = fixation_rays(short, gaze, kp, CAM, frame_tolerance_s=0.05)
+    assert rays.visible[0, 0]
