@@ -41,3 +41,21 @@ def test_bench_sim_prints_ratio_table():
     res = runner.invoke(app, ["bench", "sim", "--duration", "3", "--repeats", "1"])
     assert res.exit_code == 0, res.output
     assert "world.step (baseline)" in res.output and "full trial" in res.output
+
+
+def test_demo_prints_its_wall_time(tmp_path):
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "o"), "--users", "1", "--trials", "1", "--no-trial-files"])
+    assert res.exit_code == 0, res.output
+    assert "wall time" in res.output and "from start" in res.output
+
+
+def test_seconds_since_start_counts_the_process_lifetime():
+    import time
+
+    from gazeassist.cli.sim import seconds_since_start
+
+    a = seconds_since_start()
+    time.sleep(0.05)
+    b = seconds_since_start()
+    assert a > 0
+    assert b - a > 0.02  # the clock runs (its resolution is a 10 ms tick)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Optional
@@ -12,6 +13,27 @@ from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
+
+#: Fallback start of the clock when the process start time is not available.
+_T_IMPORT = time.perf_counter()
+
+
+def seconds_since_start() -> float:
+    """Wall time since this process started (Linux ``/proc``), else since this module was imported, s.
+
+    What a user waits for from pressing enter: interpreter start and imports included.
+    """
+    try:
+        # field 22 of /proc/self/stat is the start time in clock ticks after boot; fields
+        # after the command name (which may hold spaces) start at field 3
+        fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        start_s = int(fields[19]) / os.sysconf("SC_CLK_TCK")
+        uptime_s = float(Path("/proc/uptime").read_text().split()[0])
+        if uptime_s >= start_s:
+            return uptime_s - start_s
+    except (OSError, ValueError, IndexError):
+        pass
+    return time.perf_counter() - _T_IMPORT
 
 
 @app.command("demo")
@@ -53,11 +75,12 @@ def demo(
             progress.update(task, completed=done, description=what)
 
         study = run_study(cfg, on_trial=tick)
+        t_study = time.perf_counter()
         progress.update(task, description="writing files and report")
         study.save(out, trial_files=not no_trial_files)
         report = write_report(study, out)
         progress.update(task, completed=total + 1, description="done")
-    wall = time.perf_counter() - t0
+    t_end = time.perf_counter()
     s = study.summary["overall"]
     table = Table(title=f"Simulated study: {users} user(s) x {trials} trial(s) x {len(conds)} condition(s)")
     table.add_column("metric")
@@ -77,7 +100,9 @@ def demo(
     console.print(table)
     for note in study.notes:
         console.print(f"[yellow]note:[/yellow] {note}")
-    console.print(f"{total} trials in {wall:.1f} s (success {s['success_rate']:.0%}).")
+    console.print(f"{total} trials simulated and analysed in {t_study - t0:.1f} s, files and report in "
+                  f"{t_end - t_study:.1f} s (success {s['success_rate']:.0%}); "
+                  f"wall time {seconds_since_start():.1f} s from start, imports included.")
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
 
 
