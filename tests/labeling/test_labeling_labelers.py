@@ -212,3 +212,17 @@ def test_no_fixations_gives_an_empty_labeled_table(method, synth_clean):
     d = synth_clean
     out = label_fixations(Fixations.empty(), d.gaze, d.keypoints, d.camera, method=method)
     assert len(out) == 0 and {"label", "p_kp0"} <= set(out.extra)
+
+
+def test_an_unfitted_labeler_labels_recordings_with_other_keypoints(synth_clean):
+    # predict on one recording must not pin an unfitted labeler to that recording's
+    # keypoint names: the next recording, with other objects, is labelled with its own.
+    d = synth_clean
+    lab = make_labeler("viterbi")
+    first = lab.predict(d.fixations, d.gaze, d.keypoints, d.camera)
+    assert set(first) <= set(d.names)
+    kp = d.keypoints
+    renamed = type(kp)(kp.timestamp_s, np.char.add("other_", kp.name.astype(str)), kp.x_px, kp.y_px)
+    second = lab.predict(d.fixations, d.gaze, renamed, d.camera)
+    np.testing.assert_array_equal(second, np.char.add("other_", first.astype(str)))
+    assert lab.classes_ == tuple("other_" + n for n in d.names)

@@ -151,6 +151,11 @@ class ChainLabeler:
         return getattr(self, "_gamma_fit", self.gamma)
 
     @property
+    def is_fitted(self) -> bool:
+        """Whether ``fit`` ran (or fitted state was loaded)."""
+        return hasattr(self, "_gamma_fit")
+
+    @property
     def temperature_(self) -> float:
         return getattr(self, "_temperature_fit", self.temperature)
 
@@ -170,7 +175,7 @@ class ChainLabeler:
     def to_dict(self) -> dict[str, Any]:
         """Parameters and fitted state as plain JSON-able data (see :meth:`from_dict`)."""
         fitted = {}
-        if hasattr(self, "_gamma_fit"):
+        if self.is_fitted:
             fitted = {"gamma_": self._gamma_fit, "temperature_": self._temperature_fit, "classes_": list(self.classes_)}
         return {"method": self.method, "params": self.get_params(), "fitted": fitted}
 
@@ -195,7 +200,9 @@ class ChainLabeler:
         if len(fixations) > 1 and np.any(np.diff(fixations.start_s) < 0):
             i = int(np.flatnonzero(np.diff(fixations.start_s) < 0)[0])
             raise GazeassistError("fixations must be in time order", row=i + 2, column="start_s")
-        names = getattr(self, "classes_", None) or self.keypoint_names
+        # A fitted labeler keeps the keypoints (and column order) it was fitted on; an
+        # unfitted one takes each recording's own (``label`` records them in classes_).
+        names = self.classes_ if self.is_fitted else self.keypoint_names
         return compute_features(
             fixations, gaze, keypoints, camera,
             keypoint_names=names, frame_tolerance_s=self.frame_tolerance_s, max_gap_s=self.max_gap_s,
@@ -311,7 +318,7 @@ class ChainLabeler:
     def label(self, fixations, gaze, keypoints, camera, *, true_labels=None) -> tuple[np.ndarray, np.ndarray]:
         """Labels and marginals in one pass (features computed once)."""
         features = self.features(fixations, gaze, keypoints, camera)
-        if not hasattr(self, "classes_"):
+        if not self.is_fitted:
             self.classes_ = tuple(features.names)
         return self.decode_features(features, true_labels=true_labels)
 
