@@ -68,3 +68,35 @@ def test_streaming_none_and_invisible_keypoints():
         s.push_fixation(FixationRecord(1.1, 1.2, np.zeros((1, 2)), {"fork": np.zeros((1, 2))}))
     s.reset()
     assert s.best_path().size == 0
+
+
+def test_keypoint_rows_without_position_stream_like_batch(small):
+    # NaN keypoint rows (tracker misses) are frames in which that keypoint is not visible,
+    # in batch and in both record forms of the streaming labeler.
+    import warnings
+
+    from gazeassist.base import DataWarning
+
+    d = small
+    kp = d.keypoints
+    rng = np.random.default_rng(5)
+    x = kp.x_px.copy()
+    x[rng.random(len(x)) < 0.3] = np.nan
+    holed = type(kp)(kp.timestamp_s, kp.name, x, kp.y_px)
+    batch = make_labeler("viterbi", gamma=0.1, max_gap_s=GAP_S / 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        labels, _ = batch.label(d.fixations, d.gaze, holed, d.camera)
+    stream = StreamingLabeler(d.camera, d.names, gamma=0.1, max_gap_s=GAP_S / 2)
+    for r in records_from_recording(d.fixations, d.gaze, holed, frame_tolerance_s=0.0):
+        stream.push_fixation(r)
+    np.testing.assert_array_equal(stream.best_path(), labels)
+
+    cam = d.camera
+    a = StreamingLabeler(cam, ["a", "b"])
+    b = StreamingLabeler(cam, ["a", "b"])
+    gaze = np.array([[600.0, 300.0]])
+    ra = a.push_fixation(FixationRecord(0.0, 0.2, gaze, {"a": np.array([[610.0, 300.0], [np.nan, np.nan]]), "b": np.array([[900.0, 300.0]])}))
+    rb = b.push_fixation(FixationRecord(0.0, 0.2, gaze, {"a": np.array([[610.0, 300.0]]), "b": np.array([[900.0, 300.0]])}))
+    assert ra.label == rb.label == "a"
+    np.testing.assert_allclose(ra.probabilities, rb.probabilities)

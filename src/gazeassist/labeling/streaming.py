@@ -187,8 +187,10 @@ class StreamingLabeler:
             kp = np.full((n, 3), np.nan)
         if not dense and owners:
             starts = np.concatenate([[k_gaze], k_gaze + np.cumsum(counts)[:-1]])
-            sums = np.add.reduceat(rays, starts, axis=0)
-            kp[owners] = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
+            # A NaN row is a frame without that keypoint (as in the dense form and batch).
+            sums = np.add.reduceat(np.where(rays == rays, rays, 0.0), starts, axis=0)
+            with np.errstate(invalid="ignore"):
+                kp[owners] = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
         return g, kp
 
     # ------------------------------------------------------------------ one step
@@ -273,6 +275,9 @@ def records_from_recording(
     ``frame_tolerance_s`` of the midpoint (default: the median frame interval).
     """
     present, tracks = keypoint_groups(keypoints)
+    # Rows without a position are frames in which that keypoint is not visible (as in batch).
+    placed = {name: np.isfinite(xy).all(axis=1) for name, (_, xy) in tracks.items()}
+    tracks = {name: (t[placed[name]], xy[placed[name]]) for name, (t, xy) in tracks.items()}
     names = present if keypoint_names is None else [str(n) for n in keypoint_names]
     if frame_tolerance_s is None:
         ut = np.unique(keypoints.timestamp_s)
