@@ -191,3 +191,38 @@ def test_pupil_datum_without_any_time_is_counted(tmp_path):
     msgs = " | ".join(str(w.message) for w in record)
     assert "1 timestamps for 2 items" in msgs and "skipped 1 of 2 pupil datums without a timestamp (first: item 2)" in msgs
     assert len(rec.pupil) == 1
+
+
+def test_msgpack_map_keyed_by_a_map_ends_the_stream_with_a_count_not_a_crash(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    items = gaze_datums(CAM, n=5)
+    # A map whose key is a map is valid msgpack but not hashable in Python (TypeError in the unpacker).
+    bad = b"\x92\xa4gaze\x81\x81\xa1a\x01\x02"
+    write_pldata(rec_dir / "gaze.pldata", items, raw_items=[bad])
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_recording(rec_dir)
+    assert "skipped 1 of 6 items (first: item 6: unreadable msgpack (TypeError" in " | ".join(str(w.message) for w in record)
+    assert len(rec.gaze) == 5
+
+
+def test_malformed_pupil_and_fixation_fields_become_nan_or_are_counted(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    write_pldata(rec_dir / "pupil.pldata", [("pupil.0.2d", {"timestamp": 5000.0, "norm_pos": 7}), ("pupil.0.2d", {"timestamp": 5000.1, "norm_pos": [0.5]})])
+    off = rec_dir / "offline_data"
+    off.mkdir()
+    fix = [("fixations", {"timestamp": 5000.02, "duration": 120.0, "norm_pos": [0.5, 0.25], "dispersion": "wide", "id": [1]}),
+           ("fixations", {"timestamp": float("nan"), "duration": 80.0, "norm_pos": [0.25, 0.5]})]
+    write_pldata(off / "fixations.pldata", fix, timestamps=[5000.02, 5000.2])
+    with pytest.warns(DataWarning, match="skipped 1 of 2 fixation datums"):
+        rec = read_pupil_recording(rec_dir)
+    assert len(rec.pupil) == 2 and rec.pupil["norm_pos_x"].isna().all()
+    assert len(rec.fixations) == 1 and np.isnan(rec.fixations.extra["dispersion_deg"][0])
+    assert rec.fixations.extra["fixation_id"][0] == 0  # an unusable id falls back to the item index
+
+
+def test_unreadable_world_timestamps_npy_names_the_file(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    (rec_dir / "world_timestamps.npy").write_bytes(b"\x93NUMPY garbage")
+    with pytest.raises(GazeassistError, match="cannot read timestamps") as exc:
+        read_pupil_recording(rec_dir)
+    assert "world_timestamps.npy" in str(exc.value)

@@ -31,7 +31,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import load_camera
-from gazeassist.io.formats import Recording, norm_to_pixels, sort_dedupe
+from gazeassist.io.formats import Recording, lost_if_infinite, norm_to_pixels, sort_dedupe
 from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
 
 INFO_FILE = "info.player.json"
@@ -116,8 +116,9 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
             topics.append(item[0])
             data.append(datum)
             kept_index.append(i)
-    except (msgpack.ExtraData, msgpack.FormatError, msgpack.StackError, ValueError) as exc:
-        first_bad = first_bad or (n_items + 1, f"unreadable msgpack ({exc}); rest of file ignored")
+    except Exception as exc:  # msgpack raises several unrelated types (TypeError for a map keyed by a map ...)
+        first_bad = first_bad or (n_items + 1, f"unreadable msgpack ({type(exc).__name__}: {exc}); rest of file ignored")
+        n_items += 1  # the item that could not be read counts as skipped
     n_skipped = n_items - len(data)
     truncated = unpacker.tell() < len(raw)
     if truncated:
@@ -132,10 +133,7 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
     ts_path = path.with_name(path.stem + "_timestamps.npy")
     ts = None
     if ts_path.is_file():
-        try:
-            arr = np.load(ts_path, allow_pickle=False).astype(np.float64).ravel()
-        except (ValueError, OSError) as exc:
-            raise GazeassistError(f"cannot read timestamps ({exc})", file=ts_path) from None
+        arr = load_timestamps_npy(ts_path)
         if len(arr) == n_items or (truncated and len(arr) > n_items):
             # A cut-off pldata keeps its first items; their timestamps are the first ones.
             ts = arr[np.asarray(kept_index, dtype=int)]
@@ -146,6 +144,30 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
                 stacklevel=2,
             )
     return topics, data, ts, n_skipped
+
+
+def load_timestamps_npy(path: Path) -> np.ndarray:
+    """A ``*timestamps.npy`` file as (n,) float64 seconds; unreadable files raise
+    :class:`GazeassistError` naming the file (never pickled objects: not loaded)."""
+    try:
+        return np.load(path, allow_pickle=False).astype(np.float64).ravel()
+    except (ValueError, TypeError, OSError, EOFError) as exc:
+        raise GazeassistError(f"cannot read timestamps ({type(exc).__name__}: {exc})", file=path) from None
+
+
+def _float(v, default: float = np.nan) -> float:
+    """A datum field as a float; ``default`` when it is absent, not a number or overflows."""
+    try:
+        return float(v)
+    except (TypeError, ValueError, OverflowError):
+        return default
+
+
+def _pair(v) -> tuple[float, float]:
+    """A ``norm_pos``-like [x, y] as floats; NaN, NaN unless it is a pair of numbers."""
+    if isinstance(v, (list, tuple)) and len(v) == 2:
+        return _float(v[0]), _float(v[1])
+    return np.nan, np.nan
 
 
 def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path: Path) -> GazeSamples:
@@ -194,6 +216,7 @@ def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path
     if bad.all():
         raise GazeassistError("no usable gaze datums", file=path)
     x, y = norm_to_pixels(nx, ny, *resolution, origin="bottom-left")
+    x, y = lost_if_infinite(x, y, path)
     extra = {"eyes": eyes}
     for a, axis in enumerate("xyz"):
         extra[f"gaze_point_3d_{axis}_mm"] = gp3[:, a]
@@ -247,7 +270,7 @@ def pupil_from_data(topics, data, timestamps_s, path: str | Path = "pupil.pldata
             n_bad += 1
             first_bad = first_bad or i + 1
             continue
-        norm = d.get("norm_pos") or (np.nan, np.nan)
+        norm = _pair(d.get("norm_pos"))
         circle = d.get("circle_3d") or {}
         normal = circle.get("normal") if isinstance(circle, dict) else None
         normal = _vec3(normal)
@@ -291,7 +314,11 @@ def fixations_from_data(data, resolution: tuple[int, int], path: Path) -> Fixati
             bad += 1
             first = first or (i + 1, f"missing or malformed field {exc}")
             continue
-        rows.append((start, start + dur_s, nx, ny, dur_s, float(d.get("dispersion", np.nan)), float(d.get("confidence", np.nan)), float(d.get("id", i))))
+        if not (np.isfinite(start) and np.isfinite(dur_s) and dur_s >= 0):
+            bad += 1
+            first = first or (i + 1, f"non-finite start or negative duration ({start}, {dur_s} s)")
+            continue
+        rows.append((start, start + dur_s, nx, ny, dur_s, _float(d.get("dispersion")), _float(d.get("confidence")), _float(d.get("id"), float(i))))
     if bad:
         warnings.warn(f"{path}: skipped {bad} of {len(data)} fixation datums (first: item {first[0]}: {first[1]})", DataWarning, stacklevel=3)
     if not rows:
@@ -373,7 +400,7 @@ def read_pupil_recording(
         blinks = blinks_from_data(read_pldata(blink_path)[1], blink_path)
     world_ts = None
     if (folder / "world_timestamps.npy").is_file():
-        world_ts = np.load(folder / "world_timestamps.npy").astype(np.float64).ravel()
+        world_ts = load_timestamps_npy(folder / "world_timestamps.npy")
     meta = {
         "clock": "pupil time (s)",
         "gaze_file": str(gaze_path),
