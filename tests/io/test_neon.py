@@ -128,3 +128,22 @@ def test_real_neon_scene_camera(tmp_path):
     assert rec.camera.fx == pytest.approx(886.090966109691)
     ray = rec.camera.pixels_to_rays(np.array([rec.camera.K[0, 2], rec.camera.K[1, 2]]))
     np.testing.assert_allclose(ray, [0, 0, 1], atol=1e-9)
+
+
+def test_timestamp_beyond_int64_is_a_counted_row_and_infinite_gaze_is_lost(tmp_path):
+    folder = write_neon(tmp_path / "neon")
+    lines = (folder / "gaze.csv").read_text().splitlines()
+    cells = lines[3].split(",")
+    cells[2] = "9999999999999999999"  # 19 digits, like a real ns time, but above int64's maximum
+    lines[3] = ",".join(cells)
+    cells = lines[5].split(",")
+    cells[3] = "inf"
+    lines[5] = ",".join(cells)
+    (folder / "gaze.csv").write_text("\n".join(lines) + "\n")
+    with pytest.warns(DataWarning) as record:
+        rec = read_neon_export(folder)
+    msgs = " | ".join(str(w.message) for w in record)
+    assert "skipped 1 of 10 gaze rows (first: row 3, column 'timestamp [ns]': nanosecond timestamp beyond the int64 range)" in msgs
+    assert "1 gaze samples have an infinite position; kept as lost samples" in msgs
+    g = rec.gaze
+    assert len(g) == 9 and np.isnan(g.x_px[3]) and np.isnan(g.y_px[3])

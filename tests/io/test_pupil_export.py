@@ -226,3 +226,18 @@ def test_real_tutorial_gaze_file_agrees_with_default_core_camera():
     assert np.array_equal(~np.isfinite(res), z <= 0)
     assert np.nanmax(res) < 1e-6
     assert np.max(projection_residual_px(g, rec.camera, project_behind=True)) < 1e-6
+
+
+def test_byte_order_mark_crlf_and_infinite_norm_pos(tmp_path):
+    folder = write_export(tmp_path / "exp")
+    rows = (folder / "gaze_positions.csv").read_text().splitlines()
+    cells = rows[2].split(",")
+    cells[3] = "inf"
+    rows[2] = ",".join(cells)
+    # Saved again by a spreadsheet on Windows: BOM and CRLF line ends.
+    (folder / "gaze_positions.csv").write_bytes(("\ufeff" + "\r\n".join(rows) + "\r\n").encode("utf-8"))
+    with pytest.warns(DataWarning, match="1 gaze samples have an infinite position"):
+        rec = read_pupil_export(folder, camera=PUPIL_CORE_DEFAULT_CAMERA)
+    g = rec.gaze
+    assert len(g) == 20 and g.timestamp_s[0] == pytest.approx(100.0)
+    assert np.isnan(g.x_px[1]) and np.isnan(g.y_px[1]) and np.isfinite(g.x_px[0])

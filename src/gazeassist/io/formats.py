@@ -194,6 +194,19 @@ def sort_dedupe(t: np.ndarray, confidence: np.ndarray, path: Path, what: str = "
     return order[keep]
 
 
+def lost_if_infinite(x: np.ndarray, y: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (pixels) with infinite ones turned into NaN (lost samples), counted in a :class:`DataWarning`.
+
+    An infinite coordinate is no measurement; canonical gaze marks a lost sample with NaN
+    (and its reader rejects infinities), so a converted recording must not carry them.
+    """
+    bad = np.isinf(x) | np.isinf(y)
+    if bad.any():
+        x, y = np.where(bad, np.nan, x), np.where(bad, np.nan, y)
+        warnings.warn(f"{path}: {int(bad.sum())} gaze samples have an infinite position; kept as lost samples (NaN)", DataWarning, stacklevel=3)
+    return x, y
+
+
 def norm_to_pixels(norm_x: np.ndarray, norm_y: np.ndarray, width: int, height: int, *, origin: str) -> tuple[np.ndarray, np.ndarray]:
     """Normalised image coordinates to pixels (origin top-left, y down).
 

@@ -29,7 +29,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import NEON_SCENE_RESOLUTION, load_camera
-from gazeassist.io.formats import Recording, RowFilter, read_vendor_csv, require_columns, sort_dedupe, to_float
+from gazeassist.io.formats import Recording, RowFilter, lost_if_infinite, read_vendor_csv, require_columns, sort_dedupe, to_float
 
 TS = "timestamp [ns]"
 GAZE_COLUMNS = (TS, "gaze x [px]", "gaze y [px]")
@@ -54,8 +54,14 @@ def _read_csv(path: Path) -> pd.DataFrame:
 def _ns(df: pd.DataFrame, column: str, rows: RowFilter) -> np.ndarray:
     """An integer-nanosecond column as int64 (exact); unreadable cells flagged on ``rows``."""
     raw = df[column].astype(str).str.strip()
-    ok = raw.str.fullmatch(r"-?\d+").to_numpy()
+    ok = raw.str.fullmatch(r"-?\d{1,19}").to_numpy(dtype=bool, copy=True)
     rows.flag(~ok, column, "not an integer nanosecond timestamp")
+    # 19 digits can still exceed int64 (about 9.2e18 ns, the year 2262): compare as text,
+    # which orders equal-length digit strings like numbers.
+    digits = raw.str.lstrip("-")
+    too_big = ok & ((digits.str.len() == 19) & (digits > str(np.iinfo(np.int64).max))).to_numpy()
+    rows.flag(too_big, column, "nanosecond timestamp beyond the int64 range")
+    ok = ok & ~too_big
     out = np.zeros(len(df), dtype=np.int64)
     out[ok] = raw[ok].astype(np.int64).to_numpy()
     return out
@@ -88,6 +94,7 @@ def read_neon_gaze_csv(path: str | Path, *, recording_id: str | None = None) -> 
         v, bad = to_float(df, col)
         rows.flag_text(df, col, bad)
         xy[col] = v
+    xy["gaze x [px]"], xy["gaze y [px]"] = lost_if_infinite(xy["gaze x [px]"], xy["gaze y [px]"], path)
     if "worn" in df.columns:
         worn_raw = df["worn"].astype(str).str.strip().str.lower()
         worn = worn_raw.map({"1": 1.0, "0": 0.0, "true": 1.0, "false": 0.0, "1.0": 1.0, "0.0": 0.0}).to_numpy(dtype=float)

@@ -38,6 +38,7 @@ from gazeassist.io.formats import (
     Recording,
     RowFilter,
     first_column,
+    lost_if_infinite,
     norm_to_pixels,
     read_vendor_csv,
     require_columns,
@@ -173,6 +174,7 @@ def read_pupil_gaze_csv(path: str | Path, resolution: tuple[int, int]) -> GazeSa
     keep = rows.finish("gaze rows")
     w, h = resolution
     x, y = norm_to_pixels(values["norm_pos_x"], values["norm_pos_y"], w, h, origin="bottom-left")
+    x, y = lost_if_infinite(x, y, path)
     extra: dict[str, np.ndarray] = {}
     if "world_index" in df.columns:
         extra["world_index"] = to_float(df, "world_index")[0]
