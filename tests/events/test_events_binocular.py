@@ -83,3 +83,17 @@ def test_each_eye_is_fitted_on_its_own_data_with_a_fit_window(gaze500, camera):
     m = det.mixtures_
     np.testing.assert_allclose(m["eye0"]["means"], m["world"]["means"], rtol=1e-9)  # same rays as the world stream
     assert m["eye1"]["means"][0] > m["eye0"]["means"][0] + 0.1  # its own, noisier velocities
+
+
+def test_one_row_vote_is_the_batch_vote():
+    # Streaming fuses one row at a time with fuse_vote; it must be the rule of fuse_votes.
+    import itertools
+
+    from gazeassist.events.binocular import fuse_vote
+
+    codes = (FIX, SAC, NOISE)
+    for n_eyes in (0, 1, 2):
+        for combo in itertools.product(codes, repeat=n_eyes + 1):
+            world, others = combo[0], list(combo[1:])
+            batch = fuse_votes(np.array([world]), [np.array([o]) for o in others])[0]
+            assert fuse_vote(world, others) == batch, combo

@@ -176,3 +176,58 @@ def test_streaming_equals_batch_on_arbitrary_gaze(steps, method, camera):
     batch = det.predict(g, camera).fixations
     got, _ = stream_all(StreamingDetector(det, camera), g)
     assert got == intervals(batch)
+
+
+def _binocular_gaze(gaze, camera, seed):
+    """Per-eye gaze normals: eye0 with short glitches, eye1 noisier, both with own dropouts."""
+    rng = np.random.default_rng(seed)
+    rays = camera.pixels_to_rays(gaze.xy_px)
+    extra = {}
+    n = len(gaze)
+    for e in (0, 1):
+        r = rays * rng.uniform(0.5, 2.0, (n, 1))  # not unit: the detector normalises
+        if e == 0:
+            for i in rng.choice(n - 5, 40, replace=False):
+                r[i : i + 3] += np.array([0.05, 0.0, 0.0])  # one eye jumps ~3 deg
+        else:
+            r[:, :2] += rng.normal(0, 0.0015, (n, 2))
+        conf = np.where(rng.random(n) < 0.1, 0.2, 0.95)
+        r[rng.random(n) < 0.03] = np.nan
+        for k, c in enumerate("xyz"):
+            extra[f"gaze_normal{e}_{c}"] = r[:, k]
+        extra[f"eye{e}_confidence"] = conf
+    c = gaze.confidence.copy()
+    c[rng.random(n) < 0.1] = 0.3  # interleaved low-confidence world rows
+    return GazeSamples(gaze.timestamp_s, gaze.x_px, gaze.y_px, c, extra)
+
+
+def stream_binocular(sd, g):
+    got = []
+    cols = {e: [g.extra[f"gaze_normal{i}_{c}"] for c in "xyz"] + [g.extra[f"eye{i}_confidence"]] for i, e in enumerate(("eye0", "eye1"))}
+    for i in range(len(g)):
+        eyes = {e: (v[0][i], v[1][i], v[2][i], v[3][i]) for e, v in cols.items()}
+        got += intervals(sd.push(g.timestamp_s[i], g.x_px[i], g.y_px[i], g.confidence[i], eyes=eyes))
+    return got + intervals(sd.flush())
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("data", ["gaze120", "gaze500"])
+def test_binocular_streaming_equals_batch(method, data, camera, request):
+    gaze, _ = request.getfixturevalue(data)
+    g = _binocular_gaze(gaze.slice(slice(0, 6000)), camera, seed=2)
+    det = make_detector(method).fit(g, camera)
+    batch = intervals(det.predict(g, camera).fixations)
+    mono = make_detector(method, binocular=False).fit(g, camera)
+    assert batch != intervals(mono.predict(g, camera).fixations)  # the eyes matter here
+    assert stream_binocular(StreamingDetector(det, camera), g) == batch
+
+
+def test_binocular_streaming_needs_eyes_from_the_start(gaze120, camera):
+    gaze, _ = gaze120
+    det = make_detector("ivt").fit(gaze, camera)
+    sd = StreamingDetector(det, camera)
+    sd.push(0.0, 600.0, 300.0, 1.0)
+    with pytest.raises(GazeassistError, match="first push"):
+        sd.push(0.01, 600.0, 300.0, 1.0, eyes={"eye0": (0.0, 0.0, 1.0, 1.0)})
+    with pytest.raises(GazeassistError, match="unknown eye"):
+        StreamingDetector(det, camera).push(0.0, 600.0, 300.0, 1.0, eyes={"left": (0.0, 0.0, 1.0, 1.0)})

@@ -11,7 +11,8 @@ Public API (other layers code against exactly this):
 - :func:`make_detector` ``(method, **params)``: ``fit(gaze, camera) -> self``,
   ``predict(gaze, camera) -> DetectionResult``, ``save(path)`` / ``load(path)``
 - :class:`StreamingDetector` ``(detector, camera, **params)``: ``push(timestamp_s, x_px,
-  y_px, confidence) -> Fixations`` (those closed by this sample), ``flush() -> Fixations``
+  y_px, confidence, eyes=None) -> Fixations`` (those closed by this sample; ``eyes``
+  ``{"eye0": (nx, ny, nz, confidence), ...}`` for the binocular vote), ``flush() -> Fixations``
 - :func:`angular_velocity_deg_s` ``(rays, timestamp_s, *, savgol_window=None)``
 - :data:`METHODS` = ``("ibmm", "ivt", "idt")``
 

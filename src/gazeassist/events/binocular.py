@@ -15,7 +15,8 @@ detector. The labels are then fused by vote onto the world gaze timestamps (as i
 does): among the streams that have a fixation or saccade label for a row, the majority
 wins; a tie goes to the world stream. A row whose world gaze is unusable is noise (its
 position is needed for the fixation mean). One eye's glitch is thus outvoted by the other
-eye and the world stream, and does not break a fixation.
+eye and the world stream, and does not break a fixation. :func:`fuse_vote` is the same
+rule for one row (the streaming detector's binocular mode); a test checks they agree.
 """
 
 from __future__ import annotations
@@ -90,6 +91,15 @@ def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -
         conf = _column(gaze, conf_col) if conf_col in gaze.extra else gaze.confidence
         out[name] = (rays, _valid(rays, conf, min_confidence))
     return out
+
+
+def fuse_vote(world: int, others: list[int]) -> int:
+    """The vote of :func:`fuse_votes` for one row (streaming; same rule, plain ints)."""
+    if world == NOISE or not others:
+        return world
+    n_fix = (world == FIX) + sum(1 for a in others if a == FIX)
+    n_sac = (world == SAC) + sum(1 for a in others if a == SAC)
+    return FIX if n_fix > n_sac else SAC if n_sac > n_fix else world
 
 
 def fuse_votes(world: np.ndarray, others: list[np.ndarray]) -> np.ndarray:

@@ -197,7 +197,8 @@ class Detector:
         Longer fixations are cut into pieces no longer than this, seconds.
     binocular : bool, default True
         Also classify per-eye streams when the gaze has per-eye columns, and fuse by vote
-        (:mod:`gazeassist.events.binocular`). Streaming is always monocular.
+        (:mod:`gazeassist.events.binocular`). Streaming does the same when its pushes
+        carry ``eyes=`` (see :class:`~gazeassist.events.StreamingDetector`).
     """
 
     name: ClassVar[str] = ""
@@ -300,9 +301,13 @@ class Detector:
         """Raw per-sample labels (``FIX``, ``SAC``, ``NOISE``) of one stream."""
         raise NotImplementedError
 
-    def stream_classifier(self):
-        """Sample-by-sample twin of :meth:`classify` for the world stream (see streaming.py)."""
+    def stream_classifier(self, stream: str = WORLD):
+        """Sample-by-sample twin of :meth:`classify` for one stream (see streaming.py)."""
         raise NotImplementedError
+
+    def votes(self, stream: str) -> bool:
+        """Whether ``stream`` takes part in the vote (I-BMM: only streams it has a mixture for)."""
+        return True
 
     def raw_labels(self, gaze: GazeSamples, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
         """(fused raw labels (n,), world rays (n, 3)) before post-processing."""

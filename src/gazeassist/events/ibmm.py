@@ -187,6 +187,9 @@ class IBMMDetector(VelocityThresholdDetector):
             raise GazeassistError(f"I-BMM has no mixture for the '{stream}' stream (fitted on {sorted(self.mixtures_)})")
         return self.mixtures_[stream]["threshold_deg_s"]
 
+    def votes(self, stream: str) -> bool:
+        return stream in self.mixtures_
+
     def classify(self, stream, rays, valid, timestamp_s):
         if stream not in self.mixtures_:
             # Fitted without this eye: it abstains from the vote.

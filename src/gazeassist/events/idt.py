@@ -198,6 +198,6 @@ class IDTDetector(Detector):
             out[sel] = dispersion_labels(rays[sel], timestamp_s[sel], link, self.post.min_duration_s, self.dispersion_threshold_deg)
         return out
 
-    def stream_classifier(self) -> DispersionStreamClassifier:
+    def stream_classifier(self, stream: str = "world") -> DispersionStreamClassifier:
         self._require_fitted()
         return DispersionStreamClassifier(self.post.min_duration_s, self.dispersion_threshold_deg, self.post.max_gap_s)

@@ -126,9 +126,9 @@ class VelocityThresholdDetector(Detector):
     def classify(self, stream, rays, valid, timestamp_s):
         return labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))
 
-    def stream_classifier(self) -> VelocityStreamClassifier:
+    def stream_classifier(self, stream: str = "world") -> VelocityStreamClassifier:
         self._require_fitted()
-        return VelocityStreamClassifier(self.savgol_window, self.post.max_gap_s, self.threshold_deg_s("world"))
+        return VelocityStreamClassifier(self.savgol_window, self.post.max_gap_s, self.threshold_deg_s(stream))
 
 
 @register("ivt")

@@ -4,8 +4,15 @@
 ``predict``: the detector's sample-by-sample classifier (velocity and threshold, or
 dispersion) feeds :class:`~gazeassist.events.postprocess.PostProcessStream`, the streaming
 driver of the shared post-processing rules. For the same fitted detector and input, the
-fixations equal the batch ones (tests check this). Streaming is monocular: it uses the
-world gaze only (the per-eye vote needs all streams; see ``binocular.py``).
+fixations equal the batch ones (tests check this).
+
+Binocular mode: give each push the per-eye gaze directions too (``eyes=``). Each eye is
+then a stream of its own, classified sample by sample with the same detector (its own
+I-BMM mixture), and each usable world sample waits until every eye that was usable at
+that row has labelled it; the labels are fused with the batch vote rule
+(:func:`~gazeassist.events.binocular.fuse_vote`) and fed to the same post-processing.
+This adds at most the eye classifiers' own delay (one sample, or one I-DT window) and
+gives the batch result with ``binocular=True`` on the same data.
 
 Delay: a fixation is returned by the push of a sample at most about
 ``max(max_gap_s, max_hole_s) + merge_window_s`` (plus the classifier's own delay: half a
@@ -26,6 +33,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import Fixations
+from gazeassist.events.binocular import EYES, fuse_vote
 from gazeassist.events.detector import Detector, warn_gap_below_period
 from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream
 
@@ -119,6 +127,14 @@ class StreamingDetector:
         self._last_t = -math.inf
         self._last_valid_t = math.inf  # no usable sample yet: no gap to close
         self._gap_done = True
+        # Binocular mode (set up by the first push with ``eyes``): per-eye state, the usable
+        # world rows awaiting labels in row order, and those awaiting the world label.
+        self._eyes: dict | None = None
+        self._votes: deque = deque()
+        self._await_world: deque = deque()
+        self._by_row: dict = {}
+        self._n_world = 0
+        self._gap_pending = False
         K = camera.K
         self._pinhole = camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist))
         self._fx, self._fy = float(K[0, 0]), float(K[1, 1])
@@ -137,16 +153,32 @@ class StreamingDetector:
         r = self.camera.pixels_to_rays(np.array([x, y]))
         return float(r[0]), float(r[1]), float(r[2])
 
-    def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float) -> Fixations:
+    def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float, eyes=None) -> Fixations:
         """Add one gaze sample; return the fixations this sample closed (often none).
 
-        ``x_px``/``y_px`` NaN marks a lost sample. Timestamps must increase strictly.
+        Parameters
+        ----------
+        timestamp_s : float
+            Seconds; must increase strictly.
+        x_px, y_px : float
+            World gaze, pixels; NaN marks a lost sample.
+        confidence : float
+            In [0, 1]; below ``min_confidence`` the sample is unusable.
+        eyes : mapping, optional
+            Binocular mode (detectors with ``binocular=True``): ``{"eye0": (nx, ny, nz,
+            confidence), "eye1": ...}``, each eye's gaze direction in the world-camera frame
+            (x right, y down, z forward; any length; NaN = lost), as Pupil's
+            ``gaze_normal{e}_*`` columns; confidence None = the row's. The eyes given at the
+            first push are the streams; give ``eyes`` with every push from then on (an eye
+            missing from a later push is lost in that row).
         """
         t = float(timestamp_s)
         if not t > self._last_t:
             raise GazeassistError(
                 f"streaming timestamps must increase strictly: {t!r} after {self._last_t!r}", row=self._n + 1, column="timestamp_s"
             )
+        if (eyes is not None or self._eyes is not None) and self.detector.binocular:
+            return self._push_binocular(t, x_px, y_px, confidence, eyes)
         self._last_t = t
         x = float(x_px)
         y = float(y_px)
@@ -198,6 +230,11 @@ class StreamingDetector:
 
     def flush(self) -> Fixations:
         """End of stream: finish the samples still in the pipeline; return the last fixations."""
+        if self._eyes is not None:
+            self._label_world(self._classifier.flush())
+            for eye in self._eyes.values():
+                self._label_eye(eye, eye["classifier"].flush())
+            return self._emit(self._vote() + self._post.flush())
         fix = self._feed(self._classifier.flush())
         rows = self._post.flush()
         if not rows:
@@ -205,6 +242,107 @@ class StreamingDetector:
         last = _fixations(rows, self._n_fix)
         self._n_fix += len(rows)
         return last if len(fix) == 0 else _concat(fix, last)
+
+    # ------------------------------------------------------------------ binocular mode
+    def _emit(self, rows: list) -> Fixations:
+        if not rows:
+            return _EMPTY_FIX
+        out = _fixations(rows, self._n_fix)
+        self._n_fix += len(rows)
+        return out
+
+    def _start_binocular(self, eyes) -> None:
+        if self._n:
+            raise GazeassistError("binocular streaming needs eyes= from the first push on", row=self._n + 1, column="eyes")
+        unknown = [k for k in eyes if k not in EYES]
+        if unknown:
+            raise GazeassistError(f"unknown eye(s) {unknown}; use {list(EYES)}", column="eyes")
+        # An eye the detector cannot classify (I-BMM fitted without it) abstains, as in batch.
+        self._eyes = {
+            name: {"classifier": self.detector.stream_classifier(name), "rows": deque(), "last_t": math.inf, "gap_done": True}
+            for name in EYES
+            if name in eyes and self.detector.votes(name)
+        }
+
+    def _push_binocular(self, t: float, x_px, y_px, confidence, eyes) -> Fixations:
+        if self._eyes is None:
+            self._start_binocular(eyes or {})
+        self._last_t = t
+        x, y, c = float(x_px), float(y_px), float(confidence)
+        max_gap = self.params.max_gap_s
+        min_conf = self._min_conf
+        valid = x == x and y == y and c >= min_conf
+        if valid:
+            rx, ry, rz = self._ray(x, y)
+            valid = math.isfinite(rx)
+        row = self._n
+        self._n += 1
+        entry = None
+        if valid:
+            self._last_valid_t = t
+            self._gap_done = False
+            self._gap_pending = False  # the time step to this sample closes the runs anyway
+            # [row, t, x, y, rx, ry, rz, world label, eye labels still due, eye labels]
+            entry = [row, t, x, y, rx, ry, rz, None, 0, []]
+            self._votes.append(entry)
+            self._await_world.append(entry)
+            self._by_row[row] = entry
+        elif not self._gap_done and t - self._last_valid_t > max_gap:
+            # As in monocular mode: the world stream cannot link across this gap.
+            self._gap_done = True
+            self._label_world(self._classifier.flush())
+            self._gap_pending = True
+        for name, eye in self._eyes.items():
+            e = eyes.get(name) if eyes else None
+            ok = False
+            if e is not None:
+                nx, ny, nz, ec = float(e[0]), float(e[1]), float(e[2]), e[3]
+                ec = c if ec is None else float(ec)
+                norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+                ok = math.isfinite(norm) and norm > 0 and ec >= min_conf
+            if not ok:
+                if not eye["gap_done"] and t - eye["last_t"] > max_gap:
+                    eye["gap_done"] = True
+                    self._label_eye(eye, eye["classifier"].flush())
+                continue
+            eye["last_t"] = t
+            eye["gap_done"] = False
+            if entry is not None:
+                entry[8] += 1
+            eye["rows"].append(row)
+            self._label_eye(eye, eye["classifier"].push(t, nx / norm, ny / norm, nz / norm, True))
+        if entry is not None:
+            self._label_world(self._classifier.push(t, rx, ry, rz, True))
+        return self._emit(self._vote(t))
+
+    def _label_world(self, done: list) -> None:
+        for _, label in done:
+            self._await_world.popleft()[7] = label
+
+    def _label_eye(self, eye: dict, done: list) -> None:
+        rows, by_row = eye["rows"], self._by_row
+        for _, label in done:
+            entry = by_row.get(rows.popleft())
+            if entry is not None:  # rows without usable world gaze are noise whatever the eyes say
+                entry[9].append(label)
+                entry[8] -= 1
+
+    def _vote(self, t: float | None = None) -> list:
+        """Fuse and post-process every leading row whose labels are all in."""
+        out: list = []
+        votes, post = self._votes, self._post
+        while votes and votes[0][7] is not None and votes[0][8] == 0:
+            row, ts, x, y, rx, ry, rz, world, _, others = votes.popleft()
+            del self._by_row[row]
+            label = fuse_vote(world, others)
+            if label == NOISE:
+                x = y = rx = ry = rz = 0.0
+            out.extend(post.push(self._n_world, ts, label, x, y, rx, ry, rz, row))
+            self._n_world += 1
+        if self._gap_pending and not votes and t is not None:
+            self._gap_pending = False
+            out.extend(post.gap(t))
+        return out
 
 
 def _concat(a: Fixations, b: Fixations) -> Fixations:
