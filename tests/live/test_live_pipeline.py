@@ -106,3 +106,28 @@ def test_reset_keeps_the_fitted_detector():
 def test_stage_names_must_be_unique():
     with pytest.raises(ValueError):
         Pipeline([GazeStateStage(), GazeStateStage()])
+
+
+def test_a_stage_that_raises_becomes_an_error_output_and_the_next_stage_still_runs():
+    class Broken:
+        name = "broken"
+
+        def push(self, sample, frame):
+            raise ZeroDivisionError("division by zero")
+
+        def set_stale(self, stale, time_s):
+            return []
+
+        def reset(self):
+            return []
+
+    gaze = GazeStateStage()
+    pipe = Pipeline([Broken(), gaze])
+    samples, _ = synthetic_samples(n_fix=1)
+    out = pipe.push(samples[0])
+    assert [(o.stage, o.kind) for o in out] == [("broken", "error")]
+    assert out[0].fields == {"method": "push", "error": "ZeroDivisionError: division by zero"}
+    assert gaze.n == 1 and gaze.timestamp_s == samples[0].timestamp_s
+    out = pipe.flush()  # a required method the stage lacks is reported the same way
+    assert [(o.stage, o.kind, o.fields["method"]) for o in out] == [("broken", "error", "flush")] and pipe.n_errors == 2
+    assert pipe.push_joystick(object()) == []  # on_joystick is optional: no error

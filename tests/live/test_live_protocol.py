@@ -69,3 +69,15 @@ def test_parse_address(address, expected):
 def test_parse_address_errors():
     with pytest.raises(GazeassistError, match="port"):
         parse_address("host:abc")
+
+
+def test_a_non_numeric_send_time_is_ignored_not_a_crash():
+    import msgpack
+
+    from gazeassist.live.protocol import decode_gaze
+
+    d = {"timestamp": 5.0, "norm_pos": [0.5, 0.5], "confidence": 0.9, "gazeassist_pub_perf_s": "soon"}
+    s = decode_gaze([b"gaze.3d.01.", msgpack.packb(d)], (1280, 720), 0.0, 0.0)
+    assert s.timestamp_s == 5.0 and "pub_perf_s" not in s.extra
+    s = decode_gaze([b"gaze.3d.01.", msgpack.packb(dict(d, gazeassist_pub_perf_s=2.5))], (1280, 720), 0.0, 0.0)
+    assert s.extra["pub_perf_s"] == 2.5

@@ -219,3 +219,70 @@ def test_ordering_invariants_for_any_arrival_sequence(tmp_path_factory, steps):
     # ok = each sample newer than every earlier one
     expected_ok = [x for i, x in enumerate(sent) if i == 0 or x > max(sent[:i])]
     assert rec.timestamps == expected_ok
+
+
+class FlakyStage:
+    """A real stage with a bug: every 7th sample it raises."""
+
+    name = "flaky"
+
+    def __init__(self):
+        self.n = 0
+
+    def push(self, sample, frame):
+        self.n += 1
+        if self.n % 7 == 0:
+            raise RuntimeError(f"bug at sample {self.n}")
+        return []
+
+    def set_stale(self, stale, time_s):
+        return []
+
+    def reset(self):
+        return []
+
+    def flush(self):
+        raise KeyError("flush bug")
+
+
+def test_a_raising_stage_a_raising_callback_and_odd_payloads_do_not_stop_the_loop(tmp_path):
+    import msgpack
+
+    log_dir = tmp_path / "log"
+    calls = []
+
+    def on_outputs(outputs):
+        calls.append(len(outputs))
+        raise ValueError("consumer bug")
+
+    with LoopbackPupilServer(rate_hz=200, seed=4) as server:
+        remote = PupilRemote("127.0.0.1", server.remote_port, timeout_s=0.15)
+        rec, flaky = RecordingStage(), FlakyStage()
+        session = LiveSession(remote, Pipeline([flaky, rec]), LiveLog(log_dir), stale_after_s=0.1, reconnect_after_s=0.3, on_outputs=on_outputs)
+        assert step_for(session, 5.0, until=lambda: session.stats.ok >= 30)
+        # A text where the loopback puts its send time, and a topic with a line break and a comma,
+        # each timed just after the last published datum so they are in order.
+        def odd(topic, dt_s):
+            def make(last):
+                d = dict(last, timestamp=last["timestamp"] + dt_s, gazeassist_pub_perf_s="soon")
+                injected.append(d["timestamp"])
+                return [topic, msgpack.packb(d, use_bin_type=True)]
+
+            return make
+
+        injected = []
+        server.inject(odd(b"gaze.3d.01.", 0.001))
+        server.inject(odd(b"gaze.3d.0\n1.,x", 0.002))
+        assert step_for(session, 5.0, until=lambda: len(injected) == 2 and set(injected) <= set(rec.timestamps))
+        step_for(session, 0.1)
+        session.close()
+    st = session.stats
+    assert rec.timestamps[:2] and len(rec.timestamps) == st.ok  # the stage after the flaky one saw every sample
+    log = read_samples_log(log_dir / "samples.csv")
+    assert len(log) == st.received and log["topic"].str.contains("\n").sum() == 0
+    outputs = [json.loads(line) for line in (log_dir / "outputs.jsonl").read_text().splitlines()]
+    errors = [o for o in outputs if o["kind"] == "error"]
+    assert len(errors) == flaky.n // 7 + 1 and errors[0]["error"] == "RuntimeError: bug at sample 7"
+    assert errors[-1]["method"] == "flush" and session.pipeline.n_errors == len(errors)
+    assert st.callback_errors == len(calls) > 0
+    assert sum(e["event"] == "callback_error" for e in events(log_dir)) == st.callback_errors

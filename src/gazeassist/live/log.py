@@ -14,8 +14,8 @@ Files in the log folder, opened for appending (a restarted session adds to them)
 - ``events.jsonl``: connection events (connected, stale, fresh, disconnected, reconnect
   attempts, clock offset) and every malformed message with its reason and raw bytes (hex).
 
-Each line is written through to the operating system as it is produced (line-buffered
-text), so a killed process loses nothing already received; a power cut may lose what the
+Each line is written through to the operating system as it is produced (one ``os.write``
+per line on an ``O_APPEND`` file), so a killed process loses nothing already received; a power cut may lose what the
 OS had not yet written, up to its own flush interval. ``fsync_interval_s`` adds an
 explicit ``os.fsync`` at most that often for machines where that matters.
 """
@@ -26,6 +26,7 @@ import json
 import math
 import os
 import time
+from collections import deque
 from pathlib import Path
 
 from gazeassist.live.protocol import LiveSample
@@ -38,13 +39,91 @@ def _num(v: float) -> str:
     return "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
 
 
+class _AppendFile:
+    """One append-only log file that survives write failures.
+
+    Each line goes to the operating system in one ``os.write`` on a file opened with
+    ``O_APPEND`` (no user-space buffer, so a killed process loses nothing already
+    written). When a write fails (disk full, a removed or remounted drive), the line is
+    kept in memory with everything after it, the failure is counted, and the next write
+    reopens the file and writes the backlog first, in order: nothing handed to the log is
+    lost while the process lives. The backlog is unbounded (at 200 Hz about 20 kB/s).
+    """
+
+    def __init__(self, path: Path, header: str | None = None) -> None:
+        self.path = path
+        self.header = header
+        self.pending: deque[bytes] = deque()
+        self.n_errors = 0
+        self.last_error = ""
+        self.fd: int | None = None
+        self._open()
+        self._flush()  # the header goes out at once, so even an idle log reads as a table
+
+    def _open(self) -> None:
+        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_BINARY", 0)
+        self.fd = os.open(self.path, flags, 0o644)
+        header = None if self.header is None else self.header.encode("utf-8")
+        # A new (or replaced) empty file needs its header first, but only once in the backlog.
+        if header is not None and os.fstat(self.fd).st_size == 0 and not (self.pending and self.pending[0] == header):
+            self.pending.appendleft(header)
+
+    def write(self, line: str) -> bool:
+        """Append ``line`` (with its newline); False when it is held back by a write failure."""
+        self.pending.append(line.encode("utf-8"))
+        return self._flush()
+
+    def _flush(self) -> bool:
+        try:
+            if self.fd is None:
+                self._open()
+            while self.pending:
+                data = self.pending[0]
+                n = os.write(self.fd, data)
+                if n < len(data):  # a short write (disk nearly full): keep the rest
+                    self.pending[0] = data[n:]
+                else:
+                    self.pending.popleft()
+        except OSError as exc:
+            self.n_errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            self._close_fd()  # reopened on the next write, in case the file or drive came back
+            return False
+        return True
+
+    def fsync(self) -> None:
+        if self.fd is not None:
+            try:
+                os.fsync(self.fd)
+            except OSError as exc:
+                self.n_errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+
+    def _close_fd(self) -> None:
+        if self.fd is not None:
+            try:
+                os.close(self.fd)
+            except OSError:
+                pass
+            self.fd = None
+
+    def close(self) -> None:
+        if self.pending:
+            self._flush()  # a last try for the backlog
+        self._close_fd()
+
+
 class LiveLog:
     """The log folder of one live session (created if missing).
 
     Parameters
     ----------
     folder: where ``samples.csv``, ``outputs.jsonl`` and ``events.jsonl`` go.
-    fsync_interval_s: also ``fsync`` the files at most this often (``None``: never).
+    fsync_interval_s: also ``fsync`` the files at most this often, seconds (``None``: never).
+
+    A failed write never raises into the live loop: the line is held and retried (see
+    :class:`_AppendFile`); :attr:`n_write_errors` counts failures and :attr:`n_pending`
+    the lines still waiting.
     """
 
     def __init__(self, folder: str | Path, *, fsync_interval_s: float | None = None) -> None:
@@ -53,27 +132,36 @@ class LiveLog:
         self.samples_path = self.folder / "samples.csv"
         self.outputs_path = self.folder / "outputs.jsonl"
         self.events_path = self.folder / "events.jsonl"
-        new = not self.samples_path.exists() or self.samples_path.stat().st_size == 0
-        self._samples = open(self.samples_path, "a", buffering=1, encoding="utf-8", newline="\n")
-        if new:
-            self._samples.write(",".join(SAMPLE_COLUMNS) + "\n")
-        self._outputs = open(self.outputs_path, "a", buffering=1, encoding="utf-8", newline="\n")
-        self._events = open(self.events_path, "a", buffering=1, encoding="utf-8", newline="\n")
+        self._samples = _AppendFile(self.samples_path, ",".join(SAMPLE_COLUMNS) + "\n")
+        self._outputs = _AppendFile(self.outputs_path)
+        self._events = _AppendFile(self.events_path)
+        self._joystick: _AppendFile | None = None  # opened on first use
+        self._pupil: _AppendFile | None = None
         self.fsync_interval_s = fsync_interval_s
         self._last_fsync = time.monotonic()
         self.n_samples = 0
         self.n_outputs = 0
         self.n_events = 0
         self.n_joystick = 0
-        self._joystick = None
         self.n_pupil = 0
-        self._pupil = None
+
+    def _files(self) -> list[_AppendFile]:
+        return [f for f in (self._samples, self._outputs, self._events, self._joystick, self._pupil) if f is not None]
+
+    @property
+    def n_write_errors(self) -> int:
+        """Failed writes so far (each is retried; see :attr:`n_pending`)."""
+        return sum(f.n_errors for f in self._files())
+
+    @property
+    def n_pending(self) -> int:
+        """Lines held back by write failures, not yet in their files."""
+        return sum(len(f.pending) for f in self._files())
 
     def sample(self, s: LiveSample, status: str) -> None:
         """Log one received datum with its handling status."""
-        topic = s.topic.replace(",", ";")
         self._samples.write(
-            f"{s.recv_time_s!r},{s.timestamp_s!r},{topic},{_num(s.x_px)},{_num(s.y_px)},{s.confidence!r},{_num(s.norm_x)},{_num(s.norm_y)},{status}\n"
+            f"{s.recv_time_s!r},{s.timestamp_s!r},{_cell(s.topic)},{_num(s.x_px)},{_num(s.y_px)},{s.confidence!r},{_num(s.norm_x)},{_num(s.norm_y)},{status}\n"
         )
         self.n_samples += 1
         self._maybe_fsync()
@@ -87,15 +175,11 @@ class LiveLog:
     def pupil(self, row: dict) -> None:
         """Log one pupil (eye-camera) datum to ``pupil.csv``."""
         if self._pupil is None:
-            path = self.folder / "pupil.csv"
-            new = not path.exists() or path.stat().st_size == 0
-            self._pupil = open(path, "a", buffering=1, encoding="utf-8", newline="\n")
-            if new:
-                self._pupil.write(",".join(PUPIL_COLUMNS) + "\n")
+            self._pupil = _AppendFile(self.folder / "pupil.csv", ",".join(PUPIL_COLUMNS) + "\n")
         vals = []
         for c in PUPIL_COLUMNS:
             v = row.get(c, "")
-            vals.append(_num(v) if isinstance(v, float) else str(v).replace(",", ";"))
+            vals.append(_num(v) if isinstance(v, float) else _cell(v))
         self._pupil.write(",".join(vals) + "\n")
         self.n_pupil += 1
 
@@ -103,11 +187,7 @@ class LiveLog:
         """Log one joystick state to ``joystick.csv`` (canonical joystick columns; wall-clock
         ``timestamp_s``, as ``recv_time_s`` in ``samples.csv``)."""
         if self._joystick is None:
-            path = self.folder / "joystick.csv"
-            new = not path.exists() or path.stat().st_size == 0
-            self._joystick = open(path, "a", buffering=1, encoding="utf-8", newline="\n")
-            if new:
-                self._joystick.write("timestamp_s,axis_0,axis_1,mode,buttons\n")
+            self._joystick = _AppendFile(self.folder / "joystick.csv", "timestamp_s,axis_0,axis_1,mode,buttons\n")
         buttons = " ".join(str(b) for b in state.buttons)
         self._joystick.write(f"{state.time_s!r},{state.axis_0!r},{state.axis_1!r},{state.mode},{buttons}\n")
         self.n_joystick += 1
@@ -122,23 +202,25 @@ class LiveLog:
             return
         now = time.monotonic()
         if now - self._last_fsync >= self.fsync_interval_s:
-            for fh in (self._samples, self._outputs, self._events):
-                fh.flush()
-                os.fsync(fh.fileno())
+            for f in self._files():
+                f.fsync()
             self._last_fsync = now
 
     def close(self) -> None:
-        for fh in (self._samples, self._outputs, self._events, self._joystick, self._pupil):
-            if fh is None:
-                continue
-            if not fh.closed:
-                fh.close()
+        for f in self._files():
+            f.close()
 
     def __enter__(self) -> "LiveLog":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _cell(v) -> str:
+    """A text value as one CSV cell: separators and line breaks (from a hostile or broken
+    topic or method name) would split the row, so they become ``;`` and spaces."""
+    return str(v).replace(",", ";").replace("\r", " ").replace("\n", " ")
 
 
 def _jsonable(v):

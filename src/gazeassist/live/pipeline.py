@@ -61,42 +61,49 @@ class StageOutput:
     fields: dict
 
 
+#: Stage methods a stage may leave out.
+_OPTIONAL_HOOKS = ("on_joystick",)
+
+
 class Pipeline:
-    """Runs the stages in order on each sample and collects their outputs."""
+    """Runs the stages in order on each sample and collects their outputs.
+
+    A stage that raises does not stop the others or the loop: its exception becomes an
+    ``error`` output of that stage (``method``, ``error``), counted in :attr:`n_errors`,
+    and the remaining stages still run. A live loop must outlive a bug in one stage.
+    """
 
     def __init__(self, stages: list) -> None:
         names = [s.name for s in stages]
         if len(set(names)) != len(names):
             raise GazeassistError(f"stage names must be unique, got {names}")
         self.stages = list(stages)
-
-    def push(self, sample: LiveSample) -> list[StageOutput]:
-        frame: dict = {"sample": sample}
-        out = []
-        for st in self.stages:
-            for kind, fields in st.push(sample, frame) or ():
-                out.append(StageOutput(st.name, kind, fields))
-        return out
+        self.n_errors = 0
 
     def _each(self, method: str, *args) -> list[StageOutput]:
         out = []
         for st in self.stages:
-            for kind, fields in getattr(st, method)(*args) or ():
-                out.append(StageOutput(st.name, kind, fields))
+            if method in _OPTIONAL_HOOKS and not hasattr(st, method):
+                continue
+            try:
+                results = list(getattr(st, method)(*args) or ())
+            except Exception as exc:  # any bug in a stage: report it, keep the loop alive
+                self.n_errors += 1
+                out.append(StageOutput(st.name, "error", {"method": method, "error": f"{type(exc).__name__}: {exc}"}))
+                continue
+            out.extend(StageOutput(st.name, kind, fields) for kind, fields in results)
         return out
+
+    def push(self, sample: LiveSample) -> list[StageOutput]:
+        # One frame dict per sample, shared by the stages in order.
+        return self._each("push", sample, {"sample": sample})
 
     def set_stale(self, stale: bool, time_s: float) -> list[StageOutput]:
         return self._each("set_stale", stale, time_s)
 
     def push_joystick(self, state) -> list[StageOutput]:
         """Give a joystick state to the stages that take one (an ``on_joystick(state)`` method)."""
-        out = []
-        for st in self.stages:
-            fn = getattr(st, "on_joystick", None)
-            if fn is not None:
-                for kind, fields in fn(state) or ():
-                    out.append(StageOutput(st.name, kind, fields))
-        return out
+        return self._each("on_joystick", state)
 
     def reset(self) -> list[StageOutput]:
         return self._each("reset")

@@ -107,8 +107,9 @@ def decode_gaze(frames: list[bytes], resolution: tuple[int, int], recv_time_s: f
     if not (math.isfinite(x) and math.isfinite(y)):
         x = y = math.nan
     extra = {}
-    if "gazeassist_pub_perf_s" in d:  # set by the loopback server, for latency benchmarks
-        extra["pub_perf_s"] = float(d["gazeassist_pub_perf_s"])
+    pub = d.get("gazeassist_pub_perf_s")  # set by the loopback server, for latency benchmarks
+    if isinstance(pub, (int, float)) and not isinstance(pub, bool) and math.isfinite(pub):
+        extra["pub_perf_s"] = float(pub)
     return LiveSample(t, x, y, conf, topic, recv_time_s, recv_perf_s, nx, ny, extra)
 
 

@@ -51,6 +51,7 @@ class SessionStats:
     outputs: int = 0
     joystick: int = 0
     pupil: int = 0  # pupil.* data (logged to pupil.csv, not gaze)
+    callback_errors: int = 0  # on_outputs raised (logged to events.jsonl)
 
 
 class LiveSession:
@@ -277,7 +278,11 @@ class LiveSession:
             self.log.output(o.stage, o.kind, recv_wall, o.fields)
         self.stats.outputs += len(outputs)
         if outputs and self.on_outputs is not None:
-            self.on_outputs(outputs)
+            try:
+                self.on_outputs(outputs)
+            except Exception as exc:  # the consumer's bug must not stop gaze from being logged
+                self.stats.callback_errors += 1
+                self.log.event("callback_error", error=f"{type(exc).__name__}: {exc}")
 
     def run(self, *, duration_s: float | None = None, stop: threading.Event | None = None, status=None, status_interval_s: float = 0.5) -> SessionStats:
         """Step until ``duration_s`` passed or ``stop`` is set; ``status(dict)`` every interval."""
@@ -296,10 +301,19 @@ class LiveSession:
         return self.stats
 
     def status(self) -> dict:
-        """Counters plus ``connected``, ``stale`` and the median gaze age (ms) of late samples."""
+        """Counters plus ``connected``, ``stale``, the median gaze age (ms) of recent samples,
+        ``stage_errors`` (stage exceptions), ``log_write_errors`` and ``log_pending`` (lines
+        held back by failed writes, retried)."""
         ages = sorted(self._ages_ms)
         d = asdict(self.stats)
-        d.update(connected=self.connected, stale=self.stale, age_ms=ages[len(ages) // 2] if ages else math.nan)
+        d.update(
+            connected=self.connected,
+            stale=self.stale,
+            age_ms=ages[len(ages) // 2] if ages else math.nan,
+            stage_errors=self.pipeline.n_errors,
+            log_write_errors=self.log.n_write_errors,
+            log_pending=self.log.n_pending,
+        )
         return d
 
     def close(self) -> None:
