@@ -73,7 +73,8 @@ def tuned_baseline(x_px: np.ndarray, y_px: np.ndarray, timestamp_s: np.ndarray, 
     return a
 
 
-def _best_of(fn, repeats: int) -> tuple[float, object]:
+def best_of(fn, repeats: int) -> tuple[float, object]:
+    """(fastest wall time of ``repeats`` calls of ``fn``, seconds; the last result)."""
     best, out = np.inf, None
     for _ in range(repeats):
         gc.collect()
@@ -81,6 +82,17 @@ def _best_of(fn, repeats: int) -> tuple[float, object]:
         out = fn()
         best = min(best, time.perf_counter() - t0)
     return best, out
+
+
+def _latency_stats_us(lat_ns: np.ndarray) -> dict:
+    """p50, p99, p99.9, max and mean of per-call latencies (given in ns), microseconds."""
+    return {
+        "p50_us": float(np.percentile(lat_ns, 50)) / 1e3,
+        "p99_us": float(np.percentile(lat_ns, 99)) / 1e3,
+        "p999_us": float(np.percentile(lat_ns, 99.9)) / 1e3,
+        "max_us": float(lat_ns.max()) / 1e3,
+        "mean_us": float(lat_ns.mean()) / 1e3,
+    }
 
 
 def _latencies(push, T, X, Y, C) -> np.ndarray:
@@ -109,8 +121,8 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
         progress.advance(task)
         x, y, t = gaze.x_px, gaze.y_px, gaze.timestamp_s
         progress.update(task, description="numpy baseline")
-        base_s, _ = _best_of(lambda: numpy_baseline(x, y, t, CAMERA), repeats)
-        tuned_s, _ = _best_of(lambda: tuned_baseline(x, y, t, CAMERA), repeats)
+        base_s, _ = best_of(lambda: numpy_baseline(x, y, t, CAMERA), repeats)
+        tuned_s, _ = best_of(lambda: tuned_baseline(x, y, t, CAMERA), repeats)
         progress.advance(task)
         results["batch"]["baseline"] = {"seconds": base_s}
         results["batch"]["tuned_baseline"] = {"seconds": tuned_s}
@@ -123,7 +135,7 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
                 secs = np.inf
                 res = None
                 for _ in range(repeats):
-                    s, res = _best_of(lambda: detect_fixations(gaze, CAMERA, method=m), 1)
+                    s, res = best_of(lambda: detect_fixations(gaze, CAMERA, method=m), 1)
                     secs = min(secs, s)
                     progress.advance(task)
             results["batch"][m] = {"seconds": secs, "n_fixations": len(res.fixations)}
@@ -151,21 +163,8 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
             lat = _latencies(sd.push, T, X, Y, C)
             n_fix = sd._n_fix + len(sd.flush())
             progress.advance(task)
-            results["streaming"][m] = {
-                "p50_us": float(np.percentile(lat, 50)) / 1e3,
-                "p99_us": float(np.percentile(lat, 99)) / 1e3,
-                "p999_us": float(np.percentile(lat, 99.9)) / 1e3,
-                "max_us": float(lat.max()) / 1e3,
-                "mean_us": float(lat.mean()) / 1e3,
-                "n_fixations": n_fix,
-            }
-        results["streaming"]["loop"] = {
-            "p50_us": float(np.percentile(base_lat, 50)) / 1e3,
-            "p99_us": float(np.percentile(base_lat, 99)) / 1e3,
-            "p999_us": float(np.percentile(base_lat, 99.9)) / 1e3,
-            "max_us": float(base_lat.max()) / 1e3,
-            "mean_us": float(base_lat.mean()) / 1e3,
-        }
+            results["streaming"][m] = {**_latency_stats_us(lat), "n_fixations": n_fix}
+        results["streaming"]["loop"] = _latency_stats_us(base_lat)
 
     table = Table(title=f"Batch detection, {n_batch:,} samples of synthetic {RATE_HZ:.0f} Hz gaze ({hours:g} h), best of {repeats}")
     for col in ("run", "seconds", "M samples/s", "x baseline", "x tuned", "target", "fixations"):

@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from gazeassist.bench.events import best_of
 from gazeassist.labeling import StreamingLabeler, make_labeler, records_from_recording
 from gazeassist.labeling.decoding import forward_backward, viterbi
 from gazeassist.labeling.features import position_distance
@@ -214,15 +215,6 @@ def _write_csv(rows: list[dict], path: Path) -> Path:
 
 
 # ---------------------------------------------------------------------------- speed
-def _best_of(fn, repeats: int) -> tuple[float, object]:
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
 def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: int = 3000, progress: Progress | None = None) -> tuple[list[dict], dict]:
     """Batch stage timings (10 keypoints) and streaming latency percentiles."""
     # Short fixations (~0.13 s at 30 Hz) keep the keypoint table of 100 k fixations small.
@@ -243,15 +235,15 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
         rays = fixation_rays(f, d.gaze, d.keypoints, d.camera)
         return rays, position_features(rays)
 
-    t_pos, (rays, position) = _best_of(pos, repeats)
+    t_pos, (rays, position) = best_of(pos, repeats)
     step()
-    t_vel, velocity = _best_of(lambda: velocity_features(rays), repeats)
+    t_vel, velocity = best_of(lambda: velocity_features(rays), repeats)
     step()
     feats = FixationFeatures(rays, position, velocity)
     u, p, lk, _ = chain_inputs(feats, DEFAULT_GAMMA)
-    t_vit, _ = _best_of(lambda: viterbi(u, p, lk), repeats)
+    t_vit, _ = best_of(lambda: viterbi(u, p, lk), repeats)
     step()
-    t_fb, _ = _best_of(lambda: forward_backward(u, p, lk, DEFAULT_TEMPERATURE), repeats)
+    t_fb, _ = best_of(lambda: forward_backward(u, p, lk, DEFAULT_TEMPERATURE), repeats)
     step()
     rows = [
         {"stage": "position features (rays + 1 - cos): baseline", "seconds": t_pos},

@@ -180,28 +180,15 @@ class StreamingDetector:
         if (eyes is not None or self._eyes is not None) and self.detector.binocular:
             return self._push_binocular(t, x_px, y_px, confidence, eyes)
         self._last_t = t
-        x = float(x_px)
-        y = float(y_px)
-        c = float(confidence)
-        valid = x == x and y == y and c >= self._min_conf
-        if valid:
-            rx, ry, rz = self._ray(x, y)
-            valid = math.isfinite(rx)
+        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence)
         row = self._n
         self._n += 1
         if not valid:
             # Unusable rows are skipped, as in batch: they matter only through the time
             # gap they leave before the next usable sample. Once that gap exceeds
             # max_gap_s, the pipeline is finished up to the gap (keeps the delay bounded).
-            if not self._gap_done and t - self._last_valid_t > self.params.max_gap_s:
-                self._gap_done = True
-                fix = self._feed(self._classifier.flush())
-                rows = self._post.gap(t)
-                if rows:
-                    more = _fixations(rows, self._n_fix)
-                    self._n_fix += len(rows)
-                    fix = more if len(fix) == 0 else _concat(fix, more)
-                return fix
+            if self._world_gap(t):
+                return self._emit(self._feed(self._classifier.flush()) + self._post.gap(t))
             return _EMPTY_FIX
         self._last_valid_t = t
         self._gap_done = False
@@ -209,9 +196,25 @@ class StreamingDetector:
         done = self._classifier.push(t, rx, ry, rz, True)
         if not done:
             return _EMPTY_FIX
-        return self._feed(done)
+        return self._emit(self._feed(done))
 
-    def _feed(self, done: list) -> Fixations:
+    def _world_sample(self, x_px, y_px, confidence) -> tuple:
+        """(x, y, rx, ry, rz, usable) of one world gaze sample, plain floats."""
+        x, y = float(x_px), float(y_px)
+        if x == x and y == y and float(confidence) >= self._min_conf:
+            rx, ry, rz = self._ray(x, y)
+            return x, y, rx, ry, rz, math.isfinite(rx)
+        return x, y, 0.0, 0.0, 0.0, False
+
+    def _world_gap(self, t: float) -> bool:
+        """True once (per loss) an unusable stretch exceeds max_gap_s: flush up to it now."""
+        if not self._gap_done and t - self._last_valid_t > self.params.max_gap_s:
+            self._gap_done = True
+            return True
+        return False
+
+    def _feed(self, done: list) -> list:
+        """Post-process the world labels ``done`` (monocular mode); the rows they close."""
         rows: list = []
         post = self._post
         pend = self._pending
@@ -222,11 +225,7 @@ class StreamingDetector:
             r = post.push(i, t, label, x, y, rx, ry, rz, row)
             if r:
                 rows.extend(r)
-        if not rows:
-            return _EMPTY_FIX
-        out = _fixations(rows, self._n_fix)
-        self._n_fix += len(rows)
-        return out
+        return rows
 
     def flush(self) -> Fixations:
         """End of stream: finish the samples still in the pipeline; return the last fixations."""
@@ -235,13 +234,7 @@ class StreamingDetector:
             for eye in self._eyes.values():
                 self._label_eye(eye, eye["classifier"].flush())
             return self._emit(self._vote() + self._post.flush())
-        fix = self._feed(self._classifier.flush())
-        rows = self._post.flush()
-        if not rows:
-            return fix
-        last = _fixations(rows, self._n_fix)
-        self._n_fix += len(rows)
-        return last if len(fix) == 0 else _concat(fix, last)
+        return self._emit(self._feed(self._classifier.flush()) + self._post.flush())
 
     # ------------------------------------------------------------------ binocular mode
     def _emit(self, rows: list) -> Fixations:
@@ -268,13 +261,10 @@ class StreamingDetector:
         if self._eyes is None:
             self._start_binocular(eyes or {})
         self._last_t = t
-        x, y, c = float(x_px), float(y_px), float(confidence)
+        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence)
+        c = float(confidence)
         max_gap = self.params.max_gap_s
         min_conf = self._min_conf
-        valid = x == x and y == y and c >= min_conf
-        if valid:
-            rx, ry, rz = self._ray(x, y)
-            valid = math.isfinite(rx)
         row = self._n
         self._n += 1
         entry = None
@@ -287,9 +277,9 @@ class StreamingDetector:
             self._votes.append(entry)
             self._await_world.append(entry)
             self._by_row[row] = entry
-        elif not self._gap_done and t - self._last_valid_t > max_gap:
-            # As in monocular mode: the world stream cannot link across this gap.
-            self._gap_done = True
+        elif self._world_gap(t):
+            # As in monocular mode; the post-processing hears of the gap once the rows
+            # before it are voted on.
             self._label_world(self._classifier.flush())
             self._gap_pending = True
         for name, eye in self._eyes.items():
@@ -343,13 +333,3 @@ class StreamingDetector:
             self._gap_pending = False
             out.extend(post.gap(t))
         return out
-
-
-def _concat(a: Fixations, b: Fixations) -> Fixations:
-    return Fixations(
-        np.concatenate([a.start_s, b.start_s]),
-        np.concatenate([a.end_s, b.end_s]),
-        np.concatenate([a.x_px, b.x_px]),
-        np.concatenate([a.y_px, b.y_px]),
-        {k: np.concatenate([a.extra[k], b.extra[k]]) for k in a.extra},
-    )
