@@ -80,3 +80,48 @@ def test_noisier_users_are_slower_on_average():
         ts = [run_trial(TrialConfig(seed=s, user=u)).info["completion_time_s"] for s in (10, 11)]
         times[noise] = np.mean(ts)
     assert times[0.35] > times[0.03]
+
+
+def _drive_until_moving(user, world, t0=0.0, dt=0.01):
+    t = t0
+    while True:
+        inp = user.act(t, world)
+        if np.any(inp.axes != 0):
+            return t, inp
+        t += dt
+
+
+def test_a_lasting_kinematic_failure_backs_off_then_detours():
+    world = EatingWorld(load_scenario("default"), seed=0)
+    params = UserParams(pause_rate_hz=0.0, p_goal_change=0.0, noise=0.0, planning_pause_s=0.2, switch_delay_s=0.5)
+    user = SimulatedUser(params, np.random.default_rng(0), "morsel_0", world.morsel_names)
+    t, inp = _drive_until_moving(user, world)
+    mode, last = user.mode, inp.axes.copy()
+    # the arm does not move (the world is never stepped) and every step reports stuck
+    seen = []
+    for k in range(1, 400):
+        inp = user.act(t + 0.01 * k, world, stuck=True)
+        seen.append(inp)
+        if inp.mode != mode:
+            break
+    axes = np.array([s.axes for s in seen])
+    # first the stick is held as commanded, then pushed the other way: a back-off
+    back = np.flatnonzero(axes @ last < -1e-9)
+    assert back.size, "no back-off"
+    last = axes[back[0] - 1] if back[0] > 0 else last  # the command that ran into it
+    b = axes[back[0]]
+    np.testing.assert_allclose(b / np.linalg.norm(b), -last / np.linalg.norm(last), atol=1e-9)
+    assert 0.6 <= 0.01 * (back[0] + 1) <= 0.6 + 2 * params.reaction_s + 0.05  # after the failure lasted 0.6 s
+    # then a detour: another mode (button pressed after the back-off) or a side-step across
+    after = axes[back[-1] + 1:]
+    switched = seen[-1].mode != mode and seen[-1].mode_button
+    side = [a for a in after if np.linalg.norm(a) > 0 and abs(a @ last) < 1e-9 * np.linalg.norm(last)]
+    assert switched or side
+
+
+def test_recovery_is_reproducible():
+    r1 = run_trial(TrialConfig(seed=5, scenario="stuck", goal="morsel_1", user=UserParams(patience_s=25.0)))
+    r2 = run_trial(TrialConfig(seed=5, scenario="stuck", goal="morsel_1", user=UserParams(patience_s=25.0)))
+    np.testing.assert_array_equal(r1.joystick.axis_0, r2.joystick.axis_0)
+    np.testing.assert_array_equal(r1.robot.q_rad, r2.robot.q_rad)
+    assert r1.info["stuck_steps"] > 0  # the scenario does make the arm fail

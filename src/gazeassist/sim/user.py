@@ -12,7 +12,11 @@ and drives the fork there with the modal joystick (:mod:`gazeassist.assist.modal
   switching delay;
 - *pauses*: a planning pause at the start (while the gaze makes its planning glance),
   and occasional short pauses while moving;
-- *kinematic failure*: if the arm is stuck for a while the user tries another mode;
+- *kinematic failure*: if the arm is stuck for a while the user backs off (pushes the
+  stick the other way for a moment, retracing the last motion out of the contact), then
+  switches to another mode and steers with it for a few seconds before the usual mode
+  choice resumes; a mode that got stuck recently is not the escape, and every further
+  failure in a row lengthens the detour;
 - *done*: once the fork is within the goal tolerance the user presses "done" (after a
   reaction time); the trial runner then spears autonomously. Out of patience, the user
   gives up.
@@ -36,6 +40,9 @@ from gazeassist.sim.gaze_model import GazeParams, sample_gaze_params
 POS_TOL_M = 0.01
 ROT_TOL_RAD = np.pi / 48
 _W = np.array([1 / POS_TOL_M] * 3 + [1 / ROT_TOL_RAD] * 3)
+#: An escape mode is worth switching to when its best input removes at least this much of
+#: the weighted error (in goal tolerances per second of the user's gain).
+_USEFUL_REDUCTION = 2.0
 
 
 @dataclass(frozen=True)
@@ -172,6 +179,14 @@ class SimulatedUser:
         self._reached_since_s: float | None = None
         self._stuck_since_s: float | None = None
         self._escape_until_s = -np.inf
+        # recovery from a kinematic failure: the last motion commanded (mode, axes), the
+        # back-off in progress and the mode to escape into, when each mode last got stuck
+        self._last_command: tuple[int, np.ndarray] | None = None
+        self._recovery: list[tuple[float, np.ndarray]] = []
+        self._escape_mode: int | None = None
+        self._stuck_at_s: dict[int, float] = {}
+        self._n_failures = 0
+        self._last_failure_s = -np.inf
         self._change_at_s = np.inf
         self._goal_poses: dict = {}
         others = [m for m in self.morsel_names if m != goal]
@@ -195,6 +210,49 @@ class SimulatedUser:
         self._press_at_s = t + 0.5 * delay
         self._still_until_s = t + delay
         self.phase = "still"
+
+    def _recover(self, t_s: float, desired: np.ndarray, R: Rotation, pressed: bool) -> UserInput:
+        """A lasting kinematic failure: back off along the last command, then a detour.
+
+        The detour is another mode when one can remove a useful share of the remaining
+        error (not one that just failed, while another is left); otherwise a side-step
+        in the current mode, across the blocked direction, so the next approach comes
+        from elsewhere. Failures within a few seconds of each other are one struggle:
+        each makes the detour longer.
+        """
+        self._n_failures = self._n_failures + 1 if t_s - self._last_failure_s < 8.0 else 1
+        self._last_failure_s = t_s
+        self._stuck_at_s[self.mode] = t_s
+        self._stuck_since_s = None
+        _, red = self._best_mode(desired, R)
+        red = red.astype(float)
+        red[self.mode] = -np.inf
+        recent = [m for m, ts in self._stuck_at_s.items() if t_s - ts < 10.0 and m != self.mode]
+        if len(recent) < N_MODES - 1:
+            red[recent] = -np.inf
+        escape = int(np.argmax(red))
+        longer = 1.0 + 0.5 * min(self._n_failures - 1, 4)
+        last = self._last_command[1] if self._last_command is not None and self._last_command[0] == self.mode else None
+        self._recovery = []  # (until_s, axes) segments, played in order
+        t = t_s
+        if last is not None:
+            # retrace the motion that ran into the failure: a short, gentle push back
+            unit = last / max(float(np.linalg.norm(last)), 1e-9)
+            t += float(self.rng.uniform(0.25, 0.5))
+            self._recovery.append((t, -0.4 * unit))
+        if red[escape] > _USEFUL_REDUCTION or last is None:
+            self._escape_mode = escape
+            self._escape_until_s = t + self.params.switch_delay_s * 1.2 + 2.0 * longer
+        else:
+            # nothing else to do in another mode: step sideways and come at it again
+            side = np.array([-unit[1], unit[0]]) * (1.0 if self.rng.random() < 0.5 else -1.0)
+            t += float(self.rng.uniform(0.4, 0.8)) * longer
+            self._recovery.append((t, 0.5 * side))
+            self._escape_mode = None
+            self._escape_until_s = t + 1.0
+        first = self._recovery[0][1] if self._recovery else np.zeros(2)
+        self._axes = np.asarray(first, dtype=float).copy()
+        return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
 
     # ------------------------------------------------------------------ the policy
     def act(self, t_s: float, world, stuck: bool = False) -> UserInput:
@@ -240,7 +298,20 @@ class SimulatedUser:
         if self.phase in ("planning", "still"):
             self.phase = "moving"
             self._next_decision_s = t_s
-        # a kinematic failure that lasts: try another mode for a while
+        if self._recovery or self._escape_mode is not None:
+            while self._recovery and t_s >= self._recovery[0][0]:
+                self._recovery.pop(0)
+            if self._recovery:
+                self._axes = np.asarray(self._recovery[0][1], dtype=float).copy()
+                return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
+            self._stuck_since_s = None
+            if self._escape_mode is not None:
+                # backed off: now the other mode
+                escape, self._escape_mode = self._escape_mode, None
+                self._start_switch(t_s, escape)
+                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+            self._next_decision_s = t_s  # side-stepped: look again and steer
+        # a kinematic failure that lasts: back off, then try another mode for a while
         if stuck:
             self._stuck_since_s = t_s if self._stuck_since_s is None else self._stuck_since_s
         else:
@@ -260,12 +331,7 @@ class SimulatedUser:
             err = pose_error(world, self.goal, self._goal_poses[self.goal])
             desired = err * p.gain_per_s
             if self._stuck_since_s is not None and t_s - self._stuck_since_s > 0.6 and t_s > self._escape_until_s:
-                _, red = self._best_mode(desired, R)
-                red[self.mode] = -np.inf
-                self._escape_until_s = t_s + 2.0
-                self._stuck_since_s = None
-                self._start_switch(t_s, int(np.argmax(red)))
-                return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
+                return self._recover(t_s, desired, R, pressed)
             best, red = self._best_mode(desired, R)
             cur = red[self.mode]
             if t_s > self._escape_until_s and best != self.mode and red[best] > p.switch_margin * max(cur, 0.0) + 0.5:
@@ -282,6 +348,8 @@ class SimulatedUser:
             mag = float(np.linalg.norm(u))
             u = u + self.rng.normal(0.0, p.noise * mag + 0.02, 2)
             self._axes = np.clip(u, -1.0, 1.0)
-            if self.first_move_s is None and np.any(self._axes != 0):
-                self.first_move_s = t_s
+            if np.any(self._axes != 0):
+                self._last_command = (self.mode, self._axes.copy())
+                if self.first_move_s is None:
+                    self.first_move_s = t_s
         return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
