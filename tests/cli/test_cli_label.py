@@ -98,3 +98,17 @@ def test_label_user_errors_exit_2(files, tmp_path, capsys):
     bad[bad.index(str(tmp_path / "late.csv"))] = str(tmp_path / "dup.csv")
     assert run(bad) == 2
     assert "duplicate" in err(capsys)
+
+
+def test_label_rejects_a_camera_that_does_not_fit_the_gaze(files, tmp_path, capsys):
+    # The gaze pixels become rays through the camera: one of another resolution (here a
+    # quarter of the size) would turn every angle, and so every label, wrong.
+    from gazeassist.base import CameraModel
+
+    root, _, _ = files
+    small = save_camera(CameraModel.pinhole(320, 180, 200.0), tmp_path / "small.json")
+    args = ["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(small), "-o", str(tmp_path / "x.csv")]
+    assert run(args + ["--fixations", str(root / "fixations.csv")]) == 2
+    assert "does not match the gaze" in err(capsys)
+    assert run(args) == 2  # also when the detector runs first
+    assert "does not match the gaze" in err(capsys)

@@ -11,6 +11,16 @@ from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
 
 
+def check_camera(g, cam, gaze_path: Path, camera_path: Path) -> None:
+    """:func:`~gazeassist.events.detector.check_camera_matches`, naming both files."""
+    from gazeassist.events.detector import check_camera_matches
+
+    try:
+        check_camera_matches(g, cam)
+    except GazeassistError as exc:
+        raise GazeassistError(f"{exc.reason} (gaze file {gaze_path})", file=camera_path) from None
+
+
 @app.command("detect")
 def detect_command(
     gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet; NaN position = lost sample. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
@@ -19,7 +29,7 @@ def detect_command(
     samples_out: Optional[Path] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per input row in the same order; event is fixation, saccade, pso or noise."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
     velocity_threshold_deg_s: Optional[float] = typer.Option(None, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
-    dispersion_threshold_deg: Optional[float] = typer.Option(None, help="(idt only) Largest horizontal + vertical gaze extent within a fixation window, degrees (default 1.0)."),
+    dispersion_threshold_deg: Optional[float] = typer.Option(None, help="(idt only) Largest dispersion in a window lasting --min-duration-s: horizontal plus vertical range of gaze angle, degrees (default 1.0). This sum of ranges is about 1.4x the largest pairwise angle that Pupil's own detector thresholds (its 1.5 is about 2 here)."),
     savgol_window_s: Optional[float] = typer.Option(None, help="(ivt and ibmm) Savitzky-Golay smoothing window of the gaze rays, seconds; 0 = off (default: ibmm 0.02, ivt off)."),
     pso_velocity_fraction: Optional[float] = typer.Option(None, help="(ivt and ibmm) In the per-sample events, a saccade ends at its first velocity minimum below this fraction (0..1) of its peak velocity; the rest is labelled pso (post-saccadic oscillation); 0 = no pso labels (default 0.3). Fixations are unaffected."),
     log_velocity: Optional[bool] = typer.Option(None, "--log-velocity/--linear-velocity", help="(ibmm only) Fit the mixture on log10 velocity (default) or on velocity in deg/s."),
@@ -46,7 +56,6 @@ def detect_command(
     """
     from gazeassist.events import make_detector
     from gazeassist.events import load_detector as _load
-    from gazeassist.events.detector import check_camera_matches
     from gazeassist.io import load_camera, read_gaze
     from gazeassist.io.canonical import write_events, write_fixations
 
@@ -75,10 +84,7 @@ def detect_command(
             params[off] = None
     g = read_gaze(gaze)
     cam = load_camera(camera)
-    try:
-        check_camera_matches(g, cam)
-    except GazeassistError as exc:
-        raise GazeassistError(f"{exc.reason} (gaze file {gaze})", file=camera) from None
+    check_camera(g, cam, gaze, camera)
     if load_detector is not None:
         if params:
             raise GazeassistError(f"--load-detector takes its parameters from the file; do not also pass {sorted(params)}", file=load_detector)

@@ -13,17 +13,6 @@ from gazeassist.cli._app import app, bench_app, console
 _METHODS = ("viterbi", "offset", "sequential", "position")
 
 
-def _detect(gaze, camera):
-    """Fixations from the default event detector (events/)."""
-    try:
-        from gazeassist.events import detect_fixations
-    except ImportError:
-        raise GazeassistError(
-            "no event detector is available in this installation: pass --fixations with a canonical fixations file"
-        ) from None
-    return detect_fixations(gaze, camera).fixations
-
-
 @app.command("label")
 def label_command(
     gaze: Path = typer.Option(..., "--gaze", help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet."),
@@ -40,6 +29,8 @@ def label_command(
 
     Writes the canonical labeled-fixations file: the fixation columns plus 'label' (a keypoint name or 'none') and one 'p_<name>' marginal-probability column per keypoint, rows in time order.
     """
+    from gazeassist.cli.detect import check_camera
+    from gazeassist.events import detect_fixations
     from gazeassist.io import load_camera, read_fixations, read_gaze, read_keypoints, write_fixations
     from gazeassist.labeling import fuse_glances, label_fixations
 
@@ -48,7 +39,8 @@ def label_command(
     g = read_gaze(gaze)
     kp = read_keypoints(keypoints)
     cam = load_camera(camera)
-    fx = read_fixations(fixations) if fixations is not None else _detect(g, cam)
+    check_camera(g, cam, gaze, camera)  # wrong pixels -> wrong rays -> wrong labels
+    fx = read_fixations(fixations) if fixations is not None else detect_fixations(g, cam).fixations
     try:
         labeled = label_fixations(fx, g, kp, cam, method=method, gamma=gamma, none_threshold=none_threshold_deg)
     except GazeassistError as exc:
