@@ -67,3 +67,20 @@ def test_error_message_names_file_row_column():
     assert str(GazeassistError("plain")) == "plain"
     assert str(GazeassistError("no row", file="f.json")) == "f.json: no row"
     assert isinstance(e, ValueError)
+
+
+def test_sample_events_keep_a_numpy_string_array_and_convert_object_arrays_in_one_go():
+    t = np.arange(6) / 120.0
+    u = np.array(["fixation", "saccade", "noise", "fixation", "pso", "blink"])
+    ev = SampleEvents(t, u)
+    assert ev.event is u  # already what the container holds: no element-wise copy
+    obj = u.astype(object)  # as pandas hands columns over
+    ev = SampleEvents(t, obj)
+    assert ev.event.dtype.kind == "U" and ev.event.tolist() == u.tolist()
+    # Other inputs keep their old meaning: str() of each element.
+    assert SampleEvents(t[:3], ["fixation", None, 1]).event.tolist() == ["fixation", "None", "1"]
+    assert SampleEvents(t[:1], np.array([b"noise"])).event.tolist() == ["noise"]
+    kp = KeypointTracks(t[:2], np.array(["cup", "fork"]), [0.0, 1.0], [0.0, 1.0])
+    assert kp.name.dtype.kind == "U" and kp.names == ["cup", "fork"]
+    with pytest.raises(ValueError, match="one-dimensional"):
+        SampleEvents(t[:2], np.array([["a", "b"]]))

@@ -29,6 +29,26 @@ def _as_float(a, name: str) -> np.ndarray:
     return arr
 
 
+def _as_str(a, name: str) -> np.ndarray:
+    """A column of names as a numpy string array, without converting what already is one.
+
+    A numpy ``'U'`` array is kept as it is (no copy), and an object array (of ``str``, as
+    pandas gives) is converted in one vectorised ``astype``: on 4.3 M events the old
+    element-wise route through an object array took about 1 s for a ``'U'`` array. Other
+    inputs (lists, bytes, mixed objects) go through ``str()`` per element as before.
+    """
+    arr = np.asarray(a)
+    if arr.dtype.kind == "U":
+        out = arr
+    elif arr.dtype == object:
+        out = arr.astype(str)
+    else:
+        out = np.asarray(a, dtype=object).astype(str)
+    if out.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {out.shape}")
+    return out
+
+
 def _check_lengths(n: int, arrays: Mapping[str, np.ndarray], what: str) -> None:
     for name, arr in arrays.items():
         if len(arr) != n:
@@ -144,7 +164,7 @@ class KeypointTracks:
     def __post_init__(self) -> None:
         for col in ("timestamp_s", "x_px", "y_px"):
             object.__setattr__(self, col, _as_float(getattr(self, col), col))
-        object.__setattr__(self, "name", np.asarray(self.name, dtype=object).astype(str))
+        object.__setattr__(self, "name", _as_str(self.name, "name"))
         n = len(self.timestamp_s)
         _check_lengths(n, {"name": self.name, "x_px": self.x_px, "y_px": self.y_px}, "keypoints")
         _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "keypoints")
@@ -183,7 +203,7 @@ class SampleEvents:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "timestamp_s", _as_float(self.timestamp_s, "timestamp_s"))
-        object.__setattr__(self, "event", np.asarray(self.event, dtype=object).astype(str))
+        object.__setattr__(self, "event", _as_str(self.event, "event"))
         _check_lengths(len(self.timestamp_s), {"event": self.event}, "events")
 
     def __len__(self) -> int:
