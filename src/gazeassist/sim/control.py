@@ -90,6 +90,8 @@ class DLSController:
         self._w_prod = float(np.prod(self._w))
         self._inv_vel = 1.0 / self.velocity_limits_rad_s
         self._finite = np.flatnonzero(np.isfinite(self.position_limits_rad).any(axis=1))
+        self._lim_lo_f = self.position_limits_rad[self._finite, 0]
+        self._lim_hi_f = self.position_limits_rad[self._finite, 1]
         self._eye: dict[int, np.ndarray] = {}
 
     def damping_for(self, sigma_min: float) -> float:
@@ -135,7 +137,7 @@ class DLSController:
             e = np.maximum(evals, 0.0)
             sigma_min = math.sqrt(e[0])
             lam = self.damping_for(sigma_min)
-            manip = math.sqrt(float(np.prod(e))) / self._w_prod
+            manip = math.sqrt(math.prod(e.tolist())) / self._w_prod
             qdot = V @ ((V.T @ b) / (e + lam * lam))
         else:
             eye = self._eye.get(n)
@@ -150,12 +152,14 @@ class DLSController:
             qdot = self._damped_solve(JtJ + (lam**2) * eye, b, Jw, tw)
 
         # Per-joint velocity bounds from the position limits over this step (only joints
-        # with finite limits can violate them).
-        lo = (self.position_limits_rad[:, 0] - q) / dt_s
-        hi = (self.position_limits_rad[:, 1] - q) / dt_s
+        # with finite limits can violate them: check those first, the full set on a hit).
         limited: list[int] = []
         fin = self._finite
-        if fin.size and bool(np.any((qdot[fin] < lo[fin] - 1e-12) | (qdot[fin] > hi[fin] + 1e-12))):
+        qf = q[fin]
+        qdf = qdot[fin]
+        if fin.size and ((qdf < (self._lim_lo_f - qf) / dt_s - 1e-12) | (qdf > (self._lim_hi_f - qf) / dt_s + 1e-12)).any():
+            lo = (self.position_limits_rad[:, 0] - q) / dt_s
+            hi = (self.position_limits_rad[:, 1] - q) / dt_s
             viol = (qdot < lo - 1e-12) | (qdot > hi + 1e-12)
             free = np.ones(n, dtype=bool)
             for _ in range(n):
@@ -180,7 +184,7 @@ class DLSController:
         progress = float(achieved_w @ tw / tn2) if tn2 > 1e-18 else float("nan")
         # Velocity limits: uniform scaling keeps the twist direction (and the position
         # bounds, which all contain 0 while the arm is inside its limits).
-        ratio = float(np.max(np.abs(qdot) * self._inv_vel)) if n else 0.0
+        ratio = float((np.abs(qdot) * self._inv_vel).max()) if n else 0.0
         scale = 1.0 if ratio <= 1.0 else float(1.0 / ratio)
         qdot = qdot * scale
         return DLSResult(

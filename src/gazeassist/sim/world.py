@@ -360,7 +360,7 @@ class EatingWorld:
         if not dt_s > 0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         t = np.asarray(twist, dtype=np.float64).reshape(6)
-        if not np.all(np.isfinite(t)):
+        if not np.isfinite(t).all():
             raise ValueError(f"twist must be finite, got {t}")
         if not t.any():
             return self._still_step(dt_s)
