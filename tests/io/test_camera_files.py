@@ -141,3 +141,11 @@ def test_bad_camera_files(tmp_path, content, match):
 def test_missing_camera_file(tmp_path):
     with pytest.raises(GazeassistError, match="not found"):
         load_camera(tmp_path / "nope.json")
+
+
+def test_canonical_json_with_a_byte_order_mark_loads(tmp_path):
+    cam = CameraModel.pinhole(640, 480, 500.0)
+    p = tmp_path / "camera.json"
+    p.write_bytes(("\ufeff" + json.dumps(cam.to_dict())).encode("utf-8"))  # as Windows Notepad saves it
+    got = load_camera(p)
+    assert got.resolution == (640, 480) and got.fx == 500.0

@@ -155,3 +155,13 @@ def test_check_run_and_unread_files(tmp_path):
     assert rec.meta["run_kind"] == "check" and rec.joystick is None and rec.robot is None and len(rec.gaze) == 2
     assert rec.tables["world_cal_positions"].columns.tolist() == ["timestamp_s", "x", "y", "z", "frame"]
     assert rec.meta["unread_files"] == ["myo_emg.csv"]
+
+
+def test_yaml_that_is_not_utf8_names_the_file_and_a_bom_is_fine(tmp_path):
+    p = tmp_path / "run_info.yaml"
+    p.write_bytes(b"start_time: 12\nname: \xff\xfe\n")
+    with pytest.raises(GazeassistError, match="not UTF-8") as exc:
+        load_yaml(p)
+    assert "run_info.yaml" in str(exc.value)
+    p.write_bytes("\ufeffstart_time: 12\n".encode("utf-8"))
+    assert load_yaml(p) == {"start_time": 12}

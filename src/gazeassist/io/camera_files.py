@@ -40,7 +40,7 @@ def load_camera(path: str | Path, resolution: tuple[int, int] | None = None) -> 
     if not raw.strip():
         raise GazeassistError("camera file is empty", file=path)
     try:
-        data = json.loads(raw.decode("utf-8"))
+        data = json.loads(raw.decode("utf-8-sig"))  # -sig: a BOM from a Windows editor is not an error
         is_json = True
     except (UnicodeDecodeError, json.JSONDecodeError):
         try:

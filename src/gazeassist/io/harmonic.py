@@ -68,9 +68,11 @@ def load_yaml(path: str | Path):
     """Parse a YAML file safely (PyYAML ``safe_load``); a syntax error names the file."""
     path = Path(path)
     try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
+        return yaml.safe_load(path.read_text(encoding="utf-8-sig"))
     except yaml.YAMLError as exc:
         raise GazeassistError(f"not valid YAML ({exc})", file=path) from None
+    except UnicodeDecodeError as exc:
+        raise GazeassistError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", file=path) from None
 
 
 # ---------------------------------------------------------------------------- tables
