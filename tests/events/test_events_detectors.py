@@ -146,3 +146,19 @@ def test_idt_window_spans_at_least_min_duration_on_irregular_timestamps(camera):
     g4 = GazeSamples(t[:4], x[:4], g.y_px[:4], np.ones(4))
     lab4, _ = det.fit(g4, camera).raw_labels(g4, camera)
     assert (lab4 == SAC).all()
+
+
+def test_window_range_equals_brute_force():
+    from gazeassist.events.idt import window_range
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=300)
+    lo = rng.integers(0, 300, 500)
+    hi = np.minimum(lo + rng.integers(0, 70, 500), 299)
+    expect = [np.ptp(v[a : b + 1]) for a, b in zip(lo, hi)]
+    np.testing.assert_array_equal(window_range(v, lo, hi), expect)
+    assert window_range(v, np.zeros(0, int), np.zeros(0, int)).shape == (0,)
+    for w in (2, 13, 14):  # one window length (regular sampling): the sliding-filter path
+        lo = np.arange(300 - w + 1)
+        expect = [np.ptp(v[a : a + w]) for a in lo]
+        np.testing.assert_allclose(window_range(v, lo, lo + w - 1), expect, rtol=0, atol=0)

@@ -28,6 +28,7 @@ import math
 from collections import deque
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.events.detector import Detector, register
@@ -56,6 +57,35 @@ def window_ends(timestamp_s: np.ndarray, min_duration_s: float) -> np.ndarray:
     return np.maximum(j, np.arange(1, len(t) + 1))
 
 
+def window_range(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``max - min`` of ``values[lo[k] : hi[k] + 1]`` for every window k (``lo <= hi``).
+
+    A sparse table: level ``L`` holds the max/min over ``2**L`` samples, and each window
+    is covered by two (overlapping) blocks of the largest level that fits, so windows of
+    any length cost O(n log w) in all, not O(n w).
+    """
+    length = hi - lo + 1
+    if len(lo) == 0:
+        return np.zeros(0)
+    w = int(length[0])
+    if (length == w).all():
+        # Regular sampling: one window length, two sliding filters (about 3x faster).
+        # The size-w filter at c covers [c - w // 2, c - w // 2 + w).
+        return (maximum_filter1d(values, w) - minimum_filter1d(values, w))[lo + w // 2]
+    level = np.floor(np.log2(length)).astype(np.int64)
+    hi_t, lo_t = [values], [values]
+    for k in range(1, int(level.max()) + 1):
+        step = 1 << (k - 1)
+        hi_t.append(np.maximum(hi_t[-1][:-step], hi_t[-1][step:]))
+        lo_t.append(np.minimum(lo_t[-1][:-step], lo_t[-1][step:]))
+    out = np.empty(len(lo))
+    for k in np.unique(level):
+        sel = level == k
+        a, b = lo[sel], hi[sel] - (1 << int(k)) + 1
+        out[sel] = np.maximum(hi_t[k][a], hi_t[k][b]) - np.minimum(lo_t[k][a], lo_t[k][b])
+    return out
+
+
 def dispersion_labels(rays: np.ndarray, timestamp_s: np.ndarray, link: np.ndarray, min_duration_s: float, threshold_deg: float) -> np.ndarray:
     """Batch I-DT labels of valid samples (see module doc): ``FIX`` or ``SAC``.
 
@@ -78,15 +108,8 @@ def dispersion_labels(rays: np.ndarray, timestamp_s: np.ndarray, link: np.ndarra
     if len(complete) == 0:
         return out
     az, el = gaze_angles_deg(rays)
-    # Overlapping windows [i, j] by reduceat over interleaved (start, end + 1) indices;
-    # the odd entries (from end + 1 back to the next start) are discarded. A padded last
-    # element keeps end + 1 = n a valid index.
-    idx = np.empty(2 * len(complete), dtype=np.int64)
-    idx[0::2] = complete
-    idx[1::2] = j[complete] + 1
-    disp = np.zeros(len(complete))
-    for a in (np.append(az, 0.0), np.append(el, 0.0)):
-        disp += np.maximum.reduceat(a, idx)[0::2] - np.minimum.reduceat(a, idx)[0::2]
+    ends = j[complete]
+    disp = window_range(az, complete, ends) + window_range(el, complete, ends)
     ok = disp <= threshold_deg
     mark = np.zeros(n + 1, dtype=np.int64)
     np.add.at(mark, complete[ok], 1)
