@@ -83,11 +83,11 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
     except Exception as exc:  # pandas/pyarrow raise many types for unreadable content
         raise GazeassistError(f"cannot read as {fmt}: {type(exc).__name__}: {exc}", file=path) from None
     df.columns = [str(c).strip() for c in df.columns]
-    _require_columns(df, required, path)
+    require_columns(df, required, path)
     return df
 
 
-def _require_columns(df: pd.DataFrame, required: Iterable[str], path: Path) -> None:
+def require_columns(df: pd.DataFrame, required: Iterable[str], path: Path) -> None:
     """Raise naming the first missing column and listing the columns that are there."""
     missing = [c for c in required if c not in df.columns]
     if missing:
@@ -124,6 +124,19 @@ def _numeric(df: pd.DataFrame, column: str, path: Path, *, allow_nan: bool = Fal
     return values
 
 
+def _frame(columns: dict[str, np.ndarray], extra: dict[str, np.ndarray]) -> pd.DataFrame:
+    """The canonical columns in order, then the container's extra columns as kept."""
+    df = pd.DataFrame(columns)
+    for k, v in extra.items():
+        df[k] = v
+    return df
+
+
+def _require_rows(df: pd.DataFrame, path: Path, what: str) -> None:
+    if len(df) == 0:
+        raise GazeassistError(f"no {what} (header only)", file=path)
+
+
 def _extras(df: pd.DataFrame, known: Iterable[str]) -> dict[str, np.ndarray]:
     known = set(known)
     return {c: df[c].to_numpy() for c in df.columns if c not in known}
@@ -153,9 +166,8 @@ def gaze_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> GazeSampl
     (NaN position) are kept and counted in a :class:`DataWarning`.
     """
     path = Path(path)
-    _require_columns(df, GAZE_COLUMNS, path)
-    if len(df) == 0:
-        raise GazeassistError("no gaze samples (header only)", file=path)
+    require_columns(df, GAZE_COLUMNS, path)
+    _require_rows(df, path, "gaze samples")
     t = _numeric(df, "timestamp_s", path)
     x = _numeric(df, "x_px", path, allow_nan=True)
     y = _numeric(df, "y_px", path, allow_nan=True)
@@ -177,10 +189,7 @@ def read_gaze(path: str | Path) -> GazeSamples:
 
 
 def gaze_to_frame(gaze: GazeSamples) -> pd.DataFrame:
-    df = pd.DataFrame({"timestamp_s": gaze.timestamp_s, "x_px": gaze.x_px, "y_px": gaze.y_px, "confidence": gaze.confidence})
-    for k, v in gaze.extra.items():
-        df[k] = v
-    return df
+    return _frame({"timestamp_s": gaze.timestamp_s, "x_px": gaze.x_px, "y_px": gaze.y_px, "confidence": gaze.confidence}, gaze.extra)
 
 
 def write_gaze(gaze: GazeSamples, path: str | Path) -> Path:
@@ -195,9 +204,8 @@ def keypoints_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Keyp
     go backwards, and duplicate rows for one object in one frame (same name and timestamp).
     """
     path = Path(path)
-    _require_columns(df, KEYPOINT_COLUMNS, path)
-    if len(df) == 0:
-        raise GazeassistError("no keypoint rows (header only)", file=path)
+    require_columns(df, KEYPOINT_COLUMNS, path)
+    _require_rows(df, path, "keypoint rows")
     t = _numeric(df, "timestamp_s", path)
     x = _numeric(df, "x_px", path)
     y = _numeric(df, "y_px", path)
@@ -224,10 +232,7 @@ def read_keypoints(path: str | Path) -> KeypointTracks:
 
 
 def keypoints_to_frame(kp: KeypointTracks) -> pd.DataFrame:
-    df = pd.DataFrame({"timestamp_s": kp.timestamp_s, "name": kp.name, "x_px": kp.x_px, "y_px": kp.y_px})
-    for k, v in kp.extra.items():
-        df[k] = v
-    return df
+    return _frame({"timestamp_s": kp.timestamp_s, "name": kp.name, "x_px": kp.x_px, "y_px": kp.y_px}, kp.extra)
 
 
 def write_keypoints(kp: KeypointTracks, path: str | Path) -> Path:
@@ -238,7 +243,7 @@ def write_keypoints(kp: KeypointTracks, path: str | Path) -> Path:
 def fixations_from_frame(df: pd.DataFrame, path: str | Path = "<table>") -> Fixations:
     """Validate a canonical fixations table: finite values, start <= end, time order, no overlap."""
     path = Path(path)
-    _require_columns(df, FIXATION_COLUMNS, path)
+    require_columns(df, FIXATION_COLUMNS, path)
     start = _numeric(df, "start_s", path)
     end = _numeric(df, "end_s", path)
     x = _numeric(df, "x_px", path)
@@ -264,10 +269,7 @@ def read_fixations(path: str | Path) -> Fixations:
 
 
 def fixations_to_frame(fix: Fixations) -> pd.DataFrame:
-    df = pd.DataFrame({"start_s": fix.start_s, "end_s": fix.end_s, "x_px": fix.x_px, "y_px": fix.y_px})
-    for k, v in fix.extra.items():
-        df[k] = v
-    return df
+    return _frame({"start_s": fix.start_s, "end_s": fix.end_s, "x_px": fix.x_px, "y_px": fix.y_px}, fix.extra)
 
 
 def write_fixations(fix: Fixations, path: str | Path) -> Path:
@@ -279,8 +281,7 @@ def read_events(path: str | Path) -> SampleEvents:
     """Read a per-sample events file (``timestamp_s, event``)."""
     path = Path(path)
     df = read_table(path, EVENT_COLUMNS)
-    if len(df) == 0:
-        raise GazeassistError("no event rows (header only)", file=path)
+    _require_rows(df, path, "event rows")
     t = _numeric(df, "timestamp_s", path)
     _check_increasing(t, path, "timestamp_s", strict=True)
     ev = df["event"]
@@ -307,8 +308,7 @@ def read_joystick(path: str | Path) -> JoystickLog:
     """Read a canonical joystick log (``timestamp_s, axis_0, axis_1, mode``); axes in [-1, 1]."""
     path = Path(path)
     df = read_table(path, JOYSTICK_COLUMNS)
-    if len(df) == 0:
-        raise GazeassistError("no joystick rows (header only)", file=path)
+    _require_rows(df, path, "joystick rows")
     t = _numeric(df, "timestamp_s", path)
     _check_increasing(t, path, "timestamp_s", strict=False)
     axes = {}
@@ -328,18 +328,14 @@ def read_joystick(path: str | Path) -> JoystickLog:
 
 
 def write_joystick(log: JoystickLog, path: str | Path) -> Path:
-    df = pd.DataFrame({"timestamp_s": log.timestamp_s, "axis_0": log.axis_0, "axis_1": log.axis_1, "mode": log.mode})
-    for k, v in log.extra.items():
-        df[k] = v
-    return write_table(df, path)
+    return write_table(_frame({"timestamp_s": log.timestamp_s, "axis_0": log.axis_0, "axis_1": log.axis_1, "mode": log.mode}, log.extra), path)
 
 
 def read_robot(path: str | Path) -> RobotLog:
     """Read a canonical robot log: ``timestamp_s, q0_rad..q5_rad, ee_x_m, ee_y_m, ee_z_m, ee_qx..ee_qw``."""
     path = Path(path)
     df = read_table(path, ROBOT_COLUMNS)
-    if len(df) == 0:
-        raise GazeassistError("no robot rows (header only)", file=path)
+    _require_rows(df, path, "robot rows")
     cols = {c: _numeric(df, c, path) for c in ROBOT_COLUMNS}
     _check_increasing(cols["timestamp_s"], path, "timestamp_s", strict=False)
     q = np.column_stack([cols[f"q{i}_rad"] for i in range(6)])
@@ -361,7 +357,4 @@ def write_robot(log: RobotLog, path: str | Path) -> Path:
         data[c] = log.ee_pos_m[:, j]
     for j, c in enumerate(("ee_qx", "ee_qy", "ee_qz", "ee_qw")):
         data[c] = log.ee_quat_xyzw[:, j]
-    df = pd.DataFrame(data)
-    for k, v in log.extra.items():
-        df[k] = v
-    return write_table(df, path)
+    return write_table(_frame(data, log.extra), path)

@@ -27,6 +27,17 @@ import pandas as pd
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples, JoystickLog, KeypointTracks, RobotLog
+# require_columns is re-exported: the vendor readers import their helpers from here.
+from gazeassist.io.canonical import (
+    read_gaze,
+    require_columns,
+    write_fixations,
+    write_gaze,
+    write_joystick,
+    write_keypoints,
+    write_robot,
+    write_table,
+)
 
 
 # ---------------------------------------------------------------------------- the record
@@ -87,15 +98,6 @@ def read_vendor_csv(path: Path, *, dtype: dict[str, type] | None = None) -> pd.D
     return df
 
 
-def require_columns(df: pd.DataFrame, columns, path: Path) -> None:
-    """Raise :class:`GazeassistError` naming the first missing column and those present."""
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise GazeassistError(
-            f"missing required column(s) {missing}; columns present: {list(df.columns)}", file=path, column=missing[0]
-        )
-
-
 def first_column(df: pd.DataFrame, names, path: Path, what: str) -> str:
     """The first of ``names`` that is a column of ``df``; error naming them all if none is."""
     for name in names:
@@ -149,6 +151,15 @@ class RowFilter:
         if fresh.any():
             i = int(np.flatnonzero(fresh)[0])
             self.flag(fresh, column, f"not a number {df[column].iloc[i]!r}")
+
+    def number(self, df: pd.DataFrame, column: str, missing: str | None = "missing value") -> np.ndarray:
+        """``column`` as float64, flagging cells of text that is not a number and, unless
+        ``missing`` is ``None``, empty or non-finite cells (with ``missing`` as the reason)."""
+        values, bad_text = to_float(df, column)
+        self.flag_text(df, column, bad_text)
+        if missing is not None:
+            self.flag(~np.isfinite(values), column, missing)
+        return values
 
     def finish(self, what: str = "rows") -> np.ndarray:
         """The mask of rows kept; warns with the count and the first skipped row's reason."""
@@ -241,8 +252,6 @@ def _canonical_gaze_file(path: Path) -> bool:
 
 
 def _read_canonical(path: Path, camera: CameraModel | None = None) -> Recording:
-    from gazeassist.io.canonical import read_gaze
-
     return Recording(source=path, format="canonical", gaze=read_gaze(path), camera=camera, camera_source="given" if camera else "", meta={"clock": "as in file (s)"})
 
 
@@ -443,7 +452,6 @@ def convert(rec: Recording, out_dir: str | Path, *, table_format: str = "csv") -
     import json
 
     from gazeassist.io.camera_files import save_camera
-    from gazeassist.io.canonical import write_fixations, write_gaze, write_joystick, write_keypoints, write_robot, write_table
 
     if table_format not in ("csv", "parquet"):
         raise GazeassistError(f"table format must be 'csv' or 'parquet', got {table_format!r}", column="format")
@@ -451,20 +459,19 @@ def convert(rec: Recording, out_dir: str | Path, *, table_format: str = "csv") -
     out.mkdir(parents=True, exist_ok=True)
     ext = "." + table_format
     written: dict[str, Path] = {}
-    if rec.gaze is not None:
-        written["gaze"] = write_gaze(rec.gaze, out / f"gaze{ext}")
-    if rec.fixations is not None:
-        written["fixations"] = write_fixations(rec.fixations, out / f"fixations{ext}")
-    if rec.keypoints is not None:
-        written["keypoints"] = write_keypoints(rec.keypoints, out / f"keypoints{ext}")
-    if rec.joystick is not None:
-        written["joystick"] = write_joystick(rec.joystick, out / f"joystick{ext}")
-    if rec.robot is not None:
-        written["robot"] = write_robot(rec.robot, out / f"robot{ext}")
-    if rec.blinks is not None:
-        written["blinks"] = write_table(rec.blinks, out / f"blinks{ext}")
-    if rec.pupil is not None:
-        written["pupil"] = write_table(_plain(rec.pupil), out / f"pupil{ext}")
+    writers = {
+        "gaze": write_gaze,
+        "fixations": write_fixations,
+        "keypoints": write_keypoints,
+        "joystick": write_joystick,
+        "robot": write_robot,
+        "blinks": write_table,
+        "pupil": lambda df, p: write_table(_plain(df), p),
+    }
+    for name, write in writers.items():
+        value = getattr(rec, name)
+        if value is not None:
+            written[name] = write(value, out / f"{name}{ext}")
     if rec.world_timestamps_s is not None:
         written["world_timestamps"] = write_table(pd.DataFrame({"timestamp_s": rec.world_timestamps_s}), out / f"world_timestamps{ext}")
     for name, table in rec.tables.items():

@@ -82,10 +82,7 @@ def _read_csv(path: Path) -> pd.DataFrame:
 
 def _times(df: pd.DataFrame, path: Path, start_time_s: float | None, rows: RowFilter) -> np.ndarray:
     col = first_column(df, ("timestamp", "time", "timestamp_s", "t"), path, "timestamp")
-    t, bad = to_float(df, col)
-    rows.flag_text(df, col, bad)
-    rows.flag(~np.isfinite(t), col, "missing timestamp")
-    return _relative(t, start_time_s)
+    return _relative(rows.number(df, col, "missing timestamp"), start_time_s)
 
 
 def _relative(t: np.ndarray, start_time_s: float | None) -> np.ndarray:
@@ -120,12 +117,7 @@ def read_harmonic_joystick(path: str | Path, start_time_s: float | None = None, 
     require_columns(df, ("axes_x", "axes_y"), path)
     rows = RowFilter(len(df), path)
     t = _times(df, path, start_time_s, rows)
-    axes = {}
-    for col in ("axes_x", "axes_y"):
-        v, bad = to_float(df, col)
-        rows.flag_text(df, col, bad)
-        rows.flag(~np.isfinite(v), col, "missing value")
-        axes[col] = v
+    axes = {col: rows.number(df, col) for col in ("axes_x", "axes_y")}
     keep = rows.finish("joystick rows") if len(df) else np.zeros(0, bool)
     ax0, ax1 = axes["axes_x"], axes["axes_y"]
     over = keep & ((np.abs(ax0) > 1) | (np.abs(ax1) > 1))
@@ -160,8 +152,7 @@ def read_mode_table(text_dir: Path, start_time_s: float | None) -> pd.DataFrame 
             continue
         rows = RowFilter(len(df), p)
         t = _times(df, p, start_time_s, rows)
-        v, bad = to_float(df, cols[0])
-        rows.flag_text(df, cols[0], bad)
+        v = rows.number(df, cols[0], missing=None)
         rows.flag(~np.isfinite(v) | (v < 0) | (v != np.round(v)), cols[0], "mode must be a non-negative integer")
         keep = rows.finish("mode rows")
         out = pd.DataFrame({"timestamp_s": t[keep], "mode": v[keep].astype(np.int64)})
@@ -183,12 +174,7 @@ def read_harmonic_robot(text_dir: Path, start_time_s: float | None = None) -> Ro
     require_columns(df, tuple(f"{j}_pos" for j in JOINTS), jp)
     rows = RowFilter(len(df), jp)
     t = _times(df, jp, start_time_s, rows)
-    q = []
-    for j in JOINTS:
-        v, bad = to_float(df, f"{j}_pos")
-        rows.flag_text(df, f"{j}_pos", bad)
-        rows.flag(~np.isfinite(v), f"{j}_pos", "missing joint angle")
-        q.append(v)
+    q = [rows.number(df, f"{j}_pos", "missing joint angle") for j in JOINTS]
     keep = rows.finish("joint rows") if len(df) else np.zeros(0, bool)
     order = np.flatnonzero(keep)[np.argsort(t[keep], kind="stable")]
     t = t[order]
@@ -281,11 +267,7 @@ def _read_pose_table(path: Path, start_time_s) -> pd.DataFrame:
     require_columns(df, ("x", "y", "z", "qx", "qy", "qz", "qw"), path)
     rows = RowFilter(len(df), path)
     t = _times(df, path, start_time_s, rows)
-    vals = {}
-    for c in ("x", "y", "z", "qx", "qy", "qz", "qw"):
-        v, bad = to_float(df, c)
-        rows.flag_text(df, c, bad)
-        vals[c] = v
+    vals = {c: rows.number(df, c, missing=None) for c in ("x", "y", "z", "qx", "qy", "qz", "qw")}
     keep = rows.finish("pose rows") if len(df) else np.zeros(0, bool)
     out = pd.DataFrame({"timestamp_s": t, "x_m": vals["x"], "y_m": vals["y"], "z_m": vals["z"], "qx": vals["qx"], "qy": vals["qy"], "qz": vals["qz"], "qw": vals["qw"]})
     return out[keep].sort_values("timestamp_s", kind="stable").reset_index(drop=True)

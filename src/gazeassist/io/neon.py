@@ -89,11 +89,7 @@ def read_neon_gaze_csv(path: str | Path, *, recording_id: str | None = None) -> 
         raise GazeassistError("no gaze samples (header only)", file=path)
     rows = RowFilter(len(df), path)
     t_ns = _ns(df, TS, rows)
-    xy = {}
-    for col in ("gaze x [px]", "gaze y [px]"):
-        v, bad = to_float(df, col)
-        rows.flag_text(df, col, bad)
-        xy[col] = v
+    xy = {col: rows.number(df, col, missing=None) for col in ("gaze x [px]", "gaze y [px]")}  # NaN = lost
     xy["gaze x [px]"], xy["gaze y [px]"] = lost_if_infinite(xy["gaze x [px]"], xy["gaze y [px]"], path)
     if "worn" in df.columns:
         worn_raw = df["worn"].astype(str).str.strip().str.lower()
@@ -128,12 +124,7 @@ def read_neon_fixations_csv(path: str | Path, *, recording_id: str | None = None
     rows = RowFilter(len(df), path)
     start = _ns(df, "start timestamp [ns]", rows)
     end = _ns(df, "end timestamp [ns]", rows)
-    xy = {}
-    for col in ("fixation x [px]", "fixation y [px]"):
-        v, bad = to_float(df, col)
-        rows.flag_text(df, col, bad)
-        rows.flag(~np.isfinite(v), col, "missing value")
-        xy[col] = v
+    xy = {col: rows.number(df, col) for col in ("fixation x [px]", "fixation y [px]")}
     rows.flag(end < start, "end timestamp [ns]", "fixation ends before it starts")
     keep = rows.finish("fixation rows")
     extra = {"duration_s": (end - start) / 1e9}

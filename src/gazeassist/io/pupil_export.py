@@ -162,11 +162,7 @@ def read_pupil_gaze_csv(path: str | Path, resolution: tuple[int, int]) -> GazeSa
     if len(df) == 0:
         raise GazeassistError("no gaze samples (header only)", file=path)
     rows = RowFilter(len(df), path)
-    values = {}
-    for col in (t_col, "confidence", "norm_pos_x", "norm_pos_y"):
-        v, bad = to_float(df, col)
-        rows.flag_text(df, col, bad)
-        values[col] = v
+    values = {col: rows.number(df, col, missing=None) for col in (t_col, "confidence", "norm_pos_x", "norm_pos_y")}
     rows.flag(~np.isfinite(values[t_col]), t_col, "missing timestamp")
     conf = values["confidence"]
     rows.flag(~np.isfinite(conf), "confidence", "missing confidence")
@@ -210,12 +206,7 @@ def read_pupil_fixations_csv(path: str | Path, resolution: tuple[int, int]) -> F
     if len(df) == 0:
         return Fixations.empty()
     rows = RowFilter(len(df), path)
-    vals = {}
-    for col in ("start_timestamp", "duration", "norm_pos_x", "norm_pos_y"):
-        v, bad = to_float(df, col)
-        rows.flag_text(df, col, bad)
-        rows.flag(~np.isfinite(v), col, "missing value")
-        vals[col] = v
+    vals = {col: rows.number(df, col) for col in ("start_timestamp", "duration", "norm_pos_x", "norm_pos_y")}
     rows.flag(vals["duration"] < 0, "duration", "negative duration")
     keep = rows.finish("fixation rows")
     start = vals["start_timestamp"]
@@ -245,12 +236,9 @@ def read_pupil_blinks_csv(path: str | Path) -> pd.DataFrame:
     df = _read_csv(path)
     require_columns(df, ("start_timestamp",), path)
     rows = RowFilter(len(df), path)
-    start, bad = to_float(df, "start_timestamp")
-    rows.flag_text(df, "start_timestamp", bad)
-    rows.flag(~np.isfinite(start), "start_timestamp", "missing value")
+    start = rows.number(df, "start_timestamp")
     if "end_timestamp" in df.columns:
-        end, bad = to_float(df, "end_timestamp")
-        rows.flag_text(df, "end_timestamp", bad)
+        end = rows.number(df, "end_timestamp", missing=None)
     else:
         require_columns(df, ("duration",), path)
         end = start + to_float(df, "duration")[0]  # blinks.csv gives duration in seconds
@@ -284,9 +272,8 @@ def read_pupil_positions_csv(path: str | Path) -> pd.DataFrame:
     if len(df) == 0:
         return df
     rows = RowFilter(len(df), path)
-    t, bad = to_float(df, "timestamp_s")
-    rows.flag_text(df, "timestamp_s", bad)
-    rows.flag(~np.isfinite(t), t_col, "missing timestamp")
+    t = rows.number(df, "timestamp_s", missing=None)
+    rows.flag(~np.isfinite(t), t_col, "missing timestamp")  # named as in the file
     keep = rows.finish("pupil rows")
     df = df[keep].copy()
     df["timestamp_s"] = t[keep]
@@ -307,10 +294,8 @@ def read_world_timestamps_csv(path: str | Path) -> np.ndarray:
     path = Path(path)
     df = _read_csv(path)
     col = df.columns[0]
-    t, bad = to_float(df, col)
     rows = RowFilter(len(df), path)
-    rows.flag_text(df, col, bad)
-    rows.flag(~np.isfinite(t), col, "missing timestamp")
+    t = rows.number(df, col, "missing timestamp")
     keep = rows.finish("world frame rows") if len(df) else np.zeros(0, bool)
     return t[keep]
 
