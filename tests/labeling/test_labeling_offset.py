@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from gazeassist.labeling import make_labeler
@@ -65,3 +66,13 @@ def test_offset_decoder_tracks_a_drifting_offset_with_a_window():
     acc_win = np.mean(lab_win.decode_features(drifting)[0] == truth)
     acc_pos = np.mean(make_labeler("position").decode_features(drifting)[0] == truth)
     assert acc_win > 0.97 and acc_win >= acc_const and acc_win > acc_pos + 0.2
+
+
+def test_n_iter_must_be_a_non_negative_integer():
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.labeling import OffsetViterbiLabeler
+
+    for bad in (-1, 1.5):
+        with pytest.raises(GazeassistError, match="n_iter"):
+            OffsetViterbiLabeler(n_iter=bad)
+    assert OffsetViterbiLabeler(n_iter=0).n_iter == 0

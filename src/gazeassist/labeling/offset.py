@@ -23,6 +23,7 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from gazeassist.base.errors import GazeassistError
 from gazeassist.labeling.decoding import forward_backward, viterbi
 from gazeassist.labeling.features import rotation_between
 from gazeassist.labeling.fixation_rays import FixationFeatures, FixationRays, features_from_rays
@@ -98,7 +99,7 @@ class OffsetViterbiLabeler(ViterbiLabeler):
     ----------
     bandwidth_s: half-width of the offset's time window, seconds; None (default) treats
         the offset as constant within each chain (a calibration error).
-    n_iter: label/offset rounds.
+    n_iter: label/offset rounds (>= 0; 0 is plain Viterbi).
     gamma_corrected: position weight for the decoding after the offset is removed.
     **kwargs: as :class:`~gazeassist.labeling.labelers.ChainLabeler`; ``gamma`` is the
         weight of the first, uncorrected pass.
@@ -109,6 +110,8 @@ class OffsetViterbiLabeler(ViterbiLabeler):
     def __init__(self, *, bandwidth_s: float | None = None, n_iter: int = 3, gamma_corrected: float = DEFAULT_GAMMA_CORRECTED, **kwargs) -> None:
         super().__init__(**kwargs)
         self.bandwidth_s = None if bandwidth_s is None else _check_positive(bandwidth_s, "bandwidth_s")
+        if int(n_iter) != n_iter or n_iter < 0:
+            raise GazeassistError(f"n_iter must be a non-negative integer (label/offset rounds), got {n_iter!r}", column="n_iter")
         self.n_iter = int(n_iter)
         self.gamma_corrected = _check_gamma(gamma_corrected)
 
@@ -150,17 +153,13 @@ class OffsetViterbiLabeler(ViterbiLabeler):
         return features_from_rays(FixationRays(r.names, r.mid_s, g, r.keypoint_ray, r.link))
 
     def _decode(self, unary, pairwise, link, temperature, true_index, *, features=None, none=None):
-        index = viterbi(unary, pairwise, link)
-        current = features
-        for _ in range(max(self.n_iter, 0)):
+        u, p, lk = unary, pairwise, link
+        index = viterbi(u, p, lk)
+        for _ in range(self.n_iter):
             offset = self.estimate_offset(features, index, none)
-            current = self.corrected(features, offset)
-            u, p, lk, _none = chain_inputs(current, self.gamma_corrected, None)
+            u, p, lk, _ = chain_inputs(self.corrected(features, offset), self.gamma_corrected, None)
             u[none] = 0.0
-            index = viterbi(u, p, lk & link)
-        if current is features:
-            return index, forward_backward(unary, pairwise, link, temperature)
-        u, p, lk, _ = chain_inputs(current, self.gamma_corrected, None)
-        u[none] = 0.0
-        lk &= link
-        return viterbi(u, p, lk), forward_backward(u, p, lk, temperature)
+            lk &= link
+            index = viterbi(u, p, lk)
+        # Marginals of the last round's (corrected) costs, the ones the labels come from.
+        return index, forward_backward(u, p, lk, temperature)
