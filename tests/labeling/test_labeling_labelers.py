@@ -226,3 +226,21 @@ def test_an_unfitted_labeler_labels_recordings_with_other_keypoints(synth_clean)
     second = lab.predict(d.fixations, d.gaze, renamed, d.camera)
     np.testing.assert_array_equal(second, np.char.add("other_", first.astype(str)))
     assert lab.classes_ == tuple("other_" + n for n in d.names)
+
+
+@pytest.mark.parametrize("param", ["frame_tolerance_s", "max_gap_s"])
+@pytest.mark.parametrize("bad", [-0.1, float("nan")])
+def test_time_parameters_are_validated(param, bad):
+    with pytest.raises(GazeassistError, match=param):
+        make_labeler("viterbi", **{param: bad})
+
+
+def test_streaming_labeler_parameters_are_validated():
+    from gazeassist.base import CameraModel
+    from gazeassist.labeling import StreamingLabeler
+
+    cam = CameraModel.pinhole(640, 480, 500.0)
+    with pytest.raises(GazeassistError, match="lag"):
+        StreamingLabeler(cam, ["a"], lag=-1)
+    with pytest.raises(GazeassistError, match="max_gap_s"):
+        StreamingLabeler(cam, ["a"], max_gap_s=-1.0)

@@ -90,6 +90,16 @@ def _check_gamma(gamma: float) -> float:
     return g
 
 
+def _check_optional_seconds(value: float | None, name: str) -> float | None:
+    """None, or a finite non-negative number of seconds."""
+    if value is None:
+        return None
+    v = float(value)
+    if not (np.isfinite(v) and v >= 0):
+        raise GazeassistError(f"{name} must be a non-negative number of seconds or None, got {value!r}", column=name)
+    return v
+
+
 def _check_positive(value: float, name: str) -> float:
     v = float(value)
     if not (np.isfinite(v) and v > 0):
@@ -136,8 +146,8 @@ class ChainLabeler:
         self.temperature = DEFAULT_TEMPERATURE if temperature is None else _check_positive(temperature, "temperature")
         self.none_threshold = None if none_threshold is None else _check_positive(none_threshold, "none_threshold")
         self.keypoint_names = None if keypoint_names is None else tuple(str(n) for n in keypoint_names)
-        self.frame_tolerance_s = frame_tolerance_s
-        self.max_gap_s = max_gap_s
+        self.frame_tolerance_s = _check_optional_seconds(frame_tolerance_s, "frame_tolerance_s")
+        self.max_gap_s = _check_optional_seconds(max_gap_s, "max_gap_s")
         self.gamma_grid = tuple(_check_gamma(g) for g in gamma_grid)
         self.temperature_grid = tuple(_check_positive(t, "temperature") for t in temperature_grid)
         if int(n_folds) < 2:

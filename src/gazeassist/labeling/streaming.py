@@ -41,7 +41,7 @@ from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTr
 from gazeassist.labeling.decoding import costs, forward_step, initial_alpha, transfer_matrices, viterbi_step
 from gazeassist.labeling.features import position_distance, velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
-from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_positive
+from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,9 @@ class StreamingLabeler:
         self.temperature = DEFAULT_TEMPERATURE if temperature is None else _check_positive(temperature, "temperature")
         self.none_threshold = None if none_threshold is None else _check_positive(none_threshold, "none_threshold")
         self._none_limit = None if self.none_threshold is None else 1.0 - np.cos(np.deg2rad(self.none_threshold))
-        self.max_gap_s = max_gap_s
+        self.max_gap_s = _check_optional_seconds(max_gap_s, "max_gap_s")
+        if int(lag) != lag or lag < 0:
+            raise GazeassistError(f"lag must be a non-negative number of fixations, got {lag!r}", column="lag")
         self.lag = int(lag)
         self._index = {n: i for i, n in enumerate(self.keypoint_names)}
         self._zero = np.zeros((len(self.keypoint_names),) * 2)
