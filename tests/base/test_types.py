@@ -84,3 +84,8 @@ def test_sample_events_keep_a_numpy_string_array_and_convert_object_arrays_in_on
     assert kp.name.dtype.kind == "U" and kp.names == ["cup", "fork"]
     with pytest.raises(ValueError, match="one-dimensional"):
         SampleEvents(t[:2], np.array([["a", "b"]]))
+
+
+def test_robot_log_names_a_column_of_the_wrong_shape():
+    with pytest.raises(ValueError, match=r"robot: column 'ee_pos_m' has shape \(2, 2\), expected \(2, 3\)"):
+        RobotLog([0.0, 1.0], np.zeros((2, 6)), np.zeros((2, 2)), np.tile([0, 0, 0, 1.0], (2, 1)))

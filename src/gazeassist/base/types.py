@@ -55,6 +55,17 @@ def _check_lengths(n: int, arrays: Mapping[str, np.ndarray], what: str) -> None:
             raise ValueError(f"{what}: column '{name}' has {len(arr)} values, expected {n}")
 
 
+def _init_columns(obj, float_columns: tuple[str, ...], what: str, *, others: tuple[str, ...] = ()) -> None:
+    """Shared ``__post_init__`` of the containers: the named columns as 1-D float64, then
+    every column (the first one's length sets ``n``), ``others`` and ``extra`` checked to
+    have ``n`` rows."""
+    for name in float_columns:
+        object.__setattr__(obj, name, _as_float(getattr(obj, name), name))
+    n = len(getattr(obj, float_columns[0]))
+    _check_lengths(n, {c: getattr(obj, c) for c in float_columns[1:] + others}, what)
+    _check_lengths(n, {k: np.asarray(v) for k, v in getattr(obj, "extra", {}).items()}, what)
+
+
 @dataclass(frozen=True)
 class GazeSamples:
     """Gaze in world-camera pixels, one row per sample.
@@ -74,11 +85,7 @@ class GazeSamples:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("timestamp_s", "x_px", "y_px", "confidence"):
-            object.__setattr__(self, name, _as_float(getattr(self, name), name))
-        n = len(self.timestamp_s)
-        _check_lengths(n, {"x_px": self.x_px, "y_px": self.y_px, "confidence": self.confidence}, "gaze")
-        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "gaze")
+        _init_columns(self, ("timestamp_s", "x_px", "y_px", "confidence"), "gaze")
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
@@ -122,11 +129,7 @@ class Fixations:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("start_s", "end_s", "x_px", "y_px"):
-            object.__setattr__(self, name, _as_float(getattr(self, name), name))
-        n = len(self.start_s)
-        _check_lengths(n, {"end_s": self.end_s, "x_px": self.x_px, "y_px": self.y_px}, "fixations")
-        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "fixations")
+        _init_columns(self, ("start_s", "end_s", "x_px", "y_px"), "fixations")
 
     def __len__(self) -> int:
         return len(self.start_s)
@@ -162,12 +165,8 @@ class KeypointTracks:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for col in ("timestamp_s", "x_px", "y_px"):
-            object.__setattr__(self, col, _as_float(getattr(self, col), col))
         object.__setattr__(self, "name", _as_str(self.name, "name"))
-        n = len(self.timestamp_s)
-        _check_lengths(n, {"name": self.name, "x_px": self.x_px, "y_px": self.y_px}, "keypoints")
-        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "keypoints")
+        _init_columns(self, ("timestamp_s", "x_px", "y_px"), "keypoints", others=("name",))
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
@@ -202,9 +201,8 @@ class SampleEvents:
     event: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "timestamp_s", _as_float(self.timestamp_s, "timestamp_s"))
         object.__setattr__(self, "event", _as_str(self.event, "event"))
-        _check_lengths(len(self.timestamp_s), {"event": self.event}, "events")
+        _init_columns(self, ("timestamp_s",), "events", others=("event",))
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
@@ -230,17 +228,13 @@ class JoystickLog:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for col in ("timestamp_s", "axis_0", "axis_1"):
-            object.__setattr__(self, col, _as_float(getattr(self, col), col))
         mode = np.asarray(self.mode)
         if mode.dtype.kind == "f":
             # Casting would silently turn a mode of 1.5 into 1.
             if not np.all(np.isfinite(mode) & (mode == np.round(mode))):
                 raise ValueError("joystick mode must be whole numbers")
         object.__setattr__(self, "mode", mode.astype(np.int64))
-        n = len(self.timestamp_s)
-        _check_lengths(n, {"axis_0": self.axis_0, "axis_1": self.axis_1, "mode": self.mode}, "joystick")
-        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "joystick")
+        _init_columns(self, ("timestamp_s", "axis_0", "axis_1"), "joystick", others=("mode",))
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
@@ -270,12 +264,13 @@ class RobotLog:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "timestamp_s", _as_float(self.timestamp_s, "timestamp_s"))
+        _init_columns(self, ("timestamp_s",), "robot")
         n = len(self.timestamp_s)
         for col, width in (("q_rad", N_JOINTS), ("ee_pos_m", 3), ("ee_quat_xyzw", 4)):
-            arr = np.asarray(getattr(self, col), dtype=np.float64).reshape(n, width)
-            object.__setattr__(self, col, arr)
-        _check_lengths(n, {k: np.asarray(v) for k, v in self.extra.items()}, "robot")
+            arr = np.asarray(getattr(self, col), dtype=np.float64)
+            if arr.size != n * width:
+                raise ValueError(f"robot: column '{col}' has shape {arr.shape}, expected ({n}, {width})")
+            object.__setattr__(self, col, arr.reshape(n, width))
 
     def __len__(self) -> int:
         return len(self.timestamp_s)
