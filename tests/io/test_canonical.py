@@ -341,7 +341,9 @@ def test_property_fixation_and_keypoint_round_trip_is_exact(tmp_path, n, data):
     np.testing.assert_array_equal(back.start_s, fx.start_s)
     np.testing.assert_array_equal(back.end_s, fx.end_s)
     np.testing.assert_array_equal(back.x_px, fx.x_px)
-    names = np.array(data.draw(st.lists(st.text(st.characters(codec="utf-8", exclude_characters="\r\n"), min_size=1, max_size=8).filter(lambda s: s.strip() != ""), min_size=n, max_size=n, unique=True)))
+    # No NUL characters: a numpy string array drops trailing NULs, so "\x00" would already be
+    # the empty name (which the reader rightly rejects) before the round trip starts.
+    names = np.array(data.draw(st.lists(st.text(st.characters(codec="utf-8", exclude_characters="\r\n\x00"), min_size=1, max_size=8).filter(lambda s: s.strip() != ""), min_size=n, max_size=n, unique=True)))
     kp = KeypointTracks(np.zeros(n), names, x, x)
     back_kp = read_keypoints(write_keypoints(kp, tmp_path / "k.csv"))
     assert list(back_kp.name) == list(names)
