@@ -83,6 +83,15 @@ def _fold_radius(dist: tuple[float, ...], model: str) -> float:
     return float("inf") if bad.size == 0 else float(r[bad[0]])
 
 
+def _jacobian(u: np.ndarray, dist: np.ndarray, model: str, h: float = 1e-7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Central-difference Jacobian of the distortion at (n, 2) normalised points ``u``:
+    the columns d/dx and d/dy, (n, 2) each, and the determinant (n,); ``h`` is the step
+    in normalised units."""
+    fx = (_distort_normalized(u + [h, 0.0], dist, model) - _distort_normalized(u - [h, 0.0], dist, model)) / (2 * h)
+    fy = (_distort_normalized(u + [0.0, h], dist, model) - _distort_normalized(u - [0.0, h], dist, model)) / (2 * h)
+    return fx, fy, fx[:, 0] * fy[:, 1] - fy[:, 0] * fx[:, 1]
+
+
 def _newton_undistort(target: np.ndarray, start: np.ndarray, dist: np.ndarray, model: str) -> tuple[np.ndarray, np.ndarray]:
     """Solve distort(u) = target by damped Newton steps from ``start``; returns (u, ok).
 
@@ -91,14 +100,11 @@ def _newton_undistort(target: np.ndarray, start: np.ndarray, dist: np.ndarray, m
     such pixels are outside the region the calibration describes.
     """
     u = start.copy()
-    h = 1e-7
     for _ in range(_NEWTON_STEPS):
         f = _distort_normalized(u, dist, model) - target
         if np.all(np.abs(f) < _UNDISTORT_TOL * 1e-2):
             break
-        fx = (_distort_normalized(u + [h, 0.0], dist, model) - _distort_normalized(u - [h, 0.0], dist, model)) / (2 * h)
-        fy = (_distort_normalized(u + [0.0, h], dist, model) - _distort_normalized(u - [0.0, h], dist, model)) / (2 * h)
-        det = fx[:, 0] * fy[:, 1] - fy[:, 0] * fx[:, 1]
+        fx, fy, det = _jacobian(u, dist, model)
         safe = np.where(np.abs(det) > 1e-12, det, np.nan)
         step = np.column_stack([(fy[:, 1] * f[:, 0] - fy[:, 0] * f[:, 1]) / safe, (-fx[:, 1] * f[:, 0] + fx[:, 0] * f[:, 1]) / safe])
         # Damping keeps a step from jumping over the fold into the spurious outer branch.
@@ -107,9 +113,7 @@ def _newton_undistort(target: np.ndarray, start: np.ndarray, dist: np.ndarray, m
         step[too_big] *= (0.5 * norm[too_big] / np.linalg.norm(step[too_big], axis=1))[:, None]
         u = u - np.nan_to_num(step)
     f = _distort_normalized(u, dist, model) - target
-    fx = (_distort_normalized(u + [h, 0.0], dist, model) - _distort_normalized(u - [h, 0.0], dist, model)) / (2 * h)
-    fy = (_distort_normalized(u + [0.0, h], dist, model) - _distort_normalized(u - [0.0, h], dist, model)) / (2 * h)
-    det = fx[:, 0] * fy[:, 1] - fy[:, 0] * fx[:, 1]
+    _, _, det = _jacobian(u, dist, model)
     inside = np.linalg.norm(u, axis=1) < _fold_radius(tuple(dist.tolist()), model)
     ok = np.all(np.isfinite(u), axis=1) & (np.linalg.norm(f, axis=1) < _UNDISTORT_TOL) & (det > 0) & inside
     return u, ok

@@ -64,6 +64,23 @@ def encode_gaze(datum: dict, topic: str | None = None) -> list[bytes]:
     return [topic.encode("utf-8"), msgpack.packb(datum, use_bin_type=True)]
 
 
+def _unpack(frames: list[bytes]) -> tuple[str, dict]:
+    """``[topic, msgpack(map), *raw]`` -> (topic, map); :class:`MalformedMessage` otherwise."""
+    if len(frames) < 2:
+        raise MalformedMessage(f"expected [topic, payload] frames, got {len(frames)} frame(s)")
+    try:
+        topic = bytes(frames[0]).decode("utf-8")
+    except UnicodeDecodeError:
+        raise MalformedMessage("topic is not UTF-8") from None
+    try:
+        d = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MalformedMessage(f"payload is not msgpack ({type(exc).__name__}: {exc})") from None
+    if not isinstance(d, dict):
+        raise MalformedMessage(f"payload is a {type(d).__name__}, not a map")
+    return topic, d
+
+
 def decode_gaze(frames: list[bytes], resolution: tuple[int, int], recv_time_s: float, recv_perf_s: float) -> LiveSample:
     """Decode one multipart gaze message into pixels.
 
@@ -78,18 +95,7 @@ def decode_gaze(frames: list[bytes], resolution: tuple[int, int], recv_time_s: f
     MalformedMessage: wrong frame count, undecodable topic or payload, missing or
         non-finite ``timestamp``/``norm_pos``/``confidence``, confidence outside [0, 1].
     """
-    if len(frames) < 2:
-        raise MalformedMessage(f"expected [topic, payload] frames, got {len(frames)} frame(s)")
-    try:
-        topic = bytes(frames[0]).decode("utf-8")
-    except UnicodeDecodeError:
-        raise MalformedMessage("topic is not UTF-8") from None
-    try:
-        d = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
-    except Exception as exc:  # msgpack raises several unrelated types
-        raise MalformedMessage(f"payload is not msgpack ({type(exc).__name__}: {exc})") from None
-    if not isinstance(d, dict):
-        raise MalformedMessage(f"payload is a {type(d).__name__}, not a map")
+    topic, d = _unpack(frames)
     try:
         t = float(d["timestamp"])
         nx, ny = (float(v) for v in d["norm_pos"])
@@ -117,15 +123,7 @@ def decode_pupil(frames: list[bytes], recv_time_s: float) -> dict:
     """Decode one ``pupil.*`` message into a flat row (eye-camera data, not world gaze):
     ``recv_time_s, timestamp_s, topic, eye_id, method, confidence, norm_x, norm_y,
     diameter_px, diameter_3d_mm``. Raises :class:`MalformedMessage` like :func:`decode_gaze`."""
-    if len(frames) < 2:
-        raise MalformedMessage(f"expected [topic, payload] frames, got {len(frames)} frame(s)")
-    try:
-        topic = bytes(frames[0]).decode("utf-8")
-        d = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
-    except Exception as exc:  # msgpack raises several unrelated types
-        raise MalformedMessage(f"undecodable pupil message ({type(exc).__name__})") from None
-    if not isinstance(d, dict):
-        raise MalformedMessage(f"payload is a {type(d).__name__}, not a map")
+    topic, d = _unpack(frames)
     try:
         t = float(d["timestamp"])
         conf = float(d.get("confidence", math.nan))
