@@ -196,10 +196,12 @@ class CameraModel:
 
     @property
     def fx(self) -> float:
+        """Horizontal focal length, pixels."""
         return float(self.K[0, 0])
 
     @property
     def fy(self) -> float:
+        """Vertical focal length, pixels."""
         return float(self.K[1, 1])
 
     # ------------------------------------------------------------------ projections
@@ -310,7 +312,7 @@ class CameraModel:
         return out[0] if single else out
 
     def in_image(self, xy_px: np.ndarray) -> np.ndarray:
-        """(n,) bool: pixel positions inside the image bounds."""
+        """(n,) bool: pixel positions ((n, 2) or (2,), pixels) inside the image bounds."""
         xy = np.atleast_2d(np.asarray(xy_px, dtype=np.float64))
         return (xy[:, 0] >= 0) & (xy[:, 0] < self.width) & (xy[:, 1] >= 0) & (xy[:, 1] < self.height)
 

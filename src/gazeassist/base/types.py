@@ -136,10 +136,12 @@ class Fixations:
 
     @property
     def duration_s(self) -> np.ndarray:
+        """(m,) fixation durations, seconds."""
         return self.end_s - self.start_s
 
     @classmethod
     def empty(cls) -> "Fixations":
+        """No fixations (all columns of length 0)."""
         z = np.zeros(0)
         return cls(z, z, z, z)
 

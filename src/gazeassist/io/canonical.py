@@ -189,10 +189,12 @@ def read_gaze(path: str | Path) -> GazeSamples:
 
 
 def gaze_to_frame(gaze: GazeSamples) -> pd.DataFrame:
+    """Canonical gaze table: ``timestamp_s`` (s), ``x_px, y_px`` (pixels), ``confidence``, then extras."""
     return _frame({"timestamp_s": gaze.timestamp_s, "x_px": gaze.x_px, "y_px": gaze.y_px, "confidence": gaze.confidence}, gaze.extra)
 
 
 def write_gaze(gaze: GazeSamples, path: str | Path) -> Path:
+    """Write canonical gaze (CSV or Parquet by extension); returns the path."""
     return write_table(gaze_to_frame(gaze), path)
 
 
@@ -232,10 +234,12 @@ def read_keypoints(path: str | Path) -> KeypointTracks:
 
 
 def keypoints_to_frame(kp: KeypointTracks) -> pd.DataFrame:
+    """Canonical keypoints table (long): ``timestamp_s`` (s), ``name``, ``x_px, y_px`` (pixels), then extras."""
     return _frame({"timestamp_s": kp.timestamp_s, "name": kp.name, "x_px": kp.x_px, "y_px": kp.y_px}, kp.extra)
 
 
 def write_keypoints(kp: KeypointTracks, path: str | Path) -> Path:
+    """Write canonical keypoints (CSV or Parquet by extension); returns the path."""
     return write_table(keypoints_to_frame(kp), path)
 
 
@@ -269,10 +273,12 @@ def read_fixations(path: str | Path) -> Fixations:
 
 
 def fixations_to_frame(fix: Fixations) -> pd.DataFrame:
+    """Canonical fixations table: ``start_s, end_s`` (s), ``x_px, y_px`` (pixels), then extras."""
     return _frame({"start_s": fix.start_s, "end_s": fix.end_s, "x_px": fix.x_px, "y_px": fix.y_px}, fix.extra)
 
 
 def write_fixations(fix: Fixations, path: str | Path) -> Path:
+    """Write canonical fixations (CSV or Parquet by extension); returns the path."""
     return write_table(fixations_to_frame(fix), path)
 
 
@@ -292,6 +298,7 @@ def read_events(path: str | Path) -> SampleEvents:
 
 
 def write_events(events: SampleEvents, path: str | Path) -> Path:
+    """Write per-sample events (``timestamp_s`` in s, ``event``); returns the path."""
     return write_table(pd.DataFrame({"timestamp_s": events.timestamp_s, "event": events.event}), path)
 
 
@@ -328,6 +335,7 @@ def read_joystick(path: str | Path) -> JoystickLog:
 
 
 def write_joystick(log: JoystickLog, path: str | Path) -> Path:
+    """Write a canonical joystick log (``timestamp_s`` in s, axes in [-1, 1], ``mode``); returns the path."""
     return write_table(_frame({"timestamp_s": log.timestamp_s, "axis_0": log.axis_0, "axis_1": log.axis_1, "mode": log.mode}, log.extra), path)
 
 
@@ -350,6 +358,7 @@ def read_robot(path: str | Path) -> RobotLog:
 
 
 def write_robot(log: RobotLog, path: str | Path) -> Path:
+    """Write a canonical robot log (``timestamp_s`` s, ``q*_rad`` rad, ``ee_*_m`` m, ``ee_q*`` xyzw); returns the path."""
     data = {"timestamp_s": log.timestamp_s}
     for i in range(6):
         data[f"q{i}_rad"] = log.q_rad[:, i]
