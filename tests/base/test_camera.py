@@ -239,3 +239,20 @@ def test_to_dict_round_trip_and_in_image():
     np.testing.assert_array_equal(again.dist, cam.dist)
     inside = cam.in_image(np.array([[0, 0], [1599.5, 1199.5], [1600, 10], [-0.1, 5], [np.nan, 1]]))
     assert inside.tolist() == [True, True, False, False, False]
+
+
+@pytest.mark.parametrize(
+    "width",
+    [pytest.param(1280.7, id="fraction"), pytest.param(True, id="bool"), pytest.param(float("inf"), id="inf"), pytest.param("1280", id="text"), pytest.param(None, id="none")],
+)
+def test_image_size_must_be_a_whole_number_of_pixels(width):
+    K = np.array([[800.0, 0, 640], [0, 800.0, 360], [0, 0, 1]])
+    with pytest.raises(GazeassistError, match="malformed width: image size must be positive whole numbers of pixels") as exc:
+        CameraModel(width, 720, K)
+    assert exc.value.column == "width"
+    assert CameraModel(1280.0, np.int64(720), K).resolution == (1280, 720)  # whole floats and numpy ints are fine
+
+
+def test_screen_geometry_that_is_not_a_number_is_a_user_error():
+    with pytest.raises(GazeassistError, match="width_px must be a positive number, got 'wide'"):
+        CameraModel.from_screen("wide", 768, 0.38, 0.30, 0.67)

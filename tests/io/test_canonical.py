@@ -390,3 +390,16 @@ def test_property_readers_survive_arbitrary_bytes(tmp_path, content):
             read_gaze(path)
         except GazeassistError:
             pass
+
+
+def test_a_first_row_longer_than_the_header_is_an_error_not_a_shifted_table(tmp_path):
+    # pandas would take the extra field as an index and shift every column: the timestamps
+    # would vanish into the index and x would pose as the time. Here: an error naming the row.
+    p = tmp_path / "gaze.csv"
+    p.write_text("timestamp_s,x_px,y_px,confidence\n0.0,100,200,0.5,0.7\n0.1,101,201,0.5\n")
+    with pytest.raises(GazeassistError, match="more fields than the 4 columns of the header") as exc:
+        read_gaze(p)
+    assert exc.value.row == 1
+    p.write_text("timestamp_s,x_px,y_px,confidence\n0.0,100,200,0.5\n0.1,101,201,0.5,0.7\n")  # a later row: pandas' own error
+    with pytest.raises(GazeassistError, match="line 3"):
+        read_gaze(p)

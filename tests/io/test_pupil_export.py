@@ -241,3 +241,13 @@ def test_byte_order_mark_crlf_and_infinite_norm_pos(tmp_path):
     g = rec.gaze
     assert len(g) == 20 and g.timestamp_s[0] == pytest.approx(100.0)
     assert np.isnan(g.x_px[1]) and np.isnan(g.y_px[1]) and np.isfinite(g.x_px[0])
+
+
+def test_vendor_row_longer_than_the_header_is_named(tmp_path):
+    folder = write_export(tmp_path / "exp")
+    rows = (folder / "gaze_positions.csv").read_text().splitlines()
+    rows[1] += ",999"
+    (folder / "gaze_positions.csv").write_text("\n".join(rows) + "\n")
+    with pytest.raises(GazeassistError, match="more fields than the 21 columns of the header") as exc:
+        read_pupil_export(folder, camera=PUPIL_CORE_DEFAULT_CAMERA)
+    assert exc.value.row == 1 and "gaze_positions.csv" in str(exc.value)

@@ -145,8 +145,12 @@ class CameraModel:
             raise GazeassistError(f"camera matrix K must be a finite 3x3 matrix, got {K.tolist()}", column="K")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise GazeassistError(f"focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}", column="K")
-        if int(self.width) <= 0 or int(self.height) <= 0:
-            raise GazeassistError(f"image size must be positive, got {self.width}x{self.height}", column="width")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            # A size of 1280.7 or True would otherwise become 1280 or 1 without a word.
+            whole = isinstance(v, (int, np.integer)) or (isinstance(v, (float, np.floating)) and np.isfinite(v) and v == int(v))
+            if isinstance(v, (bool, np.bool_)) or not whole or int(v) <= 0:
+                raise GazeassistError(f"malformed {name}: image size must be positive whole numbers of pixels, got {v!r}", column=name)
         if self.model not in ("radial", "fisheye"):
             raise GazeassistError(f"camera model must be 'radial' or 'fisheye', got '{self.model}'", column="model")
         allowed = RADIAL_COEFFS if self.model == "radial" else FISHEYE_COEFFS
@@ -181,8 +185,12 @@ class CameraModel:
         on 0.38x0.30 m at 0.67 m) runs through the same ray-based code as head-mounted data.
         """
         for name, v in (("width_px", width_px), ("height_px", height_px), ("width_m", width_m), ("height_m", height_m), ("distance_m", distance_m)):
-            if not (np.isfinite(v) and v > 0):
-                raise GazeassistError(f"screen geometry: {name} must be positive, got {v}", column=name)
+            try:
+                ok = bool(np.isfinite(float(v)) and float(v) > 0)
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise GazeassistError(f"screen geometry: {name} must be a positive number, got {v!r}", column=name)
         fx = distance_m / (width_m / width_px)
         fy = distance_m / (height_m / height_px)
         K = np.array([[fx, 0, width_px / 2.0], [0, fy, height_px / 2.0], [0, 0, 1.0]])

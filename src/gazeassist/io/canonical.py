@@ -69,7 +69,7 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
             sep = "\t" if path.suffix.lower() == ".tsv" else ","
             header = pd.read_csv(path, sep=sep, nrows=0).columns
             text_cols = {c for c in header if str(c).strip() in set(text)}
-            df = pd.read_csv(
+            df = read_csv_strict(
                 path,
                 sep=sep,
                 dtype={c: str for c in text_cols},
@@ -80,11 +80,45 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
             df = pd.read_parquet(path)
     except pd.errors.EmptyDataError:
         raise GazeassistError("file is empty (no header, no rows)", file=path) from None
+    except GazeassistError:
+        raise
     except Exception as exc:  # pandas/pyarrow raise many types for unreadable content
         raise GazeassistError(f"cannot read as {fmt}: {type(exc).__name__}: {exc}", file=path) from None
     df.columns = [str(c).strip() for c in df.columns]
     require_columns(df, required, path)
     return df
+
+
+def read_csv_strict(path: Path, *, sep: str = ",", **kwargs) -> pd.DataFrame:
+    """``pd.read_csv`` that refuses rows with more fields than the header.
+
+    Left to itself, pandas takes such a first data row as a sign that the first column is
+    an index and shifts every column of the file one place to the right, silently: the
+    timestamps become the index and the x pixels pose as timestamps. Here the first such
+    row is a :class:`GazeassistError` naming it (later long rows are already pandas errors).
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", pd.errors.ParserWarning)
+        df = pd.read_csv(path, sep=sep, index_col=False, **kwargs)
+    if any(issubclass(w.category, pd.errors.ParserWarning) and "Length of header" in str(w.message) for w in caught):
+        n_header, row = _first_long_row(path, sep)
+        raise GazeassistError(f"more fields than the {n_header} columns of the header", file=path, row=row)
+    for w in caught:  # anything else pandas had to say is passed on
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return df
+
+
+def _first_long_row(path: Path, sep: str) -> tuple[int, int | None]:
+    """(header field count, 1-based data row of the first row with more fields)."""
+    import csv
+
+    with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
+        reader = csv.reader(fh, delimiter=sep)
+        header = next(reader, [])
+        for i, fields in enumerate(reader, start=1):
+            if len(fields) > len(header):
+                return len(header), i
+    return len(header), None
 
 
 def require_columns(df: pd.DataFrame, required: Iterable[str], path: Path) -> None:

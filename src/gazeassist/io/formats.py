@@ -29,6 +29,7 @@ from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples, JoystickLog, KeypointTracks, RobotLog
 # require_columns is re-exported: the vendor readers import their helpers from here.
 from gazeassist.io.canonical import (
+    read_csv_strict,
     read_gaze,
     require_columns,
     write_fixations,
@@ -89,7 +90,7 @@ def read_vendor_csv(path: Path, *, dtype: dict[str, type] | None = None) -> pd.D
     if not path.is_file():
         raise GazeassistError("file not found", file=path)
     try:
-        df = pd.read_csv(path, dtype=dtype)
+        df = read_csv_strict(path, dtype=dtype)
     except pd.errors.EmptyDataError:
         raise GazeassistError("file is empty (no header, no rows)", file=path) from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
