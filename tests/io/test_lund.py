@@ -224,3 +224,14 @@ def test_real_lund_data(lund_dir):
     total_lost = sum(int(r.gaze.lost.sum()) for r in recs)
     assert total_lost > 0
     assert str(total_lost) in messages  # the count is in the warning
+
+
+@pytest.mark.parametrize(
+    "override, column",
+    [pytest.param({"sampFreq": "fast"}, "sampFreq", id="text-rate"), pytest.param({"pos": "no samples"}, "pos", id="text-pos")],
+)
+def test_read_file_text_where_numbers_belong_names_the_field(tmp_path, override, column):
+    path = write_mat(tmp_path / "AB12_img_x_labelled_MN.mat", walk(4), np.ones(4), **override)
+    with pytest.raises(GazeassistError, match="must be numeric") as exc:
+        read_lund_file(path)
+    assert exc.value.column == column

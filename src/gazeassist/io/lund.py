@@ -146,8 +146,16 @@ def _field(et, name: str, path: Path):
         raise GazeassistError(f"ETdata has no field '{name}'; fields: {list(getattr(et, '_fieldnames', []))}", file=path, column=name) from None
 
 
+def _floats(value, name: str, path: Path) -> np.ndarray:
+    """An ETdata field as a float array; text or a struct is a user error naming the field."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise GazeassistError(f"ETdata.{name} must be numeric, got {type(value).__name__} {str(value)[:40]!r}", file=path, column=name) from None
+
+
 def _positive(value, name: str, path: Path, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64).ravel()
+    arr = _floats(value, name, path).ravel()
     if arr.size != size or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise GazeassistError(f"ETdata.{name} must be {size} positive number(s), got {arr.tolist()}", file=path, column=name)
     return arr
@@ -219,7 +227,7 @@ def read_lund_file(path: str | Path) -> LundFile:
     view_m = float(_positive(_field(et, "viewDist", path), "viewDist", path, 1)[0])
     screen_m = _positive(_field(et, "screenDim", path), "screenDim", path, 2)
     screen_px = _positive(_field(et, "screenRes", path), "screenRes", path, 2)
-    pos = np.asarray(_field(et, "pos", path), dtype=np.float64)
+    pos = _floats(_field(et, "pos", path), "pos", path)
     if pos.ndim != 2 or pos.shape[1] < 6 or pos.shape[0] == 0:
         raise GazeassistError(f"ETdata.pos must be an (n, 6) array with n > 0, got shape {pos.shape}", file=path, column="pos")
     camera = CameraModel.from_screen(int(screen_px[0]), int(screen_px[1]), float(screen_m[0]), float(screen_m[1]), view_m)
