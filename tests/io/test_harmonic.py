@@ -165,3 +165,13 @@ def test_yaml_that_is_not_utf8_names_the_file_and_a_bom_is_fine(tmp_path):
     assert "run_info.yaml" in str(exc.value)
     p.write_bytes("\ufeffstart_time: 12\n".encode("utf-8"))
     assert load_yaml(p) == {"start_time": 12}
+
+
+def test_morsel_pose_without_a_valid_rotation_names_the_morsel(tmp_path):
+    from gazeassist.io.harmonic import read_morsels
+
+    p = tmp_path / "morsel.yaml"
+    p.write_text("morsel0:\n- [0, 0, 0, 0.1]\n- [0, 0, 0, -0.3]\n- [0, 0, 0, 0.05]\n- [0, 0, 0, 1]\n")
+    with pytest.raises(GazeassistError, match="pose of 'morsel0' has no valid rotation") as exc:
+        read_morsels(p)
+    assert exc.value.column == "morsel0" and "morsel.yaml" in str(exc.value)

@@ -81,3 +81,30 @@ def test_a_non_numeric_send_time_is_ignored_not_a_crash():
     assert s.timestamp_s == 5.0 and "pub_perf_s" not in s.extra
     s = decode_gaze([b"gaze.3d.01.", msgpack.packb(dict(d, gazeassist_pub_perf_s=2.5))], (1280, 720), 0.0, 0.0)
     assert s.extra["pub_perf_s"] == 2.5
+
+
+def test_a_reply_that_is_not_text_is_tracker_unavailable_not_a_crash():
+    import threading
+
+    import zmq
+
+    port = free_port()
+    ctx = zmq.Context.instance()
+    rep = ctx.socket(zmq.REP)
+    rep.bind(f"tcp://127.0.0.1:{port}")
+
+    def serve():  # something that is not Pupil Capture listens on the port
+        if rep.poll(2000):
+            rep.recv()
+            rep.send(b"\xff\xfe not utf-8")
+
+    th = threading.Thread(target=serve)
+    th.start()
+    remote = PupilRemote("127.0.0.1", port, timeout_s=2.0)
+    try:
+        with pytest.raises(TrackerUnavailable, match="not text"):
+            remote.sub_port()
+    finally:
+        th.join()
+        remote.close()
+        rep.close(linger=0)

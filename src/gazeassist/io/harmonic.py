@@ -257,7 +257,10 @@ def read_morsels(path: str | Path) -> pd.DataFrame:
             T = np.asarray(pose, dtype=float).reshape(4, 4)
         except (TypeError, ValueError):
             raise GazeassistError(f"pose of '{name}' is not a 4x4 matrix", file=path, column=str(name)) from None
-        qx, qy, qz, qw = Rotation.from_matrix(T[:3, :3]).as_quat()
+        try:
+            qx, qy, qz, qw = Rotation.from_matrix(T[:3, :3]).as_quat()
+        except (ValueError, np.linalg.LinAlgError) as exc:  # NaN or degenerate rotation block
+            raise GazeassistError(f"pose of '{name}' has no valid rotation ({exc})", file=path, column=str(name)) from None
         rows.append({"name": str(name), "x_m": T[0, 3], "y_m": T[1, 3], "z_m": T[2, 3], "qx": qx, "qy": qy, "qz": qz, "qw": qw})
     return pd.DataFrame(rows, columns=["name", "x_m", "y_m", "z_m", "qx", "qy", "qz", "qw"])
 

@@ -74,6 +74,9 @@ class PupilRemote:
         except zmq.ZMQError as exc:
             self._drop()
             raise TrackerUnavailable(f"Pupil Remote at {self.host}:{self.port}: {exc}") from None
+        except UnicodeDecodeError:
+            # Something else answers on that port: treat it as no tracker, so the session retries.
+            raise TrackerUnavailable(f"Pupil Remote at {self.host}:{self.port} answered {message!r} with bytes that are not text") from None
 
     def _drop(self) -> None:
         if self._req is not None:
