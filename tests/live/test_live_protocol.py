@@ -108,3 +108,29 @@ def test_a_reply_that_is_not_text_is_tracker_unavailable_not_a_crash():
         th.join()
         remote.close()
         rep.close(linger=0)
+
+
+def test_a_port_reply_out_of_range_is_tracker_unavailable():
+    import threading
+
+    import zmq
+
+    port = free_port()
+    rep = zmq.Context.instance().socket(zmq.REP)
+    rep.bind(f"tcp://127.0.0.1:{port}")
+
+    def serve():
+        if rep.poll(2000):
+            rep.recv()
+            rep.send_string("70000")
+
+    th = threading.Thread(target=serve)
+    th.start()
+    remote = PupilRemote("127.0.0.1", port, timeout_s=2.0)
+    try:
+        with pytest.raises(TrackerUnavailable, match="not a port"):
+            remote.sub_port()
+    finally:
+        th.join()
+        remote.close()
+        rep.close(linger=0)

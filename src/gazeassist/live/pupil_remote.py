@@ -94,9 +94,12 @@ class PupilRemote:
     def _port_reply(self, what: str) -> int:
         reply = self.request(what)
         try:
-            return int(reply)
+            port = int(reply)
         except ValueError:
             raise TrackerUnavailable(f"Pupil Remote answered {what} with {reply!r}, not a port") from None
+        if not 0 < port < 65536:  # ZMQ would refuse to connect, with an error the session does not expect
+            raise TrackerUnavailable(f"Pupil Remote answered {what} with {reply!r}, not a port (1-65535)")
+        return port
 
     def pupil_time(self) -> float:
         """Current Pupil time, seconds (request ``t``)."""
