@@ -159,21 +159,12 @@ def _fixations(fb, n_rows: int) -> Fixations:
 
 
 def sample_events(timestamp_s: np.ndarray, codes: np.ndarray) -> SampleEvents:
-    """SampleEvents from label codes.
+    """SampleEvents from label codes into the fixed vocabulary ``EVENT_NAMES``.
 
-    The names come from the fixed vocabulary ``EVENT_NAMES``, so the element-wise
-    conversion ``SampleEvents.__post_init__`` does for arbitrary input is skipped (on
-    4.3 M rows it took longer than the whole detection). The array holds the three
-    interned ``str`` objects (dtype object, 8 bytes a row instead of 32 for ``<U8``);
-    comparisons such as ``events.event == "fixation"`` work the same.
+    ``EVENT_NAMES`` is a numpy string array, which the SampleEvents constructor keeps as
+    it is (no element-wise conversion), so this costs one gather (~45 ms on 4.3 M rows).
     """
-    ev = object.__new__(SampleEvents)
-    object.__setattr__(ev, "timestamp_s", np.asarray(timestamp_s, dtype=np.float64))
-    object.__setattr__(ev, "event", _EVENT_OBJECTS[codes])
-    return ev
-
-
-_EVENT_OBJECTS = EVENT_NAMES.astype(object)
+    return SampleEvents(timestamp_s, EVENT_NAMES[codes])
 
 
 class Detector:
