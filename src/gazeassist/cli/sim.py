@@ -45,7 +45,7 @@ def demo(
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
     condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
-    labeler: str = typer.Option("viterbi", "--labeler", help="Gaze labeler (gazeassist.labeling method)."),
+    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler (gazeassist.labeling method: offset, viterbi, sequential, position)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.

@@ -47,7 +47,7 @@ def available_stages() -> dict[str, str | None]:
     return out
 
 
-def analyse_trial(result, *, detector: str = "ibmm", labeler: str = "viterbi") -> Analysis:
+def analyse_trial(result, *, detector: str = "ibmm", labeler: str = "offset") -> Analysis:
     """Detect fixations in a trial's measured gaze and label them against its keypoints.
 
     Parameters

@@ -37,7 +37,11 @@ class StudyConfig:
     scenario: shipped scenario name or TOML path.
     seed: master seed; users, sessions and trial seeds derive from it.
     analyse: run event detection and labeling on every trial.
-    detector, labeler: method names for the analysis.
+    detector, labeler: method names for the analysis. The labeler defaults to ``offset``
+        (Viterbi with a jointly estimated gaze offset): on simulated trials it labels
+        ~90 % of fixations right where plain Viterbi at its benchmark-chosen gamma 0.01
+        gets ~79-84 % (the simulated keypoints on the arm move together, so the velocity
+        feature cannot tell them apart and the small gamma all but drops position).
     """
 
     n_users: int = 3
@@ -47,7 +51,7 @@ class StudyConfig:
     seed: int = 0
     analyse: bool = True
     detector: str = "ibmm"
-    labeler: str = "viterbi"
+    labeler: str = "offset"
 
     def __post_init__(self) -> None:
         if self.n_users < 1:
