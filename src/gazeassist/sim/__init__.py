@@ -1,4 +1,4 @@
-"""sim layer (see DESIGN.md)."""
+"""The simulated eating task (DESIGN.md ``sim/``): MuJoCo Mico world, modal joystick users, gaze and eye tracker, trials."""
 
 from gazeassist.sim.scenario import Scenario, list_scenarios, load_scenario
 from gazeassist.sim.world import GOAL_TOLERANCE_M, GOAL_TOLERANCE_RAD, EatingWorld, StepInfo

@@ -1,1 +1,0 @@
-"""intent layer (see DESIGN.md)."""
