@@ -220,9 +220,13 @@ def test_malformed_pupil_and_fixation_fields_become_nan_or_are_counted(tmp_path)
     assert rec.fixations.extra["fixation_id"][0] == 0  # an unusable id falls back to the item index
 
 
-def test_unreadable_world_timestamps_npy_names_the_file(tmp_path):
+@pytest.mark.parametrize("content", [pytest.param(b"\x93NUMPY garbage", id="garbage"), pytest.param(b"", id="empty")])
+def test_unreadable_world_timestamps_npy_is_a_warning_naming_the_file_and_gaze_is_still_read(tmp_path, content):
     rec_dir = write_recording(tmp_path / "rec")
-    (rec_dir / "world_timestamps.npy").write_bytes(b"\x93NUMPY garbage")
-    with pytest.raises(GazeassistError, match="cannot read timestamps") as exc:
-        read_pupil_recording(rec_dir)
-    assert "world_timestamps.npy" in str(exc.value)
+    (rec_dir / "world_timestamps.npy").write_bytes(content)
+    with pytest.warns(DataWarning, match="cannot read timestamps") as record:
+        rec = read_pupil_recording(rec_dir)
+    msgs = [str(w.message) for w in record if issubclass(w.category, DataWarning)]
+    assert len(msgs) == 1 and str(rec_dir / "world_timestamps.npy") in msgs[0] and "left out" in msgs[0]
+    assert rec.world_timestamps_s is None
+    assert len(rec.gaze) == 30 and len(rec.pupil) == 8  # everything else is as in an intact recording

@@ -371,6 +371,8 @@ def read_pupil_recording(
     -------
     A :class:`Recording` (gaze, camera, pupil table, world timestamps, and Player's offline
     fixations and blinks when present; meta from ``info.player.json``). Times are Pupil time, seconds.
+    An unreadable ``world_timestamps.npy`` is a :class:`DataWarning` naming it, and
+    ``world_timestamps_s`` is ``None``; the gaze is read all the same.
     """
     folder = Path(folder)
     info = read_info(folder)
@@ -399,8 +401,14 @@ def read_pupil_recording(
     if blink_path.is_file():
         blinks = blinks_from_data(read_pldata(blink_path)[1], blink_path)
     world_ts = None
-    if (folder / "world_timestamps.npy").is_file():
-        world_ts = load_timestamps_npy(folder / "world_timestamps.npy")
+    world_path = folder / "world_timestamps.npy"
+    if world_path.is_file():
+        # World frame times only place video frames; the gaze is complete without them, so a
+        # damaged file costs the frame times (warned, naming the file), not the recording.
+        try:
+            world_ts = load_timestamps_npy(world_path)
+        except GazeassistError as exc:
+            warnings.warn(f"{exc}; world timestamps are left out (gaze is read)", DataWarning, stacklevel=2)
     meta = {
         "clock": "pupil time (s)",
         "gaze_file": str(gaze_path),
