@@ -50,3 +50,72 @@ def test_header_is_written_at_once_and_odd_topics_stay_one_cell(tmp_path):
     assert len(df) == 1 and df["topic"][0] == "gaze.  3d;0."
     lines = (tmp_path / "pupil.csv").read_text().splitlines()
     assert len(lines) == 2 and lines[1].split(",")[4] == "2d c++; fast"
+
+
+def _line_bytes(i: int) -> int:
+    """Bytes of sample line ``i`` as LiveLog writes it."""
+    s = _sample(i)
+    return len(f"{s.recv_time_s!r},{s.timestamp_s!r},{s.topic},{s.x_px!r},{s.y_px!r},{s.confidence!r},{s.norm_x!r},{s.norm_y!r},ok\n")
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux) to make writes fail")
+def test_backlog_is_bounded_and_drops_are_counted_and_reported_once_writes_work(tmp_path):
+    import json
+
+    from gazeassist.live.log import SAMPLE_COLUMNS
+
+    header = len(",".join(SAMPLE_COLUMNS)) + 1
+    cap = header + sum(_line_bytes(i) for i in range(2, 6))  # room for the header and four lines
+    log = LiveLog(tmp_path, max_pending_bytes=cap)
+    for i in range(2):
+        log.sample(_sample(i), "ok")
+    os.remove(log.samples_path)
+    os.symlink("/dev/full", log.samples_path)  # the disk is full (ENOSPC on every write)
+    log._samples._close_fd()
+    for i in range(2, 12):
+        log.sample(_sample(i), "ok")
+    # Header + lines 2-5 fill the backlog exactly; lines 6-11 do not fit and are dropped.
+    assert log.n_pending == 5 and log.n_dropped == 6
+    assert log._samples.pending_bytes == cap
+    assert not any(json.loads(x)["event"] == "log_lines_dropped" for x in log.events_path.read_text().splitlines())  # not yet
+    os.remove(log.samples_path)
+    log.samples_path.write_text("")  # space is back
+    log.sample(_sample(12), "ok")
+    log.sample(_sample(13), "ok")
+    log.close()
+    assert log.n_pending == 0 and log.n_dropped == 6
+    df = read_samples_log(log.samples_path)
+    # Everything up to the gap and everything after it, in order; the dropped lines are missing.
+    assert df["timestamp_s"].tolist() == [100.0 + i / 200 for i in (2, 3, 4, 5, 12, 13)]
+    events = [json.loads(x) for x in log.events_path.read_text().splitlines()]
+    drops = [e for e in events if e["event"] == "log_lines_dropped"]
+    assert len(drops) == 1  # one line for the whole gap, written when the file took writes again
+    d = drops[0]
+    assert d["file"] == "samples.csv" and d["n_lines"] == 6 and d["n_bytes"] == sum(_line_bytes(i) for i in range(6, 12))
+    assert d["max_pending_bytes"] == cap and d["first_time_s"] <= d["last_time_s"] and "No space" in d["last_error"]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (Linux) to make writes fail")
+def test_drops_of_the_events_file_itself_are_reported_into_it(tmp_path):
+    import json
+
+    log = LiveLog(tmp_path, max_pending_bytes=200)
+    os.remove(log.events_path)
+    os.symlink("/dev/full", log.events_path)
+    log._events._close_fd()
+    for i in range(20):
+        log.event("stale", n=i)
+    n = log.n_dropped
+    assert n > 0 and log.n_pending + n == 20
+    os.remove(log.events_path)
+    log.events_path.write_text("")
+    log.close()  # the last flush of the backlog happens on close and reports the drops
+    events = [json.loads(x) for x in log.events_path.read_text().splitlines()]
+    kept = [e["n"] for e in events if e["event"] == "stale"]
+    assert kept == list(range(20 - n))  # the first lines, in order; the rest dropped
+    assert [e["n_lines"] for e in events if e["event"] == "log_lines_dropped"] == [n]
+
+
+def test_max_pending_bytes_must_be_positive(tmp_path):
+    with pytest.raises(ValueError, match="max_pending_bytes"):
+        LiveLog(tmp_path, max_pending_bytes=0)

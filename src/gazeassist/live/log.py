@@ -18,6 +18,12 @@ Each line is written through to the operating system as it is produced (one ``os
 per line on an ``O_APPEND`` file), so a killed process loses nothing already received; a power cut may lose what the
 OS had not yet written, up to its own flush interval. ``fsync_interval_s`` adds an
 explicit ``os.fsync`` at most that often for machines where that matters.
+
+A failed write (disk full, a drive pulled) keeps the line in memory and retries it with the
+next one. That backlog is bounded per file (``max_pending_bytes``, default
+:data:`DEFAULT_MAX_PENDING_BYTES`, 4 MiB: about 3 minutes of 200 Hz gaze in ``samples.csv``);
+lines beyond it are dropped, counted (``log_dropped`` in the session status) and, once the
+file takes writes again, reported by one ``log_lines_dropped`` line in ``events.jsonl``.
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ from gazeassist.live.protocol import LiveSample
 
 PUPIL_COLUMNS = ("recv_time_s", "timestamp_s", "topic", "eye_id", "method", "confidence", "norm_x", "norm_y", "diameter_px", "diameter_3d_mm")
 SAMPLE_COLUMNS = ("recv_time_s", "timestamp_s", "topic", "x_px", "y_px", "confidence", "norm_x", "norm_y", "status")
+#: Default bound of the in-memory backlog of one log file while its writes fail, bytes.
+DEFAULT_MAX_PENDING_BYTES = 4 * 1024 * 1024
 
 
 def _num(v: float) -> str:
@@ -46,16 +54,30 @@ class _AppendFile:
     ``O_APPEND`` (no user-space buffer, so a killed process loses nothing already
     written). When a write fails (disk full, a removed or remounted drive), the line is
     kept in memory with everything after it, the failure is counted, and the next write
-    reopens the file and writes the backlog first, in order: nothing handed to the log is
-    lost while the process lives. The backlog is unbounded (at 200 Hz about 20 kB/s).
+    reopens the file and writes the backlog first, in order.
+
+    The backlog holds at most ``max_pending_bytes``, since at 200 Hz ``samples.csv`` grows
+    by about 20 kB/s and memory would otherwise grow without end on a full disk (exempt:
+    the header, and a single line longer than the bound when the backlog is empty). A line that
+    does not fit is dropped, not an older one: what reaches the file is then everything up
+    to the gap, in order, and everything after it. Drops are counted in :attr:`n_dropped`;
+    when the backlog has been written out again, ``on_recovered(self, n_lines, n_bytes,
+    first_time_s, last_time_s)`` is called once for the drops not yet reported (times are
+    wall clock, seconds, of the first and last dropped line).
     """
 
-    def __init__(self, path: Path, header: str | None = None) -> None:
+    def __init__(self, path: Path, header: str | None = None, *, max_pending_bytes: int = DEFAULT_MAX_PENDING_BYTES, on_recovered=None) -> None:
         self.path = path
         self.header = header
+        self.max_pending_bytes = int(max_pending_bytes)
+        self.on_recovered = on_recovered
         self.pending: deque[bytes] = deque()
+        self.pending_bytes = 0
         self.n_errors = 0
         self.last_error = ""
+        self.n_dropped = 0  # lines dropped because the backlog was full (all time)
+        self.n_dropped_bytes = 0
+        self._unreported: list = [0, 0, math.nan, math.nan]  # lines, bytes, first and last time_s
         self.fd: int | None = None
         self._open()
         self._flush()  # the header goes out at once, so even an idle log reads as a table
@@ -65,13 +87,35 @@ class _AppendFile:
         self.fd = os.open(self.path, flags, 0o644)
         header = None if self.header is None else self.header.encode("utf-8")
         # A new (or replaced) empty file needs its header first, but only once in the backlog.
+        # The header is exempt from the bound: it is small and the file is no table without it.
         if header is not None and os.fstat(self.fd).st_size == 0 and not (self.pending and self.pending[0] == header):
             self.pending.appendleft(header)
+            self.pending_bytes += len(header)
 
     def write(self, line: str) -> bool:
-        """Append ``line`` (with its newline); False when it is held back by a write failure."""
-        self.pending.append(line.encode("utf-8"))
+        """Append ``line`` (with its newline); False when it is held back by a write failure
+        or dropped because the backlog is full."""
+        data = line.encode("utf-8")
+        if self.pending and self.pending_bytes + len(data) > self.max_pending_bytes:
+            # Writes are failing (a backlog exists) and it is full: drop this line, counted.
+            # One more attempt first, so a disk that came back takes the line instead.
+            if not self._flush():
+                self._drop(data)
+                return False
+        self.pending.append(data)
+        self.pending_bytes += len(data)
         return self._flush()
+
+    def _drop(self, data: bytes) -> None:
+        now = time.time()
+        self.n_dropped += 1
+        self.n_dropped_bytes += len(data)
+        u = self._unreported
+        if u[0] == 0:
+            u[2] = now
+        u[0] += 1
+        u[1] += len(data)
+        u[3] = now
 
     def _flush(self) -> bool:
         try:
@@ -84,11 +128,18 @@ class _AppendFile:
                     self.pending[0] = data[n:]
                 else:
                     self.pending.popleft()
+                self.pending_bytes -= n
         except OSError as exc:
             self.n_errors += 1
             self.last_error = f"{type(exc).__name__}: {exc}"
             self._close_fd()  # reopened on the next write, in case the file or drive came back
             return False
+        if self._unreported[0]:
+            # Reset before the callback: it writes to events.jsonl, which may be this file.
+            n_lines, n_bytes, t_first, t_last = self._unreported
+            self._unreported = [0, 0, math.nan, math.nan]
+            if self.on_recovered is not None:
+                self.on_recovered(self, n_lines, n_bytes, t_first, t_last)
         return True
 
     def fsync(self) -> None:
@@ -108,8 +159,8 @@ class _AppendFile:
             self.fd = None
 
     def close(self) -> None:
-        if self.pending:
-            self._flush()  # a last try for the backlog
+        if self.pending or self._unreported[0]:
+            self._flush()  # a last try for the backlog (and the report of its drops)
         self._close_fd()
 
 
@@ -120,21 +171,31 @@ class LiveLog:
     ----------
     folder: where ``samples.csv``, ``outputs.jsonl`` and ``events.jsonl`` go.
     fsync_interval_s: also ``fsync`` the files at most this often, seconds (``None``: never).
+    max_pending_bytes: bound of each file's in-memory backlog while its writes fail, bytes
+        (so at most about five times this in all).
 
     A failed write never raises into the live loop: the line is held and retried (see
-    :class:`_AppendFile`); :attr:`n_write_errors` counts failures and :attr:`n_pending`
-    the lines still waiting.
+    :class:`_AppendFile`); :attr:`n_write_errors` counts failures, :attr:`n_pending`
+    the lines still waiting and :attr:`n_dropped` those that did not fit the backlog.
+    Drops are reported in ``events.jsonl`` once the file takes writes again: one
+    ``log_lines_dropped`` event with ``file``, ``n_lines``, ``n_bytes``,
+    ``max_pending_bytes`` and ``first_time_s`` / ``last_time_s`` (wall clock of the first
+    and last dropped line, to locate the gap against ``recv_time_s``).
     """
 
-    def __init__(self, folder: str | Path, *, fsync_interval_s: float | None = None) -> None:
+    def __init__(self, folder: str | Path, *, fsync_interval_s: float | None = None, max_pending_bytes: int = DEFAULT_MAX_PENDING_BYTES) -> None:
+        if not max_pending_bytes > 0:
+            raise ValueError(f"max_pending_bytes must be positive, got {max_pending_bytes!r}")
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
+        self.max_pending_bytes = int(max_pending_bytes)
         self.samples_path = self.folder / "samples.csv"
         self.outputs_path = self.folder / "outputs.jsonl"
         self.events_path = self.folder / "events.jsonl"
-        self._samples = _AppendFile(self.samples_path, ",".join(SAMPLE_COLUMNS) + "\n")
-        self._outputs = _AppendFile(self.outputs_path)
-        self._events = _AppendFile(self.events_path)
+        # events.jsonl first: the others report their drops into it.
+        self._events = self._file(self.events_path)
+        self._samples = self._file(self.samples_path, ",".join(SAMPLE_COLUMNS) + "\n")
+        self._outputs = self._file(self.outputs_path)
         self._joystick: _AppendFile | None = None  # opened on first use
         self._pupil: _AppendFile | None = None
         self.fsync_interval_s = fsync_interval_s
@@ -144,6 +205,15 @@ class LiveLog:
         self.n_events = 0
         self.n_joystick = 0
         self.n_pupil = 0
+
+    def _file(self, path: Path, header: str | None = None) -> _AppendFile:
+        return _AppendFile(path, header, max_pending_bytes=self.max_pending_bytes, on_recovered=self._report_drops)
+
+    def _report_drops(self, f: _AppendFile, n_lines: int, n_bytes: int, first_time_s: float, last_time_s: float) -> None:
+        self.event(
+            "log_lines_dropped", file=f.path.name, n_lines=n_lines, n_bytes=n_bytes, max_pending_bytes=f.max_pending_bytes,
+            first_time_s=first_time_s, last_time_s=last_time_s, last_error=f.last_error,
+        )
 
     def _files(self) -> list[_AppendFile]:
         return [f for f in (self._samples, self._outputs, self._events, self._joystick, self._pupil) if f is not None]
@@ -157,6 +227,11 @@ class LiveLog:
     def n_pending(self) -> int:
         """Lines held back by write failures, not yet in their files."""
         return sum(len(f.pending) for f in self._files())
+
+    @property
+    def n_dropped(self) -> int:
+        """Lines dropped because a file's backlog was full (``max_pending_bytes``)."""
+        return sum(f.n_dropped for f in self._files())
 
     def sample(self, s: LiveSample, status: str) -> None:
         """Log one received datum with its handling status."""
@@ -175,7 +250,7 @@ class LiveLog:
     def pupil(self, row: dict) -> None:
         """Log one pupil (eye-camera) datum to ``pupil.csv``."""
         if self._pupil is None:
-            self._pupil = _AppendFile(self.folder / "pupil.csv", ",".join(PUPIL_COLUMNS) + "\n")
+            self._pupil = self._file(self.folder / "pupil.csv", ",".join(PUPIL_COLUMNS) + "\n")
         vals = []
         for c in PUPIL_COLUMNS:
             v = row.get(c, "")
@@ -187,7 +262,7 @@ class LiveLog:
         """Log one joystick state to ``joystick.csv`` (canonical joystick columns; wall-clock
         ``timestamp_s``, as ``recv_time_s`` in ``samples.csv``)."""
         if self._joystick is None:
-            self._joystick = _AppendFile(self.folder / "joystick.csv", "timestamp_s,axis_0,axis_1,mode,buttons\n")
+            self._joystick = self._file(self.folder / "joystick.csv", "timestamp_s,axis_0,axis_1,mode,buttons\n")
         buttons = " ".join(str(b) for b in state.buttons)
         self._joystick.write(f"{state.time_s!r},{state.axis_0!r},{state.axis_1!r},{state.mode},{buttons}\n")
         self.n_joystick += 1
@@ -207,8 +282,11 @@ class LiveLog:
             self._last_fsync = now
 
     def close(self) -> None:
+        # events.jsonl closes last: closing the others may report their drops into it.
         for f in self._files():
-            f.close()
+            if f is not self._events:
+                f.close()
+        self._events.close()
 
     def __enter__(self) -> "LiveLog":
         return self

@@ -302,8 +302,9 @@ class LiveSession:
 
     def status(self) -> dict:
         """Counters plus ``connected``, ``stale``, the median gaze age (ms) of recent samples,
-        ``stage_errors`` (stage exceptions), ``log_write_errors`` and ``log_pending`` (lines
-        held back by failed writes, retried)."""
+        ``stage_errors`` (stage exceptions), ``log_write_errors``, ``log_pending`` (lines
+        held back by failed writes, retried) and ``log_dropped`` (lines that did not fit the
+        log's bounded backlog; see :class:`~gazeassist.live.log.LiveLog`)."""
         ages = sorted(self._ages_ms)
         d = asdict(self.stats)
         d.update(
@@ -313,6 +314,7 @@ class LiveSession:
             stage_errors=self.pipeline.n_errors,
             log_write_errors=self.log.n_write_errors,
             log_pending=self.log.n_pending,
+            log_dropped=self.log.n_dropped,
         )
         return d
 
@@ -326,7 +328,10 @@ class LiveSession:
             self._release(math.inf)
             self._emit(self.pipeline.flush(), time.time())
             self._disconnect("session closed")
-            self.log.event("closed", **asdict(self.stats))
+            self.log.event(
+                "closed", **asdict(self.stats), stage_errors=self.pipeline.n_errors,
+                log_write_errors=self.log.n_write_errors, log_dropped=self.log.n_dropped,
+            )
         finally:
             self._disconnect("session closed")
             self.remote.close()
