@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -127,3 +128,61 @@ def test_live_logs_a_joystick(tmp_path):
     assert res.exit_code == 0, res.output
     j = read_joystick(tmp_path / "log" / "joystick.csv")
     assert len(j) == 5 and j.axis_1[-1] == pytest.approx(24000 / 32767)
+
+
+def _real_status(tmp_path) -> dict:
+    """The status dict of a real (unconnected) LiveSession, so the formatter is tested on
+    the keys LiveSession.status() actually has."""
+    from gazeassist.live import LiveLog, LiveSession, Pipeline, PupilRemote
+
+    session = LiveSession(PupilRemote("127.0.0.1", 9), Pipeline([]), LiveLog(tmp_path / "status_log"))
+    try:
+        return session.status()
+    finally:
+        session.close()
+
+
+def test_status_line_shows_each_fault_counter_only_when_non_zero(tmp_path):
+    from gazeassist.cli.live import STATUS_FAULTS, format_status
+
+    d = _real_status(tmp_path)
+    assert {k for k, _ in STATUS_FAULTS} <= set(d)  # every counter shown is one the session has
+    quiet = format_status(d, 0)
+    assert quiet.startswith("reconnecting STALE | samples 0 ok 0 | fixations 0")
+    for _, label in STATUS_FAULTS:
+        assert f" {label} " not in quiet
+    d.update(duplicates=2, out_of_order=3, malformed=4, clock_resets=1, stage_errors=5, callback_errors=6, log_write_errors=7, log_pending=8, log_dropped=9)
+    line = format_status(d, 4)
+    assert (
+        "| dup 2 ooo 3 bad 4 clock resets 1 stage errors 5 callback errors 6 log write errors 7 log pending 8 log dropped 9 | fixations 4" in line
+    )
+    d.update(duplicates=0, out_of_order=0, malformed=0, clock_resets=0, stage_errors=0, callback_errors=0, log_write_errors=0, log_pending=0)
+    assert "| samples 0 ok 0 | log dropped 9 | fixations 4" in format_status(d, 4)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux) to make writes fail")
+def test_live_on_a_full_disk_shows_log_faults_and_bounds_the_backlog(tmp_path):
+    log = tmp_path / "log"
+    log.mkdir()
+    os.symlink("/dev/full", log / "samples.csv")  # every sample write fails with ENOSPC
+    res = runner.invoke(app, ["live", "--loopback", "--duration-s", "1.0", "--calibration-s", "0.3", "--log", str(log), "--log-backlog-mb", "0.002"])
+    assert res.exit_code == 0, res.output
+    out = " ".join(res.output.split())  # rich wraps long lines
+    # The status line shows the faults from the start (the header could not be written).
+    assert re.search(r"(connected|reconnecting) (STALE|fresh) \| samples \d+ ok \d+ \| log write errors [1-9]\d* log pending [1-9]\d*", out)
+    events = [json.loads(line) for line in (log / "events.jsonl").read_text().splitlines()]
+    closed = [e for e in events if e["event"] == "closed"][0]
+    received = closed["received"]
+    assert received > 50
+    # A 2 kB backlog holds a few lines; the rest were dropped and counted, none silently.
+    assert closed["log_dropped"] > 0 and closed["log_dropped"] < received
+    assert f"log dropped {closed['log_dropped']}" in out
+    never_written = int(out.split("log lines never written ")[1].split()[0])
+    assert closed["log_dropped"] + never_written == received + 1  # every sample line and the header
+    assert not any(e["event"] == "log_lines_dropped" for e in events)  # the disk never came back
+
+
+def test_live_rejects_a_non_positive_log_backlog(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["live", "--loopback", "--log", str(tmp_path / "log"), "--log-backlog-mb", "0"])
+    assert exc.value.code == 2 and "log-backlog-mb" in capsys.readouterr().err

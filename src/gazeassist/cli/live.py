@@ -30,6 +30,40 @@ def _static_keypoints_from_file(path: Path) -> dict[str, tuple[float, float]]:
     return out
 
 
+#: Fault counters of :meth:`LiveSession.status` and their labels on the status line, shown
+#: only when non-zero (a healthy session's line stays short).
+STATUS_FAULTS = (
+    ("duplicates", "dup"),
+    ("out_of_order", "ooo"),
+    ("malformed", "bad"),
+    ("clock_resets", "clock resets"),
+    ("stage_errors", "stage errors"),
+    ("callback_errors", "callback errors"),
+    ("log_write_errors", "log write errors"),
+    ("log_pending", "log pending"),
+    ("log_dropped", "log dropped"),
+)
+
+
+def format_faults(d: dict, keys=None) -> str:
+    """The non-zero fault counters of a status dict, e.g. ``"dup 2 log write errors 5"``
+    (``""`` when there are none); ``keys`` limits them to those status keys."""
+    return " ".join(f"{label} {d[k]}" for k, label in STATUS_FAULTS if d.get(k) and (keys is None or k in keys))
+
+
+def format_status(d: dict, n_fixations: int) -> str:
+    """One status line from :meth:`LiveSession.status` (faults right after the sample
+    counts, so that a line clipped to the terminal width still shows them)."""
+    state = "STALE" if d["stale"] else "fresh"
+    conn = "connected" if d["connected"] else "reconnecting"
+    age = "" if not math.isfinite(d["age_ms"]) else f" age {d['age_ms']:.1f} ms"
+    faults = format_faults(d)
+    return (
+        f"{conn} {state} | samples {d['received']} ok {d['ok']}" + (f" | {faults}" if faults else "")
+        + f" | fixations {n_fixations} | reconnects {max(0, d['connects'] - 1)}{age}"
+    )
+
+
 @app.command("live")
 def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
@@ -46,6 +80,7 @@ def live_command(
     loopback: bool = typer.Option(False, "--loopback", help="Start a simulated Pupil Capture on 127.0.0.1 and connect to it (no hardware needed)."),
     joystick: Optional[Path] = typer.Option(None, "--joystick", help="Linux joystick device (e.g. /dev/input/js0); logged to joystick.csv, button 0 cycles the mode."),
     neon: Optional[str] = typer.Option(None, "--neon", help="Stream from a Neon Companion device HOST[:PORT] instead (needs the optional pupil-labs-realtime-api)."),
+    log_backlog_mb: float = typer.Option(4.0, "--log-backlog-mb", help="While log writes fail (disk full), hold at most this much per file in memory, MiB; lines beyond are dropped and counted."),
 ) -> None:
     """Run the streaming pipeline on a live Pupil Capture gaze stream, logging everything."""
     from gazeassist.io.camera_files import load_camera
@@ -53,6 +88,8 @@ def live_command(
     from gazeassist.live import DetectorStage, GazeStateStage, LabelerStage, LiveLog, LiveSession, LoopbackPupilServer, Pipeline, PupilRemote, parse_address, static_keypoints
 
     server = None
+    if not (math.isfinite(log_backlog_mb) and log_backlog_mb > 0):
+        raise GazeassistError(f"--log-backlog-mb must be positive, got {log_backlog_mb!r}", column="log_backlog_mb")
     if neon is not None and loopback:
         raise GazeassistError("use either --neon or --loopback, not both", column="neon")
     if camera is not None:
@@ -97,7 +134,7 @@ def live_command(
             raise GazeassistError("joystick device not found", file=joystick)
         js = LinuxJoystick(joystick).start()
     session = LiveSession(
-        PupilRemote(host, port), Pipeline(stages), LiveLog(log), resolution=cam.resolution, topics=topics,
+        PupilRemote(host, port), Pipeline(stages), LiveLog(log, max_pending_bytes=max(1, int(log_backlog_mb * 1024 * 1024))), resolution=cam.resolution, topics=topics,
         stale_after_s=stale_after_s, reconnect_after_s=reconnect_after_s, reorder_window_s=reorder_window_s, joystick=js,
     )
     stop = threading.Event()
@@ -108,15 +145,11 @@ def live_command(
     tty = err_console.is_terminal
 
     def status(d: dict) -> None:
-        state = "STALE" if d["stale"] else "fresh"
-        conn = "connected" if d["connected"] else "reconnecting"
-        age = "" if not math.isfinite(d["age_ms"]) else f" age {d['age_ms']:.1f} ms"
-        line = (
-            f"{conn} {state} | samples {d['received']} ok {d['ok']} dup {d['duplicates']} ooo {d['out_of_order']} "
-            f"bad {d['malformed']} | fixations {stages[1].n_fixations} | reconnects {max(0, d['connects'] - 1)}{age}"
-        )
+        line = format_status(d, stages[1].n_fixations)
         if tty:
-            err_console.print(line.ljust(110), end="\r", highlight=False)
+            # One terminal row, overwritten in place: a wrapped line would not be.
+            width = max(20, err_console.width - 1)
+            err_console.print(line[:width].ljust(min(110, width)), end="\r", highlight=False)
         else:
             err_console.print(line, highlight=False)
 
@@ -136,6 +169,13 @@ def live_command(
         f"received {stats.received} samples ({stats.ok} in order, {stats.duplicates} duplicates, {stats.out_of_order} out of order), "
         f"{stats.malformed} malformed, {stats.joystick} joystick states, {stats.outputs} outputs, {stats.connects} connects; logs in {log}"
     )
+    end = session.status()
+    faults = format_faults(end, keys=("clock_resets", "stage_errors", "callback_errors", "log_write_errors", "log_dropped"))
+    if end["log_pending"]:
+        # The last flush on close failed too: these lines die with the process.
+        faults += f"{' ' if faults else ''}log lines never written {end['log_pending']}"
+    if faults:
+        console.print(f"faults: {faults} (details in {log / 'events.jsonl'})", highlight=False)
 
 
 @bench_app.command("live")
