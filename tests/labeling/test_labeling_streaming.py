@@ -100,3 +100,68 @@ def test_keypoint_rows_without_position_stream_like_batch(small):
     rb = b.push_fixation(FixationRecord(0.0, 0.2, gaze, {"a": np.array([[610.0, 300.0]]), "b": np.array([[900.0, 300.0]])}))
     assert ra.label == rb.label == "a"
     np.testing.assert_allclose(ra.probabilities, rb.probabilities)
+
+
+@pytest.mark.parametrize("gamma, none_threshold", [(0.0, None), (1.0, None), (0.3, 4.0)])
+def test_streaming_equals_batch_filtering_at_gamma_edges(small, gamma, none_threshold):
+    # The streaming step writes costs/transfer/Viterbi out on its own buffers; check it
+    # against the batch decoders at the gamma edges (gamma = 0: invisible keypoints must
+    # stay impossible; gamma = 1: no velocity term) and with none fixations.
+    from gazeassist.labeling.decoding import forward_step, initial_alpha, transfer_matrices, viterbi
+
+    import warnings
+
+    from gazeassist.base import DataWarning
+
+    d = small
+    tau, gap = 2e-5, GAP_S / 2
+    # Tracker misses (NaN rows) leave some keypoints invisible during some fixations.
+    kp = d.keypoints
+    x = kp.x_px.copy()
+    x[np.random.default_rng(8).random(len(x)) < 0.5] = np.nan
+    holed = type(kp)(kp.timestamp_s, kp.name, x, kp.y_px)
+    batch = make_labeler("viterbi", gamma=gamma, temperature=tau, max_gap_s=gap, none_threshold=none_threshold)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        feats = batch.features(d.fixations, d.gaze, holed, d.camera)
+    assert (~np.isfinite(feats.position)).any()
+    u, p, lk, none = chain_inputs(feats, gamma, none_threshold)
+    labels = np.where(none, "none", np.asarray(feats.names)[viterbi(u, p, lk)])
+    if none_threshold is not None:
+        assert none.any() and not none.all()
+    M = transfer_matrices(u, p, lk, tau)
+    stream = StreamingLabeler(d.camera, d.names, gamma=gamma, temperature=tau, max_gap_s=gap, none_threshold=none_threshold)
+    a = initial_alpha(len(d.names))
+    for t, r in enumerate(records_from_recording(d.fixations, d.gaze, holed, frame_tolerance_s=0.0)):
+        res = stream.push_fixation(r)
+        a = forward_step(a, M[t])
+        if none[t]:
+            assert res.label == "none" and not res.probabilities.any()
+        else:
+            np.testing.assert_allclose(res.probabilities, a, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(stream.best_path(), labels)
+
+
+def test_one_transition_velocity_equals_batch_path():
+    # velocity_distance has a fast path for one transition ((3,) gaze rays, (n, 3)
+    # keypoint rays), the streaming labeler's case; it must equal the batch path.
+    from gazeassist.labeling.features import velocity_distance
+
+    rng = np.random.default_rng(3)
+
+    def rays(shape):
+        r = rng.normal(size=shape + (3,)) * 0.4
+        r[..., 2] = 1.0
+        return r / np.linalg.norm(r, axis=-1, keepdims=True)
+
+    for trial in range(200):
+        n = 1 + trial % 12
+        g0, g1, k0, k1 = rays(()), rays(()), rays((n,)), rays((n,))
+        if trial % 3 == 0:
+            k0[rng.integers(n)] = np.nan
+        one = velocity_distance(g0, g1, k0, k1)
+        many = velocity_distance(g0[None], g1[None], k0[None], k1[None])[0]
+        assert one.shape == (n, n)
+        np.testing.assert_array_equal(np.isnan(one), np.isnan(many))
+        np.testing.assert_allclose(one, many, rtol=0, atol=1e-12, equal_nan=True)
+    assert np.isnan(velocity_distance(np.full(3, np.nan), g1, k0, k1)).all()

@@ -89,6 +89,15 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> Rotation:
     return Rotation.from_rotvec(rotvec)
 
 
+def _quat_one(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
+    """:func:`minimal_rotation_quat` of one pair of (3,) rays, as Python floats (x, y, z, w)."""
+    ax, ay, az = a.tolist()
+    bx, by, bz = b.tolist()
+    one_c = 1.0 + ax * bx + ay * by + az * bz
+    k = 1.0 / math.sqrt(2.0 * one_c) if one_c > 0 else math.nan
+    return (ay * bz - az * by) * k, (az * bx - ax * bz) * k, (ax * by - ay * bx) * k, one_c * k
+
+
 def minimal_rotation_quat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternions (x, y, z, w) of the minimal rotations taking unit rays a onto unit rays b.
 
@@ -110,11 +119,7 @@ def minimal_rotation_quat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if a.ndim == 1 and b.ndim == 1:
         # One pair (the streaming labeler's δf): the same formula on Python floats, which
         # skips a dozen tiny-array numpy calls.
-        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
-        one_c = 1.0 + ax * bx + ay * by + az * bz
-        k = 1.0 / math.sqrt(2.0 * one_c) if one_c > 0 else math.nan
-        return np.array([(ay * bz - az * by) * k, (az * bx - ax * bz) * k, (ax * by - ay * bx) * k, one_c * k])
+        return np.array(_quat_one(a, b))
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     one_c = 1.0 + ax * bx + ay * by + az * bz
@@ -184,6 +189,8 @@ def velocity_distance(
     g1 = np.asarray(gaze_ray, dtype=np.float64)
     a = np.asarray(prev_keypoint_rays, dtype=np.float64)
     b = np.asarray(keypoint_rays, dtype=np.float64)
+    if g0.ndim == 1 and g1.ndim == 1 and a.ndim == 2 and b.ndim == 2:
+        return _velocity_one(g0, g1, a, b)
     q = minimal_rotation_quat(g0, g1)  # δf, NaN when a gaze ray is missing
     u = q[..., None, :3]  # (..., 1, 3)
     w = q[..., 3, None, None]  # (..., 1, 1)
@@ -198,3 +205,31 @@ def velocity_distance(
     dot = (triple + w * one_c) / np.sqrt(2.0 * one_c)
     # (1 − dot)(1 + dot) is in [0, 1] up to rounding (|dot| <= 1 for unit quaternions).
     return np.maximum((1.0 - dot) * (1.0 + dot), 0.0)
+
+
+def _velocity_one(g0: np.ndarray, g1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`velocity_distance` of one transition ((3,) gaze rays, (n, 3) keypoint rays).
+
+    The same formula in about a dozen numpy calls, which is what the streaming labeler's
+    per-fixation latency is made of at n ~ 10 (call overhead, not arithmetic): δf as
+    Python floats, a_i·(b_j × u) = (u × a_i)·b_j as one product with the cross-product
+    matrix of u, and the elementwise steps in place. Equals the general path to rounding
+    (about 1e-16; tested to 1e-12).
+    """
+    ux, uy, uz, w = _quat_one(g0, g1)  # δf, NaN when a gaze ray is missing
+    # a @ cross_u = u × a_i row by row.
+    cross_u = np.array([[0.0, uz, -uy], [-uz, 0.0, ux], [uy, -ux, 0.0]])
+    bt = b.T
+    one_c = a @ bt  # a_i·b_j
+    dot = (a @ cross_u) @ bt  # a_i·(b_j × u)
+    # 1 + a·b > 0 for any two rays in front of a camera; the floor guards the 180° case.
+    one_c += 1.0
+    np.maximum(one_c, 1e-300, out=one_c)
+    dot += w * one_c
+    one_c *= 2.0
+    dot /= np.sqrt(one_c, out=one_c)
+    # (1 − dot)(1 + dot) is in [0, 1] up to rounding (|dot| <= 1 for unit quaternions).
+    np.subtract(1.0, dot, out=one_c)
+    dot += 1.0
+    dot *= one_c
+    return np.maximum(dot, 0.0, out=dot)

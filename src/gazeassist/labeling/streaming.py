@@ -38,8 +38,8 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
-from gazeassist.labeling.decoding import costs, forward_step, initial_alpha, transfer_matrices, viterbi_step
-from gazeassist.labeling.features import position_distance, velocity_distance
+from gazeassist.labeling.decoding import WEIGHT_FLOOR, initial_alpha
+from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
 
@@ -128,7 +128,15 @@ class StreamingLabeler:
             raise GazeassistError(f"lag must be a non-negative number of fixations, got {lag!r}", column="lag")
         self.lag = int(lag)
         self._index = {n: i for i, n in enumerate(self.keypoint_names)}
-        self._zero = np.zeros((len(self.keypoint_names),) * 2)
+        n = len(self.keypoint_names)
+        self._zero = np.zeros((n, n))
+        # Per-fixation constants and scratch buffers: at n ~ 10 the cost of a step is numpy
+        # call overhead and allocation, not arithmetic (issue 3's latency target).
+        self._neg_inv_tau = -1.0 / float(self.temperature)
+        self._one_minus_gamma = 1.0 - self.gamma
+        self._uniform = initial_alpha(n)
+        self._logw = np.empty((n, n))
+        self._scratch = np.empty((n, n))
         self.reset()
 
     def reset(self) -> None:
@@ -141,21 +149,27 @@ class StreamingLabeler:
 
     # ------------------------------------------------------------------ rays of one record
     def _rays(self, record: FixationRecord) -> tuple[np.ndarray, np.ndarray]:
+        """Mean gaze ray (3,) and mean keypoint rays (n, 3) of one record (NaN: none)."""
         n = len(self.keypoint_names)
-        gaze = np.asarray(record.gaze_xy_px, dtype=np.float64)
+        gaze = record.gaze_xy_px
+        if not isinstance(gaze, np.ndarray) or gaze.dtype != np.float64:
+            gaze = np.asarray(gaze, dtype=np.float64)
         if gaze.ndim != 2:
             gaze = gaze.reshape(-1, 2)
+        k_gaze = len(gaze)
         kxy = record.keypoint_xy_px
         dense = isinstance(kxy, np.ndarray)
-        chunks, owners, counts = [gaze], [], []
+        owners, counts = [], []
         if dense:
             if kxy.ndim != 3 or kxy.shape[1:] != (n, 2):
                 raise GazeassistError(
                     f"keypoint_xy_px array must be (frames, {n}, 2) in the order {list(self.keypoint_names)}, got shape {kxy.shape}",
                     column="keypoint_xy_px",
                 )
-            chunks.append(np.asarray(kxy, dtype=np.float64).reshape(-1, 2))
+            chunks = (gaze, kxy.reshape(-1, 2))
+            total = k_gaze + kxy.shape[0] * n
         else:
+            chunks = [gaze]
             for name, xy in kxy.items():
                 k = self._index.get(name)
                 if k is None:
@@ -167,80 +181,130 @@ class StreamingLabeler:
                     chunks.append(xy)
                     owners.append(k)
                     counts.append(len(xy))
-        # One camera call for the gaze and all keypoints of the fixation.
-        rays = self.camera.pixels_to_rays(np.concatenate(chunks)) if sum(map(len, chunks)) else np.zeros((0, 3))
-        k_gaze = len(gaze)
-        g = np.full(3, np.nan)
+            total = k_gaze + sum(counts)
+        # One camera call for the gaze and all keypoints of the fixation. NaN pixels give
+        # NaN rays: lost gaze samples, frames without that keypoint; they count as zero
+        # in the sums (as in batch).
+        if total:
+            rays = self.camera.pixels_to_rays(np.concatenate(chunks, dtype=np.float64))
+            rays[rays != rays] = 0.0
+        else:
+            rays = np.zeros((0, 3))
+        g = None
         if k_gaze:
-            r = rays[:k_gaze]
-            sg = np.where(r == r, r, 0.0).sum(axis=0)  # lost samples are NaN rays
+            sg = rays[:k_gaze].sum(axis=0)
             norm = math.sqrt(sg @ sg)
             if norm > 0:
                 g = sg / norm
-        if not np.isfinite(g[0]) and np.isfinite(record.x_px) and np.isfinite(record.y_px):
-            g = self.camera.pixels_to_rays(np.array([record.x_px, record.y_px]))
+        if g is None:
+            if math.isfinite(record.x_px) and math.isfinite(record.y_px):
+                g = self.camera.pixels_to_rays(np.array([record.x_px, record.y_px]))
+            else:
+                g = np.full(3, np.nan)
         if dense:
-            # NaN pixels give NaN rays; keypoints never seen sum to 0 and divide to NaN.
-            r = rays[k_gaze:].reshape(-1, n, 3)
-            sums = np.where(r == r, r, 0.0).sum(axis=0)
-            with np.errstate(invalid="ignore"):
-                kp = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
-        else:
+            sums = rays[k_gaze:].reshape(-1, n, 3).sum(axis=0)
             kp = np.full((n, 3), np.nan)
-        if not dense and owners:
+        elif owners:
             starts = np.concatenate([[k_gaze], k_gaze + np.cumsum(counts)[:-1]])
-            # A NaN row is a frame without that keypoint (as in the dense form and batch).
-            sums = np.add.reduceat(np.where(rays == rays, rays, 0.0), starts, axis=0)
-            with np.errstate(invalid="ignore"):
-                kp[owners] = sums / np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
+            sums = np.add.reduceat(rays, starts, axis=0)
+            kp = np.full((len(owners), 3), np.nan)
+        else:
+            return g, np.full((n, 3), np.nan)
+        # Keypoints never seen sum to 0 and stay NaN (not visible).
+        norms = np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
+        np.divide(sums, norms, out=kp, where=norms > 0)
+        if not dense:
+            full = np.full((n, 3), np.nan)
+            full[owners] = kp
+            kp = full
         return g, kp
 
     # ------------------------------------------------------------------ one step
     def push_fixation(self, record: FixationRecord) -> StreamingResult:
-        """Add one closed fixation; return its label and filtered probabilities."""
+        """Add one closed fixation; return its label and filtered probabilities.
+
+        The step is :func:`~gazeassist.labeling.decoding.costs`,
+        :func:`~gazeassist.labeling.decoding.transfer_matrices`,
+        :func:`~gazeassist.labeling.decoding.viterbi_step` and
+        :func:`~gazeassist.labeling.decoding.forward_step` for one fixation, written out on
+        preallocated (n, n) buffers with the same operations in the same order, so the
+        results equal the batch decoders' (tested); calling them would cost a few
+        microseconds of array wrapping each.
+        """
         g, kp = self._rays(record)
-        position = np.nan_to_num(position_distance(g[None, :], kp), nan=np.inf)
-        none = not np.isfinite(g[0]) or not np.isfinite(position.min())
+        # Position feature (features.position_distance on one gaze ray), +inf where not visible.
+        d = kp - g
+        position = np.einsum("ij,ij->i", d, d)
+        position *= 0.5
+        position[position != position] = np.inf
+        best_position = float(position.min())
+        none = not math.isfinite(g[0]) or not math.isfinite(best_position)
         if not none and self._none_limit is not None:
-            none = bool(np.min(position) > self._none_limit)
+            none = best_position > self._none_limit
         prev = self._prev
         linked = prev is not None and not none and not prev[3]
         if linked and self.max_gap_s is not None:
             linked = (record.start_s - prev[0]) <= self.max_gap_s
-        if linked:
-            v = velocity_distance(prev[1], g, prev[2], kp)
-            velocity = np.where(np.isfinite(v), v, 0.0)[None]
-        else:
-            velocity = self._zero[None]
-        unary, pairwise = costs(position[None], velocity, np.array([linked]), self.gamma)
-        unary, pairwise = unary[0], pairwise[0]
+        # costs(): unary = gamma · position (+inf stays +inf, also at gamma = 0), pairwise =
+        # (1 − gamma) · velocity on linked steps, 0 otherwise; a ``none`` fixation has no
+        # cost for any state.
         if none:
-            unary = np.zeros_like(unary)
-        transfer = transfer_matrices(unary[None], pairwise[None], np.array([linked]), self.temperature)[0]
+            unary = np.zeros(len(position))
+            possible = None
+        else:
+            unary = position
+            if self.gamma == 0.0:
+                unary = np.where(position == np.inf, np.inf, 0.0)
+            else:
+                unary *= self.gamma
+            possible = unary != np.inf
+        if linked:
+            pairwise = velocity_distance(prev[1], g, prev[2], kp)
+            pairwise[~np.isfinite(pairwise)] = 0.0
+            pairwise *= self._one_minus_gamma
+        else:
+            pairwise = self._zero
+        # transfer_matrices() for one matrix: exp(−(pairwise + unary_j) / tau), scaled so
+        # the largest entry is 1, possible transitions floored, impossible ones exactly 0.
+        logw = self._logw
+        u = unary if possible is None or possible.all() else np.where(possible, unary, 0.0)
+        np.add(pairwise, u, out=logw)
+        logw *= self._neg_inv_tau
+        logw -= logw.max()
+        np.exp(logw, out=logw)
+        np.maximum(logw, WEIGHT_FLOOR, out=logw)
+        if possible is not None:
+            logw *= possible
+        # viterbi_step() and forward_step().
         if self._delta is None:
             self._delta = unary.copy()
-            self._alpha = forward_step(initial_alpha(len(unary)), transfer)
+            alpha = self._uniform @ logw
             back = np.zeros(len(unary), dtype=np.int64)
         elif linked:
-            self._delta, back = viterbi_step(self._delta, unary, pairwise)
-            self._alpha = forward_step(self._alpha, transfer)
+            s = np.add(self._delta[:, None], pairwise, out=self._scratch)
+            back = s.argmin(axis=0)
+            self._delta = s.min(axis=0) + unary
+            alpha = self._alpha @ logw
         else:
-            best = int(np.argmin(self._delta))
-            self._delta, _ = viterbi_step(self._delta, unary, self._zero)
+            best = int(self._delta.argmin())
+            self._delta = self._delta[best] + unary
             back = np.full(len(unary), best, dtype=np.int64)
-            self._alpha = forward_step(self._alpha, transfer)
+            alpha = self._alpha @ logw
+        alpha /= alpha.sum()
+        self._alpha = alpha
         self._back.append(back)
         self._none.append(none)
         self._prev = (record.end_s, g, kp, none)
         t = len(self._back) - 1
+        end = int(self._delta.argmin())
         if none:
             label, proba = NONE_LABEL, np.zeros(len(unary))
         else:
-            label = self.keypoint_names[int(np.argmin(self._delta))]
-            proba = self._alpha.copy()
+            label = self.keypoint_names[end]
+            proba = alpha.copy()
         settled_index = settled_label = None
         if self.lag > 0 and t >= self.lag:
-            s = int(np.argmin(self._delta))
+            s = end
             for k in range(t, t - self.lag, -1):
                 s = int(self._back[k][s])
             settled_index = t - self.lag
