@@ -203,16 +203,16 @@ class StreamingLabeler:
                 g = np.full(3, np.nan)
         if dense:
             sums = rays[k_gaze:].reshape(-1, n, 3).sum(axis=0)
-            kp = np.full((n, 3), np.nan)
         elif owners:
             starts = np.concatenate([[k_gaze], k_gaze + np.cumsum(counts)[:-1]])
             sums = np.add.reduceat(rays, starts, axis=0)
-            kp = np.full((len(owners), 3), np.nan)
         else:
             return g, np.full((n, 3), np.nan)
-        # Keypoints never seen sum to 0 and stay NaN (not visible).
-        norms = np.sqrt(np.einsum("ij,ij->i", sums, sums))[:, None]
-        np.divide(sums, norms, out=kp, where=norms > 0)
+        # Keypoints never seen sum to 0 and divide to NaN (not visible), without the
+        # 0 / 0 warning.
+        norms = np.sqrt(np.einsum("ij,ij->i", sums, sums))
+        norms[norms == 0.0] = np.nan
+        kp = sums / norms[:, None]
         if not dense:
             full = np.full((n, 3), np.nan)
             full[owners] = kp
@@ -257,17 +257,19 @@ class StreamingLabeler:
                 unary = np.where(position == np.inf, np.inf, 0.0)
             else:
                 unary *= self.gamma
-            possible = unary != np.inf
+            # Only fixations with an invisible keypoint need the mask.
+            possible = unary != np.inf if unary.max() == np.inf else None
         if linked:
             pairwise = velocity_distance(prev[1], g, prev[2], kp)
-            pairwise[~np.isfinite(pairwise)] = 0.0
+            # Not visible at t-1 or t: NaN (the feature is never infinite), no velocity term.
+            pairwise[pairwise != pairwise] = 0.0
             pairwise *= self._one_minus_gamma
         else:
             pairwise = self._zero
         # transfer_matrices() for one matrix: exp(−(pairwise + unary_j) / tau), scaled so
         # the largest entry is 1, possible transitions floored, impossible ones exactly 0.
         logw = self._logw
-        u = unary if possible is None or possible.all() else np.where(possible, unary, 0.0)
+        u = unary if possible is None else np.where(possible, unary, 0.0)
         np.add(pairwise, u, out=logw)
         logw *= self._neg_inv_tau
         logw -= logw.max()
