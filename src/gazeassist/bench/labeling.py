@@ -270,6 +270,8 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
     passes = 3
     lat = np.empty((passes, ns))
     base = np.empty((passes, ns))
+    cam = np.empty((passes, ns))
+    pixels = [np.concatenate((r.gaze_xy_px, r.keypoint_xy_px.reshape(-1, 2))) for r in records]
     for p in range(passes):
         stream.reset()
         for i, r in enumerate(records):
@@ -281,8 +283,13 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
             g, kp = stream._rays(r)
             position_distance(g[None, :], kp)
             base[p, i] = time.perf_counter_ns() - t0
+        # The camera call alone (part of both rows above): the floor of the rays step.
+        for i, px in enumerate(pixels):
+            t0 = time.perf_counter_ns()
+            d.camera.pixels_to_rays(px)
+            cam[p, i] = time.perf_counter_ns() - t0
         step()
-    raw_us, min_us, base_us = lat[0] / 1e3, lat.min(axis=0) / 1e3, base.min(axis=0) / 1e3
+    raw_us, min_us, base_us, cam_us = lat[0] / 1e3, lat.min(axis=0) / 1e3, base.min(axis=0) / 1e3, cam.min(axis=0) / 1e3
     streaming = {
         "n_fixations": ns,
         "raw_p50_us": float(np.percentile(raw_us, 50)),
@@ -292,6 +299,8 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
         "max_us": float(min_us.max()),
         "baseline_p50_us": float(np.percentile(base_us, 50)),
         "baseline_p99_us": float(np.percentile(base_us, 99)),
+        "camera_p50_us": float(np.percentile(cam_us, 50)),
+        "camera_p99_us": float(np.percentile(cam_us, 99)),
     }
     streaming["p99_ratio_to_baseline"] = streaming["p99_us"] / streaming["baseline_p99_us"]
     return rows, streaming
@@ -384,6 +393,7 @@ def run_labeling_benchmark(
         ss.add_row("push_fixation, single run (raw, includes preemption)", f"{streaming['raw_p50_us']:.0f}", f"{streaming['raw_p99_us']:.0f}")
         ss.add_row("push_fixation, per-fixation min of 3 runs", f"{streaming['p50_us']:.0f}", f"{streaming['p99_us']:.0f}")
         ss.add_row("baseline: rays + position feature only (min of 3)", f"{streaming['baseline_p50_us']:.0f}", f"{streaming['baseline_p99_us']:.0f}")
+        ss.add_row("  of which the camera call alone (min of 3)", f"{streaming['camera_p50_us']:.0f}", f"{streaming['camera_p99_us']:.0f}")
         console.print(ss)
         console.print(
             f"target: streaming p99 < 200 µs: {'MET' if streaming['p99_us'] < 200 else 'NOT MET'} "

@@ -38,7 +38,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
-from gazeassist.labeling.decoding import WEIGHT_FLOOR, initial_alpha
+from gazeassist.labeling.decoding import WEIGHT_FLOOR, forward_step, initial_alpha, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
@@ -136,7 +136,6 @@ class StreamingLabeler:
         self._one_minus_gamma = 1.0 - self.gamma
         self._uniform = initial_alpha(n)
         self._logw = np.empty((n, n))
-        self._scratch = np.empty((n, n))
         self.reset()
 
     def reset(self) -> None:
@@ -223,13 +222,13 @@ class StreamingLabeler:
     def push_fixation(self, record: FixationRecord) -> StreamingResult:
         """Add one closed fixation; return its label and filtered probabilities.
 
-        The step is :func:`~gazeassist.labeling.decoding.costs`,
-        :func:`~gazeassist.labeling.decoding.transfer_matrices`,
-        :func:`~gazeassist.labeling.decoding.viterbi_step` and
-        :func:`~gazeassist.labeling.decoding.forward_step` for one fixation, written out on
-        preallocated (n, n) buffers with the same operations in the same order, so the
-        results equal the batch decoders' (tested); calling them would cost a few
-        microseconds of array wrapping each.
+        The recursions are the shared :func:`~gazeassist.labeling.decoding.viterbi_step`
+        and :func:`~gazeassist.labeling.decoding.forward_step`. Their inputs,
+        :func:`~gazeassist.labeling.decoding.costs` and
+        :func:`~gazeassist.labeling.decoding.transfer_matrices` for one fixation, are
+        written out on a preallocated (n, n) buffer with the same operations in the same
+        order (the batch functions' (m, n, n) wrapping costs tens of microseconds per
+        fixation at n ~ 10), so the results equal the batch decoders' (tested).
         """
         g, kp = self._rays(record)
         # Position feature (features.position_distance on one gaze ray), +inf where not visible.
@@ -277,22 +276,20 @@ class StreamingLabeler:
         np.maximum(logw, WEIGHT_FLOOR, out=logw)
         if possible is not None:
             logw *= possible
-        # viterbi_step() and forward_step().
+        # The recursions themselves are the shared single-step functions.
         if self._delta is None:
             self._delta = unary.copy()
-            alpha = self._uniform @ logw
+            alpha = forward_step(self._uniform, logw)
             back = np.zeros(len(unary), dtype=np.int64)
         elif linked:
-            s = np.add(self._delta[:, None], pairwise, out=self._scratch)
-            back = s.argmin(axis=0)
-            self._delta = s.min(axis=0) + unary
-            alpha = self._alpha @ logw
+            self._delta, back = viterbi_step(self._delta, unary, pairwise)
+            alpha = forward_step(self._alpha, logw)
         else:
+            # A new chain: the best previous end state is free to be anything (as batch).
             best = int(self._delta.argmin())
-            self._delta = self._delta[best] + unary
+            self._delta, _ = viterbi_step(self._delta, unary, self._zero)
             back = np.full(len(unary), best, dtype=np.int64)
-            alpha = self._alpha @ logw
-        alpha /= alpha.sum()
+            alpha = forward_step(self._alpha, logw)
         self._alpha = alpha
         self._back.append(back)
         self._none.append(none)
