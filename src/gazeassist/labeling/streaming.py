@@ -3,10 +3,10 @@
 :class:`StreamingLabeler` keeps the Viterbi min-sum state and the log forward (filtering)
 distribution and advances both by one fixation per :meth:`StreamingLabeler.push_fixation`,
 with the same step functions (``viterbi_step``, ``forward_step``) and feature formulas as
-the batch labelers. One step costs well under 100 µs at 10 keypoints (``gazeassist bench
-labeling``): one camera call per record, and the per-fixation costs and transfer matrix
-written out on a preallocated buffer, since numpy call overhead, not arithmetic,
-dominates at that size. Guarantees (tested):
+the batch labelers. At ~10 keypoints numpy call overhead, not arithmetic, is the cost of
+a step (``gazeassist bench labeling`` measures it): one camera call per record, and the
+per-fixation costs and transfer matrix written out on a preallocated buffer rather than
+through the batch functions' (m, n, n) wrapping. Guarantees (tested):
 
 - the label returned at fixation t is the last label of the batch Viterbi path over
   fixations 0..t (the end state of the best path so far);
