@@ -87,3 +87,21 @@ def test_costs_weights_and_keeps_invisible_out_even_at_gamma_zero():
     np.testing.assert_allclose(pairwise, 1.0)
     unary, pairwise = costs(position, velocity, np.array([False]), 0.25)
     assert unary[0, 0] == pytest.approx(0.025) and np.all(pairwise == 0)
+
+
+def test_marginals_stay_finite_at_low_temperature_with_invisible_keypoints():
+    # Regression: the transfer matrices were scaled by their largest entry *including* the
+    # masked (invisible) columns, so at a low temperature every possible weight sank to the
+    # floor and the backward pass underflowed to 0/0 (NaN marginals).
+    from gazeassist.labeling.decoding import forward_backward
+
+    rng = np.random.default_rng(0)
+    m, n = 200, 10
+    unary = rng.uniform(0, 0.05, (m, n))
+    unary[rng.random((m, n)) < 0.5] = np.inf
+    unary[~np.isfinite(unary).any(axis=1), 0] = 0.01
+    pairwise = rng.uniform(0, 0.05, (m, n, n))
+    post = forward_backward(unary, pairwise, np.ones(m, dtype=bool), 2e-5)
+    assert np.all(np.isfinite(post))
+    np.testing.assert_allclose(post.sum(axis=1), 1.0)
+    assert np.all(post[~np.isfinite(unary)] == 0.0)

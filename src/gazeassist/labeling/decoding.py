@@ -88,10 +88,16 @@ def transfer_matrices(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray,
 
 def _transfer_block(pairwise, lk, u, possible, tau):
     logw = (pairwise * lk[:, None, None] + u[:, None, :]) * (-1.0 / tau)
-    logw -= logw.max(axis=(1, 2), keepdims=True)
+    # Scale by the largest *possible* weight: an impossible column (keypoint not visible,
+    # cost 0 after masking) must not set the scale, or at a low temperature every possible
+    # weight sinks to the floor and the backward pass underflows to 0/0.
+    cols = possible[:, None, :]
+    logw = np.where(cols, logw, -np.inf)
+    top = logw.max(axis=(1, 2), keepdims=True)
+    logw -= np.where(np.isfinite(top), top, 0.0)
     w = np.exp(logw, out=logw)
     np.maximum(w, WEIGHT_FLOOR, out=w)
-    w *= possible[:, None, :]
+    w *= cols
     return w
 
 
@@ -164,14 +170,21 @@ def forward_backward(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, 
     for t in range(m):
         a = forward_step(a, M[t])
         alpha[t] = a
+    possible = np.isfinite(unary)
     b = np.ones(n)
     beta[m - 1] = b
     for t in range(m - 1, 0, -1):
-        b = M[t] @ b
-        b = b / b.max()
+        # States not visible at t-1 carry no mass there; leaving them in would let them set
+        # the scale and push the visible ones below the float range (0/0 at low temperature).
+        b = (M[t] @ b) * possible[t - 1]
+        top = b.max()
+        b = b / top if top > 0 else possible[t - 1].astype(np.float64)
         beta[t - 1] = b
-    post = alpha * beta
-    return post / post.sum(axis=1, keepdims=True)
+    # alpha and beta are each >= ~1e-300 on possible states, but their product can still
+    # underflow to an all-zero row when their modes disagree at a low temperature:
+    # normalise in log space (impossible states stay exactly 0).
+    with np.errstate(divide="ignore"):
+        return _rows_softmax(np.log(alpha) + np.log(beta))
 
 
 def _rows_softmax(logp: np.ndarray) -> np.ndarray:

@@ -270,12 +270,18 @@ class StreamingLabeler:
         else:
             pairwise = self._zero
         # transfer_matrices() for one matrix: exp(−(pairwise + unary_j) / tau), scaled so
-        # the largest entry is 1, possible transitions floored, impossible ones exactly 0.
+        # the largest possible entry is 1, possible transitions floored, impossible ones 0.
         logw = self._logw
         u = unary if possible is None else np.where(possible, unary, 0.0)
         np.add(pairwise, u, out=logw)
         logw *= self._neg_inv_tau
-        logw -= logw.max()
+        if possible is None:
+            logw -= logw.max()
+        else:
+            # Invisible columns must neither set the scale nor overflow in exp().
+            logw[:, ~possible] = -np.inf
+            if possible.any():
+                logw -= logw[:, possible].max()
         np.exp(logw, out=logw)
         np.maximum(logw, WEIGHT_FLOOR, out=logw)
         if possible is not None:
