@@ -33,12 +33,12 @@ import zmq
 from gazeassist.base.camera import CameraModel
 from gazeassist.live.log import LiveLog
 from gazeassist.live.loopback import LoopbackPupilServer
-from gazeassist.live.pipeline import DetectorStage, GazeStateStage, Pipeline, static_keypoints
+from gazeassist.live.pipeline import DetectorStage, GazeStateStage, PassiveStage, Pipeline, static_keypoints
 from gazeassist.live.pupil_remote import PupilRemote
 from gazeassist.live.session import LiveSession
 
 
-class LatencyProbe:
+class LatencyProbe(PassiveStage):
     """Last stage: records publish -> here (pipeline updated) for each sample, in ms."""
 
     name = "latency_probe"
@@ -55,15 +55,6 @@ class LatencyProbe:
             self.lat_ms.append((now - pub) * 1000.0)
             # receipt -> updated: decode, log write, ordering checks and every stage
             self.handling_ms.append((now - sample.recv_perf_s) * 1000.0)
-        return []
-
-    def set_stale(self, stale, time_s):
-        return []
-
-    def reset(self):
-        return []
-
-    def flush(self):
         return []
 
 

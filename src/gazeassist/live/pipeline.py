@@ -52,6 +52,24 @@ class Stage(Protocol):
     def flush(self) -> list[Output]: ...
 
 
+class PassiveStage:
+    """A stage that only observes samples: no state to mark stale, reset or flush.
+
+    Subclasses set ``name`` and implement ``push``; the other hooks output nothing.
+    """
+
+    name = "passive"
+
+    def set_stale(self, stale: bool, time_s: float) -> list[Output]:
+        return []
+
+    def reset(self) -> list[Output]:
+        return []
+
+    def flush(self) -> list[Output]:
+        return []
+
+
 @dataclass(frozen=True)
 class StageOutput:
     """One output of one stage: the stage name, its kind and fields."""
