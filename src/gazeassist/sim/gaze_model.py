@@ -66,6 +66,20 @@ class GazeParams:
     saccade_v0_deg_s, saccade_c_deg: main sequence ``v_peak = v0 (1 - exp(-A / c))``.
     pursuit_threshold_deg_s: ground truth calls a fixation "pursuit" while its target
         moves faster than this (direction from the eye, world frame), degrees/second.
+    goal_informativeness: how much *which* morsel a glance goes to says about the goal,
+        in [0, 1] (see :func:`morsel_glance_weights`). 1 is the thesis level: goal checks
+        weigh ``goal_weight_*`` against ``other_morsel_weight`` shared by all other
+        morsels, and the planning glance goes to the goal. Source: the seed thesis'
+        Sec. 3.2.4 (DESIGN.md "Thesis gaze behaviour"): planning glances end-effector ->
+        goal -> end-effector in 76 % of trials and monitoring glances that check the
+        goal, more in translation than rotation. The thesis gives no number for the
+        goal's share of morsel glances; at 1 the weights above make it 0.70 / 0.82 = 85 %
+        while translating, 0.20 / 0.32 = 62 % while rotating, 0.50 / 0.62 = 81 % while
+        still. 0 is uninformative: every morsel glance, the planning glance's middle
+        fixation included, goes to each morsel with the same probability (1/3 of three).
+        In between, the per-morsel weights mix linearly; the total weight of morsel
+        glances is the same at every level, so only *which* morsel is looked at changes,
+        never how often morsels are looked at.
     """
 
     p_tool: float = 0.68
@@ -89,8 +103,11 @@ class GazeParams:
     saccade_v0_deg_s: float = 700.0
     saccade_c_deg: float = 15.0
     pursuit_threshold_deg_s: float = 3.0
+    goal_informativeness: float = 1.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.goal_informativeness <= 1.0:
+            raise ValueError(f"goal_informativeness must be in [0, 1], got {self.goal_informativeness}")
         if not 0.5 <= self.p_tool < 1.0:
             # below 0.5 the chain "every off-tool fixation returns to the tool" cannot
             # reach the share; the thesis' value is 0.68
@@ -112,6 +129,24 @@ def sample_gaze_params(rng: np.random.Generator) -> GazeParams:
         goal_weight_rotation=float(rng.uniform(0.12, 0.28)),
         landing_error_deg=float(rng.uniform(0.2, 0.4)),
     )
+
+
+def morsel_glance_weights(goal_weight: float, other_morsel_weight: float, n_morsels: int,
+                          informativeness: float) -> tuple[float, float]:
+    """(weight of the goal, weight of *each* other morsel) among off-tool glance options.
+
+    At ``informativeness`` 1 the goal gets ``goal_weight`` and the other morsels share
+    ``other_morsel_weight``; at 0 every morsel gets the same share of the total
+    ``goal_weight + other_morsel_weight``; in between, the linear mix. The total is the
+    same at every level.
+    """
+    n_other = max(n_morsels - 1, 0)
+    if n_other == 0:
+        return goal_weight, 0.0
+    total = goal_weight + other_morsel_weight
+    flat = total / n_morsels
+    lam = float(informativeness)
+    return (lam * goal_weight + (1 - lam) * flat, lam * other_morsel_weight / n_other + (1 - lam) * flat)
 
 
 def main_sequence_peak_deg_s(amplitude_deg, v0_deg_s: float = 700.0, c_deg: float = 15.0):
@@ -284,7 +319,7 @@ class GazeModel:
             if d[:2].sum() > budget - p.min_fixation_s:
                 d[:2] *= (budget - p.min_fixation_s) / d[:2].sum()
                 d[:2] = np.maximum(d[:2], p.min_fixation_s)
-            self._queue = [(context.goal, "planning", float(d[1])), (first_tool, "planning", float(d[2]))]
+            self._queue = [(self._planning_target(context), "planning", float(d[1])), (first_tool, "planning", float(d[2]))]
             self._start_fixation(first_tool, "planning", context.t_s, float(d[0]), context)
         else:
             self._start_fixation(first_tool, "tool", context.t_s, self._draw_duration(), context)
@@ -300,6 +335,21 @@ class GazeModel:
                 return d
         return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))
 
+    def _planning_target(self, ctx: GazeContext) -> str:
+        """The morsel in the middle of the planning glance: the goal at full informativeness;
+        with less, another morsel with the probability that makes every morsel equally
+        likely at 0 (:func:`morsel_glance_weights` with the planning glance's weights 1, 0).
+        The draw is made only below full informativeness, so the thesis-level random
+        stream is unchanged."""
+        lam = self.params.goal_informativeness
+        others = [n for n in ctx.points_m if n.startswith("morsel_") and n != ctx.goal]
+        if lam >= 1.0 or not others:
+            return ctx.goal
+        w_goal, w_other = morsel_glance_weights(1.0, 0.0, len(others) + 1, lam)
+        w = np.array([w_goal] + [w_other] * len(others))
+        i = int(self.rng.choice(len(w), p=w / w.sum()))
+        return ctx.goal if i == 0 else others[i - 1]
+
     def _tool_name(self) -> str:
         return TOOL_TARGETS[1] if self.rng.random() < self.params.p_fork_tip else TOOL_TARGETS[0]
 
@@ -314,10 +364,11 @@ class GazeModel:
             goal_w = 0.0
         else:
             goal_w = p.goal_weight_still
-        options.append((ctx.goal, "goal_check", goal_w))
         others = [n for n in ctx.points_m if n.startswith("morsel_") and n != ctx.goal]
+        goal_w, other_w = morsel_glance_weights(goal_w, p.other_morsel_weight, len(others) + 1, p.goal_informativeness)
+        options.append((ctx.goal, "goal_check", goal_w))
         for n in others:
-            options.append((n, "other_morsel", p.other_morsel_weight / len(others)))
+            options.append((n, "other_morsel", other_w))
         if "obstacle" in ctx.points_m:
             tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
             dist = _norm(ctx.points_m["obstacle"] - tool) if tool is not None else np.inf

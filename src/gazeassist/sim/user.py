@@ -20,6 +20,16 @@ and drives the fork there with the modal joystick (:mod:`gazeassist.assist.modal
 - *done*: once the fork is within the goal tolerance the user presses "done" (after a
   reaction time); the trial runner then spears autonomously. Out of patience, the user
   gives up.
+- *reacting to assistance* (shared autonomy, as the seed's study saw it): at every
+  command update the user compares how the fork really moved since the last update with
+  what their own stick deflection should have done (the modal mapping they know). The
+  difference is the robot's own contribution. The part of it that moves toward the
+  user's goal lets them ease off the stick (``carry_trust``: e.g. the arm already goes
+  down to the spearing plane, so they need not switch to the z mode); the rest — a pull
+  toward another morsel, or away from theirs — they push against (``fight_gain``).
+  Contributions below ``assist_deadband`` (in goal tolerances per second) go unnoticed,
+  so under plain teleoperation the user acts as without this rule. The user knows
+  nothing of the assistance's belief or costs: only the motion they see.
 
 Per-user parameters (:class:`UserParams`) are drawn by :func:`sample_user`, so a
 population differs in skill, noise and patience.
@@ -32,7 +42,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from gazeassist.assist.modal import N_MODES, best_input, input_basis
+from gazeassist.assist.modal import N_MODES, best_input, input_basis, twist_from_input
 from gazeassist.sim.gaze_model import GazeParams, sample_gaze_params
 
 #: Weights that put position (m) and orientation (rad) errors on one scale: an error of
@@ -63,6 +73,12 @@ class UserParams:
     switch_margin: another mode must remove this many times more error to trigger a switch.
     p_goal_change: probability that the user changes their goal once mid-trial.
     gain_per_s: how hard the stick is pushed per unit of remaining error (P gain, 1/s).
+    carry_trust: 0..1, share of the robot's helpful motion (toward the user's goal) the
+        user lets carry them, easing off the stick by that much.
+    fight_gain: 0..1+, share of the robot's unhelpful motion (not toward the user's goal)
+        the user counters with the stick.
+    assist_deadband: the robot's own motion goes unnoticed below this speed, in goal
+        tolerances per second (1 = 1 cm/s or π/48 rad/s).
     gaze: the user's gaze behaviour.
     """
 
@@ -78,6 +94,9 @@ class UserParams:
     switch_margin: float = 1.6
     p_goal_change: float = 0.1
     gain_per_s: float = 3.0
+    carry_trust: float = 0.6
+    fight_gain: float = 0.8
+    assist_deadband: float = 2.5
     gaze: GazeParams = field(default_factory=GazeParams)
 
     def to_dict(self) -> dict:
@@ -102,7 +121,21 @@ def sample_user(rng: np.random.Generator, user_id: str = "user_0") -> UserParams
         p_goal_change=float(rng.uniform(0.05, 0.2)),
         gain_per_s=float(2.0 + 2.0 * skill),
         gaze=sample_gaze_params(rng),
+        **_assist_reaction(rng),
     )
+
+
+def _assist_reaction(rng: np.random.Generator) -> dict:
+    """How a participant reacts to assistance, from a generator of its own.
+
+    Seeded from the population generator's current state without drawing from it, so
+    adding these parameters changed no other parameter, tracker session or trial seed of
+    a study (the same users and trials as before, plus a reaction to assistance).
+    """
+    state = rng.bit_generator.state.get("state", {})
+    key = state.get("state", 0) if isinstance(state, dict) else int(state)
+    sub = np.random.default_rng(np.random.SeedSequence([int(key) % 2**63, 0x5A]))
+    return {"carry_trust": float(sub.uniform(0.3, 0.9)), "fight_gain": float(sub.uniform(0.5, 1.0))}
 
 
 @dataclass
@@ -189,6 +222,11 @@ class SimulatedUser:
         self._last_failure_s = -np.inf
         self._change_at_s = np.inf
         self._goal_poses: dict = {}
+        # what the user saw at the last command update: (time, fork position, tool
+        # rotation, the twist their stick should have produced), to tell the robot's own
+        # motion from theirs
+        self._seen: tuple | None = None
+        self.assist_seen_s = 0.0  # time with the robot's own motion noticed, seconds
         others = [m for m in self.morsel_names if m != goal]
         if others and rng.random() < params.p_goal_change:
             self._change_at_s = params.planning_pause_s + rng.uniform(1.5, 6.0)
@@ -253,6 +291,50 @@ class SimulatedUser:
         first = self._recovery[0][1] if self._recovery else np.zeros(2)
         self._axes = np.asarray(first, dtype=float).copy()
         return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
+
+    def _react_to_assistance(self, t_s: float, world, desired: np.ndarray, R: Rotation) -> np.ndarray:
+        """The twist the user now wants from their stick, given the robot's own motion.
+
+        ``desired`` is the twist (6,) that would remove the remaining error at the user's
+        gain. The robot's contribution is what the fork did since the last command update
+        minus what the stick should have done; its part toward the goal (in the
+        tolerance-weighted space) is subtracted by ``carry_trust`` (never beyond what the
+        user wants), the rest is countered by ``fight_gain``.
+        """
+        p = self.params
+        seen, self._seen = self._seen, None
+        if seen is None or (p.carry_trust == 0.0 and p.fight_gain == 0.0):
+            return desired
+        if seen[4] != self.mode or not np.array_equal(seen[3], self._axes):
+            return desired  # the stick changed in between (pause, switch): no clean comparison
+        pos, rot = world.tool_pose()
+        t0, pos0, rot0, _, _, own0 = seen
+        dt = t_s - t0
+        if dt <= 1e-6:
+            return desired
+        observed = np.concatenate([(pos - pos0) / dt, (rot * rot0.inv()).as_rotvec() / dt])
+        robot_w = _W * (observed - own0)
+        own_w = _W * own0
+        n_own = float(np.linalg.norm(own_w))
+        if n_own > 1e-9:
+            # the arm doing less than commanded (a joint limit, a contact) is not the robot
+            # steering: only motion added to the command counts
+            c = float(robot_w @ own_w) / n_own
+            if c < 0.0:
+                robot_w = robot_w - c * own_w / n_own
+        if float(np.linalg.norm(robot_w)) < p.assist_deadband:
+            return desired
+        self.assist_seen_s += dt
+        want_w = _W * desired
+        n = float(np.linalg.norm(want_w))
+        if n < 1e-9:
+            return desired - p.fight_gain * robot_w / _W
+        e = want_w / n
+        along = float(robot_w @ e)
+        helpful = max(along, 0.0) * e
+        unhelpful = robot_w - helpful
+        new_w = want_w - p.carry_trust * min(max(along, 0.0), n) * e - p.fight_gain * unhelpful
+        return new_w / _W
 
     # ------------------------------------------------------------------ the policy
     def act(self, t_s: float, world, stuck: bool = False) -> UserInput:
@@ -329,7 +411,7 @@ class SimulatedUser:
             if self.goal not in self._goal_poses:
                 self._goal_poses[self.goal] = world.goal_pose(self.goal)
             err = pose_error(world, self.goal, self._goal_poses[self.goal])
-            desired = err * p.gain_per_s
+            desired = self._react_to_assistance(t_s, world, err * p.gain_per_s, R)
             if self._stuck_since_s is not None and t_s - self._stuck_since_s > 0.6 and t_s > self._escape_until_s:
                 return self._recover(t_s, desired, R, pressed)
             best, red = self._best_mode(desired, R)
@@ -348,6 +430,9 @@ class SimulatedUser:
             mag = float(np.linalg.norm(u))
             u = u + self.rng.normal(0.0, p.noise * mag + 0.02, 2)
             self._axes = np.clip(u, -1.0, 1.0)
+            pos, rot = world.tool_pose()
+            own = twist_from_input(self._axes, self.mode, R) if np.any(self._axes) else np.zeros(6)
+            self._seen = (t_s, pos, rot, self._axes.copy(), self.mode, own)
             if np.any(self._axes != 0):
                 self._last_command = (self.mode, self._axes.copy())
                 if self.first_move_s is None:
