@@ -125,3 +125,25 @@ def test_logged_tool_orientation_matches_the_world(trial):
         np.testing.assert_allclose(pos, trial.robot.ee_pos_m[i], atol=1e-9)
         diff = (Rotation.from_quat(trial.robot.ee_quat_xyzw[i]).inv() * rot).magnitude()
         assert diff < 1e-6
+
+
+def test_goals_json_is_written_and_read_back(trial, tmp_path):
+    from gazeassist.base.errors import DataWarning, GazeassistError
+
+    assert trial.goals is not None and trial.goals.names == ["morsel_0", "morsel_1", "morsel_2"]
+    folder = trial.save(tmp_path / "trial")
+    assert load_trial(folder).goals == trial.goals
+    # a folder from before goals.json: goals rebuilt from trial.json, with a warning
+    (folder / TRIAL_FILES["goals"]).unlink()
+    with pytest.warns(DataWarning, match="no goals.json"):
+        old = load_trial(folder)
+    for g, h in zip(old.goals, trial.goals):
+        assert g.name == h.name and g.keypoint == h.keypoint
+        np.testing.assert_allclose(g.positions_m, h.positions_m)
+        np.testing.assert_allclose(np.abs(g.rotations_xyzw @ h.rotations_xyzw.T), 1.0)
+    info = json.loads((folder / "trial.json").read_text())
+    del info["morsels_m"]
+    (folder / "trial.json").write_text(json.dumps(info))
+    with pytest.raises(GazeassistError, match="no goals.json") as e:
+        load_trial(folder)
+    assert e.value.file.endswith("goals.json")

@@ -454,3 +454,17 @@ def test_cached_orientations_follow_the_arm(world):
     world.set_q(q)
     _, R_fk = mico.tool_pose_fk(q)
     assert (world.tool_pose()[1].inv() * R_fk).magnitude() < 1e-6  # MJCF numbers carry 9 digits
+
+
+def test_goal_set_is_the_morsels_spearing_poses(world):
+    gs = world.goal_set()
+    assert gs.names == world.morsel_names and gs.keypoints == world.morsel_names
+    for g in gs:
+        p, R = world.goal_pose(g.name)
+        np.testing.assert_allclose(g.positions_m[0], p)
+        assert (Rotation.from_quat(g.rotations_xyzw[0]) * R.inv()).magnitude() < 1e-9
+    several = world.goal_set(yaw_offsets_deg=(0.0, 90.0, 180.0))
+    g = several.by_name("morsel_1")
+    assert g.n_poses == 3
+    turned = Rotation.from_quat(g.rotations_xyzw[1]) * Rotation.from_quat(g.rotations_xyzw[0]).inv()
+    np.testing.assert_allclose(turned.as_rotvec(), [0, 0, np.pi / 2], atol=1e-9)  # about the vertical

@@ -1,6 +1,7 @@
 """Reading and writing recordings: canonical files, camera files, vendor formats."""
 
 from gazeassist.io.camera_files import load_camera, save_camera
+from gazeassist.io.goals import read_goals, write_goals
 from gazeassist.io.canonical import (
     read_events,
     read_fixations,
@@ -23,6 +24,7 @@ __all__ = [
     "read_events",
     "read_fixations",
     "read_gaze",
+    "read_goals",
     "read_joystick",
     "read_keypoints",
     "read_robot",
@@ -31,6 +33,7 @@ __all__ = [
     "write_events",
     "write_fixations",
     "write_gaze",
+    "write_goals",
     "write_joystick",
     "write_keypoints",
     "write_robot",

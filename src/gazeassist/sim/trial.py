@@ -11,13 +11,14 @@ in-process streams (:class:`TrialStreams`: gaze and keypoints so far) for a clos
 Outputs (:class:`TrialResult`), in memory and, with :meth:`TrialResult.save`, as files:
 ``gaze.csv``, ``keypoints.csv``, ``camera.json``, ``joystick.csv``, ``robot.csv``,
 ``ground_truth.csv`` (per gaze sample: what it really looked at and the true event),
-``fixations_truth.csv`` (the planned dwells) and ``trial.json`` (scenario, user, seed,
-goal, outcome).
+``fixations_truth.csv`` (the planned dwells), ``goals.json`` (the candidate goals, see
+:mod:`gazeassist.io.goals`) and ``trial.json`` (scenario, user, seed, goal, outcome).
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol
@@ -29,9 +30,11 @@ import pandas as pd
 
 from gazeassist.assist.modal import twist_from_input
 from gazeassist.base.camera import CameraModel
-from gazeassist.base.errors import GazeassistError
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.goals import Goal, GoalSet
 from gazeassist.base.types import GazeSamples, JoystickLog, KeypointTracks, RobotLog
 from gazeassist.io.camera_files import load_camera, save_camera
+from gazeassist.io.goals import read_goals, write_goals
 from gazeassist.io.canonical import (
     read_gaze,
     read_joystick,
@@ -62,6 +65,7 @@ TRIAL_FILES = {
     "ground_truth": "ground_truth.csv",
     "fixations_truth": "fixations_truth.csv",
     "trial": "trial.json",
+    "goals": "goals.json",
 }
 
 
@@ -205,6 +209,8 @@ class TrialResult:
         fixation_id, offset_az_deg, offset_el_deg``.
     fixations_truth: planned dwells ``fixation_id, target, start_s, end_s, reason, phase, mode``.
     info: trial summary (what ``trial.json`` holds).
+    goals: the candidate goals (the morsels' spearing poses), written as ``goals.json``.
+        ``None`` only for results built by hand without goals (then no file is written).
     """
 
     gaze: GazeSamples
@@ -215,6 +221,7 @@ class TrialResult:
     ground_truth: pd.DataFrame
     fixations_truth: pd.DataFrame
     info: dict
+    goals: GoalSet | None = None
 
     def save(self, folder: str | Path) -> Path:
         """Write the canonical files into ``folder`` (created); returns the folder."""
@@ -227,6 +234,8 @@ class TrialResult:
         write_robot(self.robot, folder / TRIAL_FILES["robot"])
         write_table(self.ground_truth, folder / TRIAL_FILES["ground_truth"])
         write_table(self.fixations_truth, folder / TRIAL_FILES["fixations_truth"])
+        if self.goals is not None:
+            write_goals(self.goals, folder / TRIAL_FILES["goals"])
         (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=_json_default))
         return folder
 
@@ -242,19 +251,27 @@ def _json_default(o):
 
 
 def load_trial(folder: str | Path) -> TrialResult:
-    """Read a trial folder written by :meth:`TrialResult.save` back with the io readers."""
+    """Read a trial folder written by :meth:`TrialResult.save` back with the io readers.
+
+    Goals come from ``goals.json``. Folders written before goals.json existed still load:
+    their goals are rebuilt from ``trial.json`` (``morsels_m``, the goal positions, and the
+    scenario's goal orientation, one pose per morsel, as :meth:`EatingWorld.goal_set`
+    makes them) with a :class:`DataWarning` saying so; when that is impossible (no
+    ``morsels_m``, or a scenario that no longer loads) a :class:`GazeassistError` names
+    the missing file.
+    """
     folder = Path(folder)
     info_path = folder / TRIAL_FILES["trial"]
     if not info_path.exists():
         raise GazeassistError("not a trial folder (no trial.json)", file=info_path)
-    import warnings
-
-    from gazeassist.base.errors import DataWarning
 
     with warnings.catch_warnings():
         # lost samples are part of a simulated recording; trial.json counts them
         warnings.simplefilter("ignore", DataWarning)
         gaze = read_gaze(folder / TRIAL_FILES["gaze"])
+    info = json.loads(info_path.read_text())
+    goals_path = folder / TRIAL_FILES["goals"]
+    goals = read_goals(goals_path) if goals_path.exists() else _goals_from_info(info, goals_path)
     return TrialResult(
         gaze=gaze,
         keypoints=read_keypoints(folder / TRIAL_FILES["keypoints"]),
@@ -263,8 +280,33 @@ def load_trial(folder: str | Path) -> TrialResult:
         robot=read_robot(folder / TRIAL_FILES["robot"]),
         ground_truth=read_table(folder / TRIAL_FILES["ground_truth"], ("timestamp_s", "target", "event")),
         fixations_truth=read_table(folder / TRIAL_FILES["fixations_truth"], ("fixation_id", "target", "start_s", "end_s")),
-        info=json.loads(info_path.read_text()),
+        info=info,
+        goals=goals,
     )
+
+
+def _goals_from_info(info: dict, goals_path: Path) -> GoalSet:
+    """Goals of an old trial folder (no goals.json) from its trial.json; see :func:`load_trial`."""
+    import warnings
+
+    morsels = info.get("morsels_m")
+    if not isinstance(morsels, dict) or not morsels:
+        raise GazeassistError("no goals.json, and trial.json has no 'morsels_m' to rebuild the goals from", file=goals_path)
+    try:
+        rotation = load_scenario(info.get("scenario", "default")).goal_rotation()
+    except GazeassistError as exc:
+        raise GazeassistError(
+            f"no goals.json, and the goal orientation cannot be rebuilt: scenario '{info.get('scenario')}' does not load ({exc})",
+            file=goals_path,
+        ) from None
+    warnings.warn(
+        f"{goals_path}: no goals.json (a folder from an older gazeassist); goals rebuilt from trial.json "
+        f"({len(morsels)} morsels, scenario '{info.get('scenario')}' goal orientation)",
+        DataWarning,
+        stacklevel=3,
+    )
+    q = rotation.as_quat()
+    return GoalSet([Goal(name, np.asarray(p, dtype=float), q, keypoint=name) for name, p in morsels.items()], source=goals_path)
 
 
 def _scenario(s: Scenario | str | Path) -> Scenario:
@@ -480,4 +522,4 @@ def run_trial(
         "n_keypoints_dropped": int(n_kp_dropped),
         "rates_hz": {"control": config.control_hz, "keypoints": config.keypoint_hz, "gaze": config.gaze_hz},
     }
-    return TrialResult(gaze, keypoints, camera, joystick, robot, ground_truth, fixations_truth, info_d)
+    return TrialResult(gaze, keypoints, camera, joystick, robot, ground_truth, fixations_truth, info_d, goals=world.goal_set())

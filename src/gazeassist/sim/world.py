@@ -37,6 +37,7 @@ from scipy.spatial.transform import Rotation
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
+from gazeassist.base.goals import Goal, GoalSet
 from gazeassist.sim import mico
 from gazeassist.sim.control import DLSController, DLSResult
 from gazeassist.sim.scenario import Scenario
@@ -521,6 +522,29 @@ class EatingWorld:
             raise KeyError(f"unknown morsel '{name}' (have {self.morsel_names})")
         j = self.morsel_names.index(name)
         return self.scenario.goal_position(self._morsels[j]), self._goal_rotation
+
+    def goal_set(self, *, yaw_offsets_deg: tuple[float, ...] = (0.0,)) -> GoalSet:
+        """The trial's candidate goals: one per morsel, its spearing pose(s).
+
+        Parameters
+        ----------
+        yaw_offsets_deg: one pose per offset: the fork-down goal (:meth:`goal_pose`) turned
+            about the vertical by that angle, deg. The default is the one pose that
+            :meth:`goal_reached` checks; several offsets model "spear it from any of these
+            headings" (goal inference takes the soft-min over a goal's poses).
+
+        Returns
+        -------
+        GoalSet named like the morsels (``morsel_0`` ...); each goal's keypoint is the
+        morsel's keypoint (same name).
+        """
+        goals = []
+        for name in self.morsel_names:
+            p, R = self.goal_pose(name)
+            turns = Rotation.from_euler("z", np.asarray(yaw_offsets_deg, dtype=float).reshape(-1, 1), degrees=True)
+            rots = (turns * R).as_quat().reshape(-1, 4)
+            goals.append(Goal(name, np.repeat(p[None], len(rots), axis=0), rots, keypoint=name))
+        return GoalSet(goals)
 
     def goal_error(self, name: str) -> tuple[float, float]:
         """(position error m, rotation angle error rad) of the tool to a morsel's goal."""
