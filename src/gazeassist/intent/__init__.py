@@ -1,0 +1,1 @@
+"""Intent: what the user wants, from gaze and joystick (goal beliefs and their fusion); core layer."""

@@ -1,0 +1,274 @@
+"""One HMM per goal over goal-relative labels (seed Sec. 5.3.1, model (b)).
+
+For goal g, the labeled fixations become a sequence over the roles
+(this goal, another goal, tool, body, none; :mod:`gazeassist.intent.gaze_features`),
+each label repeated ``N(d) = ⌊d/Δτ⌋`` times (1..cap). An HMM λ_g (hmmlearn
+``CategoricalHMM``) models that sequence *when g is the wanted goal*. The belief is
+
+    b_t(g) ∝ p(g) · p(x_{≤t} | g),   p(x | g) = HMM forward likelihood of x relative to g,
+
+computed causally by the forward recursion in log space. Two details make the per-goal
+likelihoods comparable:
+
+- "another goal" is one role but several keypoints: a look at one specific other goal
+  has probability B[s, other] / (n_goals − 1) (uniform among them), so looking at
+  morsel 1 is not "cheaper" evidence for morsel 0 than for morsel 2;
+- soft labels: the labeler's keypoint probabilities q enter as soft evidence,
+  e[g, s] = Σ_k q(k) p(k | s, g) (the labeler's own prior over keypoints is flat).
+
+Training uses the argmax role of each fixation (hmmlearn takes symbols, not
+distributions). ``tie_goals=True`` (default) shares one λ across goals: the simulated
+morsels are re-drawn per seed, so a goal's name carries nothing a model could learn, and
+tying triples the data. ``tie_goals=False`` fits one λ per goal name; predicting over a
+goal set with other names is then an error naming the model file.
+
+The hidden-state count is chosen by grouped cross-validation over users (held-out users'
+mean goal log loss) unless fixed.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.special import logsumexp
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.intent.gaze_features import (
+    ROLES,
+    GazeGoalModel,
+    GoalRoles,
+    _goal_keypoints,
+    keypoint_probabilities,
+    mean_log_loss,
+    repeat_counts,
+    role_probabilities,
+    role_sizes,
+)
+
+#: Hidden-state counts tried by cross-validation.
+DEFAULT_N_STATES_GRID = (1, 2, 3, 4)
+
+
+def _group_folds(groups: list[str], n_splits: int) -> list[np.ndarray]:
+    """Indices of each held-out fold, users assigned round-robin in sorted order (deterministic)."""
+    users = sorted(set(groups))
+    fold_of = {u: i % n_splits for i, u in enumerate(users)}
+    g = np.array([fold_of[u] for u in groups])
+    return [np.flatnonzero(g == k) for k in range(n_splits)]
+
+
+class HMMGazeGoalModel(GazeGoalModel):
+    """Goal belief from per-goal HMMs over goal-relative labels.
+
+    Parameters
+    ----------
+    n_states: hidden states; ``None`` = choose from ``n_states_grid`` by cross-validation
+        over held-out users in :meth:`fit`.
+    n_states_grid: candidates for the cross-validation.
+    repeat, dtau_s, cap: label repetition N(d) (see :func:`~gazeassist.intent.gaze_features.repeat_counts`).
+    tie_goals: one HMM shared by all goals (default) or one per goal name.
+    n_iter: EM iterations per fit.
+    n_restarts: EM restarts from different random initialisations; the best likelihood is kept.
+    emission_pseudocount: Dirichlet pseudo-count added to every emission (no symbol is impossible).
+    cv_folds: user folds of the cross-validation (at most the number of users).
+    random_state: seed of the EM initialisations.
+    roles: which keypoints are the tool and the body.
+    """
+
+    def __init__(self, n_states: int | None = None, *, n_states_grid=DEFAULT_N_STATES_GRID, repeat: str = "per_dtau",
+                 dtau_s: float = 0.2, cap: int = 5, tie_goals: bool = True, n_iter: int = 60, n_restarts: int = 2,
+                 emission_pseudocount: float = 0.5, cv_folds: int = 3, random_state: int = 0,
+                 roles: GoalRoles | None = None) -> None:
+        super().__init__(roles=roles)
+        if n_states is not None and int(n_states) < 1:
+            raise GazeassistError(f"n_states must be >= 1, got {n_states}", column="n_states")
+        if not float(dtau_s) > 0 or int(cap) < 1:
+            raise GazeassistError("need dtau_s > 0 and cap >= 1", column="dtau_s")
+        repeat_counts(np.zeros(1), mode=repeat, dtau_s=dtau_s, cap=cap)
+        self.n_states = None if n_states is None else int(n_states)
+        self.n_states_grid = tuple(int(n) for n in n_states_grid)
+        self.repeat = repeat
+        self.dtau_s = float(dtau_s)
+        self.cap = int(cap)
+        self.tie_goals = bool(tie_goals)
+        self.n_iter = int(n_iter)
+        self.n_restarts = int(n_restarts)
+        self.emission_pseudocount = float(emission_pseudocount)
+        self.cv_folds = int(cv_folds)
+        self.random_state = int(random_state)
+        self.params_: dict[str, dict] | None = None  # "*" (tied) or goal name -> {startprob, transmat, emissionprob}
+        self.n_states_: int | None = None
+        self.cv_scores_: dict[int, float] = {}
+
+    def get_params(self) -> dict:
+        """Constructor arguments (scikit-learn habit)."""
+        return {"n_states": self.n_states, "n_states_grid": list(self.n_states_grid), "repeat": self.repeat,
+                "dtau_s": self.dtau_s, "cap": self.cap, "tie_goals": self.tie_goals, "n_iter": self.n_iter,
+                "n_restarts": self.n_restarts, "emission_pseudocount": self.emission_pseudocount,
+                "cv_folds": self.cv_folds, "random_state": self.random_state}
+
+    # ------------------------------------------------------------ symbols
+    @property
+    def n_symbols(self) -> int:
+        """Size of the emission alphabet."""
+        return len(ROLES)
+
+    def _prepare(self, trials) -> None:
+        """Learn anything the symbol coding needs from the training trials (nothing here)."""
+
+    def _repeats(self, duration_s: float) -> int:
+        return int(repeat_counts(np.array([duration_s]), mode=self.repeat, dtau_s=self.dtau_s, cap=self.cap)[0])
+
+    def _symbol_weights(self, q: np.ndarray, duration_s: float, sizes: np.ndarray) -> np.ndarray:
+        """(n_goals, n_symbols) soft-evidence weights of one fixation: q(role) / keypoints behind the role."""
+        return q / sizes
+
+    def _hard_symbol(self, q_true: np.ndarray, duration_s: float) -> int:
+        """The training symbol of one fixation relative to its true goal (the argmax role)."""
+        return int(np.argmax(q_true))
+
+    def _training_sequences(self, trials) -> dict[str, list[np.ndarray]]:
+        """Symbol sequences relative to the goal in force, per HMM key ("*" when tied)."""
+        seqs: dict[str, list[np.ndarray]] = {}
+        for tr in trials:
+            names, P = keypoint_probabilities(tr.fixations)
+            Q = role_probabilities(names, P, _goal_keypoints(tr.goals), self.roles)
+            true = tr.goal_index_at(tr.fixations.end_s)
+            d = np.asarray(tr.fixations.duration_s, dtype=float)
+            goal_names = list(tr.goals.names)
+            by_key: dict[str, list[int]] = {}
+            prev_key = None
+            for i in range(len(d)):
+                key = "*" if self.tie_goals else goal_names[true[i]]
+                if key != prev_key and prev_key is not None:
+                    # a goal change starts a new sequence of the new goal's HMM
+                    seqs.setdefault(prev_key, []).append(np.array(by_key.pop(prev_key), dtype=np.int64))
+                prev_key = key
+                sym = self._hard_symbol(Q[i, true[i]], float(d[i]))
+                by_key.setdefault(key, []).extend([sym] * self._repeats(float(d[i])))
+            for key, s in by_key.items():
+                seqs.setdefault(key, []).append(np.array(s, dtype=np.int64))
+        return seqs
+
+    # ------------------------------------------------------------ fitting
+    def _fit_hmm(self, seqs: list[np.ndarray], n_states: int) -> dict:
+        from hmmlearn.hmm import CategoricalHMM
+
+        X = np.concatenate(seqs).reshape(-1, 1)
+        lengths = [len(s) for s in seqs]
+        best, best_ll = None, -np.inf
+        for r in range(max(self.n_restarts, 1) if n_states > 1 else 1):
+            hmm = CategoricalHMM(n_components=n_states, n_features=self.n_symbols, n_iter=self.n_iter, tol=1e-4,
+                                 random_state=self.random_state + 1000 * r,
+                                 emissionprob_prior=1.0 + self.emission_pseudocount,
+                                 startprob_prior=1.5, transmat_prior=1.5, implementation="log")
+            with warnings.catch_warnings():
+                # hmmlearn warns when EM stops at n_iter or a restart degenerates; the restarts handle it
+                warnings.simplefilter("ignore")
+                hmm.fit(X, lengths)
+                ll = hmm.score(X, lengths)
+            if ll > best_ll:
+                best, best_ll = hmm, ll
+        return {"startprob": best.startprob_.tolist(), "transmat": best.transmat_.tolist(),
+                "emissionprob": best.emissionprob_.tolist()}
+
+    def _fit_states(self, trials, n_states: int) -> None:
+        self._prepare(trials)
+        seqs = self._training_sequences(trials)
+        if not seqs or not any(len(s) for v in seqs.values() for s in v):
+            raise GazeassistError("no fixations in the training trials", column="trials")
+        self.params_ = {k: self._fit_hmm([s for s in v if len(s)], n_states) for k, v in seqs.items()}
+        self.n_states_ = n_states
+
+    def fit(self, trials) -> "HMMGazeGoalModel":
+        """Fit the HMM(s); with ``n_states=None`` choose the count by leave-users-out CV first."""
+        trials = list(trials)
+        if not trials:
+            raise GazeassistError("no training trials", column="trials")
+        if self.n_states is not None:
+            self._fit_states(trials, self.n_states)
+            return self
+        groups = [tr.user_id for tr in trials]
+        n_splits = min(self.cv_folds, len(set(groups)))
+        if n_splits < 2:
+            raise GazeassistError("choosing n_states by cross-validation needs trials of at least two users "
+                                  "(or give n_states)", column="n_states")
+        folds = _group_folds(groups, n_splits)
+        scores = {}
+        for n in self.n_states_grid:
+            fold_scores = []
+            for held in folds:
+                keep = np.setdiff1d(np.arange(len(trials)), held)
+                self._fit_states([trials[i] for i in keep], n)
+                fold_scores.append(mean_log_loss(self, [trials[i] for i in held]))
+            scores[n] = float(np.mean(fold_scores))
+        self.cv_scores_ = scores
+        self._fit_states(trials, min(scores, key=scores.get))
+        return self
+
+    def _check_fitted(self) -> None:
+        if self.params_ is None:
+            raise GazeassistError(f"{type(self).__name__} is not fitted", file=self.source_)
+
+    def check_goals(self, goals) -> None:
+        super().check_goals(goals)
+        if self.params_ is not None and "*" not in self.params_:
+            missing = [g for g in goals.names if g not in self.params_]
+            if missing:
+                raise GazeassistError(f"model has per-goal HMMs for {sorted(self.params_)}, not for goal(s) {missing}"
+                                      f" of this goal set", file=self.source_, column="goals")
+
+    # ------------------------------------------------------------ forward recursion
+    def _init_state(self, goals) -> dict:
+        keys = ["*"] * len(list(goals.names)) if "*" in self.params_ else list(goals.names)
+        with np.errstate(divide="ignore"):
+            log_pi = np.log(np.array([self.params_[k]["startprob"] for k in keys]))
+            log_A = np.log(np.array([self.params_[k]["transmat"] for k in keys]))
+        B = np.array([self.params_[k]["emissionprob"] for k in keys])  # (n_goals, S, n_symbols)
+        return {"log_pi": log_pi, "log_A": log_A, "B": B, "sizes": role_sizes(goals, self.roles),
+                "log_alpha": None}
+
+    def _update(self, state: dict, q: np.ndarray, duration_s: float) -> dict:
+        w = self._symbol_weights(q, duration_s, state["sizes"])  # (n_goals, n_symbols)
+        # soft emission per goal and state: e[g, s] = Σ_k w[g, k] B[g, s, k]
+        e = np.einsum("gk,gsk->gs", w, state["B"])
+        with np.errstate(divide="ignore"):
+            log_e = np.log(e)
+        la = state["log_alpha"]
+        for _ in range(self._repeats(duration_s)):
+            if la is None:
+                la = state["log_pi"] + log_e
+            else:
+                la = logsumexp(la[:, :, None] + state["log_A"], axis=1) + log_e
+        return {**state, "log_alpha": la}
+
+    def _loglik(self, state: dict) -> np.ndarray:
+        la = state["log_alpha"]
+        if la is None:
+            return np.zeros(state["log_pi"].shape[0])
+        ll = logsumexp(la, axis=1)
+        if not np.any(np.isfinite(ll)):
+            # every goal impossible (cannot happen with pseudo-counts > 0): no evidence, not NaN
+            return np.zeros_like(ll)
+        return np.where(np.isfinite(ll), ll, -1e300)
+
+    # ------------------------------------------------------------ persistence
+    def _fitted_to_json(self) -> dict:
+        return {"n_states": self.n_states_, "cv_scores": {str(k): v for k, v in self.cv_scores_.items()},
+                "hmms": self.params_}
+
+    def _fitted_from_json(self, d: dict) -> None:
+        hmms = d["hmms"]
+        S = int(d["n_states"])
+        for key, p in hmms.items():
+            pi, A, B = (np.asarray(p[k], dtype=float) for k in ("startprob", "transmat", "emissionprob"))
+            if pi.shape != (S,) or A.shape != (S, S) or B.shape != (S, self.n_symbols):
+                raise GazeassistError(f"HMM '{key}' has shapes {pi.shape}/{A.shape}/{B.shape}, expected "
+                                      f"({S},)/({S}, {S})/({S}, {self.n_symbols})", column="hmms")
+            for name, m in (("startprob", pi), ("transmat", A), ("emissionprob", B)):
+                if not np.all(np.isfinite(m)) or np.any(m < 0) or not np.allclose(m.sum(axis=-1), 1.0, atol=1e-6):
+                    raise GazeassistError(f"HMM '{key}' {name} rows are not probability distributions", column="hmms")
+        self.params_ = hmms
+        self.n_states_ = S
+        self.cv_scores_ = {int(k): float(v) for k, v in d.get("cv_scores", {}).items()}
