@@ -79,6 +79,13 @@ def default_gaze_model():
     return ConstantGazeGoalModel(alpha=DEFAULT_ALPHA)
 
 
+#: Streaming labeler settings of the tracker: a fixation more than 3° from every keypoint
+#: is ``none``. 3° is above a worn eye tracker's error after calibration (DESIGN.md: offsets
+#: up to 2° on the eating task), so a fixation that far from everything looks at nothing we
+#: track; without it an off-task glance at the table is labelled as the nearest morsel and
+#: reads as goal evidence. Set a priori, not tuned on the study's users.
+DEFAULT_LABELER_PARAMS = {"none_threshold": 3.0}
+
 #: α of the default constant gaze model. The study fits its own on held-out training users;
 #: this value is what such a fit chose at the thesis level (see the goal study notes).
 DEFAULT_ALPHA = 3.0
@@ -167,7 +174,8 @@ class GoalBeliefTracker:
     detector: streaming detector method (``gazeassist.events``).
     calibration_s: seconds of the trial's first gaze the detector is fitted on.
     gaze_latency_s: only gaze samples older than this are processed at a step, seconds.
-    labeler_params: keyword arguments of :class:`~gazeassist.labeling.StreamingLabeler`.
+    labeler_params: keyword arguments of :class:`~gazeassist.labeling.StreamingLabeler`
+        (over :data:`DEFAULT_LABELER_PARAMS`).
     joystick_params: keyword arguments of :class:`~gazeassist.intent.joystick.JoystickGoalBelief`.
     fusion_params: keyword arguments of :class:`~gazeassist.intent.fusion.FusedGoalBelief`.
     """
@@ -205,7 +213,7 @@ class GoalBeliefTracker:
 
             self.gaze_model = gaze_model if gaze_model is not None else default_gaze_model()
             self._stream = self.gaze_model.stream(goals)
-            self._labeler = StreamingLabeler(camera, self.keypoint_names, **(labeler_params or {}))
+            self._labeler = StreamingLabeler(camera, self.keypoint_names, **{**DEFAULT_LABELER_PARAMS, **(labeler_params or {})})
             self._kp = _KeypointStore(self.keypoint_names)
         self.detector_name = detector
         self.calibration_s = float(calibration_s)

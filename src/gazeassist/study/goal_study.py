@@ -1,0 +1,498 @@
+"""The simulated goal-assistance study (seed Sec. 5.3.3): conditions x users x trials -> H1/H2.
+
+Design
+------
+- *Within subject*: every simulated user does every condition; trial ``k`` of a user has
+  the same seed (morsels, goal, head sway, gaze and tracker randomness) in every
+  condition, so differences come from the policy. Condition order is counterbalanced by
+  a rotation (user ``i`` starts at condition ``i mod C``; blocks of trials per
+  condition); the simulated users do not learn, so order changes nothing, but it is
+  recorded (``order_index``) as a real study would.
+- *Gaze informativeness* (:attr:`~gazeassist.sim.gaze_model.GazeParams.goal_informativeness`)
+  is set for every user: 1 = the thesis level, 0 = goal glances as likely as glances at
+  any other morsel (the control that must show no gain).
+- *Held-out gaze model*: the gaze goal model is fitted on teleoperation trials of other
+  simulated users (drawn from ``seed + TRAIN_SEED_OFFSET``) at the same informativeness,
+  labeled by the same streaming pipeline; the evaluated users never train it.
+- *Beliefs for the metrics* come from :func:`~gazeassist.study.goal_beliefs.replay_beliefs`
+  on each trial's logs: the same tracker the policies run, so teleoperation trials are
+  scored too. Each trial row carries all three beliefs' metrics (``joystick_*``,
+  ``gaze_*``, ``fused_*``) and, unprefixed, those of the belief its condition acts on
+  (:data:`~gazeassist.study.goal_policies.OWN_BELIEF`).
+
+Execution: trials are independent tasks, run serially, on local processes
+(``workers``) or on a Dask cluster (``dask_address``); each task is a pure function of
+its seed, so all three give identical tables.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.study.goal_beliefs import BELIEF_NAMES, TrackerLog, as_gaze_goal_trial, control_steps, replay_trial, user_twist
+from gazeassist.study.goal_metrics import PROGRESS_GRID, prediction_metrics, task_metrics, wanted_goal
+from gazeassist.study.goal_policies import GOAL_CONDITIONS, OWN_BELIEF, goal_policy_factory
+from gazeassist.study.stats import hypotheses, sources_as_conditions
+
+#: Conditions of the goal study, in the default order.
+GOAL_STUDY_CONDITIONS = ("teleoperation", "joystick", "gaze", "joystick+gaze", "policy-blend")
+#: The training users of the gaze model are drawn from this offset of the master seed.
+TRAIN_SEED_OFFSET = 10_000
+#: Gaze goal models by name.
+GAZE_MODELS = ("constant", "hmm", "duration")
+#: Metrics tested by H1/H2 (both progress measures).
+HYPOTHESIS_METRICS = ("log_loss_integral_time", "log_loss_integral_distance")
+
+
+@dataclass(frozen=True)
+class GoalStudyConfig:
+    """A goal-assistance study.
+
+    Attributes
+    ----------
+    n_users: simulated participants evaluated.
+    n_trials: trials per user and condition.
+    conditions: condition names (teleoperation and :data:`GOAL_CONDITIONS`).
+    gaze_informativeness: every user's ``goal_informativeness`` (1 thesis level, 0 uninformative).
+    scenario: shipped scenario name or TOML path.
+    seed: master seed (users, sessions, trial seeds).
+    gaze_model: ``constant``, ``hmm`` or ``duration``; fitted on held-out users.
+    n_train_users, n_train_trials: the gaze model's training population (teleoperation).
+    trial_files: write each trial's canonical files and belief tables (needs an output folder).
+    """
+
+    n_users: int = 4
+    n_trials: int = 2
+    conditions: tuple[str, ...] = GOAL_STUDY_CONDITIONS
+    gaze_informativeness: float = 1.0
+    scenario: str = "default"
+    seed: int = 0
+    gaze_model: str = "constant"
+    n_train_users: int = 4
+    n_train_trials: int = 2
+    trial_files: bool = False
+
+    def __post_init__(self) -> None:
+        if self.n_users < 1 or self.n_trials < 1:
+            raise GazeassistError(f"need at least one user and one trial, got {self.n_users} x {self.n_trials}", column="users")
+        if not self.conditions:
+            raise GazeassistError("need at least one condition", column="conditions")
+        known = ("teleoperation", *GOAL_CONDITIONS)
+        bad = [c for c in self.conditions if c not in known]
+        if bad:
+            raise GazeassistError(f"unknown condition(s) {bad} (known: {', '.join(known)})", column="conditions")
+        if len(set(self.conditions)) != len(self.conditions):
+            raise GazeassistError(f"conditions repeat: {list(self.conditions)}", column="conditions")
+        if not 0.0 <= float(self.gaze_informativeness) <= 1.0:
+            raise GazeassistError(f"gaze informativeness must be in [0, 1], got {self.gaze_informativeness}",
+                                  column="gaze-informativeness")
+        if self.gaze_model not in GAZE_MODELS:
+            raise GazeassistError(f"unknown gaze model '{self.gaze_model}' (choose {', '.join(GAZE_MODELS)})",
+                                  column="gaze-model")
+        if self.n_train_users < 1 or self.n_train_trials < 1:
+            raise GazeassistError("the gaze model needs at least one training user and trial", column="train-users")
+
+
+@dataclass(frozen=True)
+class GoalTrialTask:
+    """One trial to run: everything a worker needs (picklable)."""
+
+    index: int
+    user: object
+    tracker: object
+    seed: int
+    scenario: str
+    condition: str
+    trial_id: str
+    user_index: int
+    trial_index: int
+    order_index: int
+    gaze_model: object = None
+    out_dir: str | None = None
+    keep_fixations: bool = False
+
+
+@dataclass
+class GoalTrialOutcome:
+    """What a worker returns for one trial."""
+
+    index: int
+    row: dict
+    curves: dict  # belief name -> curve name -> (len(PROGRESS_GRID),)
+    path_xy_m: np.ndarray  # (k, 2) fork-tip path, subsampled
+    goals_xy_m: dict
+    gaze_trial: object = None  # GazeGoalTrial (training tasks only)
+
+
+def _with_informativeness(user, lam: float):
+    return replace(user, gaze=replace(user.gaze, goal_informativeness=float(lam)))
+
+
+def counterbalanced(conditions: Sequence[str], user_index: int) -> list[str]:
+    """Condition order of one user: the list rotated by the user's index (a cyclic Latin square)."""
+    c = list(conditions)
+    k = user_index % len(c)
+    return c[k:] + c[:k]
+
+
+def goal_study_plan(config: GoalStudyConfig, *, gaze_model=None, out_dir: str | Path | None = None) -> list[GoalTrialTask]:
+    """Every trial of the study, in the order a real study would run them."""
+    from gazeassist.study.runner import StudyConfig, study_plan
+
+    base = study_plan(StudyConfig(n_users=config.n_users, n_trials=config.n_trials, conditions=("teleoperation",),
+                                  scenario=config.scenario, seed=config.seed, analyse=False))
+    tasks = []
+    by_user: dict[int, list] = {}
+    for ui, user, tracker, ti, seed, _ in base:
+        by_user.setdefault(ui, []).append((user, tracker, ti, seed))
+    for ui in sorted(by_user):
+        for oi, cond in enumerate(counterbalanced(config.conditions, ui)):
+            for user, tracker, ti, seed in by_user[ui]:
+                tasks.append(GoalTrialTask(
+                    index=len(tasks), user=_with_informativeness(user, config.gaze_informativeness), tracker=tracker,
+                    seed=int(seed), scenario=config.scenario, condition=cond,
+                    trial_id=f"{user.user_id}_trial{ti}_{cond}", user_index=ui, trial_index=ti, order_index=oi,
+                    gaze_model=gaze_model, out_dir=str(out_dir) if out_dir is not None and config.trial_files else None))
+    return tasks
+
+
+def training_plan(config: GoalStudyConfig) -> list[GoalTrialTask]:
+    """Teleoperation trials of the gaze model's training users (other people than the evaluated ones)."""
+    from gazeassist.study.runner import StudyConfig, study_plan
+
+    base = study_plan(StudyConfig(n_users=config.n_train_users, n_trials=config.n_train_trials,
+                                  conditions=("teleoperation",), scenario=config.scenario,
+                                  seed=config.seed + TRAIN_SEED_OFFSET, analyse=False))
+    return [GoalTrialTask(index=k, user=replace(_with_informativeness(user, config.gaze_informativeness),
+                                                user_id=f"train_{user.user_id}"),
+                          tracker=tracker, seed=int(seed), scenario=config.scenario, condition="teleoperation",
+                          trial_id=f"train_{user.user_id}_trial{ti}", user_index=ui, trial_index=ti, order_index=0,
+                          keep_fixations=True)
+            for k, (ui, user, tracker, ti, seed, _) in enumerate(base)]
+
+
+# ---------------------------------------------------------------------------- one trial
+def _policy(condition: str, gaze_model):
+    from gazeassist.sim.trial import TeleopPolicy
+
+    if condition == "teleoperation":
+        return TeleopPolicy()
+    return goal_policy_factory(condition, gaze_model=gaze_model)()
+
+
+def trial_outcome(result, condition: str, *, gaze_model=None, online: TrackerLog | None = None,
+                  keep_fixations: bool = False) -> tuple[dict, dict, TrackerLog]:
+    """Metrics row and progress curves of one trial, from beliefs replayed on its logs."""
+    info = result.info
+    log = replay_trial(result, sources=("joystick", "gaze"), gaze_model=gaze_model)
+    rows = control_steps(result.joystick, result.robot)
+    goals = result.goals
+    t = np.asarray(log.times_s, dtype=float)
+    wanted = wanted_goal(t, info["goal"], info.get("goal_changes", []))
+    pos = result.robot.ee_pos_m[rows]
+    final_m = goals.by_name(info["final_goal"]).positions_m[0]
+    js = result.joystick
+    u = np.array([user_twist((js.axis_0[k], js.axis_1[k]), int(js.mode[k]), result.robot.ee_quat_xyzw[k]) for k in rows]) \
+        if len(rows) else np.zeros((0, 6))
+    row = {
+        "trial_id": info["trial_id"], "user_id": info["user"]["user_id"], "condition": condition, "seed": info["seed"],
+        "goal": info["goal"], "final_goal": info["final_goal"], "goal_changed": info["goal"] != info["final_goal"],
+        "gaze_informativeness": info["user"]["gaze"].get("goal_informativeness", 1.0),
+        "success": bool(info["success"]), "gave_up": bool(info["gave_up"]),
+        "completion_time_s": info["completion_time_s"], "n_mode_switches": info["n_mode_switches"],
+        "collision_steps": info["collision_steps"], "n_steps": int(len(rows)),
+        "n_fixations_streamed": len(log.fixations),
+    }
+    row.update(task_metrics(js, result.robot, u, len(rows)))
+    curves: dict = {}
+    for name in BELIEF_NAMES:
+        p = np.asarray(log.beliefs[name], dtype=float).reshape(-1, len(goals))
+        if not len(p):
+            continue
+        scal, cur = prediction_metrics(t, p, goals.names, wanted, pos, final_m)
+        row.update({f"{name}_{k}": v for k, v in scal.items()})
+        curves[name] = cur
+    own = OWN_BELIEF.get(condition, "joystick")
+    row["belief"] = own
+    for k in list(row):
+        if k.startswith(own + "_"):
+            row[k[len(own) + 1:]] = row[k]
+    if online is not None:
+        diffs = [float(np.max(np.abs(np.asarray(online.beliefs[n]) - np.asarray(log.beliefs[n]))))
+                 for n in BELIEF_NAMES if len(online.beliefs[n]) == len(log.beliefs[n]) and len(log.beliefs[n])]
+        same_len = all(len(online.beliefs[n]) == len(log.beliefs[n]) for n in BELIEF_NAMES)
+        row["online_offline_max_diff"] = max(diffs) if diffs and same_len else float("inf")
+    return row, curves, log
+
+
+def run_goal_trial(task: GoalTrialTask) -> GoalTrialOutcome:
+    """Run one trial, replay its beliefs and compute its metrics (a worker's whole job)."""
+    import warnings
+
+    from gazeassist.base.errors import DataWarning
+    from gazeassist.sim.trial import TrialConfig, run_trial
+
+    policy = _policy(task.condition, task.gaze_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        result = run_trial(TrialConfig(user=task.user, tracker=task.tracker, seed=task.seed, scenario=task.scenario,
+                                       trial_id=task.trial_id), policy=policy)
+        online = policy.log if hasattr(policy, "log") else None
+        row, curves, log = trial_outcome(result, task.condition, gaze_model=task.gaze_model, online=online)
+    row.update({"user_index": task.user_index, "trial_index": task.trial_index, "order_index": task.order_index})
+    if task.out_dir is not None:
+        folder = result.save(Path(task.out_dir) / "trials" / task.trial_id)
+        for name in BELIEF_NAMES:
+            log.frame(name).to_csv(folder / f"belief_{name}.csv", index=False)
+    path = result.robot.ee_pos_m[:, :2][:: max(1, len(result.robot.timestamp_s) // 300)]
+    goals_xy = {g.name: g.positions_m[0, :2].tolist() for g in result.goals}
+    gaze_trial = None
+    if task.keep_fixations:
+        names = list(result.info.get("keypoint_names") or [])
+        from gazeassist.study.goal_beliefs import _keypoint_names
+
+        gaze_trial = as_gaze_goal_trial(result, log, names or _keypoint_names(result), user_id=task.user.user_id)
+    return GoalTrialOutcome(task.index, row, curves, np.asarray(path), goals_xy, gaze_trial)
+
+
+# ---------------------------------------------------------------------------- execution
+def run_tasks(fn: Callable, tasks: Sequence, *, workers: int = 1, dask_address: str | None = None,
+              on_done: Callable[[int, int, object], None] | None = None) -> list:
+    """Run ``fn`` on every task serially, on ``workers`` local processes, or on a Dask cluster.
+
+    Results come back in task order whatever order they finish in; ``on_done(done,
+    total, result)`` is called as each finishes (progress).
+    """
+    tasks = list(tasks)
+    out: list = [None] * len(tasks)
+    n = len(tasks)
+    if dask_address:
+        try:
+            from distributed import Client, as_completed as dask_completed
+        except ImportError as exc:  # pragma: no cover - distributed is a dependency
+            raise GazeassistError(f"--dask needs the 'distributed' package ({exc})", column="dask") from None
+        try:
+            client = Client(dask_address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise GazeassistError(f"cannot connect to the Dask scheduler at {dask_address} ({exc})", column="dask") from None
+        try:
+            futures = client.map(fn, tasks, pure=False)
+            where = {f.key: i for i, f in enumerate(futures)}
+            for k, fut in enumerate(dask_completed(futures), 1):
+                res = fut.result()
+                out[where[fut.key]] = res
+                if on_done is not None:
+                    on_done(k, n, res)
+        finally:
+            client.close()
+        return out
+    if workers > 1 and n > 1:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(workers, n), mp_context=ctx) as pool:
+            futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+            for k, fut in enumerate(as_completed(futs), 1):
+                res = fut.result()
+                out[futs[fut]] = res
+                if on_done is not None:
+                    on_done(k, n, res)
+        return out
+    for i, t in enumerate(tasks):
+        out[i] = fn(t)
+        if on_done is not None:
+            on_done(i + 1, n, out[i])
+    return out
+
+
+def fit_gaze_model(kind: str, trials: list):
+    """Fit a gaze goal model of ``kind`` on GazeGoalTrials (the training users')."""
+    from gazeassist.intent.gaze_constant import ConstantGazeGoalModel
+
+    if kind == "constant":
+        return ConstantGazeGoalModel().fit(trials)
+    if kind == "hmm":
+        from gazeassist.intent.gaze_hmm import HMMGazeGoalModel
+
+        return HMMGazeGoalModel().fit(trials)
+    from gazeassist.intent.gaze_duration import DurationGazeGoalModel
+
+    return DurationGazeGoalModel().fit(trials)
+
+
+@dataclass
+class GoalStudyResult:
+    """Everything a goal study produced."""
+
+    config: GoalStudyConfig
+    table: pd.DataFrame
+    curves: list[dict]
+    paths: list[np.ndarray]
+    goals_xy: list[dict]
+    summary: dict
+    hypotheses: dict
+    gaze_model_info: dict
+    notes: list[str] = field(default_factory=list)
+    wall_time_s: float = float("nan")
+    sweep: pd.DataFrame | None = None
+
+    def metrics(self) -> dict:
+        """The ``metrics.json`` content."""
+        return {"design": "goal", "config": {**asdict(self.config), "conditions": list(self.config.conditions)},
+                "conditions": self.summary, "hypotheses": self.hypotheses, "gaze_model": self.gaze_model_info,
+                "notes": self.notes, "wall_time_s": self.wall_time_s,
+                "sweep": None if self.sweep is None else self.sweep.to_dict(orient="records")}
+
+    def save(self, out: str | Path) -> Path:
+        """Write ``metrics.json`` and ``trials.csv`` (the report is :func:`gazeassist.report.write_goal_report`)."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        self.table.to_csv(out / "trials.csv", index=False)
+        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
+        if self.sweep is not None:
+            self.sweep.to_csv(out / "sweep.csv", index=False)
+        return out
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def summarize_goal_study(table: pd.DataFrame) -> dict:
+    """Per condition: means of the metrics (completion time over successful trials)."""
+    out = {}
+    for cond, g in table.groupby("condition", sort=False):
+        ok = g[g["success"]]
+        d = {"n_trials": int(len(g)), "n_users": int(g["user_id"].nunique()), "belief": str(g["belief"].iloc[0]),
+             "success_rate": float(g["success"].mean()),
+             "completion_time_s_mean": float(ok["completion_time_s"].mean()) if len(ok) else float("nan"),
+             "completion_time_s_median": float(ok["completion_time_s"].median()) if len(ok) else float("nan")}
+        for col in ("log_loss_integral_time", "log_loss_integral_distance", "input_time_s", "n_mode_switches",
+                    "path_length_m", "disagreement", "true_goal_leads_s", "top_accuracy_10_time",
+                    "top_accuracy_25_time", "top_accuracy_50_time", "top_accuracy_75_time",
+                    "top_accuracy_25_distance", "top_accuracy_50_distance"):
+            if col in g:
+                d[col] = float(pd.to_numeric(g[col], errors="coerce").mean())
+        for b in BELIEF_NAMES:
+            for m in HYPOTHESIS_METRICS:
+                if f"{b}_{m}" in g:
+                    d[f"{b}_{m}"] = float(g[f"{b}_{m}"].mean())
+        out[str(cond)] = d
+    return out
+
+
+def study_hypotheses(table: pd.DataFrame, *, seed: int = 0) -> dict:
+    """H1/H2 across conditions (each acting on its own belief) and on teleoperation trials (offline beliefs)."""
+    out: dict = {}
+    for m in HYPOTHESIS_METRICS:
+        h = hypotheses(table, metric=m, seed=seed)
+        for k, v in h.items():
+            out[k if m == HYPOTHESIS_METRICS[0] else f"{k}_distance"] = {**v, "comparison": "across conditions", "metric": m}
+        if "teleoperation" in set(table["condition"]):
+            long = sources_as_conditions(table, "teleoperation", {"joystick": "joystick_", "gaze": "gaze_", "joystick+gaze": "fused_"}, m)
+            h = hypotheses(long, metric=m, seed=seed)
+            suffix = "" if m == HYPOTHESIS_METRICS[0] else "_distance"
+            for k, v in h.items():
+                out[f"{k}_teleoperation{suffix}"] = {**v, "comparison": "beliefs on teleoperation trials", "metric": m}
+    return out
+
+
+def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, workers: int = 1,
+                   dask_address: str | None = None, gaze_model=None,
+                   on_trial: Callable[[int, int, str], None] | None = None) -> GoalStudyResult:
+    """Train the gaze model on held-out users, run every trial, compute metrics and H1/H2.
+
+    Parameters
+    ----------
+    config: the study.
+    out: output folder for per-trial files (with ``config.trial_files``).
+    workers: local processes (1 = serial).
+    dask_address: a Dask scheduler address (``tcp://host:8786``); overrides ``workers``.
+    gaze_model: a fitted gaze goal model to use instead of training one.
+    on_trial: progress ``(done, total, description)``.
+    """
+    t_start = time.perf_counter()
+    notes: list[str] = []
+    train_tasks = [] if gaze_model is not None else training_plan(config)
+    eval_tasks_n = config.n_users * config.n_trials * len(config.conditions)
+    total = len(train_tasks) + eval_tasks_n
+    done = [0]
+
+    def tick(desc: str) -> Callable:
+        def f(k, n, res):
+            done[0] += 1
+            if on_trial is not None:
+                r = res.row
+                on_trial(done[0], total, f"{desc}: {r['trial_id']} {'ok' if r['success'] else 'fail'}"
+                                           f" in {r['completion_time_s'] or float('nan'):.1f} s")
+        return f
+
+    if gaze_model is None:
+        train = run_tasks(run_goal_trial, train_tasks, workers=workers, dask_address=dask_address, on_done=tick("training"))
+        trials = [o.gaze_trial for o in train if o.gaze_trial is not None and len(o.gaze_trial.fixations)]
+        gaze_model = fit_gaze_model(config.gaze_model, trials)
+        info = {"kind": config.gaze_model, "trained_on": f"{len(trials)} teleoperation trials of {config.n_train_users} "
+                f"users drawn from seed {config.seed + TRAIN_SEED_OFFSET} (not the evaluated users)",
+                "params": gaze_model.get_params()}
+        if config.gaze_model == "constant":
+            info["alpha"] = float(gaze_model.alpha_)
+    else:
+        info = {"kind": type(gaze_model).__name__, "trained_on": "given", "params": gaze_model.get_params()}
+    tasks = goal_study_plan(config, gaze_model=gaze_model, out_dir=out)
+    res = run_tasks(run_goal_trial, tasks, workers=workers, dask_address=dask_address, on_done=tick("study"))
+    table = pd.DataFrame([o.row for o in res])
+    diffs = table.get("online_offline_max_diff")
+    if diffs is not None and diffs.notna().any():
+        worst = float(diffs.max())
+        if worst > 1e-9:
+            notes.append(f"online and replayed beliefs differ by up to {worst:.3g} (should be identical)")
+    summary = summarize_goal_study(table)
+    hyp = study_hypotheses(table, seed=config.seed)
+    return GoalStudyResult(config, table, [o.curves for o in res], [o.path_xy_m for o in res], [o.goals_xy_m for o in res],
+                           summary, hyp, info, notes, time.perf_counter() - t_start)
+
+
+def informativeness_sweep(config: GoalStudyConfig, levels: Sequence[float], *, workers: int = 1,
+                          dask_address: str | None = None,
+                          on_trial: Callable[[int, int, str], None] | None = None) -> pd.DataFrame:
+    """Log-loss integrals of each belief vs gaze informativeness, on teleoperation trials.
+
+    At each level the gaze model is re-fitted on the training users at that level; the
+    evaluated users are the study's. One row per (level, belief) with the mean over users
+    of the per-user mean integral, its bootstrap-free spread (s.d. over users) and n.
+    """
+    rows = []
+    for lam in levels:
+        cfg = replace(config, gaze_informativeness=float(lam), conditions=("teleoperation",), trial_files=False)
+        r = run_goal_study(cfg, workers=workers, dask_address=dask_address, on_trial=on_trial)
+        t = r.table
+        for b in BELIEF_NAMES:
+            for m in HYPOTHESIS_METRICS:
+                per_user = t.groupby("user_id")[f"{b}_{m}"].mean()
+                rows.append({"gaze_informativeness": float(lam), "belief": b, "metric": m,
+                             "mean": float(per_user.mean()), "sd": float(per_user.std(ddof=1)) if len(per_user) > 1 else 0.0,
+                             "n_users": int(len(per_user)), "n_trials": int(len(t)),
+                             "alpha": r.gaze_model_info.get("alpha")})
+    return pd.DataFrame(rows)
+
+
+def default_workers() -> int:
+    """Local worker processes by default: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
