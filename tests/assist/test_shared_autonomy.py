@@ -1,0 +1,164 @@
+"""Shared autonomy: per-goal policies, hindsight blend, policy blending, and safety through the real world."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gazeassist.assist import modal
+from gazeassist.assist.shared_autonomy import GoalPolicies, HindsightAssistance, PolicyBlending
+from gazeassist.base.goals import Goal, GoalSet
+from gazeassist.intent.costs import GoalCosts, apply_twist
+from gazeassist.intent.joystick import JoystickGoalBelief
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _goals():
+    down = Rotation.from_matrix(np.diag([1.0, -1.0, -1.0]))
+    return GoalSet([
+        Goal("A", [0.4, 0.0, 0.0], down.as_quat(), "a"),
+        Goal("B", [0.0, 0.4, 0.1], IDENTITY, "b"),
+        Goal("C", [-0.3, 0.0, 0.2], Rotation.from_euler("z", 90, degrees=True).as_quat(), "c"),
+    ])
+
+
+def test_goal_policy_is_the_scaled_descent_of_the_cost_to_go():
+    goals = _goals()
+    pol = GoalPolicies(goals)
+    costs = GoalCosts(goals)
+    p, q = np.array([0.01, 0.02, 0.03]), Rotation.from_rotvec([0.1, -0.2, 0.3]).as_quat()
+    a = pol.actions_at(p, q)
+    _, grad = costs.value_gradients(p, q)
+    # far from every goal (no near-goal scaling): a_g = -[grad_p / 40, grad_phi / 0.05]
+    np.testing.assert_allclose(a[:, :3], -grad[:, :3] / 40.0)
+    np.testing.assert_allclose(a[:, 3:], -grad[:, 3:] / 0.05)
+    # far-field translation speed (2.25 + 0.2) / 40, toward the goal
+    np.testing.assert_allclose(np.linalg.norm(a[:, :3], axis=1), 2.45 / 40)
+    d = goals.by_name("A").positions_m[0] - p
+    assert a[0, :3] @ d / np.linalg.norm(d) == pytest.approx(2.45 / 40)
+    # a small step along a_g lowers every goal's value (rotation included)
+    for g in range(3):
+        p1, q1 = apply_twist(p, q, a[g], 0.01)
+        assert costs.values(p1, q1)[g] < costs.values(p, q)[g]
+
+
+def test_near_goal_scaling_as_the_original():
+    goals = _goals()
+    pol = GoalPolicies(goals)
+    gA = goals.by_name("A")
+    q = gA.rotations_xyzw[0]
+    p = gA.positions_m[0] + np.array([0.01, 0.0, 0.0])  # 1 cm off, orientation exact
+    a = pol.actions_at(p, q)[0]
+    rate = 2.25 / 0.07 * 0.01 + 0.2
+    np.testing.assert_allclose(a[:3], [-rate / 40 * (0.01 / 0.02), 0, 0])
+    np.testing.assert_allclose(a[3:], 0.0, atol=1e-15)
+
+
+def test_hindsight_is_user_plus_belief_weighted_policies():
+    goals = _goals()
+    ha = HindsightAssistance(goals)
+    p, q = np.zeros(3), IDENTITY
+    u = np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.1])
+    per = ha.policies.actions(p, q, u)
+    np.testing.assert_allclose(ha.action(p, q, u, [1.0, 0.0, 0.0]), u + per[0])
+    np.testing.assert_allclose(ha.action(p, q, u, [2.0, 2.0, 0.0]), u + 0.5 * (per[0] + per[1]))
+    # the policies are taken at x' = x + D(u) T
+    p1, q1 = apply_twist(p, q, u, 0.1)
+    np.testing.assert_allclose(per, ha.policies.actions_at(p1, q1))
+    with pytest.raises(ValueError, match="belief"):
+        ha.action(p, q, u, [0.5, 0.5])
+
+
+def test_hindsight_alone_carries_the_tool_to_a_certain_goal():
+    goals = _goals()
+    ha = HindsightAssistance(goals)
+    p, q = np.array([0.1, 0.1, 0.1]), IDENTITY
+    for _ in range(2000):  # 40 s at 50 Hz, no user input
+        p, q = apply_twist(p, q, ha.action(p, q, np.zeros(6), [1, 0, 0]), 0.02)
+    g = goals.by_name("A")
+    assert np.linalg.norm(p - g.positions_m[0]) < 0.01
+    assert (Rotation.from_quat(g.rotations_xyzw[0]) * Rotation.from_quat(q).inv()).magnitude() < np.pi / 48
+
+
+def test_policy_blending_arbitration():
+    goals = _goals()
+    pb = PolicyBlending(goals, margin=0.2, full_confidence=0.8, max_arbitration=0.8)
+    assert pb.arbitration([0.5, 0.4, 0.1]) == (0.0, 0)          # lead 0.1 < margin: no assistance
+    assert pb.arbitration([0.1, 0.5, 0.4])[0] == 0.0
+    alpha, top = pb.arbitration([0.1, 0.65, 0.25])              # lead 0.4: a third of the ramp
+    assert top == 1 and alpha == pytest.approx(0.8 * (0.4 - 0.2) / 0.6)
+    assert pb.arbitration([0.95, 0.03, 0.02]) == (pytest.approx(0.8), 0)  # past full confidence
+    p, q = np.zeros(3), IDENTITY
+    u = np.array([0.0, -0.2, 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(pb.action(p, q, u, [0.5, 0.4, 0.1]), u)  # user alone
+    # confident: (1 - alpha) u + alpha r_top, r at the joystick's full speed far from the goal
+    out = pb.action(p, q, u, [0.95, 0.03, 0.02])
+    r = (out - 0.2 * u) / 0.8
+    assert np.linalg.norm(r[:3]) == pytest.approx(0.2)
+    d = goals.by_name("A").positions_m[0] - (p + 0.1 * u[:3])
+    np.testing.assert_allclose(r[:3] / 0.2, d / np.linalg.norm(d))
+    with pytest.raises(ValueError):
+        PolicyBlending(goals, margin=0.9, full_confidence=0.5)
+
+
+# ---------------------------------------------------------------------- through the real world
+@pytest.fixture(scope="module")
+def scenario():
+    from gazeassist.sim.scenario import load_scenario
+
+    return load_scenario("default")
+
+
+def _adversarial_run(world, assistance, goals, *, steps, seed, below_goal):
+    """Drive the real EatingWorld with adversarial user input + assistance; return the worst clearances."""
+    from gazeassist.sim import mico
+
+    rng = np.random.default_rng(seed)
+    belief = JoystickGoalBelief(goals)
+    worst = {"table": np.inf, "plate": np.inf}
+    collisions = 0
+    dt = 0.01
+    mode = 0
+    for i in range(steps):
+        p, R = world.tool_pose()
+        q = R.as_quat()
+        # the user: mostly slam the stick down (mode 1, axis 1 = -z) with random jerks in
+        # every mode, the hand's own rotation for modes 1 and 2 as the real mapping does
+        if i % 50 == 0:
+            mode = int(rng.integers(3))
+        axes = np.array([rng.uniform(-1, 1), -1.0 if rng.random() < 0.7 else rng.uniform(-1, 1)])
+        u = modal.twist_from_input(axes, 1 if rng.random() < 0.6 else mode, world.ee_rotation())
+        b = belief.update(i * dt, p, q, u)
+        if below_goal:
+            b = np.eye(len(goals))[0] * 0.98 + 0.01  # the assistance is sure of the goal under the table
+        twist = assistance.action(p, q, u, b)
+        info = world.step(twist, dt)
+        collisions += int(info.collision)
+        for target in worst:
+            worst[target] = min(worst[target], world.clearance(target, max_m=0.2)[0])
+        q_now = world.q_rad
+        assert np.all(q_now >= mico.JOINT_LIMITS_RAD[:, 0] - 1e-9) and np.all(q_now <= mico.JOINT_LIMITS_RAD[:, 1] + 1e-9)
+        assert world.tool_pose()[0][2] > 0.0  # the fork tip never below the table top
+    return worst, collisions
+
+
+@pytest.mark.parametrize("kind", ["hindsight", "policy-blend"])
+@pytest.mark.parametrize("below_goal", [False, True], ids=["morsel-goals", "goal-under-the-table"])
+def test_assistance_never_pushes_the_fork_into_the_table(scenario, kind, below_goal):
+    from gazeassist.sim.world import EatingWorld
+
+    world = EatingWorld(scenario, seed=2)
+    goals = world.goal_set()
+    if below_goal:
+        # an adversarial goal 5 cm under the table top, right below the first morsel
+        g0 = goals[0]
+        bad = Goal("under", g0.positions_m - np.array([0, 0, g0.positions_m[0, 2] + 0.05]), g0.rotations_xyzw, "under")
+        goals = GoalSet([bad, *goals.goals[1:]])
+    cls = HindsightAssistance if kind == "hindsight" else PolicyBlending
+    assistance = cls(goals) if kind == "hindsight" else cls(goals, margin=0.0, max_arbitration=1.0)
+    worst, collisions = _adversarial_run(world, assistance, goals, steps=400, seed=7, below_goal=below_goal)
+    # the world refused every step that would have driven the arm deeper into the table or plate
+    assert worst["table"] > -1e-4 and worst["plate"] > -1e-4, worst
+    assert collisions > 0  # and the input really did try
