@@ -7,6 +7,8 @@ Core layer: imports ``base`` (and earlier core layers) only, never io, sim or th
   vectorised over goals x target poses.
 * :mod:`gazeassist.intent.joystick` — :class:`JoystickGoalBelief`, the maximum-entropy IRL
   belief over goals from the user's twists (Javdani et al. 2015/2018, seed Sec. 5.2.2).
+* gaze goal models (``gaze_constant``, ``gaze_hmm``, ``gaze_duration``) and their fusion
+  with the joystick belief (``fusion``).
 """
 
 from gazeassist.intent.costs import GoalCosts, PoseCost, make_pose_cost
