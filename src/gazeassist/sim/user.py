@@ -135,7 +135,7 @@ def _assist_reaction(rng: np.random.Generator) -> dict:
     state = rng.bit_generator.state.get("state", {})
     key = state.get("state", 0) if isinstance(state, dict) else int(state)
     sub = np.random.default_rng(np.random.SeedSequence([int(key) % 2**63, 0x5A]))
-    return {"carry_trust": float(sub.uniform(0.3, 0.9)), "fight_gain": float(sub.uniform(0.5, 1.0))}
+    return {"carry_trust": float(sub.uniform(0.3, 0.9)), "fight_gain": float(sub.uniform(0.8, 1.2))}
 
 
 @dataclass
