@@ -50,7 +50,7 @@ def _fmt(v, f: str) -> str:
     return f.format(v)
 
 
-def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
+def write_report(study, out: str | Path, *, n_timelines: int = 2, goal=None, goal_control=None) -> Path:
     """Draw the plots of a :class:`~gazeassist.study.runner.StudyResult` and write ``report.html``.
 
     Parameters
@@ -58,6 +58,8 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
     study: the study result (in memory).
     out: output folder (created).
     n_timelines: how many gaze timelines to draw (one per trial, first trials first).
+    goal, goal_control: a goal-assistance study result (and its uninformative control) to
+        add as a section (:func:`goal_section`).
 
     Returns
     -------
@@ -106,6 +108,7 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
     notes = "".join(f"<p class='note'>{html.escape(n)}</p>" for n in study.notes)
     sections = "".join(f"<h2>{html.escape(t)}</h2><p class='small'>{html.escape(c)}</p><img src='{f}' alt='{html.escape(t)}'>"
                        for f, t, c in figs)
+    goal_html = goal_section(goal, out, control=goal_control) if goal is not None else ""
     page = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>gazeassist simulated study</title><style>{_CSS}</style></head>
 <body>
@@ -120,8 +123,118 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
 <a href="fixations.csv">fixations.csv</a>; every trial's canonical files: <code>trials/&lt;trial&gt;/</code>;
 all numbers: <a href="metrics.json">metrics.json</a>.</p>
 {sections}
+{goal_html}
 </body></html>
 """
     path = out / "report.html"
     path.write_text(page, encoding="utf-8")
     return path
+
+
+# ---------------------------------------------------------------------------- goal study
+_GOAL_ROWS = [
+    ("n_trials", "trials", "{:.0f}"),
+    ("n_users", "users", "{:.0f}"),
+    ("belief", "belief acted on / scored", "{}"),
+    ("success_rate", "success rate", "{:.0%}"),
+    ("completion_time_s_mean", "completion time, mean (s, successful)", "{:.1f}"),
+    ("input_time_s", "joystick input time (s)", "{:.1f}"),
+    ("n_mode_switches", "mode switches per trial", "{:.1f}"),
+    ("path_length_m", "fork-tip path (m)", "{:.2f}"),
+    ("disagreement", "assistance–user disagreement (1 − cos)", "{:.3f}"),
+    ("log_loss_integral_time", "log-loss integral over time progress", "{:.3f}"),
+    ("log_loss_integral_distance", "log-loss integral over distance progress", "{:.3f}"),
+    ("top_accuracy_25_time", "top goal right at 25 % of time", "{:.0%}"),
+    ("top_accuracy_50_time", "top goal right at 50 % of time", "{:.0%}"),
+    ("true_goal_leads_s", "true goal leads for good from (s)", "{:.1f}"),
+]
+
+
+def _cell(v, f: str) -> str:
+    if isinstance(v, str):
+        return html.escape(v)
+    return _fmt(v, f)
+
+
+def goal_summary_table(summary: dict) -> str:
+    """HTML table of per-condition numbers of a goal study."""
+    conds = list(summary)
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in conds)
+    body = []
+    for key, label, f in _GOAL_ROWS:
+        vals = [summary[c].get(key) for c in conds]
+        if all(v is None for v in vals):
+            continue
+        body.append(f"<tr><td>{html.escape(label)}</td>" + "".join(f"<td>{_cell(v, f)}</td>" for v in vals) + "</tr>")
+    return f"<table><tr><th>metric</th>{head}</tr>{''.join(body)}</table>"
+
+
+def _ci(c: dict) -> str:
+    lo, hi = c.get("ci95", [float("nan"), float("nan")])
+    return f"{c.get('mean_diff', float('nan')):+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def hypotheses_table(hyps: dict, label: str) -> str:
+    """HTML table of H1/H2 results (holds, p, effect, mean difference with its bootstrap interval)."""
+    rows = []
+    for k, v in hyps.items():
+        if "ci95" in v:
+            delta = _ci(v)
+        else:
+            delta = f"vs joystick {_ci(v['vs_joystick'])}<br>vs gaze {_ci(v['vs_gaze'])}"
+        rows.append(f"<tr><td>{html.escape(k)}</td><td>{html.escape(label)}</td><td>{html.escape(v.get('statement', ''))}</td>"
+                    f"<td>{html.escape(v.get('comparison', ''))}</td><td>{'<b>yes</b>' if v['holds'] else 'no'}</td>"
+                    f"<td>{v['p_value']:.3g}</td><td>{v['effect']:+.2f}</td><td>{delta}</td><td>{v['n']}</td></tr>")
+    return ("<table><tr><th>hypothesis</th><th>gaze</th><th>statement</th><th>comparison</th><th>holds</th><th>p</th>"
+            "<th>effect r</th><th>Δ mean [95 % CI]</th><th>n users</th></tr>" + "".join(rows) + "</table>")
+
+
+def goal_section(result, out, *, control=None, prefix: str = "goal_") -> str:
+    """The goal-study section (tables and plots) of a report page; draws the PNGs into ``out``."""
+    from gazeassist.report.goal_plots import goal_figures
+
+    figs = goal_figures(result, out, prefix=prefix)
+    cfg = result.config
+    gm = result.gaze_model_info
+    alpha = "" if gm.get("alpha") is None else f", α = {gm['alpha']:.3g}"
+    parts = [
+        "<h2>Goal-assistance study</h2>",
+        f"<p>{cfg.n_users} simulated users × {cfg.n_trials} trial(s) × {len(cfg.conditions)} conditions, within subject "
+        f"(same seeds per condition, order counterbalanced), gaze goal informativeness <b>{cfg.gaze_informativeness:g}</b> "
+        f"(1 = thesis level). Gaze model: {html.escape(str(gm.get('kind')))}"
+        f"{alpha}, fitted on {html.escape(str(gm.get('trained_on')))}. "
+        "Beliefs for the metrics are replayed on each trial's logs by the same streaming detector, labeler and belief "
+        "code the policies run.</p>",
+        goal_summary_table(result.summary),
+        "<h3>Hypotheses</h3><p class='small'>H1: gaze belief's log-loss integral &lt; joystick belief's; H2: fused &lt; both. "
+        "Paired across users (per-user means), one-sided Wilcoxon signed-rank, effect = matched-pairs rank-biserial "
+        "correlation (−1: lower for every user), Δ = mean per-user difference with a BCa bootstrap 95 % interval. "
+        "'across conditions': each condition's own belief in its own closed loop; 'teleoperation trials': the three "
+        "beliefs replayed on the same teleoperation trials.</p>",
+        hypotheses_table(result.hypotheses, f"{cfg.gaze_informativeness:g}"),
+    ]
+    if control is not None:
+        parts += [f"<h3>Control: uninformative gaze (informativeness {control.config.gaze_informativeness:g})</h3>",
+                  "<p class='small'>The same users, seeds and conditions with goal glances as likely as glances at any other "
+                  "morsel; the gaze model re-fitted on training users at that level. Gaze must bring no gain here.</p>",
+                  goal_summary_table(control.summary),
+                  hypotheses_table(control.hypotheses, f"{control.config.gaze_informativeness:g}")]
+    for n in result.notes + (control.notes if control is not None else []):
+        parts.append(f"<p class='note'>{html.escape(n)}</p>")
+    parts += [f"<h3>{html.escape(t)}</h3><p class='small'>{html.escape(c)}</p><img src='{f}' alt='{html.escape(t)}'>"
+              for f, t, c in figs]
+    return "\n".join(parts)
+
+
+def goal_page(result, out, *, control=None) -> str:
+    """A whole report page for a goal study."""
+    body = goal_section(result, out, control=control)
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>gazeassist goal-assistance study</title><style>{_CSS}</style></head>
+<body>
+<h1>gazeassist: simulated goal-assistance study</h1>
+<p class="small">Wall time {result.wall_time_s + (control.wall_time_s if control is not None else 0):.0f} s. Per-trial numbers:
+<a href="trials.csv">trials.csv</a>; all numbers: <a href="metrics.json">metrics.json</a>.</p>
+{body}
+</body></html>
+"""

@@ -345,23 +345,42 @@ class GoalStudyResult:
     notes: list[str] = field(default_factory=list)
     wall_time_s: float = float("nan")
     sweep: pd.DataFrame | None = None
+    control: "GoalStudyResult | None" = None
 
     def metrics(self) -> dict:
-        """The ``metrics.json`` content."""
-        return {"design": "goal", "config": {**asdict(self.config), "conditions": list(self.config.conditions)},
-                "conditions": self.summary, "hypotheses": self.hypotheses, "gaze_model": self.gaze_model_info,
-                "notes": self.notes, "wall_time_s": self.wall_time_s,
-                "sweep": None if self.sweep is None else self.sweep.to_dict(orient="records")}
+        """The ``metrics.json`` content (with the uninformative control's, when it ran)."""
+        d = {"design": "goal", "config": {**asdict(self.config), "conditions": list(self.config.conditions)},
+             "conditions": self.summary, "hypotheses": self.hypotheses, "gaze_model": self.gaze_model_info,
+             "notes": self.notes, "wall_time_s": self.wall_time_s,
+             "sweep": None if self.sweep is None else self.sweep.to_dict(orient="records")}
+        if self.control is not None:
+            c = self.control
+            d["control"] = {"gaze_informativeness": c.config.gaze_informativeness, "conditions": c.summary,
+                            "hypotheses": c.hypotheses, "gaze_model": c.gaze_model_info, "notes": c.notes,
+                            "gaze_brings_no_gain": no_gain(c.hypotheses)}
+        return d
 
     def save(self, out: str | Path) -> Path:
         """Write ``metrics.json`` and ``trials.csv`` (the report is :func:`gazeassist.report.write_goal_report`)."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         self.table.to_csv(out / "trials.csv", index=False)
+        if self.control is not None:
+            self.control.table.to_csv(out / "trials_control.csv", index=False)
         (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
         if self.sweep is not None:
             self.sweep.to_csv(out / "sweep.csv", index=False)
         return out
+
+
+def no_gain(hyps: dict) -> bool:
+    """True when no gaze-based belief is significantly better than the joystick's (H1 and H2 and fused < joystick all fail)."""
+    for k, v in hyps.items():
+        if k.startswith("H1") and v["holds"]:
+            return False
+        if k.startswith("H2") and (v["holds"] or v["vs_joystick"]["holds"]):
+            return False
+    return True
 
 
 def _json_default(o):

@@ -1,0 +1,145 @@
+"""``gazeassist study``: the simulated goal-assistance study (study/goal_study.py, report/goal_plots.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, console
+
+
+def _levels(text: str | None) -> list[float]:
+    if not text:
+        return []
+    try:
+        out = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise GazeassistError(f"--sweep must be comma-separated numbers in [0, 1], got '{text}'", column="sweep") from None
+    if any(not 0.0 <= x <= 1.0 for x in out):
+        raise GazeassistError(f"--sweep levels must be in [0, 1], got '{text}'", column="sweep")
+    return out
+
+
+def _fmt_ci(c: dict) -> str:
+    lo, hi = c.get("ci95", [float("nan")] * 2)
+    return f"{c.get('mean_diff', float('nan')):+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+@app.command("study")
+def study_command(
+    out: Path = typer.Option(..., "-o", "--out", help="Output folder: metrics.json, trials.csv, report.html (and sweep.csv, trials/ when asked)."),
+    design: str = typer.Option("goal", "--design", help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions."),
+    users: int = typer.Option(6, "--users", help="Simulated users evaluated (each does every condition)."),
+    trials: int = typer.Option(2, "--trials", help="Trials per user and condition (same seeds in every condition)."),
+    conditions: str = typer.Option("teleoperation,joystick,gaze,joystick+gaze,policy-blend", "--conditions",
+                                   help="Comma-separated conditions: teleoperation, joystick, gaze, joystick+gaze, policy-blend."),
+    gaze_informativeness: float = typer.Option(1.0, "--gaze-informativeness", help="How much which morsel a glance goes to says about the goal: 1 = thesis level, 0 = uninformative (every morsel equally likely)."),
+    control: bool = typer.Option(True, "--control/--no-control", help="Also run the same study with uninformative gaze (informativeness 0), the check that gaze gains are not rigged."),
+    sweep: Optional[str] = typer.Option(None, "--sweep", help="Comma-separated informativeness levels for the sensitivity sweep (teleoperation trials, beliefs offline), e.g. 0,0.25,0.5,0.75,1."),
+    gaze_model: str = typer.Option("constant", "--gaze-model", help="Gaze goal model: constant, hmm or duration; fitted on held-out simulated users."),
+    train_users: int = typer.Option(4, "--train-users", help="Simulated users (other people than the evaluated ones) whose teleoperation trials fit the gaze model."),
+    train_trials: int = typer.Option(2, "--train-trials", help="Training trials per training user."),
+    scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name or a TOML path."),
+    seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trial seeds derive from it (training users from seed + 10000)."),
+    workers: int = typer.Option(0, "--workers", help="Local worker processes (0 = one per available CPU, 1 = serial)."),
+    dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (e.g. tcp://host:8786): run the trials on that cluster instead of local processes."),
+    trial_files: bool = typer.Option(False, "--trial-files", help="Write every trial's canonical files and belief tables under OUT/trials/."),
+) -> None:
+    """Run the simulated goal-assistance study and write metrics, per-trial table and report.
+
+    Within subject: every simulated user does every condition, trial k with the same
+    seed in each, condition order counterbalanced. Beliefs for the metrics are replayed
+    on each trial's logs by the same streaming machinery the policies use, so
+    teleoperation trials are scored too. H1: the gaze belief's log-loss integral is
+    lower than the joystick belief's; H2: the fused belief's is lower than both (paired
+    one-sided Wilcoxon signed-rank across users, rank-biserial effect, bootstrap 95 %
+    interval of the mean per-user difference).
+    """
+    from dataclasses import replace
+
+    from gazeassist.report.goal_plots import write_goal_report
+    from gazeassist.study.goal_study import GoalStudyConfig, default_workers, informativeness_sweep, run_goal_study
+
+    if design != "goal":
+        raise GazeassistError(f"unknown --design '{design}' (available: goal)", column="design")
+    conds = tuple(c.strip() for c in conditions.split(",") if c.strip())
+    levels = _levels(sweep)
+    cfg = GoalStudyConfig(n_users=users, n_trials=trials, conditions=conds, gaze_informativeness=gaze_informativeness,
+                          scenario=scenario, seed=seed, gaze_model=gaze_model, n_train_users=train_users,
+                          n_train_trials=train_trials, trial_files=trial_files)
+    if workers < 0:
+        raise GazeassistError(f"--workers must be >= 0, got {workers}", column="workers")
+    n_workers = default_workers() if workers == 0 else workers
+    per = cfg.n_train_users * cfg.n_train_trials + cfg.n_users * cfg.n_trials * len(conds)
+    total = per * (2 if control and gaze_informativeness > 0 else 1)
+    total += len(levels) * (cfg.n_train_users * cfg.n_train_trials + cfg.n_users * cfg.n_trials)
+    where = f"Dask at {dask}" if dask else f"{n_workers} local process(es)"
+    console.print(f"goal study: {users} users x {trials} trials x {len(conds)} conditions, gaze informativeness "
+                  f"{gaze_informativeness:g}{' + uninformative control' if control and gaze_informativeness > 0 else ''}"
+                  f"{f' + sweep {levels}' if levels else ''}; {total} trials on {where}")
+    done_before = [0]
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), console=console) as progress:
+        task = progress.add_task("starting", total=total)
+
+        def tick(k: int, n: int, what: str) -> None:
+            progress.update(task, completed=done_before[0] + k, description=what[:70])
+
+        main = run_goal_study(cfg, out=out, workers=n_workers, dask_address=dask, on_trial=tick)
+        done_before[0] += per
+        ctrl = None
+        if control and gaze_informativeness > 0:
+            ctrl = run_goal_study(replace(cfg, gaze_informativeness=0.0, trial_files=False), workers=n_workers,
+                                  dask_address=dask, on_trial=tick)
+            done_before[0] += per
+
+        def tick_sweep(k: int, n: int, what: str) -> None:
+            progress.update(task, completed=min(done_before[0] + k, total), description=("sweep: " + what)[:70])
+
+        sweep_df = None
+        if levels:
+            sweep_df = informativeness_sweep(cfg, levels, workers=n_workers, dask_address=dask, on_trial=tick_sweep)
+        progress.update(task, completed=total, description="writing report")
+    main.sweep = sweep_df
+    main.control = ctrl
+    main.save(out)
+    report = write_goal_report(main, out, control=ctrl)
+    _print_tables(main, ctrl)
+    for n in main.notes + (ctrl.notes if ctrl else []):
+        console.print(f"[yellow]note:[/yellow] {n}")
+    console.print(f"wall time {main.wall_time_s + (ctrl.wall_time_s if ctrl else 0):.0f} s; "
+                  f"metrics: {(out / 'metrics.json').resolve()}; report: [bold]{report.resolve()}[/bold]")
+
+
+def _print_tables(main, ctrl) -> None:
+    t = Table(title="Conditions (mean over trials; completion time over successful trials)")
+    for c in ("condition", "belief", "n", "success", "completion s", "input s", "LL∫ time", "LL∫ distance"):
+        t.add_column(c, justify="left" if c in ("condition", "belief") else "right")
+    for name, d in main.summary.items():
+        t.add_row(name, d["belief"], str(d["n_trials"]), f"{d['success_rate']:.0%}", f"{d['completion_time_s_mean']:.1f}",
+                  f"{d.get('input_time_s', float('nan')):.1f}", f"{d['log_loss_integral_time']:.3f}",
+                  f"{d['log_loss_integral_distance']:.3f}")
+    console.print(t)
+    h = Table(title="Hypotheses (per-user paired, one-sided Wilcoxon; Δ = mean difference [bootstrap 95 %])")
+    for c in ("hypothesis", "gaze", "holds", "p", "effect (r)", "Δ", "n users"):
+        h.add_column(c, justify="left" if c in ("hypothesis", "gaze") else "right")
+    for label, res in (("thesis", main), ("uninformative", ctrl)):
+        if res is None:
+            continue
+        for k, v in res.hypotheses.items():
+            if k.endswith("_distance"):
+                continue
+            delta = _fmt_ci(v) if "ci95" in v else f"vs joy {_fmt_ci(v['vs_joystick'])}"
+            h.add_row(k, label, "yes" if v["holds"] else "no", f"{v['p_value']:.3g}", f"{v['effect']:+.2f}", delta, str(v["n"]))
+    console.print(h)
+    if ctrl is not None:
+        from gazeassist.study.goal_study import no_gain
+
+        ok = no_gain(ctrl.hypotheses)
+        console.print(f"uninformative control: gaze brings {'no' if ok else '[red]a significant[/red]'} gain"
+                      f"{'' if ok else ' (the study may be rigged: check the gaze model and simulator)'}")
