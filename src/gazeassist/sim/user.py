@@ -24,7 +24,8 @@ and drives the fork there with the modal joystick (:mod:`gazeassist.assist.modal
   command update the user compares how the fork really moved since the last update with
   what their own stick deflection should have done (the modal mapping they know). The
   difference is the robot's own contribution. The part of it that moves toward the
-  user's goal lets them ease off the stick (``carry_trust``: e.g. the arm already goes
+  user's goal lets them ease off the stick (a smaller deflection, by ``carry_trust``
+  times the share of the wanted motion the robot already makes: e.g. the arm already goes
   down to the spearing plane, so they need not switch to the z mode); the rest — a pull
   toward another morsel, or away from theirs — they push against (``fight_gain``).
   Contributions below ``assist_deadband`` (in goal tolerances per second) go unnoticed,
@@ -292,26 +293,26 @@ class SimulatedUser:
         self._axes = np.asarray(first, dtype=float).copy()
         return UserInput(t_s, self._axes.copy(), self.mode, False, pressed)
 
-    def _react_to_assistance(self, t_s: float, world, desired: np.ndarray, R: Rotation) -> np.ndarray:
-        """The twist the user now wants from their stick, given the robot's own motion.
+    def _react_to_assistance(self, t_s: float, world, desired: np.ndarray, R: Rotation) -> tuple[np.ndarray, np.ndarray | None]:
+        """(twist the user now wants from their stick, the robot's own motion seen (weighted) or None).
 
         ``desired`` is the twist (6,) that would remove the remaining error at the user's
         gain. The robot's contribution is what the fork did since the last command update
-        minus what the stick should have done; its part toward the goal (in the
-        tolerance-weighted space) is subtracted by ``carry_trust`` (never beyond what the
-        user wants), the rest is countered by ``fight_gain``.
+        minus what the stick should have done. Its part not along the wanted motion (in
+        the tolerance-weighted space) is countered by ``fight_gain``; how much it already
+        does of what the stick is about to do lets the user ease off (:meth:`_ease`).
         """
         p = self.params
         seen, self._seen = self._seen, None
         if seen is None or (p.carry_trust == 0.0 and p.fight_gain == 0.0):
-            return desired
+            return desired, None
         if seen[4] != self.mode or not np.array_equal(seen[3], self._axes):
-            return desired  # the stick changed in between (pause, switch): no clean comparison
+            return desired, None  # the stick changed in between (pause, switch): no clean comparison
         pos, rot = world.tool_pose()
         t0, pos0, rot0, _, _, own0 = seen
         dt = t_s - t0
         if dt <= 1e-6:
-            return desired
+            return desired, None
         observed = np.concatenate([(pos - pos0) / dt, (rot * rot0.inv()).as_rotvec() / dt])
         robot_w = _W * (observed - own0)
         own_w = _W * own0
@@ -323,18 +324,29 @@ class SimulatedUser:
             if c < 0.0:
                 robot_w = robot_w - c * own_w / n_own
         if float(np.linalg.norm(robot_w)) < p.assist_deadband:
-            return desired
+            return desired, None
         self.assist_seen_s += dt
         want_w = _W * desired
         n = float(np.linalg.norm(want_w))
         if n < 1e-9:
-            return desired - p.fight_gain * robot_w / _W
+            return desired - p.fight_gain * robot_w / _W, robot_w
         e = want_w / n
         along = float(robot_w @ e)
         helpful = max(along, 0.0) * e
         unhelpful = robot_w - helpful
-        new_w = want_w - p.carry_trust * min(max(along, 0.0), n) * e - p.fight_gain * unhelpful
-        return new_w / _W
+        return (want_w - p.fight_gain * unhelpful) / _W, robot_w
+
+    def _ease(self, axes: np.ndarray, R: Rotation, robot_w: np.ndarray | None) -> float:
+        """Factor on the deflection: ``1 - carry_trust * s``, ``s`` in [0, 1] the share of the
+        command's motion (this mode, tolerance-weighted) the robot already makes."""
+        if robot_w is None or self.params.carry_trust == 0.0 or not np.any(axes):
+            return 1.0
+        cmd_w = _W * twist_from_input(axes, self.mode, R)
+        n2 = float(cmd_w @ cmd_w)
+        if n2 < 1e-12:
+            return 1.0
+        share = min(max(float(robot_w @ cmd_w) / n2, 0.0), 1.0)
+        return 1.0 - self.params.carry_trust * share
 
     # ------------------------------------------------------------------ the policy
     def act(self, t_s: float, world, stuck: bool = False) -> UserInput:
@@ -411,7 +423,7 @@ class SimulatedUser:
             if self.goal not in self._goal_poses:
                 self._goal_poses[self.goal] = world.goal_pose(self.goal)
             err = pose_error(world, self.goal, self._goal_poses[self.goal])
-            desired = self._react_to_assistance(t_s, world, err * p.gain_per_s, R)
+            desired, robot_w = self._react_to_assistance(t_s, world, err * p.gain_per_s, R)
             if self._stuck_since_s is not None and t_s - self._stuck_since_s > 0.6 and t_s > self._escape_until_s:
                 return self._recover(t_s, desired, R, pressed)
             best, red = self._best_mode(desired, R)
@@ -425,8 +437,9 @@ class SimulatedUser:
                 self.phase = "still"
                 return UserInput(t_s, np.zeros(2), self.mode, False, pressed)
             u = np.asarray(best_input(desired, self.mode, R), dtype=float)
-            # the firmer the skilled user, the closer to the ideal deflection
-            u = u * (0.6 + 0.4 * p.skill)
+            # the firmer the skilled user, the closer to the ideal deflection; eased off by
+            # what the robot already does of it
+            u = u * (0.6 + 0.4 * p.skill) * self._ease(u, R, robot_w)
             mag = float(np.linalg.norm(u))
             u = u + self.rng.normal(0.0, p.noise * mag + 0.02, 2)
             self._axes = np.clip(u, -1.0, 1.0)
