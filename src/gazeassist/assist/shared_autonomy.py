@@ -34,11 +34,13 @@ checks apply to every assisted twist). Neither policy checks collisions itself.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from gazeassist.assist.modal import ANGULAR_GAIN_RAD_S, LINEAR_GAIN_M_S
 from gazeassist.base.goals import GoalSet
-from gazeassist.intent.costs import ACTION_APPLY_TIME_S, GoalCosts, PoseCost, apply_twist
+from gazeassist.intent.costs import ACTION_APPLY_TIME_S, GoalCosts, PoseCost, twist_step, pose_values
 
 #: ada_assistance_policy's robot cost multipliers: the robot's cost per unit translation
 #: and rotation relative to the user's (DESIGN.md reference numbers).
@@ -51,16 +53,18 @@ NEAR_ROTATION_RAD = np.pi / 12
 
 def _twist(x) -> np.ndarray:
     t = np.asarray(x, dtype=np.float64).reshape(6)
-    if not np.all(np.isfinite(t)):
+    if not math.isfinite(t @ t):  # any NaN or inf makes the square sum non-finite
         raise ValueError(f"user twist must be finite, got {t}")
     return t
 
 
-def _belief(b, n: int) -> np.ndarray:
+def _belief(b, n: int) -> tuple[np.ndarray, float]:
+    """(belief (n,), its sum) after checking it: non-negative, finite, positive sum."""
     b = np.asarray(b, dtype=np.float64).reshape(-1)
-    if b.shape != (n,) or not np.all(np.isfinite(b)) or np.any(b < 0) or not b.sum() > 0:
+    total = float(b.sum()) if b.shape == (n,) else float("nan")
+    if not (math.isfinite(total) and total > 0 and b.min() >= 0):
         raise ValueError(f"belief must be {n} non-negative numbers with a positive sum, got {b}")
-    return b
+    return b, total
 
 
 class GoalPolicies:
@@ -83,8 +87,8 @@ class GoalPolicies:
             raise ValueError("robot cost multipliers must be positive")
         self.costs = GoalCosts(goals, cost, apply_time_s=apply_time_s)
         self.apply_time_s = float(apply_time_s)
-        self._inv_mult = np.array([1.0 / translation_cost_multiplier] * 3 + [1.0 / rotation_cost_multiplier] * 3)
-        self._near = np.array([[near_translation_m], [near_rotation_rad]])
+        self._signed_inv_mult = np.array([[-1.0 / translation_cost_multiplier], [1.0 / rotation_cost_multiplier]])
+        self._inv_near = np.array([[1.0 / near_translation_m], [1.0 / near_rotation_rad]])
         c = self.costs.cost
         #: far-field speed of a_g: translation m/s, rotation rad/s
         self.far_speed = (c.translation.far_rate / translation_cost_multiplier, c.rotation.far_rate / rotation_cost_multiplier)
@@ -95,18 +99,42 @@ class GoalPolicies:
 
     def actions_at(self, position_m, rotation_xyzw) -> np.ndarray:
         """(n, 6) :math:`a_g` at a pose (no user step)."""
-        grad, dist = self.costs.best_pose_gradients(position_m, rotation_xyzw)
-        scale = np.minimum(dist / self._near, 1.0)  # (2, n): s_t, s_r
-        a = grad * -self._inv_mult
-        a[:, :3] *= scale[0][:, None]
-        a[:, 3:] *= scale[1][:, None]
+        return self._actions_t(np.asarray(position_m, dtype=np.float64).reshape(3),
+                               np.asarray(rotation_xyzw, dtype=np.float64).reshape(4)).T
+
+    def _actions_t(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(6, n) :math:`a_g` at pose (p, q), the per-goal factors folded into two coefficient rows.
+
+        :math:`a_t = -c_t(d)\\,s_t/(m_t d)\\,(p - p_g)` and :math:`a_r = c_r(\\theta)\\,s_r/m_r\\,n`
+        (:math:`-\\nabla_\\phi V = c_r n`), of each goal's lowest-value pose.
+        """
+        costs = self.costs
+        dist, diff, axis = costs._table.directions(p, q)
+        if not costs._softmin.identity:  # several poses per goal: keep each goal's best
+            best = costs._softmin.argmin(pose_values(costs._rows, dist)[0])
+            dist, diff, axis = dist[:, :, best], diff[:, best], axis[:, best]
+        co = costs._rows
+        dist = dist[:, 0]  # (2, n)
+        coef = co.Wa[:, 0] * np.minimum(dist, co.delta[:, 0])
+        coef += co.K[:, 0]  # the rates c_t, c_r
+        coef *= np.minimum(dist * self._inv_near, 1.0)  # near-goal scaling s_t, s_r
+        coef *= self._signed_inv_mult  # -1/m_t, +1/m_r
+        coef[0] /= np.maximum(dist[0], 1e-300)  # diff = 0 where d = 0
+        a = np.empty((6, dist.shape[1]))
+        np.multiply(diff, coef[0], out=a[:3])
+        np.multiply(axis, coef[1], out=a[3:])
         return a
 
     def actions(self, position_m, rotation_xyzw, user_twist) -> np.ndarray:
         """(n, 6) :math:`a_g` at :math:`x' = x + D(u) T`."""
-        p1, q1 = apply_twist(np.asarray(position_m, dtype=np.float64), np.asarray(rotation_xyzw, dtype=np.float64),
-                             _twist(user_twist), self.apply_time_s)
-        return self.actions_at(p1, q1)
+        return self.actions_t(position_m, rotation_xyzw, user_twist).T
+
+    def actions_t(self, position_m, rotation_xyzw, user_twist) -> np.ndarray:
+        """(6, n) :math:`a_g` at :math:`x' = x + D(u) T` (the transpose of :meth:`actions`, no copy)."""
+        p1, q1 = twist_step(np.asarray(position_m, dtype=np.float64).tolist(),
+                             np.asarray(rotation_xyzw, dtype=np.float64).tolist(), user_twist.tolist(),
+                             self.apply_time_s)
+        return self._actions_t(np.array(p1), np.array(q1))
 
 
 class HindsightAssistance:
@@ -137,9 +165,11 @@ class HindsightAssistance:
         user_twist: (6,) D(u), m/s and rad/s. belief: (n,) goal probabilities (normalised here).
         """
         u = _twist(user_twist)
-        b = _belief(belief, len(self.goals))
-        a = self.policies.actions(position_m, rotation_xyzw, u)
-        return u + (b @ a) / b.sum()
+        b, total = _belief(belief, len(self.goals))
+        out = self.policies.actions_t(position_m, rotation_xyzw, u) @ b
+        out *= 1.0 / total
+        out += u
+        return out
 
 
 class PolicyBlending:
@@ -189,8 +219,8 @@ class PolicyBlending:
 
     def arbitration(self, belief) -> tuple[float, int]:
         """(alpha in [0, max_arbitration], index of the top goal) for a belief."""
-        b = _belief(belief, len(self.goals))
-        b = b / b.sum()
+        b, total = _belief(belief, len(self.goals))
+        b = b / total
         top = int(np.argmax(b))
         lead = b[top] - (np.partition(b, -2)[-2] if len(b) > 1 else 0.0)
         ramp = (lead - self.margin) / (self.full_confidence - self.margin)
@@ -202,5 +232,5 @@ class PolicyBlending:
         alpha, top = self.arbitration(belief)
         if alpha == 0.0:
             return u
-        r = self.policies.actions(position_m, rotation_xyzw, u)[top] * self._speed
+        r = self.policies.actions_t(position_m, rotation_xyzw, u)[:, top] * self._speed
         return (1.0 - alpha) * u + alpha * r

@@ -53,7 +53,9 @@ about 10 µs, a tenth of the whole control step's budget; tests check them again
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -114,13 +116,26 @@ class PoseCost:
     translation: DistanceCost
     rotation: DistanceCost
 
-    def _rows(self) -> tuple[np.ndarray, ...]:
-        # (2, 1) columns: row 0 translation, row 1 rotation, so one set of array
-        # operations serves both distances.
+    def _rows(self) -> "_Coefs":
+        """Coefficients as (2, 1, 1) columns against (2, K, P) distances (row 0 translation,
+        row 1 rotation), so one set of array operations serves both distances."""
         t, r = self.translation, self.rotation
-        col = lambda a, b: np.array([[a], [b]], dtype=np.float64)  # noqa: E731
-        return (col(t.inside_slope, r.inside_slope), col(t.constant, r.constant), col(t.switch, r.switch),
-                col(t.weight, r.weight))
+        col = lambda a, b: np.array([[[a]], [[b]]], dtype=np.float64)  # noqa: E731
+        w, a, k, d = col(t.weight, r.weight), col(t.inside_slope, r.inside_slope), col(t.constant, r.constant), \
+            col(t.switch, r.switch)
+        return _Coefs(d, w * (a * d + k), w * a * d, 0.5 * w * a, w * a, w * k)
+
+
+class _Coefs(NamedTuple):
+    """Precomputed :class:`PoseCost` terms: with dc = min(d, δ),
+    V = F d − Wd dc + Wh dc² and c = Wa dc + K (both forms of the module docstring)."""
+
+    delta: np.ndarray
+    F: np.ndarray
+    Wd: np.ndarray
+    Wh: np.ndarray
+    Wa: np.ndarray
+    K: np.ndarray
 
 
 #: Javdani's Huber cost (ada_assistance_policy constants, DESIGN.md).
@@ -167,77 +182,187 @@ def rotvec_to_quat(phi: np.ndarray) -> np.ndarray:
     return np.concatenate([s * phi, np.cos(half)], axis=-1)
 
 
+def _left_matrix(q: np.ndarray) -> np.ndarray:
+    """(4, 4) L with ``q * r = L @ r`` for quaternions (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[w, -z, y, x], [z, w, -x, y], [-y, x, w, z], [-x, -y, -z, w]])
+
+
+def twist_step(p, q, u, dt_s: float):
+    """:func:`apply_twist` on plain float sequences: returns (p' tuple of 3, q' tuple of 4)."""
+    px, py, pz = p
+    vx, vy, vz, wx, wy, wz = u
+    p1 = (px + vx * dt_s, py + vy * dt_s, pz + vz * dt_s)
+    wx, wy, wz = wx * dt_s, wy * dt_s, wz * dt_s
+    angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if angle == 0.0:
+        return p1, tuple(q)
+    s = math.sin(0.5 * angle) / angle
+    ax, ay, az, aw = s * wx, s * wy, s * wz, math.cos(0.5 * angle)
+    bx, by, bz, bw = q
+    return p1, (aw * bx + bw * ax + ay * bz - az * by,
+                aw * by + bw * ay + az * bx - ax * bz,
+                aw * bz + bw * az + ax * by - ay * bx,
+                aw * bw - ax * bx - ay * by - az * bz)
+
+
 def apply_twist(position_m: np.ndarray, rotation_xyzw: np.ndarray, twist: np.ndarray, dt_s: float):
     """Pose after holding a base-frame twist for ``dt_s``: :math:`x' = x + D(u)\\,T`.
 
     Position :math:`p + v\\,T`; orientation :math:`\\exp(\\omega T) \\cdot q` (turned in the
-    base frame about the fork tip, as :meth:`EatingWorld.step` does).
+    base frame about the fork tip, as :meth:`EatingWorld.step` does). One pose, in plain
+    floats: a dozen numpy calls on 4-vectors would cost more than the arithmetic.
 
     Returns
     -------
     (position_m (3,), rotation_xyzw (4,))
     """
-    p = position_m + twist[:3] * dt_s
-    w = twist[3:]
-    if not w.any():
-        return p, rotation_xyzw
-    return p, quat_multiply(rotvec_to_quat(w * dt_s), rotation_xyzw)
+    p1, q1 = twist_step(np.asarray(position_m, dtype=np.float64).tolist(),
+                         np.asarray(rotation_xyzw, dtype=np.float64).tolist(),
+                         np.asarray(twist, dtype=np.float64).tolist(), float(dt_s))
+    return np.array(p1), np.array(q1)
+
+
+_CONJ = np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+class PoseTable:
+    """P target poses, laid out for distances from K tool poses at once.
+
+    Two forms, one for values and one for gradients:
+
+    * :meth:`distances` (values only): :math:`d^2 = |p|^2 - 2 p \\cdot p_g + |p_g|^2` and
+      :math:`\\theta = 2 \\arccos |q \\cdot q_g|` (the w part of :math:`q_g q^{-1}` is the
+      4-D dot product), two matrix products for all targets and states;
+    * :meth:`directions` (one pose, with gradient directions): :math:`p - p_g` and the
+      error quaternion :math:`e = q_g q^{-1} = L_g\\,\\bar q` (:math:`L_g` the
+      left-multiplication matrix of :math:`q_g`, all targets stacked into one (4, 4P)
+      matrix), the angle as :math:`2\\,\\mathrm{atan2}(|e_v|, |e_w|)`.
+
+    Both agree to ~1e-8 rad in angle near 0 (arccos's resolution) and ~1e-15 m in distance.
+    """
+
+    def __init__(self, positions_m: np.ndarray, rotations_xyzw: np.ndarray) -> None:
+        g = np.asarray(positions_m, dtype=np.float64)
+        q = np.asarray(rotations_xyzw, dtype=np.float64)
+        self.n = len(g)
+        self.positions_t = np.ascontiguousarray(g.T)  # (3, P)
+        self._m2g_t = -2.0 * self.positions_t  # (3, P)
+        self._g2 = np.einsum("pi,pi->p", g, g)  # (P,)
+        self._q_t = np.ascontiguousarray(q.T)  # (4, P)
+        L = np.stack([_left_matrix(r) for r in q])  # (P, 4, 4)
+        # conj(q) folded in: e = (L_g diag(-1, -1, -1, 1)) q
+        self._L_t = np.ascontiguousarray((L * _CONJ).transpose(1, 0, 2).reshape(4 * self.n, 4).T)  # (4, 4P)
+        # rows [p, |p|^2, q, 1] @ M = [d^2 (P), q . q_g (P)]: both distances, one product
+        M = np.zeros((9, 2 * self.n))
+        M[:3, :self.n] = self._m2g_t
+        M[3, :self.n] = 1.0
+        M[4:8, self.n:] = self._q_t
+        M[8, :self.n] = self._g2
+        self._M = M
+
+    def distances_rows(self, rows: np.ndarray) -> np.ndarray:
+        """(2, K, P) distances from K tool poses given as rows ``[px, py, pz, |p|^2, qx, qy, qz, qw, 1]`` (K, 9).
+
+        The same numbers as :meth:`distances`, in one matrix product (the control step's form).
+        """
+        r = (rows @ self._M).reshape(len(rows), 2, self.n).transpose(1, 0, 2)
+        d, c = r[0], r[1]
+        np.maximum(d, 0.0, out=d)
+        np.sqrt(d, out=d)
+        np.abs(c, out=c)
+        np.minimum(c, 1.0, out=c)
+        np.arccos(c, out=c)
+        c *= 2.0
+        return r
+
+    def distances(self, positions_m: np.ndarray, rotations_xyzw: np.ndarray) -> np.ndarray:
+        """(2, K, P) translation distances (m) and rotation angles (rad, [0, pi]) from K tool poses.
+
+        Parameters
+        ----------
+        positions_m: (K, 3) tool positions, m. rotations_xyzw: (K, 4) unit quaternions.
+        """
+        dist = np.empty((2, len(positions_m), self.n))
+        d2 = positions_m @ self._m2g_t
+        d2 += self._g2
+        d2 += np.einsum("ki,ki->k", positions_m, positions_m)[:, None]
+        np.maximum(d2, 0.0, out=d2)  # rounding near a target
+        np.sqrt(d2, out=dist[0])
+        c = rotations_xyzw @ self._q_t
+        np.abs(c, out=c)
+        np.minimum(c, 1.0, out=c)
+        np.arccos(c, out=dist[1])
+        dist[1] *= 2.0
+        return dist
+
+    def directions(self, position_m: np.ndarray, rotation_xyzw: np.ndarray):
+        """Distances and gradient directions from one tool pose.
+
+        Returns
+        -------
+        dist (2, 1, P): as :meth:`distances`; diff (3, P): ``p - p_g``, m; axis (3, P):
+        unit axis n of the shortest rotation from the tool to each target (base frame),
+        0 where the angle is 0.
+        """
+        diff = position_m[:, None] - self.positions_t
+        e = (rotation_xyzw @ self._L_t).reshape(4, self.n)
+        ev = e[:3]
+        s = np.sqrt(np.einsum("ip,ip->p", ev, ev))
+        dist = np.empty((2, 1, self.n))
+        np.sqrt(np.einsum("ip,ip->p", diff, diff), out=dist[0, 0])
+        # 2 atan2(|v|, |w|): the shortest angle, accurate near 0 and pi (unlike 2 acos w)
+        np.arctan2(s, np.abs(e[3]), out=dist[1, 0])
+        dist[1] *= 2.0
+        # the short way round: flip the axis with w < 0; ev = 0 where s = 0, so any finite scale
+        axis = ev * np.copysign(1.0 / np.maximum(s, 1e-300), e[3])
+        return dist, diff, axis
 
 
 def pose_distances(position_m, rotation_xyzw, target_positions_m, target_rotations_xyzw):
-    """Distances from one pose to P target poses, and their directions.
-
-    Parameters
-    ----------
-    position_m: (3,) tool position, m. rotation_xyzw: (4,) tool orientation.
-    target_positions_m: (P, 3). target_rotations_xyzw: (P, 4) unit quaternions.
+    """Distances from one pose to P target poses, and their directions (convenience form of :class:`PoseTable`).
 
     Returns
     -------
-    dist (2, P): row 0 translation distance m, row 1 rotation angle rad in [0, pi];
-    diff_m (P, 3): ``p - p_g``; axis (P, 3): unit axis n of the shortest rotation from the
-    tool's to the target's orientation (base frame), 0 where the angle is 0.
+    dist (2, P): translation distance m, rotation angle rad in [0, pi]; diff_m (P, 3):
+    ``p - p_g``; axis (P, 3): unit axis n of the shortest rotation from the tool's to the
+    target's orientation (base frame), 0 where the angle is 0.
     """
-    diff = position_m - target_positions_m
-    # e = q_g * q^-1 (q unit: inverse = conjugate): rotation from current to target
-    conj = rotation_xyzw * np.array([-1.0, -1.0, -1.0, 1.0])
-    e = quat_multiply(target_rotations_xyzw, conj)
-    ev, ew = e[:, :3], e[:, 3]
-    s = np.sqrt(np.sum(ev * ev, axis=1))
-    dist = np.empty((2, len(diff)))
-    dist[0] = np.sqrt(np.sum(diff * diff, axis=1))
-    # 2 atan2(|v|, |w|): the shortest angle, accurate near 0 and pi (unlike 2 acos w)
-    dist[1] = 2.0 * np.arctan2(s, np.abs(ew))
-    sign = np.where(ew < 0, -1.0, 1.0)
-    axis = ev * (sign / np.where(s > 0, s, 1.0))[:, None]
-    return dist, diff, axis
+    table = PoseTable(target_positions_m, target_rotations_xyzw)
+    dist, diff, axis = table.directions(np.asarray(position_m, dtype=np.float64), np.asarray(rotation_xyzw, dtype=np.float64))
+    return dist[:, 0], diff.T, axis.T
 
 
-def pose_values(cost_rows, dist: np.ndarray) -> np.ndarray:
-    """(P,) value :math:`V_\\kappa = V_t(d) + V_r(\\theta)` from :func:`pose_distances`' ``dist``."""
-    a, k, delta, w = cost_rows
-    dc = np.minimum(dist, delta)
-    v = w * (0.5 * a * dc * dc + k * dist + a * delta * (dist - dc))
+def pose_values(coefs: _Coefs, dist: np.ndarray) -> np.ndarray:
+    """(K, P) value :math:`V_\\kappa = V_t(d) + V_r(\\theta)` from a (2, K, P) ``dist``.
+
+    :math:`w(\\tfrac a2 d_c^2 + k d + a\\delta(d - d_c)) = F d - W_d d_c + W_h d_c^2`,
+    :math:`d_c = \\min(d, \\delta)`.
+    """
+    dc = np.minimum(dist, coefs.delta)
+    v = coefs.F * dist
+    v -= coefs.Wd * dc
+    v += coefs.Wh * dc * dc
     return v[0] + v[1]
 
 
-def pose_rates(cost_rows, dist: np.ndarray) -> np.ndarray:
-    """(2, P) cost rates :math:`c_t(d), c_r(\\theta)` (dV/dd, dV/dθ)."""
-    a, k, delta, w = cost_rows
-    return w * (a * np.minimum(dist, delta) + k)
+def pose_rates(coefs: _Coefs, dist: np.ndarray) -> np.ndarray:
+    """(2, K, P) cost rates :math:`c_t(d), c_r(\\theta)` (dV/dd, dV/dθ): :math:`W_a \\min(d, \\delta) + K`."""
+    r = coefs.Wa * np.minimum(dist, coefs.delta)
+    r += coefs.K
+    return r
 
 
 def pose_gradients(rates: np.ndarray, dist: np.ndarray, diff: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """(P, 6) gradient of each pose's value: ``[c_t (p - p_g)/d, -c_r n]`` (module docstring).
+    """(P, 6) gradient of each pose's value, ``[c_t (p - p_g)/d, -c_r n]`` (module docstring), one tool pose.
 
-    At d = 0 the translation part is 0 (the value's cone has no gradient there); the same
-    for the rotation part at angle 0 (``axis`` is 0).
+    ``rates``, ``dist``: (2, P); ``diff``, ``axis``: (3, P). At d = 0 the translation part
+    is 0 (the value's cone has no gradient there); the same for rotation at angle 0.
     """
-    d = dist[0]
-    g = np.empty((len(d), 6))
-    g[:, :3] = diff * (rates[0] / np.where(d > 0, d, 1.0))[:, None]
-    g[:, 3:] = axis * -rates[1][:, None]
-    return g
+    g = np.empty((6, dist.shape[-1]))
+    np.multiply(diff, rates[0] / np.maximum(dist[0], 1e-300), out=g[:3])  # diff = 0 where d = 0
+    np.multiply(axis, -rates[1], out=g[3:])
+    return g.T
 
 
 # ---------------------------------------------------------------------- per-goal reduction
@@ -301,8 +426,7 @@ class _SoftMin:
         return np.array([s + int(np.argmin(x[s:s + c])) for s, c in zip(self.starts, self.counts)])
 
 
-@dataclass(frozen=True)
-class StepCosts:
+class StepCosts(NamedTuple):
     """Everything one control step needs from the costs (per goal, n goals; per pose, P poses).
 
     Attributes
@@ -340,29 +464,37 @@ class GoalCosts:
         self.cost = make_pose_cost(cost)
         self.apply_time_s = float(apply_time_s)
         self._rows = self.cost._rows()
+        # T Wa and T K: the one-step cost's coefficients (2, 1)
+        self._rate_T = self.apply_time_s * self._rows.Wa[:, 0]
+        self._K_T = self.apply_time_s * self._rows.K[:, 0]
         pos, rot, idx = goals.stacked()
         self.target_positions_m = pos
         self.target_rotations_xyzw = rot
         self.goal_index = idx
+        self._table = PoseTable(pos, rot)
         self._softmin = _SoftMin(np.array([g.n_poses for g in goals]), pose_temperature)
 
     @property
     def n_goals(self) -> int:
         return len(self.goals)
 
-    def _distances(self, position_m, rotation_xyzw):
-        return pose_distances(np.asarray(position_m, dtype=np.float64), np.asarray(rotation_xyzw, dtype=np.float64),
-                              self.target_positions_m, self.target_rotations_xyzw)
+    def _directions(self, position_m, rotation_xyzw):
+        """(dist (2, 1, P), diff (3, P), axis (3, P)) for one tool pose."""
+        return self._table.directions(np.asarray(position_m, dtype=np.float64).reshape(3),
+                                      np.asarray(rotation_xyzw, dtype=np.float64).reshape(4))
 
     # -------------------------------------------------------------- per pose
     def pose_values(self, position_m, rotation_xyzw) -> np.ndarray:
         """(P,) value of every target pose at the tool pose."""
-        return pose_values(self._rows, self._distances(position_m, rotation_xyzw)[0])
+        dist = self._table.distances(np.asarray(position_m, dtype=np.float64).reshape(1, 3),
+                                     np.asarray(rotation_xyzw, dtype=np.float64).reshape(1, 4))
+        return pose_values(self._rows, dist)[0]
 
     def pose_value_gradients(self, position_m, rotation_xyzw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(values (P,), gradients (P, 6), distances (2, P)) of every target pose."""
-        dist, diff, axis = self._distances(position_m, rotation_xyzw)
-        return pose_values(self._rows, dist), pose_gradients(pose_rates(self._rows, dist), dist, diff, axis), dist
+        dist, diff, axis = self._directions(position_m, rotation_xyzw)
+        rates = pose_rates(self._rows, dist)[:, 0]
+        return pose_values(self._rows, dist)[0], pose_gradients(rates, dist[:, 0], diff, axis), dist[:, 0]
 
     # -------------------------------------------------------------- per goal
     def values(self, position_m, rotation_xyzw) -> np.ndarray:
@@ -378,9 +510,13 @@ class GoalCosts:
 
     def best_pose_gradients(self, position_m, rotation_xyzw) -> tuple[np.ndarray, np.ndarray]:
         """Gradient (n, 6) and distances (2, n) of each goal's lowest-value pose (for policies)."""
-        v, g, dist = self.pose_value_gradients(position_m, rotation_xyzw)
-        best = self._softmin.argmin(v)
-        return g[best], dist[:, best]
+        dist, diff, axis = self._directions(position_m, rotation_xyzw)
+        sm = self._softmin
+        if not sm.identity:  # several poses per goal: keep each goal's best
+            best = sm.argmin(pose_values(self._rows, dist)[0])
+            dist, diff, axis = dist[:, :, best], diff[:, best], axis[:, best]
+        rates = pose_rates(self._rows, dist)[:, 0]
+        return pose_gradients(rates, dist[:, 0], diff, axis), dist[:, 0]
 
     def step(self, position_m, rotation_xyzw, user_twist) -> StepCosts:
         """:math:`V_g(x)`, :math:`Q_g(x,u)`, :math:`Q_g(x,0)` for one control step (module docstring).
@@ -390,14 +526,22 @@ class GoalCosts:
         position_m: (3,) tool position, m. rotation_xyzw: (4,) tool orientation.
         user_twist: (6,) D(u), base frame, m/s and rad/s.
         """
-        p = np.asarray(position_m, dtype=np.float64)
-        q = np.asarray(rotation_xyzw, dtype=np.float64)
-        u = np.asarray(user_twist, dtype=np.float64)
-        p1, q1 = apply_twist(p, q, u, self.apply_time_s)
-        dist0 = self._distances(p, q)[0]
-        v0 = pose_values(self._rows, dist0)
+        p = np.asarray(position_m, dtype=np.float64).tolist()
+        q = np.asarray(rotation_xyzw, dtype=np.float64).tolist()
+        p1, q1 = twist_step(p, q, np.asarray(user_twist, dtype=np.float64).tolist(), self.apply_time_s)
+        # x and x' in one matrix product (K = 2)
+        rows = np.array([[*p, p[0] * p[0] + p[1] * p[1] + p[2] * p[2], *q, 1.0],
+                         [*p1, p1[0] * p1[0] + p1[1] * p1[1] + p1[2] * p1[2], *q1, 1.0]])
+        dist = self._table.distances_rows(rows)
+        co = self._rows
+        dc = np.minimum(dist, co.delta)
+        v = co.F * dist
+        v -= co.Wd * dc
+        v += co.Wh * dc * dc
+        v = v[0] + v[1]
         # C(x, u) = T c(x): the rate at the current state, whatever u (ada_assistance_policy)
-        c = self.apply_time_s * pose_rates(self._rows, dist0).sum(axis=0)
-        v1 = pose_values(self._rows, self._distances(p1, q1)[0])
+        r = self._rate_T * dc[:, 0]
+        r += self._K_T
+        c = r[0] + r[1]
         sm = self._softmin
-        return StepCosts(sm(v0), sm(c + v1), sm(c + v0), p1, q1)
+        return StepCosts(sm(v[0]), sm(c + v[1]), sm(c + v[0]), np.array(p1), np.array(q1))

@@ -27,6 +27,8 @@ moves as much per update at 100 Hz as at 10 Hz; ``rationality`` (β) rescales it
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from gazeassist.base.goals import GoalSet
@@ -36,8 +38,9 @@ NORMALISATIONS = ("seed", "javdani")
 
 
 def _log_normalise(log_b: np.ndarray) -> np.ndarray:
-    m = log_b.max()
-    return log_b - (m + np.log(np.exp(log_b - m).sum()))
+    """log b - log sum exp(log b), shifted by the max against overflow."""
+    m = float(log_b.max())
+    return log_b - (m + math.log(float(np.exp(log_b - m).sum())))
 
 
 def clip_top(log_b: np.ndarray, clip_max: float | None) -> np.ndarray:
@@ -49,8 +52,8 @@ def clip_top(log_b: np.ndarray, clip_max: float | None) -> np.ndarray:
     n = len(log_b)
     if clip_max is None or n <= 1:
         return log_b
-    top = int(np.argmax(log_b))
-    log_c = np.log(clip_max)
+    top = int(log_b.argmax())
+    log_c = math.log(clip_max)
     if log_b[top] <= log_c:
         return log_b
     share = (np.exp(log_b[top]) - clip_max) / (n - 1)

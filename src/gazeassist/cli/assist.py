@@ -1,0 +1,73 @@
+"""``gazeassist bench assist``: the speed of one shared-autonomy control step (intent/, assist/)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import bench_app, console
+
+
+def _cases(text: str) -> tuple[tuple[int, int], ...]:
+    try:
+        out = tuple(tuple(int(v) for v in c.lower().split("x")) for c in text.split(","))
+    except ValueError:
+        out = ()
+    if not out or any(len(c) != 2 or min(c) < 1 for c in out):
+        raise GazeassistError(f"--cases must look like '3x1,10x1,10x30' (goals x poses), got '{text}'", column="--cases")
+    return out
+
+
+@bench_app.command("assist")
+def bench_assist_cmd(
+    steps: int = typer.Option(100_000, "--steps", min=100, help="Timed control steps of gazeassist per case (p50/p99 over these)."),
+    baseline_steps: int = typer.Option(3000, "--baseline-steps", min=100,
+                                       help="Timed steps of the ada-style baseline per single-pose case (divided by the pose count, at least 100): it is 20-500x slower."),
+    cases: str = typer.Option("3x1,10x1,10x30", "--cases", help="Comma-separated GOALSxPOSES cases."),
+    seed: int = typer.Option(0, "--seed", help="Seeds the goal layouts, the tool's wandering path and the fixations."),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table as CSV here."),
+) -> None:
+    """Time one control step (joystick belief + gaze belief + fusion + hindsight action) beside ada_assistance_policy's shape.
+
+    Wall and CPU percentiles in µs; targets (p99): 10x1 < 100 µs, 10x30 < 1 ms. The baseline
+    computes the same numbers (max |diff| column), one Python object per goal and target.
+    """
+    from gazeassist.bench.assist import TARGET_P99_US, bench_assist
+
+    case_list = _cases(cases)
+    with console.status("timing...") as status:
+        rows = bench_assist(steps=steps, baseline_steps=baseline_steps, seed=seed, cases=case_list,
+                            progress=lambda d: status.update(f"timing {d}..."))
+    table = Table(title="One shared-autonomy control step, µs (targets p99: 10x1 < 100, 10x30 < 1000)",
+                  caption="wall = what a real-time loop sees (includes preemption on a shared machine); cpu = thread CPU time")
+    for col in ("case", "implementation", "steps", "wall p50", "wall p99", "cpu p50", "cpu p99", "base/ours", "max|diff|"):
+        table.add_column(col, justify="left" if col in ("case", "implementation") else "right",
+                         no_wrap=col in ("case", "implementation"))
+    ours = {}
+    for r in rows:
+        if r.implementation == "gazeassist":
+            ours[(r.n_goals, r.n_poses)] = r
+    fmt = (lambda v: "" if v != v else f"{v:.1f}")  # noqa: E731 - NaN -> blank
+    for r in rows:
+        o = ours[(r.n_goals, r.n_poses)]
+        ratio = f"{r.p50_us / o.p50_us:.1f}x" if r.implementation == "ada-style baseline" else ""
+        target = TARGET_P99_US.get((r.n_goals, r.n_poses))
+        p99 = fmt(r.p99_us)
+        if r.implementation == "gazeassist" and target is not None:
+            p99 += " ok" if r.p99_us < target else " over"
+        diff = "" if r.max_abs_diff != r.max_abs_diff else f"{r.max_abs_diff:.1e}"
+        table.add_row(r.case, r.implementation, str(r.steps), fmt(r.p50_us), p99, fmt(r.cpu_p50_us), fmt(r.cpu_p99_us),
+                      ratio, diff)
+    console.print(table)
+    if csv is not None:
+        import pandas as pd
+
+        from dataclasses import asdict
+
+        csv.parent.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame([asdict(r) for r in rows]).to_csv(csv, index=False)
+        console.print(f"Wrote {csv}")
