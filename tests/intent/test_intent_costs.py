@@ -183,3 +183,16 @@ def test_step_q_values(cost):
     np.testing.assert_allclose(s.q_user, Q.reshape(3, 2).min(axis=1), rtol=1e-9)
     np.testing.assert_allclose(s.value, V.reshape(3, 2).min(axis=1), rtol=1e-9)
     np.testing.assert_allclose(s.q_zero, (C + V).reshape(3, 2).min(axis=1), rtol=1e-9)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_q_difference_matches_step(k):
+    goals = _goals(n=4, k=k, seed=6)
+    gc = GoalCosts(goals, "huber")
+    p, q = np.array([0.02, 0.1, -0.05]), Rotation.random(random_state=5).as_quat()
+    u = np.array([0.05, 0.1, -0.1, 0.3, 0.0, -0.2])
+    s = gc.step(p, q, u)
+    np.testing.assert_allclose(gc.q_difference(p, q, u), s.q_user - s.q_zero, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(gc.q_difference(p, q, u, reference="value"), s.q_user - s.value, rtol=1e-10, atol=1e-15)
+    with pytest.raises(ValueError, match="reference"):
+        gc.q_difference(p, q, u, reference="other")

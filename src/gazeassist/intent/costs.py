@@ -518,14 +518,8 @@ class GoalCosts:
         rates = pose_rates(self._rows, dist)[:, 0]
         return pose_gradients(rates, dist[:, 0], diff, axis), dist[:, 0]
 
-    def step(self, position_m, rotation_xyzw, user_twist) -> StepCosts:
-        """:math:`V_g(x)`, :math:`Q_g(x,u)`, :math:`Q_g(x,0)` for one control step (module docstring).
-
-        Parameters
-        ----------
-        position_m: (3,) tool position, m. rotation_xyzw: (4,) tool orientation.
-        user_twist: (6,) D(u), base frame, m/s and rad/s.
-        """
+    def _step_values(self, position_m, rotation_xyzw, user_twist):
+        """Per-pose values at x and x' (2, P), the min(d, δ) at both (2, 2, P), and x' as float tuples."""
         p = np.asarray(position_m, dtype=np.float64).tolist()
         q = np.asarray(rotation_xyzw, dtype=np.float64).tolist()
         p1, q1 = twist_step(p, q, np.asarray(user_twist, dtype=np.float64).tolist(), self.apply_time_s)
@@ -538,10 +532,40 @@ class GoalCosts:
         v = co.F * dist
         v -= co.Wd * dc
         v += co.Wh * dc * dc
-        v = v[0] + v[1]
-        # C(x, u) = T c(x): the rate at the current state, whatever u (ada_assistance_policy)
+        return v[0] + v[1], dc, p1, q1
+
+    def _one_step_cost(self, dc: np.ndarray) -> np.ndarray:
+        """(P,) :math:`C = T (c_t + c_r)` at x: the rate at the current state, whatever u (ada_assistance_policy)."""
         r = self._rate_T * dc[:, 0]
         r += self._K_T
-        c = r[0] + r[1]
+        return r[0] + r[1]
+
+    def step(self, position_m, rotation_xyzw, user_twist) -> StepCosts:
+        """:math:`V_g(x)`, :math:`Q_g(x,u)`, :math:`Q_g(x,0)` for one control step (module docstring).
+
+        Parameters
+        ----------
+        position_m: (3,) tool position, m. rotation_xyzw: (4,) tool orientation.
+        user_twist: (6,) D(u), base frame, m/s and rad/s.
+        """
+        v, dc, p1, q1 = self._step_values(position_m, rotation_xyzw, user_twist)
+        c = self._one_step_cost(dc)
         sm = self._softmin
         return StepCosts(sm(v[0]), sm(c + v[1]), sm(c + v[0]), np.array(p1), np.array(q1))
+
+    def q_difference(self, position_m, rotation_xyzw, user_twist, *, reference: str = "zero") -> np.ndarray:
+        """(n,) :math:`Q_g(x,u) - Q_g(x,0)` (``reference="zero"``) or :math:`Q_g(x,u) - V_g(x)` (``"value"``).
+
+        The same numbers as from :meth:`step`; with one pose per goal the soft-min is the
+        identity and :math:`Q(x,u) - Q(x,0) = V(x') - V(x)` (C cancels), which skips C.
+        """
+        v, dc, _, _ = self._step_values(position_m, rotation_xyzw, user_twist)
+        sm = self._softmin
+        if reference == "zero":
+            if sm.identity:
+                return v[1] - v[0]
+            c = self._one_step_cost(dc)
+            return sm(c + v[1]) - sm(c + v[0])
+        if reference == "value":
+            return sm(self._one_step_cost(dc) + v[1]) - sm(v[0])
+        raise ValueError(f"reference must be 'zero' or 'value', got {reference!r}")

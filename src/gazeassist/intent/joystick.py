@@ -38,7 +38,14 @@ NORMALISATIONS = ("seed", "javdani")
 
 
 def _log_normalise(log_b: np.ndarray) -> np.ndarray:
-    """log b - log sum exp(log b), shifted by the max against overflow."""
+    """log b - log sum exp(log b).
+
+    The belief was normalised before this step's increment, so the sum is in range unless
+    an increment is huge; only then is the max shift (two more array passes) needed.
+    """
+    z = float(np.exp(log_b).sum())
+    if 1e-300 < z < 1e300:
+        return log_b - math.log(z)
     m = float(log_b.max())
     return log_b - (m + math.log(float(np.exp(log_b - m).sum())))
 
@@ -56,8 +63,9 @@ def clip_top(log_b: np.ndarray, clip_max: float | None) -> np.ndarray:
     log_c = math.log(clip_max)
     if log_b[top] <= log_c:
         return log_b
-    share = (np.exp(log_b[top]) - clip_max) / (n - 1)
-    out = np.logaddexp(log_b, np.log(share))
+    share = (math.exp(log_b[top]) - clip_max) / (n - 1)
+    # rounding can put log b above log c with nothing to share
+    out = np.logaddexp(log_b, math.log(share)) if share > 0 else log_b.copy()
     out[top] = log_c
     return out
 
@@ -123,9 +131,8 @@ class JoystickGoalBelief:
 
     def increment(self, position_m, rotation_xyzw, user_twist) -> np.ndarray:
         """(n,) the log-belief change of one step before normalisation: :math:`-\\beta (Q_g(x,u) - N_g(x))`."""
-        s = self.costs.step(position_m, rotation_xyzw, user_twist)
-        ref = s.value if self._javdani else s.q_zero
-        return -self.rationality * (s.q_user - ref)
+        return -self.rationality * self.costs.q_difference(position_m, rotation_xyzw, user_twist,
+                                                            reference="value" if self._javdani else "zero")
 
     def update(self, t_s: float, position_m, rotation_xyzw, user_twist) -> np.ndarray:
         """One control step; returns the new belief (n,).
