@@ -40,7 +40,7 @@ import numpy as np
 
 from gazeassist.assist.modal import ANGULAR_GAIN_RAD_S, LINEAR_GAIN_M_S
 from gazeassist.base.goals import GoalSet
-from gazeassist.intent.costs import ACTION_APPLY_TIME_S, GoalCosts, PoseCost, twist_step, pose_values
+from gazeassist.intent.costs import ACTION_APPLY_TIME_S, GoalCosts, PoseCost, pose_values, twist_step
 
 #: ada_assistance_policy's robot cost multipliers: the robot's cost per unit translation
 #: and rotation relative to the user's (DESIGN.md reference numbers).
@@ -106,23 +106,33 @@ class GoalPolicies:
         """(6, n) :math:`a_g` at pose (p, q), the per-goal factors folded into two coefficient rows.
 
         :math:`a_t = -c_t(d)\\,s_t/(m_t d)\\,(p - p_g)` and :math:`a_r = c_r(\\theta)\\,s_r/m_r\\,n`
-        (:math:`-\\nabla_\\phi V = c_r n`), of each goal's lowest-value pose.
+        (:math:`-\\nabla_\\phi V = c_r n`), of each goal's lowest-value pose; the axis
+        :math:`n = \\mathrm{sign}(e_w)\\, e_v / |e_v|` is folded into the rotation row too.
         """
         costs = self.costs
-        dist, diff, axis = costs._table.directions(p, q)
-        if not costs._softmin.identity:  # several poses per goal: keep each goal's best
-            best = costs._softmin.argmin(pose_values(costs._rows, dist)[0])
-            dist, diff, axis = dist[:, :, best], diff[:, best], axis[:, best]
+        table = costs._table
+        diff = p[:, None] - table.positions_t
+        e = (q @ table._L_t).reshape(4, table.n)
+        ev = e[:3]
+        s = np.sqrt(np.einsum("ip,ip->p", ev, ev))
+        dist = np.empty((2, table.n))
+        np.sqrt(np.einsum("ip,ip->p", diff, diff), out=dist[0])
+        np.arctan2(s, np.abs(e[3]), out=dist[1])  # the shortest angle, /2
+        dist[1] *= 2.0
+        sm = costs._softmin
+        if not sm.identity:  # several poses per goal: keep each goal's best
+            best = sm.argmin(pose_values(costs._rows, dist[:, None])[0])
+            dist, diff, ev, s, e = dist[:, best], diff[:, best], ev[:, best], s[best], e[:, best]
         co = costs._rows
-        dist = dist[:, 0]  # (2, n)
         coef = co.Wa[:, 0] * np.minimum(dist, co.delta[:, 0])
         coef += co.K[:, 0]  # the rates c_t, c_r
         coef *= np.minimum(dist * self._inv_near, 1.0)  # near-goal scaling s_t, s_r
         coef *= self._signed_inv_mult  # -1/m_t, +1/m_r
         coef[0] /= np.maximum(dist[0], 1e-300)  # diff = 0 where d = 0
+        coef[1] *= np.copysign(1.0 / np.maximum(s, 1e-300), e[3])  # ev = 0 where the angle is 0
         a = np.empty((6, dist.shape[1]))
         np.multiply(diff, coef[0], out=a[:3])
-        np.multiply(axis, coef[1], out=a[3:])
+        np.multiply(ev, coef[1], out=a[3:])
         return a
 
     def actions(self, position_m, rotation_xyzw, user_twist) -> np.ndarray:

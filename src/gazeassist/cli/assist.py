@@ -42,9 +42,14 @@ def bench_assist_cmd(
     with console.status("timing...") as status:
         rows = bench_assist(steps=steps, baseline_steps=baseline_steps, seed=seed, cases=case_list,
                             progress=lambda d: status.update(f"timing {d}..."))
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     table = Table(title="One shared-autonomy control step, µs (targets p99: 10x1 < 100, 10x30 < 1000)",
-                  caption="wall = what a real-time loop sees (includes preemption on a shared machine); cpu = thread CPU time")
-    for col in ("case", "implementation", "steps", "wall p50", "wall p99", "cpu p50", "cpu p99", "base/ours", "max|diff|"):
+                  caption=f"wall = what a real-time loop sees (includes preemption); cpu = thread CPU time; "
+                          f"base/ours = p50 ratios; load average {load:.1f} on {os.cpu_count()} cores")
+    for col in ("case", "implementation", "steps", "wall p50", "wall p99", "cpu p50", "cpu p99", "base/ours wall",
+                "base/ours cpu", "max|diff|"):
         table.add_column(col, justify="left" if col in ("case", "implementation") else "right",
                          no_wrap=col in ("case", "implementation"))
     ours = {}
@@ -54,14 +59,16 @@ def bench_assist_cmd(
     fmt = (lambda v: "" if v != v else f"{v:.1f}")  # noqa: E731 - NaN -> blank
     for r in rows:
         o = ours[(r.n_goals, r.n_poses)]
-        ratio = f"{r.p50_us / o.p50_us:.1f}x" if r.implementation == "ada-style baseline" else ""
+        base = r.implementation == "ada-style baseline"
+        ratio = f"{r.p50_us / o.p50_us:.1f}x" if base else ""
+        cpu_ratio = f"{r.cpu_p50_us / o.cpu_p50_us:.1f}x" if base else ""
         target = TARGET_P99_US.get((r.n_goals, r.n_poses))
         p99 = fmt(r.p99_us)
         if r.implementation == "gazeassist" and target is not None:
             p99 += " ok" if r.p99_us < target else " over"
         diff = "" if r.max_abs_diff != r.max_abs_diff else f"{r.max_abs_diff:.1e}"
         table.add_row(r.case, r.implementation, str(r.steps), fmt(r.p50_us), p99, fmt(r.cpu_p50_us), fmt(r.cpu_p99_us),
-                      ratio, diff)
+                      ratio, cpu_ratio, diff)
     console.print(table)
     if csv is not None:
         import pandas as pd
