@@ -41,6 +41,8 @@ class ConstantGazeGoalModel(GazeGoalModel):
     roles: which keypoints are the tool and the body (only the goal role matters here).
     """
 
+    kind = "constant"
+
     def __init__(self, alpha: float | None = None, *, repeat: str = "per_dtau", dtau_s: float = 0.2,
                  cap: int = 5, roles: GoalRoles | None = None) -> None:
         super().__init__(roles=roles)

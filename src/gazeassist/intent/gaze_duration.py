@@ -32,15 +32,17 @@ class DurationGazeGoalModel(HMMGazeGoalModel):
     repetition: one symbol per fixation).
     """
 
+    kind = "duration"
+
     def __init__(self, n_states: int | None = None, *, n_bins: int = 3, n_states_grid=DEFAULT_N_STATES_GRID,
-                 tie_goals: bool = True, n_iter: int = 60, n_restarts: int = 2, emission_pseudocount: float = 0.5,
+                 evidence_weight: float | None = None, tie_goals: bool = True, n_iter: int = 60, n_restarts: int = 2, emission_pseudocount: float = 0.5,
                  cv_folds: int = 3, random_state: int = 0, roles: GoalRoles | None = None,
                  repeat: str = "one", dtau_s: float = 0.2, cap: int = 1) -> None:
         if repeat != "one":
             raise GazeassistError("the duration model emits one symbol per fixation (repeat='one')", column="repeat")
         if int(n_bins) < 1:
             raise GazeassistError(f"n_bins must be >= 1, got {n_bins}", column="n_bins")
-        super().__init__(n_states, n_states_grid=n_states_grid, repeat="one", dtau_s=dtau_s, cap=cap,
+        super().__init__(n_states, n_states_grid=n_states_grid, evidence_weight=evidence_weight, repeat="one", dtau_s=dtau_s, cap=cap,
                          tie_goals=tie_goals, n_iter=n_iter, n_restarts=n_restarts,
                          emission_pseudocount=emission_pseudocount, cv_folds=cv_folds, random_state=random_state,
                          roles=roles)

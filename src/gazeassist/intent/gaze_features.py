@@ -302,6 +302,10 @@ def _softmax_rows(log_p: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=-1, keepdims=True)
 
 
+#: Model kind -> class, filled as the model modules are imported.
+MODEL_TYPES: dict[str, type] = {}
+
+
 class GazeGoalModel:
     """What every gaze goal model shares: causal batch prediction, streaming, JSON save/load.
 
@@ -314,6 +318,12 @@ class GazeGoalModel:
 
     #: Version of the JSON layout written by :meth:`save`.
     FORMAT_VERSION = 1
+    #: Short name (``constant``, ``hmm``, ``duration``) used by the CLI and :func:`load_gaze_goal_model`.
+    kind = "base"
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        MODEL_TYPES[cls.kind] = cls
 
     def __init__(self, *, roles: GoalRoles | None = None) -> None:
         self.roles = roles or GoalRoles()
@@ -348,6 +358,24 @@ class GazeGoalModel:
         if len(list(goals.names)) < 2:
             raise GazeassistError("a goal belief needs at least two goals", file=self.source_, column="goals")
         self.roles.check_goals(_goal_keypoints(goals), source=self.source_)
+
+    def check_vocabulary(self, goals, keypoint_names: Sequence[str], *, fixations_file=None) -> None:
+        """Check that the labeled keypoints of some fixations fit this model's roles and ``goals``.
+
+        A goal keypoint or every one of the model's tool keypoints missing from the labels
+        means the labels speak another vocabulary than the model (every look would read as
+        role ``none``): a :class:`GazeassistError` naming the model file.
+        """
+        self.check_goals(goals)
+        have = set(keypoint_names)
+        missing_goals = [k for k in _goal_keypoints(goals) if k not in have]
+        where = f" (fixations: {fixations_file})" if fixations_file is not None else ""
+        if missing_goals:
+            raise GazeassistError(f"goal keypoint(s) {missing_goals} are not among the labeled keypoints "
+                                  f"{sorted(have)}{where}", file=self.source_, column="goals")
+        if not have & set(self.roles.tool_keypoints):
+            raise GazeassistError(f"the model's tool keypoints {list(self.roles.tool_keypoints)} are not among the "
+                                  f"labeled keypoints {sorted(have)}{where}", file=self.source_, column="roles")
 
     # ------------------------------------------------------------ prediction
     def _trajectory(self, fixations: Fixations, goals) -> tuple[np.ndarray, np.ndarray]:
@@ -492,3 +520,29 @@ class GazeGoalStream:
 
         k = bisect.bisect_right(self._end_s, float(t_s)) - 1
         return self.prior.copy() if k < 0 else self._beliefs[k].copy()
+
+
+def load_gaze_goal_model(path, *, kind: str | None = None, roles: GoalRoles | None = None) -> GazeGoalModel:
+    """Load any gaze goal model file; ``kind`` (``constant``, ``hmm``, ``duration``) demands that type.
+
+    A file of another kind, another role vocabulary, or not a model file at all is a
+    :class:`GazeassistError` naming the file.
+    """
+    # the model modules register their classes in MODEL_TYPES when imported
+    import gazeassist.intent.gaze_constant  # noqa: F401
+    import gazeassist.intent.gaze_duration  # noqa: F401
+    import gazeassist.intent.gaze_hmm  # noqa: F401
+
+    d = read_model_json(path)
+    by_class = {c.__name__: c for c in MODEL_TYPES.values()}
+    cls = by_class.get(d.get("model"))
+    if cls is None:
+        raise GazeassistError(f"unknown model type {d.get('model')!r} (have {sorted(by_class)})", file=path,
+                              column="model")
+    if kind is not None:
+        if kind not in MODEL_TYPES:
+            raise GazeassistError(f"unknown model kind '{kind}' (have {sorted(MODEL_TYPES)})", column="model")
+        if MODEL_TYPES[kind] is not cls:
+            raise GazeassistError(f"file holds a {cls.kind} model ({cls.__name__}), not a {kind} model",
+                                  file=path, column="model")
+    return cls._from_json(d, path, roles)

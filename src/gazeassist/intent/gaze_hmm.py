@@ -22,16 +22,21 @@ morsels are re-drawn per seed, so a goal's name carries nothing a model could le
 tying triples the data. ``tie_goals=False`` fits one λ per goal name; predicting over a
 goal set with other names is then an error naming the model file.
 
-The hidden-state count is chosen by grouped cross-validation over users (held-out users'
-mean goal log loss) unless fixed.
+Repeating a label per Δτ treats the slices of one dwell as independent looks, and the
+looks of one trial are not independent either, so the raw likelihood ratios are far too
+sure of themselves (on held-out simulated users the untempered model scores worse than
+the uniform prior once gaze is made goal-blind). The belief therefore uses a tempered
+likelihood, b_t(g) ∝ p(g) p(x_{≤t} | g)^κ, with the evidence weight κ chosen together
+with the hidden-state count by grouped cross-validation over users (the held-out users'
+mean goal log loss), unless fixed.
 """
 
 from __future__ import annotations
 
+import logging
 import warnings
 
 import numpy as np
-from scipy.special import logsumexp
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.gaze_features import (
@@ -46,8 +51,40 @@ from gazeassist.intent.gaze_features import (
     role_sizes,
 )
 
+def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
+    """log Σ exp(a) along ``axis`` (plain numpy: scipy's costs ~50 µs a call on these tiny arrays)."""
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(a - m), axis=axis))
+
+
 #: Hidden-state counts tried by cross-validation.
 DEFAULT_N_STATES_GRID = (1, 2, 3, 4)
+#: Evidence weights κ tried by cross-validation (the belief is ∝ p(g) p(x | g)^κ).
+EVIDENCE_WEIGHT_GRID = tuple(float(w) for w in np.round(np.geomspace(0.02, 1.5, 17), 4))
+
+
+def _weighted_log_losses(model, trials, weights) -> list[list[float]]:
+    """Per trial, the progress-averaged goal log loss at each evidence weight (model at κ = 1)."""
+    from gazeassist.intent.gaze_features import (
+        DEFAULT_FRACTIONS,
+        _prior,
+        _softmax_rows,
+        goal_log_loss,
+        progress_times,
+    )
+
+    out = []
+    for tr in trials:
+        end_s, ll = model._trajectory(tr.fixations, tr.goals)
+        t = progress_times(tr, DEFAULT_FRACTIONS)
+        k = np.searchsorted(end_s, t, side="right") - 1
+        ll_t = np.where((k >= 0)[:, None], ll[np.maximum(k, 0)] if len(ll) else 0.0, 0.0)
+        log_p0 = np.log(_prior(None, ll_t.shape[1]))
+        true = tr.goal_index_at(t)
+        out.append([float(goal_log_loss(_softmax_rows(w * ll_t + log_p0), true).mean()) for w in weights])
+    return out
 
 
 def _group_folds(groups: list[str], n_splits: int) -> list[np.ndarray]:
@@ -66,6 +103,8 @@ class HMMGazeGoalModel(GazeGoalModel):
     n_states: hidden states; ``None`` = choose from ``n_states_grid`` by cross-validation
         over held-out users in :meth:`fit`.
     n_states_grid: candidates for the cross-validation.
+    evidence_weight: κ, exponent of the per-goal likelihoods in the belief; ``None`` =
+        chosen by the cross-validation from :data:`EVIDENCE_WEIGHT_GRID`.
     repeat, dtau_s, cap: label repetition N(d) (see :func:`~gazeassist.intent.gaze_features.repeat_counts`).
     tie_goals: one HMM shared by all goals (default) or one per goal name.
     n_iter: EM iterations per fit.
@@ -76,7 +115,10 @@ class HMMGazeGoalModel(GazeGoalModel):
     roles: which keypoints are the tool and the body.
     """
 
-    def __init__(self, n_states: int | None = None, *, n_states_grid=DEFAULT_N_STATES_GRID, repeat: str = "per_dtau",
+    kind = "hmm"
+
+    def __init__(self, n_states: int | None = None, *, n_states_grid=DEFAULT_N_STATES_GRID,
+                 evidence_weight: float | None = None, repeat: str = "per_dtau",
                  dtau_s: float = 0.2, cap: int = 5, tie_goals: bool = True, n_iter: int = 60, n_restarts: int = 2,
                  emission_pseudocount: float = 0.5, cv_folds: int = 3, random_state: int = 0,
                  roles: GoalRoles | None = None) -> None:
@@ -85,8 +127,11 @@ class HMMGazeGoalModel(GazeGoalModel):
             raise GazeassistError(f"n_states must be >= 1, got {n_states}", column="n_states")
         if not float(dtau_s) > 0 or int(cap) < 1:
             raise GazeassistError("need dtau_s > 0 and cap >= 1", column="dtau_s")
+        if evidence_weight is not None and not 0 < float(evidence_weight) <= 10:
+            raise GazeassistError(f"evidence_weight must be in (0, 10], got {evidence_weight}", column="evidence_weight")
         repeat_counts(np.zeros(1), mode=repeat, dtau_s=dtau_s, cap=cap)
         self.n_states = None if n_states is None else int(n_states)
+        self.evidence_weight = None if evidence_weight is None else float(evidence_weight)
         self.n_states_grid = tuple(int(n) for n in n_states_grid)
         self.repeat = repeat
         self.dtau_s = float(dtau_s)
@@ -99,11 +144,14 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.random_state = int(random_state)
         self.params_: dict[str, dict] | None = None  # "*" (tied) or goal name -> {startprob, transmat, emissionprob}
         self.n_states_: int | None = None
+        self.evidence_weight_: float = 1.0 if evidence_weight is None else float(evidence_weight)
         self.cv_scores_: dict[int, float] = {}
+        self.cv_table_: dict[int, dict[float, float]] = {}
 
     def get_params(self) -> dict:
         """Constructor arguments (scikit-learn habit)."""
-        return {"n_states": self.n_states, "n_states_grid": list(self.n_states_grid), "repeat": self.repeat,
+        return {"n_states": self.n_states, "n_states_grid": list(self.n_states_grid),
+                "evidence_weight": self.evidence_weight, "repeat": self.repeat,
                 "dtau_s": self.dtau_s, "cap": self.cap, "tie_goals": self.tie_goals, "n_iter": self.n_iter,
                 "n_restarts": self.n_restarts, "emission_pseudocount": self.emission_pseudocount,
                 "cv_folds": self.cv_folds, "random_state": self.random_state}
@@ -162,12 +210,19 @@ class HMMGazeGoalModel(GazeGoalModel):
             hmm = CategoricalHMM(n_components=n_states, n_features=self.n_symbols, n_iter=self.n_iter, tol=1e-4,
                                  random_state=self.random_state + 1000 * r,
                                  emissionprob_prior=1.0 + self.emission_pseudocount,
-                                 startprob_prior=1.5, transmat_prior=1.5, implementation="log")
-            with warnings.catch_warnings():
-                # hmmlearn warns when EM stops at n_iter or a restart degenerates; the restarts handle it
-                warnings.simplefilter("ignore")
-                hmm.fit(X, lengths)
-                ll = hmm.score(X, lengths)
+                                 startprob_prior=1.5, transmat_prior=1.5, implementation="scaling")
+            log = logging.getLogger("hmmlearn")
+            level = log.level
+            try:
+                # hmmlearn warns (and logs) when EM stops at n_iter or the MAP objective
+                # wiggles by < tol; the restarts keep the best fit, so silence both here
+                log.setLevel(logging.ERROR)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    hmm.fit(X, lengths)
+                    ll = hmm.score(X, lengths)
+            finally:
+                log.setLevel(level)
             if ll > best_ll:
                 best, best_ll = hmm, ll
         return {"startprob": best.startprob_.tolist(), "transmat": best.transmat_.tolist(),
@@ -182,29 +237,43 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.n_states_ = n_states
 
     def fit(self, trials) -> "HMMGazeGoalModel":
-        """Fit the HMM(s); with ``n_states=None`` choose the count by leave-users-out CV first."""
+        """Fit the HMM(s).
+
+        Unless both are fixed, the hidden-state count (from ``n_states_grid``) and the
+        evidence weight κ (from :data:`EVIDENCE_WEIGHT_GRID`) are chosen together by
+        cross-validation over users: each fold's HMMs are fitted on the other users and
+        scored (mean goal log loss) on the fold's users. The HMMs are then refitted on all
+        trials with the chosen count.
+        """
         trials = list(trials)
         if not trials:
             raise GazeassistError("no training trials", column="trials")
-        if self.n_states is not None:
-            self._fit_states(trials, self.n_states)
+        candidates = (self.n_states,) if self.n_states is not None else self.n_states_grid
+        weights = (self.evidence_weight,) if self.evidence_weight is not None else EVIDENCE_WEIGHT_GRID
+        if len(candidates) == 1 and len(weights) == 1:
+            self._fit_states(trials, candidates[0])
+            self.evidence_weight_ = weights[0]
             return self
         groups = [tr.user_id for tr in trials]
         n_splits = min(self.cv_folds, len(set(groups)))
         if n_splits < 2:
-            raise GazeassistError("choosing n_states by cross-validation needs trials of at least two users "
-                                  "(or give n_states)", column="n_states")
+            raise GazeassistError("cross-validation (of n_states or the evidence weight) needs trials of at least "
+                                  "two users; give n_states and evidence_weight", column="n_states")
         folds = _group_folds(groups, n_splits)
-        scores = {}
-        for n in self.n_states_grid:
-            fold_scores = []
+        table: dict[int, dict[float, float]] = {}
+        for n in candidates:
+            losses = []
             for held in folds:
                 keep = np.setdiff1d(np.arange(len(trials)), held)
                 self._fit_states([trials[i] for i in keep], n)
-                fold_scores.append(mean_log_loss(self, [trials[i] for i in held]))
-            scores[n] = float(np.mean(fold_scores))
-        self.cv_scores_ = scores
-        self._fit_states(trials, min(scores, key=scores.get))
+                self.evidence_weight_ = 1.0
+                losses.extend(_weighted_log_losses(self, [trials[i] for i in held], weights))
+            table[n] = dict(zip(weights, np.mean(losses, axis=0).tolist()))
+        self.cv_table_ = table
+        self.cv_scores_ = {n: min(v.values()) for n, v in table.items()}
+        best_n = min(self.cv_scores_, key=self.cv_scores_.get)
+        self._fit_states(trials, best_n)
+        self.evidence_weight_ = float(min(table[best_n], key=table[best_n].get))
         return self
 
     def _check_fitted(self) -> None:
@@ -247,7 +316,7 @@ class HMMGazeGoalModel(GazeGoalModel):
         la = state["log_alpha"]
         if la is None:
             return np.zeros(state["log_pi"].shape[0])
-        ll = logsumexp(la, axis=1)
+        ll = self.evidence_weight_ * logsumexp(la, axis=1)
         if not np.any(np.isfinite(ll)):
             # every goal impossible (cannot happen with pseudo-counts > 0): no evidence, not NaN
             return np.zeros_like(ll)
@@ -255,7 +324,8 @@ class HMMGazeGoalModel(GazeGoalModel):
 
     # ------------------------------------------------------------ persistence
     def _fitted_to_json(self) -> dict:
-        return {"n_states": self.n_states_, "cv_scores": {str(k): v for k, v in self.cv_scores_.items()},
+        return {"n_states": self.n_states_, "evidence_weight": self.evidence_weight_,
+                "cv_scores": {str(k): v for k, v in self.cv_scores_.items()},
                 "hmms": self.params_}
 
     def _fitted_from_json(self, d: dict) -> None:
@@ -272,3 +342,7 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.params_ = hmms
         self.n_states_ = S
         self.cv_scores_ = {int(k): float(v) for k, v in d.get("cv_scores", {}).items()}
+        w = float(d["evidence_weight"])
+        if not 0 < w <= 10:
+            raise GazeassistError(f"evidence_weight must be in (0, 10], got {w}", column="evidence_weight")
+        self.evidence_weight_ = w

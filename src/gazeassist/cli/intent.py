@@ -1,0 +1,216 @@
+"""``gazeassist train-gaze-model``, ``gazeassist gaze-belief`` and ``gazeassist bench gaze-goal`` (intent/)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, bench_app, console
+
+_KINDS = ("hmm", "duration", "constant")
+
+
+def _progress() -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=True)
+
+
+def find_trial_folders(paths: list[Path]) -> list[tuple[int, Path]]:
+    """(argument index, trial folder) for every trial folder at or below each path (has ``trial.json``)."""
+    out = []
+    for i, p in enumerate(paths):
+        if not p.exists():
+            raise GazeassistError("no such file or folder", file=p)
+        if (p / "trial.json").exists():
+            out.append((i, p))
+            continue
+        found = sorted(f.parent for f in p.rglob("trial.json"))
+        if not found:
+            raise GazeassistError("no trial folders (with trial.json) here", file=p)
+        out.extend((i, f) for f in found)
+    return out
+
+
+@app.command("train-gaze-model")
+def train_gaze_model(
+    output: Path = typer.Option(..., "-o", "--output", help="Model file to write (JSON)."),
+    trials: Optional[list[Path]] = typer.Option(None, "--trials", help="Canonical trial folder, or a folder holding trial folders (e.g. a study's output); repeat for several. Each folder's fixations_labeled.csv is used when present, else detection and labeling run on its gaze."),
+    model: str = typer.Option("hmm", "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
+    n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="Hidden states of the HMM models. One value fixes it; several are the candidates of the leave-users-out cross-validation (default 1, 2, 3, 4)."),
+    simulate_users: Optional[int] = typer.Option(None, "--simulate-users", help="Without --trials: simulate this many users' teleoperation trials to train on."),
+    trials_per_user: int = typer.Option(4, "--trials-per-user", help="With --simulate-users: trials per simulated user."),
+    seed: int = typer.Option(0, "--seed", help="With --simulate-users: seed of the simulated users (use another seed than your evaluation's)."),
+    scenario: str = typer.Option("default", "--scenario", help="With --simulate-users: shipped scenario name or TOML path."),
+    dtau_s: float = typer.Option(0.2, "--dtau-s", help="Label repetition: one label per this many seconds of a fixation (hmm, constant)."),
+    cap: int = typer.Option(5, "--cap", help="Label repetition: at most this many labels per fixation."),
+    repeat: str = typer.Option("per_dtau", "--repeat", help="Label repetition N(d) for hmm and constant: per_dtau (floor(d/dtau), 1..cap) or one."),
+    per_goal: bool = typer.Option(False, "--per-goal", help="One HMM per goal name instead of one shared by all goals (goal names must then match at prediction)."),
+    detector: str = typer.Option("ibmm", "--detector", help="Event detector for folders without labeled fixations."),
+    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler for folders without labeled fixations."),
+) -> None:
+    """Train a gaze goal model on labeled trials and write it as JSON.
+
+    Every fixation is re-expressed relative to each goal (this goal, another goal, tool,
+    robot body, none). Train on users who are not in your evaluation; the HMM's
+    hidden-state count is cross-validated over the training users.
+    """
+    from gazeassist.intent.gaze_constant import ConstantGazeGoalModel
+    from gazeassist.intent.gaze_duration import DurationGazeGoalModel
+    from gazeassist.intent.gaze_hmm import DEFAULT_N_STATES_GRID, HMMGazeGoalModel
+    from gazeassist.study.gaze_training import load_gaze_goal_trial, simulate_gaze_goal_trials
+
+    if model not in _KINDS:
+        raise GazeassistError(f"unknown --model '{model}'; choose one of {', '.join(_KINDS)}", column="--model")
+    if trials and simulate_users is not None:
+        raise GazeassistError("give either --trials or --simulate-users, not both", column="--trials")
+    if not trials and simulate_users is None:
+        raise GazeassistError("give --trials DIR (repeatable) or --simulate-users N", column="--trials")
+    if n_states and any(n < 1 for n in n_states):
+        raise GazeassistError(f"--n-states must be >= 1, got {n_states}", column="--n-states")
+    data = []
+    with _progress() as progress:
+        if trials:
+            folders = find_trial_folders(list(trials))
+            task = progress.add_task("reading trials", total=len(folders))
+            n_file = 0
+            for i, folder in folders:
+                tr, how = load_gaze_goal_trial(folder, detector=detector, labeler=labeler)
+                # users of different --trials arguments (different studies) are different people
+                tr.user_id = f"{i}:{tr.user_id}"
+                n_file += how == "file"
+                data.append(tr)
+                progress.advance(task)
+            source = f"{len(folders)} trial folder(s) ({n_file} with fixations_labeled.csv, {len(folders) - n_file} detected and labeled here)"
+        else:
+            if simulate_users < 1 or trials_per_user < 1:
+                raise GazeassistError("--simulate-users and --trials-per-user must be >= 1", column="--simulate-users")
+            task = progress.add_task("simulating trials", total=simulate_users * trials_per_user)
+            data = simulate_gaze_goal_trials(simulate_users, trials_per_user, seed=seed, scenario=scenario,
+                                             detector=detector, labeler=labeler,
+                                             on_trial=lambda d, n: progress.update(task, completed=d))
+            source = f"{len(data)} simulated trial(s) of {simulate_users} user(s), seed {seed}"
+        progress.add_task(f"fitting the {model} model", total=None)
+        fixed = n_states[0] if n_states and len(n_states) == 1 else None
+        grid = tuple(n_states) if n_states and len(n_states) > 1 else DEFAULT_N_STATES_GRID
+        if model == "constant":
+            m = ConstantGazeGoalModel(repeat=repeat, dtau_s=dtau_s, cap=cap).fit(data)
+        elif model == "hmm":
+            m = HMMGazeGoalModel(fixed, n_states_grid=grid, repeat=repeat, dtau_s=dtau_s, cap=cap,
+                                 tie_goals=not per_goal).fit(data)
+        else:
+            m = DurationGazeGoalModel(fixed, n_states_grid=grid, tie_goals=not per_goal).fit(data)
+    m.save(output)
+    users = len({t.user_id for t in data})
+    n_fix = sum(len(t.fixations) for t in data)
+    console.print(f"trained on {source}: {users} user(s), {n_fix} fixations")
+    if model == "constant":
+        console.print(f"alpha = {m.alpha_:.3g} (lowest training log loss)")
+    else:
+        if m.cv_scores_:
+            cv = ", ".join(f"n={n}: {v:.3f}" for n, v in m.cv_scores_.items())
+            console.print(f"leave-users-out CV goal log loss: {cv} -> n_states = {m.n_states_}")
+        else:
+            console.print(f"n_states = {m.n_states_} (fixed)")
+    console.print(f"Wrote {output}")
+
+
+@app.command("gaze-belief")
+def gaze_belief(
+    trial: Path = typer.Argument(..., help="Canonical trial folder (gaze, keypoints, camera, robot.csv, goals.json; fixations_labeled.csv used when present)."),
+    model_file: Path = typer.Option(..., "--model-file", help="Gaze goal model written by train-gaze-model."),
+    output: Path = typer.Option(..., "-o", "--output", help="Belief file to write: timestamp_s + one p_<goal> column per goal, one row per robot-log step."),
+    model: Optional[str] = typer.Option(None, "--model", help=f"Require this model kind ({', '.join(_KINDS)}); default: whatever the file holds."),
+    detector: str = typer.Option("ibmm", "--detector", help="Event detector when the folder has no labeled fixations."),
+    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler when the folder has no labeled fixations."),
+) -> None:
+    """Gaze-only goal belief of one trial at every control step (causal: fixations ended by then)."""
+    import pandas as pd
+
+    from gazeassist.intent.gaze_features import keypoint_probabilities, load_gaze_goal_model
+    from gazeassist.io.canonical import write_table
+    from gazeassist.sim.trial import load_trial
+    from gazeassist.study.gaze_training import LABELED_FIXATIONS_FILE, load_gaze_goal_trial
+
+    m = load_gaze_goal_model(model_file, kind=model)
+    tr, how = load_gaze_goal_trial(trial, detector=detector, labeler=labeler)
+    names, _ = keypoint_probabilities(tr.fixations)
+    m.check_vocabulary(tr.goals, names, fixations_file=trial / LABELED_FIXATIONS_FILE if how == "file" else None)
+    robot = load_trial(trial).robot
+    p = m.predict_proba(tr.fixations, tr.goals, robot.timestamp_s)
+    df = pd.DataFrame({"timestamp_s": robot.timestamp_s, **{f"p_{g}": p[:, j] for j, g in enumerate(tr.goals.names)}})
+    write_table(df, output)
+    final = ", ".join(f"{g} {p[-1, j]:.2f}" for j, g in enumerate(tr.goals.names))
+    console.print(f"{len(df)} steps from {len(tr.fixations)} fixations ({how}); final belief {final} -> {output}")
+
+
+@bench_app.command("gaze-goal")
+def bench_gaze_goal(
+    train_users: int = typer.Option(8, "--train-users", help="Simulated users the models are trained on."),
+    test_users: int = typer.Option(8, "--test-users", help="Other simulated users the models are scored on (held out)."),
+    trials: int = typer.Option(4, "--trials", help="Teleoperation trials per user."),
+    seed_train: int = typer.Option(101, "--seed-train", help="Seed of the training users."),
+    seed_test: int = typer.Option(202, "--seed-test", help="Seed of the held-out users (must differ from --seed-train)."),
+    n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="HMM hidden-state counts to report (and cross-validate over); repeat. Default 1 2 3 4."),
+    boot: int = typer.Option(2000, "--boot", help="Bootstrap resamples (over users) for the 95 % intervals."),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="Write the log-loss-vs-progress curves (per model and control) here."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the summary rows, CV choices and timings here."),
+) -> None:
+    """Gaze goal models on held-out simulated users, informative gaze and goal-blind control.
+
+    Log loss of the goal belief vs fraction of trial time (integral; uniform = ln 3),
+    top-goal accuracy at 25/50/75 %, beside the uniform prior; the goal-blind control
+    permutes each trial's goal names, so no model may gain there.
+    """
+    import pandas as pd
+
+    from gazeassist.bench.gaze_goal import GazeGoalBenchConfig, run_gaze_goal_bench
+    from gazeassist.intent.gaze_hmm import DEFAULT_N_STATES_GRID
+
+    if seed_train == seed_test:
+        raise GazeassistError("--seed-test must differ from --seed-train (held-out users)", column="--seed-test")
+    if min(train_users, test_users, trials) < 1 or (train_users < 2):
+        raise GazeassistError("need >= 2 training users, >= 1 held-out user and >= 1 trial", column="--train-users")
+    cfg = GazeGoalBenchConfig(n_train_users=train_users, n_test_users=test_users, n_trials=trials,
+                              seed_train=seed_train, seed_test=seed_test,
+                              n_states_grid=tuple(n_states) if n_states else DEFAULT_N_STATES_GRID, n_boot=boot)
+    with _progress() as progress:
+        tasks: dict[str, int] = {}
+
+        def on_progress(what: str, done: int, total: int) -> None:
+            if what not in tasks:
+                tasks[what] = progress.add_task(what, total=total)
+            progress.update(tasks[what], completed=done)
+
+        res = run_gaze_goal_bench(cfg, on_progress=on_progress)
+    r0 = res.rows[0]
+    for control in cfg.controls:
+        table = Table(title=f"Gaze goal belief, held-out users ({control}): n = {r0['n_users']} users, "
+                            f"{r0['n_trials']} trials; mean [95 % bootstrap CI over users]",
+                      caption="log-loss integral over the fraction of trial time (uniform = ln 3 = 1.099; lower is better); "
+                              "Δ = paired per-user difference, p = Wilcoxon signed-rank")
+        for c in ("model", "log loss ∫", "in-sample ∫", "Δ vs uniform", "p", "Δ vs hmm (cv)", "acc 25 %", "acc 50 %", "acc 75 %"):
+            table.add_column(c, justify="left" if c == "model" else "right", no_wrap=c == "model")
+        for r in (r for r in res.rows if r["control"] == control):
+            ci = r["log_loss_integral_ci"]
+            table.add_row(r["model"], f"{r['log_loss_integral']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]", f"{r['in_sample_integral']:.3f}",
+                          f"{r['vs_uniform']:+.3f} [{r['vs_uniform_ci'][0]:+.3f}, {r['vs_uniform_ci'][1]:+.3f}]",
+                          "–" if r["vs_uniform_wilcoxon_p"] != r["vs_uniform_wilcoxon_p"] else f"{r['vs_uniform_wilcoxon_p']:.3g}",
+                          f"{r['vs_hmm']:+.3f} [{r['vs_hmm_ci'][0]:+.3f}, {r['vs_hmm_ci'][1]:+.3f}]",
+                          *(f"{r[k]:.2f}" for k in ("acc@25", "acc@50", "acc@75")))
+        console.print(table)
+    for key, v in res.cv.items():
+        console.print(f"{key}: {v}")
+    console.print(f"wall time {res.timings_s['total']:.0f} s (simulation {res.timings_s['simulate']:.0f} s)")
+    if csv is not None:
+        pd.DataFrame(res.curves).to_csv(csv, index=False)
+        console.print(f"Wrote {csv}")
+    if json_out is not None:
+        json_out.write_text(json.dumps({"config": cfg.__dict__, "rows": res.rows, "cv": res.cv, "timings_s": res.timings_s},
+                                       indent=1, default=list))
+        console.print(f"Wrote {json_out}")
