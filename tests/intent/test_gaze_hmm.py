@@ -1,0 +1,194 @@
+"""HMMGazeGoalModel: the forward recursion against brute force, goal symmetry, learning,
+the goal-blind control, cross-validation, streaming == batch, save/load and bad files."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+from _gaze_synthetic import fixations_from, goal_set, synthetic_trials
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.intent.gaze_duration import DurationGazeGoalModel
+from gazeassist.intent.gaze_features import (
+    GoalRoles,
+    keypoint_probabilities,
+    load_gaze_goal_model,
+    mean_log_loss,
+    role_probabilities,
+    role_sizes,
+)
+from gazeassist.intent.gaze_hmm import HMMGazeGoalModel
+from gazeassist.study.gaze_training import permute_goals
+
+PI = [0.7, 0.3]
+A = [[0.8, 0.2], [0.4, 0.6]]
+B = [[0.1, 0.1, 0.6, 0.1, 0.1], [0.5, 0.3, 0.1, 0.05, 0.05]]
+
+
+def fixed_model(tmp_path, *, repeat="one", weight=1.0, **kw):
+    """A model with hand-set parameters, built through the JSON loader (the public way in)."""
+    m = HMMGazeGoalModel(n_states=2, evidence_weight=weight, repeat=repeat, **kw)
+    d = {"model": "HMMGazeGoalModel", "format_version": 1, "roles": GoalRoles().to_dict(), "params": m.get_params(),
+         "fitted": {"n_states": 2, "evidence_weight": weight, "hmms": {"*": {"startprob": PI, "transmat": A,
+                                                                             "emissionprob": B}}}}
+    path = tmp_path / "fixed.json"
+    path.write_text(json.dumps(d))
+    return HMMGazeGoalModel.load(path), path
+
+
+ROWS = [(0.0, 0.3, {"morsel_1": 0.7, "fork_tip": 0.3}),
+        (0.4, 0.9, {"end_effector": 1.0}),
+        (1.0, 1.4, {"morsel_0": 0.5, "morsel_2": 0.4}),
+        (1.5, 1.8, {})]
+
+
+def brute_force_loglik(rows, goals, roles):
+    """Σ over all hidden paths of π A B with soft emissions, per goal (no recursion)."""
+    fix = fixations_from(rows)
+    names, P = keypoint_probabilities(fix)
+    Q = role_probabilities(names, P, goals.keypoints, roles)
+    sizes = role_sizes(goals, roles)
+    pi, a, b = np.array(PI), np.array(A), np.array(B)
+    out = []
+    for g in range(len(goals)):
+        e = (Q[:, g, :] / sizes) @ b.T  # (m, S)
+        total = 0.0
+        for path in itertools.product(range(2), repeat=len(rows)):
+            p = pi[path[0]] * e[0, path[0]]
+            for i in range(1, len(rows)):
+                p *= a[path[i - 1], path[i]] * e[i, path[i]]
+            total += p
+        out.append(np.log(total))
+    return np.array(out)
+
+
+def test_forward_recursion_matches_brute_force_over_paths(tmp_path):
+    m, _ = fixed_model(tmp_path)
+    goals = goal_set()
+    ll = brute_force_loglik(ROWS, goals, GoalRoles())
+    p = m.predict_proba(fixations_from(ROWS), goals, [1.9])[0]
+    expected = np.exp(ll - ll.max()) / np.exp(ll - ll.max()).sum()
+    np.testing.assert_allclose(p, expected, rtol=1e-12)
+
+
+def test_evidence_weight_tempers_the_likelihood(tmp_path):
+    m, _ = fixed_model(tmp_path, weight=0.3)
+    ll = 0.3 * brute_force_loglik(ROWS, goal_set(), GoalRoles())
+    p = m.predict_proba(fixations_from(ROWS), goal_set(), [1.9])[0]
+    np.testing.assert_allclose(p, np.exp(ll - ll.max()) / np.exp(ll - ll.max()).sum(), rtol=1e-12)
+
+
+def test_a_look_at_another_goal_is_split_among_the_other_goals(tmp_path):
+    # one state would need its own file; with one hard look the first step is π·B only
+    m, _ = fixed_model(tmp_path)
+    p = m.predict_proba(fixations_from([(0.0, 0.3, {"morsel_1": 1.0})]), goal_set(), [0.3])[0]
+    b = np.array(B)
+    goal = PI @ b[:, 0]
+    other = PI @ b[:, 1] / 2  # two other goals share the "another goal" role
+    np.testing.assert_allclose(p, np.array([other, goal, other]) / (2 * other + goal))
+
+
+def test_label_repetition_repeats_the_forward_step(tmp_path):
+    m1, _ = fixed_model(tmp_path, repeat="one")
+    rows2 = [(0.0, 0.2, {"morsel_1": 1.0}), (0.2, 0.4, {"morsel_1": 1.0})]
+    expected = m1.predict_proba(fixations_from(rows2), goal_set(), [0.4])[0]
+    m2, _ = fixed_model(tmp_path, repeat="per_dtau", dtau_s=0.2, cap=5)
+    got = m2.predict_proba(fixations_from([(0.0, 0.4, {"morsel_1": 1.0})]), goal_set(), [0.4])[0]
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def data():
+    return (synthetic_trials(11, n_users=6, n_trials=3, p_goal=0.7),
+            synthetic_trials(12, n_users=6, n_trials=3, p_goal=0.7))
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    return HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1).fit(data[0])
+
+
+def test_fit_learns_goal_information_that_transfers_to_held_out_users(fitted, data):
+    assert set(fitted.cv_scores_) == {1, 2} and fitted.n_states_ in (1, 2)
+    assert mean_log_loss(fitted, data[1]) < np.log(3) - 0.2
+
+
+def test_goal_blind_trials_give_no_gain(data):
+    m = HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1).fit(permute_goals(data[0], seed=3))
+    assert mean_log_loss(m, permute_goals(data[1], seed=4)) > np.log(3) - 0.03
+
+
+def test_cross_validation_needs_two_users(data):
+    one_user = [t for t in data[0] if t.user_id == data[0][0].user_id]
+    with pytest.raises(GazeassistError, match="at least two users"):
+        HMMGazeGoalModel().fit(one_user)
+    m = HMMGazeGoalModel(n_states=2, evidence_weight=1.0).fit(one_user)
+    assert m.n_states_ == 2 and not m.cv_scores_
+
+
+def test_streaming_equals_batch(fitted, data):
+    for tr in data[1][:3]:
+        t = np.linspace(0, tr.end_s, 41)
+        batch = fitted.predict_proba(tr.fixations, tr.goals, t)
+        s = fitted.stream(tr.goals)
+        fx = tr.fixations
+        keys = [k for k in fx.extra if k.startswith("p_")]
+        out, j = [], 0
+        for ti in t:
+            while j < len(fx) and fx.end_s[j] <= ti:
+                s.push(fx.start_s[j], fx.end_s[j], fx.extra["label"][j], {k[2:]: fx.extra[k][j] for k in keys})
+                j += 1
+            out.append(s.belief(ti))
+        np.testing.assert_array_equal(np.array(out), batch)
+
+
+def test_save_load_round_trip(fitted, data, tmp_path):
+    path = tmp_path / "hmm.json"
+    fitted.save(path)
+    back = load_gaze_goal_model(path, kind="hmm")
+    assert back.n_states_ == fitted.n_states_ and back.evidence_weight_ == fitted.evidence_weight_
+    tr = data[1][0]
+    t = np.linspace(0, tr.end_s, 20)
+    np.testing.assert_array_equal(back.predict_proba(tr.fixations, tr.goals, t),
+                                  fitted.predict_proba(tr.fixations, tr.goals, t))
+
+
+def test_loading_for_another_role_set_or_type_names_the_file(fitted, tmp_path):
+    path = tmp_path / "hmm.json"
+    fitted.save(path)
+    with pytest.raises(GazeassistError, match="trained for tool") as exc:
+        HMMGazeGoalModel.load(path, roles=GoalRoles(tool_keypoints=("gripper",)))
+    assert str(path) in str(exc.value)
+    with pytest.raises(GazeassistError, match="not a DurationGazeGoalModel"):
+        DurationGazeGoalModel.load(path)
+    d = json.loads(path.read_text())
+    d["fitted"]["hmms"]["*"]["transmat"][0][0] += 0.5
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match="not probability distributions") as exc:
+        HMMGazeGoalModel.load(path)
+    assert str(path) in str(exc.value)
+
+
+def test_per_goal_hmms_refuse_another_goal_set(data, tmp_path):
+    m = HMMGazeGoalModel(n_states=1, evidence_weight=1.0, tie_goals=False).fit(data[0])
+    assert set(m.params_) == set(goal_set().names)
+    path = tmp_path / "per_goal.json"
+    m.save(path)
+    back = HMMGazeGoalModel.load(path)
+    other = goal_set(4)  # morsel_3 has no HMM
+    with pytest.raises(GazeassistError, match="not for goal") as exc:
+        back.predict_proba(data[1][0].fixations, other, [1.0])
+    assert str(path) in str(exc.value)
+
+
+def test_vocabulary_check_names_the_model_file(fitted, tmp_path):
+    path = tmp_path / "hmm.json"
+    fitted.save(path)
+    m = HMMGazeGoalModel.load(path)
+    m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0", "morsel_1", "morsel_2"])
+    with pytest.raises(GazeassistError, match="tool keypoints") as exc:
+        m.check_vocabulary(goal_set(), ["gripper", "morsel_0", "morsel_1", "morsel_2"])
+    assert str(path) in str(exc.value)
+    with pytest.raises(GazeassistError, match="goal keypoint"):
+        m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0"])
