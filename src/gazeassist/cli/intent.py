@@ -8,7 +8,6 @@ from typing import Optional
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
@@ -189,23 +188,27 @@ def bench_gaze_goal(
 
         res = run_gaze_goal_bench(cfg, on_progress=on_progress)
     r0 = res.rows[0]
+    console.print(f"Gaze goal belief on held-out users: n = {r0['n_users']} users, {r0['n_trials']} trials "
+                  f"(trained on {cfg.n_train_users} other users x {cfg.n_trials}); mean [95 % bootstrap CI over users]. "
+                  "LL = goal log-loss integral over the fraction of trial time (uniform = ln 3 = 1.099, lower is "
+                  "better); Δ = paired per-user difference, p = Wilcoxon signed-rank; acc = top-goal accuracy.",
+                  highlight=False)
+    head = f"{'model':<20} {'LL held-out':>21} {'LL in-sample':>12} {'Δ vs uniform':>24} {'p':>7} {'Δ vs hmm (cv)':>24} {'acc 25/50/75 %':>16}"
     for control in cfg.controls:
-        table = Table(title=f"Gaze goal belief, held-out users ({control}): n = {r0['n_users']} users, "
-                            f"{r0['n_trials']} trials; mean [95 % bootstrap CI over users]",
-                      caption="log-loss integral over the fraction of trial time (uniform = ln 3 = 1.099; lower is better); "
-                              "Δ = paired per-user difference, p = Wilcoxon signed-rank")
-        for c in ("model", "log loss ∫", "in-sample ∫", "Δ vs uniform", "p", "Δ vs hmm (cv)", "acc 25 %", "acc 50 %", "acc 75 %"):
-            table.add_column(c, justify="left" if c == "model" else "right", no_wrap=c == "model")
+        console.print(f"\n[bold]{control}[/bold]" + (" (goal names permuted at random: gaze says nothing about the goal)"
+                                                     if control == "goal-blind" else ""))
+        console.print(head, highlight=False, markup=False)
         for r in (r for r in res.rows if r["control"] == control):
-            ci = r["log_loss_integral_ci"]
-            table.add_row(r["model"], f"{r['log_loss_integral']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]", f"{r['in_sample_integral']:.3f}",
-                          f"{r['vs_uniform']:+.3f} [{r['vs_uniform_ci'][0]:+.3f}, {r['vs_uniform_ci'][1]:+.3f}]",
-                          "–" if r["vs_uniform_wilcoxon_p"] != r["vs_uniform_wilcoxon_p"] else f"{r['vs_uniform_wilcoxon_p']:.3g}",
-                          f"{r['vs_hmm']:+.3f} [{r['vs_hmm_ci'][0]:+.3f}, {r['vs_hmm_ci'][1]:+.3f}]",
-                          *(f"{r[k]:.2f}" for k in ("acc@25", "acc@50", "acc@75")))
-        console.print(table)
+            ci, du, dh = r["log_loss_integral_ci"], r["vs_uniform_ci"], r["vs_hmm_ci"]
+            p = r["vs_uniform_wilcoxon_p"]
+            line = (f"{r['model']:<20} {r['log_loss_integral']:6.3f} [{ci[0]:5.3f}, {ci[1]:5.3f}] {r['in_sample_integral']:12.3f} "
+                    f"{r['vs_uniform']:+6.3f} [{du[0]:+6.3f}, {du[1]:+6.3f}] {'–' if p != p else f'{p:.3f}':>7} "
+                    f"{r['vs_hmm']:+6.3f} [{dh[0]:+6.3f}, {dh[1]:+6.3f}] "
+                    f"{r['acc@25']:5.2f}/{r['acc@50']:4.2f}/{r['acc@75']:4.2f}")
+            console.print(line, highlight=False, markup=False, soft_wrap=True)
+    console.print("")
     for key, v in res.cv.items():
-        console.print(f"{key}: {v}")
+        console.print(f"{key}: {v}", highlight=False, markup=False, soft_wrap=True)
     console.print(f"wall time {res.timings_s['total']:.0f} s (simulation {res.timings_s['simulate']:.0f} s)")
     if csv is not None:
         pd.DataFrame(res.curves).to_csv(csv, index=False)
