@@ -22,7 +22,8 @@ def result():
     train = synthetic_trials(41, n_users=4, n_trials=3, p_goal=0.7)
     test = synthetic_trials(42, n_users=5, n_trials=3, p_goal=0.7)
     models = {k: v for k, v in make_models((1, 2)).items() if k in ("uniform", "constant N=1", "hmm (cv)")}
-    return run_gaze_goal_bench(GazeGoalBenchConfig(n_boot=300), trials=(train, test), models=models)
+    cfg = GazeGoalBenchConfig(n_boot=300, controls=("informative", "goal-blind"))
+    return run_gaze_goal_bench(cfg, trials=(train, test), models=models)
 
 
 def rows(result, control):
@@ -55,7 +56,7 @@ def test_curves_cover_the_progress_grid(result):
 def test_held_out_users_must_differ_from_training_users():
     tr = synthetic_trials(1, n_users=2, n_trials=1)
     with pytest.raises(ValueError, match="held-out users also in training"):
-        run_gaze_goal_bench(trials=(tr, tr), models={})
+        run_gaze_goal_bench(GazeGoalBenchConfig(controls=("informative",)), trials=(tr, tr), models={})
 
 
 def test_bootstrap_interval_brackets_the_mean():

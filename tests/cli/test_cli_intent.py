@@ -131,5 +131,5 @@ def test_bench_gaze_goal_tiny(tmp_path):
                               "--n-states", "1", "--boot", "100", "--json", str(tmp_path / "b.json")])
     assert res.exit_code == 0, res.output
     rows = json.loads((tmp_path / "b.json").read_text())["rows"]
-    assert {r["control"] for r in rows} == {"informative", "goal-blind"}
+    assert {r["control"] for r in rows} == {"informative", "uninformative gaze", "goal-blind"}
     assert "uniform" in res.output and "goal-blind" in res.output

@@ -59,3 +59,10 @@ def test_trial_folder_with_and_without_labeled_fixations(tmp_path):
         assert t.goal == direct.goal and t.goals == direct.goals
         np.testing.assert_allclose(t.fixations.end_s, direct.fixations.end_s, atol=1e-9)
         assert list(t.fixations.extra["label"]) == list(direct.fixations.extra["label"])
+
+
+def test_uninformative_gaze_keeps_users_and_goals_and_changes_only_gaze(simulated):
+    flat = simulate_gaze_goal_trials(2, 1, seed=31, goal_informativeness=0.0)
+    assert [t.user_id for t in flat] == [t.user_id for t in simulated]
+    assert [t.goal for t in flat] == [t.goal for t in simulated]
+    assert any(list(a.fixations.extra["label"]) != list(b.fixations.extra["label"]) for a, b in zip(flat, simulated))

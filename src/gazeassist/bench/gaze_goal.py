@@ -14,9 +14,13 @@ Protocol (DESIGN.md "How we measure"):
    (ties share the credit). Per-user means, then the mean over users with a 95 %
    bootstrap interval over users; differences to the uniform prior and to the HMM are
    paired per user (bootstrap interval, Wilcoxon signed-rank p).
-4. The goal-blind control: the same trials with each trial's goal names permuted at
-   random (train and test), so gaze says nothing about the goal; every model must then
-   fall to the uniform baseline (no gain).
+4. Two controls with the informative signal removed; every model must then fall to the
+   uniform baseline (no gain):
+   - ``uninformative gaze``: the same users and trial seeds simulated with
+     ``GazeParams.goal_informativeness = 0`` (every morsel glance, the planning glance's
+     included, goes to each morsel alike; how often morsels are looked at is unchanged);
+   - ``goal-blind``: the informative trials with each trial's goal names permuted at
+     random (train and test), so gaze and goal are independent by construction.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ class GazeGoalBenchConfig:
     scenario: str = "default"
     n_states_grid: tuple[int, ...] = DEFAULT_N_STATES_GRID
     n_boot: int = 2000
-    controls: tuple[str, ...] = ("informative", "goal-blind")
+    controls: tuple[str, ...] = ("informative", "uninformative gaze", "goal-blind")
 
 
 @dataclass
@@ -169,6 +173,15 @@ def run_gaze_goal_bench(config: GazeGoalBenchConfig | None = None, *,
                                           scenario=cfg.scenario, on_trial=tick("simulating training users"))
         test = simulate_gaze_goal_trials(cfg.n_test_users, cfg.n_trials, seed=cfg.seed_test, scenario=cfg.scenario,
                                          on_trial=tick("simulating held-out users"))
+    uninformative = None
+    if "uninformative gaze" in cfg.controls:
+        if trials is not None:
+            raise ValueError("the 'uninformative gaze' control simulates its trials; leave it out with given trials")
+        uninformative = (
+            simulate_gaze_goal_trials(cfg.n_train_users, cfg.n_trials, seed=cfg.seed_train, scenario=cfg.scenario,
+                                      goal_informativeness=0.0, on_trial=tick("simulating training users, uninformative gaze")),
+            simulate_gaze_goal_trials(cfg.n_test_users, cfg.n_trials, seed=cfg.seed_test, scenario=cfg.scenario,
+                                      goal_informativeness=0.0, on_trial=tick("simulating held-out users, uninformative gaze")))
     res.timings_s["simulate"] = time.perf_counter() - t0
     models = models or make_models(cfg.n_states_grid)
     total = len(models) * len(cfg.controls)
@@ -176,6 +189,8 @@ def run_gaze_goal_bench(config: GazeGoalBenchConfig | None = None, *,
     for control in cfg.controls:
         if control == "informative":
             tr, te = train, test
+        elif control == "uninformative gaze":
+            tr, te = uninformative
         elif control == "goal-blind":
             tr = permute_goals(train, seed=cfg.seed_control)
             te = permute_goals(test, seed=cfg.seed_control + 1)

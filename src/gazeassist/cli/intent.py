@@ -163,8 +163,10 @@ def bench_gaze_goal(
     """Gaze goal models on held-out simulated users, informative gaze and goal-blind control.
 
     Log loss of the goal belief vs fraction of trial time (integral; uniform = ln 3),
-    top-goal accuracy at 25/50/75 %, beside the uniform prior; the goal-blind control
-    permutes each trial's goal names, so no model may gain there.
+    top-goal accuracy at 25/50/75 %, beside the uniform prior. Two controls remove the
+    informative signal, and no model may gain there: the same users simulated with
+    uninformative gaze (GazeParams.goal_informativeness = 0), and the informative trials
+    with each trial's goal names permuted at random (goal-blind).
     """
     import pandas as pd
 
@@ -196,7 +198,9 @@ def bench_gaze_goal(
     head = f"{'model':<20} {'LL held-out':>21} {'LL in-sample':>12} {'Δ vs uniform':>24} {'p':>7} {'Δ vs hmm (cv)':>24} {'acc 25/50/75 %':>16}"
     for control in cfg.controls:
         console.print(f"\n[bold]{control}[/bold]" + (" (goal names permuted at random: gaze says nothing about the goal)"
-                                                     if control == "goal-blind" else ""))
+                                                     if control == "goal-blind" else
+                                                     " (GazeParams.goal_informativeness = 0: every morsel glance goes to each morsel alike)"
+                                                     if control == "uninformative gaze" else ""))
         console.print(head, highlight=False, markup=False)
         for r in (r for r in res.rows if r["control"] == control):
             ci, du, dh = r["log_loss_integral_ci"], r["vs_uniform_ci"], r["vs_hmm_ci"]

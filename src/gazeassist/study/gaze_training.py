@@ -18,6 +18,7 @@ users of different seeds never share a cross-validation group.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -81,6 +82,7 @@ def simulate_gaze_goal_trials(
     scenario: str = "default",
     detector: str = "ibmm",
     labeler: str = "offset",
+    goal_informativeness: float | None = None,
     on_trial: Callable[[int, int], None] | None = None,
 ) -> list[GazeGoalTrial]:
     """Simulate teleoperation trials of ``n_users`` users drawn from ``seed`` and label their gaze.
@@ -91,6 +93,10 @@ def simulate_gaze_goal_trials(
     seed: master seed (users, sessions and trial seeds derive from it as in the study runner).
     scenario: shipped scenario name or TOML path.
     detector, labeler: the offline analysis (``gazeassist.events`` / ``gazeassist.labeling`` methods).
+    goal_informativeness: if given, every user's
+        :attr:`~gazeassist.sim.gaze_model.GazeParams.goal_informativeness` (1 = the
+        thesis level, 0 = morsel glances say nothing about the goal); the users, trial
+        seeds and everything else stay those of ``seed``.
     on_trial: called with (done, total) after each trial (progress).
 
     Returns
@@ -108,6 +114,8 @@ def simulate_gaze_goal_trials(
     n_skipped = 0
     for k, (ui, user, tracker, ti, trial_seed, _cond) in enumerate(plan):
         uid = f"s{seed}_user_{ui}"
+        if goal_informativeness is not None:
+            user = replace(user, gaze=replace(user.gaze, goal_informativeness=float(goal_informativeness)))
         res = run_trial(TrialConfig(user=user, tracker=tracker, seed=trial_seed, scenario=scenario,
                                     trial_id=f"{uid}_trial_{ti}"))
         an = analyse_trial(res, detector=detector, labeler=labeler)
