@@ -1,4 +1,9 @@
-"""Statistics of the simulated gaze: tool share, planning glances, durations, main sequence, pursuit/VOR."""
+"""Behaviour of the simulated gaze: tool share across contexts, planning glances, durations, main sequence,
+pursuit/VOR, landing on an object's extent, refixations that stay on their object, off-task glances near objects.
+
+The thesis statistics (68 % tool, 76 % planning glances) are *measured* on generated trials by the study
+(``gazeassist.study.metrics``), not asserted here: a test that the generator reproduces its own setting
+proves nothing."""
 
 import numpy as np
 import pytest
@@ -11,6 +16,9 @@ from gazeassist.sim.gaze_model import (
     GazeContext,
     GazeModel,
     GazeParams,
+    GazeScene,
+    NONE_TARGET,
+    ObjectExtent,
     main_sequence_peak_deg_s,
     saccade_duration_s,
 )
@@ -35,10 +43,18 @@ def scene(t, *, moving=True, obstacle=False):
     return pts
 
 
+#: Sizes like the world's: the hand 4 cm, the fork's working end 5 cm toward the hand, morsels 1.5 cm.
+SCENE = GazeScene(
+    {"end_effector": ObjectExtent(0.04), "fork_tip": ObjectExtent(0.006, 0.05, "end_effector"),
+     **{f"morsel_{j}": ObjectExtent(0.015) for j in range(3)}, "joint_2": ObjectExtent(0.04), "joint_3": ObjectExtent(0.035)},
+    plate_center_m=np.array([0.5, 0.2, 0.77]), plate_radius_m=0.12, table_z_m=0.75,
+)
+
+
 def run(params, seed, duration_s, *, phase_fn=None, mode_fn=None, stuck_fn=None, obstacle=False,
-        planning_s=1.5, eye_fn=None, moving=True):
+        planning_s=1.5, eye_fn=None, moving=True, gaze_scene=None):
     rng = np.random.default_rng(seed)
-    model = GazeModel(params, rng)
+    model = GazeModel(params, rng, scene=gaze_scene)
     phase_fn = phase_fn or (lambda t: "planning" if t < planning_s else "moving")
     mode_fn = mode_fn or (lambda t: 0)
     stuck_fn = stuck_fn or (lambda t: None)
@@ -57,16 +73,18 @@ def run(params, seed, duration_s, *, phase_fn=None, mode_fn=None, stuck_fn=None,
     return model, cat
 
 
-def test_tool_share_matches_configured_value():
-    for p_tool in (0.68, 0.8):
-        params = GazeParams(p_tool=p_tool)
-        targets = []
-        for seed in range(1):
-            model, _ = run(params, seed, 300.0)
-            targets += [f.target for f in model.fixations]
-        share = np.isin(targets, TOOL_TARGETS).mean()
+def test_tool_share_does_not_depend_on_what_draws_the_off_tool_glances():
+    """The context decides *which* object an off-tool glance goes to, never how often the tool is looked at:
+    a worrying obstacle, a stuck joint or the rotation mode leave the share where it is in the plain task."""
+    params = GazeParams()
+    shares = []
+    for kw in ({}, {"obstacle": True}, {"stuck_fn": lambda t: "joint_3"}, {"mode_fn": lambda t: 2}):
+        model, _ = run(params, 7, 300.0, **kw)
+        targets = [f.target for f in model.fixations]
         assert len(targets) > 450
-        assert share == pytest.approx(p_tool, abs=0.05)
+        shares.append(np.isin(targets, TOOL_TARGETS).mean())
+    # different contexts really do send the off-tool glances elsewhere ...
+    assert max(shares) - min(shares) < 0.06  # ... but the tool's share moves by sampling noise only
 
 
 def test_planning_glance_rate_and_shape():
@@ -84,7 +102,11 @@ def test_planning_glance_rate_and_shape():
             assert seq[:3] == [True, False, True]
             assert fx[1].target == "morsel_0"
             assert fx[2].start_s < 1.5
-    assert hits / n == pytest.approx(0.76, abs=0.08)
+    assert 0 < hits < n
+    for p, expect in ((0.0, False), (1.0, True)):
+        for seed in range(10):
+            model, _ = run(GazeParams(p_planning_glance=p), seed, 1.6, planning_s=1.5)
+            assert model.planning_glance is expect
 
 
 def test_fixation_durations_in_range():
@@ -171,3 +193,103 @@ def test_same_seed_same_gaze():
     _, c = run(GazeParams(), 43, 10.0)
     np.testing.assert_array_equal(a["point_m"], b["point_m"])
     assert not np.array_equal(a["point_m"], c["point_m"])
+
+
+def _angle_deg(a, b):
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+def _chains(model):
+    """Position of each fixation in its run of consecutive fixations on one object (0 = the first)."""
+    out, prev, k = {}, None, 0
+    for f in model.fixations:
+        k = k + 1 if f.target == prev else 0
+        out[f.fixation_id], prev = k, f.target
+    return out
+
+
+def test_refixations_stay_on_their_object():
+    """Issue 9: the landing offset random-walked off the object (median ~1.9 deg, max 15 deg after 8 refixations
+    while the truth still said end_effector). Every landing is now drawn on the object's extent."""
+    params = GazeParams(p_tool=0.95, p_fork_tip=0.0)  # long runs of end-effector refixations
+    by_chain, n_refix = {}, 0
+    bound = None
+    for seed in range(6):
+        model, s = run(params, seed, 120.0, gaze_scene=SCENE)
+        chain = _chains(model)
+        on = (s["target"] == "end_effector") & (s["fixation_id"] >= 0)
+        ee = np.array([scene(t)["end_effector"] for t in s["timestamp_s"][on]])
+        ang = _angle_deg(s["point_m"][on] - s["eye_m"][on], ee - s["eye_m"][on])
+        depth = np.linalg.norm(ee - s["eye_m"][on], axis=1)
+        # the hand's spread (0.7 x 4 cm) plus the aiming error (2 s.d. per axis) plus fixational drift
+        lim = np.degrees(np.arctan((0.7 * 0.04 + 2 * np.sqrt(3) * np.radians(params.landing_error_deg) * depth) / depth)) + 0.5
+        assert np.all(ang <= lim)
+        bound = lim.max()
+        for fid, a in zip(s["fixation_id"][on], ang):
+            by_chain.setdefault(min(chain[fid], 8), []).append(a)
+        n_refix += sum(1 for fid, k in chain.items() if k >= 8)
+    assert n_refix > 50
+    med = {k: np.median(v) for k, v in by_chain.items()}
+    # no growth along a run of refixations: the 8th+ sits where the first landing does
+    assert abs(med[8] - med[0]) < 0.3
+    assert max(np.max(v) for v in by_chain.values()) <= bound
+
+
+def test_refixations_move_within_the_object():
+    """A refixation is a visible small saccade to another point on the same object (the dwell boundary shows)."""
+    params = GazeParams(p_tool=0.95, p_fork_tip=0.0, drift_deg=0.0)
+    model, s = run(params, 3, 60.0, gaze_scene=SCENE, moving=False)
+    chain = _chains(model)
+    steps = []
+    means = {fid: s["point_m"][s["fixation_id"] == fid].mean(axis=0) for fid in chain if (s["fixation_id"] == fid).any()}
+    for f0, f1 in zip(model.fixations[:-1], model.fixations[1:]):
+        if chain[f1.fixation_id] > 0 and f0.fixation_id in means and f1.fixation_id in means:
+            steps.append(_angle_deg(means[f0.fixation_id] - EYE, means[f1.fixation_id] - EYE))
+    steps = np.array(steps)
+    assert len(steps) > 30
+    assert np.median(steps) >= params.refixation_min_step_deg
+
+
+def test_gaze_on_the_fork_spreads_along_its_working_end():
+    params = GazeParams(p_fork_tip=1.0, drift_deg=0.0, landing_error_deg=0.0)
+    model, s = run(params, 4, 120.0, gaze_scene=SCENE)
+    on = (s["target"] == "fork_tip") & (s["fixation_id"] >= 0)
+    pts = [scene(t) for t in s["timestamp_s"][on]]
+    tip = np.array([p["fork_tip"] for p in pts])
+    axis = np.array([p["end_effector"] - p["fork_tip"] for p in pts])
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    along = np.sum((s["point_m"][on] - tip) * axis, axis=1)
+    across = np.linalg.norm(s["point_m"][on] - tip - along[:, None] * axis, axis=1)
+    r = 0.7 * 0.006  # the fork's radius, within the spread
+    assert along.min() >= -r - 1e-9 and along.max() <= 0.7 * 0.05 + r + 1e-9
+    assert np.percentile(along, 90) - np.percentile(along, 10) > 0.015  # a spread, not the keypoint
+    assert across.max() <= r + 1e-9
+    # the truth names the object wherever on it the gaze lands
+    assert set(s["target"][on]) == {"fork_tip"}
+
+
+def test_off_task_glances_sometimes_land_near_objects_with_truth_none():
+    params = GazeParams(off_task_weight=3.0, off_task_near_share=0.5)
+    model, s = run(params, 5, 200.0, gaze_scene=SCENE, moving=False)
+    gaps = []
+    for f in model.fixations:
+        if f.target != NONE_TARGET:
+            continue
+        sel = (s["fixation_id"] == f.fixation_id)
+        if not sel.any():
+            continue
+        p = s["point_m"][sel].mean(axis=0)
+        kps = np.array(list(scene(f.start_s, moving=False).values()))
+        gaps.append(_angle_deg(np.tile(p - EYE, (len(kps), 1)), kps - EYE).min())
+        assert set(s["target"][sel]) == {NONE_TARGET}
+    gaps = np.array(gaps)
+    assert len(gaps) > 40
+    near = gaps < 6.0
+    assert 0.2 < near.mean() < 0.8  # some near the plate and the table beside it, the rest far away
+    assert gaps.min() > 0.5  # near an object is not on it
+    # without a known scene, off-task glances stay away from every object (the old behaviour)
+    model, s = run(params, 5, 100.0, moving=False)
+    far = [f for f in model.fixations if f.target == NONE_TARGET]
+    assert far

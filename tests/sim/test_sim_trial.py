@@ -105,7 +105,8 @@ def test_policy_plugs_in_and_sees_the_streams():
     r = run_trial(TrialConfig(seed=3, user=UserParams(patience_s=6.0)), policy=pol)
     assert r.info["policy"] == "halved"
     assert pol.seen_gaze > 0
-    perfect = TrackerParams(noise_deg=0.0, offset_deg=0.0, drift_deg_per_min=0.0, blink_rate_hz=0.0,
+    perfect = TrackerParams(noise_deg=0.0, offset_deg=0.0, shift_px=0.0, eye_offset_m=(0.0, 0.0, 0.0),
+                            drift_deg_per_min=0.0, blink_rate_hz=0.0,
                             lowconf_rate_hz=0.0, dropout_prob=0.0)
     r2 = run_trial(TrialConfig(seed=3, tracker=perfect, user=UserParams(patience_s=4.0)))
     np.testing.assert_allclose(r2.gaze.x_px, r2.ground_truth["true_x_px"], atol=1e-6)

@@ -123,6 +123,7 @@ def simulate(
     import numpy as np
 
     from gazeassist.sim.eyetracker import sample_tracker
+    from gazeassist.sim.scenario import load_scenario
     from gazeassist.sim.trial import TrialConfig, run_trial
     from gazeassist.sim.user import sample_user
 
@@ -132,7 +133,7 @@ def simulate(
     seqs = np.random.SeedSequence(int(seed)).spawn(user + 1)
     rng = np.random.default_rng(seqs[user])
     params = sample_user(rng, f"user_{user}")
-    tracker = sample_tracker(rng)
+    tracker = sample_tracker(rng, load_scenario(scenario).tracker)
     trial_seed = int(rng.integers(0, 2**31 - 1, size=1)[0])
     t0 = time.perf_counter()
     with console.status("simulating..."):

@@ -1,10 +1,26 @@
 """A head-mounted eye tracker's view of true gaze: 120 Hz world-camera pixels with its errors.
 
 The simulated user's gaze arrives as unit rays in the head (world) camera frame (x right,
-y down, z forward). The tracker reports the pixel of a *perturbed* ray:
+y down, z forward), with the depth of the looked-at point. The tracker reports the pixel of
+a *perturbed* ray. Its systematic errors are those of a calibrated 2-D gaze mapper on a
+head-mounted tracker, each with its own knob, and deliberately *not* one rotation (the
+model the offset-estimating labeler fits):
 
-- a calibration offset, a few tenths of a degree to a few degrees, that drifts slowly
-  (headset slippage) and is capped at ``max_offset_deg``;
+- **parallax** (``eye_offset_m``, ``calibration_depth_m``): the eye sits a few centimetres
+  from the scene camera (Pupil Core: the world camera above the eye, ~2–3 cm), and a 2-D
+  mapper calibrated at one depth maps each eye direction to the scene point *at the
+  calibration depth* along it. A point at depth ``d`` is then reported off by about
+  ``|b_perp| (1/d − 1/d_cal)`` radians along the eye-camera baseline ``b``: zero at the
+  calibration depth, about 1.4° at 0.45 m for a 2.5 cm baseline calibrated at 1 m, and
+  several degrees nearer still (the arm's hand passes 0.3–0.5 m from the eyes). Computed
+  exactly: the reported ray is ``e + d_cal · unit(P − e)``.
+- **image-plane shift** (``shift_px``): a constant pixel offset (the seed's calibration
+  error model). Through the lens distortion it is a different angle at the image
+  centre and at its edges;
+- **rotation** (``offset_deg``): a residual constant azimuth/elevation offset;
+- **slow drift** (``drift_deg_per_min``, capped at ``max_drift_deg``): headset slippage,
+  which accumulates over a session; modelled as an image-plane shift that wanders at the
+  given speed (degrees at the image centre per minute, converted with the focal length);
 - noise of ``noise_deg`` RMS in total, split into a white part (sample-to-sample
   precision) and a slow correlated part (an AR(1) process with time constant
   ``noise_tau_s``); white noise of the full 0.5–1° at 120 Hz would look like 100 deg/s
@@ -15,14 +31,34 @@ y down, z forward). The tracker reports the pixel of a *perturbed* ray:
   three times the noise;
 - single-sample dropouts: NaN position, confidence 0.
 
+Magnitudes (defaults; :func:`sample_tracker` spreads sessions around them):
+
+- rotation 0.4° and shift 6 px (0.41° at the 830 px focal length) in random directions
+  combine to ≈ 0.6° at the calibration depth: Pupil Core's published accuracy after a
+  calibration, 0.6° (Kassner, Patera & Bulling 2014, "Pupil: an open source platform for
+  pervasive eye tracking", UbiComp adjunct; 0.08° precision); Pupil Labs' own guidance
+  says the 2-D pipeline gives "< 1° visual error" under ideal conditions, that it is very
+  sensitive to slippage, that slippage "can accumulate over time", and that calibration
+  points should be placed at the depths of the stimuli (docs.pupil-labs.com/core/best-practices/,
+  "Choose the Right Gaze Mapping Pipeline", "Avoiding Slippage", "Calibrate with Points
+  That Resemble the Experimental Condition"). The near/far offset correction guide for
+  Pupil Invisible (a Pupil Labs gist, "different offset ... for the road (far) and the
+  cockpit (close distance and where parallax errors may occur)") is the same effect;
+- the eye 2.5 cm below and a little beside the scene camera, calibration at 1 m (a
+  marker at arm's length or a monitor): 0.4–0.6° extra at the plate (~0.7 m), 1–3° on the
+  arm near the user, i.e. "growing to several degrees off the calibration depth";
+- drift 1°/min up to 3°.
+
 Everything is drawn from the generator passed in, so a seeded trial is reproducible.
-The true pixel and the errors are returned beside the measurement as ground truth.
+The true pixel and every error component are returned beside the measurement as ground
+truth.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,9 +75,15 @@ class TrackerParams:
     noise_deg: total RMS angular noise (white + correlated), degrees.
     white_fraction: share of the noise variance that is white (sample-to-sample).
     noise_tau_s: time constant of the correlated noise, seconds.
-    offset_deg: magnitude of the calibration offset at the start, degrees.
-    drift_deg_per_min: speed of the offset's slow drift, degrees/minute.
-    max_offset_deg: the offset's magnitude never exceeds this, degrees.
+    offset_deg: magnitude of the constant rotation (azimuth/elevation) offset, degrees.
+    shift_px: magnitude of the constant image-plane shift, pixels.
+    eye_offset_m: (3,) the tracked eye's centre in the world-camera frame (x right, y
+        down, z forward), metres; the parallax baseline. ``(0, 0, 0)`` = no parallax.
+    calibration_depth_m: distance from the eye at which the 2-D gaze mapping was
+        calibrated, metres; points at this depth have no parallax error.
+    drift_deg_per_min: speed of the slow image-plane drift (slippage), degrees at the
+        image centre per minute.
+    max_drift_deg: the drift's magnitude never exceeds this, degrees.
     blink_rate_hz: mean blinks per second (Poisson).
     blink_duration_s: (low, high) of the lost stretch of a blink, seconds (uniform).
     lowconf_rate_hz: mean low-confidence stretches per second.
@@ -54,9 +96,12 @@ class TrackerParams:
     noise_deg: float = 0.7
     white_fraction: float = 0.03
     noise_tau_s: float = 0.5
-    offset_deg: float = 1.0
-    drift_deg_per_min: float = 1.5
-    max_offset_deg: float = 4.0
+    offset_deg: float = 0.4
+    shift_px: float = 6.0
+    eye_offset_m: tuple[float, float, float] = (0.008, 0.024, 0.0)
+    calibration_depth_m: float = 1.0
+    drift_deg_per_min: float = 1.0
+    max_drift_deg: float = 3.0
     blink_rate_hz: float = 0.25
     blink_duration_s: tuple[float, float] = (0.10, 0.25)
     lowconf_rate_hz: float = 0.05
@@ -67,17 +112,45 @@ class TrackerParams:
     def __post_init__(self) -> None:
         if self.noise_deg < 0 or not 0 <= self.white_fraction <= 1:
             raise ValueError("noise_deg must be >= 0 and white_fraction in [0, 1]")
-        if self.offset_deg > self.max_offset_deg:
-            raise ValueError(f"offset_deg {self.offset_deg} exceeds max_offset_deg {self.max_offset_deg}")
+        for name in ("offset_deg", "shift_px", "drift_deg_per_min", "max_drift_deg"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not self.calibration_depth_m > 0:
+            raise ValueError(f"calibration_depth_m must be positive, got {self.calibration_depth_m}")
+        if len(tuple(self.eye_offset_m)) != 3 or not np.all(np.isfinite(self.eye_offset_m)):
+            raise ValueError(f"eye_offset_m must be 3 finite numbers, got {self.eye_offset_m}")
+        object.__setattr__(self, "eye_offset_m", tuple(float(v) for v in self.eye_offset_m))
+
+    @property
+    def parallax_baseline_m(self) -> float:
+        """Distance between the eye and the scene camera, metres."""
+        return float(np.linalg.norm(self.eye_offset_m))
 
 
-def sample_tracker(rng: np.random.Generator) -> TrackerParams:
-    """One session's tracker errors: noise 0.5–1°, offset up to ~2° drifting up to 3°/min."""
-    return TrackerParams(
-        noise_deg=float(rng.uniform(0.5, 1.0)),
-        offset_deg=float(rng.uniform(0.2, 2.0)),
-        drift_deg_per_min=float(rng.uniform(0.0, 3.0)),
-        blink_rate_hz=float(rng.uniform(0.15, 0.35)),
+def sample_tracker(rng: np.random.Generator, typical: TrackerParams | None = None) -> TrackerParams:
+    """One session's tracker errors, spread around ``typical`` (default :class:`TrackerParams`).
+
+    Noise 0.5–1°; rotation offset and image shift 0.5–1.5x typical in random directions;
+    the eye 0.8–1.2x the typical baseline from the camera, turned up to ±30° about the
+    camera axis (headsets sit differently); calibration depth 0.6–2x typical (a marker
+    held near or far); drift 0–2x typical speed; blink rate 0.15–0.35 Hz. A knob that is
+    zero in ``typical`` stays zero (that error is off for every session).
+    """
+    t = typical or TrackerParams()
+    ang = np.radians(rng.uniform(-30.0, 30.0))
+    c, s = math.cos(ang), math.sin(ang)
+    ex, ey, ez = t.eye_offset_m
+    scale = float(rng.uniform(0.8, 1.2))
+    eye = (scale * (c * ex - s * ey), scale * (s * ex + c * ey), scale * ez)
+    return replace(
+        t,
+        noise_deg=float(rng.uniform(0.5, 1.0)) if t.noise_deg > 0 else 0.0,
+        offset_deg=float(t.offset_deg * rng.uniform(0.5, 1.5)),
+        shift_px=float(t.shift_px * rng.uniform(0.5, 1.5)),
+        eye_offset_m=eye,
+        calibration_depth_m=float(t.calibration_depth_m * rng.uniform(0.6, 2.0)),
+        drift_deg_per_min=float(t.drift_deg_per_min * rng.uniform(0.0, 2.0)),
+        blink_rate_hz=float(rng.uniform(0.15, 0.35)) if t.blink_rate_hz > 0 else 0.0,
     )
 
 
@@ -97,6 +170,30 @@ def angles_deg_to_rays(angles_deg: np.ndarray) -> np.ndarray:
     return np.column_stack([ce * np.sin(az), np.sin(el), ce * np.cos(az)])
 
 
+def parallax_rays(rays: np.ndarray, depth_m: np.ndarray, eye_offset_m, calibration_depth_m: float) -> np.ndarray:
+    """The rays a 2-D mapper calibrated at ``calibration_depth_m`` reports for true rays.
+
+    Parameters
+    ----------
+    rays: (n, 3) true unit rays from the scene camera.
+    depth_m: (n,) distance of the looked-at point from the scene camera, metres.
+    eye_offset_m: (3,) eye centre in the camera frame, metres.
+    calibration_depth_m: calibration distance from the eye, metres.
+
+    Returns
+    -------
+    (n, 3) unit rays through ``e + d_cal · unit(P − e)``, ``P = depth · ray``.
+    """
+    e = np.asarray(eye_offset_m, dtype=float)
+    if not np.any(e):
+        return rays
+    p = rays * np.asarray(depth_m, dtype=float)[:, None]
+    g = p - e
+    g /= np.linalg.norm(g, axis=1, keepdims=True)
+    q = e + calibration_depth_m * g
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
 @dataclass
 class TrackerOutput:
     """Measured samples and the truth behind them.
@@ -106,8 +203,11 @@ class TrackerOutput:
     x_px, y_px: (n,) measured gaze, world-camera pixels; NaN = lost.
     confidence: (n,) in [0, 1].
     true_x_px, true_y_px: (n,) pixel of the true gaze ray.
-    offset_deg: (n, 2) calibration offset in force (azimuth, elevation), degrees.
+    offset_deg: (n, 2) total systematic error in force (measured minus true azimuth,
+        elevation without noise and lid): rotation + parallax + shift + drift, degrees.
     noise_deg: (n, 2) noise added (azimuth, elevation), degrees.
+    parallax_deg: (n, 2) the parallax part of the error (azimuth, elevation), degrees.
+    shift_px: (n, 2) image-plane shift in force (constant shift + drift), pixels.
     blink: (n,) bool, sample inside a blink.
     low_confidence: (n,) bool, sample inside a low-confidence stretch.
     dropout: (n,) bool, single-sample dropout.
@@ -120,6 +220,8 @@ class TrackerOutput:
     true_y_px: np.ndarray
     offset_deg: np.ndarray
     noise_deg: np.ndarray
+    parallax_deg: np.ndarray
+    shift_px: np.ndarray
     blink: np.ndarray
     low_confidence: np.ndarray
     dropout: np.ndarray
@@ -140,22 +242,28 @@ class EyeTracker:
         self.params = params
         self.rng = rng
         ang = rng.uniform(0, 2 * np.pi)
-        self._offset = params.offset_deg * np.array([np.cos(ang), np.sin(ang)])
+        self._rotation = params.offset_deg * np.array([np.cos(ang), np.sin(ang)])
+        sang = rng.uniform(0, 2 * np.pi)
+        self._shift = params.shift_px * np.array([np.cos(sang), np.sin(sang)])
         dang = rng.uniform(0, 2 * np.pi)
         self._drift_dir = np.array([np.cos(dang), np.sin(dang)])
+        self._drift = np.zeros(2)  # px
+        self._f_px = 0.5 * (camera.fx + camera.fy)
         self._colored = np.zeros(2)
         self._colored_started = False
         self._blink_until = -np.inf
         self._lowconf_until = -np.inf
         self._last_t: float | None = None
 
-    def measure(self, timestamp_s: np.ndarray, rays_cam: np.ndarray) -> TrackerOutput:
+    def measure(self, timestamp_s: np.ndarray, rays_cam: np.ndarray, depth_m: np.ndarray | None = None) -> TrackerOutput:
         """Measure true camera-frame gaze rays at the given times (call in time order).
 
         Parameters
         ----------
         timestamp_s: (n,) sample times, seconds, increasing across calls.
         rays_cam: (n, 3) true gaze directions in the world-camera frame.
+        depth_m: (n,) distance of the looked-at points from the world camera, metres;
+            ``None`` = at the calibration depth (no parallax).
         """
         p = self.params
         t_all = np.atleast_1d(np.asarray(timestamp_s, dtype=float))
@@ -174,25 +282,27 @@ class EyeTracker:
         u = self.rng.random((n, 6)).tolist()
         sd_w = p.noise_deg * np.sqrt(p.white_fraction) / np.sqrt(2.0)
         sd_c = p.noise_deg * np.sqrt(1.0 - p.white_fraction) / np.sqrt(2.0)  # per axis, stationary
-        drift_speed = p.drift_deg_per_min / 60.0
+        # drift in pixels: the speed and cap are given as angles at the image centre
+        drift_speed_px = self._f_px * math.tan(math.radians(p.drift_deg_per_min / 60.0))
+        max_drift_px = self._f_px * math.tan(math.radians(min(p.max_drift_deg, 60.0)))
         # The recursion runs sample by sample on plain floats (two per 2-vector): numpy's
         # per-call overhead on 2-vectors would cost more than the arithmetic.
         dx, dy = (float(v) for v in self._drift_dir)
-        ox, oy = (float(v) for v in self._offset)
+        ox, oy = (float(v) for v in self._drift)
         cx, cy = (float(v) for v in self._colored)
-        offset, noise = [], []
+        drift, noise = [], []
         for i, t in enumerate(t_all.tolist()):
             dt = 1.0 / p.rate_hz if self._last_t is None else max(t - self._last_t, 0.0)
             self._last_t = t
-            # calibration drift: a slowly turning direction at drift speed, capped in magnitude
+            # slippage drift: a slowly turning direction at drift speed, capped in magnitude
             step = 0.05 * math.sqrt(dt)
             dx, dy = dx + step * z_drift[i][0], dy + step * z_drift[i][1]
             norm = math.hypot(dx, dy)
             dx, dy = dx / norm, dy / norm
-            ox, oy = ox + dx * (drift_speed * dt), oy + dy * (drift_speed * dt)
+            ox, oy = ox + dx * (drift_speed_px * dt), oy + dy * (drift_speed_px * dt)
             mag = math.hypot(ox, oy)
-            if mag > p.max_offset_deg:
-                ox, oy = ox * (p.max_offset_deg / mag), oy * (p.max_offset_deg / mag)
+            if mag > max_drift_px:
+                ox, oy = ox * (max_drift_px / mag), oy * (max_drift_px / mag)
                 dx, dy = -dx, -dy  # bounce back rather than pin to the cap
             # correlated noise: AR(1) with stationary s.d. sd_c per axis
             if not self._colored_started:
@@ -213,7 +323,7 @@ class EyeTracker:
                 self._lowconf_until = t + lo + (hi - lo) * ui[3]
             in_blink = t < self._blink_until
             in_low = t < self._lowconf_until
-            offset.append((ox, oy))
+            drift.append((ox, oy))
             factor = p.lowconf_noise_factor if in_low else 1.0
             noise.append((factor * (cx + sd_w * z_white[i][0]), factor * (cy + sd_w * z_white[i][1])))
             if in_blink:
@@ -237,18 +347,28 @@ class EyeTracker:
                     drop[i] = True
                     conf[i] = 0.0
         self._drift_dir = np.array([dx, dy])
-        self._offset = np.array([ox, oy])
+        self._drift = np.array([ox, oy])
         self._colored = np.array([cx, cy])
-        offset = np.array(offset, dtype=float).reshape(n, 2)
+        drift = np.array(drift, dtype=float).reshape(n, 2)
         noise = np.array(noise, dtype=float).reshape(n, 2)
-        meas_ang = true_ang + offset + noise + lid
-        if n:
-            # true and measured rays through the camera model in one call
-            px = self.camera.rays_to_pixels(np.concatenate([rays, angles_deg_to_rays(meas_ang)]))
-            true_px, meas_px = px[:n], px[n:]
-        else:
-            true_px, meas_px = np.zeros((0, 2)), np.zeros((0, 2))
+        shift = self._shift[None, :] + drift
+        if n == 0:
+            z2 = np.zeros((0, 2))
+            return TrackerOutput(z2[:, 0], z2[:, 1], conf, z2[:, 0], z2[:, 1], z2, z2, z2, z2, blink, low, drop)
+        # the error chain of a 2-D mapper: the eye's direction mapped at the calibration
+        # depth (parallax), a residual rotation, the eye's noise, then the pixel shift
+        seen = rays if depth_m is None else parallax_rays(rays, np.atleast_1d(depth_m), p.eye_offset_m, p.calibration_depth_m)
+        par_ang = rays_to_angles_deg(seen)
+        sys_ang = par_ang + self._rotation
+        meas_ang = sys_ang + noise + lid
+        # true, systematic and measured rays through the camera model in one call
+        px = self.camera.rays_to_pixels(np.concatenate([rays, angles_deg_to_rays(sys_ang), angles_deg_to_rays(meas_ang)]))
+        true_px, sys_px, meas_px = px[:n], px[n:2 * n] + shift, px[2 * n:] + shift
+        with warnings.catch_warnings():
+            # a shifted pixel past the image corner may have no ray; its error is then NaN
+            warnings.simplefilter("ignore")
+            offset = rays_to_angles_deg(self.camera.pixels_to_rays(sys_px)) - true_ang
         lost = blink | drop
         meas_px[lost] = np.nan
         return TrackerOutput(meas_px[:, 0], meas_px[:, 1], conf, true_px[:, 0], true_px[:, 1],
-                             offset, noise, blink, low, drop)
+                             offset, noise, par_ang - true_ang, shift, blink, low, drop)

@@ -17,6 +17,16 @@ moves the eye counter-rotates (VOR) — both fall out of "look at a 3-D point" w
 machinery. The eye tracker (:mod:`gazeassist.sim.eyetracker`) turns the point into a ray in
 the head camera and adds the device's errors.
 
+Where on an object a fixation lands (with a :class:`GazeScene`, which the trial builds from
+the world's geometry): a point drawn over the object's extent (:class:`ObjectExtent`: the
+hand's 4 cm, the fork's working end, the morsel's 1.5 cm), attached to the object so it
+moves and turns with it, plus a small aiming error; the ground truth still names the object.
+A refixation on the same object draws a new point on that object, at least
+``refixation_min_step_deg`` from the current one when the object allows it, so the landing
+point is bounded by the object's size however long the run of refixations. Off-task
+glances (truth ``none``) land partly near the objects, on the plate's rim or the table
+beside the plate, a degree or a few from the nearest keypoint, and partly far away.
+
 Fixation targets form a simple chain: after a tool fixation the next one leaves the tool
 with probability ``a = (1 - p_tool) / p_tool``, and every off-tool fixation is followed by
 a tool fixation. The stationary share of tool fixations is then exactly ``p_tool``
@@ -61,11 +71,22 @@ class GazeParams:
     obstacle_worry_weight, obstacle_worry_distance_m: weight when the tool is within this
         distance of the obstacle, metres.
     stuck_weight: weight of a glance at the stuck joint during a kinematic failure.
-    landing_error_deg: s.d. of the saccade landing point around the object, degrees.
+    landing_error_deg: s.d. of the saccade's aiming error around the chosen point on the
+        object, degrees (truncated at 2 s.d. per axis, so a landing stays near its object).
     drift_deg: s.d. of fixational drift (slow random walk), degrees.
     saccade_v0_deg_s, saccade_c_deg: main sequence ``v_peak = v0 (1 - exp(-A / c))``.
     pursuit_threshold_deg_s: ground truth calls a fixation "pursuit" while its target
         moves faster than this (direction from the eye, world frame), degrees/second.
+    extent_spread: landing points fall within this share of an object's extent around
+        its centre line (:class:`ObjectExtent`; people look near the middle of an object,
+        not at its outline); 0 = always on the keypoint itself.
+    refixation_min_step_deg: a refixation on the same object moves the landing point by
+        at least this much when the object is large enough (a visible small saccade),
+        degrees; the new point is drawn on the object, so refixations never walk off it.
+    off_task_near_share: share of off-task glances that land on the scene near the
+        objects (the plate rim, the table beside the plate) rather than far from them.
+    off_task_near_gap_deg: (low, high) angular gap from the nearest keypoint of such a
+        near off-task landing, degrees.
     """
 
     p_tool: float = 0.68
@@ -89,6 +110,10 @@ class GazeParams:
     saccade_v0_deg_s: float = 700.0
     saccade_c_deg: float = 15.0
     pursuit_threshold_deg_s: float = 3.0
+    extent_spread: float = 0.7
+    refixation_min_step_deg: float = 1.0
+    off_task_near_share: float = 0.4
+    off_task_near_gap_deg: tuple[float, float] = (1.5, 5.0)
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.p_tool < 1.0:
@@ -99,6 +124,11 @@ class GazeParams:
             raise ValueError(f"p_planning_glance must be in [0, 1], got {self.p_planning_glance}")
         if not 0 < self.min_fixation_s < self.max_fixation_s:
             raise ValueError("need 0 < min_fixation_s < max_fixation_s")
+        if not 0.0 <= self.extent_spread <= 1.0 or not 0.0 <= self.off_task_near_share <= 1.0:
+            raise ValueError("extent_spread and off_task_near_share must be in [0, 1]")
+        lo, hi = self.off_task_near_gap_deg
+        if not 0 <= lo < hi:
+            raise ValueError(f"off_task_near_gap_deg must be (low, high) with 0 <= low < high, got {self.off_task_near_gap_deg}")
 
 
 def sample_gaze_params(rng: np.random.Generator) -> GazeParams:
@@ -183,6 +213,46 @@ class GazeContext:
     stuck_joint: str | None = None
 
 
+@dataclass(frozen=True)
+class ObjectExtent:
+    """Where on an object gaze can land, around its keypoint (sizes from the world geometry).
+
+    A landing point is ``keypoint + s · u + r``: ``u`` the unit direction from the keypoint
+    toward keypoint ``axis_to`` (the fork extends from its tip toward the hand), ``s`` in
+    ``[0, length_m]``, ``r`` within a ball of ``radius_m`` (times
+    :attr:`GazeParams.extent_spread`). The object moves and turns with its keypoints.
+
+    Attributes
+    ----------
+    radius_m: half-width of the object, metres.
+    length_m: extent along ``axis_to`` from the keypoint, metres (0 = a ball).
+    axis_to: keypoint the object extends toward, or ``None``.
+    """
+
+    radius_m: float = 0.0
+    length_m: float = 0.0
+    axis_to: str | None = None
+
+
+@dataclass(frozen=True)
+class GazeScene:
+    """The static scene a gaze model needs beyond the keypoints: object sizes and surfaces.
+
+    Attributes
+    ----------
+    extents: keypoint name -> :class:`ObjectExtent`; objects not named are points.
+    plate_center_m: (3,) centre of the plate's top face (off-task glances land on its rim),
+        or ``None``.
+    plate_radius_m: plate radius, metres.
+    table_z_m: height of the table top, metres.
+    """
+
+    extents: dict[str, ObjectExtent]
+    plate_center_m: np.ndarray | None = None
+    plate_radius_m: float = 0.0
+    table_z_m: float = 0.0
+
+
 @dataclass
 class GazeSampleBatch:
     """Gaze model output for a run of samples.
@@ -243,12 +313,16 @@ class GazeModel:
     params: the user's gaze behaviour.
     rng: random generator (the trial's; the model draws from it only).
     rate_hz: sample rate, Hz (Pupil Core eye cameras: 120).
+    scene: object extents and surfaces (:class:`GazeScene`); ``None``: every object is
+        its keypoint and off-task glances land only far from the objects.
     """
 
-    def __init__(self, params: GazeParams, rng: np.random.Generator, *, rate_hz: float = 120.0) -> None:
+    def __init__(self, params: GazeParams, rng: np.random.Generator, *, rate_hz: float = 120.0,
+                 scene: GazeScene | None = None) -> None:
         self.params = params
         self.rng = rng
         self.rate_hz = float(rate_hz)
+        self.scene = scene
         self.fixations: list[FixationRecord] = []
         self.saccades: list[SaccadeRecord] = []
         self.planning_glance = False
@@ -271,6 +345,7 @@ class GazeModel:
         self._queue: list[tuple[str, str, float]] = []  # (target, reason, duration_s)
         self._drift = np.zeros(3)
         self._fix_point_offset = np.zeros(3)
+        self._aim_s = 0.0  # landing point's distance along the object's axis, m
         self._saccade: dict | None = None
         self._last_dir: np.ndarray | None = None  # last target base point
         self._last_depth = 0.6
@@ -343,9 +418,32 @@ class GazeModel:
         return self._tool_name(), "tool", self._draw_duration()
 
     def _off_task_point(self, ctx: GazeContext) -> np.ndarray:
-        """A point on the table away from every keypoint (an off-task glance)."""
-        centre = ctx.points_m.get(ctx.goal, next(iter(ctx.points_m.values())))
+        """Where an off-task glance lands: near the objects (the plate rim, the table beside
+        the plate; share ``off_task_near_share`` when the scene is known) or on the table
+        away from every keypoint."""
+        p = self.params
         pts = np.array(list(ctx.points_m.values()))
+        sc = self.scene
+        if sc is not None and sc.plate_center_m is not None and self.rng.random() < p.off_task_near_share:
+            lo, hi = p.off_task_near_gap_deg
+            best, best_miss = None, np.inf
+            for _ in range(12):
+                ang = self.rng.uniform(0, 2 * np.pi)
+                ring = np.array([np.cos(ang), np.sin(ang), 0.0])
+                if self.rng.random() < 0.5:  # the plate's rim
+                    cand = np.asarray(sc.plate_center_m, dtype=float) + sc.plate_radius_m * ring
+                else:  # the table just beside the plate
+                    cand = np.asarray(sc.plate_center_m, dtype=float) + sc.plate_radius_m * self.rng.uniform(1.15, 1.6) * ring
+                    cand[2] = sc.table_z_m
+                gap = min(_angle_deg(cand - ctx.eye_m, q - ctx.eye_m) for q in pts)
+                miss = max(lo - gap, gap - hi, 0.0)
+                if miss < best_miss:
+                    best, best_miss = cand, miss
+                if miss == 0.0:
+                    break
+            if best_miss < 0.5 * lo:
+                return best
+        centre = ctx.points_m.get(ctx.goal, next(iter(ctx.points_m.values())))
         best, best_gap = None, -1.0
         for _ in range(8):
             ang = self.rng.uniform(0, 2 * np.pi)
@@ -359,8 +457,9 @@ class GazeModel:
         return best
 
     def _start_fixation(self, target: str, reason: str, t_s: float, duration_s: float, ctx: GazeContext,
-                        *, offset: np.ndarray | None = None, fixed_point: np.ndarray | None = None) -> None:
-        """Begin a fixation; ``offset``/``fixed_point`` carry over what a saccade aimed at."""
+                        *, offset: np.ndarray | None = None, fixed_point: np.ndarray | None = None,
+                        aim_s: float = 0.0) -> None:
+        """Begin a fixation; ``offset``/``aim_s``/``fixed_point`` carry over what a saccade aimed at."""
         p = self.params
         self.fixations.append(
             FixationRecord(len(self.fixations), target, t_s, t_s + duration_s, reason, ctx.phase, ctx.mode)
@@ -374,28 +473,76 @@ class GazeModel:
             if target in ctx.points_m:
                 depth = _norm(ctx.points_m[target] - ctx.eye_m)
         if offset is None:
-            # landing error: a fixed offset on the object, scaled by its distance
-            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * depth, 3)
+            if target == NONE_TARGET or target not in ctx.points_m:
+                aim_s, offset = 0.0, self._aim_error(depth)
+            else:
+                aim_s, offset = self._draw_landing(target, ctx.points_m, ctx.eye_m)
         self._fix_point_offset = offset
+        self._aim_s = float(aim_s)
         self._drift = np.zeros(3)
         self._last_dir = None
 
-    def _refixation_offset(self, line_of_sight: np.ndarray) -> np.ndarray:
-        """Landing offset of a refixation 1.5–3° from the current landing point on the object."""
-        los = _unit(line_of_sight)
-        depth = _norm(line_of_sight)
-        u = np.cross(los, self.rng.normal(size=3))
-        u = _unit(u)
-        step = np.tan(np.radians(self.rng.uniform(1.5, 3.0))) * depth
-        new = self._fix_point_offset + u * step
-        if _norm(new) > step:
-            new = self._fix_point_offset - u * step  # stay on the object: step back across it
-        return new
+    def _aim_error(self, depth_m: float) -> np.ndarray:
+        """The saccade's aiming error at a distance, metres: normal, truncated at 2 s.d. per axis."""
+        sd = math.radians(self.params.landing_error_deg) * depth_m
+        return np.clip(self.rng.normal(0.0, sd, 3), -2.0 * sd, 2.0 * sd)
+
+    def _extent(self, target: str) -> ObjectExtent | None:
+        return None if self.scene is None else self.scene.extents.get(target)
+
+    def _axis(self, target: str, points: dict[str, np.ndarray]) -> np.ndarray | None:
+        ext = self._extent(target)
+        if ext is None or ext.axis_to is None or ext.length_m <= 0 or ext.axis_to not in points:
+            return None
+        return _unit(points[ext.axis_to] - points[target])
+
+    def _landing_at(self, target: str, points: dict[str, np.ndarray], aim_s: float, offset: np.ndarray) -> np.ndarray:
+        """The 3-D landing point ``keypoint + s · axis + offset`` on the object now."""
+        base = points[target]
+        axis = self._axis(target, points) if aim_s else None
+        return base + offset if axis is None else base + aim_s * axis + offset
+
+    def _draw_landing(self, target: str, points: dict[str, np.ndarray], eye: np.ndarray, *,
+                      previous: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """A landing point on the object's extent: (distance along its axis, m; 3-D offset, m).
+
+        With ``previous`` (the current landing point, a refixation), points are redrawn on
+        the same object until one is ``refixation_min_step_deg`` away (the farthest of a
+        dozen draws when the object is too small for that): the landing moves, but only
+        within the object, so refixations cannot walk away from it.
+        """
+        p = self.params
+        ext = self._extent(target) or ObjectExtent()
+        depth = _norm(points[target] - eye)
+        radius = ext.radius_m * p.extent_spread
+        length = ext.length_m * p.extent_spread if self._axis(target, points) is not None else 0.0
+        best, best_step = None, -1.0
+        for _ in range(1 if previous is None else 12):
+            s = float(self.rng.uniform(0.0, length)) if length > 0 else 0.0
+            ball = np.zeros(3)
+            if radius > 0:
+                d = self.rng.normal(size=3)
+                ball = _unit(d) * radius * float(self.rng.random()) ** (1.0 / 3.0)  # uniform in the ball
+            off = ball + self._aim_error(depth)
+            if previous is None:
+                return s, off
+            step = _angle_deg(previous - eye, self._landing_at(target, points, s, off) - eye)
+            if step > best_step:
+                best, best_step = (s, off), step
+            if step >= p.refixation_min_step_deg:
+                break
+        return best
 
     def _target_point(self, target: str, points: dict[str, np.ndarray]) -> np.ndarray:
         if target == NONE_TARGET or target not in points:
             return self._fixed_point if self._fixed_point is not None else self._last_point
         return points[target]
+
+    def _gaze_point(self, target: str, points: dict[str, np.ndarray]) -> np.ndarray:
+        """Where the current aim lands on ``target`` now (its keypoint moved with it)."""
+        if target == NONE_TARGET or target not in points:
+            return self._target_point(target, points) + self._fix_point_offset
+        return self._landing_at(target, points, self._aim_s, self._fix_point_offset)
 
     # ------------------------------------------------------------------ generation
     def advance(self, context: GazeContext) -> GazeSampleBatch:
@@ -441,7 +588,7 @@ class GazeModel:
         if self._saccade is not None:
             s = self._saccade
             if t < s["start"] + s["duration"]:
-                goal_dir = self._target_point(s["target"], pts) + self._fix_point_offset - eye
+                goal_dir = self._gaze_point(s["target"], pts) - eye
                 tau = (t - s["start"]) / s["duration"]
                 d = _slerp(s["from_dir"], goal_dir, _minjerk(tau))
                 depth = (1 - tau) * s["from_depth"] + tau * _norm(goal_dir)
@@ -451,22 +598,27 @@ class GazeModel:
             # saccade over: the fixation it was heading for starts now
             self._saccade = None
             self._start_fixation(s["target"], s["reason"], t, s["fix_duration"], ctx,
-                                 offset=self._fix_point_offset, fixed_point=s["fixed_point"])
+                                 offset=self._fix_point_offset, fixed_point=s["fixed_point"], aim_s=self._aim_s)
         fix = self.fixations[-1]
         if t >= fix.planned_end_s:
             fix.end_s = t
             target, reason, duration = self._next_target(ctx)
             cur_pt = self._last_point
-            next_pt = self._target_point(target, pts) if target != NONE_TARGET else self._off_task_point(ctx)
-            offset = self.rng.normal(0.0, np.radians(p.landing_error_deg) * _norm(next_pt - eye), 3)
-            if target == fix.target and target != NONE_TARGET:
-                # a refixation on the same object (a catch-up saccade in pursuit): a small
-                # saccade to a new landing point, so that the dwell boundary is visible
-                offset = self._refixation_offset(next_pt - eye)
-            amp = _angle_deg(cur_pt - eye, next_pt + offset - eye)
+            if target == NONE_TARGET or target not in pts:
+                next_pt = self._off_task_point(ctx) if target == NONE_TARGET else self._target_point(target, pts)
+                aim_s, offset = 0.0, self._aim_error(_norm(next_pt - eye))
+                landing = next_pt + offset
+            else:
+                next_pt = pts[target]
+                # a refixation on the same object (a catch-up saccade in pursuit) moves to
+                # a new point on the same object, so that the dwell boundary is visible
+                previous = cur_pt if target == fix.target else None
+                aim_s, offset = self._draw_landing(target, pts, eye, previous=previous)
+                landing = self._landing_at(target, pts, aim_s, offset)
+            amp = _angle_deg(cur_pt - eye, landing - eye)
             if amp < 0.5:
                 # same object again: a refixation without a visible saccade
-                self._start_fixation(target, reason, t, duration, ctx, offset=offset,
+                self._start_fixation(target, reason, t, duration, ctx, offset=offset, aim_s=aim_s,
                                      fixed_point=next_pt if target == NONE_TARGET else None)
             else:
                 dur = saccade_duration_s(amp, p.saccade_v0_deg_s, p.saccade_c_deg)
@@ -477,6 +629,7 @@ class GazeModel:
                 if target == NONE_TARGET:
                     self._fixed_point = next_pt
                 self._fix_point_offset = offset
+                self._aim_s = aim_s
                 return self._sample(t, pts, eye, ctx)
             fix = self.fixations[-1]
         # fixation: object point + landing offset + slow drift
@@ -484,7 +637,7 @@ class GazeModel:
         self._drift += self.rng.normal(0.0, math.radians(p.drift_deg) * depth * math.sqrt(dt / 0.5), 3)
         self._drift *= 1.0 - dt / 0.5  # mean-reverting: drift stays around drift_deg
         base = self._target_point(fix.target, pts)
-        pt = base + self._fix_point_offset + self._drift
+        pt = self._gaze_point(fix.target, pts) + self._drift
         event = FIXATION
         if self._last_dir is not None and fix.target != NONE_TARGET:
             # the target's own motion as seen from the eye; the eye's (head's) motion is

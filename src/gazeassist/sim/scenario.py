@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.sim import mico
+from gazeassist.sim.eyetracker import TrackerParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -69,6 +70,17 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
         "cy_px": 360.0,
         "dist": [-0.12, 0.03, 0.0, 0.0, 0.0],
     },
+    # The eye tracker's typical errors (one knob per error; sessions are drawn around
+    # them by sample_tracker, and a zero turns that error off): see sim/eyetracker.py.
+    "tracker": {
+        "rotation_offset_deg": 0.4,
+        "shift_px": 6.0,
+        "eye_offset_m": [0.008, 0.024, 0.0],
+        "calibration_depth_m": 1.0,
+        "drift_deg_per_min": 1.0,
+        "max_drift_deg": 3.0,
+        "noise_deg": 0.7,
+    },
 }
 
 
@@ -99,6 +111,10 @@ class Scenario:
         (per axis) and rotation (per axis).
     head_sway_timescale_s: correlation time of the sway.
     camera_width_px, camera_height_px, camera_K, camera_dist: world-camera intrinsics.
+    tracker: the eye tracker's typical errors ([tracker]: ``rotation_offset_deg``,
+        ``shift_px``, ``eye_offset_m``, ``calibration_depth_m``, ``drift_deg_per_min``,
+        ``max_drift_deg``, ``noise_deg``); :func:`~gazeassist.sim.eyetracker.sample_tracker`
+        draws each session around them.
     """
 
     name: str
@@ -128,6 +144,7 @@ class Scenario:
     camera_height_px: int
     camera_K: np.ndarray
     camera_dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
+    tracker: TrackerParams = field(default_factory=TrackerParams)
 
     def __post_init__(self) -> None:
         # Frozen means frozen: the arrays are read-only views, so a world cannot change the
@@ -334,6 +351,18 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
     dist = np.asarray(cfg["camera"]["dist"], dtype=np.float64).ravel()
     if dist.size not in (0, 4, 5, 8) or not np.all(np.isfinite(dist)):
         raise GazeassistError("camera.dist takes 0, 4, 5 or 8 numbers", file=source, column="camera.dist")
+    eye_offset = vec("tracker", "eye_offset_m", (3,))
+    if np.linalg.norm(eye_offset) > 0.1:
+        raise GazeassistError("the eye is more than 10 cm from the scene camera", file=source, column="tracker.eye_offset_m")
+    tracker = TrackerParams(
+        offset_deg=num("tracker", "rotation_offset_deg", nonneg=True),
+        shift_px=num("tracker", "shift_px", nonneg=True),
+        eye_offset_m=tuple(eye_offset.tolist()),
+        calibration_depth_m=num("tracker", "calibration_depth_m", positive=True),
+        drift_deg_per_min=num("tracker", "drift_deg_per_min", nonneg=True),
+        max_drift_deg=num("tracker", "max_drift_deg", nonneg=True),
+        noise_deg=num("tracker", "noise_deg", nonneg=True),
+    )
     w = num("camera", "width_px", positive=True)
     h = num("camera", "height_px", positive=True)
 
@@ -365,6 +394,7 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         camera_height_px=int(h),
         camera_K=K,
         camera_dist=dist,
+        tracker=tracker,
     )
     _check_reach(sc, source)
     return sc

@@ -45,10 +45,10 @@ from gazeassist.io.canonical import (
     write_table,
 )
 from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
-from gazeassist.sim.gaze_model import GazeContext, GazeModel
+from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeScene, ObjectExtent
 from gazeassist.sim.scenario import Scenario, load_scenario
 from gazeassist.sim.user import SimulatedUser, UserInput, UserParams
-from gazeassist.sim.world import EatingWorld
+from gazeassist.sim.world import KEYPOINT_PARTS, EatingWorld
 
 _IDENTITY = Rotation.identity()
 
@@ -131,7 +131,8 @@ class TrialConfig:
     Attributes
     ----------
     user: the simulated participant.
-    tracker: the eye-tracker error model for the session.
+    tracker: the eye-tracker error model for the session; ``None`` = the scenario's
+        typical tracker (its ``[tracker]`` section).
     seed: seeds the world (morsels, head sway), the user, gaze, tracker and keypoint noise.
     scenario: a :class:`Scenario`, a shipped scenario name or a TOML path.
     goal: the morsel wanted at the start; ``None`` draws one from the seed.
@@ -148,7 +149,7 @@ class TrialConfig:
     """
 
     user: UserParams = field(default_factory=UserParams)
-    tracker: TrackerParams = field(default_factory=TrackerParams)
+    tracker: TrackerParams | None = None
     seed: int = 0
     scenario: Scenario | str | Path = "default"
     goal: str | None = None
@@ -202,7 +203,10 @@ class TrialResult:
     joystick: joystick log (100 Hz); extras ``done``, ``mode_button``, ``phase``.
     robot: robot log (100 Hz); extras ``collision``, ``stuck``, ``manipulability``.
     ground_truth: per gaze sample ``timestamp_s, target, event, true_x_px, true_y_px,
-        fixation_id, offset_az_deg, offset_el_deg``.
+        fixation_id``; the tracker's systematic error ``offset_az_deg, offset_el_deg``
+        (all parts together), its parallax part ``parallax_az_deg, parallax_el_deg``, the
+        image-plane shift in force ``shift_x_px, shift_y_px`` (shift + drift), the
+        looked-at point's distance from the world camera ``depth_m`` and ``low_confidence``.
     fixations_truth: planned dwells ``fixation_id, target, start_s, end_s, reason, phase, mode``.
     info: trial summary (what ``trial.json`` holds).
     """
@@ -267,6 +271,43 @@ def load_trial(folder: str | Path) -> TrialResult:
     )
 
 
+#: How far along the fork, from its tip toward the hand, gaze on the fork lands, m: its
+#: working end (tines and the last few centimetres of shaft), where the morsel will be.
+FORK_LOOKED_AT_M = 0.05
+
+
+def gaze_scene(world: EatingWorld) -> GazeScene:
+    """Object sizes and surfaces for the gaze model, from the world's geometry.
+
+    Each keypoint's extent is the radius of its own part (:data:`KEYPOINT_PARTS`: the
+    link capsules at a joint, the hand, the morsel sphere, the obstacle box's mean
+    half-size); the fork tip extends :data:`FORK_LOOKED_AT_M` toward the hand with the
+    fork's radius.
+    """
+    import mujoco
+
+    m = world.model
+    sc = world.scenario
+
+    def radius(geom: str) -> float:
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, geom)
+        if g < 0:
+            return 0.0
+        size = m.geom_size[g]
+        if int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX):
+            return float(np.mean(size))
+        return float(size[0])
+
+    extents = {}
+    for name in world.keypoint_names:
+        if name == "fork_tip":
+            extents[name] = ObjectExtent(radius("fork"), FORK_LOOKED_AT_M, "end_effector")
+        else:
+            extents[name] = ObjectExtent(max(radius(g) for g in KEYPOINT_PARTS.get(name, ())) if name in KEYPOINT_PARTS else 0.0)
+    plate_top = np.asarray(sc.plate_center_m, dtype=float) + np.array([0.0, 0.0, sc.plate_height_m])
+    return GazeScene(extents, plate_top, float(sc.plate_radius_m), 0.0)
+
+
 def _scenario(s: Scenario | str | Path) -> Scenario:
     return s if isinstance(s, Scenario) else load_scenario(s)
 
@@ -299,9 +340,10 @@ def run_trial(
     if goal not in morsels:
         raise GazeassistError(f"goal '{goal}' is not a morsel of scenario '{scenario.name}' ({', '.join(morsels)})", column="goal")
     user = SimulatedUser(config.user, rng_user, goal, morsels)
-    gaze_model = GazeModel(config.user.gaze, rng_gaze, rate_hz=config.gaze_hz)
+    gaze_model = GazeModel(config.user.gaze, rng_gaze, rate_hz=config.gaze_hz, scene=gaze_scene(world))
     camera = world.camera
-    tracker = EyeTracker(camera, config.tracker, rng_tracker)
+    tracker_params = config.tracker if config.tracker is not None else scenario.tracker
+    tracker = EyeTracker(camera, tracker_params, rng_tracker)
     policy.reset(world, goal_names=morsels, rng=rng_policy)
     streams = TrialStreams()
 
@@ -358,7 +400,8 @@ def run_trial(
     stuck_steps = 0
     last_stuck_joint: str | None = None
     gt = {k: [] for k in ("timestamp_s", "target", "event", "true_x_px", "true_y_px", "fixation_id",
-                          "offset_az_deg", "offset_el_deg", "low_confidence")}
+                          "offset_az_deg", "offset_el_deg", "parallax_az_deg", "parallax_el_deg",
+                          "shift_x_px", "shift_y_px", "depth_m", "low_confidence")}
 
     def gaze_chunk(stuck_joint: str | None) -> None:
         """Gaze samples up to the current time, measured by the tracker."""
@@ -371,8 +414,9 @@ def run_trial(
         # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
         # 80 ms of it is below the tracker's noise
         rays = (batch.point_m - centre) @ R
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        out = tracker.measure(batch.timestamp_s, rays)
+        depth = np.linalg.norm(rays, axis=1)
+        rays /= depth[:, None]
+        out = tracker.measure(batch.timestamp_s, rays, depth)
         streams.gaze_t.append(batch.timestamp_s)
         streams.gaze_x.append(out.x_px)
         streams.gaze_y.append(out.y_px)
@@ -385,6 +429,11 @@ def run_trial(
         gt["fixation_id"].append(batch.fixation_id)
         gt["offset_az_deg"].append(out.offset_deg[:, 0])
         gt["offset_el_deg"].append(out.offset_deg[:, 1])
+        gt["parallax_az_deg"].append(out.parallax_deg[:, 0])
+        gt["parallax_el_deg"].append(out.parallax_deg[:, 1])
+        gt["shift_x_px"].append(out.shift_px[:, 0])
+        gt["shift_y_px"].append(out.shift_px[:, 1])
+        gt["depth_m"].append(depth)
         gt["low_confidence"].append(out.low_confidence.astype(int))
 
     max_steps = int(np.ceil((config.user.patience_s + config.spear_s + 5.0) / dt))
@@ -458,7 +507,7 @@ def run_trial(
         "seed": int(config.seed),
         "policy": policy.name,
         "user": config.user.to_dict(),
-        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config.tracker).items()},
+        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(tracker_params).items()},
         "goal": goal,
         "final_goal": user.goal,
         "goal_changes": [{"t_s": t, "goal": g} for t, g in user.goal_changes],

@@ -18,6 +18,7 @@ import pandas as pd
 from gazeassist.base.errors import GazeassistError
 from gazeassist.io.canonical import write_events, write_fixations, write_table
 from gazeassist.sim.eyetracker import TrackerParams, sample_tracker
+from gazeassist.sim.scenario import load_scenario
 from gazeassist.sim.trial import TrialConfig, TrialResult, run_trial
 from gazeassist.sim.user import UserParams, sample_user
 from gazeassist.study.conditions import make_policy
@@ -123,11 +124,12 @@ def study_plan(config: StudyConfig) -> list[tuple[int, UserParams, TrackerParams
     """(user index, user, tracker session, trial index, trial seed, condition) for every trial."""
     root = np.random.SeedSequence(int(config.seed))
     user_seqs = root.spawn(config.n_users)
+    typical = load_scenario(config.scenario).tracker  # the scenario's [tracker] knobs
     plan = []
     for ui, seq in enumerate(user_seqs):
         rng = np.random.default_rng(seq)
         user = sample_user(rng, f"user_{ui}")
-        tracker = sample_tracker(rng)
+        tracker = sample_tracker(rng, typical)
         trial_seeds = rng.integers(0, 2**31 - 1, size=config.n_trials)
         for ti in range(config.n_trials):
             for cond in config.conditions:
