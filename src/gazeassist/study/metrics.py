@@ -11,7 +11,9 @@ pipeline ran, from the detected and labeled fixations:
   76 % of trials);
 - label accuracy: each detected fixation's label against the object the simulated eye
   really looked at during most of that fixation's fixation/pursuit samples; reported
-  exact and with ``end_effector``/``fork_tip`` merged into "tool".
+  exact and with ``end_effector``/``fork_tip`` merged into "tool". The definitions are
+  :mod:`gazeassist.study.scoring`'s, so ``gazeassist score`` on a saved trial folder
+  reproduces these numbers.
 """
 
 from __future__ import annotations
@@ -22,21 +24,8 @@ import numpy as np
 import pandas as pd
 
 from gazeassist.base.types import Fixations, JoystickLog
-from gazeassist.sim.gaze_model import NONE_TARGET, TOOL_TARGETS
-
-TOOL = "tool"
-
-
-def merge_tool(labels: Sequence[str]) -> np.ndarray:
-    """Labels with ``end_effector`` and ``fork_tip`` both written as ``tool``."""
-    arr = np.asarray(labels, dtype=object).astype(str)
-    return np.where(np.isin(arr, TOOL_TARGETS), TOOL, arr)
-
-
-def tool_share(labels: Sequence[str]) -> float:
-    """Share of fixations whose label is a tool keypoint (NaN for no fixations)."""
-    arr = np.asarray(labels, dtype=object).astype(str)
-    return float(np.isin(arr, TOOL_TARGETS).mean()) if len(arr) else float("nan")
+from gazeassist.sim.gaze_model import NONE_TARGET
+from gazeassist.study.scoring import TOOL, LabelScore, merge_tool, reference_labels_for_fixations, tool_share  # noqa: F401
 
 
 def first_move_s(joystick: JoystickLog) -> float:
@@ -67,32 +56,13 @@ def truth_labels_for_fixations(fixations: Fixations, ground_truth: pd.DataFrame)
 
     ``"none"`` when the fixation holds no such sample (e.g. it lies inside a saccade).
     """
-    t = ground_truth["timestamp_s"].to_numpy(dtype=float)
-    target = ground_truth["target"].astype(str).to_numpy()
-    ok = ground_truth["event"].astype(str).isin(["fixation", "pursuit"]).to_numpy()
-    lo = np.searchsorted(t, fixations.start_s, side="left")
-    hi = np.searchsorted(t, fixations.end_s, side="right")
-    out = np.empty(len(fixations), dtype=object)
-    for i, (a, b) in enumerate(zip(lo, hi)):
-        sel = target[a:b][ok[a:b]]
-        if len(sel) == 0:
-            out[i] = NONE_TARGET
-        else:
-            names, counts = np.unique(sel, return_counts=True)
-            out[i] = names[np.argmax(counts)]
-    return out.astype(str)
+    return reference_labels_for_fixations(fixations.start_s, fixations.end_s, ground_truth)
 
 
 def label_accuracy(predicted: Sequence[str], truth: Sequence[str]) -> dict[str, float]:
     """Exact and tool-merged accuracy of fixation labels (NaN for none)."""
-    p = np.asarray(predicted, dtype=object).astype(str)
-    g = np.asarray(truth, dtype=object).astype(str)
-    if len(p) == 0:
-        return {"label_accuracy": float("nan"), "label_accuracy_tool_merged": float("nan")}
-    return {
-        "label_accuracy": float(np.mean(p == g)),
-        "label_accuracy_tool_merged": float(np.mean(merge_tool(p) == merge_tool(g))),
-    }
+    score = LabelScore(np.asarray(predicted, dtype=object).astype(str), np.asarray(truth, dtype=object).astype(str))
+    return {"label_accuracy": score.accuracy, "label_accuracy_tool_merged": score.accuracy_tool_merged}
 
 
 def event_agreement(detected: Sequence[str], truth: Sequence[str]) -> float:
