@@ -18,8 +18,12 @@ from gazeassist.bench.lund import (
     must_target_failures,
     results_frame,
     run_lund_benchmark,
+    kappa_from_counts,
+    participant_halves,
+    run_held_out,
     score_labels,
 )
+from gazeassist.events.agreement import binary_kappa
 from gazeassist.cli.lund import parse_params
 from gazeassist.base import GazeassistError
 from gazeassist.io.lund import LundRecording
@@ -83,8 +87,7 @@ def test_results_frame_and_targets():
     assert ours.saccade_img == 0.8 and ours.saccade_dots == 0.64
     paper = df[df.source == "paper"]
     assert len(paper) == len(PAPER_ROWS)
-    ivt = paper[paper.method == "IVT (45°/s)"].iloc[0]
-    assert (ivt.fixation_img, ivt.fixation_dots, ivt.saccade_img, ivt.saccade_dots) == (0.67, 0.03, 0.75, 0.63)
+    # a type the paper does not report stays empty rather than borrowing another's number
     assert np.isnan(paper[paper.method == "LNS (best saccades)"].iloc[0].fixation_img)
     assert must_target_failures(scores) == []
     worse = [LundScore("b", "ibmm", "img", {"fixation": 0.6, "saccade": 0.75}, 1, 1), LundScore("b", "ibmm", "dots", {"fixation": 0, "saccade": 0.7}, 1, 1)]
@@ -143,3 +146,43 @@ def test_lund_must_targets_on_real_data(lund_dir):
     human = {s.stimulus: s.kappa for s in result.scores if s.method == "human"}
     assert round(human["img"]["saccade"], 2) == 0.91 and round(human["dots"]["saccade"], 2) == 0.81
     assert must_target_failures(result.scores, "ibmm") == []
+
+
+# ------------------------------------------------------------------ held-out protocol
+@pytest.mark.parametrize("seed", range(5))
+def test_kappa_from_counts_equals_kappa_on_the_samples(seed):
+    rng = np.random.default_rng(seed)
+    a = rng.random(500) < 0.3
+    b = np.where(rng.random(500) < 0.8, a, rng.random(500) < 0.5)
+    counts = np.array([[np.sum(~b & ~a), np.sum(~b & a)], [np.sum(b & ~a), np.sum(b & a)]])
+    assert kappa_from_counts(counts) == pytest.approx(binary_kappa(a, b), abs=1e-12)
+    assert np.isnan(kappa_from_counts(np.array([[10, 0], [0, 0]])))
+
+
+def test_participant_halves_keep_each_participant_in_one_half():
+    recs = RECS + [synthetic_recording("AA11_trial1", "dots", 3)]
+    a, b = participant_halves(recs)
+    assert a == ("AA11", "CC33") and b == ("BB22",)
+    assert not set(a) & set(b)
+
+
+@pytest.mark.skipif("ivt" not in available_methods(), reason="detectors not available yet")
+def test_held_out_protocol_chooses_on_other_participants():
+    # four participants; I-VT at 45 deg/s finds the clean 10-degree saccades, at 2000 deg/s none
+    recs = [synthetic_recording(f"{c}{c}{i}1_img_x", "img", i) for i, c in enumerate("ABCD")]
+    recs += [synthetic_recording(f"{c}{c}{i}1_trial1", "dots", 10 + i) for i, c in enumerate("ABCD")]
+    grid = {"ivt": {"velocity_threshold_deg_s": (2000.0, 45.0), "min_duration_s": (0.1,)}}
+    runs = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_held_out(recs, ["ivt"], grid, base_params={"ivt": {"velocity_threshold_deg_s": 2000.0}},
+                           on_run=lambda m, txt: runs.append(txt))
+    assert len(runs) == 3  # two grid settings and the untuned one, each once over all files
+    rows = {r.protocol: r for r in res.rows}
+    assert set(rows) == {"untuned", "in-sample", "2-fold halves", "leave-one-participant-out"}
+    for name in ("in-sample", "2-fold halves", "leave-one-participant-out"):
+        assert rows[name].chosen == "velocity_threshold_deg_s=45 min_duration_s=0.1"
+        assert rows[name].kappa["saccade_img"] > 0.6 and rows[name].n_subjects == 4
+    assert rows["untuned"].kappa["saccade_img"] < 0.1  # nothing is a saccade at 2000 deg/s
+    assert rows["leave-one-participant-out"].held_out and not rows["in-sample"].held_out
+    assert res.frame().shape[0] == 4

@@ -8,6 +8,15 @@ same files, so it checks the reader and the kappa against the paper's own number
 
 The paper's rows (Andersson et al. 2017, Table of sample-level kappa) are kept in
 :data:`PAPER_ROWS` and printed beside ours.
+
+Held-out protocol (:func:`run_held_out`, ``gazeassist bench lund --held-out``): a detector
+setting chosen on data is reported on other data. Every setting of :data:`TUNING_GRIDS`
+runs on every recording once; a setting is chosen on a set of participants by the mean
+kappa of fixation-or-pursuit and saccade over images and dots; the table shows, on all
+recordings, the untuned settings, the in-sample choice (chosen and scored on all), and two
+held-out protocols: a fixed split of the participants into two halves (subject codes
+sorted, alternately; each half scored with the other's choice) and
+leave-one-participant-out. A participant's recordings never straddle a split.
 """
 
 from __future__ import annotations
@@ -276,3 +285,240 @@ def must_target_failures(scores: Sequence[LundScore], method: str = "ibmm") -> l
     if k is not None and not k["fixation"] >= 0.67:
         fails.append(f"{method} fixation kappa on img is {k['fixation']:.3f}, below 0.67")
     return fails
+
+
+# ---------------------------------------------------------------------------- held-out protocol
+#: Detector settings searched by the held-out protocol (every combination), per detector:
+#: the threshold that defines each detector, and the shortest fixation kept (the Lund coders
+#: mark fixations shorter than our 100 ms default).
+TUNING_GRIDS: dict[str, dict[str, tuple]] = {
+    "ivt": {"velocity_threshold_deg_s": (20.0, 30.0, 45.0, 60.0, 80.0, 100.0, 130.0), "min_duration_s": (0.05, 0.1)},
+    "idt": {"dispersion_threshold_deg": (0.5, 0.75, 1.0, 1.5, 2.0, 2.5), "min_duration_s": (0.05, 0.1)},
+    "ibmm": {"min_threshold_deg_s": (15.0, 30.0, 45.0, 60.0), "min_duration_s": (0.05, 0.1)},
+}
+#: The criterion a setting is chosen by: the mean kappa of these event types over the two
+#: stimulus types (images, dots), each pooled over the files it is chosen on.
+TUNING_TYPES = ("fixation_or_pursuit", "saccade")
+#: Event types the protocol reports (kappa per type and stimulus).
+HELD_OUT_TYPES = ("fixation_or_pursuit", "saccade", "fixation", "pso")
+
+
+def participant_halves(recordings: Sequence[LundRecording]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The fixed split of the participants: subject codes sorted, alternately into half A and half B.
+
+    The subject code (``TH34``, ``UL27`` ...) names the participant; a participant's
+    recordings (several stimuli, images and dots) always fall into the same half.
+    """
+    subjects = sorted({r.subject for r in recordings})
+    return tuple(subjects[0::2]), tuple(subjects[1::2])
+
+
+def kappa_from_counts(counts: np.ndarray) -> float:
+    """Cohen's kappa from a 2x2 table ``[[ref F & pred F, ref F & pred T], [ref T & pred F, ref T & pred T]]``.
+
+    Equal to :func:`gazeassist.events.agreement.binary_kappa` on the samples the table
+    counts (NaN when undefined: both sides constant and equal); pooling files or stacking
+    coders is adding their tables.
+    """
+    c = np.asarray(counts, dtype=float)
+    n = c.sum()
+    if n == 0:
+        return float("nan")
+    po = (c[0, 0] + c[1, 1]) / n
+    pe = (c[0].sum() * c[:, 0].sum() + c[1].sum() * c[:, 1].sum()) / (n * n)
+    if pe >= 1.0:
+        return float("nan")
+    return float((po - pe) / (1.0 - pe))
+
+
+def _tables(recording: LundRecording, labels: np.ndarray, coders: Sequence[str], types: Sequence[str]) -> np.ndarray:
+    """(n_types, 2, 2) agreement tables of one recording, the coders stacked (tables added)."""
+    out = np.zeros((len(types), 2, 2), dtype=np.int64)
+    pred_all = np.asarray(labels).astype(str)
+    for k, name in enumerate(types):
+        members = np.array(sorted(EVENT_TYPES[name]), dtype=str)
+        pred = np.isin(pred_all, members)
+        for c in coders:
+            ref = np.isin(np.asarray(recording.labels[c]).astype(str), members)
+            out[k, 0, 0] += int(np.sum(~ref & ~pred))
+            out[k, 0, 1] += int(np.sum(~ref & pred))
+            out[k, 1, 0] += int(np.sum(ref & ~pred))
+            out[k, 1, 1] += int(np.sum(ref & pred))
+    return out
+
+
+@dataclass(frozen=True)
+class HeldOutRow:
+    """One line of the held-out report: a detector scored under one protocol on all recordings.
+
+    Attributes
+    ----------
+    method: detector name.
+    protocol: ``untuned`` (the settings of the main table), ``in-sample`` (chosen on all
+        recordings, scored on the same), ``2-fold halves`` (chosen on one participant half,
+        scored on the other, both ways), ``leave-one-participant-out`` (each participant's
+        recordings scored with the setting chosen on everyone else).
+    held_out: whether every recording was scored with a setting chosen without it.
+    kappa: ``<type>_<stimulus>`` -> kappa (pooled over all recordings of the stimulus type).
+    criterion: the tuning criterion on these scores (mean of :data:`TUNING_TYPES` over stimuli).
+    chosen: the setting(s) chosen, as text (a count per setting when folds differ).
+    n_files, n_subjects: recordings and participants scored.
+    """
+
+    method: str
+    protocol: str
+    held_out: bool
+    kappa: dict[str, float]
+    criterion: float
+    chosen: str
+    n_files: int
+    n_subjects: int
+
+
+@dataclass(frozen=True)
+class HeldOutResult:
+    """What :func:`run_held_out` found: the rows and the fixed participant halves."""
+
+    rows: list[HeldOutRow]
+    halves: tuple[tuple[str, ...], tuple[str, ...]]
+    grids: dict[str, dict[str, tuple]]
+    data_warnings: dict[str, int]
+
+    def frame(self) -> pd.DataFrame:
+        """The rows as a table (one column per kappa)."""
+        return pd.DataFrame([{"method": r.method, "protocol": r.protocol, "held_out": r.held_out, **r.kappa,
+                              "criterion": r.criterion, "chosen": r.chosen, "n_files": r.n_files, "n_subjects": r.n_subjects}
+                             for r in self.rows])
+
+
+def _setting_text(p: Mapping[str, Any]) -> str:
+    return " ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in p.items()) or "defaults"
+
+
+def run_held_out(
+    recordings: Sequence[LundRecording],
+    methods: Sequence[str],
+    grids: Mapping[str, Mapping[str, Sequence]] | None = None,
+    *,
+    base_params: Mapping[str, Mapping[str, Any]] | None = None,
+    reference_coders: Sequence[str] = ("MN", "RA"),
+    on_run: Callable[[str, str], None] | None = None,
+) -> HeldOutResult:
+    """Choose detector settings on some participants, report them on others (DESIGN.md "held out").
+
+    Every setting of the grid (:data:`TUNING_GRIDS`) runs once on every recording; a
+    setting is *chosen* on a set of recordings by the highest criterion (mean kappa of
+    :data:`TUNING_TYPES` over images and dots, each pooled over that set; ties go to the
+    first setting in grid order). Reported for every detector on all recordings:
+
+    - ``untuned``: the main table's settings (:data:`PAPER_SETTINGS` or the defaults);
+    - ``in-sample``: chosen on all recordings and scored on the same (optimistic);
+    - ``2-fold halves``: the participants split once into two fixed halves
+      (:func:`participant_halves`); each half scored with the setting chosen on the other;
+    - ``leave-one-participant-out``: each participant scored with the setting chosen on
+      all other participants.
+
+    The held-out rows pool the held-out scores of all folds, so they are on the same
+    recordings as the in-sample row and can be read side by side.
+
+    Parameters
+    ----------
+    recordings: from :func:`gazeassist.io.lund.read_lund`.
+    methods: detector names.
+    grids: method -> parameter -> values (default :data:`TUNING_GRIDS`).
+    base_params: method -> parameters held fixed under the grid (default the main
+        table's :data:`PAPER_SETTINGS`; a grid value overrides them).
+    reference_coders: coders stacked as the reference.
+    on_run: called ``(method, setting text)`` after each setting has run on every file.
+    """
+    import itertools
+
+    grids = {m: dict(v) for m, v in (grids or TUNING_GRIDS).items()}
+    base_params = dict(base_params or {})
+    types = HELD_OUT_TYPES
+    stimuli = [s for s in BENCH_STIMULI if any(r.stimulus == s for r in recordings)]
+    halves = participant_halves(recordings)
+    subjects = sorted({r.subject for r in recordings})
+    subj = np.array([r.subject for r in recordings])
+    stim = np.array([r.stimulus for r in recordings])
+    rows: list[HeldOutRow] = []
+    warned: dict[str, int] = {}
+    for method in methods:
+        if method not in grids:
+            raise GazeassistError(f"no tuning grid for detector '{method}' (grids: {', '.join(grids)})", column="--method")
+        base = dict(base_params.get(method, PAPER_SETTINGS.get(method, {})))
+        names = list(grids[method])
+        settings = [{**base, **dict(zip(names, combo))} for combo in itertools.product(*(grids[method][n] for n in names))]
+        settings.append(base)  # the untuned one, last so a tie never picks it over a grid value
+        tables = np.zeros((len(settings), len(recordings), len(types), 2, 2), dtype=np.int64)
+        n_warn = 0
+        for si, params in enumerate(settings):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DataWarning)
+                for ri, r in enumerate(recordings):
+                    tables[si, ri] = _tables(r, detect_events(r, method, params), reference_coders, types)
+            n_warn += sum(1 for w in caught if issubclass(w.category, DataWarning))
+            for w in caught:
+                if not issubclass(w.category, DataWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            if on_run is not None:
+                on_run(method, _setting_text({k: v for k, v in params.items() if k in names}))
+        warned[method] = n_warn
+        n_grid = len(settings) - 1
+        crit_k = [types.index(t) for t in TUNING_TYPES]
+
+        def kappas(per_rec: np.ndarray) -> dict[str, float]:
+            """per_rec: (n_rec, n_types, 2, 2) tables of the recordings scored -> kappa per type/stimulus."""
+            out = {}
+            for st in stimuli:
+                summed = per_rec[stim == st].sum(axis=0)
+                for k, t in enumerate(types):
+                    out[f"{t}_{st}"] = kappa_from_counts(summed[k])
+            return out
+
+        def criterion(per_rec: np.ndarray, mask: np.ndarray) -> float:
+            vals = []
+            for st in stimuli:
+                sel = mask & (stim == st)
+                if not sel.any():
+                    continue
+                summed = per_rec[sel].sum(axis=0)
+                vals += [kappa_from_counts(summed[k]) for k in crit_k]
+            vals = [v for v in vals if np.isfinite(v)]
+            return float(np.mean(vals)) if vals else -np.inf
+
+        def choose(mask: np.ndarray) -> int:
+            crits = [criterion(tables[si], mask) for si in range(n_grid)]
+            return int(np.argmax(crits))
+
+        def row(protocol: str, held: bool, per_rec: np.ndarray, chosen: list[int]) -> HeldOutRow:
+            k = kappas(per_rec)
+            crit = criterion(per_rec, np.ones(len(recordings), bool))
+            counts: dict[str, int] = {}
+            for c in chosen:
+                txt = _setting_text({n: settings[c][n] for n in names if n in settings[c]}) if c < n_grid else "untuned"
+                counts[txt] = counts.get(txt, 0) + 1
+            text = next(iter(counts)) if len(counts) == 1 else "; ".join(f"{t} (x{n})" for t, n in counts.items())
+            return HeldOutRow(method, protocol, held, k, crit, text, len(recordings), len(subjects))
+
+        everyone = np.ones(len(recordings), bool)
+        rows.append(row("untuned", False, tables[n_grid], [n_grid]))
+        best = choose(everyone)
+        rows.append(row("in-sample", False, tables[best], [best]))
+        in_a = np.isin(subj, halves[0])
+        per_rec = np.zeros_like(tables[0])
+        picks = []
+        for train in (in_a, ~in_a):
+            c = choose(train)
+            per_rec[~train] = tables[c][~train]
+            picks.append(c)
+        rows.append(row("2-fold halves", True, per_rec, picks))
+        per_rec = np.zeros_like(tables[0])
+        picks = []
+        for s in subjects:
+            test = subj == s
+            c = choose(~test)
+            per_rec[test] = tables[c][test]
+            picks.append(c)
+        rows.append(row("leave-one-participant-out", True, per_rec, picks))
+    return HeldOutResult(rows, halves, {m: grids[m] for m in methods}, warned)

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 from typing import Any, Optional
 
+import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.console import Console
@@ -67,6 +68,10 @@ def bench_lund(
     csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table (kappa per event type and stimulus) to this CSV file."),
     fixed: bool = typer.Option(False, "--fixed", help="Use the Zemblys (2018) corrected MN file (the paper used the original)."),
     confusion: bool = typer.Option(False, "--confusion", help="Also print, per detector and stimulus, sample counts of coder MN's labels against the detector's."),
+    held_out: bool = typer.Option(
+        False, "--held-out", help="Also run the held-out protocol: each detector's settings chosen on some participants (a fixed half; leave-one-participant-out) and scored on the others, beside the in-sample choice (bench/lund.py TUNING_GRIDS)."
+    ),
+    held_out_csv: Optional[Path] = typer.Option(None, "--held-out-csv", help="With --held-out: also write its table to this CSV file."),
 ) -> None:
     """Cohen's kappa of each detector against the two human coders of Lund 2013.
 
@@ -151,3 +156,46 @@ def bench_lund(
 
         write_table(df, csv)
         console.print(f"wrote {csv}")
+    if held_out:
+        _held_out(recordings, methods, params, wide, held_out_csv)
+
+
+def _held_out(recordings, methods, params, wide: Console, csv: Optional[Path]) -> None:
+    """Print (and optionally write) the held-out protocol's table."""
+    from gazeassist.bench.lund import PAPER_SETTINGS, TUNING_GRIDS, TUNING_TYPES, run_held_out
+
+    base = {m: {**PAPER_SETTINGS.get(m, {}), **params[m]} for m in methods}
+    n_runs = sum(int(np.prod([len(v) for v in TUNING_GRIDS[m].values()])) + 1 for m in methods if m in TUNING_GRIDS)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as progress:
+        task = progress.add_task("held-out protocol", total=n_runs)
+        res = run_held_out(recordings, methods, base_params=base,
+                           on_run=lambda m, txt: progress.update(task, advance=1, description=f"{m} {txt}"))
+    a, b = res.halves
+    table = Table(
+        title="Lund 2013, held-out protocol: kappa on all recordings, images / dots (settings chosen on the data shown, or without it)",
+        caption=(f"Chosen by mean kappa of {' and '.join(TUNING_TYPES)} over images and dots. Participant halves: A = {' '.join(a)}; "
+                 f"B = {' '.join(b)}. Held-out rows score every recording with a setting chosen without its participant."),
+    )
+    table.add_column("detector", no_wrap=True)
+    table.add_column("protocol", no_wrap=True)
+    for t in ("fix|purs", "saccade", "fixation", "PSO"):
+        table.add_column(t, justify="center", no_wrap=True)
+    table.add_column("criterion", justify="right")
+    table.add_column("setting chosen")
+    for r in res.rows:
+        cells = [_fmt((r.kappa.get(f"{t}_img", math.nan), r.kappa.get(f"{t}_dots", math.nan))) for t in ("fixation_or_pursuit", "saccade", "fixation", "pso")]
+        table.add_row(METHOD_ROWS_SHORT.get(r.method, r.method), r.protocol + (" (held out)" if r.held_out else ""), *cells, f"{r.criterion:.3f}", r.chosen,
+                      style="bold" if r.held_out else None)
+    wide.print(table)
+    for m, n in res.data_warnings.items():
+        if n:
+            console.print(f"[yellow]{m}: {n} data warnings from the detector over the grid[/yellow]")
+    if csv is not None:
+        from gazeassist.io.canonical import write_table
+
+        write_table(res.frame(), csv)
+        console.print(f"wrote {csv}")
+
+
+METHOD_ROWS_SHORT = {"ivt": "I-VT", "idt": "I-DT", "ibmm": "I-BMM"}
