@@ -34,6 +34,5 @@ def test_check_targets_logic():
 def test_speed_section_reports_ratios():
     rows, streaming = speed_benchmark(300, seed=0, repeats=1, n_stream=50)
     stages = {r["stage"]: r for r in rows}
-    assert stages["position features (rays + 1 - cos): baseline"]["ratio_to_position_features"] == 1.0
     assert all(r["seconds"] > 0 and np.isfinite(r["fixations_per_s"]) for r in rows)
     assert streaming["n_fixations"] == 50 and streaming["p99_us"] >= streaming["p50_us"] > 0

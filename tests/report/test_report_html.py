@@ -37,3 +37,11 @@ def test_report_without_the_analysis_stage(tmp_path):
     html = write_report(st, tmp_path).read_text()
     assert "label_accuracy.png" not in html and "gaze_timeline_0.png" in html
     assert not (tmp_path / "label_accuracy.png").exists()
+
+
+def test_report_labels_the_configured_share_and_shows_the_measured_statistics(study, tmp_path):
+    html = write_report(study, tmp_path).read_text()
+    # the simulator's own gaze share is its configuration, not a finding against the thesis
+    assert "simulated truth (configured" in html
+    assert "measured (detected + labeled)" in html
+    assert "Gaze statistics against the thesis" in html and "68.1 ± 2.1 %" in html

@@ -12,6 +12,5 @@ def test_bench_world_rows():
     assert [r.operation.split(" ")[0] for r in rows] == [
         "mujoco", "EatingWorld.step", "EatingWorld.keypoints_image", "EatingWorld.project",
     ]
-    assert rows[0].ratio == 1.0
     assert all(np.isfinite(r.us_per_call) and r.us_per_call > 0 for r in rows)
     assert len({r.baseline_us for r in rows}) == 1

@@ -88,9 +88,10 @@ def demo(
         table.add_column(c, justify="right")
     rows = [("success rate", "success_rate", "{:.0%}"), ("completion time, mean (s)", "completion_time_s_mean", "{:.1f}"),
             ("mode switches / trial", "mode_switches_mean", "{:.1f}"),
-            ("fixations on tool, truth", "truth_tool_share", "{:.1%}"), ("fixations on tool, labeled", "detected_tool_share", "{:.1%}"),
-            ("planning glances, truth", "truth_planning_glance_rate", "{:.0%}"),
-            ("planning glances, detected", "detected_planning_glance_rate", "{:.0%}"),
+            ("fixations on tool, simulated (configured)", "truth_tool_share", "{:.1%}"),
+            ("fixations on tool, measured (labeled)", "detected_tool_share", "{:.1%}"),
+            ("planning glances, simulated (configured)", "truth_planning_glance_rate", "{:.0%}"),
+            ("planning glances, measured (detected)", "detected_planning_glance_rate", "{:.0%}"),
             ("label accuracy", "label_accuracy", "{:.1%}"), ("label accuracy (EE = fork)", "label_accuracy_tool_merged", "{:.1%}")]
     for label, key, f in rows:
         vals = [study.summary["by_condition"][c].get(key) for c in study.summary["by_condition"]]
@@ -104,6 +105,8 @@ def demo(
                   f"{t_end - t_study:.1f} s (success {s['success_rate']:.0%}); "
                   f"wall time {seconds_since_start():.1f} s from start, imports included.")
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
+    if not no_trial_files and "label_accuracy" in study.table:
+        console.print(f"Reproduce the labeling and event figures from the files: gazeassist score {out}/trials/*")
 
 
 @app.command("simulate")

@@ -19,6 +19,7 @@ from gazeassist.report.plots import (
     plot_top_view,
 )
 from gazeassist.sim.scenario import load_scenario
+from gazeassist.study.gaze_statistics import gaze_statistics
 
 _CSS = """
 body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
@@ -34,14 +35,18 @@ _ROWS = [
     ("completion_time_s_mean", "completion time, mean (s, successful)", "{:.1f}"),
     ("completion_time_s_median", "completion time, median (s)", "{:.1f}"),
     ("mode_switches_mean", "mode switches per trial", "{:.1f}"),
-    ("truth_tool_share", "fixations on end-effector/fork, truth (thesis 68.1 %)", "{:.1%}"),
-    ("detected_tool_share", "fixations on end-effector/fork, detected + labeled", "{:.1%}"),
-    ("truth_planning_glance_rate", "trials with a planning glance, truth (thesis 76 %)", "{:.0%}"),
-    ("detected_planning_glance_rate", "trials with a planning glance, detected", "{:.0%}"),
+    ("truth_tool_share", "fixations on end-effector/fork, simulated truth (configured, not a finding)", "{:.1%}"),
+    ("detected_tool_share", "fixations on end-effector/fork, measured (detected + labeled)", "{:.1%}"),
+    ("truth_planning_glance_rate", "trials with a planning glance, simulated truth (configured)", "{:.0%}"),
+    ("detected_planning_glance_rate", "trials with a planning glance, measured (detected + labeled)", "{:.0%}"),
     ("label_accuracy", "fixation label accuracy", "{:.1%}"),
     ("label_accuracy_tool_merged", "label accuracy, end-effector = fork", "{:.1%}"),
     ("event_agreement", "sample agreement fixation / not (detector vs truth)", "{:.1%}"),
 ]
+
+
+_GS_FMT = {"tool_share": "{:.1%}", "planning_glance_rate": "{:.0%}", "fixation_duration_median_s": "{:.2f} s",
+           "fixation_duration_in_range": "{:.1%}"}
 
 
 def _fmt(v, f: str) -> str:
@@ -92,7 +97,19 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
     plot_outcomes(study.table, out / "outcomes.png")
     figs.append(("outcomes.png", "Task outcome", "Success within 1 cm and π/48, completion time and mode switches per condition."))
     plot_gaze_statistics(study.table, out / "gaze_statistics.png")
-    figs.append(("gaze_statistics.png", "Gaze statistics", "Share of fixations on the end-effector or fork, and trials with a planning glance (end-effector → goal → end-effector before moving)."))
+    figs.append(("gaze_statistics.png", "Gaze statistics",
+                 "Share of fixations on the end-effector or fork, and trials with a planning glance (end-effector → goal → "
+                 "end-effector before moving). The simulated truth follows the users' configured behaviour (drawn around the "
+                 "thesis' numbers), so its closeness to the thesis line is by construction; the measured bars are what the "
+                 "detector and labeler recover from the simulated tracker."))
+    gs = gaze_statistics(study.trials, study.analyses)
+    gs_rows = "".join(
+        f"<tr><td>{html.escape(r.statistic.replace('_', ' '))}</td><td>{html.escape(r.source)}</td>"
+        f"<td>{_fmt(r.value, _GS_FMT[r.statistic])}</td>"
+        f"<td>{_fmt(r.ci_low, _GS_FMT[r.statistic])} – {_fmt(r.ci_high, _GS_FMT[r.statistic])}</td>"
+        f"<td>{r.n}</td><td>{r.n_trials}</td><td>{html.escape(r.thesis)}</td></tr>"
+        for r in gs.itertuples()
+    )
 
     conds = list(study.summary["by_condition"])
     head = "".join(f"<th>{html.escape(c)}</th>" for c in conds)
@@ -116,6 +133,11 @@ def write_report(study, out: str | Path, *, n_timelines: int = 2) -> Path:
 {notes}
 <h2>Summary</h2>
 <table><tr><th>metric</th>{head}</tr>{''.join(body)}</table>
+<h2>Gaze statistics against the thesis</h2>
+<p class="small">Measured on the generated trials (all conditions). "Simulated truth (configured)": the gaze model's own dwells,
+whose tool share and planning rate the users were configured to produce; "measured": what detection and labeling recover.
+95 % intervals: bootstrap over trials (tool share, durations), Wilson over trials (planning). n: fixations, or trials for planning.</p>
+<table><tr><th>statistic</th><th>source</th><th>value</th><th>95 % interval</th><th>n</th><th>trials</th><th>thesis</th></tr>{gs_rows}</table>
 <p class="small">Per-trial numbers: <a href="trials.csv">trials.csv</a>; all fixations with labels and truth:
 <a href="fixations.csv">fixations.csv</a>; every trial's canonical files: <code>trials/&lt;trial&gt;/</code>;
 all numbers: <a href="metrics.json">metrics.json</a>.</p>

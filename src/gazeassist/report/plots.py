@@ -236,25 +236,26 @@ def plot_outcomes(table: pd.DataFrame, path: str | Path) -> Path:
 
 
 def plot_gaze_statistics(table: pd.DataFrame, path: str | Path) -> Path:
-    """Share of fixations on the tool per trial (configured, true, detected) and planning-glance rates."""
+    """Share of fixations on the tool per trial and planning-glance rates: the simulated truth (configured by
+    the users' gaze parameters, so near the thesis by construction) beside what the pipeline measures."""
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 3.8), gridspec_kw={"width_ratios": [2.2, 1]})
     x = np.arange(len(table))
-    ax.bar(x - 0.2, table["truth_tool_share"], width=0.4, color="#55a868", label="true fixations")
+    ax.bar(x - 0.2, table["truth_tool_share"], width=0.4, color="#55a868", label="simulated truth (configured)")
     if "detected_tool_share" in table:
-        ax.bar(x + 0.2, table["detected_tool_share"], width=0.4, color="#4c72b0", label="detected + labeled")
-    ax.scatter(x, table["configured_tool_share"], marker="_", s=300, color="black", zorder=3, label="user's configured share")
-    ax.axhline(0.681, color="#c44e52", ls="--", lw=1, label="thesis 68.1 %")
+        ax.bar(x + 0.2, table["detected_tool_share"], width=0.4, color="#4c72b0", label="measured: detected + labeled")
+    ax.scatter(x, table["configured_tool_share"], marker="_", s=300, color="black", zorder=3, label="user's configured p_tool")
+    ax.axhline(0.681, color="#c44e52", ls="--", lw=1, label="thesis 68.1 % (the configuration's centre)")
     several = table["condition"].nunique() > 1
     ticks = [f"{u}\ntrial {ti}" + (f"\n{c}" if several else "")
              for u, ti, c in zip(table["user_id"], table.get("trial_index", pd.Series(range(len(table)))), table["condition"])]
     ax.set_xticks(x, ticks, fontsize=7)
     ax.set_ylim(0, 1)
     ax.set_ylabel("share of fixations on end-effector/fork")
-    ax.set_title("Fixations on the tool, per trial")
+    ax.set_title("Fixations on the tool, per trial: configured truth vs measured")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.18), ncol=4, frameon=False)
-    names, vals = ["true"], [table["truth_planning_glance"].mean()]
+    names, vals = ["simulated\n(configured)"], [table["truth_planning_glance"].mean()]
     if "detected_planning_glance" in table:
-        names.append("detected")
+        names.append("measured\n(detected)")
         vals.append(table["detected_planning_glance"].astype(float).mean())
     ax2.bar(names, vals, color=["#55a868", "#4c72b0"][: len(vals)])
     ax2.axhline(0.76, color="#c44e52", ls="--", lw=1, label="thesis 76 %")
