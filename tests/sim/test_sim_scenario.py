@@ -117,3 +117,41 @@ def test_scenario_arrays_are_read_only():
     w = EatingWorld(sc, seed=0)
     w.reset(seed=5)
     np.testing.assert_array_equal(sc.morsel_nominal_m, load_scenario().morsel_nominal_m)
+
+
+def test_tracker_knobs_one_per_error(tmp_path):
+    p = tmp_path / "tracker.toml"
+    p.write_text('[tracker]\nshift_px = 0.0\neye_offset_m = [0.0, 0.03, 0.0]\ncalibration_depth_m = 2.0\n')
+    sc = load_scenario(p)
+    assert sc.tracker.shift_px == 0.0 and sc.tracker.calibration_depth_m == 2.0
+    assert sc.tracker.parallax_baseline_m == pytest.approx(0.03)
+    assert sc.tracker.offset_deg == load_scenario().tracker.offset_deg  # the rest keeps its default
+    for text, column in (('[tracker]\nshift_px = -1.0\n', "tracker.shift_px"),
+                         ('[tracker]\ncalibration_depth_m = 0\n', "tracker.calibration_depth_m"),
+                         ('[tracker]\neye_offset_m = [0.0, 0.3, 0.0]\n', "tracker.eye_offset_m"),
+                         ('[tracker]\nparallax = 1.0\n', "tracker.parallax")):
+        p.write_text(text)
+        with pytest.raises(GazeassistError) as e:
+            load_scenario(p)
+        assert e.value.column == column and str(p) in str(e.value)
+
+
+def test_a_trial_without_a_tracker_uses_the_scenarios_and_records_each_error(tmp_path):
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.sim.user import UserParams
+
+    p = tmp_path / "parallax_only.toml"
+    p.write_text('[tracker]\nrotation_offset_deg = 0.0\nshift_px = 0.0\ndrift_deg_per_min = 0.0\nnoise_deg = 0.0\n'
+                 'eye_offset_m = [0.0, 0.025, 0.0]\ncalibration_depth_m = 2.0\n')
+    r = run_trial(TrialConfig(seed=2, scenario=p, user=UserParams(patience_s=4.0)))
+    assert r.info["tracker"]["calibration_depth_m"] == 2.0
+    gt = r.ground_truth
+    par = np.hypot(gt["parallax_az_deg"], gt["parallax_el_deg"]).to_numpy()
+    tot = np.hypot(gt["offset_az_deg"], gt["offset_el_deg"]).to_numpy()
+    np.testing.assert_allclose(tot, par, atol=1e-3)  # parallax is the only systematic error
+    d = gt["depth_m"].to_numpy()
+    # about |b_perp| (1/d - 1/d_cal): nearer points are further off
+    expected = np.degrees(0.025 * (1 / d - 1 / 2.0))
+    ok = np.isfinite(par)
+    assert np.median(np.abs(par[ok] - expected[ok]) / expected[ok]) < 0.25
+    assert np.all(gt[["shift_x_px", "shift_y_px"]].to_numpy() == 0.0)
