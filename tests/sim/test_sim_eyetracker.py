@@ -178,3 +178,15 @@ def test_population_of_sessions_is_spread_around_the_typical_tracker():
     qs = [sample_tracker(rng, off) for _ in range(20)]
     assert all(q.shift_px == 0.0 and q.parallax_baseline_m == 0.0 for q in qs)
     assert all(q.offset_deg > 0 for q in qs)
+
+
+def test_ground_truth_offset_is_the_measured_minus_true_angle_without_noise():
+    """offset_deg (all systematic parts) agrees with undistorting the measured pixel, across the image."""
+    p = replace(CLEAN, offset_deg=0.5, shift_px=40.0, eye_offset_m=(0.01, 0.025, 0.0), calibration_depth_m=0.8)
+    n = 300
+    rng = np.random.default_rng(3)
+    ang = np.column_stack([rng.uniform(-35, 35, n), rng.uniform(-20, 20, n)])
+    rays = angles_deg_to_rays(ang)
+    out = EyeTracker(CAM, p, np.random.default_rng(2)).measure(np.arange(n) / 120.0, rays, rng.uniform(0.3, 2.0, n))
+    exact = rays_to_angles_deg(CAM.pixels_to_rays(np.column_stack([out.x_px, out.y_px]))) - ang
+    np.testing.assert_allclose(out.offset_deg, exact, atol=0.01)

@@ -17,7 +17,7 @@ import numpy as np
 from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
 from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeParams
 from gazeassist.sim.scenario import load_scenario
-from gazeassist.sim.trial import TrialConfig, run_trial
+from gazeassist.sim.trial import TrialConfig, gaze_scene, run_trial
 from gazeassist.sim.user import UserParams
 from gazeassist.sim.world import EatingWorld
 
@@ -83,7 +83,7 @@ def bench_sim(*, duration_s: float = 30.0, seed: int = 0, repeats: int = 1, scen
         pts = world.keypoints_world()
         centre, R = world.head_pose(0.0)
         rng = np.random.default_rng(seed)
-        gm = GazeModel(GazeParams(), rng)
+        gm = GazeModel(GazeParams(), rng, scene=gaze_scene(world))
         et = EyeTracker(world.camera, TrackerParams(), rng)
 
         def gaze():
@@ -95,7 +95,8 @@ def bench_sim(*, duration_s: float = 30.0, seed: int = 0, repeats: int = 1, scen
                 moved["fork_tip"] = pts["fork_tip"] + np.array([0.05 * np.sin(t), 0.0, 0.0])
                 b = gm.advance(GazeContext(t, centre, moved, "moving", 0, world.morsel_names[0]))
                 rays = (b.point_m - centre) @ Rm
-                et.measure(b.timestamp_s, rays / np.linalg.norm(rays, axis=1, keepdims=True))
+                depth = np.linalg.norm(rays, axis=1)
+                et.measure(b.timestamp_s, rays / depth[:, None], depth)
 
         keep(BenchRow("gaze + eye tracker, 120 Hz", duration_s, _wall(gaze)))
         holder = {}

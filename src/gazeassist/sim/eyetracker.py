@@ -57,7 +57,6 @@ truth.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -358,16 +357,30 @@ class EyeTracker:
         # the error chain of a 2-D mapper: the eye's direction mapped at the calibration
         # depth (parallax), a residual rotation, the eye's noise, then the pixel shift
         seen = rays if depth_m is None else parallax_rays(rays, np.atleast_1d(depth_m), p.eye_offset_m, p.calibration_depth_m)
-        par_ang = rays_to_angles_deg(seen)
+        par_ang = rays_to_angles_deg(seen) if seen is not rays else true_ang
         sys_ang = par_ang + self._rotation
         meas_ang = sys_ang + noise + lid
-        # true, systematic and measured rays through the camera model in one call
-        px = self.camera.rays_to_pixels(np.concatenate([rays, angles_deg_to_rays(sys_ang), angles_deg_to_rays(meas_ang)]))
-        true_px, sys_px, meas_px = px[:n], px[n:2 * n] + shift, px[2 * n:] + shift
-        with warnings.catch_warnings():
-            # a shifted pixel past the image corner may have no ray; its error is then NaN
-            warnings.simplefilter("ignore")
-            offset = rays_to_angles_deg(self.camera.pixels_to_rays(sys_px)) - true_ang
+        # true, systematic and measured rays through the camera model in one call, with two
+        # neighbours of the systematic ray for the local pixels-per-degree (the ground truth
+        # states the shift in degrees without an undistortion per sample)
+        h = 0.01  # degrees
+        px = self.camera.rays_to_pixels(np.concatenate([
+            rays, angles_deg_to_rays(np.concatenate([sys_ang, meas_ang, sys_ang + [h, 0.0], sys_ang + [0.0, h]]))]))
+        true_px, sys_px, meas_px = px[:n], px[n:2 * n], px[2 * n:3 * n] + shift
+        ja, je = (px[3 * n:4 * n] - sys_px) / h, (px[4 * n:] - sys_px) / h  # px per degree of az, el
+        det = ja[:, 0] * je[:, 1] - je[:, 0] * ja[:, 1]
+        def solve(r: np.ndarray) -> np.ndarray:
+            """J^-1 r per sample: pixels -> degrees at the systematic point."""
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.column_stack([(je[:, 1] * r[:, 0] - je[:, 0] * r[:, 1]) / det,
+                                        (ja[:, 0] * r[:, 1] - ja[:, 1] * r[:, 0]) / det])
+
+        # the shift in degrees there: J^-1 shift, plus a Newton step for large shifts (the
+        # linear step's error grows with the square of the shift: ~0.001 deg at 10 px)
+        d = solve(shift)
+        if np.abs(shift).max() > 10.0:
+            d += solve(sys_px + shift - self.camera.rays_to_pixels(angles_deg_to_rays(sys_ang + d)))
+        offset = sys_ang - true_ang + d
         lost = blink | drop
         meas_px[lost] = np.nan
         return TrackerOutput(meas_px[:, 0], meas_px[:, 1], conf, true_px[:, 0], true_px[:, 1],
