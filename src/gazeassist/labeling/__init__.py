@@ -32,6 +32,7 @@ from gazeassist.labeling.labelers import (
     ViterbiLabeler,
 )
 from gazeassist.labeling.offset import OffsetViterbiLabeler
+from gazeassist.labeling.hmm import HMMFilter, HMMLabeler, HMMParams, fit_hmm
 from gazeassist.labeling.streaming import FixationRecord, StreamingLabeler, StreamingResult, records_from_recording
 
 #: Labelers by method name.
@@ -41,6 +42,7 @@ LABELERS: dict[str, type[ChainLabeler]] = {
     "oracle": OracleLabeler,
     "viterbi": ViterbiLabeler,
     "offset": OffsetViterbiLabeler,
+    "hmm": HMMLabeler,
 }
 
 

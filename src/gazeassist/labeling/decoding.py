@@ -8,9 +8,11 @@ with ``unary = gamma · position`` (+inf for keypoints not visible) and
 ``pairwise = (1 − gamma) · velocity``. ``link[t]`` False cuts the chain before t (first
 fixation, gaps, segment boundaries), so independent recordings can be decoded in one call.
 
-The single-step functions (:func:`viterbi_step`, :func:`forward_step` over
-:func:`transfer_matrices`) are the only place the recursions are written; the batch loops
-and the streaming labeler both call them.
+The single-step functions (:func:`viterbi_step`, :func:`log_forward_step` over
+:func:`log_transfer`) are the only place the recursions are written; the batch loops
+and the streaming labelers both call them. Sums of probabilities are taken in log space
+(log-sum-exp), so the marginals are exact however large the cost spread is against the
+temperature.
 """
 
 from __future__ import annotations
@@ -47,22 +49,13 @@ def viterbi_step(delta: np.ndarray, unary_t: np.ndarray, pairwise_t: np.ndarray)
     return s[back, np.arange(len(back))] + unary_t, back
 
 
-#: Smallest weight a possible (finite-cost) transition keeps in the exp-space recursions.
-#: Weights below it (cost ratios beyond exp(−690)) are raised to it so that a state
-#: reachable only through such a transition never leaves an all-zero distribution; the
-#: distortion is on probabilities < 1e-300.
-WEIGHT_FLOOR = 1e-300
-#: Fixations per block in :func:`transfer_matrices`.
-_BLOCK = 16384
+def log_transfer(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:
+    """Log weights log M[t, i, j] = −(link[t]·pairwise[t, i, j] + unary[t, j]) / temperature.
 
-
-def transfer_matrices(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:
-    """Scaled weights M[t, i, j] ∝ exp(−(link[t]·pairwise[t, i, j] + unary[t, j]) / temperature).
-
-    Each matrix is scaled so its largest entry is 1 (the scale cancels in normalised
-    recursions); possible transitions keep at least :data:`WEIGHT_FLOOR`; impossible ones
-    (unary +inf: keypoint not visible) are exactly 0. Unlinked rows have identical rows, so
-    the forward step restarts the chain from softmax(−unary / temperature).
+    Impossible transitions (unary +inf: keypoint not visible) are −inf. Unlinked rows have
+    identical rows, so the forward step restarts the chain from softmax(−unary / temperature).
+    Nothing is exponentiated here: the recursions stay in log space, so no ratio of costs to
+    temperature under- or overflows.
 
     Parameters
     ----------
@@ -70,50 +63,146 @@ def transfer_matrices(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray,
 
     Returns
     -------
-    (m, n, n) float.
+    (m, n, n) float, −inf where impossible.
     """
     tau = float(temperature)
     lk = np.asarray(link, dtype=np.float64)
     possible = np.isfinite(unary)
     u = np.where(possible, unary, 0.0)
-    if len(unary) <= _BLOCK:
-        return _transfer_block(pairwise, lk, u, possible, tau)
-    out = np.empty(pairwise.shape)
-    # Blocks bound the temporaries (a few (block, n, n) arrays) for long recordings.
-    for lo in range(0, len(unary), _BLOCK):
-        hi = lo + _BLOCK
-        out[lo:hi] = _transfer_block(pairwise[lo:hi], lk[lo:hi], u[lo:hi], possible[lo:hi], tau)
-    return out
-
-
-def _transfer_block(pairwise, lk, u, possible, tau):
     logw = (pairwise * lk[:, None, None] + u[:, None, :]) * (-1.0 / tau)
-    # Scale by the largest *possible* weight: an impossible column (keypoint not visible,
-    # cost 0 after masking) must not set the scale, or at a low temperature every possible
-    # weight sinks to the floor and the backward pass underflows to 0/0.
-    cols = possible[:, None, :]
-    logw = np.where(cols, logw, -np.inf)
-    top = logw.max(axis=(1, 2), keepdims=True)
-    logw -= np.where(np.isfinite(top), top, 0.0)
-    w = np.exp(logw, out=logw)
-    np.maximum(w, WEIGHT_FLOOR, out=w)
-    w *= cols
-    return w
+    return np.where(possible[:, None, :], logw, -np.inf)
 
 
-def forward_step(alpha: np.ndarray, transfer_t: np.ndarray) -> np.ndarray:
-    """One normalised forward (filtering) step: p(l_t | observations up to t).
+def _log_matvec(log_alpha: np.ndarray, log_m: np.ndarray) -> np.ndarray:
+    """log Σ_i exp(log_alpha[..., i] + log_m[..., i, j]) for rows of chains (log-sum-exp).
 
-    ``alpha`` is the (n,) filtered distribution at t−1 (uniform before a chain's first
-    fixation); ``transfer_t`` one matrix of :func:`transfer_matrices`.
+    log_alpha (k, n), log_m (k, n, n) -> (k, n); −inf where no state leads (call inside
+    ``np.errstate(divide="ignore", invalid="ignore")``).
     """
-    a = alpha @ transfer_t
-    return a / a.sum()
+    s = log_alpha[:, :, None] + log_m
+    top = s.max(axis=1)
+    top = np.where(top > -np.inf, top, 0.0)
+    return np.log(np.exp(s - top[:, None, :]).sum(axis=1)) + top
 
 
-def initial_alpha(n: int) -> np.ndarray:
-    """The distribution before the first fixation: uniform over n states."""
-    return np.full(n, 1.0 / n)
+def _log_normalise(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of log weights (k, n) -> (log distributions, log normalisers (k,)).
+
+    A row with no possible state becomes log-uniform with normaliser −inf.
+    """
+    top = a.max(axis=1)
+    ok = top > -np.inf
+    safe = np.where(ok, top, 0.0)
+    c = np.log(np.exp(a - safe[:, None]).sum(axis=1)) + safe
+    out = a - np.where(ok, c, 0.0)[:, None]
+    if not ok.all():
+        out[~ok] = -np.log(a.shape[1])
+    return out, np.where(ok, c, -np.inf)
+
+
+def log_forward_step(log_alpha: np.ndarray, log_transfer_t: np.ndarray) -> tuple[np.ndarray, float]:
+    """One normalised forward (filtering) step in log space.
+
+    Parameters
+    ----------
+    log_alpha: (n,) log filtered distribution at t−1 (log-uniform before a chain starts).
+    log_transfer_t: (n, n) log weights [from i, to j] at t (transition and emission of j).
+
+    Returns
+    -------
+    (log p(l_t | observations up to t) (n,), log normaliser c_t). The sum of the c_t over
+    a chain is its log likelihood (up to the constants left out of the weights). A row
+    with no possible state gives a log-uniform distribution and c_t = −inf. The batch
+    recursion (:func:`forward_backward_log`) runs the same two functions on many chains
+    at once.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, c = _log_normalise(_log_matvec(log_alpha[None, :], log_transfer_t[None]))
+    return a[0], float(c[0])
+
+
+def initial_log_alpha(n: int) -> np.ndarray:
+    """The log distribution before the first fixation: uniform over n states."""
+    return np.full(n, -np.log(n))
+
+
+def _chains(link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(start index, length) of each chain (a chain starts where link is False, and at 0)."""
+    m = len(link)
+    starts = np.flatnonzero(~np.asarray(link, dtype=bool))
+    if m and (len(starts) == 0 or starts[0] != 0):
+        starts = np.r_[0, starts]
+    lengths = np.diff(np.r_[starts, m])
+    return starts, lengths
+
+
+def forward_backward_log(log_transfer_all: np.ndarray, link: np.ndarray, *, pairwise: bool = False):
+    """Forward-backward on log weights, entirely in log space.
+
+    Independent chains are run side by side (one recursion step advances every chain),
+    which is what makes many short recordings (the random-walk benchmark) fast.
+
+    Parameters
+    ----------
+    log_transfer_all: (m, n, n) log weights [t, from i, to j]. At a chain start (link
+        False, and t = 0) only row 0 is read, as the log initial weight of each state
+        (prior plus emission).
+    link: (m,) bool; False starts a new, independent chain.
+    pairwise: also return the pairwise posteriors ξ[t, i, j] = p(l_{t−1} = i, l_t = j)
+        at linked rows (zeros at chain starts), as EM needs.
+
+    Returns
+    -------
+    (marginals (m, n), log likelihood (float)[, ξ (m, n, n)]). The log likelihood is the
+    sum over chains of log Σ_paths Π weights; impossible states get probability exactly 0.
+    """
+    L = np.asarray(log_transfer_all, dtype=np.float64)
+    m, n = L.shape[0], L.shape[-1]
+    if m == 0:
+        out = (np.zeros((0, n)), 0.0)
+        return out + (np.zeros((0, n, n)),) if pairwise else out
+    starts, lengths = _chains(link)
+    k, T = len(starts), int(lengths.max())
+    la = np.empty((m, n))
+    lb = np.zeros((m, n))
+    loglik = 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, c = _log_normalise(L[starts, 0, :])
+        la[starts] = a
+        loglik += float(c.sum())
+        for tau in range(1, T):
+            act = np.flatnonzero(lengths > tau)
+            rows = starts[act] + tau
+            a_new, c = _log_normalise(_log_matvec(a[act], L[rows]))
+            a = a.copy()
+            a[act] = a_new
+            la[rows] = a_new
+            loglik += float(c.sum())
+        b = np.zeros((k, n))
+        for tau in range(T - 1, 0, -1):
+            act = np.flatnonzero(lengths > tau)
+            rows = starts[act] + tau
+            # beta_{t-1}(i) = log Σ_j M_t[i, j] beta_t(j): the forward product on M transposed.
+            bb = _log_matvec(b[act], np.swapaxes(L[rows], 1, 2))
+            top = bb.max(axis=1, keepdims=True)
+            bb = bb - np.where(top > -np.inf, top, 0.0)
+            b = b.copy()
+            b[act] = bb
+            lb[rows - 1] = bb
+            # a chain's last fixation keeps beta = 0 (set by np.zeros above)
+        post = _rows_softmax(la + lb)
+        if not pairwise:
+            return post, float(loglik)
+        xi = np.zeros((m, n, n))
+        t = np.flatnonzero(np.asarray(link, dtype=bool))
+        t = t[t > 0]
+        if t.size:
+            s = la[t - 1][:, :, None] + L[t] + lb[t][:, None, :]
+            top = s.max(axis=(1, 2), keepdims=True)
+            e = np.exp(s - np.where(top > -np.inf, top, 0.0))
+            tot = e.sum(axis=(1, 2), keepdims=True)
+            xi[t] = np.where(tot > 0, e / np.where(tot > 0, tot, 1.0), 0.0)
+    return post, float(loglik), xi
 
 
 # ---------------------------------------------------------------------------- chains
@@ -153,38 +242,18 @@ def viterbi(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray) -> np.nda
 def forward_backward(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:
     """Per-fixation marginals of p(l) ∝ exp(−C(l) / temperature).
 
-    Scaled exp-space recursions over :func:`transfer_matrices` (each step renormalised,
-    so nothing under- or overflows), O(m n²).
+    The recursions run in log space (:func:`forward_backward_log` over
+    :func:`log_transfer`), so the marginals are exact for any ratio of cost spread to
+    temperature (tested against brute force up to 10⁵), O(m n²).
 
     Returns
     -------
-    (m, n) probabilities, rows summing to 1.
+    (m, n) probabilities, rows summing to 1; impossible states exactly 0.
     """
     m, n = unary.shape
     if m == 0:
         return np.zeros((0, n))
-    M = transfer_matrices(unary, pairwise, link, temperature)
-    alpha = np.empty((m, n))
-    beta = np.empty((m, n))
-    a = initial_alpha(n)
-    for t in range(m):
-        a = forward_step(a, M[t])
-        alpha[t] = a
-    possible = np.isfinite(unary)
-    b = np.ones(n)
-    beta[m - 1] = b
-    for t in range(m - 1, 0, -1):
-        # States not visible at t-1 carry no mass there; leaving them in would let them set
-        # the scale and push the visible ones below the float range (0/0 at low temperature).
-        b = (M[t] @ b) * possible[t - 1]
-        top = b.max()
-        b = b / top if top > 0 else possible[t - 1].astype(np.float64)
-        beta[t - 1] = b
-    # alpha and beta are each >= ~1e-300 on possible states, but their product can still
-    # underflow to an all-zero row when their modes disagree at a low temperature:
-    # normalise in log space (impossible states stay exactly 0).
-    with np.errstate(divide="ignore"):
-        return _rows_softmax(np.log(alpha) + np.log(beta))
+    return forward_backward_log(log_transfer(unary, pairwise, link, temperature), link)[0]
 
 
 def _rows_softmax(logp: np.ndarray) -> np.ndarray:

@@ -42,7 +42,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
-from gazeassist.labeling.decoding import WEIGHT_FLOOR, forward_step, initial_alpha, viterbi_step
+from gazeassist.labeling.decoding import initial_log_alpha, log_forward_step, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
@@ -138,7 +138,7 @@ class StreamingLabeler:
         # call overhead and allocation, not arithmetic (issue 3's latency target).
         self._neg_inv_tau = -1.0 / float(self.temperature)
         self._one_minus_gamma = 1.0 - self.gamma
-        self._uniform = initial_alpha(n)
+        self._uniform = initial_log_alpha(n)
         self._logw = np.empty((n, n))
         self.reset()
 
@@ -269,37 +269,28 @@ class StreamingLabeler:
             pairwise *= self._one_minus_gamma
         else:
             pairwise = self._zero
-        # transfer_matrices() for one matrix: exp(−(pairwise + unary_j) / tau), scaled so
-        # the largest possible entry is 1, possible transitions floored, impossible ones 0.
+        # log_transfer() for one matrix: −(pairwise + unary_j) / tau, −inf where impossible;
+        # the forward step sums in log space (log-sum-exp), so nothing under- or overflows.
         logw = self._logw
         u = unary if possible is None else np.where(possible, unary, 0.0)
         np.add(pairwise, u, out=logw)
         logw *= self._neg_inv_tau
-        if possible is None:
-            logw -= logw.max()
-        else:
-            # Invisible columns must neither set the scale nor overflow in exp().
-            logw[:, ~possible] = -np.inf
-            if possible.any():
-                logw -= logw[:, possible].max()
-        np.exp(logw, out=logw)
-        np.maximum(logw, WEIGHT_FLOOR, out=logw)
         if possible is not None:
-            logw *= possible
+            logw[:, ~possible] = -np.inf
         # The recursions themselves are the shared single-step functions.
         if self._delta is None:
             self._delta = unary.copy()
-            alpha = forward_step(self._uniform, logw)
+            alpha, _ = log_forward_step(self._uniform, logw)
             back = np.zeros(len(unary), dtype=np.int64)
         elif linked:
             self._delta, back = viterbi_step(self._delta, unary, pairwise)
-            alpha = forward_step(self._alpha, logw)
+            alpha, _ = log_forward_step(self._alpha, logw)
         else:
             # A new chain: the best previous end state is free to be anything (as batch).
             best = int(self._delta.argmin())
             self._delta, _ = viterbi_step(self._delta, unary, self._zero)
             back = np.full(len(unary), best, dtype=np.int64)
-            alpha = forward_step(self._alpha, logw)
+            alpha, _ = log_forward_step(self._alpha, logw)
         self._alpha = alpha
         self._back.append(back)
         self._none.append(none)
@@ -310,7 +301,7 @@ class StreamingLabeler:
             label, proba = NONE_LABEL, np.zeros(len(unary))
         else:
             label = self.keypoint_names[end]
-            proba = alpha.copy()
+            proba = np.exp(alpha)
         settled_index = settled_label = None
         if self.lag > 0 and t >= self.lag:
             s = end
