@@ -105,3 +105,56 @@ def test_marginals_stay_finite_at_low_temperature_with_invisible_keypoints():
     assert np.all(np.isfinite(post))
     np.testing.assert_allclose(post.sum(axis=1), 1.0)
     assert np.all(post[~np.isfinite(unary)] == 0.0)
+
+
+def _brute_log_marginals(unary, pairwise, link, tau):
+    """Exact marginals by enumerating every label sequence, summed in log space."""
+    from scipy.special import logsumexp
+
+    m, n = unary.shape
+    paths = list(itertools.product(range(n), repeat=m))
+    logw = np.array([-chain_cost(p, unary, pairwise, link) / tau for p in paths])
+    marg = np.zeros((m, n))
+    for t in range(m):
+        for s in range(n):
+            sel = [k for k, p in enumerate(paths) if p[t] == s]
+            marg[t, s] = np.exp(logsumexp(logw[sel]) - logsumexp(logw)) if np.isfinite(logw[sel]).any() else 0.0
+    return marg
+
+
+@pytest.mark.parametrize("ratio", [1e3, 1e4, 1e5])
+@pytest.mark.parametrize("seed", range(4))
+def test_forward_backward_equals_brute_force_at_extreme_spread_over_temperature(seed, ratio):
+    # Costs spread over [0, 1] at temperature 1 / ratio: the old exp-space recursion with a
+    # 1e-300 floor was off by up to 1.0 beyond a ratio of ~600.
+    unary, pairwise, link = random_case(100 + seed, m=5, n=3)
+    # Near-ties keep some marginals away from 0 and 1, where errors would show.
+    unary[2] = np.where(np.isfinite(unary[2]), 0.5 + np.array([0.0, 2.0 / ratio, 5.0 / ratio]), np.inf)
+    expected = _brute_log_marginals(unary, pairwise, link, 1.0 / ratio)
+    got = forward_backward(unary, pairwise, link, 1.0 / ratio)
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+def test_forward_backward_log_pairwise_posteriors_and_likelihood_equal_brute_force():
+    from scipy.special import logsumexp
+
+    from gazeassist.labeling.decoding import forward_backward_log, log_transfer
+
+    unary, pairwise, link = random_case(7, m=4, n=3)
+    tau = 0.2
+    L = log_transfer(unary, pairwise, link, tau)
+    post, loglik, xi = forward_backward_log(L, link, pairwise=True)
+    paths = list(itertools.product(range(3), repeat=4))
+    logw = np.array([-chain_cost(p, unary, pairwise, link) / tau for p in paths])
+    # The log likelihood is log Σ_paths Π weights.
+    assert loglik == pytest.approx(logsumexp(logw), abs=1e-9)
+    p = np.exp(logw - logsumexp(logw))
+    for t in range(1, 4):
+        exp_xi = np.zeros((3, 3))
+        for w, path in zip(p, paths):
+            exp_xi[path[t - 1], path[t]] += w
+        if link[t]:
+            np.testing.assert_allclose(xi[t], exp_xi, atol=1e-10)
+        else:
+            assert not xi[t].any()
+    np.testing.assert_allclose(post, _brute_log_marginals(unary, pairwise, link, tau), atol=1e-10)

@@ -78,8 +78,8 @@ def test_oracle_needs_the_truth(synth_clean):
 
 
 def test_make_labeler_rejects_unknown_method_and_params():
-    with pytest.raises(GazeassistError, match="unknown labeling method 'hmm'"):
-        make_labeler("hmm")
+    with pytest.raises(GazeassistError, match="unknown labeling method 'crf'"):
+        make_labeler("crf")
     with pytest.raises(GazeassistError, match="bandwidth_s"):
         make_labeler("viterbi", bandwidth_s=3.0)
     with pytest.raises(GazeassistError, match="gamma must be in"):
@@ -244,3 +244,28 @@ def test_streaming_labeler_parameters_are_validated():
         StreamingLabeler(cam, ["a"], lag=-1)
     with pytest.raises(GazeassistError, match="max_gap_s"):
         StreamingLabeler(cam, ["a"], max_gap_s=-1.0)
+
+
+def test_fit_scores_the_choice_on_held_out_folds(synth_offset):
+    d = synth_offset
+    lab = make_labeler("viterbi", max_gap_s=GAP_S / 2, gamma_grid=(0.02, 0.3, 1.0), temperature_grid=(2e-5,), n_folds=4)
+    lab.fit(d.fixations, d.gaze, d.keypoints, d.camera, d.fixations.extra["label"])
+    assert len(lab.cv_folds_) == 4
+    for fold in lab.cv_folds_:
+        assert fold["gamma"] in (0.02, 0.3, 1.0) and fold["n_heldout"] > 0
+        assert 0.0 <= fold["heldout_accuracy"] <= 1.0
+    # Under a 20° offset the small gamma wins on the training folds and holds out.
+    assert all(f["gamma"] == 0.02 for f in lab.cv_folds_)
+    assert lab.cv_heldout_accuracy_ > 0.9
+    assert lab.cv_heldout_accuracy_ == pytest.approx(np.mean([f["heldout_accuracy"] for f in lab.cv_folds_]))
+
+
+def test_offset_fit_tunes_the_weight_of_its_final_pass(synth_offset):
+    d = synth_offset
+    lab = make_labeler("offset", max_gap_s=GAP_S / 2, gamma_grid=(0.0, 1.0), temperature_grid=(2e-5,), n_folds=3)
+    lab.fit(d.fixations, d.gaze, d.keypoints, d.camera, d.fixations.extra["label"])
+    assert lab.cv_folds_[0].keys() >= {"gamma_corrected", "heldout_accuracy"}
+    assert lab.gamma_ == lab.gamma  # the first pass keeps its configured weight
+    assert lab.gamma_corrected_ in (0.0, 1.0)
+    again = type(lab).from_dict(json.loads(json.dumps(lab.to_dict())))
+    assert again.gamma_corrected_ == lab.gamma_corrected_

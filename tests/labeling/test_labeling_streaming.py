@@ -107,7 +107,7 @@ def test_streaming_equals_batch_filtering_at_gamma_edges(small, gamma, none_thre
     # The streaming step writes costs/transfer/Viterbi out on its own buffers; check it
     # against the batch decoders at the gamma edges (gamma = 0: invisible keypoints must
     # stay impossible; gamma = 1: no velocity term) and with none fixations.
-    from gazeassist.labeling.decoding import forward_step, initial_alpha, transfer_matrices, viterbi
+    from gazeassist.labeling.decoding import initial_log_alpha, log_forward_step, log_transfer, viterbi
 
     import warnings
 
@@ -129,16 +129,16 @@ def test_streaming_equals_batch_filtering_at_gamma_edges(small, gamma, none_thre
     labels = np.where(none, "none", np.asarray(feats.names)[viterbi(u, p, lk)])
     if none_threshold is not None:
         assert none.any() and not none.all()
-    M = transfer_matrices(u, p, lk, tau)
+    M = log_transfer(u, p, lk, tau)
     stream = StreamingLabeler(d.camera, d.names, gamma=gamma, temperature=tau, max_gap_s=gap, none_threshold=none_threshold)
-    a = initial_alpha(len(d.names))
+    a = initial_log_alpha(len(d.names))
     for t, r in enumerate(records_from_recording(d.fixations, d.gaze, holed, frame_tolerance_s=0.0)):
         res = stream.push_fixation(r)
-        a = forward_step(a, M[t])
+        a, _ = log_forward_step(a, M[t])
         if none[t]:
             assert res.label == "none" and not res.probabilities.any()
         else:
-            np.testing.assert_allclose(res.probabilities, a, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(res.probabilities, np.exp(a), rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(stream.best_path(), labels)
 
 

@@ -1,10 +1,13 @@
 """The labelers: one scikit-learn style interface over the decoders.
 
-Each labeler is configured in ``__init__``, learns in ``fit`` (gamma by cross-validation
-on labelled fixations, then the marginal temperature by log-loss) and answers in
+Each labeler is configured in ``__init__``, learns in ``fit`` (its weight chosen on
+training folds and scored on held-out folds of labelled fixations, then the marginal
+temperature by log-loss) and answers in
 ``predict`` (labels: keypoint names or ``"none"``) and ``predict_proba`` ((m, n)
-marginals over ``classes_``). Unfitted, they use the defaults chosen on the synthetic
-benchmark (``gazeassist bench labeling``), so no labelled data is needed.
+marginals over ``classes_``). Unfitted, they use fixed defaults chosen on the synthetic
+benchmark (``gazeassist bench labeling``); those do not transfer to other settings
+(DESIGN.md pitfall 6), which is why the default labeler is the self-fitting HMM
+(:mod:`gazeassist.labeling.hmm`, method ``hmm``).
 
 Methods (``LABELERS``):
 
@@ -260,12 +263,19 @@ class ChainLabeler:
 
     # ------------------------------------------------------------------ estimator API
     def fit(self, fixations: Fixations, gaze: GazeSamples, keypoints: KeypointTracks, camera: CameraModel, labels) -> "ChainLabeler":
-        """Choose gamma by cross-validation and the temperature by log-loss on labelled fixations.
+        """Choose the tuned weight (gamma; ``gamma_corrected`` for ``offset``) on labelled
+        fixations by cross-validation, then the temperature by log-loss.
 
-        Gamma: the fixations are cut into ``n_folds`` contiguous blocks, each decoded as an
-        independent chain for every gamma in ``gamma_grid``; the gamma with the best mean
-        held-out-block accuracy wins (ties: the smaller gamma). Temperature: the value in
-        ``temperature_grid`` with the lowest mean negative log-likelihood of the true labels.
+        The fixations are cut into ``n_folds`` contiguous blocks, each decoded as an
+        independent chain for every candidate in ``gamma_grid``. Cross-validation: for
+        each fold, the candidate with the best accuracy on the *other* folds is chosen and
+        scored on the held-out fold; ``cv_folds_`` lists (chosen, training accuracy,
+        held-out accuracy) per fold and ``cv_heldout_accuracy_`` / ``cv_train_accuracy_``
+        their means (the held-out one estimates how well this selection generalises).
+        The value finally used is then chosen the same way on all blocks
+        (``cv_results_``: mean accuracy per candidate over all blocks; ties: the smaller).
+        Temperature: the value in ``temperature_grid`` with the lowest mean negative
+        log-likelihood of the true labels (in-sample).
         """
         labels = np.asarray(labels).astype(str)
         if len(labels) != len(fixations):
@@ -275,6 +285,15 @@ class ChainLabeler:
         truth = self._label_index(labels, features.names)
         self.fit_features(features, truth)
         return self
+
+    #: Name of the weight ``fit`` tunes (what produces the final labels).
+    _tuned_param = "gamma"
+
+    def _set_tuned(self, value: float) -> None:
+        self._gamma_fit = value
+
+    def _decode_tuned(self, features: FixationFeatures, value: float, true_labels):
+        return self.decode_features(features, gamma=value, true_labels=true_labels)
 
     def fit_features(self, features: FixationFeatures, truth: np.ndarray) -> "ChainLabeler":
         """:meth:`fit` on precomputed features and true state indices (−1 = none)."""
@@ -287,24 +306,45 @@ class ChainLabeler:
         edges = np.linspace(0, m, k + 1).astype(int)
         blocks = [slice(edges[i], edges[i + 1]) for i in range(k) if edges[i + 1] > edges[i]]
         grid = self.gamma_grid if self._tunes_gamma else (1.0,)
-        results = {}
-        for g in grid:
-            accs = []
-            for b in blocks:
-                sub = subset_features(features, b)
-                lab, _ = self.decode_features(sub, gamma=g, true_labels=self._names_of(truth[b]) if self._needs_truth else None)
-                t = truth[b]
-                ok = t >= 0
-                if ok.any():
-                    accs.append(np.mean(lab[ok] == np.asarray(self.classes_)[t[ok]]))
-            results[g] = float(np.mean(accs)) if accs else 0.0
-        best = max(results.values())
-        self._gamma_fit = min(g for g, a in results.items() if a >= best - 1e-12)
-        self.cv_results_ = results
+        # correct[g, b], n_scored[b]: accuracy counts of every candidate on every block
+        correct = np.zeros((len(grid), len(blocks)))
+        n_scored = np.zeros(len(blocks))
+        classes = np.asarray(self.classes_)
+        for bi, b in enumerate(blocks):
+            sub = subset_features(features, b)
+            t = truth[b]
+            ok = t >= 0
+            n_scored[bi] = ok.sum()
+            for gi, g in enumerate(grid):
+                lab, _ = self._decode_tuned(sub, g, self._names_of(t) if self._needs_truth else None)
+                correct[gi, bi] = np.sum(lab[ok] == classes[t[ok]])
+
+        def choose(cols) -> int:
+            acc = correct[:, cols].sum(axis=1) / max(n_scored[cols].sum(), 1)
+            best = acc.max()
+            # ties: the smaller candidate
+            return int(min((i for i in range(len(grid)) if acc[i] >= best - 1e-12), key=lambda i: grid[i])), acc
+
+        folds = []
+        for f in range(len(blocks)):
+            train = [i for i in range(len(blocks)) if i != f]
+            if not train or n_scored[f] == 0:
+                continue
+            gi, acc = choose(train)
+            folds.append({self._tuned_param: float(grid[gi]), "train_accuracy": float(acc[gi]),
+                          "heldout_accuracy": float(correct[gi, f] / n_scored[f]), "n_heldout": int(n_scored[f])})
+        self.cv_folds_ = folds
+        self.cv_train_accuracy_ = float(np.mean([r["train_accuracy"] for r in folds])) if folds else float("nan")
+        self.cv_heldout_accuracy_ = float(np.mean([r["heldout_accuracy"] for r in folds])) if folds else float("nan")
+        gi, acc = choose(list(range(len(blocks))))
+        self.cv_results_ = {float(g): float(a) for g, a in zip(grid, acc)}
+        self._set_tuned(float(grid[gi]))
+        if not hasattr(self, "_gamma_fit"):
+            self._gamma_fit = self.gamma
         true_names = self._names_of(truth) if self._needs_truth else None
         nll = {}
         for tau in self.temperature_grid:
-            _, proba = self.decode_features(features, gamma=self._gamma_fit, temperature=tau, true_labels=true_names)
+            _, proba = self.decode_features(features, temperature=tau, true_labels=true_names)
             p = proba[np.flatnonzero(scored), truth[scored]]
             nll[tau] = float(-np.mean(np.log(np.clip(p, 1e-300, None))))
         self._temperature_fit = min(nll, key=nll.get)

@@ -115,6 +115,51 @@ class OffsetViterbiLabeler(ViterbiLabeler):
         self.n_iter = int(n_iter)
         self.gamma_corrected = _check_gamma(gamma_corrected)
 
+    @property
+    def _tuned_param(self) -> str:
+        # with no correction round the first pass produces the labels: tune its gamma
+        return "gamma_corrected" if self.n_iter > 0 else "gamma"
+
+    @property
+    def gamma_corrected_(self) -> float:
+        """The position weight of the final (corrected) pass: fitted if ``fit`` ran."""
+        return getattr(self, "_gamma_corrected_fit", self.gamma_corrected)
+
+    def _set_tuned(self, value: float) -> None:
+        if self.n_iter == 0:
+            return super()._set_tuned(value)
+        # ``fit`` tunes the weight of the pass that produces the final labels; the first,
+        # uncorrected pass keeps its configured gamma.
+        self._gamma_corrected_fit = value
+        self._gamma_fit = self.gamma
+
+    def _decode_tuned(self, features, value, true_labels):
+        if self.n_iter == 0:
+            return super()._decode_tuned(features, value, true_labels)
+        saved = getattr(self, "_gamma_corrected_fit", None)
+        self._gamma_corrected_fit = value
+        try:
+            return self.decode_features(features, true_labels=true_labels)
+        finally:
+            if saved is None:
+                del self._gamma_corrected_fit
+            else:
+                self._gamma_corrected_fit = saved
+
+    def to_dict(self):
+        d = super().to_dict()
+        if self.is_fitted:
+            d["fitted"]["gamma_corrected_"] = self.gamma_corrected_
+        return d
+
+    @classmethod
+    def from_dict(cls, data):
+        obj = super().from_dict(data)
+        fitted = data.get("fitted") or {}
+        if "gamma_corrected_" in fitted:
+            obj._gamma_corrected_fit = float(fitted["gamma_corrected_"])
+        return obj
+
     def get_params(self):
         params = super().get_params()
         params.update(bandwidth_s=self.bandwidth_s, n_iter=self.n_iter, gamma_corrected=self.gamma_corrected)
@@ -157,7 +202,7 @@ class OffsetViterbiLabeler(ViterbiLabeler):
         index = viterbi(u, p, lk)
         for _ in range(self.n_iter):
             offset = self.estimate_offset(features, index, none)
-            u, p, lk, _ = chain_inputs(self.corrected(features, offset), self.gamma_corrected, None)
+            u, p, lk, _ = chain_inputs(self.corrected(features, offset), self.gamma_corrected_, None)
             u[none] = 0.0
             lk &= link
             index = viterbi(u, p, lk)
