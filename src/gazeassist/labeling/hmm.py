@@ -453,8 +453,11 @@ class HMMFilter:
         nxt = 2 * self._next_refit
         self._next_refit = nxt if nxt <= self.window else count + self.refit_every
 
-    def push(self, start_s: float, end_s: float, gaze_ray: np.ndarray, keypoint_rays: np.ndarray):
+    def push(self, start_s: float, end_s: float, gaze_ray: np.ndarray, keypoint_rays: np.ndarray, *, linked: bool | None = None):
         """Add one fixation's raw mean gaze ray (3,) and keypoint rays (n, 3) (NaN: none).
+
+        ``linked`` (optional) overrides the gap rule: whether this fixation continues the
+        chain of the previous one (batch callers pass their rays' ``link``).
 
         Returns
         -------
@@ -462,9 +465,11 @@ class HMMFilter:
         """
         n = len(self.names)
         prev = self._prev
-        linked = prev is not None
-        if linked and self.max_gap_s is not None:
-            linked = (start_s - prev[0]) <= self.max_gap_s
+        if linked is None:
+            linked = prev is not None
+            if linked and self.max_gap_s is not None:
+                linked = (start_s - prev[0]) <= self.max_gap_s
+        linked = bool(linked) and prev is not None
         self._mid.append(0.5 * (start_s + end_s))
         self._gaze.append(np.asarray(gaze_ray, dtype=np.float64))
         self._kp.append(np.asarray(keypoint_rays, dtype=np.float64))
@@ -616,9 +621,8 @@ class HMMLabeler(ChainLabeler):
         rays = features.rays
         labels, proba = [], []
         for t in range(len(rays)):
-            # the chain link of the batch rays decides (gap rule applied when they were built)
-            f.max_gap_s = None if rays.link[t] or t == 0 else -1.0
-            _, lab, p, _, _ = f.push(rays.mid_s[t], rays.mid_s[t], rays.gaze_ray[t], rays.keypoint_ray[t])
+            # the chain link of the batch rays decides (the gap rule was applied when they were built)
+            _, lab, p, _, _ = f.push(rays.mid_s[t], rays.mid_s[t], rays.gaze_ray[t], rays.keypoint_ray[t], linked=bool(rays.link[t]))
             labels.append(lab)
             proba.append(p)
         return np.asarray(labels, dtype=str), np.asarray(proba).reshape(len(rays), len(features.names)), f.best_path()

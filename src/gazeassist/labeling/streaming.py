@@ -1,6 +1,15 @@
-"""Streaming Viterbi: label each fixation as it closes.
+"""Streaming labeling: label each fixation as it closes.
 
-:class:`StreamingLabeler` keeps the Viterbi min-sum state and the log forward (filtering)
+By default (``method="hmm"``) :class:`StreamingLabeler` runs the self-fitting HMM of
+:mod:`gazeassist.labeling.hmm` through :class:`~gazeassist.labeling.hmm.HMMFilter`:
+generic parameters for the first ``calibration_fixations`` fixations, then the EM fit on
+the fixations seen so far, refitted on a doubling schedule and then every
+``refit_every`` fixations on the last ``window`` (documented there; equal, fixation by
+fixation, to :meth:`~gazeassist.labeling.hmm.HMMLabeler.decode_causal` on the batch
+features, tested). The rest of this docstring describes the fixed-weight chain
+(``method="viterbi"``, chosen when ``gamma`` or ``temperature`` is given).
+
+The fixed-weight :class:`StreamingLabeler` keeps the Viterbi min-sum state and the log forward (filtering)
 distribution and advances both by one fixation per :meth:`StreamingLabeler.push_fixation`,
 with the same step functions (``viterbi_step``, ``forward_step``) and feature formulas as
 the batch labelers. At ~10 keypoints numpy call overhead, not arithmetic, is the cost of
@@ -45,6 +54,7 @@ from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTr
 from gazeassist.labeling.decoding import initial_log_alpha, log_forward_step, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
+from gazeassist.labeling.hmm import HMMFilter, camera_field_sr
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
 
 
@@ -92,14 +102,19 @@ class StreamingResult:
 
 
 class StreamingLabeler:
-    """Fixation-by-fixation Viterbi labeler (filtering + optional fixed lag).
+    """Fixation-by-fixation labeler (filtering + optional fixed lag).
 
     Parameters
     ----------
     camera: the world camera.
     keypoint_names: the candidate keypoints, in probability column order.
-    gamma: position weight in [0, 1]; default as the batch labelers.
-    temperature: softmax temperature, cost units.
+    method: ``"hmm"`` (the default labeler: weights fitted from the recording, see
+        :mod:`gazeassist.labeling.hmm`) or ``"viterbi"`` (fixed gamma/temperature). Default:
+        ``"viterbi"`` if ``gamma`` or ``temperature`` is given, else ``"hmm"``.
+    calibration_fixations, refit_every, window: the HMM's fitting schedule
+        (:class:`~gazeassist.labeling.hmm.HMMFilter`); ``"hmm"`` only.
+    gamma: position weight in [0, 1]; ``"viterbi"`` only.
+    temperature: softmax temperature, cost units; ``"viterbi"`` only.
     none_threshold: angle in degrees beyond which a fixation far from every keypoint is
         ``none``; default off.
     max_gap_s: a gap longer than this between fixations restarts the chain; default never.
@@ -116,7 +131,18 @@ class StreamingLabeler:
         none_threshold: float | None = None,
         max_gap_s: float | None = None,
         lag: int = 0,
+        method: str | None = None,
+        calibration_fixations: int = 20,
+        refit_every: int = 100,
+        window: int = 400,
     ) -> None:
+        if method is None:
+            method = "viterbi" if (gamma is not None or temperature is not None) else "hmm"
+        if method not in ("hmm", "viterbi"):
+            raise GazeassistError(f"StreamingLabeler method must be 'hmm' or 'viterbi', got {method!r}", column="method")
+        if method == "hmm" and (gamma is not None or temperature is not None):
+            raise GazeassistError("the 'hmm' streaming labeler sets its own weights; gamma and temperature are for method='viterbi'", column="gamma")
+        self.method = method
         self.camera = camera
         self.keypoint_names = tuple(str(n) for n in keypoint_names)
         if not self.keypoint_names:
@@ -140,10 +166,22 @@ class StreamingLabeler:
         self._one_minus_gamma = 1.0 - self.gamma
         self._uniform = initial_log_alpha(n)
         self._logw = np.empty((n, n))
+        self._hmm = None
+        if method == "hmm":
+            self._hmm = HMMFilter(self.keypoint_names, field_sr=camera_field_sr(camera), calibration_fixations=calibration_fixations,
+                                  refit_every=refit_every, window=window, max_gap_s=self.max_gap_s,
+                                  none_threshold_deg=self.none_threshold, lag=self.lag)
         self.reset()
+
+    @property
+    def params(self):
+        """The HMM parameters in force (``"hmm"`` only; None for ``"viterbi"``)."""
+        return None if self._hmm is None else self._hmm.params
 
     def reset(self) -> None:
         """Forget all fixations (a new recording)."""
+        if self._hmm is not None:
+            self._hmm.reset()
         self._delta = None
         self._alpha = None
         self._prev = None  # (end_s, gaze_ray, keypoint_rays, none)
@@ -235,6 +273,9 @@ class StreamingLabeler:
         fixation at n ~ 10), so the results equal the batch decoders' (tested).
         """
         g, kp = self._rays(record)
+        if self._hmm is not None:
+            t, label, proba, settled_index, settled_label = self._hmm.push(record.start_s, record.end_s, g, kp)
+            return StreamingResult(t, label, proba, settled_index, settled_label)
         # Position feature (features.position_distance on one gaze ray), +inf where not visible.
         d = kp - g
         position = np.einsum("ij,ij->i", d, d)
@@ -313,6 +354,8 @@ class StreamingLabeler:
 
     def best_path(self) -> np.ndarray:
         """(t,) str: the Viterbi labels of every fixation pushed so far (equals batch)."""
+        if self._hmm is not None:
+            return self._hmm.best_path()
         m = len(self._back)
         if m == 0:
             return np.zeros(0, dtype=str)
