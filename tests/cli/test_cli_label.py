@@ -48,7 +48,9 @@ def test_label_with_given_fixations_writes_canonical_labeled_file(files, capsys)
     assert {"label", "fixation_id", *[f"p_{n}" for n in names]} <= set(df.columns)
     assert np.all(np.diff(df["start_s"]) > 0)
     assert np.mean(df["label"].to_numpy() == truth) > 0.97
-    np.testing.assert_allclose(df[[f"p_{n}" for n in names]].sum(axis=1), 1.0, atol=1e-9)
+    # The default (hmm) has a 'none' state: the keypoint columns sum to 1 − p(none).
+    p = df[[f"p_{n}" for n in names]].sum(axis=1)
+    assert np.all(p <= 1 + 1e-9) and np.median(p) > 0.99
     assert "labeled" in capsys.readouterr().out
     # The output is itself a readable canonical fixations file.
     assert len(read_fixations(out)) == len(truth)
@@ -79,9 +81,11 @@ def test_label_without_fixations_runs_the_detector(files):
 def test_label_user_errors_exit_2(files, tmp_path, capsys):
     root, _, _ = files
     base = ["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "--fixations", str(root / "fixations.csv"), "-o", str(tmp_path / "x.csv")]
-    assert run(base + ["--method", "hmm"]) == 2
-    assert "unknown --method 'hmm'" in err(capsys)
-    assert run(base + ["--gamma", "2"]) == 2
+    assert run(base + ["--method", "crf"]) == 2
+    assert "unknown --method 'crf'" in err(capsys)
+    assert run(base + ["--gamma", "0.3"]) == 2  # the default fits its own weights
+    assert "fits its own" in err(capsys)
+    assert run(base + ["--method", "viterbi", "--gamma", "2"]) == 2
     assert "gamma must be in [0, 1]" in err(capsys)
     # Keypoints on another clock: a clear error, not silent labels.
     kp = pd.read_parquet(root / "keypoints.parquet")
@@ -112,3 +116,37 @@ def test_label_rejects_a_camera_that_does_not_fit_the_gaze(files, tmp_path, caps
     assert "does not match the gaze" in err(capsys)
     assert run(args) == 2  # also when the detector runs first
     assert "does not match the gaze" in err(capsys)
+
+
+def test_label_on_a_trial_folder_with_no_options_reproduces_the_demo(tmp_path):
+    # `gazeassist label TRIAL_DIR` must give the labels the demo's analysis gives (the
+    # demo's labeling figure is drawn from those), with no option at all.
+    import warnings
+
+    from gazeassist.base import DataWarning
+    from gazeassist.sim.eyetracker import sample_tracker
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.sim.user import sample_user
+    from gazeassist.study.pipeline import analyse_trial
+    from gazeassist.study.runner import StudyConfig
+
+    rng = np.random.default_rng(4)
+    result = run_trial(TrialConfig(user=sample_user(rng, "u"), tracker=sample_tracker(rng), seed=4, scenario="default", trial_id="t"))
+    folder = result.save(tmp_path / "trial")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        demo = analyse_trial(result, detector=StudyConfig().detector)  # the study's defaults
+        assert run(["label", str(folder)]) == 0
+    assert StudyConfig().labeler == "hmm"
+    df = pd.read_csv(folder / "labels.csv")
+    assert len(df) == len(demo.fixations) > 10
+    np.testing.assert_allclose(df["start_s"], demo.fixations.start_s)
+    np.testing.assert_array_equal(df["label"].astype(str).to_numpy(), demo.fixations.extra["label"])
+    assert (df["label"] == "none").any() or len(set(df["label"])) > 2
+
+
+def test_label_needs_a_folder_or_the_files(tmp_path, capsys):
+    assert run(["label", "--gaze", str(tmp_path / "g.csv")]) == 2
+    assert "--keypoints" in err(capsys)
+    assert run(["label", str(tmp_path)]) == 2
+    assert "gaze.csv not found" in err(capsys)

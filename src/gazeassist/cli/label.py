@@ -10,32 +10,53 @@ import typer
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
 
-_METHODS = ("viterbi", "offset", "sequential", "position")
+_METHODS = ("hmm", "viterbi", "offset", "sequential", "position")
+
+
+def _trial_file(folder: Optional[Path], given: Optional[Path], name: str, option: str) -> Path:
+    """An input file: given explicitly, else the canonical name inside FOLDER."""
+    if given is not None:
+        return given
+    if folder is None:
+        raise GazeassistError(f"give {option} (or a recording folder holding {name})", column=option)
+    path = folder / name
+    if not path.exists():
+        raise GazeassistError(f"{name} not found in {folder}; give {option}", file=folder, column=option)
+    return path
 
 
 @app.command("label")
 def label_command(
-    gaze: Path = typer.Option(..., "--gaze", help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet."),
-    keypoints: Path = typer.Option(..., "--keypoints", help="Canonical keypoints file (timestamp_s, name, x_px, y_px)."),
-    camera: Path = typer.Option(..., "--camera", help="Camera file: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json."),
-    output: Path = typer.Option(..., "-o", "--output", help="Labeled fixations file to write (.csv or .parquet)."),
+    folder: Optional[Path] = typer.Argument(None, help="A recording folder with the canonical gaze.csv, keypoints.csv and camera.json (e.g. a trial written by `gazeassist demo` or `gazeassist simulate`); the options below override single files."),
+    gaze: Optional[Path] = typer.Option(None, "--gaze", help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet. Default FOLDER/gaze.csv."),
+    keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file (timestamp_s, name, x_px, y_px). Default FOLDER/keypoints.csv."),
+    camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Default FOLDER/camera.json."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Labeled fixations file to write (.csv or .parquet). Default FOLDER/labels.csv (the demo's own FOLDER/fixations_labeled.csv is left alone)."),
     fixations: Optional[Path] = typer.Option(None, "--fixations", help="Canonical fixations file; without it the default event detector runs first."),
-    method: str = typer.Option("viterbi", "--method", help=f"Labeler: {', '.join(_METHODS)}."),
-    gamma: Optional[float] = typer.Option(None, "--gamma", help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity); default chosen on the synthetic benchmark."),
-    none_threshold_deg: Optional[float] = typer.Option(None, "--none-threshold-deg", help="Label 'none' when the fixation is farther than this from every keypoint, degrees (default: off)."),
+    method: Optional[str] = typer.Option(None, "--method", help=f"Labeler: {', '.join(_METHODS)}. Default (the library's, gazeassist.labeling.DEFAULT_METHOD) hmm: position and velocity spreads, stickiness, the 'none' state and a calibration rotation fitted by EM on this recording (no labelled data)."),
+    gamma: Optional[float] = typer.Option(None, "--gamma", help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity) for viterbi, offset, sequential; default their benchmark-chosen value. Not for hmm (it fits its own)."),
+    none_threshold_deg: Optional[float] = typer.Option(None, "--none-threshold-deg", help="Force 'none' when the fixation is farther than this from every keypoint, degrees (default: off; hmm has 'none' as a state)."),
     glances: bool = typer.Option(False, "--glances", help="Fuse adjacent fixations with the same label into glances before writing."),
 ) -> None:
-    """Label each fixation with the scene keypoint it looks at.
+    """Label each fixation with the scene keypoint it looks at (or 'none').
 
-    Writes the canonical labeled-fixations file: the fixation columns plus 'label' (a keypoint name or 'none') and one 'p_<name>' marginal-probability column per keypoint, rows in time order.
+    Writes the canonical labeled-fixations file: the fixation columns plus 'label' (a keypoint name or 'none') and one 'p_<name>' marginal-probability column per keypoint, rows in time order. `gazeassist label TRIAL_DIR` with no options labels a simulated trial exactly as `gazeassist demo` does.
     """
     from gazeassist.cli.detect import check_camera
     from gazeassist.events import detect_fixations
     from gazeassist.io import load_camera, read_fixations, read_gaze, read_keypoints, write_fixations
-    from gazeassist.labeling import fuse_glances, label_fixations
+    from gazeassist.labeling import DEFAULT_METHOD, fuse_glances, label_fixations
 
+    method = DEFAULT_METHOD if method is None else method
     if method not in _METHODS:
         raise GazeassistError(f"unknown --method '{method}'; choose one of {', '.join(_METHODS)}", column="method")
+    gaze = _trial_file(folder, gaze, "gaze.csv", "--gaze")
+    keypoints = _trial_file(folder, keypoints, "keypoints.csv", "--keypoints")
+    camera = _trial_file(folder, camera, "camera.json", "--camera")
+    if output is None:
+        if folder is None:
+            raise GazeassistError("give -o/--output (or a recording folder)", column="output")
+        output = folder / "labels.csv"
     g = read_gaze(gaze)
     kp = read_keypoints(keypoints)
     cam = load_camera(camera)

@@ -45,7 +45,7 @@ def demo(
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
     condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
-    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler (gazeassist.labeling method: offset, viterbi, sequential, position)."),
+    labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
@@ -61,7 +61,7 @@ def demo(
 
     conds = tuple(condition) if condition else tuple(CONDITIONS)
     cfg = StudyConfig(n_users=users, n_trials=trials, conditions=conds, scenario=scenario, seed=seed,
-                      detector=detector, labeler=labeler)
+                      detector=detector, **({} if labeler is None else {"labeler": labeler}))
     for stage, why in available_stages().items():
         if why is not None:
             console.print(f"[yellow]note:[/yellow] {stage} stage skipped: {why}")

@@ -2,7 +2,10 @@
 
 Features on 3-D camera rays (:mod:`~gazeassist.labeling.features`): a position distance
 1 − cos θ and a velocity distance d_v = 1 − (p·q)² between the gaze's and the keypoints'
-rotations from one fixation to the next. Decoders (:mod:`~gazeassist.labeling.decoding`)
+rotations from one fixation to the next. The default labeler (``hmm``,
+:mod:`~gazeassist.labeling.hmm`) turns both into likelihoods whose spreads, stickiness,
+state frequencies, a ``none`` state and a calibration rotation are fitted by EM on the
+recording it labels. The fixed-weight decoders (:mod:`~gazeassist.labeling.decoding`)
 combine them as gamma·p + (1 − gamma)·v: position-only, sequential (the seed), oracle
 (evaluation), Viterbi over the whole sequence with forward-backward marginals, and an
 offset-estimating Viterbi (:mod:`~gazeassist.labeling.offset`). A streaming form
@@ -34,6 +37,10 @@ from gazeassist.labeling.labelers import (
 from gazeassist.labeling.offset import OffsetViterbiLabeler
 from gazeassist.labeling.hmm import HMMFilter, HMMLabeler, HMMParams, fit_hmm
 from gazeassist.labeling.streaming import FixationRecord, StreamingLabeler, StreamingResult, records_from_recording
+
+#: The default labeling method everywhere (API, ``gazeassist label``, studies, the demo,
+#: the streaming labeler): the HMM fitted by EM on the recording it labels.
+DEFAULT_METHOD = "hmm"
 
 #: Labelers by method name.
 LABELERS: dict[str, type[ChainLabeler]] = {
@@ -70,7 +77,7 @@ def label_fixations(
     keypoints: KeypointTracks,
     camera: CameraModel,
     *,
-    method: str = "viterbi",
+    method: str = DEFAULT_METHOD,
     gamma: float | None = None,
     none_threshold: float | None = None,
 ) -> Fixations:
@@ -82,20 +89,27 @@ def label_fixations(
     gaze: the gaze samples, world-camera pixels.
     keypoints: keypoint tracks, long format.
     camera: the world camera.
-    method: ``viterbi`` (default), ``offset``, ``sequential`` or ``position``
-        (``oracle`` needs the truth and is for evaluation via :func:`make_labeler`).
-    gamma: position weight in [0, 1]; default the benchmark-chosen value.
-    none_threshold: degrees; a fixation farther than this from every keypoint is ``none``.
+    method: ``hmm`` (default: weights, stickiness, ``none`` and calibration rotation fitted
+        by EM on this recording, :mod:`gazeassist.labeling.hmm`), ``viterbi``, ``offset``,
+        ``sequential`` or ``position`` (``oracle`` needs the truth and is for evaluation
+        via :func:`make_labeler`).
+    gamma: position weight in [0, 1] for the fixed-weight methods (``viterbi``,
+        ``offset``, ``sequential``); default their benchmark-chosen value.
+    none_threshold: degrees; a fixation farther than this from every keypoint is forced
+        to ``none`` (default off; the ``hmm`` has ``none`` as a state).
 
     Returns
     -------
     A copy of ``fixations`` with ``extra["label"]`` (keypoint name or ``"none"``) and one
-    ``extra[f"p_{name}"]`` (marginal probability) per keypoint.
+    ``extra[f"p_{name}"]`` (marginal probability) per keypoint (with ``hmm`` they sum to
+    1 − p(none)).
     """
     if method == "oracle":
         raise GazeassistError("the oracle labeler needs the true labels; use make_labeler('oracle') for evaluation", column="method")
     params = {"none_threshold": none_threshold}
     if gamma is not None:
+        if method == "hmm":
+            raise GazeassistError("method 'hmm' fits its own position/velocity weights; gamma is for viterbi, offset, sequential", column="gamma")
         if method == "position":
             raise GazeassistError("method 'position' uses the position feature only (gamma = 1); do not pass gamma", column="gamma")
         params["gamma"] = gamma
@@ -110,7 +124,12 @@ def label_fixations(
 
 __all__ = [
     "DEFAULT_GAMMA",
+    "DEFAULT_METHOD",
     "DEFAULT_TEMPERATURE",
+    "HMMFilter",
+    "HMMLabeler",
+    "HMMParams",
+    "fit_hmm",
     "LABELERS",
     "ChainLabeler",
     "FixationFeatures",

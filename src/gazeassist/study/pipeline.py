@@ -47,14 +47,15 @@ def available_stages() -> dict[str, str | None]:
     return out
 
 
-def analyse_trial(result, *, detector: str = "ibmm", labeler: str = "offset") -> Analysis:
+def analyse_trial(result, *, detector: str = "ibmm", labeler: str | None = None) -> Analysis:
     """Detect fixations in a trial's measured gaze and label them against its keypoints.
 
     Parameters
     ----------
     result: a :class:`~gazeassist.sim.trial.TrialResult`.
     detector: ``gazeassist.events`` method name.
-    labeler: ``gazeassist.labeling`` method name.
+    labeler: ``gazeassist.labeling`` method name; default the library's default
+        (:data:`gazeassist.labeling.DEFAULT_METHOD`).
     """
     stages = available_stages()
     if stages["detection"] is not None:
@@ -69,5 +70,6 @@ def analyse_trial(result, *, detector: str = "ibmm", labeler: str = "offset") ->
             return Analysis(det.fixations, det.events, False)
         from gazeassist.labeling import label_fixations
 
-        labeled = label_fixations(det.fixations, result.gaze, result.keypoints, result.camera, method=labeler)
+        kwargs = {} if labeler is None else {"method": labeler}
+        labeled = label_fixations(det.fixations, result.gaze, result.keypoints, result.camera, **kwargs)
     return Analysis(labeled, det.events, True)

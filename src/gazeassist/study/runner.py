@@ -17,6 +17,7 @@ import pandas as pd
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.io.canonical import write_events, write_fixations, write_table
+from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
 from gazeassist.sim.eyetracker import TrackerParams, sample_tracker
 from gazeassist.sim.trial import TrialConfig, TrialResult, run_trial
 from gazeassist.sim.user import UserParams, sample_user
@@ -37,11 +38,9 @@ class StudyConfig:
     scenario: shipped scenario name or TOML path.
     seed: master seed; users, sessions and trial seeds derive from it.
     analyse: run event detection and labeling on every trial.
-    detector, labeler: method names for the analysis. The labeler defaults to ``offset``
-        (Viterbi with a jointly estimated gaze offset): on simulated trials it labels
-        ~90 % of fixations right where plain Viterbi at its benchmark-chosen gamma 0.01
-        gets ~79-84 % (the simulated keypoints on the arm move together, so the velocity
-        feature cannot tell them apart and the small gamma all but drops position).
+    detector, labeler: method names for the analysis. The labeler defaults to the
+        library's default (:data:`gazeassist.labeling.DEFAULT_METHOD`, the HMM fitted by EM
+        on each trial; held-out accuracy in ``gazeassist bench labeling --task``).
     """
 
     n_users: int = 3
@@ -51,7 +50,7 @@ class StudyConfig:
     seed: int = 0
     analyse: bool = True
     detector: str = "ibmm"
-    labeler: str = "offset"
+    labeler: str = DEFAULT_LABELER
 
     def __post_init__(self) -> None:
         if self.n_users < 1:
