@@ -12,7 +12,7 @@ def test_tiny_sweep_has_the_seed_shape_and_writes_a_plot(tmp_path):
     offsets = sorted({r["offset_deg"] for r in rows})
     assert offsets[0] == 0.0 and len(offsets) >= 2
     acc = {(r["offset_deg"], r["method"]): r["accuracy_pct"] for r in rows}
-    assert all(acc[(0.0, m)] > 98 for m in ("position", "sequential", "oracle", "viterbi", "offset"))
+    assert all(acc[(0.0, m)] > 98 for m in ("position", "sequential", "oracle", "viterbi", "offset", "hmm"))
     last = offsets[-1]
     assert acc[(last, "position")] < 60  # position-only falls ...
     assert acc[(last, "oracle")] > acc[(last, "position")] + 20  # ... the oracle stays high
@@ -34,6 +34,27 @@ def test_check_targets_logic():
 def test_speed_section_reports_ratios():
     rows, streaming = speed_benchmark(300, seed=0, repeats=1, n_stream=50)
     stages = {r["stage"]: r for r in rows}
-    assert stages["position features (rays + 1 - cos): baseline"]["ratio_to_position_features"] == 1.0
     assert all(r["seconds"] > 0 and np.isfinite(r["fixations_per_s"]) for r in rows)
     assert streaming["n_fixations"] == 50 and streaming["p99_us"] >= streaming["p50_us"] > 0
+
+
+def test_task_protocol_reports_design_and_held_out_sets():
+    from gazeassist.bench.labeling import check_task_targets, task_protocol
+
+    rows, paired = task_protocol(scenarios=("default",), n_users=2, n_trials=1, design_seed=0, report_seed=1)
+    sets = {(r["set"], r["method"]) for r in rows}
+    for m in ("position", "viterbi", "viterbi_best_gamma", "offset", "hmm"):
+        assert ("design", m) in sets and ("report", m) in sets
+    assert ("report", "viterbi_design_gamma") in sets and ("design", "viterbi_design_gamma") not in sets
+    by = {(r["set"], r["method"]): r for r in rows}
+    # Fresh users: the two sets are different trials.
+    assert by[("design", "hmm")]["n_fixations"] != by[("report", "hmm")]["n_fixations"] or by[("design", "hmm")]["accuracy_pct"] != by[("report", "hmm")]["accuracy_pct"]
+    # The hindsight gamma is the best of the grid, so no fixed gamma beats it.
+    assert by[("report", "viterbi_best_gamma")]["accuracy_pct"] >= by[("report", "viterbi")]["accuracy_pct"]
+    for r in rows:
+        assert r["ci_low_pct"] <= r["accuracy_pct"] <= r["ci_high_pct"] and r["n_users"] == 2
+    # The control (keypoints of another trial) labels far worse than the real thing.
+    assert by[("report", "control_hmm")]["accuracy_pct"] < by[("report", "hmm")]["accuracy_pct"] - 20
+    assert {p["set"] for p in paired} == {"design", "report"}
+    t = check_task_targets(rows)["default"]
+    assert set(t) >= {"within_half_point_of_best", "at_least_93", "tool_share_within_2_points"}

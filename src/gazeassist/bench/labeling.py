@@ -33,8 +33,9 @@ from gazeassist.labeling.fixation_rays import FixationFeatures, features_from_ra
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, chain_inputs
 from gazeassist.labeling.synthetic import GAP_S, SyntheticLabelingData, make_synthetic
 
-METHODS = ("position", "sequential", "oracle", "viterbi", "offset")
+METHODS = ("position", "sequential", "oracle", "viterbi", "offset", "hmm")
 LABELS = {
+    "hmm": "HMM fitted by EM (default)",
     "position": "position only",
     "sequential": "sequential (seed)",
     "oracle": "oracle (true previous label)",
@@ -178,6 +179,7 @@ def plot_accuracy(rows: list[dict], path: Path, subtitle: str | None = None) -> 
         "oracle": ("black", "^", ":"),
         "viterbi": ("tab:blue", "D", "-"),
         "offset": ("tab:green", "v", "-"),
+        "hmm": ("tab:purple", "P", "-"),
     }
     titles = {"true": "true segmentation", "detector": "fixations from the event detector"}
     for ax, seg in zip(axes[0], segs):
@@ -263,12 +265,15 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
     ns = min(n_stream, m)
     sub = type(f)(f.start_s[:ns], f.end_s[:ns], f.x_px[:ns], f.y_px[:ns])
     records = list(records_from_recording(sub, d.gaze, d.keypoints))
-    stream = StreamingLabeler(d.camera, d.names, max_gap_s=GAP_S / 2)
+    stream = StreamingLabeler(d.camera, d.names, max_gap_s=GAP_S / 2, gamma=DEFAULT_GAMMA)
+    # The default streaming labeler (HMM: filter step, plus EM refits on a schedule).
+    stream_hmm = StreamingLabeler(d.camera, d.names, max_gap_s=GAP_S / 2)
     # Each record's latency is measured in `passes` runs over the same sequence; "raw" is
     # the first run, "min" the per-fixation minimum, which removes time slices lost to
     # other processes on a shared machine (the intrinsic cost).
     passes = 3
     lat = np.empty((passes, ns))
+    lat_hmm = np.empty((passes, ns))
     base = np.empty((passes, ns))
     cam = np.empty((passes, ns))
     pixels = [np.concatenate((r.gaze_xy_px, r.keypoint_xy_px.reshape(-1, 2))) for r in records]
@@ -278,6 +283,11 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
             t0 = time.perf_counter_ns()
             stream.push_fixation(r)
             lat[p, i] = time.perf_counter_ns() - t0
+        stream_hmm.reset()
+        for i, r in enumerate(records):
+            t0 = time.perf_counter_ns()
+            stream_hmm.push_fixation(r)
+            lat_hmm[p, i] = time.perf_counter_ns() - t0
         for i, r in enumerate(records):
             t0 = time.perf_counter_ns()
             g, kp = stream._rays(r)
@@ -290,6 +300,7 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
             cam[p, i] = time.perf_counter_ns() - t0
         step()
     raw_us, min_us, base_us, cam_us = lat[0] / 1e3, lat.min(axis=0) / 1e3, base.min(axis=0) / 1e3, cam.min(axis=0) / 1e3
+    hmm_us = lat_hmm.min(axis=0) / 1e3
     streaming = {
         "n_fixations": ns,
         "raw_p50_us": float(np.percentile(raw_us, 50)),
@@ -297,12 +308,20 @@ def speed_benchmark(n_fixations: int, *, seed: int, repeats: int = 3, n_stream: 
         "p50_us": float(np.percentile(min_us, 50)),
         "p99_us": float(np.percentile(min_us, 99)),
         "max_us": float(min_us.max()),
+        "mean_us": float(min_us.mean()),
+        "hmm_p50_us": float(np.percentile(hmm_us, 50)),
+        "hmm_p99_us": float(np.percentile(hmm_us, 99)),
+        "hmm_max_us": float(hmm_us.max()),
+        "hmm_mean_us": float(hmm_us.mean()),
+        "hmm_n_refits": int(stream_hmm._hmm.n_refits),
         "baseline_p50_us": float(np.percentile(base_us, 50)),
         "baseline_p99_us": float(np.percentile(base_us, 99)),
         "camera_p50_us": float(np.percentile(cam_us, 50)),
         "camera_p99_us": float(np.percentile(cam_us, 99)),
     }
     streaming["p99_ratio_to_baseline"] = streaming["p99_us"] / streaming["baseline_p99_us"]
+    streaming["hmm_p50_ratio_to_viterbi"] = streaming["hmm_p50_us"] / streaming["p50_us"]
+    streaming["hmm_mean_ratio_to_viterbi"] = streaming["hmm_mean_us"] / streaming["mean_us"]
     return rows, streaming
 
 
@@ -387,21 +406,297 @@ def run_labeling_benchmark(
         console.print(st)
         ratio = speed_rows[4]["ratio_to_position_features"]
         console.print(f"target: Viterbi + marginals within 3x of the position features: {'MET' if ratio <= 3 else 'NOT MET'} ({ratio:.2f}x)")
-        ss = Table(title=f"Streaming labeler, per-fixation latency, 10 keypoints, {streaming['n_fixations']} fixations")
+        ss = Table(title=f"Streaming labeler, per-fixation latency, 10 keypoints, {streaming['n_fixations']} fixations (fixed-gamma Viterbi unless said)")
         for col in ("", "p50 (µs)", "p99 (µs)"):
             ss.add_column(col, justify="right")
         ss.add_row("push_fixation, single run (raw, includes preemption)", f"{streaming['raw_p50_us']:.0f}", f"{streaming['raw_p99_us']:.0f}")
         ss.add_row("push_fixation, per-fixation min of 3 runs", f"{streaming['p50_us']:.0f}", f"{streaming['p99_us']:.0f}")
+        ss.add_row(f"default HMM push_fixation, min of 3 (mean {streaming['hmm_mean_us']:.0f} µs incl. {streaming['hmm_n_refits']} EM refits, max {streaming['hmm_max_us'] / 1e3:.1f} ms)",
+                   f"{streaming['hmm_p50_us']:.0f}", f"{streaming['hmm_p99_us']:.0f}")
         ss.add_row("baseline: rays + position feature only (min of 3)", f"{streaming['baseline_p50_us']:.0f}", f"{streaming['baseline_p99_us']:.0f}")
         ss.add_row("  of which the camera call alone (min of 3)", f"{streaming['camera_p50_us']:.0f}", f"{streaming['camera_p99_us']:.0f}")
         console.print(ss)
         console.print(
             f"target: streaming p99 < 200 µs: {'MET' if streaming['p99_us'] < 200 else 'NOT MET'} "
             f"(min-of-3 p99 {streaming['p99_us']:.0f} µs = {streaming['p99_ratio_to_baseline']:.1f}x the position step; "
-            f"single-run p99 {streaming['raw_p99_us']:.0f} µs)"
+            f"single-run p99 {streaming['raw_p99_us']:.0f} µs); default HMM p50 {streaming['hmm_p50_ratio_to_viterbi']:.2f}x, "
+            f"mean {streaming['hmm_mean_ratio_to_viterbi']:.2f}x the fixed-gamma Viterbi (same run)"
         )
         _write_csv([streaming], out / "labeling_streaming.csv")
         results["speed"] = speed_rows
         results["streaming"] = streaming
     console.print(f"wrote {out / 'labeling_accuracy.csv'}, {out / 'labeling_gamma.csv'}, {png}")
     return results
+
+
+# ---------------------------------------------------------------------------- the eating task, held out
+#: Held-out protocol of the labeling defaults on the simulated eating task.
+#:
+#: - design set: study master seed ``TASK_DESIGN_SEED`` (its users and trial seeds,
+#:   :func:`gazeassist.study.runner.study_plan`), every shipped scenario. Everything about
+#:   the default labeler (the HMM's model, priors, EM starts) was designed and checked on
+#:   these trials, and the random-walk benchmark's generator seed ``RW_DESIGN_SEED``.
+#: - report set: master seed ``TASK_REPORT_SEED``: other simulated users (drawn afresh
+#:   from the population) and other trial seeds; nothing was tuned on it. The random-walk
+#:   sweep is reported with generator seed ``RW_REPORT_SEED``.
+#: Both sets are reported side by side (in-sample = design, held out = report). The
+#: baselines are position-only, Viterbi at its fixed default gamma, Viterbi at the best
+#: fixed gamma of ``TASK_GAMMAS`` chosen *in hindsight on the set itself* (an upper bound
+#: no fixed default reaches), Viterbi at the gamma chosen on the design set (a held-out
+#: choice) and the offset-estimating Viterbi. Accuracy is tool-merged
+#: (:func:`gazeassist.study.metrics.label_accuracy`: end_effector = fork_tip) against
+#: :func:`gazeassist.study.metrics.truth_labels_for_fixations`, on I-BMM fixations; the
+#: interval is a 95 % bootstrap over simulated users; the paired comparison is per user.
+#: A control relabels each trial against the keypoints of another trial (the informative
+#: signal removed): accuracy must collapse.
+TASK_DESIGN_SEED = 0
+TASK_REPORT_SEED = 1
+RW_DESIGN_SEED = 0
+RW_REPORT_SEED = 1
+TASK_SCENARIOS = ("default", "obstacle", "stuck")
+TASK_GAMMAS = (0.01, 0.03, 0.1, 0.3, 0.5, 0.7, 0.8, 0.9, 1.0)
+TASK_METHODS = ("position", "viterbi", "offset", "hmm")
+TASK_LABELS = {
+    "position": "position only",
+    "viterbi": "Viterbi, default gamma",
+    "viterbi_best_gamma": "Viterbi, best gamma in hindsight",
+    "viterbi_design_gamma": "Viterbi, gamma chosen on design set",
+    "offset": "Viterbi + offset",
+    "hmm": "HMM fitted by EM (default)",
+    "control_hmm": "control: HMM, keypoints of another trial",
+}
+
+
+def simulate_task_trials(scenario: str, seed: int, n_users: int, n_trials: int, *, progress: Progress | None = None) -> list[dict]:
+    """Teleoperation trials of one scenario for the study plan of master ``seed``, with I-BMM fixations.
+
+    Returns dicts with ``user``, ``trial``, ``result`` (TrialResult), ``fixations``, ``truth``.
+    """
+    import warnings
+
+    from gazeassist.base.errors import DataWarning
+    from gazeassist.events import detect_fixations
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.study.conditions import make_policy
+    from gazeassist.study.metrics import truth_labels_for_fixations
+    from gazeassist.study.runner import StudyConfig, study_plan
+
+    cfg = StudyConfig(n_users=n_users, n_trials=n_trials, scenario=scenario, seed=seed, conditions=("teleoperation",))
+    plan = study_plan(cfg)
+    task = progress.add_task(f"simulating {scenario}, seed {seed}", total=len(plan)) if progress else None
+    out = []
+    for ui, user, tracker, ti, trial_seed, cond in plan:
+        result = run_trial(TrialConfig(user=user, tracker=tracker, seed=trial_seed, scenario=scenario, trial_id=f"{user.user_id}_trial{ti}"),
+                           policy=make_policy(cond))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataWarning)
+            fix = detect_fixations(result.gaze, result.camera, method=cfg.detector).fixations
+        out.append({"user": ui, "trial": ti, "result": result, "fixations": fix, "truth": truth_labels_for_fixations(fix, result.ground_truth)})
+        if progress:
+            progress.advance(task)
+    return out
+
+
+def _task_labels(trials: list[dict]) -> list[dict[str, np.ndarray]]:
+    """Per trial: labels by every method, Viterbi at every gamma and the control."""
+    import warnings
+
+    from gazeassist.base.errors import DataWarning
+
+    out = []
+    for k, tr in enumerate(trials):
+        r, fix = tr["result"], tr["fixations"]
+        labs: dict[str, np.ndarray] = {}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataWarning)
+            vit = make_labeler("viterbi")
+            feats = vit.features(fix, r.gaze, r.keypoints, r.camera)
+            vit.classes_ = feats.names
+            for m in TASK_METHODS:
+                lab = make_labeler(m)
+                if m == "hmm":
+                    labs[m] = lab.label(fix, r.gaze, r.keypoints, r.camera)[0]
+                else:
+                    lab.classes_ = feats.names
+                    labs[m] = lab.decode_features(feats)[0]
+            for g in TASK_GAMMAS:
+                labs[f"gamma={g:g}"] = vit.decode_features(feats, gamma=g)[0]
+            other = trials[(k + 1) % len(trials)]["result"]
+            if len(trials) > 1:
+                try:
+                    labs["control_hmm"] = make_labeler("hmm").label(fix, r.gaze, other.keypoints, r.camera)[0]
+                except Exception:  # keypoints of another clock range: the control cannot run on this pair
+                    pass
+        out.append(labs)
+    return out
+
+
+def _bootstrap_ci(per_user_correct: np.ndarray, per_user_n: np.ndarray, *, seed: int = 0, n_boot: int = 2000) -> tuple[float, float]:
+    """95 % bootstrap interval (percent) of pooled accuracy, resampling simulated users."""
+    rng = np.random.default_rng(seed)
+    k = len(per_user_n)
+    idx = rng.integers(0, k, size=(n_boot, k))
+    acc = per_user_correct[idx].sum(axis=1) / np.maximum(per_user_n[idx].sum(axis=1), 1)
+    lo, hi = np.percentile(100.0 * acc, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _score_set(trials: list[dict], labels: list[dict[str, np.ndarray]], design_gamma: dict[str, float] | None) -> tuple[list[dict], dict]:
+    """Rows (one per method) for one set of trials of one scenario, and per-user accuracies."""
+    from gazeassist.sim.gaze_model import NONE_TARGET
+    from gazeassist.study.metrics import merge_tool, tool_share
+
+    users = sorted({t["user"] for t in trials})
+    methods = list(labels[0].keys())
+    per_user = {m: np.zeros(len(users)) for m in methods}
+    n_user = np.zeros(len(users))
+    for tr, labs in zip(trials, labels):
+        u = users.index(tr["user"])
+        truth = merge_tool(tr["truth"])
+        n_user[u] += len(truth)
+        for m in methods:
+            if m in labs:
+                per_user[m][u] += np.sum(merge_tool(labs[m]) == truth)
+    acc = {m: 100.0 * per_user[m].sum() / max(n_user.sum(), 1) for m in methods}
+    gammas = [m for m in methods if m.startswith("gamma=")]
+    best_g = max(gammas, key=lambda m: (acc[m], -float(m.split("=")[1])))
+    derived = {"viterbi_best_gamma": best_g}
+    if design_gamma is not None:
+        derived["viterbi_design_gamma"] = design_gamma["gamma"]
+    rows = []
+    truth_all = np.concatenate([t["truth"] for t in trials]) if trials else np.zeros(0, str)
+    for name in list(TASK_METHODS) + list(derived) + (["control_hmm"] if "control_hmm" in methods else []):
+        src = derived.get(name, name)
+        pred_all = np.concatenate([labs[src] for labs in labels if src in labs])
+        t_all = truth_all if len(pred_all) == len(truth_all) else np.concatenate([t["truth"] for t, labs in zip(trials, labels) if src in labs])
+        lo, hi = _bootstrap_ci(per_user[src], n_user)
+        is_none, said_none = t_all == NONE_TARGET, pred_all == NONE_TARGET
+        rows.append({
+            "method": name,
+            "gamma": float(src.split("=")[1]) if src.startswith("gamma=") else float("nan"),
+            "accuracy_pct": acc[src],
+            "ci_low_pct": lo,
+            "ci_high_pct": hi,
+            "exact_accuracy_pct": 100.0 * float(np.mean(pred_all == t_all)) if len(t_all) else float("nan"),
+            "tool_share_labeled_pct": 100.0 * tool_share(pred_all),
+            "tool_share_truth_pct": 100.0 * tool_share(t_all),
+            "none_precision_pct": 100.0 * float(np.mean(is_none[said_none])) if said_none.any() else float("nan"),
+            "none_recall_pct": 100.0 * float(np.mean(said_none[is_none])) if is_none.any() else float("nan"),
+            "n_none_truth": int(is_none.sum()),
+            "n_fixations": int(len(t_all)),
+            "n_users": len(users),
+            "n_trials": len(trials),
+        })
+    user_acc = {m: 100.0 * per_user[m] / np.maximum(n_user, 1) for m in methods}
+    user_acc["viterbi_best_gamma"] = user_acc[best_g]
+    return rows, {"per_user": user_acc, "best_gamma": float(best_g.split("=")[1])}
+
+
+def task_protocol(
+    *,
+    scenarios: tuple[str, ...] = TASK_SCENARIOS,
+    n_users: int = 8,
+    n_trials: int = 3,
+    design_seed: int = TASK_DESIGN_SEED,
+    report_seed: int = TASK_REPORT_SEED,
+    progress: Progress | None = None,
+) -> tuple[list[dict], list[dict]]:
+    """The held-out protocol on the eating task: (rows, paired comparisons).
+
+    Rows: one per (set, scenario, method) with accuracy (tool-merged, %, 95 % user
+    bootstrap interval), tool share labeled vs truth, ``none`` precision/recall and counts.
+    Paired: per scenario and set, the per-user accuracy difference of the default (hmm)
+    against the best of {position, Viterbi at its best gamma in hindsight, offset}, with a
+    95 % t interval and the paired t-test p value.
+    """
+    from scipy import stats
+
+    rows, paired = [], []
+    for scen in scenarios:
+        design_choice = None
+        for set_name, seed in (("design", design_seed), ("report", report_seed)):
+            trials = simulate_task_trials(scen, seed, n_users, n_trials, progress=progress)
+            labels = _task_labels(trials)
+            r, info = _score_set(trials, labels, design_choice)
+            if set_name == "design":
+                design_choice = {"gamma": f"gamma={info['best_gamma']:g}"}
+            for row in r:
+                rows.append({"set": set_name, "seed": seed, "scenario": scen, **row})
+            base = {m: next(x for x in r if x["method"] == m)["accuracy_pct"] for m in ("position", "viterbi_best_gamma", "offset")}
+            best = max(base, key=base.get)
+            diff = info["per_user"]["hmm"] - info["per_user"][best]
+            k = len(diff)
+            sd = float(np.std(diff, ddof=1)) if k > 1 else float("nan")
+            half = float(stats.t.ppf(0.975, k - 1) * sd / np.sqrt(k)) if k > 1 else float("nan")
+            p = float(stats.ttest_rel(info["per_user"]["hmm"], info["per_user"][best]).pvalue) if k > 1 and sd > 0 else float("nan")
+            paired.append({"set": set_name, "scenario": scen, "baseline": best, "mean_diff_pct": float(np.mean(diff)),
+                           "ci_low_pct": float(np.mean(diff)) - half, "ci_high_pct": float(np.mean(diff)) + half, "p_value": p, "n_users": k})
+    return rows, paired
+
+
+def check_task_targets(rows: list[dict], set_name: str = "report") -> dict:
+    """Issue 9's targets per scenario on one set: hmm within 0.5 of the best baseline and >= 93 %; tool share within 2 points."""
+    out = {}
+    for scen in sorted({r["scenario"] for r in rows if r["set"] == set_name}):
+        by = {r["method"]: r for r in rows if r["set"] == set_name and r["scenario"] == scen}
+        best = max(by[m]["accuracy_pct"] for m in ("position", "viterbi_best_gamma", "offset"))
+        h = by["hmm"]
+        out[scen] = {
+            "hmm_pct": h["accuracy_pct"],
+            "best_baseline_pct": best,
+            "within_half_point_of_best": bool(h["accuracy_pct"] >= best - 0.5),
+            "at_least_93": bool(h["accuracy_pct"] >= 93.0),
+            "tool_share_error_points": h["tool_share_labeled_pct"] - h["tool_share_truth_pct"],
+            "tool_share_within_2_points": bool(abs(h["tool_share_labeled_pct"] - h["tool_share_truth_pct"]) <= 2.0),
+        }
+    return out
+
+
+def run_task_benchmark(out: Path, *, n_users: int = 8, n_trials: int = 3, scenarios: tuple[str, ...] = TASK_SCENARIOS,
+                       design_seed: int = TASK_DESIGN_SEED, report_seed: int = TASK_REPORT_SEED, console: Console | None = None) -> dict:
+    """Run :func:`task_protocol`, print the tables, write ``labeling_task.csv`` and ``labeling_task_paired.csv``."""
+    console = console or Console()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
+        rows, paired = task_protocol(scenarios=scenarios, n_users=n_users, n_trials=n_trials, design_seed=design_seed, report_seed=report_seed, progress=progress)
+    _write_csv(rows, out / "labeling_task.csv")
+    _write_csv(paired, out / "labeling_task_paired.csv")
+    order = ["position", "viterbi", "viterbi_best_gamma", "viterbi_design_gamma", "offset", "hmm", "control_hmm"]
+    for scen in scenarios:
+        t = Table(title=f"Labeling accuracy on the eating task, scenario '{scen}' (tool-merged %, 95 % CI over users; "
+                        f"design seed {design_seed} = in-sample, report seed {report_seed} = held out; {n_users} users x {n_trials} trials each)")
+        t.add_column("method")
+        for s in ("design", "report"):
+            t.add_column(f"{s}: accuracy", justify="right")
+        t.add_column("report: tool share labeled / truth", justify="right")
+        t.add_column("report: none P / R (n)", justify="right")
+        for m in order:
+            cells = []
+            for s in ("design", "report"):
+                r = next((x for x in rows if x["set"] == s and x["scenario"] == scen and x["method"] == m), None)
+                if r is None:
+                    cells.append("–")
+                    continue
+                g = f" (γ={r['gamma']:g})" if r["gamma"] == r["gamma"] else ""
+                cells.append(f"{r['accuracy_pct']:.1f} [{r['ci_low_pct']:.1f}, {r['ci_high_pct']:.1f}]{g}")
+            r = next((x for x in rows if x["set"] == "report" and x["scenario"] == scen and x["method"] == m), None)
+            if r is None:
+                continue
+            pr = "–" if r["none_precision_pct"] != r["none_precision_pct"] else f"{r['none_precision_pct']:.0f}"
+            rc = "–" if r["none_recall_pct"] != r["none_recall_pct"] else f"{r['none_recall_pct']:.0f}"
+            t.add_row(TASK_LABELS[m], *cells, f"{r['tool_share_labeled_pct']:.1f} / {r['tool_share_truth_pct']:.1f}", f"{pr} / {rc} ({r['n_none_truth']})")
+        console.print(t)
+    pt = Table(title="Paired per-user difference, HMM minus the best baseline of the set (points, 95 % t interval)")
+    for c in ("set", "scenario", "baseline", "mean diff", "95 % CI", "p", "users"):
+        pt.add_column(c, justify="right")
+    for p in paired:
+        pt.add_row(p["set"], p["scenario"], p["baseline"], f"{p['mean_diff_pct']:+.2f}", f"[{p['ci_low_pct']:+.2f}, {p['ci_high_pct']:+.2f}]", f"{p['p_value']:.3f}", str(p["n_users"]))
+    console.print(pt)
+    targets = check_task_targets(rows, "report")
+    for scen, tg in targets.items():
+        console.print(f"targets ({scen}, held out): HMM {tg['hmm_pct']:.1f} % vs best baseline {tg['best_baseline_pct']:.1f} %: "
+                      f"within 0.5 {'MET' if tg['within_half_point_of_best'] else 'NOT MET'}; >= 93 % {'MET' if tg['at_least_93'] else 'NOT MET'}; "
+                      f"tool share error {tg['tool_share_error_points']:+.1f} points: {'MET' if tg['tool_share_within_2_points'] else 'NOT MET'}")
+    console.print(f"wrote {out / 'labeling_task.csv'}, {out / 'labeling_task_paired.csv'}")
+    return {"rows": rows, "paired": paired, "targets": targets}

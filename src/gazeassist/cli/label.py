@@ -89,14 +89,26 @@ def bench_labeling_command(
     skip_speed: bool = typer.Option(False, "--skip-speed", help="Only the accuracy sweep."),
     seed: int = typer.Option(0, "--seed", help="Random seed (fixed so runs are reproducible)."),
     step_deg: Optional[float] = typer.Option(None, "--step-deg", min=0.1, help="Offset step of the sweep, degrees (default 2.5; 5 with --quick)."),
+    task: bool = typer.Option(False, "--task", help="Instead: the held-out protocol on the simulated eating task (every shipped scenario; design seed vs report seed, in-sample and held out side by side; accuracy, tool share, none precision/recall, paired per-user test)."),
+    users: int = typer.Option(8, "--users", min=2, help="--task: simulated users per set and scenario."),
+    trials: int = typer.Option(3, "--trials", min=1, help="--task: trials per user."),
+    design_seed: Optional[int] = typer.Option(None, "--design-seed", help="--task: study master seed of the design set (default 0, the trials the default labeler was designed on)."),
+    report_seed: Optional[int] = typer.Option(None, "--report-seed", help="--task: study master seed of the held-out set (default 1: fresh users and trials)."),
 ) -> None:
     """Labeling accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
 
     Accuracy: position-only, sequential, oracle, Viterbi and offset-estimating Viterbi on the seed's synthetic trajectories, on the true segmentation and on fixations found by the event detector; CSV + PNG.
 
-    Speed: Viterbi + marginals on many fixations x 10 keypoints beside the in-run cost of the position features; streaming per-fixation latency.
+    Speed: Viterbi + marginals on many fixations x 10 keypoints beside the in-run cost of the position features; streaming per-fixation latency (HMM default and fixed-gamma Viterbi side by side).
+
+    With --task: the held-out protocol on the simulated eating task (see gazeassist.bench.labeling).
     """
-    from gazeassist.bench.labeling import run_labeling_benchmark
+    from gazeassist.bench.labeling import TASK_DESIGN_SEED, TASK_REPORT_SEED, run_labeling_benchmark, run_task_benchmark
+
+    if task:
+        run_task_benchmark(out, n_users=users, n_trials=trials, design_seed=TASK_DESIGN_SEED if design_seed is None else design_seed,
+                           report_seed=TASK_REPORT_SEED if report_seed is None else report_seed, console=console)
+        return
 
     if trajectories is None:
         trajectories = 40 if quick else 200

@@ -136,6 +136,83 @@ def _chains(link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return starts, lengths
 
 
+def _chain_forward_backward(L: np.ndarray, s0: int, ln: int, la: np.ndarray, lb: np.ndarray) -> float:
+    """Log forward-backward over one chain (rows s0 .. s0+ln−1), written into la and lb.
+
+    The tight loop of a long recording: per step one log-sum-exp over the (n, n) weights
+    and a shift by the maximum (the shifts add up to the log likelihood), about ten numpy
+    calls. la gets normalised log filtered distributions, lb backward messages (max 0).
+    """
+    a = L[s0, 0]
+    top = a.max()
+    if top == -np.inf:
+        a = np.zeros_like(a)
+        top = -np.inf
+    else:
+        a = a - top
+    loglik = top
+    la[s0] = a
+    for t in range(s0 + 1, s0 + ln):
+        x = a[:, None] + L[t]
+        mx = x.max(axis=0)
+        mx[mx == -np.inf] = 0.0
+        a = np.log(np.exp(x - mx).sum(axis=0)) + mx
+        top = a.max()
+        if top == -np.inf:  # no possible state: restart from nothing (log-uniform)
+            a = np.zeros_like(a)
+            loglik = -np.inf
+        else:
+            a -= top
+            loglik += top
+        la[t] = a
+    # Normalise the filtered rows in one vectorised pass.
+    rows = la[s0 : s0 + ln]
+    rows -= np.log(np.exp(rows).sum(axis=1))[:, None]
+    # a is shifted to max 0: log Σ exp(a) is the last step's remaining normaliser.
+    loglik += float(np.log(np.exp(a).sum())) if loglik > -np.inf else 0.0
+    b = np.zeros(L.shape[-1])
+    for t in range(s0 + ln - 1, s0, -1):
+        x = L[t] + b[None, :]
+        mx = x.max(axis=1)
+        mx[mx == -np.inf] = 0.0
+        b = np.log(np.exp(x - mx[:, None]).sum(axis=1)) + mx
+        top = b.max()
+        b = b - top if top > -np.inf else np.zeros_like(b)
+        lb[t - 1] = b
+    return float(loglik)
+
+
+def _lockstep_forward_backward(L: np.ndarray, starts: np.ndarray, lengths: np.ndarray, la: np.ndarray, lb: np.ndarray) -> float:
+    """Log forward-backward over many chains side by side (one step advances every chain)."""
+    k, T = len(starts), int(lengths.max())
+    n = L.shape[-1]
+    loglik = 0.0
+    a, c = _log_normalise(L[starts, 0, :])
+    la[starts] = a
+    loglik += float(c.sum())
+    for tau in range(1, T):
+        act = np.flatnonzero(lengths > tau)
+        rows = starts[act] + tau
+        a_new, c = _log_normalise(_log_matvec(a[act], L[rows]))
+        a = a.copy()
+        a[act] = a_new
+        la[rows] = a_new
+        loglik += float(c.sum())
+    b = np.zeros((k, n))
+    for tau in range(T - 1, 0, -1):
+        act = np.flatnonzero(lengths > tau)
+        rows = starts[act] + tau
+        # beta_{t-1}(i) = log Σ_j M_t[i, j] beta_t(j): the forward product on M transposed.
+        bb = _log_matvec(b[act], np.swapaxes(L[rows], 1, 2))
+        top = bb.max(axis=1, keepdims=True)
+        bb = bb - np.where(top > -np.inf, top, 0.0)
+        b = b.copy()
+        b[act] = bb
+        lb[rows - 1] = bb
+        # a chain's last fixation keeps beta = 0 (lb starts as zeros)
+    return loglik
+
+
 def forward_backward_log(log_transfer_all: np.ndarray, link: np.ndarray, *, pairwise: bool = False):
     """Forward-backward on log weights, entirely in log space.
 
@@ -162,34 +239,15 @@ def forward_backward_log(log_transfer_all: np.ndarray, link: np.ndarray, *, pair
         out = (np.zeros((0, n)), 0.0)
         return out + (np.zeros((0, n, n)),) if pairwise else out
     starts, lengths = _chains(link)
-    k, T = len(starts), int(lengths.max())
     la = np.empty((m, n))
     lb = np.zeros((m, n))
-    loglik = 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        a, c = _log_normalise(L[starts, 0, :])
-        la[starts] = a
-        loglik += float(c.sum())
-        for tau in range(1, T):
-            act = np.flatnonzero(lengths > tau)
-            rows = starts[act] + tau
-            a_new, c = _log_normalise(_log_matvec(a[act], L[rows]))
-            a = a.copy()
-            a[act] = a_new
-            la[rows] = a_new
-            loglik += float(c.sum())
-        b = np.zeros((k, n))
-        for tau in range(T - 1, 0, -1):
-            act = np.flatnonzero(lengths > tau)
-            rows = starts[act] + tau
-            # beta_{t-1}(i) = log Σ_j M_t[i, j] beta_t(j): the forward product on M transposed.
-            bb = _log_matvec(b[act], np.swapaxes(L[rows], 1, 2))
-            top = bb.max(axis=1, keepdims=True)
-            bb = bb - np.where(top > -np.inf, top, 0.0)
-            b = b.copy()
-            b[act] = bb
-            lb[rows - 1] = bb
-            # a chain's last fixation keeps beta = 0 (set by np.zeros above)
+        if len(starts) == 1 or lengths.max() > 8 * np.mean(lengths):
+            loglik = 0.0
+            for s0, ln in zip(starts, lengths):
+                loglik += _chain_forward_backward(L, int(s0), int(ln), la, lb)
+        else:
+            loglik = _lockstep_forward_backward(L, starts, lengths, la, lb)
         post = _rows_softmax(la + lb)
         if not pairwise:
             return post, float(loglik)

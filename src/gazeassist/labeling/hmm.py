@@ -57,9 +57,12 @@ Decoding: the Viterbi path of the fitted model gives the labels, forward-backwar
 Streaming (:class:`HMMFilter`, used by :class:`~gazeassist.labeling.StreamingLabeler`):
 labels each fixation as it closes with the parameters in force (Viterbi end state and the
 filtered marginals). Before ``calibration_fixations`` fixations it uses the generic start
-parameters; at ``calibration_fixations`` it runs the same EM on the fixations seen so far
-and switches; it refits at 2×, 4×, … that count and then every ``refit_every``
-fixations on the last ``window`` fixations, so a drifting calibration is followed. Batch
+parameters; at ``calibration_fixations`` it runs the same EM (both starts) on the
+fixations seen so far and switches; it refits at 2×, 4×, … that count and then every
+``refit_every`` fixations on the last ``window`` fixations, each refit a few EM rounds
+warm-started from the parameters in force, so a drifting calibration is followed. A
+refit takes milliseconds to tens of milliseconds (``gazeassist bench labeling``); the
+other fixations cost one filter step. Batch
 :meth:`HMMLabeler.decode_causal` runs the same filter over precomputed features (tested
 equal to streaming).
 """
@@ -338,6 +341,7 @@ def fit_hmm(
     start_sigmas_deg: tuple[float, ...] = (1.5, 30.0),
     max_iter: int = 40,
     tol: float = 1e-4,
+    warm_start: HMMParams | None = None,
 ) -> tuple[HMMParams, FitReport]:
     """EM fit of :class:`HMMParams` on one recording's fixation rays (no labels).
 
@@ -350,6 +354,8 @@ def fit_hmm(
     start_sigmas_deg: σ_p of the EM starts; the fit with the highest log likelihood wins.
     max_iter, tol: EM stops after ``max_iter`` rounds or when the log likelihood changes
         by less than ``tol`` per fixation.
+    warm_start: start from these parameters only (the streaming refits), instead of the
+        ``start_sigmas_deg`` starts.
 
     Returns
     -------
@@ -357,12 +363,15 @@ def fit_hmm(
     """
     n = len(rays.names)
     best, best_ll, per = None, -np.inf, {}
-    for sd in start_sigmas_deg:
-        start = HMMParams.start(n, sigma_position_deg=sd, field_sr=field_sr)
+    if warm_start is not None:
+        starts = [("warm", replace(warm_start, field_sr=float(field_sr)))]
+    else:
+        starts = [(f"{sd:g}", HMMParams.start(n, sigma_position_deg=sd, field_sr=field_sr)) for sd in start_sigmas_deg]
+    for name, start in starts:
         params, ll, it = _em(rays, start, none_threshold_deg=none_threshold_deg, estimate_offset=estimate_offset, max_iter=max_iter, tol=tol)
-        per[f"sigma_position_start_{sd:g}deg"] = {"log_likelihood": ll, "n_iter": it}
+        per[f"start_{name}"] = {"log_likelihood": ll, "n_iter": it}
         if best is None or ll > best_ll + 1e-9:
-            best, best_ll, best_it, best_start = params, ll, it, f"{sd:g}"
+            best, best_ll, best_it, best_start = params, ll, it, name
     return best, FitReport(best_ll, best_it, best_start, per)
 
 
@@ -446,7 +455,11 @@ class HMMFilter:
         link = np.array(self._link[lo:], dtype=bool)
         link[0] = False
         rays = FixationRays(self.names, np.array(self._mid[lo:]), np.array(self._gaze[lo:]), np.array(self._kp[lo:]), link)
-        self.params, _ = fit_hmm(rays, field_sr=self.field_sr, none_threshold_deg=self.none_threshold_deg, estimate_offset=self.estimate_offset)
+        # The first fit runs both EM starts; later ones continue from the parameters in
+        # force (a few rounds), which bounds the cost of a refit on the window.
+        warm = self.params if self.n_refits else None
+        self.params, _ = fit_hmm(rays, field_sr=self.field_sr, none_threshold_deg=self.none_threshold_deg, estimate_offset=self.estimate_offset,
+                                 warm_start=warm, max_iter=10 if warm is not None else 40)
         self._refit_rotation()
         self._lt = _log_transition(self.params)
         self.n_refits += 1
