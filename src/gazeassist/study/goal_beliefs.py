@@ -79,12 +79,12 @@ def default_gaze_model():
     return ConstantGazeGoalModel(alpha=DEFAULT_ALPHA)
 
 
-#: Streaming labeler settings of the tracker: a fixation more than 3° from every keypoint
-#: is ``none``. 3° is above a worn eye tracker's error after calibration (DESIGN.md: offsets
-#: up to 2° on the eating task), so a fixation that far from everything looks at nothing we
-#: track; without it an off-task glance at the table is labelled as the nearest morsel and
-#: reads as goal evidence. Set a priori, not tuned on the study's users.
-DEFAULT_LABELER_PARAMS = {"none_threshold": 3.0}
+#: Streaming labeler settings of the tracker: the labeling layer's default (the
+#: self-fitting HMM with its own none state). On the design users (seed 0, 3 users x 2
+#: teleoperation trials) it labelled 93.4 % of fixations right against 90.5 % with an added
+#: 3° none threshold and 84.5 % for fixed-weight Viterbi + 3°; morsel-label precision
+#: 85-86 % for all three. The study reports on other seeds.
+DEFAULT_LABELER_PARAMS: dict = {}
 
 #: α of the default constant gaze model. The study fits its own on held-out training users;
 #: this value is what such a fit chose at the thesis level (see the goal study notes).
