@@ -12,12 +12,17 @@ runner = CliRunner()
 
 def test_demo_tiny_study_writes_report_and_metrics(tmp_path):
     out = tmp_path / "out"
-    res = runner.invoke(app, ["demo", "--out", str(out), "--users", "1", "--trials", "1", "--seed", "3"])
+    res = runner.invoke(app, ["demo", "--out", str(out), "--users", "1", "--trials", "1", "--seed", "3", "--goal-users", "1"])
     assert res.exit_code == 0, res.output
     assert (out / "report.html").exists() and (out / "metrics.json").exists() and (out / "trials.csv").exists()
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["summary"]["overall"]["n_trials"] == 1
     assert "Report:" in res.output and "report.html" in res.output
+    # the paired goal-assistance part: its numbers and its report section
+    goal = json.loads((out / "goal" / "metrics.json").read_text())
+    assert set(goal["conditions"]) == {"teleoperation", "joystick", "joystick+gaze"}
+    assert "Goal-assistance study" in (out / "report.html").read_text()
+    assert (out / "goal_belief_progress.png").exists()
 
 
 def test_simulate_writes_one_trial(tmp_path):

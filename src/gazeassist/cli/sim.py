@@ -47,6 +47,8 @@ def demo(
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
     labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
+    goal: bool = typer.Option(True, "--goal/--no-goal", help="Also run a small paired goal-assistance study (teleoperation, joystick, joystick+gaze assistance) and add its section to the report."),
+    goal_users: int = typer.Option(2, "--goal-users", help="Simulated users of the goal-assistance part (one trial per condition each)."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
 
@@ -75,10 +77,28 @@ def demo(
             progress.update(task, completed=done, description=what)
 
         study = run_study(cfg, on_trial=tick)
+        goal_result = None
+        if goal:
+            from gazeassist.study.goal_beliefs import default_gaze_model
+            from gazeassist.study.goal_study import GoalStudyConfig, default_workers, run_goal_study
+
+            gcfg = GoalStudyConfig(n_users=goal_users, n_trials=1, conditions=("teleoperation", "joystick", "joystick+gaze"),
+                                   scenario=scenario, seed=seed)
+            n_goal = goal_users * len(gcfg.conditions)
+            progress.update(task, total=total + n_goal + 1)
+
+            def tick_goal(done: int, n: int, what: str) -> None:
+                progress.update(task, completed=total + done, description=what)
+
+            # the default gaze model (no training population: the demo stays small and fast)
+            goal_result = run_goal_study(gcfg, gaze_model=default_gaze_model(), workers=min(default_workers(), 4),
+                                         on_trial=tick_goal)
         t_study = time.perf_counter()
         progress.update(task, description="writing files and report")
         study.save(out, trial_files=not no_trial_files)
-        report = write_report(study, out)
+        if goal_result is not None:
+            goal_result.save(out / "goal")
+        report = write_report(study, out, goal=goal_result)
         progress.update(task, completed=total + 1, description="done")
     t_end = time.perf_counter()
     s = study.summary["overall"]
@@ -99,9 +119,19 @@ def demo(
             continue
         table.add_row(label, *["–" if v is None or v != v else f.format(v) for v in vals])
     console.print(table)
+    if goal_result is not None:
+        gt = Table(title=f"Goal assistance: {goal_users} user(s) x 1 trial per condition (default gaze model; "
+                         "see `gazeassist study` for the full study)")
+        for c in ("condition", "belief", "success", "completion s", "log-loss integral (time)"):
+            gt.add_column(c, justify="left" if c in ("condition", "belief") else "right")
+        for name, d in goal_result.summary.items():
+            gt.add_row(name, d["belief"], f"{d['success_rate']:.0%}", f"{d['completion_time_s_mean']:.1f}",
+                       f"{d['log_loss_integral_time']:.3f}")
+        console.print(gt)
     for note in study.notes:
         console.print(f"[yellow]note:[/yellow] {note}")
-    console.print(f"{total} trials simulated and analysed in {t_study - t0:.1f} s, files and report in "
+    n_goal_trials = len(goal_result.table) if goal_result is not None else 0
+    console.print(f"{total + n_goal_trials} trials simulated and analysed in {t_study - t0:.1f} s, files and report in "
                   f"{t_end - t_study:.1f} s (success {s['success_rate']:.0%}); "
                   f"wall time {seconds_since_start():.1f} s from start, imports included.")
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
