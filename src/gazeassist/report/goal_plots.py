@@ -166,7 +166,9 @@ def goal_figures(result, out, *, prefix: str = "goal_") -> list[tuple[str, str, 
     figs.append((f"{prefix}task_boxes.png", "Completion time and input time",
                  "Per condition; teleoperation is the baseline. Input time = time with the stick deflected."))
     plot_per_user(result.table, result.config.conditions, out / f"{prefix}per_user.png")
-    figs.append((f"{prefix}per_user.png", "Per-user lines", "Each simulated user's mean per condition (the unit of the paired tests)."))
+    figs.append((f"{prefix}per_user.png", "Per-user lines",
+                 "Each simulated user's mean per condition over all trials (failed trials at their give-up time), the "
+                 "unit of the paired tests."))
     if result.sweep is not None and len(result.sweep):
         plot_sweep(result.sweep, out / f"{prefix}sweep.png")
         figs.append((f"{prefix}sweep.png", "Gaze informativeness sweep",
