@@ -73,7 +73,7 @@ def user_twist(axes: np.ndarray, mode: int, tool_quat_xyzw: np.ndarray) -> np.nd
 
 
 def default_gaze_model():
-    """The gaze goal model used when none is given: constant emissions, α = 3 (see goal_study notes)."""
+    """The gaze goal model used when none is given: constant emissions, α = :data:`DEFAULT_ALPHA`."""
     from gazeassist.intent.gaze_constant import ConstantGazeGoalModel
 
     return ConstantGazeGoalModel(alpha=DEFAULT_ALPHA)
@@ -86,8 +86,9 @@ def default_gaze_model():
 #: 85-86 % for all three. The study reports on other seeds.
 DEFAULT_LABELER_PARAMS: dict = {}
 
-#: α of the default constant gaze model. The study fits its own on held-out training users;
-#: this value is what such a fit chose at the thesis level (see the goal study notes).
+#: α of the default constant gaze model (demo, ``gazeassist infer`` without a model file).
+#: The study fits its own on held-out training users; such fits (teleoperation trials of
+#: users from seed 10001, thesis-level gaze) chose α = 2.9-3.3, hence 3.
 DEFAULT_ALPHA = 3.0
 
 
