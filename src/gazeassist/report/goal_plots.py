@@ -113,12 +113,13 @@ def plot_task_boxes(table: pd.DataFrame, conditions, path) -> Path:
 
 
 def plot_sweep(sweep: pd.DataFrame, path, *, metric: str = "log_loss_integral_time") -> Path:
-    """Log-loss integral (mean ± s.d. over users) vs gaze informativeness, per belief."""
+    """Log-loss integral (mean over users, bootstrap 95 % interval) vs gaze informativeness, per belief."""
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     s = sweep[sweep["metric"] == metric]
     for b, g in s.groupby("belief"):
         g = g.sort_values("gaze_informativeness")
-        ax.errorbar(g["gaze_informativeness"], g["mean"], yerr=g["sd"], marker="o", capsize=3,
+        err = np.vstack([g["mean"] - g["ci95_low"], g["ci95_high"] - g["mean"]]) if "ci95_low" in g else g["sd"]
+        ax.errorbar(g["gaze_informativeness"], g["mean"], yerr=err, marker="o", capsize=3,
                     color=BELIEF_COLORS.get(b, "k"), label=f"{b} belief")
     ax.axhline(np.log(3), color="k", ls=":", lw=1, label="uniform belief (ln 3)")
     n = int(s["n_users"].max()) if len(s) else 0
@@ -173,7 +174,7 @@ def goal_figures(result, out, *, prefix: str = "goal_") -> list[tuple[str, str, 
         plot_sweep(result.sweep, out / f"{prefix}sweep.png")
         figs.append((f"{prefix}sweep.png", "Gaze informativeness sweep",
                      "Log-loss integral of each belief on teleoperation trials as the gaze's goal informativeness goes "
-                     "from uninformative (0) to the thesis level (1); mean ± s.d. over users."))
+                     "from uninformative (0) to the thesis level (1); mean over users with a bootstrap 95 % interval."))
     return figs
 
 

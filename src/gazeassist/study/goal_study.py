@@ -491,9 +491,11 @@ def informativeness_sweep(config: GoalStudyConfig, levels: Sequence[float], *, w
     """Log-loss integrals of each belief vs gaze informativeness, on teleoperation trials.
 
     At each level the gaze model is re-fitted on the training users at that level; the
-    evaluated users are the study's. One row per (level, belief) with the mean over users
-    of the per-user mean integral, its bootstrap-free spread (s.d. over users) and n.
+    evaluated users are the study's. One row per (level, belief, metric) with the mean over
+    users of the per-user mean integral, its percentile-bootstrap 95 % interval
+    (``ci95_low``, ``ci95_high``), the s.d. over users and n.
     """
+    from scipy import stats
     rows = []
     for lam in levels:
         cfg = replace(config, gaze_informativeness=float(lam), conditions=("teleoperation",), trial_files=False)
@@ -502,8 +504,19 @@ def informativeness_sweep(config: GoalStudyConfig, levels: Sequence[float], *, w
         for b in BELIEF_NAMES:
             for m in HYPOTHESIS_METRICS:
                 per_user = t.groupby("user_id")[f"{b}_{m}"].mean()
+                v = per_user.to_numpy(dtype=float)
+                lo = hi = float(v.mean())
+                if len(v) >= 3 and np.ptp(v) > 0:
+                    try:
+                        ci = stats.bootstrap((v,), np.mean, n_resamples=2000, method="percentile",
+                                             rng=np.random.default_rng(config.seed)).confidence_interval
+                    except TypeError:  # scipy < 1.15
+                        ci = stats.bootstrap((v,), np.mean, n_resamples=2000, method="percentile",
+                                             random_state=np.random.default_rng(config.seed)).confidence_interval
+                    lo, hi = float(ci.low), float(ci.high)
                 rows.append({"gaze_informativeness": float(lam), "belief": b, "metric": m,
-                             "mean": float(per_user.mean()), "sd": float(per_user.std(ddof=1)) if len(per_user) > 1 else 0.0,
+                             "mean": float(v.mean()), "ci95_low": lo, "ci95_high": hi,
+                             "sd": float(per_user.std(ddof=1)) if len(per_user) > 1 else 0.0,
                              "n_users": int(len(per_user)), "n_trials": int(len(t)),
                              "alpha": r.gaze_model_info.get("alpha")})
     return pd.DataFrame(rows)
