@@ -43,7 +43,7 @@ def demo(
     trials: int = typer.Option(2, "--trials", help="Trials per user and condition."),
     seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trials derive from it."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
-    condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one."),
+    condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one except the goal-assistance conditions (those run in the --goal part)."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
     labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
@@ -61,7 +61,10 @@ def demo(
     from gazeassist.report import write_report
     from gazeassist.study import CONDITIONS, StudyConfig, available_stages, run_study
 
-    conds = tuple(condition) if condition else tuple(CONDITIONS)
+    from gazeassist.study.goal_policies import GOAL_CONDITIONS
+
+    # the goal-assistance conditions run in the paired goal part below (they need its gaze model)
+    conds = tuple(condition) if condition else tuple(c for c in CONDITIONS if c not in GOAL_CONDITIONS)
     cfg = StudyConfig(n_users=users, n_trials=trials, conditions=conds, scenario=scenario, seed=seed,
                       detector=detector, **({} if labeler is None else {"labeler": labeler}))
     for stage, why in available_stages().items():
