@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -104,7 +105,7 @@ def test_real_export_detect_and_summary():
 
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
-from gazeassist.io.formats import norm_to_pixels, sort_dedupe  # noqa: E402
+from gazeassist.io.vendor_csv import norm_to_pixels, sort_dedupe  # noqa: E402
 
 
 @settings(max_examples=60, deadline=None)
@@ -129,3 +130,21 @@ def test_norm_to_pixels_origins(x, y):
     bx, by = norm_to_pixels(np.array([x]), np.array([y]), 1280, 720, origin="bottom-left")
     tx, ty = norm_to_pixels(np.array([x]), np.array([1 - y]), 1280, 720, origin="top-left")
     assert bx[0] == pytest.approx(tx[0]) and by[0] == pytest.approx(ty[0], abs=1e-9)
+
+
+def test_registry_and_readers_do_not_import_each_other():
+    """The readers import the record and the row helpers; only the registry imports readers."""
+    import ast
+
+    import gazeassist.io as io_pkg
+
+    root = Path(io_pkg.__file__).parent
+    readers = ("pupil_export", "pupil_recording", "neon", "tobii", "harmonic", "vendor_csv", "recording", "camera_files", "canonical")
+    for name in readers:
+        tree = ast.parse((root / f"{name}.py").read_text())
+        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+        imported |= {a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
+        assert "gazeassist.io.formats" not in imported, f"{name}.py imports the format registry"
+    tree = ast.parse((root / "vendor_csv.py").read_text())
+    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+    assert not any(m.startswith("gazeassist.io.") and m != "gazeassist.io.canonical" for m in imported)

@@ -1,4 +1,4 @@
-"""HARMONIC dataset runs (Newman et al. 2018) -> :class:`~gazeassist.io.formats.Recording`.
+"""HARMONIC dataset runs (Newman et al. 2018) -> :class:`~gazeassist.io.recording.Recording`.
 
 A run folder is ``p<NNN>/{run,check,calib}/<NNN>/`` with
 
@@ -36,7 +36,8 @@ import yaml
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, JoystickLog, KeypointTracks, RobotLog
-from gazeassist.io.formats import Recording, RowFilter, first_column, read_vendor_csv, require_columns, to_float
+from gazeassist.io.recording import Recording
+from gazeassist.io.vendor_csv import RowFilter, first_column, read_vendor_csv, require_columns, to_float
 from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME, read_pupil_gaze_csv, read_pupil_positions_csv
 
 #: Times above this (seconds) are absolute epoch times, below it relative to the run start.

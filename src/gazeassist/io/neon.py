@@ -29,7 +29,8 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import NEON_SCENE_RESOLUTION, load_camera
-from gazeassist.io.formats import Recording, RowFilter, lost_if_infinite, read_vendor_csv, require_columns, sort_dedupe, to_float
+from gazeassist.io.recording import Recording
+from gazeassist.io.vendor_csv import RowFilter, lost_if_infinite, read_vendor_csv, require_columns, sort_dedupe, to_float
 
 TS = "timestamp [ns]"
 GAZE_COLUMNS = (TS, "gaze x [px]", "gaze y [px]")

@@ -1,4 +1,4 @@
-"""Pupil Player raw-data exports (``exports/<NNN>/``) -> :class:`~gazeassist.io.formats.Recording`.
+"""Pupil Player raw-data exports (``exports/<NNN>/``) -> :class:`~gazeassist.io.recording.Recording`.
 
 Files read (all optional except ``gaze_positions.csv``; columns located by header name,
 extra columns tolerated):
@@ -34,8 +34,8 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import load_camera
-from gazeassist.io.formats import (
-    Recording,
+from gazeassist.io.recording import Recording
+from gazeassist.io.vendor_csv import (
     RowFilter,
     first_column,
     lost_if_infinite,

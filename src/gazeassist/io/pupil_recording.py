@@ -1,4 +1,4 @@
-"""Pupil Capture / Player raw recording folders -> :class:`~gazeassist.io.formats.Recording`.
+"""Pupil Capture / Player raw recording folders -> :class:`~gazeassist.io.recording.Recording`.
 
 A recording folder (meta_version 2.0-2.3) holds:
 
@@ -31,7 +31,8 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import load_camera
-from gazeassist.io.formats import Recording, lost_if_infinite, norm_to_pixels, sort_dedupe
+from gazeassist.io.recording import Recording
+from gazeassist.io.vendor_csv import lost_if_infinite, norm_to_pixels, sort_dedupe
 from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
 
 INFO_FILE = "info.player.json"

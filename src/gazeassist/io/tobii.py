@@ -1,4 +1,4 @@
-"""Tobii Pro Glasses 2 and Glasses 3 recordings -> :class:`~gazeassist.io.formats.Recording`.
+"""Tobii Pro Glasses 2 and Glasses 3 recordings -> :class:`~gazeassist.io.recording.Recording`.
 
 Glasses 2: ``livedata.json`` or ``livedata.json.gz`` (in ``segments/<k>/`` of a recording),
 one JSON object per line. Each has ``ts`` (data-stream clock, microseconds), ``s`` (status,
@@ -34,7 +34,8 @@ import pandas as pd
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import GazeSamples
-from gazeassist.io.formats import Recording, norm_to_pixels, sort_dedupe
+from gazeassist.io.recording import Recording
+from gazeassist.io.vendor_csv import norm_to_pixels, sort_dedupe
 
 #: Scene video size of both glasses (pixels).
 TOBII_SCENE_RESOLUTION = (1920, 1080)
