@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gazeassist.base import CameraModel, DataWarning, GazeassistError
-from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, projection_residual_px
+from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_V3_DEFAULT_CAMERA, projection_residual_px
 from gazeassist.io.pupil_recording import read_pldata, read_pupil_recording
 
 CAM = CameraModel(1280, 720, np.array([[800.0, 0, 640], [0, 800.0, 360], [0, 0, 1]]), np.array([-0.3, 0.1, 0.001, -0.001, -0.02, 0, 0, 0]))
@@ -47,10 +47,10 @@ def gaze_datums(cam: CameraModel, n: int = 30, t0: float = 5000.0):
     return items
 
 
-def write_recording(folder: Path, cam: CameraModel = CAM, *, intrinsics=True, meta_version="2.3") -> Path:
+def write_recording(folder: Path, cam: CameraModel = CAM, *, intrinsics=True, meta_version="2.3", software_version="3.5.1") -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     info = {"meta_version": meta_version, "recording_uuid": "0b1c", "recording_name": "test", "start_time_system_s": 1.7e9,
-            "start_time_synced_s": 5000.0, "duration_s": 0.15, "recording_software_name": "Pupil Capture", "recording_software_version": "3.5.1"}
+            "start_time_synced_s": 5000.0, "duration_s": 0.15, "recording_software_name": "Pupil Capture", "recording_software_version": software_version}
     (folder / "info.player.json").write_text(json.dumps(info))
     write_pldata(folder / "gaze.pldata", gaze_datums(cam))
     pupil = []
@@ -86,12 +86,57 @@ def test_reads_gaze_camera_pupil_and_meta(tmp_path):
     assert len(rec.world_timestamps_s) == 5
 
 
-def test_timestamps_npy_is_the_time_source(tmp_path):
+def test_each_datums_own_timestamp_is_the_time_not_the_npy(tmp_path):
     rec_dir = write_recording(tmp_path / "rec")
     items = gaze_datums(CAM, n=5)
     write_pldata(rec_dir / "gaze.pldata", items, timestamps=[1.0, 2.0, 3.0, 4.0, 5.0])
     rec = read_pupil_recording(rec_dir)
-    np.testing.assert_allclose(rec.gaze.timestamp_s, [1, 2, 3, 4, 5])
+    np.testing.assert_allclose(rec.gaze.timestamp_s, [d["timestamp"] for _, d in items])
+    assert "5 differ from _timestamps.npy" in rec.meta["gaze_time"]
+
+
+def running_max_mapping(n_pairs: int = 400, seed: int = 3):
+    """Player's offline-mapping layout: binocular matches come out delayed, so the datums'
+    own times are not monotonic, and the _timestamps.npy beside them is their running maximum
+    (Player's map_gaze.py). Two eyes at 120 Hz, each sample mapped monocular first, and a
+    binocular datum for a pair released one to three samples later."""
+    rng = np.random.default_rng(seed)
+    items, t_eye = [], 7000.0 + np.arange(n_pairs) / 120.0
+    pending = []
+    for i, t in enumerate(t_eye):
+        p3 = [float(-50 + 0.2 * i), 10.0, 600.0]
+        px = CAM.rays_to_pixels(np.array(p3))
+        norm = [float(px[0] / CAM.width), float(1 - px[1] / CAM.height)]
+        mono = {"topic": "gaze.2d.0.", "norm_pos": norm, "confidence": 0.7, "timestamp": float(t), "base_data": [{"id": 0}]}
+        items.append(("gaze", mono))
+        pending.append((i + int(rng.integers(1, 4)), {"topic": "gaze.2d.01.", "norm_pos": norm, "confidence": 0.9, "timestamp": float(t + 1 / 240), "base_data": [{"id": 0}, {"id": 1}]}))
+        for due, d in [p for p in pending if p[0] <= i]:
+            items.append(("gaze", d))
+        pending = [p for p in pending if p[0] > i]
+    items += [("gaze", d) for _, d in pending]
+    own = np.array([d["timestamp"] for _, d in items])
+    return items, np.maximum.accumulate(own)
+
+
+def test_offline_mapping_running_max_timestamps_recover_every_sample(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    (rec_dir / "gaze.pldata").write_bytes(b"")
+    np.save(rec_dir / "gaze_timestamps.npy", np.zeros(0))
+    mapdir = rec_dir / "offline_data" / "gaze-mappings"
+    mapdir.mkdir(parents=True)
+    items, running_max = running_max_mapping()
+    own = np.array([d["timestamp"] for _, d in items])
+    assert np.sum(running_max != own) > 0.3 * len(items)  # the fixture has the defect
+    write_pldata(mapdir / "Default_Gaze_Mapper-a1b2.pldata", items, timestamps=running_max)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DataWarning)  # no duplicates to drop, nothing out of order to warn about
+        rec = read_pupil_recording(rec_dir)
+    assert len(rec.gaze) == len(items) == len(np.unique(own))
+    np.testing.assert_array_equal(rec.gaze.timestamp_s, np.sort(own))
+    # Taken from the .npy, the running maximum would merge samples into duplicates.
+    assert len(np.unique(running_max)) < 0.8 * len(items)
+    # 2D mappings carry their eyes in the datum's own topic (the file's topic is plain 'gaze').
+    assert set(rec.gaze.extra["eyes"]) == {"0", "01"}
 
 
 def test_malformed_items_are_skipped_and_counted(tmp_path):
@@ -127,16 +172,36 @@ def test_offline_gaze_mapping_is_chosen_when_recorded_gaze_is_empty(tmp_path):
     write_pldata(mapdir / "Default_Gaze_Mapper-a1b2.pldata", gaze_datums(CAM, n=7))
     rec = read_pupil_recording(rec_dir)
     assert len(rec.gaze) == 7 and rec.meta["gaze_file"].endswith("Default_Gaze_Mapper-a1b2.pldata")
-    with pytest.raises(GazeassistError, match="unknown gaze_source"):
+    with pytest.raises(GazeassistError, match="unknown gaze source"):
         read_pupil_recording(rec_dir, gaze_source="nope")
 
 
-def test_missing_intrinsics_falls_back_to_core_default_with_warning(tmp_path):
-    rec_dir = write_recording(tmp_path / "rec", cam=PUPIL_CORE_DEFAULT_CAMERA, intrinsics=False)
-    with pytest.warns(DataWarning, match="Pupil Cam1 ID2"):
+@pytest.mark.parametrize(
+    "version, cam",
+    [
+        pytest.param("1.16.0", PUPIL_CORE_DEFAULT_CAMERA, id="capture-1.16-old-default"),
+        pytest.param("2.3.0", PUPIL_CORE_DEFAULT_CAMERA, id="capture-2.3-old-default"),
+        pytest.param("3.5.1", PUPIL_CORE_V3_DEFAULT_CAMERA, id="capture-3.5-new-default"),
+    ],
+)
+def test_missing_intrinsics_falls_back_to_the_core_default_of_the_recording_version(tmp_path, version, cam):
+    rec_dir = write_recording(tmp_path / "rec", cam=cam, intrinsics=False, software_version=version)
+    with pytest.warns(DataWarning, match="Pupil Cam1 ID2") as record:
         rec = read_pupil_recording(rec_dir)
-    assert rec.camera is PUPIL_CORE_DEFAULT_CAMERA
+    assert rec.camera is cam
     assert np.nanmax(projection_residual_px(rec.gaze, rec.camera)) < 1e-6
+    assert not any("re-projects" in str(w.message) for w in record)
+
+
+def test_gaze_mapped_with_another_camera_warns_with_the_residual(tmp_path):
+    # A Capture 3.x recording (new default) whose world.intrinsics went missing, read as if
+    # it were made before 3.0: the old default re-projects tens of pixels off.
+    rec_dir = write_recording(tmp_path / "rec", cam=PUPIL_CORE_V3_DEFAULT_CAMERA, intrinsics=False, software_version="2.3.0")
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_recording(rec_dir)
+    msg = " | ".join(str(w.message) for w in record)
+    assert "gaze_point_3d re-projects" in msg and "Pupil 3.x: fx 794.3" in msg  # names the better default
+    assert rec.meta["projection_check"]["median_px"] > 3.0
 
 
 @pytest.mark.parametrize("version, ok", [pytest.param("2.0", True, id="2.0"), pytest.param("2.3", True, id="2.3"), pytest.param("1.16", False, id="1.16")])
@@ -224,9 +289,108 @@ def test_malformed_pupil_and_fixation_fields_become_nan_or_are_counted(tmp_path)
 def test_unreadable_world_timestamps_npy_is_a_warning_naming_the_file_and_gaze_is_still_read(tmp_path, content):
     rec_dir = write_recording(tmp_path / "rec")
     (rec_dir / "world_timestamps.npy").write_bytes(content)
-    with pytest.warns(DataWarning, match="cannot read timestamps") as record:
+    with pytest.warns(DataWarning, match="not a .npy timestamps file|cut short or damaged") as record:
         rec = read_pupil_recording(rec_dir)
     msgs = [str(w.message) for w in record if issubclass(w.category, DataWarning)]
     assert len(msgs) == 1 and str(rec_dir / "world_timestamps.npy") in msgs[0] and "left out" in msgs[0]
     assert rec.world_timestamps_s is None
     assert len(rec.gaze) == 30 and len(rec.pupil) == 8  # everything else is as in an intact recording
+
+
+@pytest.mark.parametrize(
+    "damage, says",
+    [
+        pytest.param(lambda raw: raw[: len(raw) // 2], "cut short", id="truncated"),
+        pytest.param(lambda raw: b"\x80\x04garbage that is no numpy file" * 3, "no NUMPY header", id="garbage"),
+        pytest.param(lambda raw: b"", "empty file", id="empty"),
+    ],
+)
+def test_damaged_gaze_timestamps_npy_falls_back_to_the_datums_own_times(tmp_path, damage, says):
+    rec_dir = write_recording(tmp_path / "rec")
+    ts_path = rec_dir / "gaze_timestamps.npy"
+    ts_path.write_bytes(damage(ts_path.read_bytes()))
+    with pytest.warns(DataWarning, match=says) as record:
+        rec = read_pupil_recording(rec_dir)
+    msg = " | ".join(str(w.message) for w in record)
+    assert "using each datum's own 'timestamp'" in msg and "allow_pickle" not in msg
+    assert len(rec.gaze) == 30
+    np.testing.assert_allclose(rec.gaze.timestamp_s, [d["timestamp"] for _, d in gaze_datums(CAM)])
+
+
+def test_nul_filled_tail_is_reported_as_such_not_echoed(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    with open(rec_dir / "gaze.pldata", "ab") as fh:
+        fh.write(b"\x00" * 300)
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_recording(rec_dir)
+    msgs = [str(w.message) for w in record]
+    assert any("ends in 300 NUL bytes after 30 items" in m for m in msgs)
+    assert not any("skipped" in m for m in msgs)  # a NUL tail is not 300 bad items
+    assert not any("\x00" in m or "\\x00" in m for m in msgs)
+    assert len(rec.gaze) == 30
+
+
+def _fixation(i: int, t: float, dur_ms: float) -> dict:
+    return {"topic": "fixations", "norm_pos": [0.5, 0.5], "dispersion": 1.0, "method": "3d gaze", "timestamp": t, "duration": dur_ms, "confidence": 0.9, "id": i}
+
+
+def test_capture_online_fixations_and_blinks_are_read_and_named(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    # Capture's online detector: fixation 0 published twice as it grew, fixation 1 once.
+    write_pldata(rec_dir / "fixations.pldata", [("fixations", _fixation(0, 5000.0, 120.0)), ("fixations", _fixation(0, 5000.0, 180.0)), ("fixations", _fixation(1, 5000.5, 300.0))])
+    # Capture's online blink detector: onset/offset events.
+    events = [("onset", 5001.0), ("offset", 5001.2), ("onset", 5002.0), ("offset", 5002.15), ("onset", 5003.0)]
+    write_pldata(rec_dir / "blinks.pldata", [("blinks", {"topic": "blinks", "type": k, "timestamp": t, "confidence": 0.8, "base_data": []}) for k, t in events])
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_recording(rec_dir)
+    msgs = " | ".join(str(w.message) for w in record)
+    assert "1 fixation datums repeat an earlier fixation id" in msgs and "1 blink onset/offset events had no partner" in msgs
+    assert len(rec.fixations) == 2 and rec.fixations.duration_s[0] == pytest.approx(0.18)
+    assert rec.meta["fixations_source"].startswith("Capture online") and rec.meta["blinks_source"].startswith("Capture online")
+    np.testing.assert_allclose(rec.blinks["duration_s"], [0.2, 0.15], atol=1e-9)
+    # With Player's offline detections too, those are the fixations; Capture's are kept beside them.
+    off = rec_dir / "offline_data"
+    off.mkdir()
+    write_pldata(off / "fixations.pldata", [("fixations", _fixation(7, 5000.1, 250.0))])
+    write_pldata(off / "blinks.pldata", [("blinks", {"start_timestamp": 5001.0, "end_timestamp": 5001.3, "confidence": 0.7})], timestamps=[5001.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        rec = read_pupil_recording(rec_dir)
+    assert len(rec.fixations) == 1 and rec.fixations.extra["fixation_id"][0] == 7
+    assert rec.meta["fixations_source"].startswith("Player") and "capture_fixations" in rec.meta["fixations_source"]
+    assert len(rec.tables["capture_fixations"]) == 2 and len(rec.tables["capture_blinks"]) == 2 and len(rec.blinks) == 1
+
+
+def write_mappers(rec_dir: Path, mappers) -> None:
+    """offline_data/gaze_mappers.msgpack as Player's GazeMapperStorage writes it, with the mapping files."""
+    data = []
+    for uid, name, active, n in mappers:
+        data.append([uid, name, "calib-1", [0, 100], [0, 100], 5.0, 0.0, 0.0, active, "Successfully completed mapping", "", ""])
+        mapdir = rec_dir / "offline_data" / "gaze-mappings"
+        mapdir.mkdir(parents=True, exist_ok=True)
+        items = [("gaze", dict(d, topic="gaze.3d.01.")) for _, d in gaze_datums(CAM, n=n, t0=5000.0)]
+        write_pldata(mapdir / f"{name.replace(' ', '_')}-{uid}.pldata", items)
+    (rec_dir / "offline_data" / "gaze_mappers.msgpack").write_bytes(msgpack.packb({"version": 1, "data": data}, use_bin_type=True))
+
+
+def test_active_gaze_mapper_is_honoured_and_any_source_can_be_chosen(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")  # 30 recorded datums
+    write_mappers(rec_dir, [("aaa111", "Default Gaze Mapper", False, 10), ("bbb222", "Recalibrated", True, 20)])
+    rec = read_pupil_recording(rec_dir)
+    assert len(rec.gaze) == 20 and rec.meta["gaze_source"].startswith("Recalibrated: the gaze mapping(s) active in Player")
+    assert rec.meta["gaze_sources_available"] == ["recorded", "Default Gaze Mapper", "Recalibrated"]
+    assert len(read_pupil_recording(rec_dir, gaze_source="recorded").gaze) == 30
+    assert len(read_pupil_recording(rec_dir, gaze_source="Default Gaze Mapper").gaze) == 10
+    assert len(read_pupil_recording(rec_dir, gaze_source="Default_Gaze_Mapper-aaa111").gaze) == 10  # the file stem works too
+    with pytest.raises(GazeassistError, match=r"unknown gaze source 'nope'.*'Recalibrated'"):
+        read_pupil_recording(rec_dir, gaze_source="nope")
+
+
+def test_several_mappings_none_active_and_no_recorded_gaze_asks_for_a_choice(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    (rec_dir / "gaze.pldata").write_bytes(b"")
+    np.save(rec_dir / "gaze_timestamps.npy", np.zeros(0))
+    write_mappers(rec_dir, [("aaa111", "First", False, 10), ("bbb222", "Second", False, 20)])
+    with pytest.raises(GazeassistError, match=r"none marked active.*--gaze-source"):
+        read_pupil_recording(rec_dir)
+    assert len(read_pupil_recording(rec_dir, gaze_source="Second").gaze) == 20

@@ -114,11 +114,15 @@ def detect_format(path: str | Path) -> str:
             return "tobii_g3"
         if path.name == "info.player.json":
             return "pupil_recording"
+        from gazeassist.io.pupil_export import is_pupil_gaze_csv
+
+        if is_pupil_gaze_csv(path):  # a lone gaze_positions.csv, the Pupil file people share most
+            return "pupil_export"
         if _canonical_gaze_file(path):
             return "canonical"
         raise GazeassistError(
-            "unrecognised recording file: expected livedata.json[.gz] (Tobii G2), gazedata[.gz] (Tobii G3) or a "
-            "canonical gaze CSV/Parquet; pass a folder for Pupil, Neon and HARMONIC recordings",
+            "unrecognised recording file: expected livedata.json[.gz] (Tobii G2), gazedata[.gz] (Tobii G3), a Pupil "
+            "gaze_positions.csv or a canonical gaze CSV/Parquet; pass a folder for Pupil, Neon and HARMONIC recordings",
             file=path,
         )
     checks = (

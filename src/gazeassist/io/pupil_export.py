@@ -47,9 +47,9 @@ from gazeassist.io.vendor_csv import (
 )
 
 #: Pupil's built-in default intrinsics for the Core world camera "Pupil Cam1 ID2" at
-#: (1280, 720), as shipped in Pupil's ``camera_models.py`` (radial, 5 coefficients). Pupil
-#: Capture uses them when no calibration was recorded, so exports made that way project
-#: ``gaze_point_3d`` through exactly this model.
+#: (1280, 720) before the wide-angle lens update (Pupil ``camera_models.py`` up to v2.x,
+#: radial, 5 coefficients). Capture used them when no calibration was recorded, so its
+#: recordings (and the shared real export) project ``gaze_point_3d`` through exactly this.
 PUPIL_CORE_DEFAULT_CAMERA = CameraModel(
     1280,
     720,
@@ -57,7 +57,151 @@ PUPIL_CORE_DEFAULT_CAMERA = CameraModel(
     np.array([-0.43738542863224966, 0.190570781428104, -0.00125233833830639, 0.0018723428760170056, -0.039219091259637684]),
     "radial",
 )
-PUPIL_CORE_DEFAULT_NAME = "Pupil default intrinsics for 'Pupil Cam1 ID2' at 1280x720"
+PUPIL_CORE_DEFAULT_NAME = "Pupil default intrinsics for 'Pupil Cam1 ID2' at 1280x720 (before Pupil 3.0: fx 829.4, 5 coefficients)"
+
+#: The same camera's defaults after Pupil's wide-angle lens update (pupil-labs/pupil PR
+#: #2023, Oct 2020; shipped by Capture 3.x): radial, 8 coefficients (rational model).
+#: Values as published in Pupil's ``camera_models.py``; Capture 3.x recordings without
+#: their own calibration write these to ``world.intrinsics``.
+PUPIL_CORE_V3_DEFAULT_CAMERA = CameraModel(
+    1280,
+    720,
+    np.array([[794.3311439869655, 0.0, 633.0104437728625], [0.0, 793.5290139393004, 397.36927353414865], [0.0, 0.0, 1.0]]),
+    np.array(
+        [
+            -0.3758628065070806,
+            0.1643326166951343,
+            0.00012182540692089567,
+            0.00013422608638039466,
+            0.03343691733865076,
+            0.08235235770849726,
+            -0.08225804883227375,
+            0.14463365333602152,
+        ]
+    ),
+    "radial",
+)
+PUPIL_CORE_V3_DEFAULT_NAME = "Pupil default intrinsics for 'Pupil Cam1 ID2' at 1280x720 (Pupil 3.x: fx 794.3, 8 coefficients)"
+
+#: Median re-projection residual (pixels) above which the camera does not match the gaze.
+#: Pupil's own projection reproduces its ``norm_pos`` to ~1e-9 px; a few pixels is float
+#: rounding in CSV at worst, tens of pixels a different camera model.
+RESIDUAL_WARN_PX = 3.0
+
+
+def _version_tuple(version) -> tuple[int, ...] | None:
+    """'3.5.1' -> (3, 5, 1); 'v2.6-19-gabc' -> (2, 6); None when no leading number."""
+    import re
+
+    m = re.match(r"\s*v?(\d+)(?:\.(\d+))?(?:\.(\d+))?", str(version or ""))
+    return tuple(int(g) for g in m.groups() if g is not None) if m else None
+
+
+def core_default_camera(version=None, gaze: GazeSamples | None = None) -> tuple[CameraModel, str, str]:
+    """Pupil's default Core world camera (1280x720) for a recording made by ``version``.
+
+    Capture 3.x and later: :data:`PUPIL_CORE_V3_DEFAULT_CAMERA`; before 2.5:
+    :data:`PUPIL_CORE_DEFAULT_CAMERA`. For an unknown version (a lone export) or 2.5-2.x
+    (the update landed in between), the one whose projection of the gaze's
+    ``gaze_point_3d`` reproduces its pixels best, when the gaze has it; else the old one.
+
+    Returns
+    -------
+    (camera, its name, why it was chosen).
+    """
+    v = _version_tuple(version)
+    if v is not None and v >= (3,):
+        return PUPIL_CORE_V3_DEFAULT_CAMERA, PUPIL_CORE_V3_DEFAULT_NAME, f"recording software version {version}"
+    if v is not None and v < (2, 5):
+        return PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME, f"recording software version {version}"
+    if gaze is not None and has_gaze_point_3d(gaze):
+        old = _median_residual(gaze, PUPIL_CORE_DEFAULT_CAMERA)
+        new = _median_residual(gaze, PUPIL_CORE_V3_DEFAULT_CAMERA)
+        if np.isfinite(new) and not (old <= new):
+            return PUPIL_CORE_V3_DEFAULT_CAMERA, PUPIL_CORE_V3_DEFAULT_NAME, f"reproduces gaze_point_3d best (median {new:.3g} px vs {old:.3g} px)"
+        if np.isfinite(old):
+            return PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME, f"reproduces gaze_point_3d best (median {old:.3g} px vs {new:.3g} px)"
+    why = "recording software version unknown" if v is None else f"recording software version {version}"
+    return PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME, why + ", no gaze_point_3d to decide by"
+
+
+def has_gaze_point_3d(gaze: GazeSamples) -> bool:
+    """Whether the gaze carries finite ``gaze_point_3d_{x,y,z}_mm`` (3-D gaze mappings)."""
+    cols = [f"gaze_point_3d_{a}_mm" for a in "xyz"]
+    return all(c in gaze.extra for c in cols) and bool(np.any(np.isfinite(np.asarray(gaze.extra[cols[2]], dtype=float))))
+
+
+def _median_residual(gaze: GazeSamples, camera: CameraModel) -> float:
+    with np.errstate(all="ignore"):
+        res = projection_residual_px(gaze, camera, project_behind=True)
+    res = res[np.isfinite(res)]
+    return float(np.median(res)) if len(res) else float("nan")
+
+
+def projection_check(gaze: GazeSamples, camera: CameraModel) -> dict:
+    """How well ``camera`` explains the gaze: re-projection residual and undefined rays.
+
+    Returns
+    -------
+    dict with ``n_projected`` (samples with a 3-D gaze point), ``median_px``, ``p95_px``
+    (residual between each gaze pixel and its ``gaze_point_3d`` projected through
+    ``camera`` the way Pupil projects it), ``n_beyond_field`` (gaze pixels this camera
+    cannot turn into rays: beyond the fold of its distortion polynomial). Residual keys
+    are absent when the gaze has no 3-D gaze point.
+    """
+    out: dict = {}
+    finite_px = np.all(np.isfinite(gaze.xy_px), axis=1)
+    if finite_px.any():
+        import warnings as _w
+
+        with _w.catch_warnings():
+            _w.simplefilter("ignore")
+            rays = camera.pixels_to_rays(gaze.xy_px[finite_px])
+        out["n_beyond_field"] = int(np.sum(~np.all(np.isfinite(rays), axis=1)))
+    if has_gaze_point_3d(gaze):
+        with np.errstate(all="ignore"):
+            res = projection_residual_px(gaze, camera, project_behind=True)
+        res = res[np.isfinite(res)]
+        out["n_projected"] = int(len(res))
+        if len(res):
+            out["median_px"] = float(np.median(res))
+            out["p95_px"] = float(np.percentile(res, 95))
+    return out
+
+
+def warn_if_camera_mismatch(gaze: GazeSamples, camera: CameraModel, camera_source: str, path: Path) -> dict:
+    """:func:`projection_check`, with a :class:`DataWarning` when the camera does not fit.
+
+    Warns when the median residual exceeds :data:`RESIDUAL_WARN_PX` (naming the residual
+    and, when one of Pupil's default cameras fits better, that one) or when gaze pixels lie
+    beyond the camera's calibrated field. Returns the check's dict.
+    """
+    chk = projection_check(gaze, camera)
+    med = chk.get("median_px", 0.0)
+    if med > RESIDUAL_WARN_PX:
+        better = ""
+        for cam, name in ((PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME), (PUPIL_CORE_V3_DEFAULT_CAMERA, PUPIL_CORE_V3_DEFAULT_NAME)):
+            if cam is camera or cam.resolution != camera.resolution:
+                continue
+            other = _median_residual(gaze, cam)
+            if other < med / 2:
+                better = f"; the {name} gives {other:.3g} px: pass it with --camera or find the recording's world.intrinsics"
+        warnings.warn(
+            f"{path}: gaze_point_3d re-projects {med:.3g} px (median; 95th percentile {chk['p95_px']:.3g} px, "
+            f"n={chk['n_projected']}) from the gaze pixels through the camera ({camera_source}): the pixels were "
+            f"mapped with a different camera model, so rays and angles from them are off{better}",
+            DataWarning,
+            stacklevel=3,
+        )
+    if chk.get("n_beyond_field", 0):
+        warnings.warn(
+            f"{path}: {chk['n_beyond_field']} gaze pixels lie beyond the calibrated field of the camera ({camera_source}) "
+            "and have no ray (they become lost samples in detection)",
+            DataWarning,
+            stacklevel=3,
+        )
+    return chk
+
 
 GAZE_FILE = "gaze_positions.csv"
 #: 3-D columns of a gaze export and the canonical extra-column names they become.
@@ -78,19 +222,32 @@ def is_pupil_export(path: Path) -> bool:
     return "norm_pos_x" in header and ("gaze_timestamp" in header or "timestamp" in header)
 
 
+def is_pupil_gaze_csv(path: Path) -> bool:
+    """A single Pupil ``gaze_positions.csv``-style file (header with ``norm_pos_x`` and a gaze timestamp)."""
+    path = Path(path)
+    if not (path.is_file() and path.suffix.lower() == ".csv"):
+        return False
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
+        header = [c.strip() for c in fh.readline().split(",")]
+    return "norm_pos_x" in header and "norm_pos_y" in header and ("gaze_timestamp" in header or "timestamp" in header)
+
+
 def read_pupil_export(
     folder: str | Path,
     *,
     camera: CameraModel | None = None,
     gaze_file: str = GAZE_FILE,
 ) -> Recording:
-    """Read a Pupil Player export folder.
+    """Read a Pupil Player export folder, or a lone ``gaze_positions.csv``.
 
     Parameters
     ----------
-    folder: the export folder (holding ``gaze_positions.csv``).
-    camera: world-camera intrinsics to use; by default ``world.intrinsics`` two folders
-        up, else :data:`PUPIL_CORE_DEFAULT_CAMERA` (warned).
+    folder: the export folder (holding ``gaze_positions.csv``), or one gaze CSV file (the
+        file people share most): then only that file is read.
+    camera: world-camera intrinsics to use; by default ``world.intrinsics`` beside the
+        export or two folders up (the recording it was exported from), else Pupil's
+        default Core camera for the recording's software version
+        (:func:`core_default_camera`), with a warning.
     gaze_file: name of the gaze CSV inside ``folder``.
 
     Returns
@@ -98,14 +255,47 @@ def read_pupil_export(
     A :class:`Recording` with gaze (pixels; extras ``world_index``, ``eyes`` ("0", "1" or
     "01": the eyes the datum was mapped from), ``gaze_point_3d_*_mm``,
     ``eye_center{0,1}_3d_*_mm``, ``gaze_normal{0,1}_*``), fixations, blinks, pupil table
-    and world timestamps when the export has them. Times are Pupil time, seconds.
+    and world timestamps when the export has them. Times are Pupil time, seconds. When
+    ``gaze_point_3d`` re-projects through the camera more than :data:`RESIDUAL_WARN_PX`
+    from the gaze pixels, a :class:`DataWarning` names the residual.
     """
     folder = Path(folder)
-    if not folder.is_dir():
+    lone = folder.is_file()
+    if lone:
+        folder, gaze_file = folder.parent, folder.name
+    elif not folder.is_dir():
         raise GazeassistError("Pupil export folder not found", file=folder)
-    camera, camera_source = _choose_camera(folder, camera)
-    gaze = read_pupil_gaze_csv(folder / gaze_file, camera.resolution)
-    meta = {"clock": "pupil time (s)", "export_info": read_export_info(folder / "export_info.csv")}
+    gaze_path = folder / gaze_file
+    intrinsics = _find_intrinsics(folder) if camera is None else None
+    # Both Core defaults and recorded intrinsics of the usual mode are 1280x720; the gaze
+    # CSV is read first so that the default can be chosen by how it fits gaze_point_3d.
+    resolution = camera.resolution if camera is not None else (intrinsics[0].resolution if intrinsics else (1280, 720))
+    gaze = read_pupil_gaze_csv(gaze_path, resolution)
+    version = _recording_version(folder)
+    if camera is not None:
+        camera_source = "given"
+    elif intrinsics:
+        camera, camera_source = intrinsics
+    else:
+        camera, camera_source, why = core_default_camera(version, gaze)
+        warnings.warn(
+            f"{gaze_path if lone else folder}: no world.intrinsics found for this export; assuming the {camera_source} "
+            f"({why}; pass --camera to override)",
+            DataWarning,
+            stacklevel=2,
+        )
+    check = warn_if_camera_mismatch(gaze, camera, camera_source, gaze_path)
+    meta = {
+        "clock": "pupil time (s)",
+        "gaze_file": str(gaze_path),
+        "export_info": read_export_info(folder / "export_info.csv") if not lone else {},
+        "projection_check": check,
+    }
+    if version:
+        meta["recording_software_version"] = version
+    if lone:
+        meta["lone_gaze_file"] = True
+        return Recording(source=gaze_path, format="pupil_export", gaze=gaze, camera=camera, camera_source=camera_source, meta=meta)
     return Recording(
         source=folder,
         format="pupil_export",
@@ -124,9 +314,8 @@ def _maybe(fn, path: Path, *args):
     return fn(path, *args) if path.is_file() else None
 
 
-def _choose_camera(folder: Path, camera: CameraModel | None) -> tuple[CameraModel, str]:
-    if camera is not None:
-        return camera, "given"
+def _find_intrinsics(folder: Path) -> tuple[CameraModel, str] | None:
+    """``world.intrinsics`` beside the export or in the recording two folders up."""
     # A Player export lives in <recording>/exports/<NNN>/; the recording holds world.intrinsics.
     for candidate in (folder / "world.intrinsics", folder.parent.parent / "world.intrinsics"):
         if candidate.is_file():
@@ -135,13 +324,24 @@ def _choose_camera(folder: Path, camera: CameraModel | None) -> tuple[CameraMode
             except GazeassistError:
                 # Several resolutions in one file: Pupil Core records at 1280x720 by default.
                 return load_camera(candidate, resolution=(1280, 720)), str(candidate)
-    warnings.warn(
-        f"{folder}: no world.intrinsics found for this export; assuming the {PUPIL_CORE_DEFAULT_NAME} "
-        "(pass a camera to override)",
-        DataWarning,
-        stacklevel=3,
-    )
-    return PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
+    return None
+
+
+def _recording_version(folder: Path) -> str | None:
+    """The software version that recorded the data: ``info.player.json`` of the recording
+    the export sits in (``<recording>/exports/<NNN>/``), else None (Player's own version in
+    ``export_info.csv`` says nothing about the camera model Capture used)."""
+    import json
+
+    for candidate in (folder / "info.player.json", folder.parent.parent / "info.player.json"):
+        if candidate.is_file():
+            try:
+                info = json.loads(candidate.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                return None
+            v = info.get("recording_software_version") if isinstance(info, dict) else None
+            return str(v) if v else None
+    return None
 
 
 def _read_csv(path: Path) -> pd.DataFrame:

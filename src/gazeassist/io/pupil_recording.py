@@ -33,7 +33,6 @@ from gazeassist.base.types import Fixations, GazeSamples
 from gazeassist.io.camera_files import load_camera
 from gazeassist.io.recording import Recording
 from gazeassist.io.vendor_csv import lost_if_infinite, norm_to_pixels, sort_dedupe
-from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
 
 INFO_FILE = "info.player.json"
 SUPPORTED_META_VERSIONS = ("2.0", "2.1", "2.2", "2.3")
@@ -81,9 +80,13 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
     topics: (n,) topic of each readable datum.
     data: (n,) the datums (dicts).
     timestamps_s: (n,) from the ``.npy`` file (aligned with ``data``), or ``None`` when the
-        file is missing or its length does not match the readable items.
+        file is missing, unreadable (truncated, garbage: warned) or its length does not
+        match the readable items. The gaze and pupil readers take each datum's own
+        ``timestamp`` anyway (Player's offline mappings write a running maximum here).
     n_skipped: items that were malformed (not a (topic, payload) pair, or a payload that
         is not a msgpack map); counted in a :class:`DataWarning` with the first item number.
+        A tail of NUL bytes (space a recorder reserved but never filled; each unpacks as
+        the integer 0) is reported as such, not as hundreds of bad items.
     """
     path = Path(path)
     if not path.is_file():
@@ -94,12 +97,19 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
     topics: list[str] = []
     data: list[dict] = []
     kept_index: list[int] = []
-    first_bad: tuple[int, str] | None = None
+    bad: list[tuple[int, str]] = []  # (item index, problem)
     n_items = 0
+    nul_run = 0  # consecutive items that were a single NUL byte, up to the current one
     try:
         for item in unpacker:
             i = n_items
             n_items += 1
+            if item == 0 and type(item) is int:
+                nul_run += 1
+                continue
+            if nul_run:  # NULs followed by more data are not a tail: they are bad items
+                bad.extend((i - nul_run + k, "a NUL byte, not a (topic, payload) pair") for k in range(nul_run))
+                nul_run = 0
             problem = None
             if not (isinstance(item, (list, tuple)) and len(item) == 2 and isinstance(item[0], str)):
                 problem = "not a (topic, payload) pair"
@@ -112,16 +122,28 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
                 if problem is None and not isinstance(datum, dict):
                     problem = "payload is not a map"
             if problem is not None:
-                first_bad = first_bad or (i + 1, problem)
+                bad.append((i, problem))
                 continue
             topics.append(item[0])
             data.append(datum)
             kept_index.append(i)
     except Exception as exc:  # msgpack raises several unrelated types (TypeError for a map keyed by a map ...)
-        first_bad = first_bad or (n_items + 1, f"unreadable msgpack ({type(exc).__name__}: {exc}); rest of file ignored")
+        if nul_run:
+            bad.extend((n_items - nul_run + k, "a NUL byte, not a (topic, payload) pair") for k in range(nul_run))
+            nul_run = 0
+        bad.append((n_items, f"unreadable msgpack ({type(exc).__name__}: {exc}); rest of file ignored"))
         n_items += 1  # the item that could not be read counts as skipped
-    n_skipped = n_items - len(data)
+    nul_tail = nul_run
+    n_items -= nul_tail
+    n_skipped = len(bad)
     truncated = unpacker.tell() < len(raw)
+    if nul_tail:
+        warnings.warn(
+            f"{path}: file ends in {nul_tail} NUL bytes after {n_items} items (space reserved by a recorder that "
+            "stopped?); ignored",
+            DataWarning,
+            stacklevel=2,
+        )
     if truncated:
         warnings.warn(
             f"{path}: file ends inside a datum after {n_items} items ({len(raw) - unpacker.tell()} trailing bytes "
@@ -130,12 +152,19 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
             stacklevel=2,
         )
     if n_skipped:
-        warnings.warn(f"{path}: skipped {n_skipped} of {n_items} items (first: item {first_bad[0]}: {first_bad[1]})", DataWarning, stacklevel=2)
+        i0, problem = min(bad)
+        warnings.warn(f"{path}: skipped {n_skipped} of {n_items} items (first: item {i0 + 1}: {problem})", DataWarning, stacklevel=2)
     ts_path = path.with_name(path.stem + "_timestamps.npy")
     ts = None
     if ts_path.is_file():
-        arr = load_timestamps_npy(ts_path)
-        if len(arr) == n_items or (truncated and len(arr) > n_items):
+        try:
+            arr = load_timestamps_npy(ts_path)
+        except GazeassistError as exc:
+            warnings.warn(f"{exc}; using each datum's own 'timestamp'", DataWarning, stacklevel=2)
+            arr = None
+        if arr is None:
+            pass
+        elif len(arr) == n_items or ((truncated or nul_tail) and len(arr) > n_items):
             # A cut-off pldata keeps its first items; their timestamps are the first ones.
             ts = arr[np.asarray(kept_index, dtype=int)]
         else:
@@ -147,13 +176,38 @@ def read_pldata(path: str | Path) -> tuple[list[str], list[dict], np.ndarray | N
     return topics, data, ts, n_skipped
 
 
+_NPY_MAGIC = b"\x93NUMPY"
+
+
 def load_timestamps_npy(path: Path) -> np.ndarray:
-    """A ``*timestamps.npy`` file as (n,) float64 seconds; unreadable files raise
-    :class:`GazeassistError` naming the file (never pickled objects: not loaded)."""
+    """A ``*timestamps.npy`` file as (n,) float64 seconds.
+
+    Unreadable files raise :class:`GazeassistError` naming the file and saying what is
+    wrong in plain words: not a ``.npy`` file at all (no NUMPY header: garbage, or
+    another file under this name), a ``.npy`` file cut short, or one that does not hold
+    numbers. Pickled objects are never loaded.
+    """
+    path = Path(path)
     try:
-        return np.load(path, allow_pickle=False).astype(np.float64).ravel()
-    except (ValueError, TypeError, OSError, EOFError) as exc:
-        raise GazeassistError(f"cannot read timestamps ({type(exc).__name__}: {exc})", file=path) from None
+        with open(path, "rb") as fh:
+            head = fh.read(len(_NPY_MAGIC))
+    except OSError as exc:
+        raise GazeassistError(f"cannot read timestamps ({exc.strerror})", file=path) from None
+    if head != _NPY_MAGIC:
+        what = "empty file" if not head else "no NUMPY header: garbage, or another kind of file"
+        raise GazeassistError(f"not a .npy timestamps file ({what})", file=path)
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc):  # an object array: a .npy header, but not numbers
+            raise GazeassistError("timestamps .npy holds Python objects, not numbers", file=path) from None
+        raise GazeassistError(f"timestamps .npy is cut short or damaged ({exc})", file=path) from None
+    except (OSError, EOFError) as exc:
+        raise GazeassistError(f"timestamps .npy is cut short or damaged ({type(exc).__name__})", file=path) from None
+    try:
+        return np.asarray(arr, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise GazeassistError(f"timestamps .npy holds {arr.dtype} values, not numbers", file=path) from None
 
 
 def _float(v, default: float = np.nan) -> float:
@@ -171,10 +225,18 @@ def _pair(v) -> tuple[float, float]:
     return np.nan, np.nan
 
 
-def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path: Path) -> GazeSamples:
+def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path: Path, stats: dict | None = None) -> GazeSamples:
     """Pupil gaze datums -> :class:`GazeSamples` (same extras as the Player export reader).
 
-    Datums without a usable ``norm_pos``, ``confidence`` or time are skipped and counted.
+    Each datum's own ``timestamp`` is its time, as in Player's export; ``timestamps_s``
+    (the ``_timestamps.npy``) only stands in for datums without one. Player's offline
+    mappings write a running maximum of the datums' times to the ``.npy`` (binocular
+    matches come out delayed), so taking it would turn delayed samples into duplicates
+    and shift others late. The eyes a datum was mapped from come from its topic
+    (``gaze.3d.01.``), the datum's own ``topic`` field when the file's topic is plain
+    ``gaze`` (offline mappings). Datums without a usable ``norm_pos``, ``confidence`` or
+    time are skipped and counted. ``stats``, when given, receives ``n_npy_differs`` (datums
+    whose ``.npy`` time is not their own) and ``max_npy_lag_s``.
     """
     n = len(data)
     t = np.full(n, np.nan)
@@ -189,7 +251,7 @@ def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path
     bad = np.zeros(n, dtype=bool)
     for i, (topic, d) in enumerate(zip(topics, data)):
         try:
-            t[i] = float(timestamps_s[i]) if timestamps_s is not None else float(d["timestamp"])
+            t[i] = _datum_time(d, timestamps_s, i)
             nx[i], ny[i] = (float(v) for v in d["norm_pos"])
             conf[i] = float(d["confidence"])
         except (KeyError, TypeError, ValueError) as exc:
@@ -200,7 +262,7 @@ def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path
             bad[i] = True
             first_bad = first_bad or (i + 1, f"bad timestamp or confidence ({t[i]}, {conf[i]})")
             continue
-        eye_ids = _topic_eyes(topic)
+        eye_ids = _topic_eyes(topic) or _topic_eyes(d.get("topic", ""))
         eyes[i] = eye_ids
         if "gaze_point_3d" in d:
             gp3[i] = _vec3(d["gaze_point_3d"])
@@ -216,6 +278,12 @@ def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path
         warnings.warn(f"{path}: skipped {int(bad.sum())} of {n} gaze datums (first: item {first_bad[0]}: {first_bad[1]})", DataWarning, stacklevel=3)
     if bad.all():
         raise GazeassistError("no usable gaze datums", file=path)
+    if stats is not None and timestamps_s is not None and len(timestamps_s) == n:
+        with np.errstate(invalid="ignore"):
+            lag = np.asarray(timestamps_s, dtype=float) - t
+        ok = ~bad & np.isfinite(lag)
+        stats["n_npy_differs"] = int(np.sum(np.abs(lag[ok]) > 1e-9))
+        stats["max_npy_lag_s"] = float(np.max(np.abs(lag[ok]))) if ok.any() else 0.0
     x, y = norm_to_pixels(nx, ny, *resolution, origin="bottom-left")
     x, y = lost_if_infinite(x, y, path)
     extra = {"eyes": eyes}
@@ -228,8 +296,19 @@ def gaze_from_data(topics, data, timestamps_s, resolution: tuple[int, int], path
         for a, axis in enumerate("xyz"):
             extra[f"gaze_normal{e}_{axis}"] = gn[e][:, a]
     keep = np.flatnonzero(~bad)
-    order = keep[sort_dedupe(t[keep], conf[keep], path)]
+    # Offline mappings list binocular matches late (not in time order) by design: sorted quietly.
+    order = keep[sort_dedupe(t[keep], conf[keep], path, warn_unsorted=False)]
     return GazeSamples(t[order], x[order], y[order], conf[order], {k: v[order] for k, v in extra.items()})
+
+
+def _datum_time(d: dict, timestamps_s, i: int) -> float:
+    """A datum's own ``timestamp``; the ``.npy`` entry only when the datum has none."""
+    own = d.get("timestamp") if isinstance(d, dict) else None
+    if own is not None:
+        return float(own)
+    if timestamps_s is None:
+        raise KeyError("timestamp")
+    return float(timestamps_s[i])
 
 
 def _topic_eyes(topic: str) -> str:
@@ -266,7 +345,7 @@ def pupil_from_data(topics, data, timestamps_s, path: str | Path = "pupil.pldata
     n_bad, first_bad = 0, None
     for i, (topic, d) in enumerate(zip(topics, data)):
         try:
-            t = float(timestamps_s[i]) if timestamps_s is not None else float(d["timestamp"])
+            t = _datum_time(d, timestamps_s, i)
         except (KeyError, TypeError, ValueError):
             n_bad += 1
             first_bad = first_bad or i + 1
@@ -300,10 +379,13 @@ def pupil_from_data(topics, data, timestamps_s, path: str | Path = "pupil.pldata
 
 
 def fixations_from_data(data, resolution: tuple[int, int], path: Path) -> Fixations:
-    """Pupil Player fixation datums (``offline_data/fixations.pldata``) -> :class:`Fixations`.
+    """Pupil fixation datums -> :class:`Fixations`.
 
-    A datum has ``timestamp`` (start, s), ``duration`` (ms), ``norm_pos``, ``dispersion``
-    (deg), ``confidence``, ``id``; malformed ones are skipped and counted.
+    Read from Player's ``offline_data/fixations.pldata`` or Capture's online
+    ``fixations.pldata``. A datum has ``timestamp`` (start, s), ``duration`` (ms),
+    ``norm_pos``, ``dispersion`` (deg), ``confidence``, ``id``; malformed ones are skipped
+    and counted. Capture's online detector may publish one fixation more than once while
+    it grows (same ``id``): the longest is kept, and the repeats are counted.
     """
     rows, bad, first = [], 0, None
     for i, d in enumerate(data):
@@ -319,27 +401,68 @@ def fixations_from_data(data, resolution: tuple[int, int], path: Path) -> Fixati
             bad += 1
             first = first or (i + 1, f"non-finite start or negative duration ({start}, {dur_s} s)")
             continue
-        rows.append((start, start + dur_s, nx, ny, dur_s, _float(d.get("dispersion")), _float(d.get("confidence")), _float(d.get("id"), float(i))))
+        fid = _float(d.get("id"), np.nan)
+        rows.append((start, start + dur_s, nx, ny, dur_s, _float(d.get("dispersion")), _float(d.get("confidence")), fid if np.isfinite(fid) else float(i)))
     if bad:
         warnings.warn(f"{path}: skipped {bad} of {len(data)} fixation datums (first: item {first[0]}: {first[1]})", DataWarning, stacklevel=3)
     if not rows:
         return Fixations.empty()
-    a = np.array(sorted(rows))
+    longest: dict = {}
+    for r in rows:  # one row per fixation id: the longest version of a growing online fixation
+        if r[7] not in longest or r[4] > longest[r[7]][4]:
+            longest[r[7]] = r
+    if len(longest) < len(rows):
+        warnings.warn(
+            f"{path}: {len(rows) - len(longest)} fixation datums repeat an earlier fixation id (published again as it "
+            "grew); kept the longest of each",
+            DataWarning,
+            stacklevel=3,
+        )
+    a = np.array(sorted(longest.values()))
     x, y = norm_to_pixels(a[:, 2], a[:, 3], *resolution, origin="bottom-left")
     return Fixations(a[:, 0], a[:, 1], x, y, {"duration_s": a[:, 4], "dispersion_deg": a[:, 5], "confidence": a[:, 6], "fixation_id": a[:, 7]})
 
 
 def blinks_from_data(data, path: Path) -> pd.DataFrame:
-    """Pupil Player blink datums (``offline_data/blinks.pldata``: ``start_timestamp``,
-    ``end_timestamp``, ``confidence``) -> table ``start_s, end_s, duration_s, confidence``."""
+    """Pupil blink datums -> table ``start_s, end_s, duration_s, confidence``.
+
+    Two layouts: Player's ``offline_data/blinks.pldata`` holds one datum per blink
+    (``start_timestamp``, ``end_timestamp``, ``confidence``); Capture's online
+    ``blinks.pldata`` holds events (``type`` ``onset`` or ``offset``, ``timestamp``,
+    ``confidence``), paired here onset -> next offset. Unusable datums and unpaired events
+    are skipped and counted.
+    """
     rows, bad = [], 0
+    events = []
     for d in data:
-        try:
-            rows.append((float(d["start_timestamp"]), float(d["end_timestamp"]), float(d.get("confidence", np.nan))))
-        except (KeyError, TypeError, ValueError):
+        if "start_timestamp" in d or "end_timestamp" in d:
+            try:
+                rows.append((float(d["start_timestamp"]), float(d["end_timestamp"]), float(d.get("confidence", np.nan))))
+            except (KeyError, TypeError, ValueError):
+                bad += 1
+        elif d.get("type") in ("onset", "offset"):
+            try:
+                events.append((float(d["timestamp"]), d["type"], _float(d.get("confidence"))))
+            except (KeyError, TypeError, ValueError):
+                bad += 1
+        else:
             bad += 1
+    unpaired = 0
+    onset = None
+    for t, kind, conf in sorted(events, key=lambda e: e[0]):
+        if kind == "onset":
+            unpaired += onset is not None  # an onset without an offset before the next onset
+            onset = (t, conf)
+        elif onset is None:
+            unpaired += 1
+        else:
+            rows.append((onset[0], t, float(np.nanmean([onset[1], conf])) if np.isfinite([onset[1], conf]).any() else np.nan))
+            onset = None
+    unpaired += onset is not None
     if bad:
-        warnings.warn(f"{path}: skipped {bad} of {len(data)} blink datums without start/end timestamps", DataWarning, stacklevel=3)
+        warnings.warn(f"{path}: skipped {bad} of {len(data)} blink datums without start/end or onset/offset timestamps", DataWarning, stacklevel=3)
+    if unpaired:
+        warnings.warn(f"{path}: {unpaired} blink onset/offset events had no partner; skipped", DataWarning, stacklevel=3)
     df = pd.DataFrame(sorted(rows), columns=["start_s", "end_s", "confidence"])
     df.insert(2, "duration_s", df["end_s"] - df["start_s"])
     return df
@@ -351,11 +474,107 @@ def offline_gaze_files(folder: str | Path) -> list[Path]:
     return sorted(d.glob("*.pldata")) if d.is_dir() else []
 
 
+def read_gaze_mappers(folder: str | Path) -> list[dict]:
+    """Player's offline gaze mappers (``offline_data/gaze_mappers.msgpack``).
+
+    The file is msgpack ``{"version": v, "data": [mapper, ...]}``, each mapper a list
+    ``[unique_id, name, calibration_unique_id, mapping_index_range, validation_index_range,
+    outlier_threshold_deg, manual_correction_x, manual_correction_y, activate_gaze, status,
+    ...]``; the mapping's gaze is ``gaze-mappings/<name>-<unique_id>.pldata`` (name made
+    file-safe). Returns one dict per mapper: ``name``, ``unique_id``, ``active`` (its gaze
+    is what Player shows and exports), ``status``, ``file`` (Path or None when not
+    calculated). Empty when the file is absent; unreadable is a :class:`DataWarning`.
+    """
+    folder = Path(folder)
+    path = folder / "offline_data" / "gaze_mappers.msgpack"
+    if not path.is_file():
+        return []
+    try:
+        doc = msgpack.unpackb(path.read_bytes(), raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types
+        warnings.warn(f"{path}: unreadable ({type(exc).__name__}); active gaze mapper unknown", DataWarning, stacklevel=3)
+        return []
+    items = doc.get("data", []) if isinstance(doc, dict) else doc
+    files = offline_gaze_files(folder)
+    mappers = []
+    for item in items if isinstance(items, list) else []:
+        if not (isinstance(item, (list, tuple)) and len(item) >= 9):
+            continue
+        uid, name = str(item[0]), str(item[1])
+        match = [p for p in files if p.stem.endswith("-" + uid)]
+        mappers.append(
+            {"name": name, "unique_id": uid, "active": bool(item[8]), "status": str(item[9]) if len(item) > 9 else "", "file": match[0] if match else None}
+        )
+    return mappers
+
+
+def gaze_sources(folder: str | Path) -> dict[str, list[Path]]:
+    """The gaze sources of a recording, name -> pldata files.
+
+    ``recorded`` (Capture's ``gaze.pldata``, when it holds data), one entry per offline
+    mapping (by mapper name when ``gaze_mappers.msgpack`` names it, else by file stem),
+    and ``offline``: the mappings active in Player (all of them when none is marked).
+    """
+    folder = Path(folder)
+    out: dict[str, list[Path]] = {}
+    recorded = folder / "gaze.pldata"
+    if recorded.is_file() and recorded.stat().st_size > 0:
+        out["recorded"] = [recorded]
+    files = offline_gaze_files(folder)
+    mappers = [m for m in read_gaze_mappers(folder) if m["file"] is not None]
+    named = {m["file"] for m in mappers}
+    for m in mappers:
+        out[m["name"]] = [m["file"]]
+    for p in files:
+        if p not in named:
+            out[p.stem] = [p]
+    active = [m["file"] for m in mappers if m["active"]]
+    if active:
+        out["offline"] = active
+    elif files and len(files) == 1:
+        out["offline"] = files
+    return out
+
+
+def _choose_gaze(folder: Path, gaze_source: str) -> tuple[str, list[Path], str]:
+    """(source name, files, why) for ``gaze_source``; errors list the sources there are."""
+    sources = gaze_sources(folder)
+    mappers = read_gaze_mappers(folder)
+    names = [k for k in sources if k != "offline"]
+    if gaze_source in (None, "", "auto"):
+        active = [m for m in mappers if m["active"] and m["file"] is not None]
+        if active:
+            label = "offline" if len(active) > 1 else active[0]["name"]
+            return label, [m["file"] for m in active], "the gaze mapping(s) active in Player (offline_data/gaze_mappers.msgpack)"
+        if "recorded" in sources:
+            return "recorded", sources["recorded"], "Capture's recorded gaze (no offline mapping is active in Player)"
+        if "offline" in sources:
+            return sources["offline"][0].stem, sources["offline"], "the only offline gaze mapping (recorded gaze.pldata is empty)"
+        if not names:
+            raise GazeassistError("recording has neither gaze.pldata with data nor an offline gaze mapping", file=folder)
+        raise GazeassistError(
+            f"several offline gaze mappings and none marked active in Player: {names[1:] if names[0] == 'recorded' else names}; "
+            "choose one with --gaze-source NAME",
+            file=folder,
+        )
+    if gaze_source in sources:
+        why = "chosen (--gaze-source)"
+        return gaze_source, sources[gaze_source], why
+    for name, files in sources.items():  # a file stem also names a mapping
+        if any(p.stem == gaze_source for p in files) and name != "offline":
+            return name, files, "chosen (--gaze-source)"
+    if gaze_source == "recorded":
+        raise GazeassistError("no recorded gaze: gaze.pldata is missing or empty", file=folder)
+    if gaze_source == "offline":
+        raise GazeassistError(f"no offline gaze mapping marked active in Player; choose one of {names} with --gaze-source", file=folder)
+    raise GazeassistError(f"unknown gaze source {gaze_source!r}: use 'auto', 'offline' or one of {names}", file=folder, column="gaze_source")
+
+
 def read_pupil_recording(
     folder: str | Path,
     *,
     camera: CameraModel | None = None,
-    gaze_source: str = "auto",
+    gaze_source: str | None = "auto",
 ) -> Recording:
     """Read a Pupil raw recording folder.
 
@@ -363,44 +582,88 @@ def read_pupil_recording(
     ----------
     folder: the recording folder (holding ``info.player.json``).
     camera: world-camera intrinsics; by default ``world.intrinsics`` of the recording (one
-        resolution), else :data:`PUPIL_CORE_DEFAULT_CAMERA` (warned).
-    gaze_source: ``"recorded"`` (``gaze.pldata``), ``"offline"`` (the offline mapping made
-        in Player; the only one, else an error listing them), the stem of one offline
-        mapping file, or ``"auto"``: recorded gaze when it holds data, else offline.
+        resolution), else Pupil's default Core camera for the recording's software version
+        (:func:`~gazeassist.io.pupil_export.core_default_camera`, warned).
+    gaze_source: which gaze to read (see :func:`gaze_sources`): ``"auto"`` (the offline
+        mapping(s) active in Player per ``offline_data/gaze_mappers.msgpack``, else
+        Capture's recorded gaze, else the only offline mapping), ``"recorded"``,
+        ``"offline"`` (the active mappings), or one mapping by its name in Player or its
+        file stem. ``meta["gaze_source"]`` says which was read and why.
 
     Returns
     -------
-    A :class:`Recording` (gaze, camera, pupil table, world timestamps, and Player's offline
-    fixations and blinks when present; meta from ``info.player.json``). Times are Pupil time, seconds.
+    A :class:`Recording` (gaze, camera, pupil table, world timestamps, fixations and
+    blinks; meta from ``info.player.json``). Times are Pupil time, seconds: each datum's
+    own ``timestamp``. Fixations and blinks are Player's (``offline_data/``) when present,
+    else Capture's online ones (top-level ``fixations.pldata`` / ``blinks.pldata``);
+    ``meta["fixations_source"]`` / ``["blinks_source"]`` say which, and when both exist
+    the online ones are kept too as tables ``capture_fixations`` / ``capture_blinks``.
     An unreadable ``world_timestamps.npy`` is a :class:`DataWarning` naming it, and
     ``world_timestamps_s`` is ``None``; the gaze is read all the same.
     """
+    from gazeassist.io.canonical import fixations_to_frame
+    from gazeassist.io.pupil_export import core_default_camera, warn_if_camera_mismatch
+
     folder = Path(folder)
     info = read_info(folder)
+    version = info.get("recording_software_version")
+    source_name, gaze_paths, why = _choose_gaze(folder, gaze_source)
+    parts = []
+    stats_all: dict = {"n_npy_differs": 0, "max_npy_lag_s": 0.0}
+    for gp in gaze_paths:
+        topics, data, ts, _ = read_pldata(gp)
+        parts.append((gp, topics, data, ts))
+    if not any(p[2] for p in parts):
+        raise GazeassistError("no gaze data in this recording", file=gaze_paths[0])
     camera_source = "given"
     if camera is None:
         intr = folder / "world.intrinsics"
         if intr.is_file():
             camera, camera_source = load_camera(intr), str(intr)
-        else:
-            warnings.warn(f"{folder}: no world.intrinsics; assuming the {PUPIL_CORE_DEFAULT_NAME}", DataWarning, stacklevel=2)
-            camera, camera_source = PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_DEFAULT_NAME
-    gaze_path = _choose_gaze_file(folder, gaze_source)
-    topics, data, ts, _ = read_pldata(gaze_path)
-    if not data:
-        raise GazeassistError("no gaze data in this recording", file=gaze_path)
-    gaze = gaze_from_data(topics, data, ts, camera.resolution, gaze_path)
+    gazes = []
+    for gp, topics, data, ts in parts:
+        if not data:
+            continue
+        stats: dict = {}
+        gazes.append(gaze_from_data(topics, data, ts, camera.resolution if camera is not None else (1280, 720), gp, stats))
+        stats_all["n_npy_differs"] += stats.get("n_npy_differs", 0)
+        stats_all["max_npy_lag_s"] = max(stats_all["max_npy_lag_s"], stats.get("max_npy_lag_s", 0.0))
+    gaze = gazes[0] if len(gazes) == 1 else _concat_gaze(gazes, folder)
+    if camera is None:
+        camera, camera_source, cam_why = core_default_camera(version, gaze)
+        warnings.warn(f"{folder}: no world.intrinsics; assuming the {camera_source} ({cam_why})", DataWarning, stacklevel=2)
+    check = warn_if_camera_mismatch(gaze, camera, camera_source, gaze_paths[0])
     pupil = None
     if (folder / "pupil.pldata").is_file():
         pt, pd_, pts, _ = read_pldata(folder / "pupil.pldata")
         pupil = pupil_from_data(pt, pd_, pts, folder / "pupil.pldata")
+    tables: dict[str, pd.DataFrame] = {}
+    meta_events: dict[str, str] = {}
     fixations = blinks = None
-    fix_path = folder / "offline_data" / "fixations.pldata"
-    if fix_path.is_file():
-        fixations = fixations_from_data(read_pldata(fix_path)[1], camera.resolution, fix_path)
-    blink_path = folder / "offline_data" / "blinks.pldata"
-    if blink_path.is_file():
-        blinks = blinks_from_data(read_pldata(blink_path)[1], blink_path)
+    offline_fix, online_fix = folder / "offline_data" / "fixations.pldata", folder / "fixations.pldata"
+    if offline_fix.is_file():
+        fixations = fixations_from_data(read_pldata(offline_fix)[1], camera.resolution, offline_fix)
+        meta_events["fixations_source"] = "Player (offline_data/fixations.pldata)"
+    if online_fix.is_file():
+        online = fixations_from_data(read_pldata(online_fix)[1], camera.resolution, online_fix)
+        if fixations is None:
+            fixations = online
+            meta_events["fixations_source"] = "Capture online detector (fixations.pldata)"
+        else:
+            tables["capture_fixations"] = fixations_to_frame(online)
+            meta_events["fixations_source"] += "; Capture's online ones in table capture_fixations"
+    offline_blinks, online_blinks = folder / "offline_data" / "blinks.pldata", folder / "blinks.pldata"
+    if offline_blinks.is_file():
+        blinks = blinks_from_data(read_pldata(offline_blinks)[1], offline_blinks)
+        meta_events["blinks_source"] = "Player (offline_data/blinks.pldata)"
+    if online_blinks.is_file():
+        online_b = blinks_from_data(read_pldata(online_blinks)[1], online_blinks)
+        if blinks is None:
+            blinks = online_b
+            meta_events["blinks_source"] = "Capture online detector (blinks.pldata)"
+        else:
+            tables["capture_blinks"] = online_b
+            meta_events["blinks_source"] += "; Capture's online ones in table capture_blinks"
     world_ts = None
     world_path = folder / "world_timestamps.npy"
     if world_path.is_file():
@@ -410,9 +673,16 @@ def read_pupil_recording(
             world_ts = load_timestamps_npy(world_path)
         except GazeassistError as exc:
             warnings.warn(f"{exc}; world timestamps are left out (gaze is read)", DataWarning, stacklevel=2)
+    sources = gaze_sources(folder)
     meta = {
         "clock": "pupil time (s)",
-        "gaze_file": str(gaze_path),
+        "gaze_source": f"{source_name}: {why}",
+        "gaze_sources_available": [k for k in sources if k != "offline"],
+        "gaze_file": ", ".join(str(p) for p in gaze_paths),
+        "gaze_time": "each datum's own timestamp"
+        + (f" ({stats_all['n_npy_differs']} differ from _timestamps.npy, by up to {stats_all['max_npy_lag_s'] * 1000:.1f} ms)" if stats_all["n_npy_differs"] else ""),
+        "projection_check": check,
+        **meta_events,
         **{k: info[k] for k in ("meta_version", "recording_uuid", "recording_name", "start_time_system_s", "start_time_synced_s", "duration_s", "recording_software_name", "recording_software_version") if k in info},
     }
     return Recording(
@@ -425,31 +695,17 @@ def read_pupil_recording(
         blinks=blinks,
         pupil=pupil,
         world_timestamps_s=world_ts,
+        tables=tables,
         meta=meta,
     )
 
 
-def _choose_gaze_file(folder: Path, gaze_source: str) -> Path:
-    recorded = folder / "gaze.pldata"
-    offline = offline_gaze_files(folder)
-    if gaze_source == "recorded":
-        return recorded
-    if gaze_source == "offline" or (gaze_source == "auto" and not (recorded.is_file() and recorded.stat().st_size > 0)):
-        if not offline:
-            if gaze_source == "auto":
-                raise GazeassistError("recording has neither gaze.pldata nor an offline gaze mapping", file=folder)
-            raise GazeassistError("no offline gaze mapping (offline_data/gaze-mappings/*.pldata)", file=folder)
-        if len(offline) > 1:
-            raise GazeassistError(
-                f"several offline gaze mappings: {[p.stem for p in offline]}; pass one of them as gaze_source", file=folder
-            )
-        return offline[0]
-    if gaze_source == "auto":
-        return recorded
-    for p in offline:
-        if p.stem == gaze_source:
-            return p
-    raise GazeassistError(
-        f"unknown gaze_source {gaze_source!r}: use 'auto', 'recorded', 'offline' or one of {[p.stem for p in offline]}",
-        file=folder,
-    )
+def _concat_gaze(gazes: list[GazeSamples], folder: Path) -> GazeSamples:
+    """Several active mappings (e.g. one per section of a recording) as one gaze stream, as Player shows them."""
+    keys = set.intersection(*(set(g.extra) for g in gazes))
+    t = np.concatenate([g.timestamp_s for g in gazes])
+    conf = np.concatenate([g.confidence for g in gazes])
+    order = sort_dedupe(t, conf, folder / "offline_data" / "gaze-mappings", "gaze samples of the active mappings")
+    cat = lambda name: np.concatenate([getattr(g, name) for g in gazes])[order]  # noqa: E731
+    extra = {k: np.concatenate([np.asarray(g.extra[k]) for g in gazes])[order] for k in keys}
+    return GazeSamples(cat("timestamp_s"), cat("x_px"), cat("y_px"), cat("confidence"), extra)

@@ -126,12 +126,14 @@ class RowFilter:
         return ~self.skip
 
 
-def sort_dedupe(t: np.ndarray, confidence: np.ndarray, path: Path, what: str = "gaze samples") -> np.ndarray:
+def sort_dedupe(t: np.ndarray, confidence: np.ndarray, path: Path, what: str = "gaze samples", *, warn_unsorted: bool = True) -> np.ndarray:
     """Index that sorts by time and resolves duplicate timestamps (keeping the most confident).
 
     Vendor streams occasionally hold two data for one instant (e.g. a monocular and a
     binocular Pupil gaze datum); canonical gaze needs strictly increasing times. Every
-    dropped duplicate and any reordering is counted in a :class:`DataWarning`.
+    dropped duplicate and any reordering is counted in a :class:`DataWarning`;
+    ``warn_unsorted=False`` sorts without a warning where the format is unordered by design
+    (Pupil Player's offline gaze mappings emit binocular matches late).
     """
     t = np.asarray(t, dtype=np.float64)
     n = len(t)
@@ -143,7 +145,7 @@ def sort_dedupe(t: np.ndarray, confidence: np.ndarray, path: Path, what: str = "
     if n > 1:
         keep[1:] = ts[1:] != ts[:-1]
     n_dup = int((~keep).sum())
-    if unsorted:
+    if unsorted and warn_unsorted:
         warnings.warn(f"{path}: {unsorted} {what} were out of time order; sorted by timestamp", DataWarning, stacklevel=3)
     if n_dup:
         warnings.warn(
