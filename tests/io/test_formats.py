@@ -68,7 +68,7 @@ def test_summary_rate_gaps_confidence(recordings):
     s = summarize(read_recording(recordings["tobii_g2"]))
     assert s["rate_hz"] == pytest.approx(100.0) and s["duration_s"] == pytest.approx(0.09)
     s = summarize(read_recording(recordings["pupil_recording"]))
-    assert s["rate_hz"] == pytest.approx(200.0) and s["projection_residual_max_px"] < 1e-6
+    assert s["rate_hz"] == pytest.approx(200.0) and s["projection_residual_p95_px"] < 1e-6
     s = summarize(read_recording(recordings["harmonic"]))
     assert s["n_joystick"] == 5 and s["n_robot"] == 4 and s["n_goal_probabilities"] == 2
 
@@ -99,7 +99,7 @@ def test_convert_round_trips_through_canonical_readers(recordings, tmp_path, tab
 def test_real_export_detect_and_summary():
     assert detect_format(REAL_EXPORT) == "pupil_export"
     s = summarize(read_recording(REAL_EXPORT, camera=PUPIL_CORE_DEFAULT_CAMERA))
-    assert s["n_samples"] == 2054 and s["projection_residual_max_px"] < 1e-6
+    assert s["n_samples"] == 2054 and s["projection_residual_p95_px"] < 1e-6
     assert s["n_fixations"] == 36 and s["n_blinks"] == 3
 
 

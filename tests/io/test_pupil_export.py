@@ -14,6 +14,9 @@ import pytest
 from gazeassist.base import CameraModel, DataWarning, GazeassistError
 from gazeassist.io.pupil_export import (
     PUPIL_CORE_DEFAULT_CAMERA,
+    PUPIL_CORE_V3_DEFAULT_CAMERA,
+    core_default_camera,
+    projection_check,
     projection_residual_px,
     pupil_rows,
     read_pupil_export,
@@ -251,3 +254,81 @@ def test_vendor_row_longer_than_the_header_is_named(tmp_path):
     with pytest.raises(GazeassistError, match="more fields than the 21 columns of the header") as exc:
         read_pupil_export(folder, camera=PUPIL_CORE_DEFAULT_CAMERA)
     assert exc.value.row == 1 and "gaze_positions.csv" in str(exc.value)
+
+
+def _wide_rows(cam: CameraModel, n: int = 60, t0: float = 200.0):
+    """Gaze mapped across the whole image (up to 48 deg off axis), projected with ``cam``
+    as Pupil writes it: far enough out that the other default camera folds or misplaces some."""
+    rng = np.random.default_rng(1)
+    rows = []
+    for i in range(n):
+        ang = np.deg2rad(rng.uniform(0, 48))
+        az = rng.uniform(0, 2 * np.pi)
+        p3 = 600.0 * np.array([np.sin(ang) * np.cos(az), 0.55 * np.sin(ang) * np.sin(az), np.cos(ang)])
+        px = cam.rays_to_pixels(p3)
+        nx, ny = float(px[0] / cam.width), float(1.0 - px[1] / cam.height)
+        t = t0 + i / 120.0
+        rows.append(f"{t:.6f},{i // 4},0.95,{nx!r},{ny!r},{t:.6f}-0 {t:.6f}-1,{float(p3[0])!r},{float(p3[1])!r},{float(p3[2])!r},20,10,-20,-0.1,0.0,0.99,-30,10,-20,0.1,0.0,0.99")
+    return rows
+
+
+def test_lone_gaze_positions_csv_is_read_with_the_given_or_default_camera(tmp_path):
+    from gazeassist.io.formats import detect_format, read_recording
+
+    f = tmp_path / "shared_by_a_colleague.csv"
+    f.write_text(GAZE_HEADER + "\n" + "\n".join(_gaze_rows(PUPIL_CORE_DEFAULT_CAMERA)) + "\n")
+    assert detect_format(f) == "pupil_export"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DataWarning)
+        rec = read_recording(f, camera=PUPIL_CORE_DEFAULT_CAMERA)
+    assert rec.camera_source == "given" and len(rec.gaze) == 20 and rec.meta["lone_gaze_file"]
+    with pytest.warns(DataWarning, match="no world.intrinsics found.*Pupil Cam1 ID2.*pass --camera") as record:
+        rec = read_recording(f)
+    assert rec.camera is PUPIL_CORE_DEFAULT_CAMERA and rec.fixations is None
+    assert not any("re-projects" in str(w.message) for w in record)
+
+
+@pytest.mark.parametrize("cam", [pytest.param(PUPIL_CORE_DEFAULT_CAMERA, id="old-default"), pytest.param(PUPIL_CORE_V3_DEFAULT_CAMERA, id="capture-3x-default")])
+def test_export_moved_away_from_its_recording_gets_the_default_that_fits(tmp_path, cam):
+    folder = write_export(tmp_path / "moved", cam=cam, rows=_wide_rows(cam))
+    with pytest.warns(DataWarning, match="no world.intrinsics found") as record:
+        rec = read_pupil_export(folder)
+    assert rec.camera is cam
+    msgs = " | ".join(str(w.message) for w in record)
+    assert "re-projects" not in msgs and "beyond the calibrated field" not in msgs
+    chk = rec.meta["projection_check"]
+    assert chk["median_px"] < 1e-6 and chk["n_beyond_field"] == 0
+
+
+def test_wrong_default_warns_with_the_residual_and_no_absurd_numbers(tmp_path):
+    from gazeassist.io.formats import summarize
+
+    folder = write_export(tmp_path / "exp", cam=PUPIL_CORE_V3_DEFAULT_CAMERA, rows=_wide_rows(PUPIL_CORE_V3_DEFAULT_CAMERA))
+    with pytest.warns(DataWarning) as record:
+        rec = read_pupil_export(folder, camera=PUPIL_CORE_DEFAULT_CAMERA)  # as the old reader assumed
+    msg = " | ".join(str(w.message) for w in record)
+    assert "gaze_point_3d re-projects" in msg and "(Pupil 3.x: fx 794.3, 8 coefficients) gives" in msg
+    s = summarize(rec)
+    assert 3.0 < s["projection_residual_median_px"] < 1e4 and np.isfinite(s["projection_residual_p95_px"])
+    assert "projection_residual_max_px" not in s
+
+
+@pytest.mark.parametrize(
+    "version, name",
+    [pytest.param("1.16.0", "before Pupil 3.0", id="1.16"), pytest.param("2.4.0", "before Pupil 3.0", id="2.4"), pytest.param("3.0.7", "Pupil 3.x", id="3.0"), pytest.param("v3.5.1", "Pupil 3.x", id="v3.5.1")],
+)
+def test_core_default_by_recording_version(version, name):
+    _, label, why = core_default_camera(version)
+    assert name in label and version in why
+
+
+@pytest.mark.skipif(not REAL_EXPORT.is_dir(), reason="shared Pupil export not present")
+def test_real_export_residual_through_each_default_camera():
+    """The shared export was mapped with the old default: 0 px there, ~35 px through the 3.x one (warned)."""
+    with pytest.warns(DataWarning, match="reproduces gaze_point_3d best"):
+        rec = read_pupil_export(REAL_EXPORT / "gaze_positions.csv")
+    assert rec.camera is PUPIL_CORE_DEFAULT_CAMERA and rec.meta["projection_check"]["median_px"] < 1e-6
+    chk = projection_check(rec.gaze, PUPIL_CORE_V3_DEFAULT_CAMERA)
+    assert 20 < chk["median_px"] < 60
+    with pytest.warns(DataWarning, match=r"re-projects \d\d(\.\d+)? px .*before Pupil 3.0.* gives"):
+        read_pupil_export(REAL_EXPORT / "gaze_positions.csv", camera=PUPIL_CORE_V3_DEFAULT_CAMERA)

@@ -89,6 +89,20 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
     return df
 
 
+def quote_cell(value, limit: int = 40) -> str:
+    """A cell's text for a message: quoted, runs of NUL bytes named, cut to ``limit`` characters.
+
+    Files cut off by a crash often end in hundreds of NUL bytes (space reserved but never
+    written); echoing them raw makes a warning unreadable.
+    """
+    import re
+
+    text = str(value)
+    text = re.sub(r"\x00+", lambda m: f"<{len(m.group())} NUL bytes>", text)
+    shown = repr(text)
+    return shown if len(shown) <= limit else shown[: limit - 4] + "...'"
+
+
 def read_csv_strict(path: Path, *, sep: str = ",", **kwargs) -> pd.DataFrame:
     """``pd.read_csv`` that refuses rows with more fields than the header.
 
@@ -149,7 +163,7 @@ def _numeric(df: pd.DataFrame, column: str, path: Path, *, allow_nan: bool = Fal
     bad_text = np.isnan(values) & raw.notna().to_numpy()
     if bad_text.any():
         i = int(np.flatnonzero(bad_text)[0])
-        raise GazeassistError(f"not a number: {raw.iloc[i]!r}", file=path, row=i + 1, column=column)
+        raise GazeassistError(f"not a number: {quote_cell(raw.iloc[i])}", file=path, row=i + 1, column=column)
     bad = np.isinf(values) if allow_nan else ~np.isfinite(values)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])

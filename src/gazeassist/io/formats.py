@@ -170,13 +170,29 @@ def find_recordings(root: str | Path, *, max_depth: int = 6) -> list[tuple[Path,
     return found
 
 
-def read_recording(path: str | Path, *, format: str | None = None, camera: CameraModel | None = None) -> Recording:
-    """Read any supported recording; the format is detected unless given."""
+def read_recording(
+    path: str | Path, *, format: str | None = None, camera: CameraModel | None = None, gaze_source: str | None = None
+) -> Recording:
+    """Read any supported recording; the format is detected unless given.
+
+    ``gaze_source`` picks one of several gaze streams (Pupil recordings: ``recorded``,
+    ``offline`` or an offline mapping's name; see
+    :func:`~gazeassist.io.pupil_recording.gaze_sources`); for a format with one gaze
+    stream it is an error. ``None`` = the reader's default (``auto``).
+    """
     path = Path(path)
     name = format or detect_format(path)
     fn = _reader(name)
     if not path.exists():
         raise GazeassistError("recording not found", file=path)
+    if gaze_source is not None and gaze_source != "auto":
+        if name != "pupil_recording":
+            raise GazeassistError(
+                f"--gaze-source applies to Pupil recording folders (several gaze streams); a {name} recording has one",
+                file=path,
+                column="--gaze-source",
+            )
+        return fn(path, camera=camera, gaze_source=gaze_source)
     return fn(path, camera=camera)
 
 
@@ -196,10 +212,17 @@ def summarize(rec: Recording, *, gap_s: float = 0.1, min_confidence: float = 0.6
     median sample interval), ``confidence_mean, confidence_median, confident_fraction,
     lost_fraction, n_gaps, longest_gap_s, gap_time_s``, the camera, counts of fixations,
     blinks, joystick and robot rows, and, when the gaze carries ``gaze_point_3d``,
-    ``projection_residual_median_px`` / ``_max_px`` (gaze pixels vs the 3-D gaze point
-    projected through the camera, as Pupil projects it, behind-camera points included).
+    ``projection_residual_median_px`` / ``_p95_px`` (gaze pixels vs the 3-D gaze point
+    projected through the camera, as Pupil projects it, behind-camera points included;
+    the 95th percentile, not the maximum: a camera that does not fit sends a few points
+    to 1e15 px), ``n_pixels_beyond_camera_field`` when some gaze pixels have no ray, and
+    what the reader says it chose (``gaze_source``, ``fixations_source``, ...).
     """
     out: dict = {"format": rec.format, "source": str(rec.source)}
+    for key in ("gaze_source", "gaze_sources_available", "gaze_time", "fixations_source", "blinks_source", "lone_gaze_file"):
+        if key in rec.meta:
+            v = rec.meta[key]
+            out[key] = ", ".join(map(str, v)) if isinstance(v, list) else v
     g = rec.gaze
     if g is not None and len(g):
         t = g.timestamp_s
@@ -220,14 +243,15 @@ def summarize(rec: Recording, *, gap_s: float = 0.1, min_confidence: float = 0.6
             longest_gap_s=float(gaps.max()) if len(gaps) else 0.0,
             gap_time_s=float(gaps.sum()),
         )
-        if rec.camera is not None and all(f"gaze_point_3d_{a}_mm" in g.extra for a in "xyz"):
-            from gazeassist.io.pupil_export import projection_residual_px
+        if rec.camera is not None:
+            from gazeassist.io.pupil_export import projection_check
 
-            res = projection_residual_px(g, rec.camera, project_behind=True)
-            res = res[np.isfinite(res)]
-            if len(res):
-                out["projection_residual_median_px"] = float(np.median(res))
-                out["projection_residual_max_px"] = float(np.max(res))
+            chk = rec.meta.get("projection_check") or projection_check(g, rec.camera)
+            if "median_px" in chk:
+                out["projection_residual_median_px"] = chk["median_px"]
+                out["projection_residual_p95_px"] = chk["p95_px"]
+            if chk.get("n_beyond_field"):
+                out["n_pixels_beyond_camera_field"] = chk["n_beyond_field"]
     else:
         out["n_samples"] = 0
     if rec.camera is not None:

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from gazeassist.base.errors import DataWarning, GazeassistError
-from gazeassist.io.canonical import read_csv_strict, require_columns
+from gazeassist.io.canonical import quote_cell, read_csv_strict, require_columns
 
 __all__ = [
     "RowFilter",
@@ -34,6 +34,10 @@ def read_vendor_csv(path: Path, *, dtype: dict[str, type] | None = None) -> pd.D
 
     ``dtype`` pins columns that must stay text (nanosecond timestamps, Pupil's
     ``base_data``). A missing, empty or unparsable file is a :class:`GazeassistError`.
+    A file that was cut off is checked at its end (:func:`_cut_off_tail`): a tail of NUL
+    bytes is ignored, and a last row without a newline that looks cut (fewer fields than
+    the header, or a last field shorter than the column's other values) is dropped;
+    both are counted in a :class:`DataWarning`.
     """
     if not path.is_file():
         raise GazeassistError("file not found", file=path)
@@ -44,7 +48,78 @@ def read_vendor_csv(path: Path, *, dtype: dict[str, type] | None = None) -> pd.D
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise GazeassistError(f"cannot read as CSV: {exc}", file=path) from None
     df.columns = [str(c).strip() for c in df.columns]
+    n_drop = _cut_off_tail(path, df)
+    if n_drop:
+        df = df.iloc[: len(df) - n_drop].reset_index(drop=True)
     return df
+
+
+def _cut_off_tail(path: Path, df: pd.DataFrame, look_back: int = 50) -> int:
+    """Rows at the end of ``df`` to drop because the file was cut off there (0, 1 or 2).
+
+    Reads only the file's last few kilobytes. A writer that stopped mid-row leaves a last
+    line without a newline; when that line has fewer fields than the header, or its last
+    field has fewer decimals than every one of the previous ``look_back`` rows' last
+    fields, the number was cut inside (``0.9707`` for ``0.970780...``) and pandas would
+    read it as a plausible wrong value. A tail of NUL bytes (space reserved by a recorder
+    that never wrote it) reads as one bogus row; it is dropped too. Each is warned.
+    """
+    if len(df) == 0:
+        return 0
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        fh.seek(max(0, size - 65536))
+        tail = fh.read()
+    n_drop = 0
+    stripped = tail.rstrip(b"\x00")
+    n_nul = len(tail) - len(stripped)
+    if n_nul:
+        last_cell = str(df.iloc[-1, 0]) if len(df.columns) else ""
+        if last_cell.strip("\x00 \r\n") == "" or last_cell.startswith("\x00"):
+            n_drop += 1
+        warnings.warn(
+            f"{path}: file ends in {n_nul} NUL bytes (space reserved by a recorder that stopped?); ignored",
+            DataWarning,
+            stacklevel=4,
+        )
+    body = stripped.rstrip(b" \t")
+    if not body or body.endswith(b"\n") or body.endswith(b"\r"):
+        return n_drop
+    lines = body.decode("utf-8", errors="replace").splitlines()
+    if len(lines) < 2:
+        return n_drop
+    last = lines[-1]
+    fields = last.split(",")
+    previous = [ln.split(",") for ln in lines[-1 - look_back : -1] if ln.strip()]
+    reason = None
+    if len(fields) < len(df.columns):
+        reason = f"it has {len(fields)} of the header's {len(df.columns)} fields"
+    elif previous and fields[-1].strip():
+        def decimals(v: str) -> int | None:
+            v = v.strip()
+            try:
+                float(v)
+            except ValueError:
+                return None
+            if "e" in v.lower():
+                return None
+            return len(v.split(".", 1)[1]) if "." in v else 0
+
+        mine = decimals(fields[-1])
+        others = [decimals(f[-1]) for f in previous if len(f) == len(fields) and f[-1].strip()]
+        others = [d for d in others if d is not None]
+        if mine is not None and len(others) >= 3 and mine < min(others):
+            reason = f"its last field {quote_cell(fields[-1].strip())} has {mine} decimals where the rows before have at least {min(others)}"
+    if reason is None:
+        return n_drop
+    row = len(df) - n_drop
+    warnings.warn(
+        f"{path}: the file ends inside row {row} (no newline after it, and {reason}): a file that was cut off; "
+        "dropped 1 row",
+        DataWarning,
+        stacklevel=4,
+    )
+    return n_drop + 1
 
 
 def first_column(df: pd.DataFrame, names, path: Path, what: str) -> str:
@@ -99,7 +174,7 @@ class RowFilter:
         fresh = np.asarray(bad_text, dtype=bool) & ~self.skip
         if fresh.any():
             i = int(np.flatnonzero(fresh)[0])
-            self.flag(fresh, column, f"not a number {df[column].iloc[i]!r}")
+            self.flag(fresh, column, f"not a number {quote_cell(df[column].iloc[i])}")
 
     def number(self, df: pd.DataFrame, column: str, missing: str | None = "missing value") -> np.ndarray:
         """``column`` as float64, flagging cells of text that is not a number and, unless
