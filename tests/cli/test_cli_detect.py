@@ -139,7 +139,38 @@ def test_parameter_for_another_method_and_bad_values(files, tmp_path):
     base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"), "-o", str(tmp_path / "f.csv"))
     user_error(run_main(*base, "--method", "idt", "--velocity-threshold-deg-s", "30"), "--velocity-threshold-deg-s", "idt")
     user_error(run_main(*base, "--method", "hmm"), "unknown --method")
-    user_error(run_main(*base, "--min-confidence", "2"), "min_confidence")
+    user_error(run_main(*base, "--min-confidence", "2"), "--min-confidence 2: not in the allowed range 0 <= x <= 1")
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        pytest.param(("--savgol-window-s", "1000"), "--savgol-window-s 1000: not in the allowed range 0 <= x <= 0.2", id="savgol-1000"),
+        pytest.param(("--min-duration-s", "-1"), "--min-duration-s -1: not in the allowed range 0 <= x <= 10", id="min-duration-negative"),
+        pytest.param(("--max-gap-s", "nan"), "--max-gap-s nan: not in the allowed range", id="nan"),
+        pytest.param(("--method", "ivt", "--velocity-threshold-deg-s", "0"), "--velocity-threshold-deg-s 0: not in the allowed range 0 < x <= 1000", id="open-end"),
+        # A relation between two flags is checked by the library; the message still names the flags.
+        pytest.param(("--min-duration-s", "0.5", "--max-duration-s", "0.2"), "--max-duration-s 0.2: --max-duration-s (0.2) must be >= --min-duration-s (0.5)", id="relation"),
+    ],
+)
+def test_parameter_errors_name_the_flag_and_its_range(files, tmp_path, args, needle):
+    d, _, _ = files
+    out = tmp_path / "f.csv"
+    proc = run_main("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"), "-o", str(out), *args)
+    user_error(proc, needle)
+    assert not out.exists()
+
+
+def test_outputs_and_camera_are_checked_before_work(files, tmp_path):
+    d, _, _ = files
+    base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"))
+    (tmp_path / "bad").mkdir()
+    user_error(run_main(*base, "-o", str(tmp_path / "bad") + "/"), "-o/--output is a directory")
+    user_error(run_main(*base, "-o", str(tmp_path / "notyet") + "/"), "-o/--output is a directory")
+    user_error(run_main(*base, "-o", str(tmp_path / "f.csv"), "--samples-out", str(tmp_path / "bad")), "--samples-out is a directory")
+    user_error(run_main("detect", str(d / "gaze.csv"), "--camera", str(d), "-o", str(tmp_path / "f.csv")), "is a folder, not a camera file", "camera.json")
+    user_error(run_main("detect", str(d / "gaze.csv"), "-o", str(tmp_path / "f.csv")), "--camera is needed with a canonical gaze file")
+    user_error(run_main(*base, "-o", str(tmp_path / "f.csv"), "--gaze-source", "recorded"), "--gaze-source applies to recordings")
 
 
 def test_too_short_for_ibmm(tmp_path, files):

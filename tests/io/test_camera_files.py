@@ -149,3 +149,15 @@ def test_canonical_json_with_a_byte_order_mark_loads(tmp_path):
     p.write_bytes(("\ufeff" + json.dumps(cam.to_dict())).encode("utf-8"))  # as Windows Notepad saves it
     got = load_camera(p)
     assert got.resolution == (640, 480) and got.fx == 500.0
+
+
+def test_a_folder_given_as_camera_is_a_user_error_naming_the_file_inside(tmp_path):
+    from gazeassist.base import GazeassistError
+    from gazeassist.io.camera_files import load_camera as _load
+
+    with pytest.raises(GazeassistError, match="is a folder, not a camera file") as exc:
+        _load(tmp_path)
+    assert "pass that file" not in str(exc.value)
+    (tmp_path / "world.intrinsics").write_bytes(b"")
+    with pytest.raises(GazeassistError, match="this folder holds world.intrinsics: pass that file"):
+        _load(tmp_path)

@@ -139,7 +139,7 @@ def test_registry_and_readers_do_not_import_each_other():
     import gazeassist.io as io_pkg
 
     root = Path(io_pkg.__file__).parent
-    readers = ("pupil_export", "pupil_recording", "neon", "tobii", "harmonic", "vendor_csv", "recording", "camera_files", "canonical")
+    readers = ("pupil_export", "pupil_recording", "neon", "tobii", "harmonic", "canonical_folder", "vendor_csv", "recording", "camera_files", "canonical")
     for name in readers:
         tree = ast.parse((root / f"{name}.py").read_text())
         imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console
+from gazeassist.cli._app import app, bench_app, console, ranged_option
 
 
 def check_camera(g, cam, gaze_path: Path, camera_path: Path) -> None:
@@ -21,28 +21,84 @@ def check_camera(g, cam, gaze_path: Path, camera_path: Path) -> None:
         raise GazeassistError(f"{exc.reason} (gaze file {gaze_path})", file=camera_path) from None
 
 
+#: Flags whose value the library checks too; library errors about them are re-named to the flag.
+_PARAM_FLAGS = {
+    "velocity_threshold_deg_s": "--velocity-threshold-deg-s",
+    "dispersion_threshold_deg": "--dispersion-threshold-deg",
+    "savgol_window_s": "--savgol-window-s",
+    "pso_velocity_fraction": "--pso-velocity-fraction",
+    "log_velocity": "--log-velocity",
+    "fit_window_s": "--fit-window-s",
+    "min_threshold_deg_s": "--min-threshold-deg-s",
+    "max_threshold_deg_s": "--max-threshold-deg-s",
+    "min_confidence": "--min-confidence",
+    "min_duration_s": "--min-duration-s",
+    "max_duration_s": "--max-duration-s",
+    "max_gap_s": "--max-gap-s",
+    "max_hole_s": "--max-hole-s",
+    "merge_angle_deg": "--merge-angle-deg",
+    "merge_window_s": "--merge-window-s",
+}
+
+
+def read_gaze_input(src: Path, camera: Optional[Path], gaze_source: Optional[str], flag: str = "GAZE"):
+    """Gaze and camera from a canonical gaze file (``--camera`` needed) or any recording
+    ``gazeassist info`` reads (its own camera unless ``--camera`` is given).
+
+    Returns (gaze, camera, camera_path_or_source, what was read).
+    """
+    from gazeassist.io import load_camera
+    from gazeassist.io.canonical import is_canonical_gaze_file, read_gaze
+
+    if not src.exists():
+        raise GazeassistError("gaze file or recording not found", file=src)
+    from gazeassist.io.formats import detect_format, read_recording
+
+    cam = load_camera(camera) if camera is not None else None
+    canonical = src.is_file() and is_canonical_gaze_file(src)
+    if src.is_file() and not canonical and src.suffix.lower() in (".csv", ".tsv", ".parquet", ".pq"):
+        try:
+            detect_format(src)
+        except GazeassistError:
+            canonical = True  # a table that is no known vendor file: the canonical reader says what it lacks
+    if canonical:
+        if gaze_source is not None:
+            raise GazeassistError("--gaze-source applies to recordings with several gaze streams (Pupil recording folders), not to a canonical gaze file", file=src)
+        if cam is None:
+            raise GazeassistError("--camera is needed with a canonical gaze file: its pixels need the camera model they belong to", file=src)
+        return read_gaze(src), cam, camera, "canonical gaze"
+    rec = read_recording(src, camera=cam, gaze_source=gaze_source)
+    if rec.gaze is None or len(rec.gaze) == 0:
+        raise GazeassistError(f"this {rec.format} recording holds no gaze", file=src)
+    if rec.camera is None:
+        raise GazeassistError(f"this {rec.format} recording has no camera model; pass --camera", file=src)
+    what = rec.format + (f", gaze source {rec.meta['gaze_source']}" if "gaze_source" in rec.meta else "")
+    return rec.gaze, rec.camera, camera if camera is not None else Path(rec.camera_source or str(src)), what
+
+
 @app.command("detect")
 def detect_command(
-    gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet; NaN position = lost sample. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
-    camera: Path = typer.Option(..., "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json."),
-    output: Path = typer.Option(..., "-o", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
-    samples_out: Optional[Path] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per input row in the same order; event is fixation, saccade, pso or noise."),
+    gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet; NaN position = lost sample), or any recording `gazeassist info` reads (Pupil, Neon, Tobii, HARMONIC, a canonical folder), which brings its own camera. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
+    camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Needed for a canonical gaze file; overrides a recording's own camera."),
+    output: str = typer.Option(..., "-o", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
+    samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, saccade, pso or noise."),
+    gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help="Which gaze stream of a Pupil recording folder: auto (default: the mapping active in Player, else Capture's recorded gaze), recorded, offline, or an offline mapping's name (`gazeassist info` lists them)."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
-    velocity_threshold_deg_s: Optional[float] = typer.Option(None, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
-    dispersion_threshold_deg: Optional[float] = typer.Option(None, help="(idt only) Largest dispersion in a window lasting --min-duration-s: horizontal plus vertical range of gaze angle, degrees (default 1.0). This sum of ranges is about 1.4x the largest pairwise angle that Pupil's own detector thresholds (its 1.5 is about 2 here)."),
-    savgol_window_s: Optional[float] = typer.Option(None, help="(ivt and ibmm) Savitzky-Golay smoothing window of the gaze rays, seconds; 0 = off (default: ibmm 0.02, ivt off)."),
-    pso_velocity_fraction: Optional[float] = typer.Option(None, help="(ivt and ibmm) In the per-sample events, a saccade ends at its first velocity minimum below this fraction (0..1) of its peak velocity; the rest is labelled pso (post-saccadic oscillation); 0 = no pso labels (default 0.3). Fixations are unaffected."),
+    velocity_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
+    dispersion_threshold_deg: Optional[float] = ranged_option(None, lo=0.0, hi=30.0, lo_open=True, help="(idt only) Largest dispersion in a window lasting --min-duration-s: horizontal plus vertical range of gaze angle, degrees (default 1.0). This sum of ranges is about 1.4x the largest pairwise angle that Pupil's own detector thresholds (its 1.5 is about 2 here)."),
+    savgol_window_s: Optional[float] = ranged_option(None, lo=0.0, hi=0.2, help="(ivt and ibmm) Savitzky-Golay smoothing window of the gaze rays, seconds; 0 = off (default: ibmm 0.02, ivt off). At most 0.2 s: a longer window smooths whole saccades away."),
+    pso_velocity_fraction: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, hi_open=True, help="(ivt and ibmm) In the per-sample events, a saccade ends at its first velocity minimum below this fraction (0..1) of its peak velocity; the rest is labelled pso (post-saccadic oscillation); 0 = no pso labels (default 0.3). Fixations are unaffected."),
     log_velocity: Optional[bool] = typer.Option(None, "--log-velocity/--linear-velocity", help="(ibmm only) Fit the mixture on log10 velocity (default) or on velocity in deg/s."),
-    fit_window_s: Optional[float] = typer.Option(None, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
-    min_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
-    max_threshold_deg_s: Optional[float] = typer.Option(None, help="(ibmm only) Upper clip of the learned threshold, degrees per second (default 300)."),
-    min_confidence: Optional[float] = typer.Option(None, help="Samples with confidence below this (0..1) are noise (default 0.6)."),
-    min_duration_s: Optional[float] = typer.Option(None, help="Shortest fixation kept, seconds; for idt also the window length (default 0.1)."),
-    max_duration_s: Optional[float] = typer.Option(None, help="Longer fixations are cut into pieces of at most this, seconds (default 1.0)."),
-    max_gap_s: Optional[float] = typer.Option(None, help="Longest gap (blink, lost samples, missing rows) a fixation may span, seconds (default 0.075)."),
-    max_hole_s: Optional[float] = typer.Option(None, help="Longest saccade blip filled inside a fixation (and fixation blip inside a saccade), seconds (default 0.012)."),
-    merge_angle_deg: Optional[float] = typer.Option(None, help="Largest direction change between two fixation fragments that are merged, degrees (default 0.75)."),
-    merge_window_s: Optional[float] = typer.Option(None, help="Stretch at a fragment's end/start whose mean direction is compared when merging, seconds (default 0.05)."),
+    fit_window_s: Optional[float] = ranged_option(None, lo=0.0, lo_open=True, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
+    min_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
+    max_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Upper clip of the learned threshold, degrees per second (default 300)."),
+    min_confidence: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, help="Samples with confidence below this (0..1) are noise (default 0.6)."),
+    min_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=10.0, help="Shortest fixation kept, seconds; for idt also the window length (default 0.1)."),
+    max_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=60.0, lo_open=True, help="Longer fixations are cut into pieces of at most this, seconds (default 1.0)."),
+    max_gap_s: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, help="Longest gap (blink, lost samples, missing rows) a fixation may span, seconds (default 0.075)."),
+    max_hole_s: Optional[float] = ranged_option(None, lo=0.0, hi=0.1, help="Longest saccade blip filled inside a fixation (and fixation blip inside a saccade), seconds (default 0.012)."),
+    merge_angle_deg: Optional[float] = ranged_option(None, lo=0.0, hi=10.0, help="Largest direction change between two fixation fragments that are merged, degrees (default 0.75)."),
+    merge_window_s: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, lo_open=True, help="Stretch at a fragment's end/start whose mean direction is compared when merging, seconds (default 0.05)."),
     binocular: bool = typer.Option(True, "--binocular/--monocular", help="Use per-eye columns, when present, for a per-sample vote (default) or only the world gaze."),
     save_detector: Optional[Path] = typer.Option(None, help="Write the fitted detector (parameters + fitted state) as JSON, e.g. to reuse an I-BMM fit."),
     load_detector: Optional[Path] = typer.Option(None, help="Use a detector saved with --save-detector instead of fitting one (method and parameters come from the file)."),
@@ -52,11 +108,12 @@ def detect_command(
     Writes the canonical fixations file and, with --samples-out, the per-sample events.
     Times are seconds, angles degrees, so the same settings work at 120 Hz and 500 Hz.
     Smooth pursuit and VOR count as fixations (they keep one object in view). Parameters
-    marked "(... only)" apply to those methods; the rest to all.
+    marked "(... only)" apply to those methods; the rest to all. Ranges in brackets are
+    what each parameter accepts.
     """
+    from gazeassist.cli._app import output_file
     from gazeassist.events import make_detector
     from gazeassist.events import load_detector as _load
-    from gazeassist.io import load_camera, read_gaze
     from gazeassist.io.canonical import write_events, write_fixations
 
     given = {
@@ -82,42 +139,54 @@ def detect_command(
     for off in ("savgol_window_s", "pso_velocity_fraction"):
         if params.get(off) == 0:
             params[off] = None
-    g = read_gaze(gaze)
-    cam = load_camera(camera)
-    check_camera(g, cam, gaze, camera)
-    if load_detector is not None:
-        if params:
-            raise GazeassistError(f"--load-detector takes its parameters from the file; do not also pass {sorted(params)}", file=load_detector)
-        det = _load(load_detector)
-        result = det.predict(g, cam)
-    else:
-        from gazeassist.events import detect_fixations
-        from gazeassist.events.detector import REGISTRY
-
-        if method not in REGISTRY:
-            raise GazeassistError(f"unknown --method '{method}': choose one of {', '.join(sorted(REGISTRY))}", column="--method")
-        allowed = REGISTRY[method].param_names()
-        wrong = [k for k in params if k not in allowed]
-        if wrong:
-            flags = ", ".join("--" + k.replace("_", "-") for k in wrong)
-            raise GazeassistError(f"{flags} does not apply to --method {method}", column="--" + wrong[0].replace("_", "-"))
-        det = make_detector(method, **params)
-        if save_detector is not None:
-            det.fit(g, cam)
+    # Outputs are checked before any work: a bad path should not cost a detection run.
+    out_path = output_file(output, "-o/--output")
+    samples_path = output_file(samples_out, "--samples-out") if samples_out is not None else None
+    g, cam, camera_path, what = read_gaze_input(gaze, camera, gaze_source)
+    check_camera(g, cam, gaze, camera_path)
+    try:
+        if load_detector is not None:
+            if params:
+                raise GazeassistError(f"--load-detector takes its parameters from the file; do not also pass {sorted(params)}", file=load_detector)
+            det = _load(load_detector)
             result = det.predict(g, cam)
         else:
-            result = detect_fixations(g, cam, method=method, **params)
-    write_fixations(result.fixations, output)
-    if samples_out is not None:
-        write_events(result.events, samples_out)
+            from gazeassist.events import detect_fixations
+            from gazeassist.events.detector import REGISTRY
+
+            if method not in REGISTRY:
+                raise GazeassistError(f"unknown --method '{method}': choose one of {', '.join(sorted(REGISTRY))}", column="--method")
+            allowed = REGISTRY[method].param_names()
+            wrong = [k for k in params if k not in allowed]
+            if wrong:
+                flags = ", ".join("--" + k.replace("_", "-") for k in wrong)
+                raise GazeassistError(f"{flags} does not apply to --method {method}", column="--" + wrong[0].replace("_", "-"))
+            det = make_detector(method, **params)
+            if save_detector is not None:
+                det.fit(g, cam)
+                result = det.predict(g, cam)
+            else:
+                result = detect_fixations(g, cam, method=method, **params)
+    except GazeassistError as exc:
+        # The library names its parameters; the user typed flags: name the flag and its value.
+        if exc.file is None and exc.column in _PARAM_FLAGS:
+            flag = _PARAM_FLAGS[exc.column]
+            reason = exc.reason
+            for name, fl in _PARAM_FLAGS.items():
+                reason = reason.replace(name, fl)
+            raise GazeassistError(f"{flag} {given.get(exc.column)}: {reason}") from None
+        raise
+    write_fixations(result.fixations, out_path)
+    if samples_path is not None:
+        write_events(result.events, samples_path)
     if save_detector is not None:
         det.save(save_detector)
     ev = result.events.event
     n = max(len(ev), 1)
     share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "saccade", "pso", "noise"))
-    console.print(f"{len(result.fixations)} fixations in {len(g)} samples ({share}) -> {output}")
-    if samples_out is not None:
-        console.print(f"per-sample events -> {samples_out}")
+    console.print(f"{len(result.fixations)} fixations in {len(g)} samples of {what} ({share}) -> {out_path}", highlight=False)
+    if samples_path is not None:
+        console.print(f"per-sample events -> {samples_path}", highlight=False)
 
 
 @bench_app.command("events")

@@ -9,16 +9,24 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from gazeassist.cli._app import app, console
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, console, output_dir, ranged_option
 from gazeassist.io.camera_files import load_camera
 from gazeassist.io.formats import FORMATS, convert, read_recording, summarize
 
 _FORMAT_HELP = "Recording format (detected when omitted): " + ", ".join(FORMATS)
 
 
-def _read(src: Path, fmt: Optional[str], camera: Optional[Path]):
+_GAZE_SOURCE_HELP = (
+    "Which gaze stream of a Pupil recording folder: auto (default: the offline mapping active in Player, "
+    "else Capture's recorded gaze), recorded, offline (the active mappings), or an offline mapping's name "
+    "(`info` lists them under gaze_sources_available)."
+)
+
+
+def _read(src: Path, fmt: Optional[str], camera: Optional[Path], gaze_source: Optional[str] = None):
     cam = load_camera(camera) if camera is not None else None
-    return read_recording(src, format=fmt, camera=cam)
+    return read_recording(src, format=fmt, camera=cam, gaze_source=gaze_source)
 
 
 def _fmt_value(v) -> str:
@@ -29,21 +37,28 @@ def _fmt_value(v) -> str:
 
 @app.command("info")
 def info_command(
-    src: Path = typer.Argument(..., help="Recording file or folder (Pupil, Neon, Tobii, HARMONIC, canonical gaze)."),
+    src: Path = typer.Argument(..., help="Recording file or folder (Pupil, Neon, Tobii, HARMONIC, a lone Pupil gaze_positions.csv, a canonical gaze file or folder such as `simulate` writes)."),
     format: Optional[str] = typer.Option(None, "--format", "-f", help=_FORMAT_HELP),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file to use instead of the recording's (JSON, world.intrinsics, scene_camera.json)."),
-    gap_s: float = typer.Option(0.1, "--gap-s", help="A pause between gaze samples longer than this counts as a gap, seconds."),
+    gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help=_GAZE_SOURCE_HELP),
+    gap_s: float = ranged_option(0.1, "--gap-s", lo=0.0, hi=3600.0, lo_open=True, help="A pause between gaze samples longer than this counts as a gap, seconds."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
-    """Summarise a recording: duration, sampling rate, confidence, gaps, what else it holds."""
-    rec = _read(src, format, camera)
+    """Summarise a recording: duration, sampling rate, confidence, gaps, gaze source, camera fit, what else it holds."""
+    rec = _read(src, format, camera, gaze_source)
     summary = summarize(rec, gap_s=gap_s)
     if as_json:
         console.print_json(json.dumps(summary))
         return
+    if not console.is_terminal:
+        # A file or pipe: one "key: value" line each, never wrapped into narrow columns.
+        console.print(f"{src} ({rec.format})", highlight=False, markup=False, soft_wrap=True)
+        for k, v in summary.items():
+            console.print(f"  {k}: {_fmt_value(v)}", highlight=False, markup=False, soft_wrap=True)
+        return
     table = Table(title=f"{src} ({rec.format})", show_header=False)
-    table.add_column("field")
-    table.add_column("value")
+    table.add_column("field", no_wrap=True)
+    table.add_column("value", overflow="fold")
     for k, v in summary.items():
         table.add_row(k, _fmt_value(v))
     console.print(table)
@@ -88,18 +103,22 @@ def _robot_orientation_from_fk(rec, tolerance_m: float = 0.02):
 @app.command("convert")
 def convert_command(
     src: Path = typer.Argument(..., help="Recording file or folder."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output folder for the canonical files."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder for the canonical files (created when missing)."),
     format: Optional[str] = typer.Option(None, "--format", "-f", help=_FORMAT_HELP),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file to use instead of the recording's."),
+    gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help=_GAZE_SOURCE_HELP),
     table_format: str = typer.Option("csv", "--as", help="Table files as 'csv' or 'parquet'."),
     robot_fk: bool = typer.Option(True, "--robot-fk/--no-robot-fk", help="Fill a missing robot orientation (HARMONIC) from the Mico forward kinematics when the FK tip positions match the recorded ones."),
     all_recordings: bool = typer.Option(False, "--all", help="SRC is a folder of recordings (e.g. a HARMONIC copy): convert each into OUT/<its relative path>."),
 ) -> None:
     """Convert a recording to canonical files (gaze, fixations, camera.json, joystick, robot ...)."""
+    output_dir(out, "-o/--out")  # before any reading: a bad output path should not cost a conversion
+    if table_format not in ("csv", "parquet"):
+        raise GazeassistError(f"--as {table_format}: choose csv or parquet")
     if all_recordings:
-        _convert_all(src, out, format, camera, table_format, robot_fk)
+        _convert_all(src, out, format, camera, table_format, robot_fk, gaze_source)
         return
-    rec = _read(src, format, camera)
+    rec = _read(src, format, camera, gaze_source)
     if robot_fk:
         rec, note = _robot_orientation_from_fk(rec)
         if note:
@@ -110,12 +129,12 @@ def convert_command(
         console.print(f"  {name}: {path.name}")
 
 
-def _convert_all(src: Path, out: Path, fmt, camera, table_format: str, robot_fk: bool) -> None:
+def _convert_all(src: Path, out: Path, fmt, camera, table_format: str, robot_fk: bool, gaze_source: Optional[str] = None) -> None:
     import warnings
 
     from rich.progress import Progress
 
-    from gazeassist.base.errors import DataWarning, GazeassistError
+    from gazeassist.base.errors import DataWarning
     from gazeassist.cli._app import err_console
     from gazeassist.io.formats import find_recordings
 
@@ -130,7 +149,7 @@ def _convert_all(src: Path, out: Path, fmt, camera, table_format: str, robot_fk:
             try:
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always", DataWarning)
-                    rec = _read(path, f, camera)
+                    rec = _read(path, f, camera, gaze_source if f == "pupil_recording" else None)
                     if robot_fk:
                         rec, _ = _robot_orientation_from_fk(rec)
                     convert(rec, out / rel, table_format=table_format)

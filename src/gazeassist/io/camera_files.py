@@ -20,6 +20,9 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 
+#: Camera file names a recording or canonical folder holds, in the order they are suggested.
+CAMERA_FILE_NAMES = ("camera.json", "world.intrinsics", "scene_camera.json")
+
 #: Neon's scene camera resolution (pixels); ``scene_camera.json`` does not store it.
 NEON_SCENE_RESOLUTION = (1600, 1200)
 
@@ -36,7 +39,14 @@ def load_camera(path: str | Path, resolution: tuple[int, int] | None = None) -> 
     path = Path(path)
     if not path.exists():
         raise GazeassistError("camera file not found", file=path)
-    raw = path.read_bytes()
+    if path.is_dir():
+        inside = [n for n in CAMERA_FILE_NAMES if (path / n).is_file()]
+        hint = f"; this folder holds {', '.join(inside)}: pass that file" if inside else ""
+        raise GazeassistError(f"is a folder, not a camera file (canonical JSON, Pupil world.intrinsics or Neon scene_camera.json){hint}", file=path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise GazeassistError(f"cannot read the camera file ({exc.strerror})", file=path) from None
     if not raw.strip():
         raise GazeassistError("camera file is empty", file=path)
     try:

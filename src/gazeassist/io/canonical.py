@@ -89,6 +89,23 @@ def read_table(path: str | Path, required: Iterable[str] = (), text: Iterable[st
     return df
 
 
+def is_canonical_gaze_file(path: Path) -> bool:
+    """A CSV/TSV/Parquet file whose header has the canonical gaze columns."""
+    if path.suffix.lower() not in (".csv", ".tsv", ".parquet", ".pq"):
+        return False
+    if path.suffix.lower() in (".parquet", ".pq"):
+        try:
+            import pyarrow.parquet as pq
+
+            names = set(pq.read_schema(path).names)
+        except Exception:  # not a readable parquet file: not this format
+            return False
+    else:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            names = {c.strip() for c in fh.readline().replace("\t", ",").split(",")}
+    return {"timestamp_s", "x_px", "y_px", "confidence"} <= names
+
+
 def quote_cell(value, limit: int = 40) -> str:
     """A cell's text for a message: quoted, runs of NUL bytes named, cut to ``limit`` characters.
 

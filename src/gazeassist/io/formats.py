@@ -26,6 +26,7 @@ import pandas as pd
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.io.canonical import (
+    is_canonical_gaze_file,
     read_gaze,
     write_fixations,
     write_gaze,
@@ -40,22 +41,6 @@ __all__ = ["FORMATS", "Recording", "convert", "detect_format", "find_recordings"
 
 
 # ---------------------------------------------------------------------------- detection and dispatch
-def _canonical_gaze_file(path: Path) -> bool:
-    if path.suffix.lower() not in (".csv", ".tsv", ".parquet", ".pq"):
-        return False
-    if path.suffix.lower() in (".parquet", ".pq"):
-        try:
-            import pyarrow.parquet as pq
-
-            names = set(pq.read_schema(path).names)
-        except Exception:  # not a readable parquet file: not this format
-            return False
-    else:
-        with open(path, encoding="utf-8", errors="replace") as fh:
-            names = {c.strip() for c in fh.readline().replace("\t", ",").split(",")}
-    return {"timestamp_s", "x_px", "y_px", "confidence"} <= names
-
-
 def _read_canonical(path: Path, camera: CameraModel | None = None) -> Recording:
     return Recording(source=path, format="canonical", gaze=read_gaze(path), camera=camera, camera_source="given" if camera else "", meta={"clock": "as in file (s)"})
 
@@ -74,6 +59,8 @@ def _reader(name: str) -> Callable[..., Recording]:
         from gazeassist.io.tobii import read_tobii_g3 as fn
     elif name == "harmonic":
         from gazeassist.io.harmonic import read_harmonic_run as fn
+    elif name == "canonical_folder":
+        from gazeassist.io.canonical_folder import read_canonical_folder as fn
     elif name == "canonical":
         fn = _read_canonical
     else:
@@ -90,6 +77,7 @@ FORMATS = {
     "tobii_g3": "Tobii Pro Glasses 3 recording folder or gazedata[.gz]",
     "harmonic": "HARMONIC dataset run folder (text_data/, stats/, processed/)",
     "canonical": "canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet)",
+    "canonical_folder": "folder of canonical files (gaze.csv + camera.json ..., as `simulate` and `convert` write)",
 }
 
 
@@ -98,6 +86,7 @@ def detect_format(path: str | Path) -> str:
 
     Raises :class:`GazeassistError` naming what was looked for when nothing matches.
     """
+    from gazeassist.io.canonical_folder import is_canonical_folder
     from gazeassist.io.harmonic import is_harmonic_run
     from gazeassist.io.neon import is_neon_export
     from gazeassist.io.pupil_export import is_pupil_export
@@ -118,7 +107,7 @@ def detect_format(path: str | Path) -> str:
 
         if is_pupil_gaze_csv(path):  # a lone gaze_positions.csv, the Pupil file people share most
             return "pupil_export"
-        if _canonical_gaze_file(path):
+        if is_canonical_gaze_file(path):
             return "canonical"
         raise GazeassistError(
             "unrecognised recording file: expected livedata.json[.gz] (Tobii G2), gazedata[.gz] (Tobii G3), a Pupil "
@@ -132,6 +121,7 @@ def detect_format(path: str | Path) -> str:
         ("tobii_g3", is_tobii_g3),
         ("tobii_g2", is_tobii_g2),
         ("harmonic", is_harmonic_run),
+        ("canonical_folder", is_canonical_folder),
     )
     for name, check in checks:
         if check(path):
@@ -139,7 +129,8 @@ def detect_format(path: str | Path) -> str:
     raise GazeassistError(
         "unrecognised recording folder: looked for info.player.json (Pupil recording), gaze_positions.csv "
         "(Pupil export), gaze.csv with 'timestamp [ns]' (Neon), recording.g3/gazedata.gz (Tobii G3), "
-        "livedata.json[.gz] (Tobii G2), text_data/ada_joy.csv (HARMONIC)",
+        "livedata.json[.gz] (Tobii G2), text_data/ada_joy.csv (HARMONIC), gaze.csv with timestamp_s, x_px, y_px, "
+        "confidence (canonical folder)",
         file=path,
     )
 
@@ -190,7 +181,6 @@ def read_recording(
             raise GazeassistError(
                 f"--gaze-source applies to Pupil recording folders (several gaze streams); a {name} recording has one",
                 file=path,
-                column="--gaze-source",
             )
         return fn(path, camera=camera, gaze_source=gaze_source)
     return fn(path, camera=camera)
