@@ -119,3 +119,101 @@ def test_convert_all_walks_a_dataset_and_reports_failures(tmp_path):
     assert (out / "p100" / "run" / "000" / "robot.csv").is_file()
     assert (out / "p100" / "run" / "000" / "warnings.txt").read_text().strip()
     assert (out / "extra" / "neon" / "gaze.csv").is_file()
+
+
+def _user_error(capsys, argv, *needles):
+    """Run the real entry point: exit 2 and exactly one 'error:' line holding ``needles``."""
+    with pytest.raises(SystemExit) as exc:
+        main(list(argv))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1, err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+def _pupil_fixtures():
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "io"))
+    import test_pupil_recording as tpr  # the io tests' writers of Pupil's on-disk layout
+
+    return tpr
+
+
+@pytest.mark.filterwarnings("ignore::gazeassist.base.errors.DataWarning")
+def test_gaze_source_on_info_convert_and_detect(tmp_path):
+    tpr = _pupil_fixtures()
+    rec = tpr.write_recording(tmp_path / "rec")  # 30 recorded gaze datums
+    tpr.write_mappers(rec, [("aaa111", "Default Gaze Mapper", False, 10), ("bbb222", "Recalibrated", True, 20)])
+    res = runner.invoke(app, ["info", str(rec), "--json"])
+    s = json.loads(res.output)
+    assert s["n_samples"] == 20 and s["gaze_source"].startswith("Recalibrated")
+    assert s["gaze_sources_available"] == "recorded, Default Gaze Mapper, Recalibrated"
+    res = runner.invoke(app, ["info", str(rec), "--json", "--gaze-source", "Default Gaze Mapper"])
+    assert json.loads(res.output)["n_samples"] == 10
+    out = tmp_path / "conv"
+    res = runner.invoke(app, ["convert", str(rec), "-o", str(out), "--gaze-source", "recorded"])
+    assert res.exit_code == 0, res.output
+    assert len(read_gaze(out / "gaze.csv")) == 30
+    assert json.loads((out / "recording.json").read_text())["meta"]["gaze_source"].startswith("recorded: chosen")
+    res = runner.invoke(app, ["detect", str(rec), "-o", str(tmp_path / "fx.csv"), "--gaze-source", "recorded", "--method", "ivt"])
+    assert res.exit_code == 0, res.output
+    assert "30 samples of pupil_recording, gaze source recorded" in res.output
+
+
+def test_cli_user_errors_for_recordings(tmp_path, capsys):
+    src = write_neon(tmp_path / "neon")
+    _user_error(capsys, ["info", str(src), "--gap-s", "-1"], "--gap-s -1: not in the allowed range 0 < x <= 3600")
+    _user_error(capsys, ["info", str(src), "--camera", str(src)], "is a folder, not a camera file", "scene_camera.json: pass that file")
+    _user_error(capsys, ["convert", str(src), "-o", str(tmp_path / "o"), "--camera", str(tmp_path)], "is a folder, not a camera file")
+    _user_error(capsys, ["detect", str(src), "-o", str(tmp_path / "f.csv"), "--camera", str(src)], "is a folder, not a camera file")
+    (tmp_path / "a_file").write_text("x")
+    _user_error(capsys, ["convert", str(src), "-o", str(tmp_path / "a_file")], "-o/--out is a file, not a folder")
+    _user_error(capsys, ["info", str(src), "--gaze-source", "recorded"], "--gaze-source applies to Pupil recording folders")
+    assert not (tmp_path / "o").exists()
+
+
+def test_version_flag(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code in (0, None)
+    from gazeassist import __version__
+
+    assert capsys.readouterr().out.strip() == f"gazeassist {__version__}"
+
+
+def test_info_reads_a_trial_folder_written_by_simulate(tmp_path):
+    trial = tmp_path / "trial"
+    res = runner.invoke(app, ["simulate", "--scenario", "default", "--user", "1", "--seed", "4", "-o", str(trial)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["info", str(trial), "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.output)
+    assert s["format"] == "canonical_folder" and s["rate_hz"] == pytest.approx(120.0, rel=1e-3)
+    assert s["n_samples"] == len(read_gaze(trial / "gaze.csv")) and s["n_keypoints"] > 0 and s["n_joystick"] > 0
+    assert s["camera"].startswith("1280x720")
+    res = runner.invoke(app, ["detect", str(trial), "-o", str(tmp_path / "fx.csv")])  # its camera.json comes along
+    assert res.exit_code == 0, res.output
+
+
+def test_info_reads_a_canonical_folder(tmp_path):
+    import numpy as np
+
+    from gazeassist.base import CameraModel, GazeSamples
+    from gazeassist.io import save_camera, write_gaze, write_keypoints
+    from gazeassist.base.types import KeypointTracks
+
+    folder = tmp_path / "canon"
+    t = np.arange(240) / 120.0
+    write_gaze(GazeSamples(t, 640 + 0 * t, 360 + 0 * t, np.ones_like(t)), folder / "gaze.csv")
+    save_camera(CameraModel.pinhole(1280, 720, 830.0), folder / "camera.json")
+    write_keypoints(KeypointTracks(t[:10], np.array(["fork"] * 10, dtype=object), 600 + 0 * t[:10], 300 + 0 * t[:10]), folder / "keypoints.csv")
+    (folder / "trial.json").write_text(json.dumps({"seed": 4}))
+    res = runner.invoke(app, ["info", str(folder), "--json"])
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.output)
+    assert s["format"] == "canonical_folder" and s["n_samples"] == 240 and s["n_keypoints"] == 10 and s["camera"].startswith("1280x720")
