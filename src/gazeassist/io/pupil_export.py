@@ -131,10 +131,24 @@ def has_gaze_point_3d(gaze: GazeSamples) -> bool:
     return all(c in gaze.extra for c in cols) and bool(np.any(np.isfinite(np.asarray(gaze.extra[cols[2]], dtype=float))))
 
 
-def _median_residual(gaze: GazeSamples, camera: CameraModel) -> float:
+#: Samples the residual statistics are computed on (evenly spaced; OpenCV's projection
+#: costs ~1.5 us a point, and a median over 20 000 points is exact to well under a pixel).
+RESIDUAL_SAMPLES = 20_000
+
+
+def _residuals(gaze: GazeSamples, camera: CameraModel) -> np.ndarray:
+    """Finite re-projection residuals (px) on at most :data:`RESIDUAL_SAMPLES` evenly spaced samples."""
+    z = np.asarray(gaze.extra["gaze_point_3d_z_mm"], dtype=float)
+    idx = np.flatnonzero(np.isfinite(z))
+    if len(idx) > RESIDUAL_SAMPLES:
+        idx = idx[np.linspace(0, len(idx) - 1, RESIDUAL_SAMPLES).astype(int)]
     with np.errstate(all="ignore"):
-        res = projection_residual_px(gaze, camera, project_behind=True)
-    res = res[np.isfinite(res)]
+        res = projection_residual_px(gaze.slice(idx), camera, project_behind=True)
+    return res[np.isfinite(res)]
+
+
+def _median_residual(gaze: GazeSamples, camera: CameraModel) -> float:
+    res = _residuals(gaze, camera)
     return float(np.median(res)) if len(res) else float("nan")
 
 
@@ -143,7 +157,8 @@ def projection_check(gaze: GazeSamples, camera: CameraModel) -> dict:
 
     Returns
     -------
-    dict with ``n_projected`` (samples with a 3-D gaze point), ``median_px``, ``p95_px``
+    dict with ``n_projected`` (samples with a 3-D gaze point the residual was computed on:
+    all of them, or :data:`RESIDUAL_SAMPLES` evenly spaced ones), ``median_px``, ``p95_px``
     (residual between each gaze pixel and its ``gaze_point_3d`` projected through
     ``camera`` the way Pupil projects it), ``n_beyond_field`` (gaze pixels this camera
     cannot turn into rays: beyond the fold of its distortion polynomial). Residual keys
@@ -159,9 +174,7 @@ def projection_check(gaze: GazeSamples, camera: CameraModel) -> dict:
             rays = camera.pixels_to_rays(gaze.xy_px[finite_px])
         out["n_beyond_field"] = int(np.sum(~np.all(np.isfinite(rays), axis=1)))
     if has_gaze_point_3d(gaze):
-        with np.errstate(all="ignore"):
-            res = projection_residual_px(gaze, camera, project_behind=True)
-        res = res[np.isfinite(res)]
+        res = _residuals(gaze, camera)
         out["n_projected"] = int(len(res))
         if len(res):
             out["median_px"] = float(np.median(res))
