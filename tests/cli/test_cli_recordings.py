@@ -217,3 +217,10 @@ def test_info_reads_a_canonical_folder(tmp_path):
     assert res.exit_code == 0, res.output
     s = json.loads(res.output)
     assert s["format"] == "canonical_folder" and s["n_samples"] == 240 and s["n_keypoints"] == 10 and s["camera"].startswith("1280x720")
+
+
+def test_help_lists_every_registered_format():
+    from gazeassist.cli.recordings import FORMAT_NAMES
+    from gazeassist.io.formats import FORMATS
+
+    assert list(FORMAT_NAMES) == list(FORMATS)

@@ -11,10 +11,12 @@ from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, console, output_dir, ranged_option
-from gazeassist.io.camera_files import load_camera
-from gazeassist.io.formats import FORMATS, convert, read_recording, summarize
 
-_FORMAT_HELP = "Recording format (detected when omitted): " + ", ".join(FORMATS)
+# The readers (pandas, scipy, cv2) are imported inside the commands, so that `gazeassist
+# --help` and every other command do not pay for them. The format names are spelled out
+# for the help text; a test checks them against the registry (gazeassist.io.formats.FORMATS).
+FORMAT_NAMES = ("pupil_recording", "pupil_export", "neon_export", "tobii_g2", "tobii_g3", "harmonic", "canonical", "canonical_folder")
+_FORMAT_HELP = "Recording format (detected when omitted): " + ", ".join(FORMAT_NAMES)
 
 
 _GAZE_SOURCE_HELP = (
@@ -25,6 +27,9 @@ _GAZE_SOURCE_HELP = (
 
 
 def _read(src: Path, fmt: Optional[str], camera: Optional[Path], gaze_source: Optional[str] = None):
+    from gazeassist.io.camera_files import load_camera
+    from gazeassist.io.formats import read_recording
+
     cam = load_camera(camera) if camera is not None else None
     return read_recording(src, format=fmt, camera=cam, gaze_source=gaze_source)
 
@@ -45,6 +50,8 @@ def info_command(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Summarise a recording: duration, sampling rate, confidence, gaps, gaze source, camera fit, what else it holds."""
+    from gazeassist.io.formats import summarize
+
     rec = _read(src, format, camera, gaze_source)
     summary = summarize(rec, gap_s=gap_s)
     if as_json:
@@ -123,6 +130,8 @@ def convert_command(
         rec, note = _robot_orientation_from_fk(rec)
         if note:
             console.print(note)
+    from gazeassist.io.formats import convert
+
     written = convert(rec, out, table_format=table_format)
     console.print(f"{rec.format}: wrote {len(written)} files to {out}")
     for name, path in written.items():
@@ -136,7 +145,7 @@ def _convert_all(src: Path, out: Path, fmt, camera, table_format: str, robot_fk:
 
     from gazeassist.base.errors import DataWarning
     from gazeassist.cli._app import err_console
-    from gazeassist.io.formats import find_recordings
+    from gazeassist.io.formats import convert, find_recordings
 
     found = [(p, f) for p, f in find_recordings(src) if fmt is None or f == fmt]
     if not found:
