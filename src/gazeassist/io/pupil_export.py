@@ -185,9 +185,9 @@ def projection_check(gaze: GazeSamples, camera: CameraModel) -> dict:
 def warn_if_camera_mismatch(gaze: GazeSamples, camera: CameraModel, camera_source: str, path: Path) -> dict:
     """:func:`projection_check`, with a :class:`DataWarning` when the camera does not fit.
 
-    Warns when the median residual exceeds :data:`RESIDUAL_WARN_PX` (naming the residual
-    and, when one of Pupil's default cameras fits better, that one) or when gaze pixels lie
-    beyond the camera's calibrated field. Returns the check's dict.
+    Warns when the median residual exceeds :data:`RESIDUAL_WARN_PX`, naming the residual
+    and, when one of Pupil's default cameras fits better, that one. Returns the check's dict
+    (``n_beyond_field`` included: ``info`` reports it).
     """
     chk = projection_check(gaze, camera)
     med = chk.get("median_px", 0.0)
@@ -206,13 +206,8 @@ def warn_if_camera_mismatch(gaze: GazeSamples, camera: CameraModel, camera_sourc
             DataWarning,
             stacklevel=3,
         )
-    if chk.get("n_beyond_field", 0):
-        warnings.warn(
-            f"{path}: {chk['n_beyond_field']} gaze pixels lie beyond the calibrated field of the camera ({camera_source}) "
-            "and have no ray (they become lost samples in detection)",
-            DataWarning,
-            stacklevel=3,
-        )
+    # Pixels beyond the camera's calibrated field are counted (``info`` shows them) but not
+    # warned here: the camera warns when their rays are computed, at detection.
     return chk
 
 
