@@ -394,3 +394,12 @@ def test_several_mappings_none_active_and_no_recorded_gaze_asks_for_a_choice(tmp
     with pytest.raises(GazeassistError, match=r"none marked active.*--gaze-source"):
         read_pupil_recording(rec_dir)
     assert len(read_pupil_recording(rec_dir, gaze_source="Second").gaze) == 20
+
+
+def test_active_mapper_that_was_never_calculated_falls_back_to_recorded_gaze_and_says_so(tmp_path):
+    rec_dir = write_recording(tmp_path / "rec")
+    write_mappers(rec_dir, [("aaa111", "Default Gaze Mapper", True, 10)])
+    for p in (rec_dir / "offline_data" / "gaze-mappings").iterdir():
+        p.unlink()
+    rec = read_pupil_recording(rec_dir)
+    assert len(rec.gaze) == 30 and "'Default Gaze Mapper', was never calculated" in rec.meta["gaze_source"]

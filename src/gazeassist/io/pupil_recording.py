@@ -547,7 +547,13 @@ def _choose_gaze(folder: Path, gaze_source: str) -> tuple[str, list[Path], str]:
             label = "offline" if len(active) > 1 else active[0]["name"]
             return label, [m["file"] for m in active], "the gaze mapping(s) active in Player (offline_data/gaze_mappers.msgpack)"
         if "recorded" in sources:
-            return "recorded", sources["recorded"], "Capture's recorded gaze (no offline mapping is active in Player)"
+            uncalculated = [m["name"] for m in mappers if m["active"] and m["file"] is None]
+            why = (
+                f"Capture's recorded gaze (the mapping active in Player, {uncalculated[0]!r}, was never calculated: no gaze-mappings file)"
+                if uncalculated
+                else "Capture's recorded gaze (no offline mapping is active in Player)"
+            )
+            return "recorded", sources["recorded"], why
         if "offline" in sources:
             return sources["offline"][0].stem, sources["offline"], "the only offline gaze mapping (recorded gaze.pldata is empty)"
         if not names:
