@@ -165,8 +165,8 @@ def test_outputs_and_camera_are_checked_before_work(files, tmp_path):
     d, _, _ = files
     base = ("detect", str(d / "gaze.csv"), "--camera", str(d / "camera.json"))
     (tmp_path / "bad").mkdir()
-    user_error(run_main(*base, "-o", str(tmp_path / "bad") + "/"), "-o/--output is a directory")
-    user_error(run_main(*base, "-o", str(tmp_path / "notyet") + "/"), "-o/--output is a directory")
+    user_error(run_main(*base, "-o", str(tmp_path / "bad") + "/"), "-o/--out is a directory")
+    user_error(run_main(*base, "-o", str(tmp_path / "notyet") + "/"), "-o/--out is a directory")
     user_error(run_main(*base, "-o", str(tmp_path / "f.csv"), "--samples-out", str(tmp_path / "bad")), "--samples-out is a directory")
     user_error(run_main("detect", str(d / "gaze.csv"), "--camera", str(d), "-o", str(tmp_path / "f.csv")), "is a folder, not a camera file", "camera.json")
     user_error(run_main("detect", str(d / "gaze.csv"), "-o", str(tmp_path / "f.csv")), "--camera is needed with a canonical gaze file")

@@ -80,7 +80,7 @@ def read_gaze_input(src: Path, camera: Optional[Path], gaze_source: Optional[str
 def detect_command(
     gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet; NaN position = lost sample), or any recording `gazeassist info` reads (Pupil, Neon, Tobii, HARMONIC, a canonical folder), which brings its own camera. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Needed for a canonical gaze file; overrides a recording's own camera."),
-    output: str = typer.Option(..., "-o", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
+    output: str = typer.Option(..., "-o", "--out", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
     samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, saccade, pso or noise."),
     gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help="Which gaze stream of a Pupil recording folder: auto (default: the mapping active in Player, else Capture's recorded gaze), recorded, offline, or an offline mapping's name (`gazeassist info` lists them)."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
@@ -140,7 +140,7 @@ def detect_command(
         if params.get(off) == 0:
             params[off] = None
     # Outputs are checked before any work: a bad path should not cost a detection run.
-    out_path = output_file(output, "-o/--output")
+    out_path = output_file(output, "-o/--out")
     samples_path = output_file(samples_out, "--samples-out") if samples_out is not None else None
     g, cam, camera_path, what = read_gaze_input(gaze, camera, gaze_source)
     check_camera(g, cam, gaze, camera_path)
