@@ -30,7 +30,7 @@ def test_bench_rows():
     rows = bench_assist(steps=150, baseline_steps=100, cases=((2, 1), (2, 3)))
     names = [r.implementation for r in rows]
     assert names.count("gazeassist") == 2 and names.count("ada-style baseline") == 2
-    assert sum(n.startswith("·") for n in names) == 6
+    assert sum(n.startswith("·") for n in names) == 8
     for r in rows:
         assert r.cpu_p99_us >= r.cpu_p50_us > 0
         if r.implementation == "ada-style baseline":

@@ -22,7 +22,9 @@ Timings are per step, p50/p99 over ``steps`` steps (fewer for the baseline, whic
 the core to another process) and the thread's CPU time (``time.thread_time_ns``, the cost
 of the computation itself; on a loaded machine the wall p99 is the scheduler's, not the
 code's). The machine is shared: absolute numbers move with its load; the ratio is the
-figure. Rows ``... part`` time the parts of our step separately (CPU time).
+figure. Rows starting with ``·`` break our step down: the steps on which no fixation
+closed (a fixation closing every 30th step costs the gaze model's update, about as much
+again as a step), and each part separately (CPU time).
 """
 
 from __future__ import annotations
@@ -349,9 +351,10 @@ def bench_assist(*, steps: int = 100_000, baseline_steps: int = 3000, seed: int 
 
     Returns
     -------
-    Rows per case: ours, the baseline (its ``max_abs_diff`` is the largest difference
-    between the two implementations' beliefs and actions over the first 200 steps), then
-    our step's parts (CPU time only, at most 20 000 steps).
+    Rows per case: ours, ours on the steps closing no fixation, the baseline (its
+    ``max_abs_diff`` is the largest difference between the two implementations' beliefs
+    and actions over the first 200 steps), then our step's parts (CPU time only, at most
+    20 000 steps).
     """
     rows = []
     inputs = make_inputs(5000, seed=seed)
@@ -368,6 +371,8 @@ def bench_assist(*, steps: int = 100_000, baseline_steps: int = 3000, seed: int 
         diff = max(max(float(np.max(np.abs(a[0] - b[0]))), float(np.max(np.abs(a[1] - b[1]))))
                    for a, b in zip(ours_out, base_out))
         rows.append(_row(n, k, "gazeassist", ours_wall, ours_cpu))
+        quiet = np.arange(len(ours_cpu)) % FIXATION_EVERY_STEPS != FIXATION_EVERY_STEPS - 1
+        rows.append(_row(n, k, "· steps closing no fixation", ours_wall[quiet], ours_cpu[quiet]))
         rows.append(_row(n, k, "ada-style baseline", base_wall, base_cpu, diff))
         if progress:
             progress(f"{n} goals x {k} poses: parts")
