@@ -202,7 +202,7 @@ class PolicyBlending:
     margin: *m*, lead of the top goal below which the user drives alone (default 0.4, the
         lead ada_assistance_policy's ``blend_confidence_function_prob_diff`` requires; the
         original then switches to full assistance toward the top goal at once, we ramp).
-    full_confidence: :math:`\\Delta_{full}` (default 0.9; at most 0.98 with the 0.99 clip).
+    full_confidence: :math:`\\Delta_{full}` (default 0.7; at most 0.98 with the 0.99 clip).
     max_arbitration: :math:`\\alpha_{max}` (default 0.8: the user keeps a fifth of the
         authority, enough to pull away from a wrong prediction).
     robot_speed_m_s, robot_speed_rad_s: far-field speeds of :math:`r_g`.
@@ -212,7 +212,7 @@ class PolicyBlending:
     name = "policy-blend"
 
     def __init__(self, goals: GoalSet, *, cost: str | PoseCost = "huber", margin: float = 0.4,
-                 full_confidence: float = 0.9, max_arbitration: float = 0.8, robot_speed_m_s: float = LINEAR_GAIN_M_S,
+                 full_confidence: float = 0.7, max_arbitration: float = 0.8, robot_speed_m_s: float = LINEAR_GAIN_M_S,
                  robot_speed_rad_s: float = ANGULAR_GAIN_RAD_S, **policy_options) -> None:
         if not 0 <= margin < full_confidence <= 1:
             raise ValueError(f"need 0 <= margin < full_confidence <= 1, got {margin}, {full_confidence}")
