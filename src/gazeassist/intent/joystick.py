@@ -22,7 +22,9 @@ probability space; the clipped belief is the state the next update starts from, 
 belief can always recover when the user changes their mind.
 
 The apply time *T* is fixed (0.1 s, the original's), not the control period: the belief
-moves as much per update at 100 Hz as at 10 Hz; ``rationality`` (β) rescales it.
+moves as much per update at 100 Hz as at 10 Hz; ``rationality`` (β) rescales it. The
+original's loop ran at 40 Hz (``AdaHandler.CONTROL_HZ``): to let the belief move as fast
+per second as it did there, use β = 40 / control rate (0.4 at 100 Hz).
 """
 
 from __future__ import annotations
