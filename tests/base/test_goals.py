@@ -92,3 +92,13 @@ def test_from_dict_errors_name_file_and_field(d, field):
         GoalSet.from_dict(d, source="trial/goals.json")
     assert e.value.file == "trial/goals.json" and e.value.column == field
     assert "trial/goals.json" in str(e.value)
+
+
+def test_pickled_goals_stay_equal_and_read_only():
+    import pickle
+
+    gs = GoalSet([_goal("z", 2), _goal("y", 1)])
+    back = pickle.loads(pickle.dumps(gs))
+    assert back == gs and back.names == ["z", "y"]
+    with pytest.raises(ValueError):
+        back.by_name("z").positions_m[0, 0] = 1.0

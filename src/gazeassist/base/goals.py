@@ -129,6 +129,11 @@ class Goal:
 
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
+    def __reduce__(self):
+        # rebuilt through __init__ so the copy is checked and read-only too (pickling for
+        # worker processes)
+        return (Goal, (self.name, np.array(self.positions_m), np.array(self.rotations_xyzw), self.keypoint))
+
 
 class GoalSet:
     """Ordered, immutable set of goals with unique names.
