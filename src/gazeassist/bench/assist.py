@@ -17,7 +17,7 @@ ada-shaped code). Both implementations are run on the same inputs first and thei
 and actions compared (``max |diff|`` column): the baseline is the same computation.
 
 Timings are per step, p50/p99 over ``steps`` steps (fewer for the baseline, which is
-20-200x slower: ``baseline_steps``, divided by the pose count): wall time
+5-250x slower: ``baseline_steps``, divided by the pose count): wall time
 (``time.perf_counter_ns``, what a real-time loop sees, including the moments the OS gives
 the core to another process) and the thread's CPU time (``time.thread_time_ns``, the cost
 of the computation itself; on a loaded machine the wall p99 is the scheduler's, not the

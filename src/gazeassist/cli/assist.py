@@ -26,7 +26,7 @@ def _cases(text: str) -> tuple[tuple[int, int], ...]:
 def bench_assist_cmd(
     steps: int = typer.Option(100_000, "--steps", min=100, help="Timed control steps of gazeassist per case (p50/p99 over these)."),
     baseline_steps: int = typer.Option(3000, "--baseline-steps", min=100,
-                                       help="Timed steps of the ada-style baseline per single-pose case (divided by the pose count, at least 100): it is 20-500x slower."),
+                                       help="Timed steps of the ada-style baseline per single-pose case (divided by the pose count, at least 100): it is 5-250x slower."),
     cases: str = typer.Option("3x1,10x1,10x30", "--cases", help="Comma-separated GOALSxPOSES cases."),
     seed: int = typer.Option(0, "--seed", help="Seeds the goal layouts, the tool's wandering path and the fixations."),
     csv: Optional[Path] = typer.Option(None, "--csv", help="Also write the table as CSV here."),
