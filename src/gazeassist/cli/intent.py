@@ -42,6 +42,7 @@ def train_gaze_model(
     trials: Optional[list[Path]] = typer.Option(None, "--trials", help="Canonical trial folder, or a folder holding trial folders (e.g. a study's output); repeat for several. Each folder's fixations_labeled.csv is used when present, else detection and labeling run on its gaze."),
     model: str = typer.Option("hmm", "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
     n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="Hidden states of the HMM models. One value fixes it; several are the candidates of the leave-users-out cross-validation (default 1, 2, 3, 4)."),
+    evidence_weight: Optional[float] = typer.Option(None, "--evidence-weight", help="HMM models: exponent κ of the per-goal likelihoods in the belief (the belief is ∝ prior x likelihood^κ); default: chosen with the state count by the cross-validation."),
     simulate_users: Optional[int] = typer.Option(None, "--simulate-users", help="Without --trials: simulate this many users' teleoperation trials to train on."),
     trials_per_user: int = typer.Option(4, "--trials-per-user", help="With --simulate-users: trials per simulated user."),
     seed: int = typer.Option(0, "--seed", help="With --simulate-users: seed of the simulated users (use another seed than your evaluation's)."),
@@ -56,8 +57,9 @@ def train_gaze_model(
     """Train a gaze goal model on labeled trials and write it as JSON.
 
     Every fixation is re-expressed relative to each goal (this goal, another goal, tool,
-    robot body, none). Train on users who are not in your evaluation; the HMM's
-    hidden-state count is cross-validated over the training users.
+    robot body, none). Train on users who are not in your evaluation; the HMM models'
+    hidden-state count and evidence weight are cross-validated over the training users
+    (leave users out), the constant model's alpha is fitted on them.
     """
     from gazeassist.intent.gaze_constant import ConstantGazeGoalModel
     from gazeassist.intent.gaze_duration import DurationGazeGoalModel
@@ -100,10 +102,11 @@ def train_gaze_model(
         if model == "constant":
             m = ConstantGazeGoalModel(repeat=repeat, dtau_s=dtau_s, cap=cap).fit(data)
         elif model == "hmm":
-            m = HMMGazeGoalModel(fixed, n_states_grid=grid, repeat=repeat, dtau_s=dtau_s, cap=cap,
-                                 tie_goals=not per_goal).fit(data)
+            m = HMMGazeGoalModel(fixed, n_states_grid=grid, evidence_weight=evidence_weight, repeat=repeat,
+                                 dtau_s=dtau_s, cap=cap, tie_goals=not per_goal).fit(data)
         else:
-            m = DurationGazeGoalModel(fixed, n_states_grid=grid, tie_goals=not per_goal).fit(data)
+            m = DurationGazeGoalModel(fixed, n_states_grid=grid, evidence_weight=evidence_weight,
+                                      tie_goals=not per_goal).fit(data)
     m.save(output)
     users = len({t.user_id for t in data})
     n_fix = sum(len(t.fixations) for t in data)
@@ -113,9 +116,10 @@ def train_gaze_model(
     else:
         if m.cv_scores_:
             cv = ", ".join(f"n={n}: {v:.3f}" for n, v in m.cv_scores_.items())
-            console.print(f"leave-users-out CV goal log loss: {cv} -> n_states = {m.n_states_}")
+            console.print(f"leave-users-out CV goal log loss: {cv} -> n_states = {m.n_states_}, "
+                          f"evidence weight {m.evidence_weight_:.3g}")
         else:
-            console.print(f"n_states = {m.n_states_} (fixed)")
+            console.print(f"n_states = {m.n_states_}, evidence weight {m.evidence_weight_:.3g} (fixed)")
     console.print(f"Wrote {output}")
 
 
@@ -156,6 +160,7 @@ def bench_gaze_goal(
     seed_train: int = typer.Option(101, "--seed-train", help="Seed of the training users."),
     seed_test: int = typer.Option(202, "--seed-test", help="Seed of the held-out users (must differ from --seed-train)."),
     n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="HMM hidden-state counts to report (and cross-validate over); repeat. Default 1 2 3 4."),
+    control: Optional[list[str]] = typer.Option(None, "--control", help="Conditions to run; repeat for several: informative, 'uninformative gaze', goal-blind. Default: all three."),
     boot: int = typer.Option(2000, "--boot", help="Bootstrap resamples (over users) for the 95 % intervals."),
     csv: Optional[Path] = typer.Option(None, "--csv", help="Write the log-loss-vs-progress curves (per model and control) here."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the summary rows, CV choices and timings here."),
@@ -177,7 +182,11 @@ def bench_gaze_goal(
         raise GazeassistError("--seed-test must differ from --seed-train (held-out users)", column="--seed-test")
     if min(train_users, test_users, trials) < 1 or (train_users < 2):
         raise GazeassistError("need >= 2 training users, >= 1 held-out user and >= 1 trial", column="--train-users")
-    cfg = GazeGoalBenchConfig(n_train_users=train_users, n_test_users=test_users, n_trials=trials,
+    known = ("informative", "uninformative gaze", "goal-blind")
+    for c in control or ():
+        if c not in known:
+            raise GazeassistError(f"unknown --control '{c}'; choose from {', '.join(known)}", column="--control")
+    cfg = GazeGoalBenchConfig(controls=tuple(control) if control else known, n_train_users=train_users, n_test_users=test_users, n_trials=trials,
                               seed_train=seed_train, seed_test=seed_test,
                               n_states_grid=tuple(n_states) if n_states else DEFAULT_N_STATES_GRID, n_boot=boot)
     with _progress() as progress:
