@@ -228,7 +228,8 @@ def _summarise(res: GazeGoalBenchResult, control: str, scores: dict, cfg: GazeGo
         row = {"control": control, "model": name, "n_users": len(users), "n_trials": len(ho["integral"]),
                "log_loss_integral": float(u_int.mean()),
                "log_loss_integral_ci": bootstrap_ci(u_int, n_boot=cfg.n_boot),
-               "in_sample_integral": float(u_ins.mean())}
+               "in_sample_integral": float(u_ins.mean()),
+               "per_user_integral": dict(zip(users.tolist(), u_int.tolist()))}
         d = u_int - base_int
         row["vs_uniform"] = float(d.mean())
         row["vs_uniform_ci"] = bootstrap_ci(d, n_boot=cfg.n_boot, seed=1)

@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
+from gazeassist.intent.gaze_features import DEFAULT_MODEL_KIND
 
 _KINDS = ("hmm", "duration", "constant")
 
@@ -40,7 +41,7 @@ def find_trial_folders(paths: list[Path]) -> list[tuple[int, Path]]:
 def train_gaze_model(
     output: Path = typer.Option(..., "-o", "--output", help="Model file to write (JSON)."),
     trials: Optional[list[Path]] = typer.Option(None, "--trials", help="Canonical trial folder, or a folder holding trial folders (e.g. a study's output); repeat for several. Each folder's fixations_labeled.csv is used when present, else detection and labeling run on its gaze."),
-    model: str = typer.Option("hmm", "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
+    model: str = typer.Option(DEFAULT_MODEL_KIND, "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
     n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="Hidden states of the HMM models. One value fixes it; several are the candidates of the leave-users-out cross-validation (default 1, 2, 3, 4)."),
     evidence_weight: Optional[float] = typer.Option(None, "--evidence-weight", help="HMM models: exponent κ of the per-goal likelihoods in the belief (the belief is ∝ prior x likelihood^κ); default: chosen with the state count by the cross-validation."),
     simulate_users: Optional[int] = typer.Option(None, "--simulate-users", help="Without --trials: simulate this many users' teleoperation trials to train on."),

@@ -12,6 +12,11 @@ Which keypoints are "the tool" and "the robot body" is configurable (:class:`Goa
 every keypoint that is neither a goal, the tool nor the body (an obstacle, a keypoint the
 model does not know) and a fixation labelled ``none`` count as role ``none``.
 
+It also holds what every gaze goal model shares (:class:`GazeGoalModel`: causal batch
+prediction, the streaming form :class:`GazeGoalStream`, JSON save/load recording the role
+vocabulary, :func:`load_gaze_goal_model`) and the scores the models are chosen by
+(goal log loss over the fraction of trial time, top-goal accuracy).
+
 Times are seconds; durations ``_s``.
 """
 
@@ -304,6 +309,10 @@ def _softmax_rows(log_p: np.ndarray) -> np.ndarray:
 
 #: Model kind -> class, filled as the model modules are imported.
 MODEL_TYPES: dict[str, type] = {}
+#: The recommended gaze goal model (``gazeassist bench gaze-goal``): the relative-label HMM.
+#: The duration model did not beat it on held-out users in every population (the
+#: issue's rule for replacing it), see the bench's docstring for the numbers.
+DEFAULT_MODEL_KIND = "hmm"
 
 
 class GazeGoalModel:
