@@ -21,6 +21,26 @@ Protocol (DESIGN.md "How we measure"):
      included, goes to each morsel alike; how often morsels are looked at is unchanged);
    - ``goal-blind``: the informative trials with each trial's goal names permuted at
      random (train and test), so gaze and goal are independent by construction.
+
+Measured (2026-12-15, teleoperation, scenario ``default``, 4 trials per user; log-loss
+integral on held-out users, mean [95 % bootstrap CI over users]; uniform = ln 3 = 1.099):
+
+=================  ======================  ======================  ======================
+model              8 users (101 → 202)     12 users (303 → 404)    12 users (505 → 606)
+=================  ======================  ======================  ======================
+constant N=1       0.529 [0.357, 0.716]    0.574 [0.466, 0.694]    0.561 [0.331, 0.829]
+hmm (cv)           0.716 [0.399, 1.097]    0.525 [0.428, 0.635]    0.541 [0.377, 0.706]
+hmm (cv, κ=1)      0.845 [0.383, 1.410]    0.524 [0.336, 0.761]    0.623 [0.395, 0.870]
+duration (cv)      0.490 [0.358, 0.621]    0.558 [0.463, 0.670]    0.590 [0.356, 0.862]
+duration − hmm     −0.226 [−0.550, +0.005] +0.034 [−0.005, +0.073] +0.049 [−0.061, +0.176]
+=================  ======================  ======================  ======================
+
+Every model gains ≈ 0.5 nats over the uniform prior (Wilcoxon p ≤ 0.01 for the CV'd
+models); the duration model does not beat the HMM in every population, so the HMM stays
+the default (:data:`~gazeassist.intent.gaze_features.DEFAULT_MODEL_KIND`). Without the
+evidence weight (κ = 1) the HMM is worse than uniform in the goal-blind control (+0.114
+[−0.089, +0.353], 8 users); with it every model stays within ±0.04 of uniform in both
+controls (no significant gain).
 """
 
 from __future__ import annotations
