@@ -342,7 +342,8 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.params_ = hmms
         self.n_states_ = S
         self.cv_scores_ = {int(k): float(v) for k, v in d.get("cv_scores", {}).items()}
-        w = float(d["evidence_weight"])
+        # files written before the evidence weight existed used the plain likelihood
+        w = float(d.get("evidence_weight", 1.0))
         if not 0 < w <= 10:
             raise GazeassistError(f"evidence_weight must be in (0, 10], got {w}", column="evidence_weight")
         self.evidence_weight_ = w
