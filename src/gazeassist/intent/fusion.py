@@ -25,6 +25,8 @@ restores the gaze term (the gaze model's belief is the evidence of all fixations
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from gazeassist.base.errors import GazeassistError
@@ -121,28 +123,40 @@ class FusedGoalBelief:
         """Start of a trial: no gaze evidence, the belief is the prior."""
         self._p_gaze = self.prior.copy()
         self._last_gaze_s = np.nan
+        self._log_prior = np.log(self.prior)
+        self._log_gaze = self._log_prior.copy()
         self.belief = self.prior.copy()
 
     def push_gaze(self, t_s: float, p_gaze) -> None:
         """The gaze belief after a fixation that ended at ``t_s`` (seconds)."""
         self._p_gaze = _check_prob(p_gaze, "p_gaze", self.n_goals).reshape(-1).copy()
+        self._log_gaze = np.log(np.maximum(self._p_gaze, _FLOOR))
         self._last_gaze_s = float(t_s)
+
+    def _lambda(self, t_s: float) -> float:
+        """:func:`stale_weight` for one time, in plain floats (the control loop's hot path)."""
+        return _stale_lambda(float(t_s), self._last_gaze_s, self.stale_after_s, self.decay_tau_s)
 
     def gaze_term(self, t_s: float) -> np.ndarray:
         """The (possibly decayed) gaze belief in force at ``t_s``."""
-        lam = float(stale_weight(t_s, self._last_gaze_s, stale_after_s=self.stale_after_s,
-                                 decay_tau_s=self.decay_tau_s))
-        return _decayed(self._p_gaze[None], self.prior, np.array([lam]))[0]
+        return _decayed(self._p_gaze[None], self.prior, np.array([self._lambda(t_s)]))[0]
 
     def update(self, t_s: float, p_joystick) -> np.ndarray:
-        """(n_goals,) fused belief at control step ``t_s`` given the joystick's belief."""
-        pg = self.gaze_term(t_s)
-        self.belief = fuse(pg[None], _check_prob(p_joystick, "p_joystick", self.n_goals).reshape(1, -1),
-                           self.prior, weights=self.weights)[0]
+        """(n_goals,) fused belief at control step ``t_s`` given the joystick's belief.
+
+        Equals :func:`fuse` of :meth:`gaze_term` (to rounding; tested) and :meth:`run` exactly:
+        both go through :func:`_fuse_logs`. The input check is two reductions, the full
+        check runs only to word the error.
+        """
+        pu = np.asarray(p_joystick, dtype=float)
+        if pu.shape != (self.n_goals,) or not (pu.min() >= 0 and math.isfinite(pu.sum())):
+            _check_prob(pu, "p_joystick", self.n_goals)
+            raise GazeassistError(f"p_joystick must be ({self.n_goals},), got shape {pu.shape}", column="p_joystick")
+        self.belief = _fuse_logs(self._log_gaze, pu, self._log_prior, self._lambda(t_s), self.weights)
         return self.belief.copy()
 
     def run(self, timestamp_s, p_gaze, gaze_last_s, p_joystick) -> np.ndarray:
-        """Batch form: (T, n_goals) fused beliefs.
+        """Batch form: (T, n_goals) fused beliefs, identical to :meth:`update` step by step.
 
         Parameters
         ----------
@@ -154,8 +168,30 @@ class FusedGoalBelief:
         t = np.asarray(timestamp_s, dtype=float)
         pg = _check_prob(p_gaze, "p_gaze", self.n_goals).reshape(len(t), -1)
         pu = _check_prob(p_joystick, "p_joystick", self.n_goals).reshape(len(t), -1)
-        lam = stale_weight(t, gaze_last_s, stale_after_s=self.stale_after_s, decay_tau_s=self.decay_tau_s)
-        return fuse(_decayed(pg, self.prior, lam), pu, self.prior, weights=self.weights)
+        last = np.broadcast_to(np.asarray(gaze_last_s, dtype=float), t.shape)
+        # the same scalar λ as the stream (math.exp, not numpy's vectorised exp, whose last
+        # bit can differ), then the same row arithmetic broadcast over the rows
+        lam = np.array([_stale_lambda(ti, li, self.stale_after_s, self.decay_tau_s) for ti, li in zip(t.tolist(), last.tolist())])
+        return _fuse_logs(np.log(np.maximum(pg, _FLOOR)), pu, self._log_prior, lam[:, None], self.weights)
+
+
+def _stale_lambda(t_s: float, last_s: float, stale_after_s: float, decay_tau_s: float) -> float:
+    """λ of :func:`stale_weight` for one time (NaN ``last_s``: no fixation yet, λ = 1)."""
+    late = t_s - last_s - stale_after_s
+    return math.exp(-late / decay_tau_s) if late > 0 else 1.0  # NaN compares False -> 1
+
+
+def _fuse_logs(log_gaze: np.ndarray, p_joystick: np.ndarray, log_prior: np.ndarray, lam, weights) -> np.ndarray:
+    """Fused belief from log gaze belief(s), joystick belief(s) and λ, row-wise (last axis).
+
+    The stale gaze term is λ log p_g + (1 − λ) log p(g) (its normalisation is a constant per
+    row, which the final normalisation removes); λ = 1 leaves it exactly as it is.
+    """
+    w1, w2 = weights
+    log_g = lam * log_gaze + (1.0 - lam) * log_prior
+    log_f = w1 * log_g + w2 * np.log(np.maximum(p_joystick, _FLOOR)) - (w1 + w2 - 1.0) * log_prior
+    e = np.exp(log_f - log_f.max(axis=-1, keepdims=True))
+    return e / e.sum(axis=-1, keepdims=True)
 
 
 def _decayed(p_gaze: np.ndarray, prior: np.ndarray, lam: np.ndarray) -> np.ndarray:
