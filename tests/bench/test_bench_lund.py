@@ -186,3 +186,25 @@ def test_held_out_protocol_chooses_on_other_participants():
     assert rows["untuned"].kappa["saccade_img"] < 0.1  # nothing is a saccade at 2000 deg/s
     assert rows["leave-one-participant-out"].held_out and not rows["in-sample"].held_out
     assert res.frame().shape[0] == 4
+
+
+@pytest.mark.slow
+def test_held_out_protocol_on_real_data(lund_dir, tmp_path):
+    """`bench lund --held-out` on the real data: every detector gets untuned, in-sample and two held-out rows."""
+    from typer.testing import CliRunner
+
+    import gazeassist.cli  # noqa: F401  (registers the commands)
+    from gazeassist.cli._app import app
+    from gazeassist.io.canonical import read_table
+
+    csv = tmp_path / "held_out.csv"
+    res = CliRunner().invoke(app, ["bench", "lund", str(lund_dir), "-m", "ivt", "-m", "ibmm", "--held-out", "--held-out-csv", str(csv)],
+                             env={"COLUMNS": "220"})
+    assert res.exit_code == 0, res.output
+    df = read_table(csv, ("method", "protocol", "held_out", "criterion"))
+    assert len(df) == 8 and set(df["protocol"]) == {"untuned", "in-sample", "2-fold halves", "leave-one-participant-out"}
+    for m, g in df.groupby("method"):
+        by = g.set_index("protocol")["criterion"]
+        # choosing (the untuned setting among the candidates) can only help on the data it chose on
+        assert by["in-sample"] >= by["untuned"] - 1e-12
+    assert "held out" in res.output and "Participant halves" in res.output

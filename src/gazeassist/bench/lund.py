@@ -408,8 +408,8 @@ def run_held_out(
 
     Every setting of the grid (:data:`TUNING_GRIDS`) runs once on every recording; a
     setting is *chosen* on a set of recordings by the highest criterion (mean kappa of
-    :data:`TUNING_TYPES` over images and dots, each pooled over that set; ties go to the
-    first setting in grid order). Reported for every detector on all recordings:
+    :data:`TUNING_TYPES` over images and dots, each pooled over that set; the untuned
+    setting is a candidate too; ties go to the first setting in grid order). Reported for every detector on all recordings:
 
     - ``untuned``: the main table's settings (:data:`PAPER_SETTINGS` or the defaults);
     - ``in-sample``: chosen on all recordings and scored on the same (optimistic);
@@ -488,7 +488,8 @@ def run_held_out(
             return float(np.mean(vals)) if vals else -np.inf
 
         def choose(mask: np.ndarray) -> int:
-            crits = [criterion(tables[si], mask) for si in range(n_grid)]
+            # the untuned setting is a candidate too (last, so a tie keeps the grid's value)
+            crits = [criterion(tables[si], mask) for si in range(len(settings))]
             return int(np.argmax(crits))
 
         def row(protocol: str, held: bool, per_rec: np.ndarray, chosen: list[int]) -> HeldOutRow:
