@@ -11,9 +11,9 @@ model the offset-estimating labeler fits):
   mapper calibrated at one depth maps each eye direction to the scene point *at the
   calibration depth* along it. A point at depth ``d`` is then reported off by about
   ``|b_perp| (1/d − 1/d_cal)`` radians along the eye-camera baseline ``b``: zero at the
-  calibration depth, about 1.4° at 0.45 m for a 2.5 cm baseline calibrated at 1 m, and
-  several degrees nearer still (the arm's hand passes 0.3–0.5 m from the eyes). Computed
-  exactly: the reported ray is ``e + d_cal · unit(P − e)``.
+  calibration depth, 0.3° at 0.85 m, 1.0° at 0.6 m, 1.8° at 0.45 m and 2.7° at 0.35 m for
+  a 2.5 cm baseline calibrated at 1 m. Computed exactly: the reported ray is
+  ``e + d_cal · unit(P − e)``.
 - **image-plane shift** (``shift_px``): a constant pixel offset (the seed's calibration
   error model). Through the lens distortion it is a different angle at the image
   centre and at its edges;
@@ -41,12 +41,15 @@ Magnitudes (defaults; :func:`sample_tracker` spreads sessions around them):
   sensitive to slippage, that slippage "can accumulate over time", and that calibration
   points should be placed at the depths of the stimuli (docs.pupil-labs.com/core/best-practices/,
   "Choose the Right Gaze Mapping Pipeline", "Avoiding Slippage", "Calibrate with Points
-  That Resemble the Experimental Condition"). The near/far offset correction guide for
-  Pupil Invisible (a Pupil Labs gist, "different offset ... for the road (far) and the
-  cockpit (close distance and where parallax errors may occur)") is the same effect;
+  That Resemble the Experimental Condition"). A Pupil Labs gist on offset correction for
+  Pupil Invisible (gist.github.com/mikelgg93/b6ae779743aa180be06d36b803dedec2) applies one
+  offset for the road (far) and "a different one to the cockpit (close distance and where
+  parallax errors may occur)": the same effect;
 - the eye 2.5 cm below and a little beside the scene camera, calibration at 1 m (a
-  marker at arm's length or a monitor): 0.4–0.6° extra at the plate (~0.7 m), 1–3° on the
-  arm near the user, i.e. "growing to several degrees off the calibration depth";
+  marker at arm's length or a monitor). Measured in full trials of the default scene
+  (looked-at depths 0.58–0.83 m, 5th–95th percentile), parallax alone is 0.5° median,
+  1.0° at the 95th percentile; calibrated at 2 m, 1.2° and 1.7°; it grows to several
+  degrees only nearer the eyes (above). Sessions draw the calibration depth 0.6–2 m;
 - drift 1°/min up to 3°.
 
 Everything is drawn from the generator passed in, so a seeded trial is reproducible.
