@@ -151,9 +151,14 @@ def test_scene_labels_by_position():
 
 def test_invisible_keypoint_is_excluded_for_that_fixation():
     fx, gaze, kp, cam = scene(hidden={"b": (0.25, 0.55)})
-    out = label_fixations(fx, gaze, kp, cam)
+    out = label_fixations(fx, gaze, kp, cam, method="viterbi")
     assert out.extra["label"].tolist() == ["a", "a", "a"]
     assert out.extra["p_b"][1] == 0.0 and out.extra["p_a"][1] == 1.0
+    # The default has a none state: the gaze sits where the hidden 'b' was, ~37° from the
+    # only visible keypoint, so it looks at nothing visible.
+    out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
+    assert out.extra["p_b"][1] == 0.0 and out.extra["p_a"][1] < 0.01
 
 
 def test_fixation_without_visible_keypoint_is_none_with_warning():
@@ -166,9 +171,11 @@ def test_fixation_without_visible_keypoint_is_none_with_warning():
 
 def test_none_threshold_marks_off_task_glances():
     fx, gaze, kp, cam = scene(far_fixation=True)
-    assert label_fixations(fx, gaze, kp, cam).extra["label"][1] != "none"  # default off
-    out = label_fixations(fx, gaze, kp, cam, none_threshold=10.0)
+    assert label_fixations(fx, gaze, kp, cam, method="viterbi").extra["label"][1] != "none"  # threshold off by default
+    out = label_fixations(fx, gaze, kp, cam, method="viterbi", none_threshold=10.0)
     assert out.extra["label"].tolist() == ["a", "none", "a"]
+    # The default labeler needs no threshold: none is a state with its own emission.
+    assert label_fixations(fx, gaze, kp, cam).extra["label"].tolist() == ["a", "none", "a"]
 
 
 def test_duplicate_keypoint_rows_are_an_error():
@@ -194,8 +201,12 @@ def test_requested_keypoint_name_that_never_appears_is_an_error():
 def test_keypoint_never_visible_during_fixations_warns():
     fx, gaze, kp, cam = scene(hidden={"b": (0.0, 0.9)})
     with pytest.warns(DataWarning, match=r"\['b'\] are never visible"):
-        out = label_fixations(fx, gaze, kp, cam)
+        out = label_fixations(fx, gaze, kp, cam, method="viterbi")
     assert set(out.extra["label"]) == {"a"}
+    # The default says none for the middle fixation (at the never-visible 'b'), never 'b'.
+    with pytest.warns(DataWarning, match=r"\['b'\] are never visible"):
+        out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
 
 
 def test_fixations_outside_gaze_range_warn_and_use_their_own_position():
