@@ -1,4 +1,5 @@
-"""``gazeassist bench labeling``: accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
+"""``gazeassist bench labeling``: accuracy vs gaze offset (seed Fig. 4.4), labeling speed, and
+(``--task``) the held-out protocol on the simulated eating task.
 
 Accuracy sweep: for each offset magnitude (degrees) the seed's synthetic trajectories
 (:mod:`gazeassist.labeling.synthetic`, seeds fixed) are labelled by every method with its
@@ -8,10 +9,15 @@ until position-only accuracy falls below 40 %. Outputs ``labeling_accuracy.csv``
 ``labeling_gamma.csv`` (Viterbi accuracy per gamma: how the default was chosen) and
 ``labeling_accuracy.png``.
 
+Held out: the default (``hmm``) was designed with generator seed ``RW_DESIGN_SEED``;
+report the sweep with ``--seed`` ``RW_REPORT_SEED`` (or any other). The task protocol is
+described at :data:`TASK_DESIGN_SEED` below.
+
 Speed: Viterbi + forward-backward marginals on many fixations x 10 keypoints beside the
 in-run cost of computing just the position features (rays + 1 − cos θ) for the same
-fixations; and the streaming labeler's per-fixation latency beside the in-run cost of its
-position step. Outputs ``labeling_speed.csv``.
+fixations; and the streaming labelers' per-fixation latency (fixed-gamma Viterbi and the
+default HMM, same run) beside the in-run cost of the position step. Outputs
+``labeling_speed.csv``.
 """
 
 from __future__ import annotations
