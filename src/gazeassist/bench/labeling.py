@@ -469,6 +469,7 @@ TASK_LABELS = {
     "viterbi_design_gamma": "Viterbi, gamma chosen on design set",
     "offset": "Viterbi + offset",
     "hmm": "HMM fitted by EM (default)",
+    "hmm_streaming": "HMM, streaming (causal, fresh per trial)",
     "control_hmm": "control: HMM, keypoints of another trial",
 }
 
@@ -522,6 +523,10 @@ def _task_labels(trials: list[dict]) -> list[dict[str, np.ndarray]]:
                 lab = make_labeler(m)
                 if m == "hmm":
                     labs[m] = lab.label(fix, r.gaze, r.keypoints, r.camera)[0]
+                    # What the streaming labeler says fixation by fixation (fresh per trial:
+                    # generic parameters until its calibration fit), as in the closed loop.
+                    hfeats = lab.features(fix, r.gaze, r.keypoints, r.camera)
+                    labs["hmm_streaming"] = lab.decode_causal(hfeats)[0]
                 else:
                     lab.classes_ = feats.names
                     labs[m] = lab.decode_features(feats)[0]
@@ -571,7 +576,8 @@ def _score_set(trials: list[dict], labels: list[dict[str, np.ndarray]], design_g
         derived["viterbi_design_gamma"] = design_gamma["gamma"]
     rows = []
     truth_all = np.concatenate([t["truth"] for t in trials]) if trials else np.zeros(0, str)
-    for name in list(TASK_METHODS) + list(derived) + (["control_hmm"] if "control_hmm" in methods else []):
+    extra = [m for m in ("hmm_streaming", "control_hmm") if m in methods]
+    for name in list(TASK_METHODS) + list(derived) + extra:
         src = derived.get(name, name)
         pred_all = np.concatenate([labs[src] for labs in labels if src in labs])
         t_all = truth_all if len(pred_all) == len(truth_all) else np.concatenate([t["truth"] for t, labs in zip(trials, labels) if src in labs])
@@ -661,14 +667,14 @@ def check_task_targets(rows: list[dict], set_name: str = "report") -> dict:
 def run_task_benchmark(out: Path, *, n_users: int = 8, n_trials: int = 3, scenarios: tuple[str, ...] = TASK_SCENARIOS,
                        design_seed: int = TASK_DESIGN_SEED, report_seed: int = TASK_REPORT_SEED, console: Console | None = None) -> dict:
     """Run :func:`task_protocol`, print the tables, write ``labeling_task.csv`` and ``labeling_task_paired.csv``."""
-    console = console or Console()
+    console = console or Console(width=160)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
         rows, paired = task_protocol(scenarios=scenarios, n_users=n_users, n_trials=n_trials, design_seed=design_seed, report_seed=report_seed, progress=progress)
     _write_csv(rows, out / "labeling_task.csv")
     _write_csv(paired, out / "labeling_task_paired.csv")
-    order = ["position", "viterbi", "viterbi_best_gamma", "viterbi_design_gamma", "offset", "hmm", "control_hmm"]
+    order = ["position", "viterbi", "viterbi_best_gamma", "viterbi_design_gamma", "offset", "hmm", "hmm_streaming", "control_hmm"]
     for scen in scenarios:
         t = Table(title=f"Labeling accuracy on the eating task, scenario '{scen}' (tool-merged %, 95 % CI over users; "
                         f"design seed {design_seed} = in-sample, report seed {report_seed} = held out; {n_users} users x {n_trials} trials each)")
