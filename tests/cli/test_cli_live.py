@@ -43,7 +43,10 @@ def test_live_against_a_tracker_with_keypoints_labels(tmp_path):
     assert res.exit_code == 0, res.output
     outputs = [json.loads(line) for line in (tmp_path / "log" / "outputs.jsonl").read_text().splitlines()]
     labels = [o for o in outputs if o["kind"] == "label"]
-    assert labels and all(o["label"] in ("left", "right") and abs(o["p_left"] + o["p_right"] - 1) < 1e-6 for o in labels)
+    # The default streaming labeler (HMM) has a 'none' state: the loopback gaze wanders far
+    # from the two static targets, so many fixations are 'none', and p_left + p_right =
+    # 1 − p(none).
+    assert labels and all(o["label"] in ("left", "right", "none") and o["p_left"] + o["p_right"] <= 1 + 1e-9 for o in labels)
 
 
 def test_killed_live_process_loses_at_most_the_last_second(tmp_path):

@@ -61,8 +61,9 @@ parameters; at ``calibration_fixations`` it runs the same EM (both starts) on th
 fixations seen so far and switches; it refits at 2×, 4×, … that count and then every
 ``refit_every`` fixations on the last ``window`` fixations, each refit a few EM rounds
 warm-started from the parameters in force, so a drifting calibration is followed. A
-refit takes milliseconds to tens of milliseconds (``gazeassist bench labeling``); the
-other fixations cost one filter step. Batch
+refit on the 400-fixation window blocks for tens to a few hundred milliseconds (10
+keypoints; ``gazeassist bench labeling`` reports the spread); every other fixation costs
+one filter step (about twice the fixed-weight Viterbi step). Batch
 :meth:`HMMLabeler.decode_causal` runs the same filter over precomputed features (tested
 equal to streaming).
 """
