@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
 from gazeassist.intent.gaze_features import DEFAULT_MODEL_KIND
+from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
 
 _KINDS = ("hmm", "duration", "constant")
 
@@ -53,7 +54,7 @@ def train_gaze_model(
     repeat: str = typer.Option("per_dtau", "--repeat", help="Label repetition N(d) for hmm and constant: per_dtau (floor(d/dtau), 1..cap) or one."),
     per_goal: bool = typer.Option(False, "--per-goal", help="One HMM per goal name instead of one shared by all goals (goal names must then match at prediction)."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector for folders without labeled fixations."),
-    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler for folders without labeled fixations."),
+    labeler: str = typer.Option(DEFAULT_LABELER, "--labeler", help="Gaze labeler for folders without labeled fixations."),
 ) -> None:
     """Train a gaze goal model on labeled trials and write it as JSON.
 
@@ -131,7 +132,7 @@ def gaze_belief(
     output: Path = typer.Option(..., "-o", "--output", help="Belief file to write: timestamp_s + one p_<goal> column per goal, one row per robot-log step."),
     model: Optional[str] = typer.Option(None, "--model", help=f"Require this model kind ({', '.join(_KINDS)}); default: whatever the file holds."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector when the folder has no labeled fixations."),
-    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler when the folder has no labeled fixations."),
+    labeler: str = typer.Option(DEFAULT_LABELER, "--labeler", help="Gaze labeler when the folder has no labeled fixations."),
 ) -> None:
     """Gaze-only goal belief of one trial at every control step (causal: fixations ended by then)."""
     import pandas as pd

@@ -26,6 +26,7 @@ import numpy as np
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.gaze_features import GazeGoalTrial
+from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
 
 #: File of a trial folder holding its labeled fixations (written by the study runner).
 LABELED_FIXATIONS_FILE = "fixations_labeled.csv"
@@ -46,7 +47,7 @@ def gaze_goal_trial(result, fixations, *, user_id: str | None = None) -> GazeGoa
                          trial_id=str(info.get("trial_id", "trial")), user_id=user)
 
 
-def load_gaze_goal_trial(folder: str | Path, *, detector: str = "ibmm", labeler: str = "offset") -> tuple[GazeGoalTrial, str]:
+def load_gaze_goal_trial(folder: str | Path, *, detector: str = "ibmm", labeler: str = DEFAULT_LABELER) -> tuple[GazeGoalTrial, str]:
     """Read a canonical trial folder as a GazeGoalTrial.
 
     Returns
@@ -81,7 +82,7 @@ def simulate_gaze_goal_trials(
     seed: int,
     scenario: str = "default",
     detector: str = "ibmm",
-    labeler: str = "offset",
+    labeler: str = DEFAULT_LABELER,
     goal_informativeness: float | None = None,
     on_trial: Callable[[int, int], None] | None = None,
 ) -> list[GazeGoalTrial]:
