@@ -1,0 +1,133 @@
+"""Concern scores on constructed fixation streams (batch == streaming, values by hand, errors)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.types import Fixations
+from gazeassist.intent.concern import DistanceConcern, LearnedConcern, WindowShareConcern
+
+
+def _fix(intervals, labels, p_obstacle=None) -> Fixations:
+    s = np.array([a for a, _ in intervals], dtype=float)
+    e = np.array([b for _, b in intervals], dtype=float)
+    extra = {"label": np.array(labels, dtype=object)}
+    if p_obstacle is not None:
+        extra["p_obstacle"] = np.array(p_obstacle, dtype=float)
+    return Fixations(s, e, np.zeros(len(s)), np.zeros(len(s)), extra)
+
+
+def test_window_share_by_hand():
+    # 0-1 s tool, 1-2 s obstacle, 2-4 s tool; window 2 s, baseline 0.25
+    fx = _fix([(0, 1), (1, 2), (2, 4)], ["fork_tip", "obstacle", "fork_tip"])
+    m = WindowShareConcern(window_s=2.0, baseline_share=0.25, soft=False)
+    r = m.predict(fx, np.array([2.0, 3.0, 4.0]))
+    # t=2: fixations ended by 2 are the first two: window [0,2] holds 1 s obstacle of 2 s -> 0.5/0.25-1 = 1
+    # t=3: the third fixation (ends at 4) is not closed yet: window [1,3] holds 1 s of obstacle of 1 s -> clipped share 1 -> 3
+    # t=4: window [2,4]: 0 s obstacle of 2 s -> -1
+    assert r == pytest.approx([1.0, 3.0, -1.0])
+
+
+def test_window_share_soft_labels_weight_time():
+    fx = _fix([(0, 1), (1, 2)], ["fork_tip", "obstacle"], p_obstacle=[0.2, 0.6])
+    m = WindowShareConcern(window_s=2.0, baseline_share=0.2, r_max=10.0)
+    r = m.predict(fx, np.array([2.0]))
+    assert r[0] == pytest.approx((0.2 + 0.6) / 2 / 0.2 - 1)
+
+
+def test_no_fixation_in_window_is_no_evidence():
+    fx = _fix([(0, 1)], ["obstacle"])
+    r = WindowShareConcern(window_s=1.0, soft=False).predict(fx, np.array([1.0, 5.0]))
+    assert r[1] == 0.0 and r[0] > 0
+
+
+def test_running_baseline_follows_the_user():
+    # a user who always looks at the obstacle 50 % of the time: the running baseline
+    # climbs toward 0.5, so the score falls toward 0 although the share stays high
+    iv = [(i * 0.5, i * 0.5 + 0.5) for i in range(200)]
+    fx = _fix(iv, ["obstacle" if i % 2 else "fork_tip" for i in range(200)])
+    m = WindowShareConcern(window_s=2.0, baseline_share="running", prior_share=0.05, prior_s=5.0, soft=False)
+    r = m.predict(fx, np.array([3.0, 99.0]))
+    # t=3: 1.5 s of 3 s on the obstacle so far: baseline (1.5 + 0.05*5)/(3 + 5)
+    assert r[0] == pytest.approx(0.5 / ((1.5 + 0.25) / 8.0) - 1.0)
+    assert abs(r[1]) < 0.05
+
+
+def test_fit_baseline_is_population_share():
+    a = _fix([(0, 3), (3, 4)], ["fork_tip", "obstacle"])
+    b = _fix([(0, 1), (1, 5)], ["obstacle", "none"])
+    m = WindowShareConcern(soft=False).fit([a, b])
+    assert m.baseline_share == pytest.approx(2 / 9)
+
+
+@pytest.mark.parametrize("model", [
+    pytest.param(WindowShareConcern(window_s=1.5), id="window"),
+    pytest.param(WindowShareConcern(window_s=1.5, baseline_share="running"), id="running"),
+])
+def test_batch_equals_streaming(model):
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0.2, 0.8, 60)
+    ends = np.cumsum(d + 0.03)
+    starts = ends - d
+    labels = rng.choice(["fork_tip", "obstacle", "morsel_0"], 60, p=[0.7, 0.2, 0.1])
+    fx = _fix(list(zip(starts, ends)), labels, p_obstacle=np.where(labels == "obstacle", 0.9, 0.05))
+    times = np.arange(2.0, ends[-1], 0.01)
+    batch = model.predict(fx, times)
+    st = model.stream()
+    out, j = [], 0
+    for t in times:  # fixations pushed one at a time as they close, interleaved with reads
+        while j < len(fx) and fx.end_s[j] <= t:
+            st.push_fixation(fx.start_s[j], fx.end_s[j], labels[j], fx.extra["p_obstacle"][j])
+            j += 1
+        out.append(st.score(t))
+    np.testing.assert_array_equal(batch, np.array(out))
+
+
+def _concern_trial(rng, concerned_share: float):
+    """Fixations where the obstacle is looked at often during 'concerned' stretches."""
+    t, iv, lab = 0.0, [], []
+    T = 60.0
+    concern_on = lambda x: (x % 20.0) > 12.0  # noqa: E731
+    while t < T:
+        d = rng.uniform(0.2, 0.6)
+        p = concerned_share if concern_on(t) else 0.03
+        lab.append("obstacle" if rng.random() < p else "fork_tip")
+        iv.append((t, t + d))
+        t += d + 0.03
+    times = np.arange(3.0, T, 0.1)
+    return _fix(iv, lab), times, np.array([concern_on(x) for x in times])
+
+
+def test_learned_concern_separates_and_round_trips(tmp_path):
+    rng = np.random.default_rng(0)
+    train = [_concern_trial(rng, 0.5) for _ in range(4)]
+    m = LearnedConcern(window_s=2.0, soft=False).fit(train)
+    fx, times, truth = _concern_trial(rng, 0.5)
+    p = m.predict_proba(fx, times)
+    assert p[truth].mean() > p[~truth].mean() + 0.3
+    m.save(tmp_path / "c.json")
+    m2 = LearnedConcern.load(tmp_path / "c.json")
+    np.testing.assert_array_equal(m2.predict(fx, times), m.predict(fx, times))
+
+
+def test_distance_concern_values():
+    r = DistanceConcern(reference_m=0.1).predict(np.array([0.0, 0.05, 0.1, 0.2, 1.0]))
+    assert r == pytest.approx([1.0, 0.5, 0.0, -1.0, -1.0])
+
+
+def test_window_longer_than_trial_is_an_error():
+    fx = _fix([(0, 1)], ["obstacle"])
+    with pytest.raises(GazeassistError, match="longer than the trial"):
+        WindowShareConcern(window_s=10.0).predict(fx, np.array([0.5, 1.0, 2.0]))
+
+
+def test_bad_baseline_and_unfitted_model_are_errors(tmp_path):
+    with pytest.raises(GazeassistError, match="baseline_share"):
+        WindowShareConcern(baseline_share=1.5)
+    with pytest.raises(GazeassistError, match="not fitted"):
+        LearnedConcern().stream()
+    WindowShareConcern().save(tmp_path / "w.json")
+    with pytest.raises(GazeassistError, match="not a 'learned'"):
+        LearnedConcern.load(tmp_path / "w.json")
