@@ -1,0 +1,130 @@
+"""Obstacle cost (value and gradient vs finite differences), beta update and clamps, the twist."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gazeassist.assist.obstacle import MarginBeta, ObstacleAwareAssistance, ObstacleCost, obstacle_twist, point_velocity_map
+from gazeassist.base.errors import GazeassistError
+from gazeassist.base.obstacles import ArmSamples, BoxObstacle
+
+BOX = BoxObstacle("obstacle", np.array([0.0, -0.3, 0.07]), np.array([0.06, 0.06, 0.14]))
+
+
+def test_box_signed_distance_by_hand():
+    d, g = BOX.signed_distance(np.array([[0.0, -0.3, 0.24], [0.13, -0.3, 0.07], [0.0, -0.3, 0.07], [0.06, -0.2, 0.07]]))
+    assert d[:3] == pytest.approx([0.10, 0.10, -0.03])
+    assert d[3] == pytest.approx(np.hypot(0.03, 0.07))
+    np.testing.assert_allclose(g[0], [0, 0, 1])
+    np.testing.assert_allclose(g[1], [1, 0, 0])
+    np.testing.assert_allclose(g[3], np.array([0.03, 0.07, 0]) / np.hypot(0.03, 0.07))
+
+
+@pytest.mark.parametrize("form", ["hinge", "potential"])
+def test_cost_value_and_gradient_match_finite_differences(form):
+    cost = ObstacleCost(BOX, margin_m=0.1, form=form)
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(40):
+        pts = BOX.center_m + rng.uniform(-0.12, 0.12, (5, 3))
+        radii = rng.uniform(0.0, 0.02, 5)
+        arm = ArmSamples(pts, radii)
+        d, _ = cost.clearances(arm)
+        if np.sort(d)[1] - d.min() < 1e-3 or not (0.005 < d.min() < 0.095):
+            continue  # the gradient of a min is defined away from ties; test inside the margin
+        beta = 0.7
+        g = cost.gradient(arm, beta)
+        eps = 1e-6
+        num = np.zeros_like(pts)
+        for i in range(5):
+            for j in range(3):
+                p1, p2 = pts.copy(), pts.copy()
+                p1[i, j] += eps
+                p2[i, j] -= eps
+                num[i, j] = (cost.value(ArmSamples(p1, radii), beta) - cost.value(ArmSamples(p2, radii), beta)) / (2 * eps)
+        np.testing.assert_allclose(g, num, atol=1e-6 * max(1.0, np.abs(num).max()))
+        checked += 1
+    assert checked >= 5
+
+
+def test_hinge_values():
+    cost = ObstacleCost(BOX, margin_m=0.1)
+    assert cost.value_of_clearance(0.2, 2.0) == 0.0
+    assert cost.value_of_clearance(0.05, 2.0) == pytest.approx(1.0)
+    assert cost.value_of_clearance(0.0, 2.0) == pytest.approx(2.0)
+    # beyond the margin there is no gradient and no push
+    far = ArmSamples.tip_only(np.array([0.0, -0.3, 0.5]))
+    assert not cost.gradient(far, 2.0).any()
+    assert not obstacle_twist(cost, far, 2.0).any()
+
+
+def test_potential_field_grows_toward_contact():
+    cost = ObstacleCost(BOX, margin_m=0.1, form="potential")
+    v = [cost.value_of_clearance(d, 1.0) for d in (0.09, 0.05, 0.01)]
+    assert v[0] < v[1] < v[2] and cost.value_of_clearance(0.1, 1.0) == 0.0
+
+
+def test_tip_only_twist_pushes_along_the_normal():
+    cost = ObstacleCost(BOX, margin_m=0.1)
+    tw = obstacle_twist(cost, ArmSamples.tip_only(np.array([0.0, -0.3, 0.19])), 0.5, gain_m_s=0.2)
+    np.testing.assert_allclose(tw, [0, 0, 0.1, 0, 0, 0])
+
+
+def test_twist_moves_the_closest_link_point_as_asked():
+    # a 6-joint arm whose Jacobians are random but full rank: the twist must make the
+    # closest sample move at the requested velocity (it is an exact solve up to damping)
+    rng = np.random.default_rng(4)
+    J_tip = rng.normal(size=(6, 6))
+    J_pts = rng.normal(size=(2, 3, 6))
+    pts = np.array([[0.0, -0.3, 0.18], [0.0, -0.3, 0.40]])
+    arm = ArmSamples(pts, np.array([0.01, 0.01]), J_pts, J_tip)
+    cost = ObstacleCost(BOX, margin_m=0.1)
+    tw = obstacle_twist(cost, arm, 1.0, gain_m_s=0.2, damping=1e-6)
+    qdot = np.linalg.solve(J_tip, tw)  # the joint motion that realises this tip twist
+    np.testing.assert_allclose(J_pts[0] @ qdot, [0, 0, 0.2], atol=1e-6)
+
+
+def test_point_velocity_map_of_a_rigid_point():
+    # a point rigidly on the hand, 10 cm behind the tip: v_p = v_tip + w x (p - tip)
+    rng = np.random.default_rng(2)
+    J_tip = rng.normal(size=(6, 6))
+    r = np.array([-0.1, 0.0, 0.0])
+    S = np.hstack([np.eye(3), -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])])
+    J_p = S @ J_tip
+    np.testing.assert_allclose(point_velocity_map(J_p, J_tip), S, atol=1e-9)
+
+
+def test_beta_update_and_clamps():
+    b = MarginBeta(beta0=1.0, gamma=2.0, beta_min=0.25, beta_max=4.0)
+    out = b.run(np.array([1.0, 1.0, 1.0, -1.0, -3.0, -3.0, 0.0, np.nan, 0.5]))
+    assert out == pytest.approx([2.0, 4.0, 4.0, 2.0, 0.25, 0.25, 0.25, 0.25, 0.25 * np.sqrt(2)])
+    # streaming == batch
+    s = MarginBeta(beta0=1.0, gamma=2.0, beta_min=0.25, beta_max=4.0)
+    r = np.random.default_rng(0).normal(size=50)
+    assert b.run(r) == pytest.approx([s.update(x) for x in r])
+
+
+def test_bad_parameters_are_errors():
+    with pytest.raises(GazeassistError):
+        MarginBeta(beta0=5.0, beta_max=3.0)
+    with pytest.raises(GazeassistError):
+        ObstacleCost(BOX, margin_m=-1.0)
+    with pytest.raises(GazeassistError):
+        ObstacleCost(BOX, form="spline")
+
+
+class _ConstantGoalAssist:
+    def action(self, position_m, rotation_xyzw, user_twist, belief):
+        return np.asarray(user_twist, dtype=float) + np.array([0.0, -0.1, -0.1, 0, 0, 0])
+
+
+def test_obstacle_aware_assistance_adds_the_obstacle_term():
+    cost = ObstacleCost(BOX, margin_m=0.1)
+    a = ObstacleAwareAssistance(_ConstantGoalAssist(), cost, gain_m_s=0.2)
+    u = np.array([0.05, 0, 0, 0, 0, 0])
+    near = np.array([0.0, -0.3, 0.17])
+    out = a.action(near, np.array([0, 0, 0, 1.0]), u, None, beta=1.0)
+    np.testing.assert_allclose(out, [0.05, -0.1, -0.1 + 0.2, 0, 0, 0])
+    far = np.array([0.0, -0.3, 0.5])
+    np.testing.assert_allclose(a.action(far, np.array([0, 0, 0, 1.0]), u, None, beta=1.0), [0.05, -0.1, -0.1, 0, 0, 0])
