@@ -60,6 +60,14 @@ class GazeParams:
     obstacle_weight: weight of an obstacle glance when the tool is far from it.
     obstacle_worry_weight, obstacle_worry_distance_m: weight when the tool is within this
         distance of the obstacle, metres.
+    obstacle_worry_clearance_m: when the context gives the arm's clearance to the
+        obstacle (the user sees the whole arm), "close" means a clearance below this, m.
+    obstacle_kind_link: 0..1, how much of the worry a *safe* obstacle takes away: the
+        worry weight is multiplied by 1 for a precarious obstacle and by
+        ``1 - obstacle_kind_link`` for a safe one. 0 (default) = glances unrelated to
+        precariousness (the closeness alone draws them, as before); 1 = only a precarious
+        obstacle draws worried glances (the seed's hypothesis, Sec. 5.4). Users who never
+        look at the obstacle have ``obstacle_weight = obstacle_worry_weight = 0``.
     stuck_weight: weight of a glance at the stuck joint during a kinematic failure.
     landing_error_deg: s.d. of the saccade landing point around the object, degrees.
     drift_deg: s.d. of fixational drift (slow random walk), degrees.
@@ -83,6 +91,8 @@ class GazeParams:
     obstacle_weight: float = 0.04
     obstacle_worry_weight: float = 1.5
     obstacle_worry_distance_m: float = 0.12
+    obstacle_worry_clearance_m: float = 0.12
+    obstacle_kind_link: float = 0.0
     stuck_weight: float = 3.0
     landing_error_deg: float = 0.3
     drift_deg: float = 0.08
@@ -99,6 +109,8 @@ class GazeParams:
             raise ValueError(f"p_planning_glance must be in [0, 1], got {self.p_planning_glance}")
         if not 0 < self.min_fixation_s < self.max_fixation_s:
             raise ValueError("need 0 < min_fixation_s < max_fixation_s")
+        if not 0.0 <= self.obstacle_kind_link <= 1.0:
+            raise ValueError(f"obstacle_kind_link must be in [0, 1], got {self.obstacle_kind_link}")
 
 
 def sample_gaze_params(rng: np.random.Generator) -> GazeParams:
@@ -172,6 +184,9 @@ class GazeContext:
     mode: joystick mode in force (0 x/y, 1 z/yaw, 2 rotation).
     goal: name of the morsel the user wants.
     stuck_joint: keypoint name of a joint in kinematic failure, or ``None``.
+    obstacle_precarious: the user knows the obstacle is precarious.
+    obstacle_clearance_m: the arm's clearance to the obstacle, m, or ``None`` (then the
+        tool's distance to the obstacle's centre decides closeness).
     """
 
     t_s: float
@@ -181,6 +196,8 @@ class GazeContext:
     mode: int = 0
     goal: str = "morsel_0"
     stuck_joint: str | None = None
+    obstacle_precarious: bool = False
+    obstacle_clearance_m: float | None = None
 
 
 @dataclass
@@ -319,9 +336,15 @@ class GazeModel:
         for n in others:
             options.append((n, "other_morsel", p.other_morsel_weight / len(others)))
         if "obstacle" in ctx.points_m:
-            tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
-            dist = _norm(ctx.points_m["obstacle"] - tool) if tool is not None else np.inf
-            w = p.obstacle_worry_weight if dist < p.obstacle_worry_distance_m else p.obstacle_weight
+            if ctx.obstacle_clearance_m is not None:
+                close = ctx.obstacle_clearance_m < p.obstacle_worry_clearance_m
+            else:
+                tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
+                dist = _norm(ctx.points_m["obstacle"] - tool) if tool is not None else np.inf
+                close = dist < p.obstacle_worry_distance_m
+            kind = 1.0 if ctx.obstacle_precarious else 1.0 - p.obstacle_kind_link
+            # worry replaces the casual weight when close, scaled by how much the kind matters
+            w = max(p.obstacle_worry_weight * kind, p.obstacle_weight) if close else p.obstacle_weight
             options.append(("obstacle", "obstacle", w))
         if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m:
             options.append((ctx.stuck_joint, "stuck", p.stuck_weight))

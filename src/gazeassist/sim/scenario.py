@@ -34,6 +34,12 @@ else:  # pragma: no cover - Python 3.10
 
 #: Folder of the scenario files shipped with the package.
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
+#: Obstacle kinds: ``safe``, or ``precarious`` (knocked over within a hidden margin).
+OBSTACLE_KINDS = ("safe", "precarious")
+#: Knock-over clearance given to a safe scenario's obstacle made precarious, m.
+DEFAULT_HIDDEN_MARGIN_M = 0.05
+#: Room a goal needs around the fork tip, m (tines and morsel).
+_GOAL_CLEARANCE_M = 0.005
 #: Height of the table top above the floor, m (the seed's setup).
 TABLE_HEIGHT_M = 0.75
 
@@ -51,7 +57,8 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
         "goal_height_m": 0.04,
         "goal_yaw_deg": 135.0,
     },
-    "obstacle": {"enabled": False, "center_m": [0.0, -0.25, 0.06], "size_m": [0.06, 0.06, 0.12]},
+    "obstacle": {"enabled": False, "center_m": [0.0, -0.25, 0.06], "size_m": [0.06, 0.06, 0.12],
+                 "kind": "safe", "hidden_margin_m": 0.0},
     "robot": {"start_q_deg": [351.1, 230.0, 83.3, 230.5, 102.7, 290.6]},
     "head": {
         "position_m": [0.2, -1.0, 0.45],
@@ -92,6 +99,12 @@ class Scenario:
     goal_height_m: the goal puts the fork tip this far above the morsel centre.
     goal_yaw_deg: heading of the fork-down goal frame (its x axis, about world z).
     obstacle_center_m, obstacle_size_m: (3,) box centre and full size, or ``None``.
+    obstacle_kind: ``safe`` (touching it only stops the arm) or ``precarious`` (something
+        is balanced on it: contact, or any part of the arm passing within
+        ``obstacle_hidden_margin_m`` of the box, knocks it over). The robot's model of the
+        obstacle is the box alone; the kind and the hidden margin are known to the
+        simulated user, not to assistance.
+    obstacle_hidden_margin_m: the knock-over clearance of a precarious obstacle, m (0 for safe).
     start_q_deg: (6,) start ("ready") joint angles of a trial, Kinova angles, degrees.
     head_position_m: (3,) nominal world-camera centre (the user's eyes).
     head_look_at_m: (3,) point the camera looks at in the nominal pose.
@@ -118,6 +131,8 @@ class Scenario:
     goal_yaw_deg: float
     obstacle_center_m: np.ndarray | None
     obstacle_size_m: np.ndarray | None
+    obstacle_kind: str | None
+    obstacle_hidden_margin_m: float
     start_q_deg: np.ndarray
     head_position_m: np.ndarray
     head_look_at_m: np.ndarray
@@ -286,8 +301,20 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
     morsel_z = plate_h + morsel_r
     nominal = np.column_stack([nominal_xy, np.full(3, morsel_z)])
 
-    obstacle_c = obstacle_s = None
+    obstacle_c = obstacle_s = obstacle_kind = None
+    hidden_margin = 0.0
     if flag("obstacle", "enabled"):
+        obstacle_kind = text("obstacle", "kind")
+        if obstacle_kind not in OBSTACLE_KINDS:
+            raise GazeassistError(f"must be one of {', '.join(OBSTACLE_KINDS)}, got '{obstacle_kind}'",
+                                  file=source, column="obstacle.kind")
+        hidden_margin = num("obstacle", "hidden_margin_m", nonneg=True)
+        if obstacle_kind == "safe" and hidden_margin > 0:
+            raise GazeassistError("a safe obstacle has no hidden margin (set kind = \"precarious\")",
+                                  file=source, column="obstacle.hidden_margin_m")
+        if obstacle_kind == "precarious" and hidden_margin <= 0:
+            raise GazeassistError("a precarious obstacle needs hidden_margin_m > 0 (its knock-over clearance)",
+                                  file=source, column="obstacle.hidden_margin_m")
         obstacle_c = vec("obstacle", "center_m", (3,))
         obstacle_s = vec("obstacle", "size_m", (3,))
         if np.any(obstacle_s <= 0):
@@ -355,6 +382,8 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         goal_yaw_deg=num("morsels", "goal_yaw_deg"),
         obstacle_center_m=obstacle_c,
         obstacle_size_m=obstacle_s,
+        obstacle_kind=obstacle_kind,
+        obstacle_hidden_margin_m=hidden_margin,
         start_q_deg=start_q,
         head_position_m=head_p,
         head_look_at_m=look,
@@ -367,7 +396,50 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         camera_dist=dist,
     )
     _check_reach(sc, source)
+    _check_obstacle_clear_of_goals(sc, source)
     return sc
+
+
+def with_obstacle_kind(sc: Scenario, kind: str, hidden_margin_m: float | None = None) -> Scenario:
+    """The same scene with the obstacle made ``safe`` or ``precarious`` (studies pair the two).
+
+    ``hidden_margin_m`` defaults to the scenario's own (precarious) margin, or
+    :data:`DEFAULT_HIDDEN_MARGIN_M` when the scenario's obstacle is safe.
+    """
+    import dataclasses
+
+    if not sc.has_obstacle:
+        raise GazeassistError(f"scenario '{sc.name}' has no obstacle", file=sc.source, column="obstacle.enabled")
+    if kind not in OBSTACLE_KINDS:
+        raise GazeassistError(f"obstacle kind must be one of {', '.join(OBSTACLE_KINDS)}, got '{kind}'", column="obstacle.kind")
+    if kind == "safe":
+        margin = 0.0
+    else:
+        margin = hidden_margin_m if hidden_margin_m is not None else (sc.obstacle_hidden_margin_m or DEFAULT_HIDDEN_MARGIN_M)
+    out = dataclasses.replace(sc, obstacle_kind=kind, obstacle_hidden_margin_m=float(margin))
+    _check_obstacle_clear_of_goals(out, sc.source)
+    return out
+
+
+def _check_obstacle_clear_of_goals(sc: Scenario, source: Path | None) -> None:
+    """No goal the scenario can produce may lie in (or, precarious, within the hidden margin of) the obstacle.
+
+    The fork tip must reach a goal with room for the tines and hand, so the box grown by
+    the hidden margin plus :data:`_GOAL_CLEARANCE_M` must not contain any goal position.
+    """
+    if not sc.has_obstacle:
+        return
+    lo = sc.obstacle_center_m - sc.obstacle_size_m / 2 - sc.obstacle_hidden_margin_m - _GOAL_CLEARANCE_M
+    hi = sc.obstacle_center_m + sc.obstacle_size_m / 2 + sc.obstacle_hidden_margin_m + _GOAL_CLEARANCE_M
+    for key, p in reach_check_points(sc):
+        goal = sc.goal_position(p)
+        if np.all(goal >= lo) and np.all(goal <= hi):
+            raise GazeassistError(
+                f"the obstacle (grown by its {sc.obstacle_hidden_margin_m:g} m hidden margin) overlaps the goal "
+                f"above the morsel at {np.round(p[:2], 3).tolist()} m",
+                file=source,
+                column="obstacle.center_m",
+            )
 
 
 def reach_check_points(sc: Scenario) -> list[tuple[str, np.ndarray]]:

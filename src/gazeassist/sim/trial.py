@@ -310,10 +310,17 @@ def run_trial(
     next_kp_t = 0.0
     n_kp_dropped = 0
 
+    def obstacle_context() -> dict:
+        # what the user knows of the obstacle (its kind) and sees (the arm's clearance to it)
+        if world.obstacle_kind is None:
+            return {}
+        return {"obstacle_precarious": world.obstacle_kind == "precarious" and not world.knocked_over,
+                "obstacle_clearance_m": world.obstacle_clearance()}
+
     def context(t: float, stuck_joint: str | None) -> GazeContext:
         centre, _ = world.head_pose(t)
         return GazeContext(t, np.asarray(centre, dtype=float), world.keypoints_world(), user.phase, user.mode,
-                           user.goal, stuck_joint)
+                           user.goal, stuck_joint, **obstacle_context())
 
     t0 = world.time_s
     gaze_model.reset(context(t0, None), planning_s=config.user.planning_pause_s)
@@ -365,7 +372,7 @@ def run_trial(
         t_now = world.time_s
         centre, R = world.head_camera.pose_matrix(t_now)
         batch = gaze_model.advance(GazeContext(t_now, centre, world.keypoints_world(), user.phase, user.mode,
-                                               user.goal, stuck_joint))
+                                               user.goal, stuck_joint, **obstacle_context()))
         if not len(batch.timestamp_s):
             return
         # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
@@ -473,6 +480,11 @@ def run_trial(
         "done_pos_error_m": float(pos_err),
         "done_ang_error_rad": float(ang_err),
         "collision_steps": int(collisions),
+        "obstacle_kind": world.obstacle_kind,
+        "knocked_over": bool(world.knocked_over),
+        "knockover_time_s": world.knockover_time_s,
+        "min_obstacle_clearance_m": (float(world.min_obstacle_clearance_m)
+                                     if np.isfinite(world.min_obstacle_clearance_m) else None),
         "stuck_steps": int(stuck_steps),
         "n_gaze_samples": int(len(gaze)),
         "n_gaze_lost": int(gaze.lost.sum()),

@@ -63,6 +63,12 @@ class UserParams:
     switch_margin: another mode must remove this many times more error to trigger a switch.
     p_goal_change: probability that the user changes their goal once mid-trial.
     gain_per_s: how hard the stick is pushed per unit of remaining error (P gain, 1/s).
+    obstacle_care: 0..1, how much of the motion toward an obstacle the user takes out of
+        their command once the arm is within ``obstacle_lookahead_m`` of the clearance
+        they keep (1 = slide along it; 0 = ignore it). See :func:`avoid_obstacle`.
+    obstacle_buffer_m: clearance the user keeps beyond the danger they know of (contact
+        for a safe obstacle; the hidden knock-over margin for a precarious one), m.
+    obstacle_lookahead_m: the user starts steering this far outside that clearance, m.
     gaze: the user's gaze behaviour.
     """
 
@@ -79,6 +85,9 @@ class UserParams:
     p_goal_change: float = 0.1
     gain_per_s: float = 3.0
     gaze: GazeParams = field(default_factory=GazeParams)
+    obstacle_care: float = 1.0
+    obstacle_buffer_m: float = 0.025
+    obstacle_lookahead_m: float = 0.12
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -143,6 +152,36 @@ def mode_reduction(desired: np.ndarray, mode: int, frame: Rotation) -> float:
     wd = _W * desired
     u, *_ = np.linalg.lstsq(WB, wd, rcond=None)
     return float(np.linalg.norm(wd) - np.linalg.norm(wd - WB @ u))
+
+
+def avoid_obstacle(desired: np.ndarray, world, params: UserParams) -> np.ndarray:
+    """The user's wish ``desired`` (6,) bent around the obstacle they see (and know).
+
+    The user keeps ``keep = hidden margin + obstacle_buffer_m`` of clearance between any
+    part of the arm and the obstacle: within ``obstacle_lookahead_m`` outside it they take
+    a growing share (up to ``obstacle_care``) of the translation toward the obstacle
+    (along the outward normal at the arm's closest point) out of their command, and inside
+    it they push out. The user knows the hidden margin of a precarious obstacle; the robot
+    does not.
+    """
+    if getattr(world, "obstacle_kind", None) is None or params.obstacle_care <= 0:
+        return desired
+    d, n, _ = world.obstacle_nearest()
+    keep = world.obstacle_hidden_margin_m + params.obstacle_buffer_m
+    look = max(params.obstacle_lookahead_m, 1e-3)
+    if not d < keep + look:
+        return desired
+    out = np.array(desired, dtype=float)
+    v = out[:3]
+    approach = float(v @ n)
+    share = params.obstacle_care * float(np.clip((keep + look - d) / look, 0.0, 1.0))
+    if approach < 0:
+        v -= share * approach * n
+    if d < keep:
+        # inside the clearance they keep: back out, harder the deeper (per-second gain as the goal's)
+        v += params.obstacle_care * params.gain_per_s * (keep - d) * n
+    out[:3] = v
+    return out
 
 
 class SimulatedUser:
@@ -329,7 +368,7 @@ class SimulatedUser:
             if self.goal not in self._goal_poses:
                 self._goal_poses[self.goal] = world.goal_pose(self.goal)
             err = pose_error(world, self.goal, self._goal_poses[self.goal])
-            desired = err * p.gain_per_s
+            desired = avoid_obstacle(err * p.gain_per_s, world, p)
             if self._stuck_since_s is not None and t_s - self._stuck_since_s > 0.6 and t_s > self._escape_until_s:
                 return self._recover(t_s, desired, R, pressed)
             best, red = self._best_mode(desired, R)

@@ -37,6 +37,7 @@ from scipy.spatial.transform import Rotation
 
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
+from gazeassist.base.obstacles import ArmSamples, BoxObstacle
 from gazeassist.sim import mico
 from gazeassist.sim.control import DLSController, DLSResult
 from gazeassist.sim.scenario import Scenario
@@ -52,6 +53,11 @@ _MIN_COMMAND = 0.05
 _STUCK_PROGRESS = 0.5
 #: Penetration increase (m) tolerated before a step counts as driving into a contact.
 _PENETRATION_SLACK_M = 1e-5
+#: Arm sample points along each link capsule are at most this far apart, m.
+_ARM_SAMPLE_SPACING_M = 0.02
+#: Within this much of a precarious obstacle's hidden margin the exact (MuJoCo) clearance
+#: replaces the sampled one: sampling a capsule can overestimate its clearance by a few mm.
+_EXACT_CLEARANCE_BAND_M = 0.03
 #: A hit this close before a point still counts as reaching it (points on a surface), m.
 _SURFACE_EPS_M = 1e-3
 #: The part of the scene each keypoint belongs to: the geoms whose volume holds it (an
@@ -194,6 +200,8 @@ class EatingWorld:
         self.morsel_names: list[str] = [f"morsel_{j}" for j in range(3)]
         self._seed = int(seed)
         self._morsels = scenario.morsel_nominal_m.copy()
+        self._setup_arm_samples()
+        self._obstacle_gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
         self.reset(seed)
         contacts = self._contacts()
         if contacts[0]:
@@ -201,6 +209,13 @@ class EatingWorld:
                 f"the start pose touches {', '.join(contacts[1])}",
                 file=scenario.source,
                 column="robot.start_q_deg",
+            )
+        if self.knocked_over:
+            raise GazeassistError(
+                f"the start pose passes within the precarious obstacle's hidden margin "
+                f"({scenario.obstacle_hidden_margin_m:g} m; clearance {self.min_obstacle_clearance_m:.3f} m)",
+                file=scenario.source,
+                column="obstacle.hidden_margin_m",
             )
 
     # ------------------------------------------------------------------ state
@@ -223,6 +238,13 @@ class EatingWorld:
         self._update_kinematics()
         self._last_qdot = np.zeros(6)
         self._depth = self._contacts()[2]  # penetration of the current configuration, m
+        #: a precarious obstacle was knocked over (contact or within its hidden margin)
+        self.knocked_over = False
+        #: time of the knock-over, s (``None`` while standing)
+        self.knockover_time_s: float | None = None
+        #: smallest arm-obstacle clearance since the reset, m (inf without an obstacle)
+        self.min_obstacle_clearance_m = float("inf")
+        self._track_obstacle()
 
     @property
     def seed(self) -> int:
@@ -348,6 +370,90 @@ class EatingWorld:
         kp = np.array([d.site_xpos[s] for s in self._site_kp] + [d.site_xpos[self._site_ee], d.site_xpos[self._site_tip]])
         return best, names[int(np.argmin(np.linalg.norm(kp - where, axis=1)))]
 
+    # ------------------------------------------------------------------ obstacle
+    @property
+    def obstacle_kind(self) -> str | None:
+        """``safe``, ``precarious`` or ``None`` (no obstacle). Known to the simulated user, not to assistance."""
+        return self.scenario.obstacle_kind
+
+    @property
+    def obstacle_hidden_margin_m(self) -> float:
+        """A precarious obstacle's knock-over clearance, m (0 when safe). Hidden from assistance."""
+        return float(self.scenario.obstacle_hidden_margin_m) if self.scenario.has_obstacle else 0.0
+
+    def obstacle_model(self) -> BoxObstacle | None:
+        """What the robot knows about the obstacle: its box (no kind, no hidden margin)."""
+        sc = self.scenario
+        if not sc.has_obstacle:
+            return None
+        return BoxObstacle("obstacle", np.array(sc.obstacle_center_m), np.array(sc.obstacle_size_m))
+
+    def _setup_arm_samples(self) -> None:
+        """Sample points along every arm capsule (not link 1, which stands on the table):
+        the arm as :class:`ArmSamples` for clearance costs. Points are fixed fractions of
+        each capsule's axis, so they follow the links."""
+        m = self.model
+        geoms, fracs, radii = [], [], []
+        for g in np.flatnonzero(self._arm_geoms & (m.geom_bodyid != self._link_bodies[0])):
+            radius, half = float(m.geom_size[g][0]), float(m.geom_size[g][1])
+            if int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+                half = 0.0
+            n = max(2, int(np.ceil(2 * half / _ARM_SAMPLE_SPACING_M)) + 1)
+            for f in np.linspace(-1.0, 1.0, n):
+                geoms.append(int(g))
+                fracs.append(f * half)
+                radii.append(radius)
+        self._sample_geoms = np.array(geoms)
+        self._sample_offsets = np.array(fracs)
+        self._sample_radii = np.array(radii)
+        self._sample_bodies = m.geom_bodyid[self._sample_geoms]
+
+    def arm_samples(self) -> ArmSamples:
+        """The arm as points along its link capsules with their radii (no Jacobians), base frame."""
+        d = self.data
+        centres = d.geom_xpos[self._sample_geoms]
+        axes = d.geom_xmat[self._sample_geoms].reshape(-1, 3, 3)[:, :, 2]
+        return ArmSamples(centres + axes * self._sample_offsets[:, None], self._sample_radii.copy())
+
+    def arm_sample_with_jacobian(self, index: int) -> ArmSamples:
+        """One arm sample (:meth:`arm_samples` index) with its joint Jacobian and the fork tip's."""
+        samples = self.arm_samples()
+        p = samples.points_m[index]
+        jacp = np.zeros((3, self.model.nv))
+        mujoco.mj_jac(self.model, self.data, jacp, None, p, int(self._sample_bodies[index]))
+        return ArmSamples(p[None], samples.radii_m[index:index + 1], jacp[None, :, :6], self.jacobian())
+
+    def obstacle_clearance(self) -> float:
+        """Arm-obstacle clearance (m) from the arm samples and the box (inf without an obstacle)."""
+        return self.obstacle_nearest()[0]
+
+    def obstacle_nearest(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(clearance m, outward unit normal (3,) of the box at the closest arm sample, that
+        sample (3,)); ``(inf, 0, nan)`` without an obstacle. From the arm samples and the box."""
+        box = self.obstacle_model()
+        if box is None:
+            return float("inf"), np.zeros(3), np.full(3, np.nan)
+        arm = self.arm_samples()
+        dist, grad = box.signed_distance(arm.points_m)
+        dist = dist - arm.radii_m
+        k = int(np.argmin(dist))
+        return float(dist[k]), grad[k], arm.points_m[k]
+
+    def _track_obstacle(self, *, contact: bool = False) -> None:
+        """Minimum clearance and the knock-over of a precarious obstacle, after a step."""
+        if self._obstacle_gid < 0:
+            return
+        d = self.obstacle_clearance()
+        hidden = self.obstacle_hidden_margin_m
+        if contact:
+            d = min(d, 0.0)
+        elif d < max(hidden, 0.0) + _EXACT_CLEARANCE_BAND_M:
+            d = min(d, self.clearance("obstacle", max_m=1.0)[0])
+        self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, d)
+        if self.obstacle_kind == "precarious" and not self.knocked_over and d < hidden:
+            self.knocked_over = True
+            self.knockover_time_s = self.time_s
+
     # ------------------------------------------------------------------ stepping
     def step(self, twist: np.ndarray, dt_s: float) -> StepInfo:
         """Move the arm for ``dt_s`` seconds under a commanded fork-tip twist.
@@ -389,6 +495,10 @@ class EatingWorld:
             progress = res.direction_progress if commanded else float("nan")
             self._depth = depth1
         self.time_s += dt_s
+        if not collision:
+            self._track_obstacle()
+        elif "obstacle" in names:
+            self._track_obstacle(contact=True)
 
         stuck = bool(commanded and (collision or progress < _STUCK_PROGRESS))
         stuck_joint = None
