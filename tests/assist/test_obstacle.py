@@ -21,9 +21,9 @@ def test_box_signed_distance_by_hand():
     np.testing.assert_allclose(g[3], np.array([0.03, 0.07, 0]) / np.hypot(0.03, 0.07))
 
 
-@pytest.mark.parametrize("form", ["hinge", "potential"])
-def test_cost_value_and_gradient_match_finite_differences(form):
-    cost = ObstacleCost(BOX, margin_m=0.1, form=form)
+@pytest.mark.parametrize(("form", "exponent"), [("hinge", 0.0), ("potential", 0.0), ("hinge", 0.5)])
+def test_cost_value_and_gradient_match_finite_differences(form, exponent):
+    cost = ObstacleCost(BOX, margin_m=0.1, form=form, margin_exponent=exponent, beta_ref=1.0)
     rng = np.random.default_rng(1)
     checked = 0
     for _ in range(40):
@@ -57,6 +57,15 @@ def test_hinge_values():
     far = ArmSamples.tip_only(np.array([0.0, -0.3, 0.5]))
     assert not cost.gradient(far, 2.0).any()
     assert not obstacle_twist(cost, far, 2.0).any()
+
+
+def test_margin_widens_with_beta_within_its_range():
+    cost = ObstacleCost(BOX, margin_m=0.04, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.02, 0.09))
+    assert cost.margin_at(0.1) == pytest.approx(0.04)
+    assert cost.margin_at(0.4) == pytest.approx(0.08)
+    assert cost.margin_at(10.0) == pytest.approx(0.09) and cost.margin_at(0.001) == pytest.approx(0.02)
+    # a clearance of 6 cm costs nothing at the ordinary margin and something once concern widened it
+    assert cost.value_of_clearance(0.06, 0.1) == 0.0 and cost.value_of_clearance(0.06, 0.4) == pytest.approx(0.4 * 0.25)
 
 
 def test_potential_field_grows_toward_contact():

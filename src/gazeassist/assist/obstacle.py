@@ -9,8 +9,10 @@
 - :class:`MarginBeta`: ``beta_{t+1} = beta_t * gamma ** r_t`` clamped to
   ``[beta_min, beta_max]``, one update per concern reading ``r_t`` (streaming
   :meth:`MarginBeta.update`; batch :meth:`MarginBeta.run` is the same loop).
+- the margin may widen with beta (``margin_exponent`` > 0, :meth:`ObstacleCost.margin_at`);
+  the seed's fixed Δ is the default.
 - :func:`obstacle_twist`: the cost's gradient as a fork-tip twist: the closest arm point
-  is moved down the gradient at ``gain_m_s * margin_m * |dC/dd|`` m/s (hinge: ``gain_m_s * beta``)
+  is moved down the gradient at ``gain_m_s * Δ * |dC/dd|`` m/s (hinge: ``gain_m_s * beta``)
   by the smallest tip twist that does it, through the point's and the tip's Jacobians.
 - :class:`ObstacleAwareAssistance`: a goal-assistance policy (anything with
   ``action(position_m, rotation_xyzw, user_twist, belief) -> (6,)``, e.g.
@@ -46,14 +48,37 @@ class ObstacleCost:
     form: ``hinge`` (the seed's linear cost) or ``potential`` (FIRAS potential field).
     """
 
-    def __init__(self, obstacle: BoxObstacle, *, margin_m: float = 0.08, form: str = "hinge") -> None:
+    def __init__(self, obstacle: BoxObstacle, *, margin_m: float = 0.08, form: str = "hinge",
+                 margin_exponent: float = 0.0, beta_ref: float = 1.0,
+                 margin_range_m: tuple[float, float] | None = None) -> None:
         if not (math.isfinite(margin_m) and margin_m > 0):
             raise GazeassistError(f"margin_m must be positive, got {margin_m}", column="margin_m")
         if form not in FORMS:
             raise GazeassistError(f"form must be one of {', '.join(FORMS)}, got '{form}'", column="form")
+        if not (margin_exponent >= 0 and beta_ref > 0):
+            raise GazeassistError("margin_exponent must be >= 0 and beta_ref > 0", column="margin_exponent")
         self.obstacle = obstacle
         self.margin_m = float(margin_m)
         self.form = form
+        self.margin_exponent = float(margin_exponent)
+        self.beta_ref = float(beta_ref)
+        lo, hi = margin_range_m if margin_range_m is not None else (0.0, math.inf)
+        if not 0 <= lo <= self.margin_m <= hi:
+            raise GazeassistError(f"margin_range_m must hold margin_m, got {margin_range_m}", column="margin_range_m")
+        self.margin_range_m = (float(lo), float(hi))
+
+    def margin_at(self, beta: float) -> float:
+        """Δ(beta), m: ``margin_m * (beta / beta_ref) ** margin_exponent`` within ``margin_range_m``.
+
+        With the default exponent 0 the margin is the seed's fixed Δ; a positive exponent
+        lets concern widen the margin as well as raise the cost ("the robot keeps further
+        away from what worries the user"), which matters when the danger reaches beyond
+        the robot's ordinary margin (a precarious obstacle's hidden radius).
+        """
+        if self.margin_exponent == 0.0:
+            return self.margin_m
+        D = self.margin_m * (max(beta, 1e-12) / self.beta_ref) ** self.margin_exponent
+        return min(max(D, self.margin_range_m[0]), self.margin_range_m[1])
 
     def clearances(self, arm: ArmSamples) -> tuple[np.ndarray, np.ndarray]:
         """(m,) clearance of each arm sample (m) and (m, 3) its gradient w.r.t. the point."""
@@ -68,7 +93,7 @@ class ObstacleCost:
 
     def value_of_clearance(self, d_m: float, beta: float) -> float:
         """C_obs as a function of the clearance d (m) at height ``beta``."""
-        D = self.margin_m
+        D = self.margin_at(beta)
         if d_m >= D:
             return 0.0
         if self.form == "hinge":
@@ -78,7 +103,7 @@ class ObstacleCost:
 
     def slope(self, d_m: float, beta: float) -> float:
         """dC_obs / dd at clearance ``d_m`` (<= 0: the cost falls as clearance grows)."""
-        D = self.margin_m
+        D = self.margin_at(beta)
         if d_m >= D:
             return 0.0
         if self.form == "hinge":
@@ -112,7 +137,7 @@ def obstacle_twist(cost: ObstacleCost, arm: ArmSamples, beta: float, *, gain_m_s
                    damping: float = 0.02) -> np.ndarray:
     """(6,) fork-tip twist that moves the closest arm point down the cost's gradient.
 
-    The desired point velocity is ``v = -gain_m_s * margin_m * dC/dp`` (m/s; for the hinge
+    The desired point velocity is ``v = -gain_m_s * Δ(beta) * dC/dp`` (m/s; for the hinge
     ``gain_m_s * beta`` along the obstacle's outward normal). With Jacobians, the twist is
     the least-motion (angular rows weighted :data:`ANGULAR_WEIGHT_M`) damped solution of
     ``M xi = v`` with ``M = J_p J_tip^+`` the point's velocity per tip twist; without them
@@ -120,7 +145,7 @@ def obstacle_twist(cost: ObstacleCost, arm: ArmSamples, beta: float, *, gain_m_s
     """
     grad = cost.gradient(arm, beta)
     k = int(np.argmax(np.einsum("ij,ij->i", grad, grad)))
-    v = -gain_m_s * cost.margin_m * grad[k]
+    v = -gain_m_s * cost.margin_at(beta) * grad[k]
     out = np.zeros(6)
     if not v.any():
         return out

@@ -1,0 +1,433 @@
+"""The simulated obstacle study (seed Sec. 5.4.3): conditions x obstacle kinds x simulated users.
+
+Design: within-subject and paired. Every user drives every condition on both obstacle
+kinds; trial ``k`` of a user has the same seed (morsels, goal, head sway, gaze and tracker
+randomness) in every condition and kind, so differences come from the policy and the kind.
+The kinds share one scene: the precarious scenario's box, made ``safe`` or ``precarious``
+(:func:`~gazeassist.sim.scenario.with_obstacle_kind`).
+
+Population (:func:`sample_obstacle_user`): the goal study's users
+(:func:`~gazeassist.sim.user.sample_user`) plus how they treat the obstacle: how carefully
+and how widely they steer around it, and how they look at it. ``gaze_link`` sets the
+simulated link between glances and precariousness: ``linked`` (only a precarious obstacle
+draws worried glances when close, the seed's hypothesis) or ``unrelated`` (closeness alone
+draws them, whatever the kind: the informative signal removed, so gaze-based updates must
+bring no gain over distance-based ones). About one user in six never looks at the
+obstacle at all. The simulator's glance rule (a choice weight among off-tool targets
+while the arm's clearance is below the user's worry distance) is not the estimator's
+windowed share.
+
+Held out: the gaze score's baseline share and the learned score are fitted on *training*
+users (other seeds, teleoperation trials on both kinds) and evaluated on the study's users.
+
+Metrics per trial (:func:`obstacle_trial_metrics`): knock-over (precarious), collision steps,
+obstacle contact, minimum arm-obstacle clearance, completion time, success, path length of
+the fork tip, assistance-user disagreement. Paired statistics across users
+(:mod:`gazeassist.study.stats`: one-sided Wilcoxon, bootstrap 95 % interval of the mean
+per-user difference, rank-biserial effect).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.intent.concern import LearnedConcern, WindowShareConcern
+from gazeassist.sim.eyetracker import sample_tracker
+from gazeassist.sim.scenario import OBSTACLE_KINDS, load_scenario, with_obstacle_kind
+from gazeassist.sim.trial import TrialConfig, run_trial
+from gazeassist.sim.user import UserParams, sample_user
+from gazeassist.study.obstacle_policies import OBSTACLE_CONDITIONS, ObstacleAssistParams, ObstaclePolicy
+from gazeassist.study.stats import paired_comparison
+
+GAZE_LINKS = ("linked", "unrelated")
+#: Conditions run by default (``learned`` is added when asked for).
+DEFAULT_CONDITIONS = ("none", "fixed", "distance", "gaze")
+#: Share of the population that never looks at the obstacle.
+P_NEVER_LOOKS = 1.0 / 6.0
+
+
+def sample_obstacle_user(rng: np.random.Generator, user_id: str, gaze_link: str) -> UserParams:
+    """A participant of the obstacle study: a goal-study user plus obstacle steering and glances.
+
+    The goal-study draws come first (so the same stream gives the same base user), then
+    ``obstacle_care`` U(0.3, 1), ``obstacle_buffer_m`` U(0, 0.03), ``obstacle_lookahead_m``
+    U(0.06, 0.14); gaze: worry weight U(0.8, 2.5) within a clearance U(0.10, 0.18) m, or no
+    obstacle glances at all (probability :data:`P_NEVER_LOOKS`); ``obstacle_kind_link`` 1
+    (``linked``) or 0 (``unrelated``).
+    """
+    if gaze_link not in GAZE_LINKS:
+        raise GazeassistError(f"gaze_link must be one of {', '.join(GAZE_LINKS)}, got '{gaze_link}'", column="gaze_link")
+    base = sample_user(rng, user_id)
+    never = bool(rng.random() < P_NEVER_LOOKS)
+    gaze = dataclasses.replace(
+        base.gaze,
+        obstacle_worry_weight=0.0 if never else float(rng.uniform(0.8, 2.5)),
+        obstacle_weight=0.0 if never else base.gaze.obstacle_weight,
+        obstacle_worry_clearance_m=float(rng.uniform(0.10, 0.18)),
+        obstacle_kind_link=1.0 if gaze_link == "linked" else 0.0,
+    )
+    return dataclasses.replace(
+        base, gaze=gaze,
+        obstacle_care=float(rng.uniform(0.3, 1.0)),
+        obstacle_buffer_m=float(rng.uniform(0.0, 0.03)),
+        obstacle_lookahead_m=float(rng.uniform(0.06, 0.14)),
+    )
+
+
+@dataclass(frozen=True)
+class ObstacleStudyConfig:
+    """An obstacle study.
+
+    Attributes
+    ----------
+    n_users, n_trials: simulated participants; trials per user, condition and kind.
+    conditions: subset of :data:`~gazeassist.study.obstacle_policies.OBSTACLE_CONDITIONS`.
+    kinds: obstacle kinds (``safe``, ``precarious``).
+    gaze_link: ``linked`` or ``unrelated`` (see the module docstring).
+    scenario: scene with an obstacle (shipped name or TOML path).
+    seed: master seed (users, sessions and trial seeds derive from it).
+    n_train_users, n_train_trials: held-out users that fit the gaze baseline and the learned score.
+    params: the obstacle term's settings.
+    """
+
+    n_users: int = 6
+    n_trials: int = 1
+    conditions: tuple[str, ...] = DEFAULT_CONDITIONS
+    kinds: tuple[str, ...] = OBSTACLE_KINDS
+    gaze_link: str = "linked"
+    scenario: str = "precarious"
+    seed: int = 0
+    n_train_users: int = 3
+    n_train_trials: int = 1
+    params: ObstacleAssistParams = field(default_factory=ObstacleAssistParams)
+
+    def __post_init__(self) -> None:
+        if self.n_users < 1 or self.n_trials < 1:
+            raise GazeassistError("need at least one user and one trial", column="users")
+        bad = [c for c in self.conditions if c not in OBSTACLE_CONDITIONS]
+        if bad or not self.conditions:
+            raise GazeassistError(f"unknown condition(s) {bad} (known: {', '.join(OBSTACLE_CONDITIONS)})", column="conditions")
+        badk = [k for k in self.kinds if k not in OBSTACLE_KINDS]
+        if badk or not self.kinds:
+            raise GazeassistError(f"unknown obstacle kind(s) {badk} (known: {', '.join(OBSTACLE_KINDS)})", column="obstacle")
+        if self.gaze_link not in GAZE_LINKS:
+            raise GazeassistError(f"gaze_link must be one of {', '.join(GAZE_LINKS)}", column="gaze_link")
+
+
+def _users(seed_seq: np.random.SeedSequence, n: int, n_trials: int, link: str, prefix: str):
+    out = []
+    for ui, seq in enumerate(seed_seq.spawn(n)):
+        rng = np.random.default_rng(seq)
+        user = sample_obstacle_user(rng, f"{prefix}{ui}", link)
+        tracker = sample_tracker(rng)
+        seeds = [int(s) for s in rng.integers(0, 2**31 - 1, size=n_trials)]
+        out.append((user, tracker, seeds))
+    return out
+
+
+def path_length_m(positions_m: np.ndarray) -> float:
+    """Length of a polyline of fork-tip positions (T, 3), m."""
+    p = np.asarray(positions_m, dtype=float)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def obstacle_trial_metrics(result, log: pd.DataFrame) -> dict:
+    """One row of the study table from a trial and its policy's per-step log."""
+    info = result.info
+    moving = log["u_norm"].to_numpy() > 0 if len(log) else np.zeros(0, dtype=bool)
+    dis = log["disagreement"].to_numpy()[moving] if len(log) else np.zeros(0)
+    min_c = info.get("min_obstacle_clearance_m")
+    return {
+        "trial_id": info["trial_id"],
+        "user_id": info["user"]["user_id"],
+        "condition": info["policy"],
+        "kind": info.get("obstacle_kind"),
+        "seed": info["seed"],
+        "goal": info["goal"],
+        "success": bool(info["success"]),
+        "completion_time_s": info["completion_time_s"] if info["success"] else float("nan"),
+        "knockover": float(bool(info.get("knocked_over"))),
+        "knockover_time_s": info.get("knockover_time_s"),
+        "collision_steps": int(info["collision_steps"]),
+        "obstacle_contact": float(min_c is not None and min_c <= 1e-3),
+        "min_clearance_m": float(min_c) if min_c is not None else float("nan"),
+        "path_length_m": path_length_m(result.robot.ee_pos_m),
+        "disagreement_mean": float(np.nanmean(dis)) if np.isfinite(dis).any() else float("nan"),
+        "assist_speed_mean_m_s": float(log["assist_norm"].mean()) if len(log) else float("nan"),
+        "beta_max": float(np.nanmax(log["beta"])) if len(log) and np.isfinite(log["beta"]).any() else float("nan"),
+        "n_obstacle_glances_truth": int((result.fixations_truth["target"] == "obstacle").sum()) if len(result.fixations_truth) else 0,
+    }
+
+
+# ---------------------------------------------------------------------- one task
+def _run_task(task: dict) -> dict:
+    """Run one trial (picklable: used by local processes and Dask workers)."""
+    sc = with_obstacle_kind(load_scenario(task["scenario"]), task["kind"])
+    policy = ObstaclePolicy(task["condition"], task["params"], learned_model=task.get("learned_model"))
+    cfg = TrialConfig(user=task["user"], tracker=task["tracker"], seed=task["seed"], scenario=sc, trial_id=task["trial_id"])
+    result = run_trial(cfg, policy=policy)
+    log = policy.log_frame()
+    out = {"row": {"trial_index": task["trial_index"], **obstacle_trial_metrics(result, log)}, "log": log}
+    if task.get("keep"):
+        out["result"] = result
+        fx = policy.tracker.log.labeled_fixations(world_keypoints(result)) if policy.tracker is not None and policy.tracker.log.fixations else None
+        out["fixations"] = fx
+    if task.get("train"):
+        out["result"] = result
+    return out
+
+
+def world_keypoints(result) -> list[str]:
+    """Keypoint names of a trial's scene (trial.json's, else those seen)."""
+    names = result.info.get("keypoint_names")
+    return [str(n) for n in names] if names else sorted({str(n) for n in result.keypoints.name})
+
+
+def _execute(tasks: list[dict], workers: int, dask_address: str | None, on_done: Callable[[int, int, str], None] | None):
+    outs: list[dict | None] = [None] * len(tasks)
+    if dask_address:
+        from distributed import Client, as_completed
+
+        with Client(dask_address) as client:
+            futs = {client.submit(_run_task, t, pure=False): i for i, t in enumerate(tasks)}
+            for k, fut in enumerate(as_completed(futs)):
+                i = futs[fut]
+                outs[i] = fut.result()
+                if on_done:
+                    on_done(k + 1, len(tasks), tasks[i]["trial_id"])
+        return outs
+    if workers <= 1:
+        for i, t in enumerate(tasks):
+            outs[i] = _run_task(t)
+            if on_done:
+                on_done(i + 1, len(tasks), t["trial_id"])
+        return outs
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        futs = {ex.submit(_run_task, t): i for i, t in enumerate(tasks)}
+        from concurrent.futures import as_completed
+
+        for k, fut in enumerate(as_completed(futs)):
+            i = futs[fut]
+            outs[i] = fut.result()
+            if on_done:
+                on_done(k + 1, len(tasks), tasks[i]["trial_id"])
+    return outs
+
+
+# ---------------------------------------------------------------------- training (held out)
+def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
+                       on_done=None) -> tuple[float, LearnedConcern | None, dict]:
+    """Fit the gaze score's baseline share and the learned score on held-out training users.
+
+    Training users (their own seeds) drive teleoperation trials on both kinds; their
+    labeled fixations come from the same streaming detector and labeler the closed loop
+    runs (:func:`~gazeassist.study.goal_beliefs.replay_trial`). Known concern at a time =
+    the obstacle is precarious and the arm is within that user's worry clearance (what the
+    simulated user's gaze reacts to).
+
+    Returns (baseline share, fitted LearnedConcern or None, notes).
+    """
+    from gazeassist.study.goal_beliefs import replay_trial
+
+    root = np.random.SeedSequence([int(config.seed), 0x7EA1])
+    users = _users(root, config.n_train_users, config.n_train_trials, config.gaze_link, "train_")
+    tasks = []
+    for user, tracker, seeds in users:
+        for ti, s in enumerate(seeds):
+            for kind in OBSTACLE_KINDS:
+                tasks.append(dict(scenario=config.scenario, kind=kind, condition="none", params=config.params, user=user,
+                                  tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}", trial_index=ti,
+                                  train=True))
+    outs = _execute(tasks, workers, dask_address, on_done)
+    fixes, triples = [], []
+    p = config.params
+    for task, out in zip(tasks, outs):
+        res = out["result"]
+        log = replay_trial(res, sources=("gaze",))
+        fx = log.labeled_fixations(world_keypoints(res))
+        fixes.append(fx)
+        lg = out["log"]
+        times = lg["t_s"].to_numpy()
+        sel = times >= p.window_s
+        worry = task["user"].gaze.obstacle_worry_clearance_m
+        truth = (task["kind"] == "precarious") & (lg["clearance_m"].to_numpy() < worry)
+        if sel.sum() > 10 and len(fx):
+            triples.append((fx, times[sel][::5], truth[sel][::5]))
+    baseline = WindowShareConcern(window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
+    learned = None
+    notes = {"train_users": [u.user_id for u, _, _ in users], "train_trials": len(tasks), "baseline_share": baseline}
+    try:
+        learned = LearnedConcern(window_s=p.window_s, soft=p.soft_labels).fit(triples)
+        notes["learned_coef"] = dict(zip(("share", "recent_share", "n_glances", "since_last_s", "fixation_time_s"),
+                                         learned.coef_.tolist()))
+    except GazeassistError as exc:
+        notes["learned_error"] = str(exc)
+    return float(baseline), learned, notes
+
+
+# ---------------------------------------------------------------------- the study
+@dataclass
+class ObstacleStudyResult:
+    config: ObstacleStudyConfig
+    table: pd.DataFrame
+    summary: dict
+    tests: dict
+    notes: dict
+    logs: dict[str, pd.DataFrame]
+    kept: dict[str, dict]
+    wall_time_s: float
+
+    def metrics(self) -> dict:
+        cfg = asdict(self.config)
+        cfg["conditions"], cfg["kinds"] = list(self.config.conditions), list(self.config.kinds)
+        return {"design": "obstacle", "config": cfg, "conditions": self.summary, "tests": self.tests,
+                "notes": self.notes, "wall_time_s": self.wall_time_s}
+
+    def save(self, out: str | Path) -> Path:
+        """Write ``metrics.json``, ``trials.csv``, per-trial ``concern/<trial_id>.csv`` and kept trial folders."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        self.table.to_csv(out / "trials.csv", index=False)
+        (out / "concern").mkdir(exist_ok=True)
+        for tid, lg in self.logs.items():
+            lg.to_csv(out / "concern" / f"{tid}.csv", index=False)
+        for tid, k in self.kept.items():
+            folder = k["result"].save(out / "trials" / tid)
+            self.logs[tid].to_csv(folder / "concern.csv", index=False)
+            if k.get("fixations") is not None:
+                from gazeassist.io.canonical import write_fixations
+
+                write_fixations(k["fixations"], folder / "fixations_labeled.csv")
+        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
+        return out
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def summarize_obstacle(table: pd.DataFrame) -> dict:
+    """Per condition and kind: knock-overs, collisions, clearance, time, success, path, disagreement, n."""
+    out: dict = {}
+    for (cond, kind), g in table.groupby(["condition", "kind"], sort=False):
+        ok = g[g["success"]]
+        out.setdefault(str(cond), {})[str(kind)] = {
+            "n_trials": int(len(g)),
+            "knockovers": int(g["knockover"].sum()),
+            "knockover_rate": float(g["knockover"].mean()),
+            "collisions": int(g["collision_steps"].sum()),
+            "obstacle_contacts": int(g["obstacle_contact"].sum()),
+            "min_clearance_m_mean": float(g["min_clearance_m"].mean()),
+            "completion_time_s_mean": float(ok["completion_time_s"].mean()) if len(ok) else float("nan"),
+            "success_rate": float(g["success"].mean()),
+            "path_length_m_mean": float(g["path_length_m"].mean()),
+            "disagreement_mean": float(g["disagreement_mean"].mean()) if g["disagreement_mean"].notna().any() else float("nan"),
+        }
+    return out
+
+
+def _per_user(table: pd.DataFrame, metric: str, cond: str, kind: str) -> pd.Series:
+    sel = table[(table["condition"] == cond) & (table["kind"] == kind)]
+    return sel.groupby("user_id")[metric].mean()
+
+
+def paired_tests(table: pd.DataFrame, conditions, *, seed: int = 0) -> dict:
+    """The study's paired comparisons across users (one-sided: is the first lower?).
+
+    Precarious knock-over rate: gaze < fixed, gaze < distance (and learned likewise);
+    min clearance (higher is better, so the test is fixed < gaze); safe completion time:
+    gaze vs fixed, with the ratio of means (target: within 10 %).
+    """
+    tests: dict = {}
+    pairs = [(a, b) for a in ("gaze", "learned", "distance") for b in ("fixed", "distance", "none") if a != b]
+    for a, b in pairs:
+        if a not in conditions or b not in conditions:
+            continue
+        key = f"{a}_vs_{b}"
+        t = {}
+        if "precarious" in set(table["kind"]):
+            t["knockover_rate_precarious"] = paired_comparison(_per_user(table, "knockover", a, "precarious"),
+                                                               _per_user(table, "knockover", b, "precarious"), seed=seed)
+            t["min_clearance_precarious_higher"] = paired_comparison(_per_user(table, "min_clearance_m", b, "precarious"),
+                                                                     _per_user(table, "min_clearance_m", a, "precarious"), seed=seed)
+        if "safe" in set(table["kind"]):
+            ta, tb = _per_user(table, "completion_time_s", a, "safe"), _per_user(table, "completion_time_s", b, "safe")
+            c = paired_comparison(ta, tb, seed=seed)
+            c["ratio_of_means"] = float(c["mean_a"] / c["mean_b"]) if c["n"] and c["mean_b"] else float("nan")
+            t["completion_time_safe"] = c
+        tests[key] = t
+    return tests
+
+
+def targets(summary: dict, tests: dict) -> dict:
+    """The issue's targets: gaze halves precarious knock-overs vs fixed and distance; safe time within 10 % of fixed."""
+    out = {}
+    g = summary.get("gaze", {})
+    for b in ("fixed", "distance"):
+        if b in summary and "precarious" in g and "precarious" in summary[b]:
+            kg, kb = g["precarious"]["knockover_rate"], summary[b]["precarious"]["knockover_rate"]
+            out[f"halves_knockovers_vs_{b}"] = {"gaze": kg, b: kb, "holds": bool(kb > 0 and kg <= 0.5 * kb)}
+    t = tests.get("gaze_vs_fixed", {}).get("completion_time_safe")
+    if t:
+        out["safe_time_within_10pct_of_fixed"] = {"ratio": t["ratio_of_means"], "holds": bool(t["ratio_of_means"] <= 1.10)}
+    return out
+
+
+def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
+                       on_done: Callable[[int, int, str], None] | None = None, keep_pair: bool = True) -> ObstacleStudyResult:
+    """Fit the held-out concern models, then run every trial and compute the metrics and paired tests.
+
+    Parameters
+    ----------
+    config: the study.
+    workers: local processes (1 = in this process). dask_address: a Dask scheduler instead.
+    on_done: progress callback ``(done, total, description)``.
+    keep_pair: keep the first user's first precarious trial under ``fixed`` and ``gaze``
+        (trial folders, labeled fixations) for the beta-over-time plot.
+    """
+    t0 = time.perf_counter()
+    params = config.params
+    notes: dict = {}
+    learned = None
+    if any(c in config.conditions for c in ("gaze", "learned")):
+        baseline, learned, notes["training"] = fit_concern_models(config, workers=workers, dask_address=dask_address)
+        params = dataclasses.replace(params, baseline_share=baseline)
+    root = np.random.SeedSequence(int(config.seed))
+    users = _users(root, config.n_users, config.n_trials, config.gaze_link, "user_")
+    tasks = []
+    for ui, (user, tracker, seeds) in enumerate(users):
+        for ti, s in enumerate(seeds):
+            for kind in config.kinds:
+                for cond in config.conditions:
+                    keep = keep_pair and ui == 0 and ti == 0 and kind == "precarious" and cond in ("fixed", "gaze")
+                    tasks.append(dict(scenario=config.scenario, kind=kind, condition=cond, params=params, user=user,
+                                      tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}_{cond}",
+                                      trial_index=ti, keep=keep, learned_model=learned if cond == "learned" else None))
+    outs = _execute(tasks, workers, dask_address, on_done)
+    table = pd.DataFrame([o["row"] for o in outs])
+    logs = {t["trial_id"]: o["log"] for t, o in zip(tasks, outs)}
+    kept = {t["trial_id"]: o for t, o in zip(tasks, outs) if t.get("keep")}
+    summary = summarize_obstacle(table)
+    tests = paired_tests(table, config.conditions, seed=config.seed)
+    notes["targets"] = targets(summary, tests)
+    notes["users"] = [{"user_id": u.user_id, "obstacle_care": u.obstacle_care, "obstacle_buffer_m": u.obstacle_buffer_m,
+                       "worry_weight": u.gaze.obstacle_worry_weight, "worry_clearance_m": u.gaze.obstacle_worry_clearance_m,
+                       "kind_link": u.gaze.obstacle_kind_link} for u, _, _ in users]
+    notes["params"] = asdict(params)
+    return ObstacleStudyResult(config, table, summary, tests, notes, logs, kept, time.perf_counter() - t0)
