@@ -398,7 +398,7 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     config: the study.
     workers: local processes (1 = in this process). dask_address: a Dask scheduler instead.
     on_done: progress callback ``(done, total, description)``.
-    keep_pair: keep the first user's first precarious trial under ``fixed`` and ``gaze``
+    keep_pair: keep the first obstacle-looking user's first precarious trial under ``fixed`` and ``gaze``
         (trial folders, labeled fixations) for the beta-over-time plot.
     """
     t0 = time.perf_counter()
@@ -411,11 +411,14 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     root = np.random.SeedSequence(int(config.seed))
     users = _users(root, config.n_users, config.n_trials, config.gaze_link, "user_")
     tasks = []
+    # the pair kept for the beta-over-time plot: the first user who looks at the obstacle at all
+    lookers = [ui for ui, (u, _, _) in enumerate(users) if u.gaze.obstacle_worry_weight > 0]
+    keep_user = lookers[0] if lookers else 0
     for ui, (user, tracker, seeds) in enumerate(users):
         for ti, s in enumerate(seeds):
             for kind in config.kinds:
                 for cond in config.conditions:
-                    keep = keep_pair and ui == 0 and ti == 0 and kind == "precarious" and cond in ("fixed", "gaze")
+                    keep = keep_pair and ui == keep_user and ti == 0 and kind == "precarious" and cond in ("fixed", "gaze")
                     tasks.append(dict(scenario=config.scenario, kind=kind, condition=cond, params=params, user=user,
                                       tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}_{cond}",
                                       trial_index=ti, keep=keep, learned_model=learned if cond == "learned" else None))
@@ -431,3 +434,107 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
                        "kind_link": u.gaze.obstacle_kind_link} for u, _, _ in users]
     notes["params"] = asdict(params)
     return ObstacleStudyResult(config, table, summary, tests, notes, logs, kept, time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------- offline (recorded trials)
+def infer_concern(trial, *, score: str = "window", model_file: str | Path | None = None,
+                  params: ObstacleAssistParams | None = None, obstacle_center_m=None, obstacle_size_m=None,
+                  baseline_share: float | str | None = None) -> pd.DataFrame:
+    """Concern score and beta at every control step of a recorded (or simulated) trial.
+
+    Parameters
+    ----------
+    trial: a trial folder (canonical files, :func:`~gazeassist.sim.trial.load_trial`) or a TrialResult.
+    score: ``window`` (the seed's share vs baseline), ``learned`` (needs ``model_file``) or ``distance``.
+    model_file: a saved :class:`WindowShareConcern` or :class:`LearnedConcern` (overrides ``score``'s defaults).
+    params: beta update and score settings (defaults of :class:`ObstacleAssistParams`).
+    obstacle_center_m, obstacle_size_m: the obstacle box when the trial's scenario does not give it.
+    baseline_share: overrides the window score's baseline.
+
+    Returns
+    -------
+    DataFrame ``timestamp_s, r, beta, margin_m, tip_distance_m, clearance_m`` (clearance from the
+    logged joint angles through the simulated arm when the scenario is known, else NaN) plus
+    ``obstacle_fixation`` (1 while a fixation labeled as the obstacle is in progress).
+
+    The fixations are the trial's ``fixations_labeled.csv`` when present, else the
+    streaming detector and labeler are run over its gaze (as in the closed loop).
+    """
+    from gazeassist.assist.obstacle import MarginBeta, ObstacleCost
+    from gazeassist.base.obstacles import BoxObstacle
+    from gazeassist.intent.concern import DistanceConcern
+    from gazeassist.sim.trial import load_trial
+    from gazeassist.study.goal_beliefs import control_steps, replay_trial
+
+    p = params or ObstacleAssistParams()
+    folder = None
+    if isinstance(trial, (str, Path)):
+        folder = Path(trial)
+        result = load_trial(folder)
+    else:
+        result = trial
+    world = None
+    if obstacle_center_m is None:
+        try:
+            sc = load_scenario(result.info["scenario"])
+            kind = result.info.get("obstacle_kind")
+            if kind and sc.has_obstacle:
+                sc = with_obstacle_kind(sc, kind)
+            if sc.has_obstacle:
+                from gazeassist.sim.world import EatingWorld
+
+                world = EatingWorld(sc, seed=int(result.info.get("seed", 0)))
+                obstacle_center_m, obstacle_size_m = sc.obstacle_center_m, sc.obstacle_size_m
+        except (GazeassistError, KeyError):
+            pass
+    if obstacle_center_m is None or obstacle_size_m is None:
+        raise GazeassistError("the trial's scenario has no obstacle: give the obstacle box (centre and size)",
+                              file=folder, column="obstacle")
+    box = BoxObstacle("obstacle", np.asarray(obstacle_center_m, float), np.asarray(obstacle_size_m, float))
+    if model_file is not None:
+        d = json.loads(Path(model_file).read_text()) if Path(model_file).exists() else None
+        if d is None:
+            raise GazeassistError("model file not found", file=model_file)
+        model = LearnedConcern.load(model_file) if d.get("model") == "learned" else WindowShareConcern.load(model_file)
+    elif score == "window":
+        model = WindowShareConcern(window_s=p.window_s, baseline_share=baseline_share if baseline_share is not None else p.baseline_share,
+                                   soft=p.soft_labels)
+    elif score == "distance":
+        model = DistanceConcern(reference_m=p.distance_reference_m)
+    elif score == "learned":
+        raise GazeassistError("the learned score needs --model-file (a fitted model)", column="model_file")
+    else:
+        raise GazeassistError(f"score must be window, learned or distance, got '{score}'", column="score")
+    rows = control_steps(result.joystick, result.robot)
+    times = result.robot.timestamp_s[rows]
+    pos = result.robot.ee_pos_m[rows]
+    tip_d = box.signed_distance(pos)[0]
+    fx = None
+    if not isinstance(model, DistanceConcern):
+        path = folder / "fixations_labeled.csv" if folder is not None else None
+        if path is not None and path.exists():
+            from gazeassist.io.canonical import read_fixations
+
+            fx = read_fixations(path)
+        else:
+            fx = replay_trial(result, sources=("gaze",)).labeled_fixations(world_keypoints(result))
+        if "label" not in fx.extra:
+            raise GazeassistError("fixations have no 'label' column", file=path, column="label")
+        r = model.predict(fx, times)
+    else:
+        r = model.predict(tip_d)
+    beta = MarginBeta(beta0=p.beta0, gamma=p.gamma, beta_min=p.beta_min, beta_max=p.beta_max).run(r)
+    cost = ObstacleCost(box, margin_m=p.margin_m, form=p.form, margin_exponent=p.margin_exponent, beta_ref=p.beta0,
+                        margin_range_m=tuple(p.margin_range_m))
+    clearance = np.full(len(times), np.nan)
+    if world is not None:
+        for i, k in enumerate(rows):
+            world.set_q(result.robot.q_rad[k])
+            clearance[i] = world.obstacle_clearance()
+    on = np.zeros(len(times))
+    if fx is not None and len(fx):
+        lab = np.asarray(fx.extra["label"]).astype(str) == box.name
+        for s, e in zip(fx.start_s[lab], fx.end_s[lab]):
+            on[(times >= s) & (times <= e)] = 1.0
+    return pd.DataFrame({"timestamp_s": times, "r": r, "beta": beta, "margin_m": [cost.margin_at(b) for b in beta],
+                         "tip_distance_m": tip_d, "clearance_m": clearance, "obstacle_fixation": on})

@@ -1,0 +1,128 @@
+"""``gazeassist obstacle study|infer|plot``: the responsive obstacle-avoidance study and its offline scoring.
+
+``gazeassist obstacle study`` is what ``gazeassist study --design obstacle`` runs (the goal
+study's command can hand over to :func:`study_command`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.cli._app import app, console
+
+obstacle_app = typer.Typer(help="Responsive obstacle avoidance: gaze-derived concern widens the robot's margin (seed Sec. 5.4).",
+                           no_args_is_help=True)
+app.add_typer(obstacle_app, name="obstacle")
+
+
+def study_command(out: Path, *, obstacle: str = "both", users: int = 6, trials: int = 1, conditions: str | None = None,
+                  gaze_link: str = "linked", workers: int = 1, dask: str | None = None, seed: int = 0,
+                  scenario: str = "precarious", train_users: int = 3) -> None:
+    """Run the obstacle study and write OUT/metrics.json, trials.csv, concern logs, plots (see ``obstacle study``)."""
+    from gazeassist.report.obstacle_plots import plot_concern_pair, plot_study
+    from gazeassist.study.obstacle_study import DEFAULT_CONDITIONS, ObstacleStudyConfig, run_obstacle_study
+
+    kinds = {"both": ("safe", "precarious"), "safe": ("safe",), "precarious": ("precarious",)}.get(obstacle)
+    if kinds is None:
+        raise GazeassistError(f"--obstacle must be safe, precarious or both, got '{obstacle}'", column="obstacle")
+    conds = tuple(c.strip() for c in conditions.split(",") if c.strip()) if conditions else DEFAULT_CONDITIONS
+    cfg = ObstacleStudyConfig(n_users=users, n_trials=trials, conditions=conds, kinds=kinds, gaze_link=gaze_link,
+                              scenario=scenario, seed=seed, n_train_users=train_users)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as prog:
+        task = prog.add_task("obstacle study", total=None)
+
+        def on_done(done: int, total: int, desc: str) -> None:
+            prog.update(task, completed=done, total=total, description=desc)
+
+        res = run_obstacle_study(cfg, workers=workers, dask_address=dask, on_done=on_done)
+    res.save(out)
+    plot_study(res.table, out / "obstacle_study.png")
+    pair = [t for t in res.kept if t.endswith("_fixed") or t.endswith("_gaze")]
+    if len(pair) == 2:
+        fixed = next(t for t in pair if t.endswith("_fixed"))
+        gaze = next(t for t in pair if t.endswith("_gaze"))
+        plot_concern_pair({"fixed": (res.logs[fixed], res.kept[fixed]["result"], None),
+                           "gaze": (res.logs[gaze], res.kept[gaze]["result"], res.kept[gaze].get("fixations"))},
+                          out / "beta_over_time.png")
+    tab = Table(title=f"obstacle study ({gaze_link} gaze): {users} users x {trials} trials")
+    for col in ("condition", "kind", "n", "knock-overs", "min clearance m", "time s", "success"):
+        tab.add_column(col)
+    for cond, kinds_d in res.summary.items():
+        for kind, s in kinds_d.items():
+            tab.add_row(cond, kind, str(s["n_trials"]), f"{s['knockovers']} ({s['knockover_rate']:.0%})",
+                        f"{s['min_clearance_m_mean']:.3f}", f"{s['completion_time_s_mean']:.1f}", f"{s['success_rate']:.0%}")
+    console.print(tab)
+    console.print(f"wrote {out / 'metrics.json'}")
+
+
+@obstacle_app.command("study")
+def study(
+    out: Path = typer.Option(Path("out_obstacle"), "--out", "-o", help="Output folder (metrics.json, trials.csv, concern/, plots)."),
+    obstacle: str = typer.Option("both", "--obstacle", help="Obstacle kind(s): safe, precarious or both (paired on the same seeds)."),
+    users: int = typer.Option(6, "--users", help="Simulated users in the evaluation (training users are extra)."),
+    trials: int = typer.Option(1, "--trials", help="Trials per user, condition and obstacle kind."),
+    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of none,fixed,distance,gaze,learned (default: the first four)."),
+    gaze_link: str = typer.Option("linked", "--gaze-link", help="linked: worried glances only at a precarious obstacle; unrelated: glances depend on closeness only (the honesty check)."),
+    workers: int = typer.Option(1, "--workers", help="Local worker processes."),
+    dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (runs the trials there instead of locally)."),
+    seed: int = typer.Option(0, "--seed", help="Master seed (users, sessions, trials)."),
+    scenario: str = typer.Option("precarious", "--scenario", help="Scene with an obstacle (shipped name or TOML); its box is made safe or precarious."),
+    train_users: int = typer.Option(3, "--train-users", help="Held-out users that fit the gaze baseline and the learned score."),
+) -> None:
+    """Run the obstacle study: conditions x obstacle kinds x simulated users, paired statistics.
+
+    Conditions: none (teleoperation), fixed (goal assistance + fixed obstacle cost),
+    distance (beta from the end-effector distance), gaze (beta from the gaze concern score),
+    learned (beta from the logistic concern score). Writes OUT/metrics.json with per-condition
+    and per-kind knockovers, collisions, min_clearance_m_mean, completion_time_s_mean,
+    success_rate, n_trials and the paired tests; OUT/trials.csv; OUT/concern/<trial>.csv
+    (r and beta per control step); OUT/obstacle_study.png and OUT/beta_over_time.png.
+    """
+    study_command(out, obstacle=obstacle, users=users, trials=trials, conditions=conditions, gaze_link=gaze_link,
+                  workers=workers, dask=dask, seed=seed, scenario=scenario, train_users=train_users)
+
+
+@obstacle_app.command("infer")
+def infer(
+    trial_dir: Path = typer.Argument(..., help="A trial folder of canonical files (gaze, keypoints, camera, joystick, robot, trial.json)."),
+    out: Path = typer.Option(Path("concern.csv"), "--out", "-o", help="Output CSV: timestamp_s, r, beta, margin_m, tip_distance_m, clearance_m, obstacle_fixation."),
+    score: str = typer.Option("window", "--score", help="window (share vs baseline), learned (needs --model-file) or distance."),
+    model_file: Optional[Path] = typer.Option(None, "--model-file", help="A saved concern model (JSON from WindowShareConcern/LearnedConcern.save)."),
+    baseline_share: Optional[float] = typer.Option(None, "--baseline-share", help="Usual share of fixation time on the obstacle (window score)."),
+    obstacle_center: Optional[str] = typer.Option(None, "--obstacle-center", help="x,y,z of the obstacle box centre (m, base frame) when the trial's scenario has none."),
+    obstacle_size: Optional[str] = typer.Option(None, "--obstacle-size", help="x,y,z full size of the obstacle box (m)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the concern/beta-over-time plot (PNG)."),
+) -> None:
+    """Concern score and beta per control step of a recorded or simulated trial (offline, as the closed loop computes them)."""
+    from gazeassist.study.obstacle_study import infer_concern
+
+    def vec(s, name):
+        if s is None:
+            return None
+        try:
+            v = [float(x) for x in s.split(",")]
+        except ValueError:
+            v = []
+        if len(v) != 3:
+            raise GazeassistError(f"{name} takes three comma-separated numbers, got '{s}'", column=name)
+        return v
+
+    df = infer_concern(trial_dir, score=score, model_file=model_file, baseline_share=baseline_share,
+                       obstacle_center_m=vec(obstacle_center, "obstacle-center"), obstacle_size_m=vec(obstacle_size, "obstacle-size"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out, index=False)
+    console.print(f"wrote {out} ({len(df)} control steps; beta {df['beta'].min():.3f}..{df['beta'].max():.3f})")
+    if plot is not None:
+        from gazeassist.report.obstacle_plots import plot_concern_timeline
+        from gazeassist.sim.trial import load_trial
+
+        plot_concern_timeline(df.rename(columns={"timestamp_s": "t_s"}), load_trial(trial_dir), None, plot,
+                              title=f"{trial_dir.name} ({score})")
+        console.print(f"wrote {plot}")

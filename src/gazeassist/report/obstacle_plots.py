@@ -1,0 +1,167 @@
+"""Obstacle-study plots: concern and beta over time beside the gaze timeline; study outcomes.
+
+- :func:`plot_concern_timeline` — one trial: when the user looked at the obstacle (the
+  simulator's truth and, when given, the closed loop's labeled fixations), the concern
+  score r(t), beta(t), and the arm's clearance with the robot's margin Δ(beta) and the
+  precarious obstacle's hidden knock-over margin;
+- :func:`plot_concern_pair` — the same for several trials side by side (fixed vs gaze-based);
+- :func:`plot_study` — knock-over rate, minimum clearance and completion time per
+  condition and obstacle kind.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+_DPI = 110
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _margin(log: pd.DataFrame) -> np.ndarray | None:
+    if "margin_m" in log:
+        return log["margin_m"].to_numpy()
+    return None
+
+
+def _draw(axes, log: pd.DataFrame, result, fixations, title: str) -> None:
+    t = log["t_s"].to_numpy()
+    ax_g, ax_r, ax_b, ax_c = axes
+    # gaze timeline: truth dwells on the obstacle (top lane), detected obstacle labels (bottom lane)
+    if result is not None and len(result.fixations_truth):
+        ft = result.fixations_truth
+        for _, f in ft[ft["target"] == "obstacle"].iterrows():
+            ax_g.axvspan(f["start_s"], f["end_s"], ymin=0.55, ymax=0.95, color="#ff7f0e", lw=0)
+    if fixations is not None and len(fixations):
+        lab = np.asarray(fixations.extra["label"]).astype(str) == "obstacle"
+        for s, e in zip(fixations.start_s[lab], fixations.end_s[lab]):
+            ax_g.axvspan(s, e, ymin=0.05, ymax=0.45, color="#d62728", lw=0)
+    elif "obstacle_fixation" in log:
+        on = log["obstacle_fixation"].to_numpy() > 0
+        ax_g.fill_between(t, 0.05, 0.45, where=on, color="#d62728", lw=0, transform=ax_g.get_xaxis_transform())
+    ax_g.set_yticks([0.25, 0.75], ["labeled", "truth"])
+    ax_g.set_ylim(0, 1)
+    ax_g.set_title(title, fontsize=10)
+    ax_g.set_ylabel("obstacle\nfixations")
+    ax_r.plot(t, log["r"].to_numpy(), color="#2ca02c", lw=1)
+    ax_r.axhline(0, color="k", lw=0.5)
+    ax_r.set_ylabel("concern r")
+    ax_b.plot(t, log["beta"].to_numpy(), color="#1f77b4", lw=1.2)
+    ax_b.set_ylabel("beta")
+    ax_c.plot(t, log["clearance_m"].to_numpy() * 100, color="k", lw=1, label="arm clearance")
+    m = _margin(log)
+    if m is not None:
+        ax_c.plot(t, m * 100, color="#1f77b4", lw=1, ls="--", label="robot margin Δ(beta)")
+    if result is not None:
+        hidden = _hidden_margin(result)
+        if hidden:
+            ax_c.axhline(hidden * 100, color="#d62728", lw=1, ls=":", label="hidden knock-over margin")
+        ko = result.info.get("knockover_time_s")
+        if ko is not None:
+            for ax in axes:
+                ax.axvline(ko, color="#d62728", lw=1.5)
+            ax_c.text(ko, ax_c.get_ylim()[1] * 0.9, " knocked over", color="#d62728", fontsize=8, va="top")
+        done = result.info.get("completion_time_s")
+        if done is not None:
+            for ax in axes:
+                ax.axvline(done, color="#7f7f7f", lw=1, ls="-.")
+    ax_c.set_ylabel("cm")
+    ax_c.set_xlabel("time (s)")
+    ax_c.legend(fontsize=7, loc="upper right")
+
+
+def _hidden_margin(result) -> float:
+    try:
+        from gazeassist.sim.scenario import load_scenario
+
+        sc = load_scenario(result.info["scenario"])
+        if result.info.get("obstacle_kind") == "precarious":
+            return float(sc.obstacle_hidden_margin_m or 0.05)
+    except Exception:  # noqa: BLE001 - a recorded trial without a known scenario: no line
+        pass
+    return 0.0
+
+
+def _with_margin(log: pd.DataFrame) -> pd.DataFrame:
+    if "margin_m" in log or "beta" not in log:
+        return log
+    from gazeassist.study.obstacle_policies import ObstacleAssistParams
+    from gazeassist.assist.obstacle import ObstacleCost
+    from gazeassist.base.obstacles import BoxObstacle
+
+    p = ObstacleAssistParams()
+    cost = ObstacleCost(BoxObstacle("obstacle", np.zeros(3), np.ones(3)), margin_m=p.margin_m, margin_exponent=p.margin_exponent,
+                        beta_ref=p.beta0, margin_range_m=tuple(p.margin_range_m))
+    out = log.copy()
+    out["margin_m"] = [cost.margin_at(b) if np.isfinite(b) else np.nan for b in log["beta"]]
+    return out
+
+
+def plot_concern_timeline(log: pd.DataFrame, result, fixations, path: str | Path, *, title: str = "") -> Path:
+    """One trial's gaze on the obstacle, concern r, beta and clearance over time (PNG)."""
+    fig, axes = plt.subplots(4, 1, figsize=(8, 7), sharex=True, gridspec_kw={"height_ratios": [0.6, 1, 1, 1.3]})
+    _draw(axes, _with_margin(log), result, fixations, title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_concern_pair(trials: dict, path: str | Path) -> Path:
+    """Several trials side by side: ``{name: (log, TrialResult, labeled fixations or None)}``."""
+    n = len(trials)
+    fig, axes = plt.subplots(4, n, figsize=(6.5 * n, 7), sharex="col", squeeze=False,
+                             gridspec_kw={"height_ratios": [0.6, 1, 1, 1.3]})
+    for j, (name, (log, result, fx)) in enumerate(trials.items()):
+        ko = result.info.get("knocked_over") if result is not None else None
+        _draw(axes[:, j], _with_margin(log), result, fx, f"{name}: {result.info['trial_id'] if result is not None else ''}"
+              f"{' — knocked over' if ko else ''}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
+    """Knock-over rate (precarious), minimum clearance and completion time per condition and kind."""
+    conds = list(dict.fromkeys(table["condition"]))
+    kinds = [k for k in ("safe", "precarious") if k in set(table["kind"])]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    x = np.arange(len(conds))
+    w = 0.8 / max(len(kinds), 1)
+    colors = {"safe": "#2ca02c", "precarious": "#d62728"}
+    for i, kind in enumerate(kinds):
+        sel = table[table["kind"] == kind]
+        rate = [sel[sel["condition"] == c]["knockover"].mean() for c in conds]
+        n = [int((sel["condition"] == c).sum()) for c in conds]
+        axes[0].bar(x + (i - (len(kinds) - 1) / 2) * w, rate, w, color=colors[kind], label=f"{kind}")
+        for xi, (r, k) in enumerate(zip(rate, n)):
+            axes[0].text(xi + (i - (len(kinds) - 1) / 2) * w, (r if np.isfinite(r) else 0) + 0.01, f"n={k}", ha="center", fontsize=7)
+        for ax, col, scale in ((axes[1], "min_clearance_m", 100.0), (axes[2], "completion_time_s", 1.0)):
+            data = [sel[sel["condition"] == c][col].dropna().to_numpy() * scale for c in conds]
+            pos = x + (i - (len(kinds) - 1) / 2) * w
+            bp = ax.boxplot([d if len(d) else [np.nan] for d in data], positions=pos, widths=w * 0.9, patch_artist=True,
+                            showfliers=True)
+            for b in bp["boxes"]:
+                b.set_facecolor(colors[kind])
+                b.set_alpha(0.6)
+    axes[0].set_ylabel("knock-over rate")
+    axes[0].set_ylim(0, 1.05)
+    axes[0].legend(fontsize=8)
+    axes[1].set_ylabel("minimum arm-obstacle clearance (cm)")
+    axes[1].axhline(5.0, color="#d62728", ls=":", lw=1)
+    axes[2].set_ylabel("completion time (s, successful trials)")
+    for ax in axes:
+        ax.set_xticks(x, conds)
+    fig.suptitle("obstacle study: conditions x obstacle kinds (paired, same users and seeds)")
+    fig.tight_layout()
+    return _save(fig, path)
