@@ -19,10 +19,15 @@ def _descend(world, until_m: float, vz: float = -0.05):
             return
 
 
+def _below_start(kind="precarious", hidden=0.03):
+    """The obstacle scene's box (right below the start pose's fork) made ``kind``."""
+    return with_obstacle_kind(load_scenario("obstacle"), kind, hidden)
+
+
 def test_precarious_obstacle_falls_within_its_hidden_margin_not_before():
-    w = EatingWorld(load_scenario("precarious"), seed=0)
+    w = EatingWorld(_below_start(), seed=0)
     hidden = w.obstacle_hidden_margin_m
-    assert w.obstacle_kind == "precarious" and hidden == pytest.approx(0.05)
+    assert w.obstacle_kind == "precarious" and hidden == pytest.approx(0.03)
     _descend(w, hidden + 0.01)
     assert not w.knocked_over and w.min_obstacle_clearance_m > hidden
     _descend(w, hidden - 0.005)
@@ -61,7 +66,7 @@ def test_arm_sample_jacobian_predicts_the_point_motion():
 def test_robot_model_hides_kind_and_margin():
     w = EatingWorld(load_scenario("precarious"), seed=0)
     box = w.obstacle_model()
-    np.testing.assert_allclose(box.center_m, [0.0, -0.30, 0.07])
+    np.testing.assert_allclose(box.center_m, [0.0, -0.27, 0.07])
     assert not hasattr(box, "kind") and not hasattr(box, "hidden_margin_m")
 
 
