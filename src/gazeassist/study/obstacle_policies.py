@@ -66,13 +66,13 @@ class ObstacleAssistParams:
     margin_exponent: float = 0.5
     margin_range_m: tuple[float, float] = (0.02, 0.09)
     beta0: float = 0.1
-    gamma: float = 1.01
+    gamma: float = 1.05
     beta_min: float = 0.05
     beta_max: float = 1.5
     gain_m_s: float = 0.2
     window_s: float = 3.0
     baseline_share: float | str = 0.05
-    distance_reference_m: float = 0.10
+    distance_reference_m: float = 0.15
     soft_labels: bool = False
     extra: dict = field(default_factory=dict)
 
