@@ -47,6 +47,7 @@ def demo(
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
     labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler (gazeassist.labeling method: offset, viterbi, sequential, position)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
+    obstacle_pair: bool = typer.Option(True, "--obstacle-pair/--no-obstacle-pair", help="Also run one precarious-obstacle trial pair (fixed vs gaze-based avoidance) and plot beta over time (OUT/beta_over_time.png)."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
 
@@ -104,6 +105,14 @@ def demo(
                   f"{t_end - t_study:.1f} s (success {s['success_rate']:.0%}); "
                   f"wall time {seconds_since_start():.1f} s from start, imports included.")
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
+    if obstacle_pair:
+        from gazeassist.study.obstacle_study import obstacle_demo_pair
+
+        with console.status("obstacle trial pair: fixed vs gaze-based avoidance..."):
+            pair = obstacle_demo_pair(out, seed=seed)
+        console.print("Obstacle pair (precarious, same user and seed): " + "; ".join(
+            f"{c}: {'knocked over' if r['knockover'] else 'still standing'}, min clearance {100 * r['min_clearance_m']:.1f} cm"
+            for c, r in pair.items()) + f" -> {out / 'beta_over_time.png'}")
 
 
 @app.command("simulate")

@@ -52,7 +52,7 @@ def _draw(axes, log: pd.DataFrame, result, fixations, title: str) -> None:
     elif "obstacle_fixation" in log:
         on = log["obstacle_fixation"].to_numpy() > 0
         ax_g.fill_between(t, 0.05, 0.45, where=on, color="#d62728", lw=0, transform=ax_g.get_xaxis_transform())
-    ax_g.set_yticks([0.25, 0.75], ["labeled", "truth"])
+    ax_g.set_yticks([0.25, 0.75], ["labeled\n(closed loop)", "truth"])
     ax_g.set_ylim(0, 1)
     ax_g.set_title(title, fontsize=10)
     ax_g.set_ylabel("obstacle\nfixations")

@@ -538,3 +538,31 @@ def infer_concern(trial, *, score: str = "window", model_file: str | Path | None
             on[(times >= s) & (times <= e)] = 1.0
     return pd.DataFrame({"timestamp_s": times, "r": r, "beta": beta, "margin_m": [cost.margin_at(b) for b in beta],
                          "tip_distance_m": tip_d, "clearance_m": clearance, "obstacle_fixation": on})
+
+
+def obstacle_demo_pair(out: str | Path, *, seed: int = 0, params: ObstacleAssistParams | None = None) -> dict:
+    """One precarious-obstacle trial pair for the demo: fixed vs gaze-based avoidance, same user and seed.
+
+    The user is the first of the study population (seed ``seed``) who worries about the
+    box from the start (a chosen example, not a sample). Writes ``OUT/beta_over_time.png`` and the two trials' folders (with
+    ``concern.csv``) under ``OUT/obstacle_pair/``; returns their metrics rows.
+    """
+    from gazeassist.report.obstacle_plots import plot_concern_pair
+
+    out = Path(out)
+    p = params or ObstacleAssistParams()
+    users = _users(np.random.SeedSequence(int(seed)), 12, 1, "linked", "user_")
+    # a user who worries about the box from the start (worry clearance beyond the start
+    # pose's 12 cm), so the pair shows what gaze-based updates do when there is gaze to use
+    user, tracker, seeds = next((u for u in users if u[0].gaze.obstacle_worry_weight > 1.2
+                                 and u[0].gaze.obstacle_worry_clearance_m > 0.13), users[0])
+    pair, rows = {}, {}
+    for cond in ("fixed", "gaze"):
+        o = _run_task(dict(scenario="precarious", kind="precarious", condition=cond, params=p, user=user, tracker=tracker,
+                           seed=seeds[0], trial_id=f"{user.user_id}_precarious_{cond}", trial_index=0, keep=True))
+        folder = o["result"].save(out / "obstacle_pair" / cond)
+        o["log"].to_csv(folder / "concern.csv", index=False)
+        pair[cond] = (o["log"], o["result"], o.get("fixations"))
+        rows[cond] = o["row"]
+    plot_concern_pair(pair, out / "beta_over_time.png")
+    return rows
