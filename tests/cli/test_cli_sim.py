@@ -18,6 +18,9 @@ def test_demo_tiny_study_writes_report_and_metrics(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["summary"]["overall"]["n_trials"] == 1
     assert "Report:" in res.output and "report.html" in res.output
+    # the obstacle trial pair (fixed vs gaze-based avoidance) and its beta-over-time plot
+    assert (out / "beta_over_time.png").exists() and (out / "obstacle_pair" / "gaze" / "concern.csv").exists()
+    assert "Obstacle pair" in res.output
 
 
 def test_simulate_writes_one_trial(tmp_path):
@@ -44,7 +47,8 @@ def test_bench_sim_prints_ratio_table():
 
 
 def test_demo_prints_its_wall_time(tmp_path):
-    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "o"), "--users", "1", "--trials", "1", "--no-trial-files"])
+    res = runner.invoke(app, ["demo", "--out", str(tmp_path / "o"), "--users", "1", "--trials", "1", "--no-trial-files",
+                              "--no-obstacle-pair"])
     assert res.exit_code == 0, res.output
     assert "wall time" in res.output and "from start" in res.output
 
