@@ -119,3 +119,23 @@ def test_a_tiny_study_runs_end_to_end(tmp_path):
     res = run_obstacle_study(cfg)
     res.save(tmp_path)
     assert (tmp_path / "metrics.json").exists() and len(res.table) == 6
+
+
+def test_concern_auc_scores_an_informative_and_an_empty_signal():
+    from gazeassist.study.obstacle_study import concern_auc
+
+    user = sample_obstacle_user(np.random.default_rng(0), "u", "linked")
+    worry = user.gaze.obstacle_worry_clearance_m
+    clearance = np.linspace(0.02, 0.3, 200)
+    concerned = clearance < worry
+    logs = {
+        "a": pd.DataFrame({"r": np.where(concerned, 1.0, -1.0), "clearance_m": clearance, "tip_distance_m": clearance}),
+        "b": pd.DataFrame({"r": np.zeros(200), "clearance_m": clearance, "tip_distance_m": clearance}),
+    }
+    tasks = [dict(condition="gaze", trial_id="a", kind="precarious", user=user),
+             dict(condition="gaze", trial_id="b", kind="safe", user=user)]
+    auc = concern_auc(tasks, logs, ObstacleAssistParams())["gaze"]
+    # the gaze r separates the concerned steps of the precarious trial from all others;
+    # distance cannot tell the safe trial's close steps from the precarious ones
+    assert auc["auc_gaze_score"] > 0.9
+    assert 0.5 < auc["auc_distance_score"] < auc["auc_gaze_score"]

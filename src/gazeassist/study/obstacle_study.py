@@ -389,6 +389,41 @@ def targets(summary: dict, tests: dict) -> dict:
     return out
 
 
+def concern_auc(tasks: list[dict], logs: dict[str, pd.DataFrame], params: ObstacleAssistParams) -> dict:
+    """How well each score tells the simulated user's concern, over the evaluation trials (ROC AUC).
+
+    Truth at a control step: the obstacle is precarious and the arm is within that user's
+    worry clearance (what the simulated gaze reacts to). Scores: the closed loop's gaze r
+    (condition ``gaze``), the learned r (``learned``) and the distance score recomputed on
+    the same steps (gaze-independent). 0.5 = no information.
+    """
+    from sklearn.metrics import roc_auc_score
+
+    from gazeassist.intent.concern import DistanceConcern
+
+    dist = DistanceConcern(reference_m=params.distance_reference_m)
+    out = {}
+    for cond in ("gaze", "learned"):
+        r_all, d_all, y_all = [], [], []
+        for t in tasks:
+            if t["condition"] != cond:
+                continue
+            lg = logs[t["trial_id"]]
+            y = (t["kind"] == "precarious") & (lg["clearance_m"].to_numpy() < t["user"].gaze.obstacle_worry_clearance_m)
+            r_all.append(lg["r"].to_numpy())
+            d_all.append(dist.predict(lg["tip_distance_m"].to_numpy()))
+            y_all.append(y)
+        if not y_all:
+            continue
+        y, r, d = np.concatenate(y_all), np.concatenate(r_all), np.concatenate(d_all)
+        ok = np.isfinite(r)
+        if y[ok].all() or not y[ok].any():
+            continue
+        out[cond] = {"auc_gaze_score": float(roc_auc_score(y[ok], r[ok])), "auc_distance_score": float(roc_auc_score(y[ok], d[ok])),
+                     "n_steps": int(ok.sum()), "concerned_share": float(y[ok].mean())}
+    return out
+
+
 def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
                        on_done: Callable[[int, int, str], None] | None = None, keep_pair: bool = True) -> ObstacleStudyResult:
     """Fit the held-out concern models, then run every trial and compute the metrics and paired tests.
@@ -428,6 +463,7 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     kept = {t["trial_id"]: o for t, o in zip(tasks, outs) if t.get("keep")}
     summary = summarize_obstacle(table)
     tests = paired_tests(table, config.conditions, seed=config.seed)
+    notes["concern_auc"] = concern_auc(tasks, logs, params)
     notes["targets"] = targets(summary, tests)
     notes["users"] = [{"user_id": u.user_id, "obstacle_care": u.obstacle_care, "obstacle_buffer_m": u.obstacle_buffer_m,
                        "worry_weight": u.gaze.obstacle_worry_weight, "worry_clearance_m": u.gaze.obstacle_worry_clearance_m,
