@@ -286,6 +286,7 @@ class ObstacleStudyResult:
     logs: dict[str, pd.DataFrame]
     kept: dict[str, dict]
     wall_time_s: float
+    learned_model: LearnedConcern | None = None
 
     def metrics(self) -> dict:
         cfg = asdict(self.config)
@@ -309,6 +310,9 @@ class ObstacleStudyResult:
 
                 write_fixations(k["fixations"], folder / "fixations_labeled.csv")
         (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
+        if self.learned_model is not None:
+            # the held-out fit, for `gazeassist obstacle infer --model-file`
+            self.learned_model.save(out / "concern_model.json")
         return out
 
 
@@ -469,7 +473,7 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
                        "worry_weight": u.gaze.obstacle_worry_weight, "worry_clearance_m": u.gaze.obstacle_worry_clearance_m,
                        "kind_link": u.gaze.obstacle_kind_link} for u, _, _ in users]
     notes["params"] = asdict(params)
-    return ObstacleStudyResult(config, table, summary, tests, notes, logs, kept, time.perf_counter() - t0)
+    return ObstacleStudyResult(config, table, summary, tests, notes, logs, kept, time.perf_counter() - t0, learned)
 
 
 # ---------------------------------------------------------------------- offline (recorded trials)
