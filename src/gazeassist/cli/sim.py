@@ -43,10 +43,12 @@ def demo(
     trials: int = typer.Option(2, "--trials", help="Trials per user and condition."),
     seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trials derive from it."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
-    condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one."),
+    condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one except the goal-assistance conditions (those run in the --goal part)."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
-    labeler: str = typer.Option("offset", "--labeler", help="Gaze labeler (gazeassist.labeling method: offset, viterbi, sequential, position)."),
+    labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
+    goal: bool = typer.Option(True, "--goal/--no-goal", help="Also run a small paired goal-assistance study (teleoperation, joystick, joystick+gaze assistance) and add its section to the report."),
+    goal_users: int = typer.Option(2, "--goal-users", help="Simulated users of the goal-assistance part (one trial per condition each)."),
     obstacle_pair: bool = typer.Option(True, "--obstacle-pair/--no-obstacle-pair", help="Also run one precarious-obstacle trial pair (fixed vs gaze-based avoidance) and plot beta over time (OUT/beta_over_time.png)."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
@@ -60,9 +62,12 @@ def demo(
     from gazeassist.report import write_report
     from gazeassist.study import CONDITIONS, StudyConfig, available_stages, run_study
 
-    conds = tuple(condition) if condition else tuple(CONDITIONS)
+    from gazeassist.study.goal_policies import GOAL_CONDITIONS
+
+    # the goal-assistance conditions run in the paired goal part below (they need its gaze model)
+    conds = tuple(condition) if condition else tuple(c for c in CONDITIONS if c not in GOAL_CONDITIONS)
     cfg = StudyConfig(n_users=users, n_trials=trials, conditions=conds, scenario=scenario, seed=seed,
-                      detector=detector, labeler=labeler)
+                      detector=detector, **({} if labeler is None else {"labeler": labeler}))
     for stage, why in available_stages().items():
         if why is not None:
             console.print(f"[yellow]note:[/yellow] {stage} stage skipped: {why}")
@@ -76,10 +81,28 @@ def demo(
             progress.update(task, completed=done, description=what)
 
         study = run_study(cfg, on_trial=tick)
+        goal_result = None
+        if goal:
+            from gazeassist.study.goal_beliefs import default_gaze_model
+            from gazeassist.study.goal_study import GoalStudyConfig, default_workers, run_goal_study
+
+            gcfg = GoalStudyConfig(n_users=goal_users, n_trials=1, conditions=("teleoperation", "joystick", "joystick+gaze"),
+                                   scenario=scenario, seed=seed)
+            n_goal = goal_users * len(gcfg.conditions)
+            progress.update(task, total=total + n_goal + 1)
+
+            def tick_goal(done: int, n: int, what: str) -> None:
+                progress.update(task, completed=total + done, description=what)
+
+            # the default gaze model (no training population: the demo stays small and fast)
+            goal_result = run_goal_study(gcfg, gaze_model=default_gaze_model(), workers=min(default_workers(), 4),
+                                         on_trial=tick_goal)
         t_study = time.perf_counter()
         progress.update(task, description="writing files and report")
         study.save(out, trial_files=not no_trial_files)
-        report = write_report(study, out)
+        if goal_result is not None:
+            goal_result.save(out / "goal")
+        report = write_report(study, out, goal=goal_result)
         progress.update(task, completed=total + 1, description="done")
     t_end = time.perf_counter()
     s = study.summary["overall"]
@@ -89,9 +112,10 @@ def demo(
         table.add_column(c, justify="right")
     rows = [("success rate", "success_rate", "{:.0%}"), ("completion time, mean (s)", "completion_time_s_mean", "{:.1f}"),
             ("mode switches / trial", "mode_switches_mean", "{:.1f}"),
-            ("fixations on tool, truth", "truth_tool_share", "{:.1%}"), ("fixations on tool, labeled", "detected_tool_share", "{:.1%}"),
-            ("planning glances, truth", "truth_planning_glance_rate", "{:.0%}"),
-            ("planning glances, detected", "detected_planning_glance_rate", "{:.0%}"),
+            ("fixations on tool, simulated (configured)", "truth_tool_share", "{:.1%}"),
+            ("fixations on tool, measured (labeled)", "detected_tool_share", "{:.1%}"),
+            ("planning glances, simulated (configured)", "truth_planning_glance_rate", "{:.0%}"),
+            ("planning glances, measured (detected)", "detected_planning_glance_rate", "{:.0%}"),
             ("label accuracy", "label_accuracy", "{:.1%}"), ("label accuracy (EE = fork)", "label_accuracy_tool_merged", "{:.1%}")]
     for label, key, f in rows:
         vals = [study.summary["by_condition"][c].get(key) for c in study.summary["by_condition"]]
@@ -99,12 +123,24 @@ def demo(
             continue
         table.add_row(label, *["–" if v is None or v != v else f.format(v) for v in vals])
     console.print(table)
+    if goal_result is not None:
+        gt = Table(title=f"Goal assistance: {goal_users} user(s) x 1 trial per condition (default gaze model; "
+                         "see `gazeassist study` for the full study)")
+        for c in ("condition", "belief", "success", "completion s", "log-loss integral (time)"):
+            gt.add_column(c, justify="left" if c in ("condition", "belief") else "right")
+        for name, d in goal_result.summary.items():
+            gt.add_row(name, d["belief"], f"{d['success_rate']:.0%}", f"{d['completion_time_s_mean']:.1f}",
+                       f"{d['log_loss_integral_time']:.3f}")
+        console.print(gt)
     for note in study.notes:
         console.print(f"[yellow]note:[/yellow] {note}")
-    console.print(f"{total} trials simulated and analysed in {t_study - t0:.1f} s, files and report in "
+    n_goal_trials = len(goal_result.table) if goal_result is not None else 0
+    console.print(f"{total + n_goal_trials} trials simulated and analysed in {t_study - t0:.1f} s, files and report in "
                   f"{t_end - t_study:.1f} s (success {s['success_rate']:.0%}); "
                   f"wall time {seconds_since_start():.1f} s from start, imports included.")
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
+    if not no_trial_files and "label_accuracy" in study.table:
+        console.print(f"Reproduce the labeling and event figures from the files: gazeassist score {out}/trials/*")
     if obstacle_pair:
         from gazeassist.study.obstacle_study import obstacle_demo_pair
 
@@ -132,6 +168,7 @@ def simulate(
     import numpy as np
 
     from gazeassist.sim.eyetracker import sample_tracker
+    from gazeassist.sim.scenario import load_scenario
     from gazeassist.sim.trial import TrialConfig, run_trial
     from gazeassist.sim.user import sample_user
 
@@ -141,7 +178,7 @@ def simulate(
     seqs = np.random.SeedSequence(int(seed)).spawn(user + 1)
     rng = np.random.default_rng(seqs[user])
     params = sample_user(rng, f"user_{user}")
-    tracker = sample_tracker(rng)
+    tracker = sample_tracker(rng, load_scenario(scenario).tracker)
     trial_seed = int(rng.integers(0, 2**31 - 1, size=1)[0])
     t0 = time.perf_counter()
     with console.status("simulating..."):
