@@ -49,6 +49,7 @@ def demo(
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
     goal: bool = typer.Option(True, "--goal/--no-goal", help="Also run a small paired goal-assistance study (teleoperation, joystick, joystick+gaze assistance) and add its section to the report."),
     goal_users: int = typer.Option(2, "--goal-users", help="Simulated users of the goal-assistance part (one trial per condition each)."),
+    obstacle_pair: bool = typer.Option(True, "--obstacle-pair/--no-obstacle-pair", help="Also run one precarious-obstacle trial pair (fixed vs gaze-based avoidance) and plot beta over time (OUT/beta_over_time.png)."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
 
@@ -140,6 +141,14 @@ def demo(
     console.print(f"Report: [bold]{report.resolve()}[/bold]")
     if not no_trial_files and "label_accuracy" in study.table:
         console.print(f"Reproduce the labeling and event figures from the files: gazeassist score {out}/trials/*")
+    if obstacle_pair:
+        from gazeassist.study.obstacle_study import obstacle_demo_pair
+
+        with console.status("obstacle trial pair: fixed vs gaze-based avoidance..."):
+            pair = obstacle_demo_pair(out, seed=seed)
+        console.print("Obstacle pair (precarious, same user and seed): " + "; ".join(
+            f"{c}: {'knocked over' if r['knockover'] else 'still standing'}, min clearance {100 * r['min_clearance_m']:.1f} cm"
+            for c, r in pair.items()) + f" -> {out / 'beta_over_time.png'}")
 
 
 @app.command("simulate")

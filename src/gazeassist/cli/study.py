@@ -33,7 +33,8 @@ def _fmt_ci(c: dict) -> str:
 @app.command("study")
 def study_command(
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: metrics.json, trials.csv, report.html (and sweep.csv, trials/ when asked)."),
-    design: str = typer.Option("goal", "--design", help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions."),
+    design: str = typer.Option("goal", "--design", help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions; 'obstacle' = the obstacle-avoidance study (seed Sec. 5.4.3, see `gazeassist obstacle study --help`)."),
+    obstacle: str = typer.Option("both", "--obstacle", help="--design obstacle only: obstacle kind(s), safe, precarious or both."),
     users: int = typer.Option(6, "--users", help="Simulated users evaluated (each does every condition)."),
     trials: int = typer.Option(2, "--trials", help="Trials per user and condition (same seeds in every condition)."),
     conditions: str = typer.Option("teleoperation,joystick,gaze,joystick+gaze,policy-blend", "--conditions",
@@ -65,8 +66,17 @@ def study_command(
     from gazeassist.report.goal_plots import write_goal_report
     from gazeassist.study.goal_study import GoalStudyConfig, default_workers, informativeness_sweep, run_goal_study
 
+    if design == "obstacle":
+        from gazeassist.cli.obstacle import study_command as obstacle_study
+
+        default = "teleoperation,joystick,gaze,joystick+gaze,policy-blend"
+        obstacle_study(out, obstacle=obstacle, users=users, trials=trials, workers=max(workers, 1), dask=dask, seed=seed,
+                       conditions=None if conditions == default else conditions,
+                       gaze_link="linked" if gaze_informativeness > 0 else "unrelated",
+                       scenario="precarious" if scenario == "default" else scenario, train_users=train_users)
+        return
     if design != "goal":
-        raise GazeassistError(f"unknown --design '{design}' (available: goal)", column="design")
+        raise GazeassistError(f"unknown --design '{design}' (available: goal, obstacle)", column="design")
     conds = tuple(c.strip() for c in conditions.split(",") if c.strip())
     levels = _levels(sweep)
     cfg = GoalStudyConfig(n_users=users, n_trials=trials, conditions=conds, gaze_informativeness=gaze_informativeness,
