@@ -10,6 +10,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, console
 
@@ -104,13 +105,7 @@ def score_command(
     if json_out is not None:
         doc = {"trials": [s.to_dict() for s in scores], "pooled": pooled.to_dict()}
         json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(doc, indent=2, default=_json_default))
+        json_out.write_text(json.dumps(doc, indent=2, default=json_default))
         console.print(f"wrote {json_out}")
 
 
-def _json_default(o):
-    import numpy as np
-
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

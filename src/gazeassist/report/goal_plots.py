@@ -21,20 +21,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from gazeassist.report.plots import save_figure  # noqa: E402
 from gazeassist.study.goal_metrics import PROGRESS_GRID  # noqa: E402
 
-_DPI = 110
 COND_COLORS = {"teleoperation": "#7f7f7f", "joystick": "#1f77b4", "gaze": "#2ca02c", "joystick+gaze": "#d62728",
                "policy-blend": "#9467bd"}
 BELIEF_COLORS = {"joystick": "#1f77b4", "gaze": "#2ca02c", "fused": "#d62728"}
-
-
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
-    plt.close(fig)
-    return path
 
 
 def _curves(result, condition: str, belief: str, curve: str) -> np.ndarray:
@@ -67,7 +59,7 @@ def plot_belief_vs_progress(result, path) -> Path:
     axes[0].legend(fontsize=8, loc="upper left")
     fig.suptitle(f"Belief in the true goal (mean, band = IQR over trials); gaze informativeness "
                  f"{result.config.gaze_informativeness:g}", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_log_loss_vs_progress(result, path) -> Path:
@@ -87,7 +79,7 @@ def plot_log_loss_vs_progress(result, path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     axes[0].set_ylabel("log loss of the wanted goal (nats; dotted: uniform over 3)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_task_boxes(table: pd.DataFrame, conditions, path) -> Path:
@@ -109,7 +101,7 @@ def plot_task_boxes(table: pd.DataFrame, conditions, path) -> Path:
             patch.set_alpha(0.5)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sweep(sweep: pd.DataFrame, path, *, metric: str = "log_loss_integral_time") -> Path:
@@ -128,7 +120,7 @@ def plot_sweep(sweep: pd.DataFrame, path, *, metric: str = "log_loss_integral_ti
     ax.set_title(f"Sensitivity: teleoperation trials, {n} users; gaze model re-fitted per level", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_per_user(table: pd.DataFrame, conditions, path) -> Path:
@@ -147,7 +139,7 @@ def plot_per_user(table: pd.DataFrame, conditions, path) -> Path:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("One line per simulated user (paired design)", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def goal_figures(result, out, *, prefix: str = "goal_") -> list[tuple[str, str, str]]:

@@ -20,15 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-_DPI = 110
-
-
-def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
-    plt.close(fig)
-    return path
+from gazeassist.report.plots import save_figure  # noqa: E402
 
 
 def _margin(log: pd.DataFrame) -> np.ndarray | None:
@@ -115,7 +107,7 @@ def plot_concern_timeline(log: pd.DataFrame, result, fixations, path: str | Path
     fig, axes = plt.subplots(4, 1, figsize=(8, 7), sharex=True, gridspec_kw={"height_ratios": [0.6, 1, 1, 1.3]})
     _draw(axes, _with_margin(log), result, fixations, title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_concern_pair(trials: dict, path: str | Path) -> Path:
@@ -128,7 +120,7 @@ def plot_concern_pair(trials: dict, path: str | Path) -> Path:
         _draw(axes[:, j], _with_margin(log), result, fx, f"{name}: {result.info['trial_id'] if result is not None else ''}"
               f"{' — knocked over' if ko else ''}")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
@@ -164,4 +156,4 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
         ax.set_xticks(x, conds)
     fig.suptitle("obstacle study: conditions x obstacle kinds (paired, same users and seeds)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

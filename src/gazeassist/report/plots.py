@@ -28,7 +28,8 @@ EVENT_COLORS = {"fixation": "#1f77b4", "pursuit": "#17becf", "saccade": "#d62728
 _DPI = 110
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` as an image at ``path`` (folders created) at the report's resolution, close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=_DPI, bbox_inches="tight")
@@ -86,7 +87,7 @@ def plot_top_view(trials: Sequence, scenario, path: str | Path, *, max_trials: i
     ax.set_title("Top view: fork-tip paths (o start, * goal morsel)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _mode_spans(ax, joystick) -> None:
@@ -160,7 +161,7 @@ def plot_gaze_timeline(trial, path: str | Path, *, events=None, fixations=None) 
     ax2.set_title("looked-at object: truth (black) and labeled fixations (red)", fontsize=9)
     ax2.grid(axis="x", alpha=0.3)
     _mode_spans(ax2, trial.joystick)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_label_accuracy(trials: Sequence, analyses: Sequence, path: str | Path) -> Path | None:
@@ -203,7 +204,7 @@ def plot_label_accuracy(trials: Sequence, analyses: Sequence, path: str | Path) 
     acc = float(np.mean(np.array(truth) == np.array(pred)))
     ax.set_title(f"Fixation labels vs ground truth: accuracy {acc:.0%} (n = {len(truth)})")
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="share of the true object's fixations")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_outcomes(table: pd.DataFrame, path: str | Path) -> Path:
@@ -232,7 +233,7 @@ def plot_outcomes(table: pd.DataFrame, path: str | Path) -> Path:
             ax.yaxis.get_major_locator().set_params(integer=True)
         ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_gaze_statistics(table: pd.DataFrame, path: str | Path) -> Path:
@@ -265,4 +266,4 @@ def plot_gaze_statistics(table: pd.DataFrame, path: str | Path) -> Path:
     ax2.set_title("Trials with a planning glance")
     ax2.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

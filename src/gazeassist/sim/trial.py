@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.assist.modal import twist_from_input
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
@@ -240,18 +241,8 @@ class TrialResult:
         write_table(self.fixations_truth, folder / TRIAL_FILES["fixations_truth"])
         if self.goals is not None:
             write_goals(self.goals, folder / TRIAL_FILES["goals"])
-        (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=_json_default))
+        (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=json_default))
         return folder
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def load_trial(folder: str | Path) -> TrialResult:

@@ -38,6 +38,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.study.goal_beliefs import BELIEF_NAMES, TrackerLog, as_gaze_goal_trial, control_steps, replay_trial, user_twist
 from gazeassist.study.goal_metrics import PROGRESS_GRID, prediction_metrics, task_metrics, wanted_goal
@@ -367,7 +368,7 @@ class GoalStudyResult:
         self.table.to_csv(out / "trials.csv", index=False)
         if self.control is not None:
             self.control.table.to_csv(out / "trials_control.csv", index=False)
-        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=json_default))
         if self.sweep is not None:
             self.sweep.to_csv(out / "sweep.csv", index=False)
         return out
@@ -381,14 +382,6 @@ def no_gain(hyps: dict) -> bool:
         if k.startswith("H2") and (v["holds"] or v["vs_joystick"]["holds"]):
             return False
     return True
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def summarize_goal_study(table: pd.DataFrame) -> dict:

@@ -40,6 +40,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.concern import LearnedConcern, WindowShareConcern
 from gazeassist.sim.eyetracker import sample_tracker
@@ -309,21 +310,11 @@ class ObstacleStudyResult:
                 from gazeassist.io.canonical import write_fixations
 
                 write_fixations(k["fixations"], folder / "fixations_labeled.csv")
-        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(self.metrics(), indent=2, default=json_default))
         if self.learned_model is not None:
             # the held-out fit, for `gazeassist obstacle infer --model-file`
             self.learned_model.save(out / "concern_model.json")
         return out
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def summarize_obstacle(table: pd.DataFrame) -> dict:

@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.io.canonical import write_events, write_fixations, write_table
 from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
@@ -107,16 +108,8 @@ class StudyResult:
             "wall_time_s": self.wall_time_s,
             "users": [u.to_dict() for u in self.users],
         }
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=json_default))
         return out
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def study_plan(config: StudyConfig) -> list[tuple[int, UserParams, TrackerParams, int, int, str]]:
