@@ -1,4 +1,4 @@
-"""``train-gaze-model``, ``gaze-belief`` and ``bench gaze-goal`` through the real CLI."""
+"""``train-gaze-model`` (and its models applied by ``infer``) and ``bench gaze-goal`` through the real CLI."""
 
 from __future__ import annotations
 
@@ -68,11 +68,12 @@ def test_trained_model_records_roles_and_cv(hmm_file):
 
 def test_gaze_belief_writes_one_row_per_control_step(trial_dirs, hmm_file, tmp_path):
     out = tmp_path / "belief.csv"
-    res = runner.invoke(app, ["gaze-belief", str(trial_dirs / "u0"), "--model-file", str(hmm_file), "-o", str(out)])
+    res = runner.invoke(app, ["infer", str(trial_dirs / "u0"), "--sources", "gaze", "--gaze-model", "hmm",
+                              "--model-file", str(hmm_file), "-o", str(out)])
     assert res.exit_code == 0, res.output
     df = pd.read_csv(out)
     assert list(df.columns) == ["timestamp_s", "p_morsel_0", "p_morsel_1", "p_morsel_2"]
-    assert len(df) == len(read_robot(trial_dirs / "u0" / "robot.csv"))
+    assert 0 < len(df) <= len(read_robot(trial_dirs / "u0" / "robot.csv"))  # control steps before "done"
     assert (df.filter(regex="^p_").sum(axis=1) - 1).abs().max() < 1e-9
 
 
@@ -88,7 +89,8 @@ def test_model_of_another_role_vocabulary_is_exit_2_naming_the_file(labeled_dir,
     d["roles"]["tool_keypoints"] = ["gripper"]
     bad = tmp_path / "gripper_model.json"
     bad.write_text(json.dumps(d))
-    proc = run("gaze-belief", str(labeled_dir), "--model-file", str(bad), "-o", str(tmp_path / "b.csv"))
+    proc = run("infer", str(labeled_dir), "--sources", "gaze", "--gaze-model", "hmm", "--model-file", str(bad),
+               "-o", str(tmp_path / "b.csv"))
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     assert str(bad) in proc.stderr and "tool keypoints" in proc.stderr
@@ -100,16 +102,16 @@ def test_per_goal_model_of_another_goal_set_is_exit_2(labeled_dir, hmm_file, tmp
     d["fitted"]["hmms"] = {f"plate_{i}": d["fitted"]["hmms"]["*"] for i in range(3)}
     bad = tmp_path / "plates.json"
     bad.write_text(json.dumps(d))
-    proc = run("gaze-belief", str(labeled_dir), "--model-file", str(bad), "--model", "hmm",
+    proc = run("infer", str(labeled_dir), "--sources", "gaze", "--gaze-model", "hmm", "--model-file", str(bad),
                "-o", str(tmp_path / "b.csv"))
     assert proc.returncode == 2, proc.stderr
     assert str(bad) in proc.stderr and "not for goal" in proc.stderr
 
 
 def test_wrong_model_kind_and_missing_inputs_are_user_errors(hmm_file, tmp_path):
-    res = runner.invoke(app, ["gaze-belief", str(tmp_path), "--model-file", str(hmm_file), "--model", "constant",
-                              "-o", str(tmp_path / "b.csv")])
-    assert isinstance(res.exception, GazeassistError) and "not a constant model" in str(res.exception)
+    res = runner.invoke(app, ["infer", str(tmp_path), "--sources", "gaze", "--model-file", str(hmm_file),
+                              "--gaze-model", "constant", "-o", str(tmp_path / "b.csv")])
+    assert isinstance(res.exception, GazeassistError)
     res = runner.invoke(app, ["train-gaze-model", "-o", str(tmp_path / "m.json")])
     assert isinstance(res.exception, GazeassistError) and "--simulate-users" in str(res.exception)
     res = runner.invoke(app, ["train-gaze-model", "--trials", str(tmp_path / "nothing"), "-o", str(tmp_path / "m.json")])

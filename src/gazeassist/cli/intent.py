@@ -1,4 +1,4 @@
-"""``gazeassist train-gaze-model``, ``gazeassist gaze-belief`` and ``gazeassist bench gaze-goal`` (intent/)."""
+"""``gazeassist train-gaze-model`` and ``gazeassist bench gaze-goal`` (intent/); ``gazeassist infer`` applies a model."""
 
 from __future__ import annotations
 
@@ -123,35 +123,6 @@ def train_gaze_model(
         else:
             console.print(f"n_states = {m.n_states_}, evidence weight {m.evidence_weight_:.3g} (fixed)")
     console.print(f"Wrote {output}")
-
-
-@app.command("gaze-belief")
-def gaze_belief(
-    trial: Path = typer.Argument(..., help="Canonical trial folder (gaze, keypoints, camera, robot.csv, goals.json; fixations_labeled.csv used when present)."),
-    model_file: Path = typer.Option(..., "--model-file", help="Gaze goal model written by train-gaze-model."),
-    output: Path = typer.Option(..., "-o", "--output", help="Belief file to write: timestamp_s + one p_<goal> column per goal, one row per robot-log step."),
-    model: Optional[str] = typer.Option(None, "--model", help=f"Require this model kind ({', '.join(_KINDS)}); default: whatever the file holds."),
-    detector: str = typer.Option("ibmm", "--detector", help="Event detector when the folder has no labeled fixations."),
-    labeler: str = typer.Option(DEFAULT_LABELER, "--labeler", help="Gaze labeler when the folder has no labeled fixations."),
-) -> None:
-    """Gaze-only goal belief of one trial at every control step (causal: fixations ended by then)."""
-    import pandas as pd
-
-    from gazeassist.intent.gaze_features import keypoint_probabilities, load_gaze_goal_model
-    from gazeassist.io.canonical import write_table
-    from gazeassist.sim.trial import load_trial
-    from gazeassist.study.gaze_training import LABELED_FIXATIONS_FILE, load_gaze_goal_trial
-
-    m = load_gaze_goal_model(model_file, kind=model)
-    tr, how = load_gaze_goal_trial(trial, detector=detector, labeler=labeler)
-    names, _ = keypoint_probabilities(tr.fixations)
-    m.check_vocabulary(tr.goals, names, fixations_file=trial / LABELED_FIXATIONS_FILE if how == "file" else None)
-    robot = load_trial(trial).robot
-    p = m.predict_proba(tr.fixations, tr.goals, robot.timestamp_s)
-    df = pd.DataFrame({"timestamp_s": robot.timestamp_s, **{f"p_{g}": p[:, j] for j, g in enumerate(tr.goals.names)}})
-    write_table(df, output)
-    final = ", ".join(f"{g} {p[-1, j]:.2f}" for j, g in enumerate(tr.goals.names))
-    console.print(f"{len(df)} steps from {len(tr.fixations)} fixations ({how}); final belief {final} -> {output}")
 
 
 @bench_app.command("gaze-goal")

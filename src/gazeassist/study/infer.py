@@ -123,6 +123,8 @@ def infer_folder(folder: str | Path, *, sources: Sequence[str] = ("joystick", "g
         model = load_gaze_model(gaze_model, model_file, goals)
         order = ["joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "end_effector", "fork_tip"]
         names = [n for n in order if n in seen] + sorted(n for n in seen if n not in order)
+        # a model whose tool keypoints this scene never shows would read every look as "none"
+        model.check_vocabulary(goals, names)
     if joystick is None:
         # gaze alone: every robot row is a step
         times = robot.timestamp_s
