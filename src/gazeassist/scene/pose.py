@@ -31,6 +31,9 @@ from gazeassist.scene.detect import TagDetections
 from gazeassist.scene.layout import TagLayout, tag_corners_local
 
 _EYE = np.eye(3)
+#: OpenCV's default LM stop (20 iterations, eps 1.2e-7) halts short of the optimum in
+#: normalised coordinates (residuals ~1e-3): errors came out 1.25x the least-squares ones.
+_LM_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-14)
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,22 @@ def pose_jacobian(points_m: np.ndarray, position_m: np.ndarray, R_cam_to_base: n
     return J
 
 
+def _undistort_jacobians(camera: CameraModel, px: np.ndarray, norm: np.ndarray, h_px: float = 0.5) -> np.ndarray:
+    """(n, 2, 2) d(normalised coordinates)/d(pixel) at each corner (central differences)."""
+    A = np.empty((len(px), 2, 2))
+    for k in range(2):
+        d = np.zeros(2)
+        d[k] = h_px
+        out = []
+        for s in (1.0, -1.0):
+            r = camera.pixels_to_rays(px + s * d)
+            out.append(r[:, :2] / r[:, 2:3])
+        A[:, :, k] = (out[0] - out[1]) / (2 * h_px)
+    bad = ~np.all(np.isfinite(A.reshape(len(px), -1)), axis=1)
+    A[bad] = np.eye(2) / max(camera.fx, camera.fy)
+    return A
+
+
 def _from_cv(rvec: np.ndarray, tvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(camera centre, camera->base matrix) from OpenCV's object->camera ``rvec, tvec``."""
     R_co = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
@@ -142,7 +161,7 @@ def estimate_camera_pose(
         return CameraPoseEstimate.failed("the tag's corners cannot be undistorted", 1, int(good.sum()))
     obj, rays, px = obj[good], rays[good], px[good]
     img = rays[:, :2] / rays[:, 2:3]
-    f = 0.5 * (camera.fx + camera.fy)
+    f = 0.5 * (camera.fx + camera.fy)  # pixels per normalised unit, for thresholds
     n_points = len(img)
     if n_points < 4:
         return CameraPoseEstimate.failed("fewer than 4 usable corners", n_tags, n_points)
@@ -179,18 +198,41 @@ def estimate_camera_pose(
         if not ok or inl is None or len(inl) < 4:
             return CameraPoseEstimate.failed("RANSAC found no consistent pose", n_tags, n_points)
         inliers = np.asarray(inl).reshape(-1)
-        rvec, tvec = cv2.solvePnPRefineLM(obj[inliers], img[inliers].reshape(-1, 1, 2), _EYE, None, rvec, tvec)
-        c, R = _from_cv(rvec, tvec)
+        # RANSAC's inliers agree with a model from a minimal sample; good corners far from
+        # that sample fail its threshold (about 3 of 48 at 0.8 px noise, and the pose came
+        # out 1.3x worse). Re-select the inliers against the refined pose, and refit.
+        for _ in range(2):
+            rvec, tvec = cv2.solvePnPRefineLM(obj[inliers], img[inliers].reshape(-1, 1, 2), _EYE, None, rvec, tvec, criteria=_LM_CRITERIA)
+            c, R = _from_cv(rvec, tvec)
+            proj_all, _ = project_normalized(obj, c, R)
+            again = np.flatnonzero(np.linalg.norm(proj_all - img, axis=1) * f <= ransac_px)
+            if len(again) < 4 or np.array_equal(again, inliers):
+                break
+            inliers = again
+        else:
+            rvec, tvec = cv2.solvePnPRefineLM(obj[inliers], img[inliers].reshape(-1, 1, 2), _EYE, None, rvec, tvec, criteria=_LM_CRITERIA)
+            c, R = _from_cv(rvec, tvec)
     proj, p_cam = project_normalized(obj[inliers], c, R)
     if np.any(p_cam[:, 2] <= 0):
         return CameraPoseEstimate.failed("solution puts tags behind the camera", n_tags, n_points)
-    res = (proj - img[inliers]).ravel() * f
-    rms = float(np.sqrt(np.mean(res**2)))
+    # Residuals back in pixels through each corner's local undistortion Jacobian A
+    # (d normalised / d pixel): the lens stretches pixel noise differently across the image.
+    A = _undistort_jacobians(camera, px[inliers], img[inliers])
+    r_norm = proj - img[inliers]
+    r_px = np.linalg.solve(A, r_norm[..., None])[..., 0]
+    rms = float(np.sqrt(np.mean(np.sum(r_px**2, axis=1))))
     if rms > max_rms_px:
         return CameraPoseEstimate.failed(f"reprojection RMS {rms:.1f} px above {max_rms_px} px", n_tags, n_points)
-    dof = res.size - 6
-    sigma_px = max(min_sigma_px, float(np.sqrt(np.sum(res**2) / dof)) if dof > 0 else min_sigma_px)
+    dof = r_px.size - 6
+    sigma_px = max(min_sigma_px, float(np.sqrt(np.sum(r_px**2) / dof)) if dof > 0 else min_sigma_px)
+    # The solve weighs every corner alike in normalised coordinates; its covariance is the
+    # sandwich (J^T J)^-1 J^T S J (J^T J)^-1 with S the corners' normalised noise sigma^2 A A^T.
     J = pose_jacobian(obj[inliers], c, R)
-    cov = (sigma_px / f) ** 2 * np.linalg.pinv(J.T @ J)
+    bread = np.linalg.pinv(J.T @ J)
+    S_blocks = sigma_px**2 * np.einsum("nij,nkj->nik", A, A)
+    Jb = J.reshape(-1, 2, 6)
+    meat = np.einsum("nai,nab,nbj->ij", Jb, S_blocks, Jb)
+    cov = bread @ meat @ bread
+    cov = 0.5 * (cov + cov.T)
     quat = Rotation.from_matrix(R).as_quat()
     return CameraPoseEstimate(True, c, quat, cov, n_tags, n_points, len(inliers), rms, ambiguity)
