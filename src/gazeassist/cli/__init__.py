@@ -11,7 +11,7 @@ from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.cli._app import app, err_console
 
 # Each module registers its commands on ``app`` / ``bench_app`` when imported.
-from gazeassist.cli import detect, label, live, lund, recordings, sim, track, version  # noqa: E402,F401
+from gazeassist.cli import analyze, detect, label, live, lund, recordings, sim, track, version  # noqa: E402,F401
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -1,0 +1,78 @@
+"""Glance statistics of a trial folder (simulated, or canonical files from a real recording).
+
+A folder needs ``joystick.csv`` and ``robot.csv`` and one source of labeled fixations:
+
+- ``labeled``: a labeled-fixations file (``labeled.csv``, what ``gazeassist label`` writes);
+- ``truth``: the simulator's planned dwells (``fixations_truth.csv``, column ``target``);
+- ``detect``: fixations detected and labeled here from ``gaze.csv``, ``keypoints.csv`` and
+  ``camera.json`` (I-BMM, then the offset-estimating Viterbi labeler);
+- ``auto`` (default): ``labeled`` when the file is there, else ``detect``.
+
+The goal is ``--goal`` or the trial's ``trial.json`` (``final_goal``, else ``goal``).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from gazeassist.analysis.glances import GlanceAnalysis, analyze_glances
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.io.canonical import read_fixations, read_joystick, read_robot, read_table
+
+SOURCES = ("auto", "labeled", "truth", "detect")
+
+
+def _goal(folder: Path, goal: str | None) -> str:
+    if goal is not None:
+        return goal
+    info = folder / "trial.json"
+    if info.exists():
+        d = json.loads(info.read_text())
+        g = d.get("final_goal") or d.get("goal")
+        if g:
+            return str(g)
+    raise GazeassistError("the goal is not known: pass --goal (no trial.json with a goal)", file=folder)
+
+
+def labeled_fixations_of(folder: str | Path, *, source: str = "auto", labeled_name: str = "labeled.csv", labeler: str = "offset"):
+    """(start_s, end_s, labels, source used) of a folder's fixations."""
+    folder = Path(folder)
+    if source not in SOURCES:
+        raise GazeassistError(f"unknown fixation source '{source}' (choose {', '.join(SOURCES)})", column="fixations")
+    if source == "auto":
+        source = "labeled" if (folder / labeled_name).exists() else "detect"
+    if source == "labeled":
+        fx = read_fixations(folder / labeled_name)
+        if "label" not in fx.extra:
+            raise GazeassistError("labeled fixations need a 'label' column", file=folder / labeled_name, column="label")
+        return fx.start_s, fx.end_s, np.asarray(fx.extra["label"]).astype(str), source
+    if source == "truth":
+        ft = read_table(folder / "fixations_truth.csv", ("target", "start_s", "end_s"))
+        ft = ft.sort_values("start_s")
+        return ft["start_s"].to_numpy(float), ft["end_s"].to_numpy(float), ft["target"].astype(str).to_numpy(), source
+    from gazeassist.events import detect_fixations
+    from gazeassist.io import load_camera, read_gaze, read_keypoints
+    from gazeassist.labeling import label_fixations
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)  # lost samples are counted by the detector
+        gaze = read_gaze(folder / "gaze.csv")
+    cam = load_camera(folder / "camera.json")
+    fx = detect_fixations(gaze, cam).fixations
+    lab = label_fixations(fx, gaze, read_keypoints(folder / "keypoints.csv"), cam, method=labeler)
+    return lab.start_s, lab.end_s, np.asarray(lab.extra["label"]).astype(str), source
+
+
+def analyze_trial_dir(folder: str | Path, *, source: str = "auto", goal: str | None = None, labeled_name: str = "labeled.csv", **params) -> tuple[GlanceAnalysis, str]:
+    """Glance statistics of one folder; also the fixation source used."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise GazeassistError("not a folder", file=folder)
+    s, e, lab, used = labeled_fixations_of(folder, source=source, labeled_name=labeled_name)
+    res = analyze_glances(s, e, lab, _goal(folder, goal), read_joystick(folder / "joystick.csv"), read_robot(folder / "robot.csv"), **params)
+    res.summary["fixation_source"] = used
+    return res, used
