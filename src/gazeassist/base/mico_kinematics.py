@@ -129,6 +129,16 @@ def tool_pose_fk(q_rad: np.ndarray) -> tuple[np.ndarray, Rotation]:
 ROBOT_KEYPOINT_NAMES = (*JOINT_NAMES, "end_effector", "fork_tip")
 
 
+_TIP_IN_EE: list[np.ndarray] = []
+
+
+def _tip_in_ee() -> np.ndarray:
+    # a constant; building it costs a scipy Rotation per call (half of the FK's time)
+    if not _TIP_IN_EE:
+        _TIP_IN_EE.append(fork_tip_in_ee())
+    return _TIP_IN_EE[0]
+
+
 def robot_keypoints_fk(q_rad: np.ndarray) -> np.ndarray:
     """The robot's keypoints (base frame, m) for joint angles ``q_rad`` (6,): (8, 3); for (n, 6) angles (n, 8, 3).
 
@@ -141,7 +151,7 @@ def robot_keypoints_fk(q_rad: np.ndarray) -> np.ndarray:
     q = np.asarray(q_rad, dtype=np.float64)
     single = q.ndim == 1
     q = np.atleast_2d(q)
-    tip = fork_tip_in_ee()
+    tip = _tip_in_ee()
     out = np.empty((len(q), len(ROBOT_KEYPOINT_NAMES), 3))
     for n, qi in enumerate(q):
         F = forward_kinematics(qi)

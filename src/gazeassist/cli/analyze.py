@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from gazeassist.cli._app import app, console
+from gazeassist.cli._app import app, bench_app, console
 
 
 @app.command("analyze")
@@ -64,3 +64,54 @@ def analyze(
         plot_mode_bars(per_mode, [v["tool_share"] for v in summaries.values()], out / "modes.png")
     console.print(f"{pooled['n_trials']} trials: planning-glance rate {pooled['planning_glance_rate']:.2f} (thesis 0.76), tool share "
                   f"{pooled['tool_share_mean']:.3f} (thesis 0.681 ± 0.021); wrote {out}")
+
+
+@bench_app.command("failure-cues")
+def bench_failure_cues(
+    work: Path = typer.Option(Path("out/bench_failure"), "--work", help="Folder for the simulated trials (reused when already there)."),
+    users: int = typer.Option(8, "--users", help="Simulated users; each drives the stuck scenario (to morsel_1) and the default scenario once."),
+    train: int = typer.Option(4, "--train", help="Users whose trials choose each cue's threshold; the rest are held out."),
+    seed: int = typer.Option(0, "--seed", help="Population seed (users as `gazeassist simulate --user U --seed S`)."),
+    fixations: str = typer.Option("detect", "--fixations", help="detect (I-BMM + offset Viterbi on the simulated gaze) or truth (the simulator's planned fixations)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write the results as JSON here."),
+) -> None:
+    """Kinematic-failure cue from joint fixations vs a robot-state-only baseline, on simulated stuck episodes.
+
+    Reports precision, recall, median detection delay and false alarms per minute of normal
+    operation for the gaze cue, the same cue with fixation labels shuffled within each trial
+    (signal removed: must not detect) and the robot-state baseline (manipulability, distance
+    to the joint limits); thresholds chosen on the training users, figures on held-out users.
+    """
+    from rich.table import Table
+
+    from gazeassist.bench.failure import CUES, simulate_trials, trial_scores, tune_and_test
+
+    if not 0 < train < users:
+        from gazeassist.base.errors import GazeassistError
+
+        raise GazeassistError(f"--train must be between 1 and --users - 1 ({users - 1}), got {train}", column="--train")
+    work.mkdir(parents=True, exist_ok=True)
+    with console.status("simulating trials...") as status:
+        folders = simulate_trials(work, list(range(users)), seed=seed, on_trial=lambda n: status.update(f"simulated {n}"))
+        scores = []
+        for f in folders:
+            status.update(f"scoring {f.name}")
+            scores.append(trial_scores(f, source=fixations, seed=seed))
+    user_of = [int(f.name.split("user")[-1]) for f in folders]
+    tr = [s for s, u in zip(scores, user_of) if u < train]
+    te = [s for s, u in zip(scores, user_of) if u >= train]
+    res = tune_and_test(tr, te)
+    tab = Table(title=f"Stuck detection ({fixations} fixations): threshold on users 0-{train - 1}, held out users {train}-{users - 1}")
+    for col in ("cue", "threshold", "set", "episodes", "precision", "recall", "delay s (median)", "false alarms / min"):
+        tab.add_column(col)
+    for cue in CUES:
+        for which in ("in_sample", "held_out"):
+            r = res[cue][which]
+            tab.add_row(cue, f"{r['threshold']:.2f}", which, f"{r['n_episodes_hit']}/{r['n_episodes']}", f"{r['precision']:.2f}",
+                        f"{r['recall']:.2f}", "-" if r["delay_s_median"] is None else f"{r['delay_s_median']:.2f}",
+                        f"{r['false_alarms_per_min']:.2f} ({r['normal_time_min']:.1f} min)")
+    console.print(tab)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps({"fixations": fixations, "users": users, "train": train, "seed": seed, "results": res}, indent=2, default=float))
+        console.print(f"Wrote {json_out}")

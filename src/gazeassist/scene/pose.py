@@ -94,19 +94,30 @@ def pose_jacobian(points_m: np.ndarray, position_m: np.ndarray, R_cam_to_base: n
     return J
 
 
-def _undistort_jacobians(camera: CameraModel, px: np.ndarray, norm: np.ndarray, h_px: float = 0.5) -> np.ndarray:
-    """(n, 2, 2) d(normalised coordinates)/d(pixel) at each corner (central differences)."""
-    A = np.empty((len(px), 2, 2))
+def _undistort_jacobians(camera: CameraModel, px: np.ndarray, norm: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """(n, 2, 2) d(normalised coordinates)/d(pixel) at each corner.
+
+    The inverse of the forward lens Jacobian d(pixel)/d(normalised) (central differences
+    through :meth:`CameraModel.rays_to_pixels`, one batched projection): the same matrix as
+    differencing the undistortion, at a fraction of its cost.
+    """
+    n = len(norm)
+    base = np.column_stack([norm, np.ones(n)])
+    pts = []
     for k in range(2):
-        d = np.zeros(2)
-        d[k] = h_px
-        out = []
-        for s in (1.0, -1.0):
-            r = camera.pixels_to_rays(px + s * d)
-            out.append(r[:, :2] / r[:, 2:3])
-        A[:, :, k] = (out[0] - out[1]) / (2 * h_px)
-    bad = ~np.all(np.isfinite(A.reshape(len(px), -1)), axis=1)
-    A[bad] = np.eye(2) / max(camera.fx, camera.fy)
+        for sgn in (1.0, -1.0):
+            q = base.copy()
+            q[:, k] += sgn * h
+            pts.append(q)
+    xy = camera.rays_to_pixels(np.concatenate(pts)).reshape(4, n, 2)
+    D = np.empty((n, 2, 2))
+    D[:, :, 0] = (xy[0] - xy[1]) / (2 * h)
+    D[:, :, 1] = (xy[2] - xy[3]) / (2 * h)
+    A = np.full((n, 2, 2), np.nan)
+    det = D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+    ok = np.isfinite(det) & (np.abs(det) > 1e-12)
+    A[ok] = np.linalg.inv(D[ok])
+    A[~ok] = np.eye(2) / max(camera.fx, camera.fy)
     return A
 
 
