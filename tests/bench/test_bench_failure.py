@@ -22,3 +22,11 @@ def test_match_counts_hits_misses_false_alarms_and_delays():
     m = match(events, eps, late_s=1.5)
     assert m["n_episodes_hit"] == 2 and m["n_hit_events"] == 3 and m["false_alarms"] == 1
     np.testing.assert_allclose(m["delays_s"], [0.4, 1.5])
+
+
+def test_wilson_interval():
+    from gazeassist.bench.failure import wilson_interval
+
+    lo, hi = wilson_interval(13, 32)
+    assert lo < 13 / 32 < hi and 0.24 < lo < 0.27 and 0.57 < hi < 0.60
+    assert wilson_interval(0, 0) is None

@@ -98,6 +98,17 @@ def trial_scores(folder: str | Path, *, source: str = "detect", seed: int = 0, m
     return TrialScores(folder.name, t, {"gaze": gaze, "gaze_shuffled": shuffled, "robot_state": robot_state}, eps, normal)
 
 
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
+    """95 % Wilson score interval of a proportion k / n (None for n = 0)."""
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z**2 / n
+    mid = (p + z**2 / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
+    return (float(mid - half), float(mid + half))
+
+
 def evaluate(trials: list[TrialScores], cue: str, threshold: float, *, late_s: float = 1.5) -> dict:
     """Precision, recall, delay, false alarms per minute of normal operation over trials at one threshold."""
     tot = {"n_events": 0, "n_hit_events": 0, "n_episodes": 0, "n_episodes_hit": 0, "false_alarms": 0, "delays_s": []}
@@ -113,6 +124,8 @@ def evaluate(trials: list[TrialScores], cue: str, threshold: float, *, late_s: f
     d = np.asarray(tot["delays_s"])
     return {
         "threshold": float(threshold), "precision": p, "recall": r, "f1": f1,
+        "precision_ci95": wilson_interval(tot["n_hit_events"], tot["n_events"]),
+        "recall_ci95": wilson_interval(tot["n_episodes_hit"], tot["n_episodes"]),
         "n_events": tot["n_events"], "n_episodes": tot["n_episodes"], "n_episodes_hit": tot["n_episodes_hit"],
         "delay_s_median": float(np.median(d)) if d.size else None,
         "false_alarms_per_min": tot["false_alarms"] / (normal / 60) if normal > 0 else float("nan"),

@@ -107,11 +107,15 @@ def bench_failure_cues(
     for cue in CUES:
         for which in ("in_sample", "held_out"):
             r = res[cue][which]
-            tab.add_row(cue, f"{r['threshold']:.2f}", which, f"{r['n_episodes_hit']}/{r['n_episodes']}", f"{r['precision']:.2f}",
-                        f"{r['recall']:.2f}", "-" if r["delay_s_median"] is None else f"{r['delay_s_median']:.2f}",
+            tab.add_row(cue, f"{r['threshold']:.2f}", which, f"{r['n_episodes_hit']}/{r['n_episodes']}", _ci(r["precision"], r["precision_ci95"]),
+                        _ci(r["recall"], r["recall_ci95"]), "-" if r["delay_s_median"] is None else f"{r['delay_s_median']:.2f}",
                         f"{r['false_alarms_per_min']:.2f} ({r['normal_time_min']:.1f} min)")
     console.print(tab)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps({"fixations": fixations, "users": users, "train": train, "seed": seed, "results": res}, indent=2, default=float))
         console.print(f"Wrote {json_out}")
+
+
+def _ci(value: float, ci) -> str:
+    return f"{value:.2f}" + ("" if ci is None else f" [{ci[0]:.2f}, {ci[1]:.2f}]")
