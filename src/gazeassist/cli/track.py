@@ -138,22 +138,21 @@ def bench_track(
                 ev = evaluate_tracking(folder, corruption=c, seed=seed, max_frames=max_frames,
                                        on_frame=lambda k, n: progress.update(task, completed=k, total=n))
             results.append({"scenario": name, **ev.to_dict()})
-    tab = Table(title="Scene tracking vs simulator truth (median / p95)")
-    for col in ("scenario", "image", "frames", "tags/frame", "pose mm", "pose deg", "kp px", "kp deg", "recall", "nominal kp px", "fps pipeline", "fps detect"):
+    tab = Table(title="Scene tracking vs simulator truth (median / p95; baseline: the head's nominal pose)")
+    for col in ("scenario", "image", "frames (PnP)", "tags", "pose mm", "pose deg", "keypoint px", "keypoint deg", "baseline px", "fps all / detect"):
         tab.add_column(col)
 
-    def f(s, k="median"):
-        return "-" if s.get(k) is None else f"{s[k]:.2f}"
+    def f(s, k="median", d=2):
+        return "-" if s.get(k) is None else f"{s[k]:.{d}f}"
 
     for r in results:
         p, kp, sp = r["pose"]["filtered"], r["keypoints"]["tracked"], r["speed"]
         nb = r["keypoints"].get("nominal_baseline", {}).get("px", {})
         tab.add_row(
-            r["scenario"], r["corruption"], str(r["n_frames"]), f"{r['counts']['mean_tags_per_frame']:.1f}",
-            f"{f(p['position_mm'])} / {f(p['position_mm'], 'p95')}", f"{f(p['rotation_deg'])} / {f(p['rotation_deg'], 'p95')}",
-            f"{f(kp['px'])} / {f(kp['px'], 'p95')}", f"{f(kp['deg'])} / {f(kp['deg'], 'p95')}", f"{kp['recall']:.3f}",
-            f"{f(nb)} / {f(nb, 'p95')}" if nb else "-",
-            f"{sp['pipeline_fps']:.1f}", f"{sp['detect_only_fps']:.1f}",
+            r["scenario"], r["corruption"], f"{r['n_frames']} ({r['counts']['frames_with_pnp_pose']})", f"{r['counts']['mean_tags_per_frame']:.1f}",
+            f"{f(p['position_mm'])}/{f(p['position_mm'], 'p95')}", f"{f(p['rotation_deg'], d=3)}/{f(p['rotation_deg'], 'p95', 3)}",
+            f"{f(kp['px'])}/{f(kp['px'], 'p95')}", f"{f(kp['deg'], d=3)}/{f(kp['deg'], 'p95', 3)}",
+            f"{f(nb, d=1)}/{f(nb, 'p95', 1)}" if nb else "-", f"{sp['pipeline_fps']:.0f}/{sp['detect_only_fps']:.0f}",
         )
     console.print(tab)
     if json_out is not None:
