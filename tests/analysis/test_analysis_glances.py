@@ -92,3 +92,19 @@ def test_pool_summaries():
     pooled = pool_summaries([a, b])
     assert pooled["n_trials"] == 2 and pooled["planning_glance_rate"] == 0.5
     assert pooled["tool_share_mean"] == pytest.approx((2 / 3 + 1 / 2) / 2)
+
+
+def test_pulsed_input_in_one_mode_is_one_segment():
+    t = np.arange(0, 4, 0.01)
+    pulses = (np.floor(t / 0.25) % 2 == 0) & (t > 0.5) & (t < 3.0)  # on/off every 0.25 s
+    joy = JoystickLog(t, np.where(pulses, 0.7, 0.0), np.zeros_like(t), np.where(t < 2.0, 1, 0))
+    seg = control_segments(joy)
+    assert seg["mode"].tolist() == [1, 0]
+    assert seg["start_s"].iat[0] == pytest.approx(0.5, abs=0.011) and seg["end_s"].iat[0] < 2.0
+
+
+def test_planning_glance_after_the_first_motion_is_counted_but_not_the_thesis_figure():
+    joy, robot = _logs()
+    seq = [(2.2, 2.6, "fork_tip"), (5.1, 5.3, "fork_tip"), (5.4, 5.6, "morsel_1"), (5.7, 5.9, "fork_tip")]  # still 5-6 s
+    res = analyze_glances(*_fix(seq), "morsel_1", joy, robot)
+    assert res.summary["n_planning"] == 1 and not res.summary["has_planning_glance"]

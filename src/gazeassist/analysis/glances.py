@@ -7,9 +7,10 @@ are fused into glances. Then:
 
 - a *planning glance* is a goal glance between two tool glances (ignoring ``none``
   glances in between) while the robot is still: the operator checks where the fork must go
-  before moving;
+  before moving (``n_planning`` counts them in every still period; ``has_planning_glance``,
+  the thesis's per-trial figure, asks for one before the first joystick input);
 - a *monitoring glance* is the same tool -> goal -> tool pattern while the robot moves;
-- *repeated monitoring*: a control segment (a run of joystick input in one mode) with two
+- *repeated monitoring*: a control segment (the input between two mode switches) with two
   or more monitoring glances;
 - per joystick mode: segments, time, monitoring glances per minute of input, and the share
   of segments with repeated monitoring;
@@ -70,25 +71,24 @@ def robot_motion(robot: RobotLog, *, speed_m_s: float = 0.01, angular_speed_rad_
     return t, np.concatenate([moving, moving[-1:]])
 
 
-def control_segments(joystick: JoystickLog, *, deadzone: float = 0.05, merge_gap_s: float = 0.3) -> pd.DataFrame:
-    """Runs of joystick input in one mode: ``start_s, end_s, mode`` (gaps shorter than ``merge_gap_s`` in the same mode merged)."""
+def control_segments(joystick: JoystickLog, *, deadzone: float = 0.05) -> pd.DataFrame:
+    """Control segments: one per stretch of constant joystick mode with input in it (``start_s, end_s, mode``).
+
+    A segment runs from the first to the last deflection beyond ``deadzone`` between two
+    mode switches: pauses inside a mode belong to its segment (a simulated or real
+    operator's input comes in pulses).
+    """
     t = np.asarray(joystick.timestamp_s, dtype=np.float64)
+    mode = np.asarray(joystick.mode)
     active = np.hypot(joystick.axis_0, joystick.axis_1) > deadzone
-    rows: list[list] = []
-    i, n = 0, len(t)
-    while i < n:
-        if not active[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and active[j + 1] and joystick.mode[j + 1] == joystick.mode[i]:
-            j += 1
-        end = t[j + 1] if j + 1 < n else t[j]
-        if rows and rows[-1][2] == int(joystick.mode[i]) and t[i] - rows[-1][1] < merge_gap_s:
-            rows[-1][1] = end
-        else:
-            rows.append([float(t[i]), float(end), int(joystick.mode[i])])
-        i = j + 1
+    rows = []
+    if len(t):
+        cuts = np.flatnonzero(np.diff(mode) != 0) + 1
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)]):
+            on = np.flatnonzero(active[a:b])
+            if on.size:
+                i, j = a + on[0], a + on[-1]
+                rows.append([float(t[i]), float(t[j + 1] if j + 1 < len(t) else t[j]), int(mode[a])])
     return pd.DataFrame(rows, columns=["start_s", "end_s", "mode"])
 
 
@@ -193,7 +193,8 @@ def analyze_glances(
         "n_glances": int(len(g)),
         "n_planning": int((kind == "planning").sum()),
         "n_monitoring": int((kind == "monitoring").sum()),
-        "has_planning_glance": bool((kind == "planning").any()),
+        # the thesis's planning glance: before the robot first moves under joystick input
+        "has_planning_glance": bool(np.any((kind == "planning") & (g["start_s"].to_numpy() < onset))) if np.isfinite(onset) else bool((kind == "planning").any()),
         "n_segments": int(len(seg)),
         "n_segments_repeated_monitoring": int((seg["n_monitoring"] >= 2).sum()),
         "fixation_share": shares,

@@ -26,7 +26,8 @@ def analyze(
 
     A planning glance is tool -> goal -> tool while the robot is still; a monitoring glance
     the same while it moves; repeated monitoring is >= 2 monitoring glances in one control
-    segment (a run of joystick input in one mode). The share of fixations on the end
+    segment (the input between two mode switches); the per-trial planning-glance figure asks
+    for one before the first joystick input, as the thesis's 76 % does. The share of fixations on the end
     effector or tool is reported beside the thesis's 68.1 +- 2.1 %.
     """
     import pandas as pd

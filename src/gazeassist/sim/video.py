@@ -216,6 +216,7 @@ class WorldVideoRenderer:
         self._pert = mujoco.MjvPerturb()
         self._rect = mujoco.MjrRect(0, 0, cam.width, cam.height)
         self._rgb = np.zeros((cam.height, cam.width, 3), dtype=np.uint8)
+        self._maps: tuple[np.ndarray, np.ndarray] | None = None
 
     def render(self, t_s: float) -> np.ndarray:
         """The distorted world-camera image at ``t_s`` for the world's current arm pose, RGB uint8."""
@@ -232,8 +233,14 @@ class WorldVideoRenderer:
         mujoco.mjr_render(self._rect, self._scene, self._con)
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
         img = np.ascontiguousarray(self._rgb[::-1])
-        mx, my = _distortion_maps(w)
-        return cv2.remap(img, mx, my, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        if self._maps is None:
+            # OpenGL puts the optical axis at the image centre in continuous coordinates
+            # (W/2), i.e. between pixel centres (W/2 - 0.5 in OpenCV's pixel-centre
+            # convention, which the camera model uses): sample the render half a pixel
+            # lower. Without it the tracked rotation was 0.02-0.03 deg off.
+            mx, my = _distortion_maps(w)
+            self._maps = (mx - 0.5, my - 0.5)
+        return cv2.remap(img, *self._maps, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def close(self) -> None:
         if self._ctx is not None:
