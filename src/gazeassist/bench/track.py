@@ -182,6 +182,9 @@ def evaluate_tracking(
         "px": _stats(err_px[both]), "deg": _stats(err_deg[both]),
         "recall": float(both.sum() / max(inview.sum(), 1)), "n_in_view": int(inview.sum()),
         "n_tracked_not_in_view": int((tracked & ~inview).sum()),
+        # the tracker has no surface model: rows the simulator hides behind the arm are still written
+        "n_tracked_but_hidden_by_arm": int((tracked & inview & ~m["visible_true"].to_numpy(bool)).sum()),
+        "n_hidden_by_arm": int((inview & ~m["visible_true"].to_numpy(bool)).sum()),
     }
     names = sorted(set(m["name"]))
     ev.keypoints["per_name_median_px"] = {nm: _stats(err_px[both & (m["name"] == nm).to_numpy()])["median"] for nm in names}
