@@ -63,3 +63,35 @@ def test_cli_writes_tables_json_and_plots(trial, tmp_path):
     assert len(list(out.glob("timeline_*.png"))) == 2
     s = json.loads((out / "summary.json").read_text())
     assert s["pooled"]["n_trials"] == 2 and s["pooled"]["thesis_tool_share"]["mean"] == 0.681
+
+
+def test_failure_scores_of_a_folder_with_poses(trial, tmp_path):
+    import shutil
+
+    import numpy as np
+
+    from gazeassist.analysis.trial_dir import failure_scores_of
+
+    folder = tmp_path / "t"
+    shutil.copytree(trial, folder)
+    robot = pd.read_csv(folder / "robot.csv")
+    t = robot["timestamp_s"].to_numpy()
+    # constructed head track: turning at 40 deg/s from 2 s to 3 s while the goal has no keypoint rows,
+    # and again from 5 s to 6 s with the goal in view (no occlusion problem then)
+    ang = np.deg2rad(40.0) * (np.clip(t - 2.0, 0, 1.0) + np.clip(t - 5.0, 0, 1.0))
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_rotvec(np.column_stack([np.zeros_like(t), ang, np.zeros_like(t)])).as_quat()
+    pd.DataFrame({"timestamp_s": t, "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3]}).to_csv(folder / "poses.csv", index=False)
+    goal = json.loads((folder / "trial.json").read_text())["final_goal"]
+    kp = pd.read_csv(folder / "keypoints.csv")
+    assert ((kp["name"] == goal) & (kp["timestamp_s"] > 4.5) & (kp["timestamp_s"] < 6.5)).sum() > 50
+    kp = kp[~((kp["name"] == goal) & (kp["timestamp_s"] > 1.5) & (kp["timestamp_s"] < 3.5))]
+    kp.to_csv(folder / "keypoints.csv", index=False)
+    s, e, lab = np.array([0.5, 1.0]), np.array([0.9, 1.6]), np.array(["fork_tip", "joint_3"])
+    scores, events = failure_scores_of(folder, s, e, lab, goal)
+    assert {"kinematic", "robot_state", "occlusion"} <= set(scores.columns)
+    occ = events[events["cue"] == "occlusion"]
+    assert len(occ) == 1 and 2.0 < occ["onset_s"].iat[0] < 3.0
+    kin = events[events["cue"] == "kinematic"]
+    assert len(kin) == 1 and kin["detail"].iat[0] == "joint_3" and kin["onset_s"].iat[0] == pytest.approx(1.6, abs=0.011)

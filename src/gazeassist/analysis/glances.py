@@ -120,6 +120,8 @@ class GlanceAnalysis:
     segments: pd.DataFrame
     modes: pd.DataFrame
     summary: dict = field(default_factory=dict)
+    #: the fixations analysed: (start_s, end_s, labels)
+    fixations: tuple | None = None
 
 
 def analyze_glances(
@@ -205,7 +207,7 @@ def analyze_glances(
         "first_goal_fixation_s": first_goal,
         "first_goal_fixation_minus_onset_s": first_goal - onset if np.isfinite(first_goal) and np.isfinite(onset) else np.nan,
     }
-    return GlanceAnalysis(g, seg, modes, summary)
+    return GlanceAnalysis(g, seg, modes, summary, (start_s, end_s, labels))
 
 
 def pool_summaries(summaries: list[dict]) -> dict:

@@ -76,3 +76,54 @@ def analyze_trial_dir(folder: str | Path, *, source: str = "auto", goal: str | N
     res = analyze_glances(s, e, lab, _goal(folder, goal), read_joystick(folder / "joystick.csv"), read_robot(folder / "robot.csv"), **params)
     res.summary["fixation_source"] = used
     return res, used
+
+
+#: Default kinematic-cue threshold (s of recent joint looking): chosen by ``gazeassist bench
+#: failure-cues`` on simulated users 0-9 with detected fixations (held-out figures in its report).
+KINEMATIC_THRESHOLD = 0.4
+#: Default occlusion-cue threshold (integrated excess head speed while the goal is hidden).
+OCCLUSION_THRESHOLD = 1.0
+
+
+def failure_scores_of(folder: str | Path, start_s, end_s, labels, goal: str, *, kinematic_threshold: float = KINEMATIC_THRESHOLD,
+                      occlusion_threshold: float = OCCLUSION_THRESHOLD, poses_name: str = "poses.csv"):
+    """Per robot-log step failure scores of a folder, and their events.
+
+    ``kinematic`` (joint fixations) and ``robot_state`` (the baseline) always; ``occlusion``
+    when the folder has a pose table (``gazeassist track --poses-out``) for the head's
+    motion and a keypoints file for the goal's visibility (a missing keypoint row = hidden).
+
+    Returns
+    -------
+    (scores DataFrame, events DataFrame ``cue, onset_s, end_s, peak, detail``)
+    """
+    import pandas as pd
+
+    from gazeassist.intent.failure_cues import KinematicCue, OcclusionCue, RobotStateCue, head_speed_deg_s, score_events
+    from gazeassist.io.canonical import read_keypoints
+
+    folder = Path(folder)
+    robot = read_robot(folder / "robot.csv")
+    t = robot.timestamp_s
+    kin, joint = KinematicCue().run(t, start_s, end_s, labels)
+    manip = np.asarray(robot.extra.get("manipulability", np.full(len(t), np.nan)), dtype=np.float64)
+    base = RobotStateCue().run(robot.q_rad, np.nan_to_num(manip, nan=1.0))
+    scores = pd.DataFrame({"timestamp_s": t, "kinematic": kin, "kinematic_joint": joint, "robot_state": base})
+    events = [("kinematic", e) for e in score_events(t, kin, threshold=kinematic_threshold, details=joint)]
+    poses = folder / poses_name
+    if poses.exists() and (folder / "keypoints.csv").exists():
+        p = read_table(poses, ("timestamp_s", "qx", "qy", "qz", "qw"))
+        tp = p["timestamp_s"].to_numpy(float)
+        speed = head_speed_deg_s(tp, p[["qx", "qy", "qz", "qw"]].to_numpy(float))
+        kp = read_keypoints(folder / "keypoints.csv")
+        # the goal is visible at a pose time when the nearest keypoint frame has a row for it
+        frames = np.unique(kp.timestamp_s)
+        has_goal = np.isin(frames, kp.timestamp_s[kp.name == goal])
+        j = np.clip(np.searchsorted(frames, tp), 1, max(len(frames) - 1, 1))
+        nearest = np.where(np.abs(frames[j - 1] - tp) <= np.abs(frames[np.minimum(j, len(frames) - 1)] - tp), j - 1, np.minimum(j, len(frames) - 1))
+        visible = has_goal[nearest] if len(frames) else np.zeros(len(tp), dtype=bool)
+        occ = OcclusionCue().run(tp, speed, visible)
+        scores["occlusion"] = np.interp(t, tp, occ, left=0.0, right=0.0)
+        events += [("occlusion", e) for e in score_events(tp, occ, threshold=occlusion_threshold)]
+    ev = pd.DataFrame([(c, e.onset_s, e.end_s, e.peak, e.detail) for c, e in events], columns=["cue", "onset_s", "end_s", "peak", "detail"])
+    return scores, ev

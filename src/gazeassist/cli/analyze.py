@@ -21,6 +21,7 @@ def analyze(
     deadzone: float = typer.Option(0.05, "--deadzone", help="Joystick deflection (0-1) below which there is no input."),
     speed_m_s: float = typer.Option(0.01, "--speed-m-s", help="Tool speed above which the robot counts as moving, m/s."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Write the timeline (one per folder) and per-mode plots."),
+    kinematic_threshold: float = typer.Option(0.4, "--kinematic-threshold", help="Failure cue: seconds of recent joint fixation (leaky, 2 s memory) that flag a kinematic problem (default chosen by `gazeassist bench failure-cues` on simulated users)."),
 ) -> None:
     """Planning and monitoring glances, per-mode statistics and object-group shares (seed Sec. 3.2.4).
 
@@ -28,21 +29,30 @@ def analyze(
     the same while it moves; repeated monitoring is >= 2 monitoring glances in one control
     segment (the input between two mode switches); the per-trial planning-glance figure asks
     for one before the first joystick input, as the thesis's 76 % does. The share of fixations on the end
-    effector or tool is reported beside the thesis's 68.1 +- 2.1 %.
+    effector or tool is reported beside the thesis's 68.1 +- 2.1 %. Failure cues per robot
+    step go to failure_scores.csv (joint fixations; robot-state baseline; head motion while
+    the goal is hidden when the folder has poses.csv from `gazeassist track --poses-out`)
+    and their events to failure_events.csv.
     """
     import pandas as pd
 
     from gazeassist.analysis.glances import pool_summaries
-    from gazeassist.analysis.trial_dir import analyze_trial_dir
+    from gazeassist.analysis.trial_dir import analyze_trial_dir, failure_scores_of
     from gazeassist.report.glance_plots import plot_glance_timeline, plot_mode_bars
 
     out.mkdir(parents=True, exist_ok=True)
-    glances, segments, modes, summaries = [], [], [], {}
+    glances, segments, modes, summaries, failure_scores, failure_events = [], [], [], {}, [], []
     for k, folder in enumerate(trial_dirs):
         name = f"{k:02d}_{folder.name}"
         res, used = analyze_trial_dir(folder, source=fixations, goal=goal, labeled_name=labeled_name, deadzone=deadzone, speed_m_s=speed_m_s)
         for df, acc in ((res.glances, glances), (res.segments, segments), (res.modes, modes)):
             acc.append(df.assign(trial=name))
+        # failure cues from the same fixations (and the head pose when `track --poses-out` wrote poses.csv)
+        fs, fe, flab = res.fixations
+        fscores, fevents = failure_scores_of(folder, fs, fe, flab, res.summary["goal"], kinematic_threshold=kinematic_threshold)
+        failure_scores.append(fscores.assign(trial=name))
+        failure_events.append(fevents.assign(trial=name))
+        res.summary["failure_events"] = {c: int((fevents["cue"] == c).sum()) for c in ("kinematic", "occlusion")}
         summaries[name] = res.summary
         if plots:
             plot_glance_timeline(res, out / f"timeline_{name}.png", title=f"{folder} ({used} fixations, goal {res.summary['goal']})")
@@ -52,6 +62,8 @@ def analyze(
     s = pd.concat(segments, ignore_index=True)
     m = pd.concat(modes, ignore_index=True)
     g.to_csv(out / "glances.csv", index=False)
+    pd.concat(failure_scores, ignore_index=True).to_csv(out / "failure_scores.csv", index=False)
+    pd.concat(failure_events, ignore_index=True).to_csv(out / "failure_events.csv", index=False)
     s.to_csv(out / "segments.csv", index=False)
     per_mode = m.groupby("mode", as_index=False).agg(n_segments=("n_segments", "sum"), input_time_s=("input_time_s", "sum"), n_monitoring=("n_monitoring", "sum"))
     per_mode["monitoring_per_min"] = per_mode["n_monitoring"] / per_mode["input_time_s"].where(per_mode["input_time_s"] > 0) * 60
