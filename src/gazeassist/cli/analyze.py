@@ -124,6 +124,11 @@ def bench_failure_cues(
                         _ci(r["recall"], r["recall_ci95"]), "-" if r["delay_s_median"] is None else f"{r['delay_s_median']:.2f}",
                         f"{r['false_alarms_per_min']:.2f} ({r['normal_time_min']:.1f} min)")
     console.print(tab)
+    from gazeassist.report.glance_plots import plot_failure_scores
+
+    stuck = [s for s in te if s.episodes]
+    png = plot_failure_scores(stuck, {c: res[c]["in_sample"]["threshold"] for c in CUES}, work / f"failure_scores_{fixations}.png")
+    console.print(f"Wrote {png}")
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps({"fixations": fixations, "users": users, "train": train, "seed": seed, "results": res}, indent=2, default=float))

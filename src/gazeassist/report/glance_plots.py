@@ -64,3 +64,24 @@ def _save(fig, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_failure_scores(trials: Sequence, thresholds: dict, path: str | Path, *, max_trials: int = 4) -> Path:
+    """Failure-cue scores over time for a few trials, stuck episodes shaded, thresholds dashed.
+
+    ``trials``: :class:`gazeassist.bench.failure.TrialScores`; ``thresholds``: ``{cue: threshold}``.
+    """
+    trials = list(trials)[:max_trials]
+    fig, axes = plt.subplots(len(trials), 1, figsize=(10, 2.2 * max(len(trials), 1)), squeeze=False)
+    colours = {"gaze": "#1f77b4", "gaze_shuffled": "#aec7e8", "robot_state": "#d62728"}
+    for ax, tr in zip(axes[:, 0], trials):
+        for a, b in tr.episodes:
+            ax.axvspan(a, b, color="#ffbb78", alpha=0.6, lw=0)
+        for cue, s in tr.scores.items():
+            ax.plot(tr.timestamp_s, s, color=colours.get(cue, "k"), lw=1.2, label=cue)
+            if cue in thresholds:
+                ax.axhline(thresholds[cue], color=colours.get(cue, "k"), ls="--", lw=0.8)
+        ax.set_ylabel(tr.name, fontsize=8)
+    axes[0, 0].legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel("time (s)  —  shaded: stuck episodes (the world's flag)")
+    return _save(fig, path)
