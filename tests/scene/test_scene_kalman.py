@@ -117,3 +117,35 @@ def test_time_must_not_go_backwards(run):
     kf.step(1.1, meas[33])
     with pytest.raises(ValueError, match="backwards"):
         kf.step(1.05, meas[31])
+
+
+def test_smoother_beats_the_filter_and_bridges_gaps_better(run):
+    t, meas, kf = run
+    gap = (t >= 3.0) & (t < 3.6)
+    meas = [None if g else m for m, g in zip(meas, gap)]
+    filt = kf.run(t, meas)
+    smooth = kf.run(t, meas, smooth=True)
+    assert [s.status for s in smooth] == [f.status for f in filt]
+    ef = np.array([_err(o, ti) for o, ti in zip(filt, t)])
+    es = np.array([_err(o, ti) for o, ti in zip(smooth, t)])
+    assert np.sqrt(np.mean(es[:, 0] ** 2)) < 0.8 * np.sqrt(np.mean(ef[:, 0] ** 2))
+    assert np.sqrt(np.mean(es[gap, 1] ** 2)) < np.sqrt(np.mean(ef[gap, 1] ** 2))
+    # smoothing uses the future as well: less uncertain everywhere but at the last frame
+    tr_f = np.array([np.trace(o.covariance) for o in filt])
+    tr_s = np.array([np.trace(o.covariance) for o in smooth])
+    assert np.all(tr_s[:-1] <= tr_f[:-1] + 1e-15) and tr_s[-1] == pytest.approx(tr_f[-1])
+
+
+def test_smoother_does_not_reach_across_a_lost_track(run):
+    t, meas, kf = run
+    kf.max_bridge_s = 0.3
+    meas = [None if 2.0 <= ti < 3.0 else m for m, ti in zip(meas, t)]
+    filt = kf.run(t, meas)
+    smooth = kf.run(t, meas, smooth=True)
+    lost = [k for k, o in enumerate(filt) if not o.valid]
+    assert lost and all(not smooth[k].valid for k in lost)
+    first_back = lost[-1] + 1
+    # the new track's first frame is smoothed by its own future only; the old track's last frame is the filter's
+    last_old = lost[0] - 1
+    np.testing.assert_allclose(smooth[last_old].position_m, filt[last_old].position_m)
+    assert smooth[first_back].valid

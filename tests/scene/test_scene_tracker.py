@@ -93,3 +93,37 @@ def test_times_outside_the_robot_log_give_no_robot_keypoints():
     rk = RobotKeypoints(_robot())
     assert rk.points_at(-0.1) is None and rk.points_at(5.0) is None and rk.n_outside == 2
     np.testing.assert_allclose(rk.q_at(0.0), Q0)
+
+
+def test_smoothed_track_keeps_rows_and_is_closer_through_gaps():
+    """Frames with two tags or none (a blurred or occluded video): smoothing over the whole
+    track bridges the gaps from both sides."""
+    lay = table_layout()
+    times = np.arange(0, 3.0, 1 / 30)
+    rng = np.random.default_rng(4)
+    frames = []
+    for k, t in enumerate(times):
+        ids = lay.ids[rng.choice(len(lay), 2, replace=False)]
+        det = corners_seen(lay, *true_pose(t), ids=np.sort(ids))
+        if k % 10 >= 6:  # 4 frames of every 10 without tags
+            det = TagDetections.empty()
+        else:
+            det = TagDetections(det.ids, det.corners_px + rng.normal(0, 1.0, det.corners_px.shape))
+        frames.append((t, det))
+
+    class Det:
+        n_foreign = 0
+
+        def detect(self, frame):
+            return frame
+
+    objects = {"near": np.array([0.0, -0.45, 0.0])}
+    res = {}
+    for smooth in (False, True):
+        tr = SceneTracker(lay, CAMERA, objects=objects, detector=Det())
+        out = tr.track(frames, smooth=smooth)
+        _, xy = out.keypoints.track("near")
+        truth = np.array([project_points(CAMERA, *true_pose(t), objects["near"][None])[0][0] for t in times])
+        res[smooth] = np.sqrt(np.mean(np.sum((xy - truth) ** 2, axis=1)))
+        assert len(xy) == len(times)
+    assert res[True] < res[False]

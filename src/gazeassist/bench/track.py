@@ -117,7 +117,7 @@ def evaluate_tracking(
     kp_truth = pd.read_csv(folder / "keypoints_truth.csv")
     rng = np.random.default_rng(seed)
     total = len(video) if max_frames is None else min(len(video), int(max_frames))
-    t_detect, t_all, rows, kp_rows = 0.0, 0.0, [], []
+    t_detect, t_all, rows, kp_rows, results = 0.0, 0.0, [], [], []
     tracker.reset()
     for k, (t, img) in enumerate(video):
         if k >= total:
@@ -134,10 +134,15 @@ def evaluate_tracking(
         rows.append([t, r.pose.valid, *r.pose.position_m, *r.pose.rotation_xyzw, r.estimate.ok, *r.estimate.position_m,
                      *r.estimate.rotation_xyzw, r.estimate.n_tags, r.pose.position_std_m if r.pose.valid else np.nan,
                      r.pose.rotation_std_deg if r.pose.valid else np.nan])
-        for i, n in enumerate(r.names):
-            kp_rows.append([t, n, r.xy_px[i, 0], r.xy_px[i, 1], bool(r.visible[i])])
+        results.append(r)
         if on_frame is not None:
             on_frame(k + 1, total)
+    # offline: the smoothed track (Rauch-Tung-Striebel over the whole run), projected again
+    smoothed = [tracker._with_pose(r, p) for r, p in zip(results, tracker.kalman.smooth())]
+    for r, s_ in zip(results, smoothed):
+        for i, n in enumerate(r.names):
+            kp_rows.append([r.timestamp_s, n, r.xy_px[i, 0], r.xy_px[i, 1], bool(r.visible[i]), s_.xy_px[i, 0], s_.xy_px[i, 1], bool(s_.visible[i])])
+    sm = np.array([[*s_.pose.position_m, *s_.pose.rotation_xyzw, s_.pose.valid] for s_ in smoothed]).reshape(-1, 8)
     est = pd.DataFrame(rows, columns=["timestamp_s", "valid", "x", "y", "z", "qx", "qy", "qz", "qw", "pnp_ok", "px", "py", "pz",
                                       "pqx", "pqy", "pqz", "pqw", "n_tags", "std_pos_m", "std_rot_deg"])
     n = len(est)
@@ -152,8 +157,11 @@ def evaluate_tracking(
         "frames_with_valid_pose": int(est["valid"].sum()), "measurements_rejected": tracker.kalman.n_rejected,
         "filter_restarts": tracker.kalman.n_restarts, "mean_tags_per_frame": float(est["n_tags"].mean()) if n else 0.0,
     })
+    est[["sx", "sy", "sz", "sqx", "sqy", "sqz", "sqw"]] = sm[:, :7]
+    est["svalid"] = sm[:, 7].astype(bool)
     for what, cols, qcols, sel in (
         ("filtered", ["x", "y", "z"], ["qx", "qy", "qz", "qw"], est["valid"].to_numpy(bool)),
+        ("smoothed", ["sx", "sy", "sz"], ["sqx", "sqy", "sqz", "sqw"], est["svalid"].to_numpy(bool)),
         ("pnp", ["px", "py", "pz"], ["pqx", "pqy", "pqz", "pqw"], est["pnp_ok"].to_numpy(bool)),
     ):
         e_mm = 1000 * np.linalg.norm(est[cols].to_numpy() - c_true, axis=1)
@@ -168,7 +176,7 @@ def evaluate_tracking(
         ev.pose["nominal_baseline"] = {"position_mm": _stats(1000 * np.linalg.norm(c_true - c_nom, axis=1)),
                                        "rotation_deg": _stats(rotation_error_deg(q_nom, q_true))}
     # keypoints: the truth's in-view rows
-    kp = pd.DataFrame(kp_rows, columns=["timestamp_s", "name", "x", "y", "visible"])
+    kp = pd.DataFrame(kp_rows, columns=["timestamp_s", "name", "x", "y", "visible", "sx", "sy", "svisible"])
     kt = kp_truth[kp_truth["timestamp_s"] <= est["timestamp_s"].max() + 1e-9]
     m = kt.merge(kp, on=["timestamp_s", "name"], how="left", suffixes=("_true", ""))
     inview = m["in_view"].to_numpy(bool)
@@ -186,6 +194,11 @@ def evaluate_tracking(
         "n_tracked_but_hidden_by_arm": int((tracked & inview & ~m["visible_true"].to_numpy(bool)).sum()),
         "n_hidden_by_arm": int((inview & ~m["visible_true"].to_numpy(bool)).sum()),
     }
+    s_tracked = m["svisible"].fillna(False).to_numpy(bool)
+    s_both = inview & s_tracked
+    s_px = np.linalg.norm(m[["sx", "sy"]].to_numpy() - xy_t, axis=1)
+    ev.keypoints["smoothed"] = {"px": _stats(s_px[s_both]), "deg": _stats(_ray_angle_deg(camera, m[["sx", "sy"]].to_numpy(), xy_t)[s_both]),
+                                "recall": float(s_both.sum() / max(inview.sum(), 1))}
     names = sorted(set(m["name"]))
     ev.keypoints["per_name_median_px"] = {nm: _stats(err_px[both & (m["name"] == nm).to_numpy()])["median"] for nm in names}
     if world_nominal is not None:

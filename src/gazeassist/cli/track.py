@@ -29,6 +29,7 @@ def track(
     timestamps: Optional[Path] = typer.Option(None, "--timestamps", help="Frame times: Pupil world_timestamps.npy, a CSV with timestamp_s, or Neon world_timestamps.csv. Default: a world_timestamps file beside the video, else frame index / fps."),
     ransac_px: float = typer.Option(3.0, "--ransac-px", help="RANSAC inlier threshold of the multi-tag PnP, pixels."),
     max_bridge_s: float = typer.Option(1.0, "--max-bridge-s", help="Longest stretch without tags the pose filter bridges by prediction, s; later frames get no keypoints."),
+    smooth: bool = typer.Option(True, "--smooth/--no-smooth", help="Smooth the pose track over past and future frames (Rauch-Tung-Striebel; offline). --no-smooth gives the causal filter's poses, as a live run would."),
 ) -> None:
     """Camera pose from the AprilTag grid in each frame, smoothed by a Kalman filter, and the known objects projected into the image.
 
@@ -36,7 +37,8 @@ def track(
     (RANSAC, refined), the pose filtered (constant velocity on position and rotation) and
     bridged across frames without tags; morsels from --scene and the robot from --robot are
     projected through the camera model. Visibility is geometric (in front of the camera
-    and inside the image); occlusion is not modelled.
+    and inside the image); occlusion is not modelled. By default the pose track is then
+    smoothed over the whole video (--no-smooth: the causal filter).
     """
     from gazeassist.io.camera_files import load_camera
     from gazeassist.io.canonical import read_robot, write_keypoints, write_table
@@ -52,7 +54,7 @@ def track(
     frames = VideoFrames(video, timestamps)
     with _progress() as progress:
         task = progress.add_task("tracking", total=len(frames) or None)
-        result = tracker.track(frames, on_frame=lambda r: progress.advance(task))
+        result = tracker.track(frames, on_frame=lambda r: progress.advance(task), smooth=smooth)
     write_keypoints(result.keypoints, out)
     if poses_out is not None:
         write_table(result.poses, poses_out)
@@ -108,7 +110,7 @@ def bench_track(
 ) -> None:
     """Scene tracking on rendered simulator video: pose and keypoint error against the simulator's truth, and speed.
 
-    Pose error (mm, deg) of the filtered pose and of the raw PnP, keypoint error (px and deg
+    Pose error (mm, deg) of the filtered (causal) and smoothed pose and of the raw PnP, keypoint error (px and deg
     between rays; median, p95) over the keypoints in view, each beside the no-tracking
     baseline (the head's nominal pose); frames per second of the whole pipeline beside
     cv2.aruco detection alone, timed on the same frames in the same loop.
@@ -124,6 +126,10 @@ def bench_track(
 
         for sc in scenario:
             tdir = work / sc / "trial"
+            if (work / sc / "rendered" / "world.mp4").exists() and (work / sc / "rendered" / "world_timestamps.csv").exists():
+                console.print(f"reusing {work / sc / 'rendered'}")
+                folders.append((sc, work / sc / "rendered"))
+                continue
             run_trial(TrialConfig(seed=seed, scenario=sc, trial_id=f"{sc}_{seed}")).save(tdir)
             with _progress() as progress:
                 task = progress.add_task(f"rendering {sc}", total=None)
@@ -139,7 +145,7 @@ def bench_track(
                                        on_frame=lambda k, n: progress.update(task, completed=k, total=n))
             results.append({"scenario": name, **ev.to_dict()})
     tab = Table(title="Scene tracking vs simulator truth (median / p95; baseline: the head's nominal pose)")
-    for col in ("scenario", "image", "frames (PnP)", "tags", "pose mm", "pose deg", "keypoint px", "keypoint deg", "baseline px", "fps all / detect"):
+    for col in ("scenario", "image", "frames (PnP)", "tags", "pose mm", "pose deg", "keypoint px", "keypoint deg", "smoothed px", "baseline px", "fps all / detect"):
         tab.add_column(col)
 
     def f(s, k="median", d=2):
@@ -152,6 +158,7 @@ def bench_track(
             r["scenario"], r["corruption"], f"{r['n_frames']} ({r['counts']['frames_with_pnp_pose']})", f"{r['counts']['mean_tags_per_frame']:.1f}",
             f"{f(p['position_mm'])}/{f(p['position_mm'], 'p95')}", f"{f(p['rotation_deg'], d=3)}/{f(p['rotation_deg'], 'p95', 3)}",
             f"{f(kp['px'])}/{f(kp['px'], 'p95')}", f"{f(kp['deg'], d=3)}/{f(kp['deg'], 'p95', 3)}",
+            f"{f(r['keypoints']['smoothed']['px'])}/{f(r['keypoints']['smoothed']['px'], 'p95')}",
             f"{f(nb, d=1)}/{f(nb, 'p95', 1)}" if nb else "-", f"{sp['pipeline_fps']:.0f}/{sp['detect_only_fps']:.0f}",
         )
     console.print(tab)

@@ -89,8 +89,8 @@ class PoseKalmanFilter:
         *,
         accel_m_s2: float = 0.5,
         angular_accel_rad_s2: float = 3.0,
-        floor_position_m: float = 0.002,
-        floor_rotation_deg: float = 0.1,
+        floor_position_m: float = 0.0005,
+        floor_rotation_deg: float = 0.02,
         init_velocity_m_s: float = 0.1,
         init_angular_velocity_rad_s: float = 0.5,
         gate_chi2: float = CHI2_6_999,
@@ -122,6 +122,9 @@ class PoseKalmanFilter:
         self.n_accepted = 0
         self.n_rejected = 0
         self.n_restarts = 0
+        # for the smoother: per output, the filtered state and the prediction that led to it
+        self._history: list[tuple] = []
+        self._link: tuple | None = None
 
     @property
     def started(self) -> bool:
@@ -135,6 +138,7 @@ class PoseKalmanFilter:
         if dt < 0:
             raise ValueError(f"time went backwards: {t_s} after {self._t}")
         if dt == 0:
+            self._link = (np.eye(12), self._P.copy(), self._state())
             return
         self._p = self._p + self._v * dt
         self._R = Rotation.from_rotvec(self._w * dt).as_matrix() @ self._R
@@ -148,8 +152,13 @@ class PoseKalmanFilter:
             Q[sl_v, sl_v] = q * dt * np.eye(3)
         self._P = F @ self._P @ F.T + Q
         self._t = t_s
+        self._link = (F, self._P.copy(), self._state())
+
+    def _state(self) -> tuple:
+        return (self._p.copy(), self._v.copy(), self._R.copy(), self._w.copy())
 
     def _start(self, t_s: float, m: CameraPoseEstimate) -> None:
+        self._link = None  # a new track: the smoother does not reach across
         self._t = t_s
         self._p = m.position_m.copy()
         self._v = np.zeros(3)
@@ -225,6 +234,8 @@ class PoseKalmanFilter:
     def _output(self, t_s: float, status: str) -> FilteredPose:
         age = t_s - self._t_meas
         valid = self._t is not None and age <= self.max_bridge_s
+        self._history.append((valid, self._state(), self._P.copy(), self._link if valid else None, t_s, status, age))
+        self._link = None
         if not valid:
             nan = np.nan
             return FilteredPose(t_s, False, np.full(3, nan), np.full(4, nan), np.full((6, 6), nan), "none" if status != "rejected" else status, float(age))
@@ -233,7 +244,42 @@ class PoseKalmanFilter:
         C[:] = self._P[np.ix_(idx, idx)]
         return FilteredPose(t_s, True, self._p.copy(), Rotation.from_matrix(self._R).as_quat(), C, status, float(age))
 
-    def run(self, timestamps_s: np.ndarray, measurements: list[CameraPoseEstimate | None]) -> list[FilteredPose]:
-        """:meth:`step` over a sequence (from a fresh state); one output per timestamp."""
+    def run(self, timestamps_s: np.ndarray, measurements: list[CameraPoseEstimate | None], *, smooth: bool = False) -> list[FilteredPose]:
+        """:meth:`step` over a sequence (from a fresh state); one output per timestamp; ``smooth``: then :meth:`smooth`."""
         self.reset()
-        return [self.step(t, m) for t, m in zip(np.asarray(timestamps_s, dtype=np.float64), measurements)]
+        out = [self.step(t, m) for t, m in zip(np.asarray(timestamps_s, dtype=np.float64), measurements)]
+        return self.smooth() if smooth else out
+
+    def smooth(self) -> list[FilteredPose]:
+        """Rauch-Tung-Striebel smoothing of every output since :meth:`reset` (offline use).
+
+        On the error state: ``C_k = P_k F^T P_pred^-1``, ``x_k|N = x_k (+) C_k (x_k+1|N (-) x_pred)``,
+        ``P_k|N = P_k + C_k (P_k+1|N - P_pred) C_k^T``, where (+) and (-) act on the rotation by
+        ``exp`` / ``log``. Chains break at invalid outputs and filter restarts.
+        """
+        hist = self._history
+        out: list[FilteredPose | None] = [None] * len(hist)
+        nxt = None
+        for k in range(len(hist) - 1, -1, -1):
+            valid, state, P, _, t_s, status, age = hist[k]
+            if not valid:
+                nan = np.nan
+                out[k] = FilteredPose(t_s, False, np.full(3, nan), np.full(4, nan), np.full((6, 6), nan), status, float(age))
+                nxt = None
+                continue
+            link = hist[k + 1][3] if k + 1 < len(hist) else None
+            if nxt is not None and link is not None:
+                F, P_pred, x_pred = link
+                C = P @ F.T @ np.linalg.pinv(P_pred)
+                xs_next, Ps_next = nxt
+                d = np.concatenate([
+                    xs_next[0] - x_pred[0], xs_next[1] - x_pred[1],
+                    Rotation.from_matrix(xs_next[2] @ x_pred[2].T).as_rotvec(), xs_next[3] - x_pred[3],
+                ])
+                dx = C @ d
+                state = (state[0] + dx[0:3], state[1] + dx[3:6], Rotation.from_rotvec(dx[6:9]).as_matrix() @ state[2], state[3] + dx[9:12])
+                P = P + C @ (Ps_next - P_pred) @ C.T
+            nxt = (state, P)
+            idx = np.r_[0:3, 6:9]
+            out[k] = FilteredPose(t_s, True, state[0].copy(), Rotation.from_matrix(state[2]).as_quat(), P[np.ix_(idx, idx)].copy(), status, float(age))
+        return out

@@ -122,6 +122,10 @@ class SceneTracker:
         R = Rotation.from_quat(pose.rotation_xyzw).as_matrix()
         return project_points(self.camera, pose.position_m, R, P)
 
+    def _with_pose(self, r: FrameResult, pose: FilteredPose) -> FrameResult:
+        xy, vis = self.keypoints_for(r.timestamp_s, pose)
+        return FrameResult(r.timestamp_s, r.detections, r.estimate, pose, r.names, xy, vis)
+
     def push(self, t_s: float, frame: np.ndarray | None = None, *, detections: TagDetections | None = None) -> FrameResult:
         """One frame (an image, or its detections already made)."""
         det = detections if detections is not None else self.detector.detect(frame)
@@ -130,15 +134,27 @@ class SceneTracker:
         xy, vis = self.keypoints_for(t_s, pose)
         return FrameResult(float(t_s), det, est, pose, self.names, xy, vis)
 
-    def track(self, frames: Iterable[tuple[float, np.ndarray]], *, on_frame: Callable[[FrameResult], None] | None = None) -> TrackResult:
-        """:meth:`push` over ``(timestamp_s, frame)`` pairs from a fresh track."""
+    def track(
+        self, frames: Iterable[tuple[float, np.ndarray]], *, on_frame: Callable[[FrameResult], None] | None = None, smooth: bool = False
+    ) -> TrackResult:
+        """:meth:`push` over ``(timestamp_s, frame)`` pairs from a fresh track.
+
+        ``smooth``: afterwards replace each frame's filtered pose by the Rauch-Tung-Striebel
+        smoothed one (past and future frames; offline only) and project again.
+        """
         self.reset()
-        kp = {"timestamp_s": [], "name": [], "x_px": [], "y_px": []}
-        rows = []
+        results = []
         for t, img in frames:
             r = self.push(t, img)
             if on_frame is not None:
                 on_frame(r)
+            results.append(r)
+        if smooth:
+            smoothed = self.kalman.smooth()
+            results = [self._with_pose(r, p) for r, p in zip(results, smoothed)]
+        kp = {"timestamp_s": [], "name": [], "x_px": [], "y_px": []}
+        rows = []
+        for r in results:
             for i in np.flatnonzero(r.visible):
                 kp["timestamp_s"].append(r.timestamp_s)
                 kp["name"].append(r.names[i])
