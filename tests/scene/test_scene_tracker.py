@@ -127,3 +127,19 @@ def test_smoothed_track_keeps_rows_and_is_closer_through_gaps():
         res[smooth] = np.sqrt(np.mean(np.sum((xy - truth) ** 2, axis=1)))
         assert len(xy) == len(times)
     assert res[True] < res[False]
+
+
+def test_frames_outside_the_robot_log_are_counted_once_each():
+    lay = table_layout()
+
+    class Det:
+        n_foreign = 0
+
+        def detect(self, frame):
+            return frame
+
+    times = np.arange(5.0, 6.0, 1 / 30)  # the robot log ends at 3 s
+    frames = [(t, corners_seen(lay, *true_pose(t))) for t in times]
+    for smooth in (False, True):
+        res = SceneTracker(lay, CAMERA, robot=_robot(), detector=Det()).track(frames, smooth=smooth)
+        assert res.counts["frames_outside_robot_log"] == len(times) and len(res.keypoints) == 0

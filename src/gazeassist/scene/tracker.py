@@ -106,13 +106,13 @@ class SceneTracker:
             ransac_px=self.ransac_px, max_rms_px=self.max_rms_px,
         )
 
-    def keypoints_for(self, t_s: float, pose: FilteredPose) -> tuple[np.ndarray, np.ndarray]:
-        """(xy_px (n, 2), visible (n,)) of :attr:`names` for a pose at ``t_s``."""
+    def keypoints_for(self, t_s: float, pose: FilteredPose, *, count: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(xy_px (n, 2), visible (n,)) of :attr:`names` for a pose at ``t_s``; ``count``: count frames outside the robot log."""
         pts = []
         if self.robot is not None:
             rp = self.robot.points_at(t_s)
             if rp is None:
-                self.n_robot_missing += 1
+                self.n_robot_missing += int(count)
                 rp = np.full((len(self.robot.names), 3), np.nan)
             pts.append(rp)
         pts.append(self._obj_pts)
@@ -123,7 +123,7 @@ class SceneTracker:
         return project_points(self.camera, pose.position_m, R, P)
 
     def _with_pose(self, r: FrameResult, pose: FilteredPose) -> FrameResult:
-        xy, vis = self.keypoints_for(r.timestamp_s, pose)
+        xy, vis = self.keypoints_for(r.timestamp_s, pose, count=False)
         return FrameResult(r.timestamp_s, r.detections, r.estimate, pose, r.names, xy, vis)
 
     def push(self, t_s: float, frame: np.ndarray | None = None, *, detections: TagDetections | None = None) -> FrameResult:
