@@ -78,8 +78,8 @@ def test_oracle_needs_the_truth(synth_clean):
 
 
 def test_make_labeler_rejects_unknown_method_and_params():
-    with pytest.raises(GazeassistError, match="unknown labeling method 'hmm'"):
-        make_labeler("hmm")
+    with pytest.raises(GazeassistError, match="unknown labeling method 'crf'"):
+        make_labeler("crf")
     with pytest.raises(GazeassistError, match="bandwidth_s"):
         make_labeler("viterbi", bandwidth_s=3.0)
     with pytest.raises(GazeassistError, match="gamma must be in"):
@@ -151,9 +151,14 @@ def test_scene_labels_by_position():
 
 def test_invisible_keypoint_is_excluded_for_that_fixation():
     fx, gaze, kp, cam = scene(hidden={"b": (0.25, 0.55)})
-    out = label_fixations(fx, gaze, kp, cam)
+    out = label_fixations(fx, gaze, kp, cam, method="viterbi")
     assert out.extra["label"].tolist() == ["a", "a", "a"]
     assert out.extra["p_b"][1] == 0.0 and out.extra["p_a"][1] == 1.0
+    # The default has a none state: the gaze sits where the hidden 'b' was, ~37° from the
+    # only visible keypoint, so it looks at nothing visible.
+    out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
+    assert out.extra["p_b"][1] == 0.0 and out.extra["p_a"][1] < 0.01
 
 
 def test_fixation_without_visible_keypoint_is_none_with_warning():
@@ -166,9 +171,11 @@ def test_fixation_without_visible_keypoint_is_none_with_warning():
 
 def test_none_threshold_marks_off_task_glances():
     fx, gaze, kp, cam = scene(far_fixation=True)
-    assert label_fixations(fx, gaze, kp, cam).extra["label"][1] != "none"  # default off
-    out = label_fixations(fx, gaze, kp, cam, none_threshold=10.0)
+    assert label_fixations(fx, gaze, kp, cam, method="viterbi").extra["label"][1] != "none"  # threshold off by default
+    out = label_fixations(fx, gaze, kp, cam, method="viterbi", none_threshold=10.0)
     assert out.extra["label"].tolist() == ["a", "none", "a"]
+    # The default labeler needs no threshold: none is a state with its own emission.
+    assert label_fixations(fx, gaze, kp, cam).extra["label"].tolist() == ["a", "none", "a"]
 
 
 def test_duplicate_keypoint_rows_are_an_error():
@@ -194,8 +201,12 @@ def test_requested_keypoint_name_that_never_appears_is_an_error():
 def test_keypoint_never_visible_during_fixations_warns():
     fx, gaze, kp, cam = scene(hidden={"b": (0.0, 0.9)})
     with pytest.warns(DataWarning, match=r"\['b'\] are never visible"):
-        out = label_fixations(fx, gaze, kp, cam)
+        out = label_fixations(fx, gaze, kp, cam, method="viterbi")
     assert set(out.extra["label"]) == {"a"}
+    # The default says none for the middle fixation (at the never-visible 'b'), never 'b'.
+    with pytest.warns(DataWarning, match=r"\['b'\] are never visible"):
+        out = label_fixations(fx, gaze, kp, cam)
+    assert out.extra["label"].tolist() == ["a", "none", "a"]
 
 
 def test_fixations_outside_gaze_range_warn_and_use_their_own_position():
@@ -244,3 +255,28 @@ def test_streaming_labeler_parameters_are_validated():
         StreamingLabeler(cam, ["a"], lag=-1)
     with pytest.raises(GazeassistError, match="max_gap_s"):
         StreamingLabeler(cam, ["a"], max_gap_s=-1.0)
+
+
+def test_fit_scores_the_choice_on_held_out_folds(synth_offset):
+    d = synth_offset
+    lab = make_labeler("viterbi", max_gap_s=GAP_S / 2, gamma_grid=(0.02, 0.3, 1.0), temperature_grid=(2e-5,), n_folds=4)
+    lab.fit(d.fixations, d.gaze, d.keypoints, d.camera, d.fixations.extra["label"])
+    assert len(lab.cv_folds_) == 4
+    for fold in lab.cv_folds_:
+        assert fold["gamma"] in (0.02, 0.3, 1.0) and fold["n_heldout"] > 0
+        assert 0.0 <= fold["heldout_accuracy"] <= 1.0
+    # Under a 20° offset the small gamma wins on the training folds and holds out.
+    assert all(f["gamma"] == 0.02 for f in lab.cv_folds_)
+    assert lab.cv_heldout_accuracy_ > 0.9
+    assert lab.cv_heldout_accuracy_ == pytest.approx(np.mean([f["heldout_accuracy"] for f in lab.cv_folds_]))
+
+
+def test_offset_fit_tunes_the_weight_of_its_final_pass(synth_offset):
+    d = synth_offset
+    lab = make_labeler("offset", max_gap_s=GAP_S / 2, gamma_grid=(0.0, 1.0), temperature_grid=(2e-5,), n_folds=3)
+    lab.fit(d.fixations, d.gaze, d.keypoints, d.camera, d.fixations.extra["label"])
+    assert lab.cv_folds_[0].keys() >= {"gamma_corrected", "heldout_accuracy"}
+    assert lab.gamma_ == lab.gamma  # the first pass keeps its configured weight
+    assert lab.gamma_corrected_ in (0.0, 1.0)
+    again = type(lab).from_dict(json.loads(json.dumps(lab.to_dict())))
+    assert again.gamma_corrected_ == lab.gamma_corrected_

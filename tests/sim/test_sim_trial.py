@@ -105,7 +105,8 @@ def test_policy_plugs_in_and_sees_the_streams():
     r = run_trial(TrialConfig(seed=3, user=UserParams(patience_s=6.0)), policy=pol)
     assert r.info["policy"] == "halved"
     assert pol.seen_gaze > 0
-    perfect = TrackerParams(noise_deg=0.0, offset_deg=0.0, drift_deg_per_min=0.0, blink_rate_hz=0.0,
+    perfect = TrackerParams(noise_deg=0.0, offset_deg=0.0, shift_px=0.0, eye_offset_m=(0.0, 0.0, 0.0),
+                            drift_deg_per_min=0.0, blink_rate_hz=0.0,
                             lowconf_rate_hz=0.0, dropout_prob=0.0)
     r2 = run_trial(TrialConfig(seed=3, tracker=perfect, user=UserParams(patience_s=4.0)))
     np.testing.assert_allclose(r2.gaze.x_px, r2.ground_truth["true_x_px"], atol=1e-6)
@@ -125,3 +126,25 @@ def test_logged_tool_orientation_matches_the_world(trial):
         np.testing.assert_allclose(pos, trial.robot.ee_pos_m[i], atol=1e-9)
         diff = (Rotation.from_quat(trial.robot.ee_quat_xyzw[i]).inv() * rot).magnitude()
         assert diff < 1e-6
+
+
+def test_goals_json_is_written_and_read_back(trial, tmp_path):
+    from gazeassist.base.errors import DataWarning, GazeassistError
+
+    assert trial.goals is not None and trial.goals.names == ["morsel_0", "morsel_1", "morsel_2"]
+    folder = trial.save(tmp_path / "trial")
+    assert load_trial(folder).goals == trial.goals
+    # a folder from before goals.json: goals rebuilt from trial.json, with a warning
+    (folder / TRIAL_FILES["goals"]).unlink()
+    with pytest.warns(DataWarning, match="no goals.json"):
+        old = load_trial(folder)
+    for g, h in zip(old.goals, trial.goals):
+        assert g.name == h.name and g.keypoint == h.keypoint
+        np.testing.assert_allclose(g.positions_m, h.positions_m)
+        np.testing.assert_allclose(np.abs(g.rotations_xyzw @ h.rotations_xyzw.T), 1.0)
+    info = json.loads((folder / "trial.json").read_text())
+    del info["morsels_m"]
+    (folder / "trial.json").write_text(json.dumps(info))
+    with pytest.raises(GazeassistError, match="no goals.json") as e:
+        load_trial(folder)
+    assert e.value.file.endswith("goals.json")

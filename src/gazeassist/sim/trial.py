@@ -11,13 +11,14 @@ in-process streams (:class:`TrialStreams`: gaze and keypoints so far) for a clos
 Outputs (:class:`TrialResult`), in memory and, with :meth:`TrialResult.save`, as files:
 ``gaze.csv``, ``keypoints.csv``, ``camera.json``, ``joystick.csv``, ``robot.csv``,
 ``ground_truth.csv`` (per gaze sample: what it really looked at and the true event),
-``fixations_truth.csv`` (the planned dwells) and ``trial.json`` (scenario, user, seed,
-goal, outcome).
+``fixations_truth.csv`` (the planned dwells), ``goals.json`` (the candidate goals, see
+:mod:`gazeassist.io.goals`) and ``trial.json`` (scenario, user, seed, goal, outcome).
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol
@@ -27,11 +28,14 @@ from scipy.spatial.transform import Rotation
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.assist.modal import twist_from_input
 from gazeassist.base.camera import CameraModel
-from gazeassist.base.errors import GazeassistError
+from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.base.goals import Goal, GoalSet
 from gazeassist.base.types import GazeSamples, JoystickLog, KeypointTracks, RobotLog
 from gazeassist.io.camera_files import load_camera, save_camera
+from gazeassist.io.goals import read_goals, write_goals
 from gazeassist.io.canonical import (
     read_gaze,
     read_joystick,
@@ -45,10 +49,10 @@ from gazeassist.io.canonical import (
     write_table,
 )
 from gazeassist.sim.eyetracker import EyeTracker, TrackerParams
-from gazeassist.sim.gaze_model import GazeContext, GazeModel
+from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeScene, ObjectExtent
 from gazeassist.sim.scenario import Scenario, load_scenario
 from gazeassist.sim.user import SimulatedUser, UserInput, UserParams
-from gazeassist.sim.world import EatingWorld
+from gazeassist.sim.world import KEYPOINT_PARTS, EatingWorld
 
 _IDENTITY = Rotation.identity()
 
@@ -62,6 +66,7 @@ TRIAL_FILES = {
     "ground_truth": "ground_truth.csv",
     "fixations_truth": "fixations_truth.csv",
     "trial": "trial.json",
+    "goals": "goals.json",
 }
 
 
@@ -131,7 +136,8 @@ class TrialConfig:
     Attributes
     ----------
     user: the simulated participant.
-    tracker: the eye-tracker error model for the session.
+    tracker: the eye-tracker error model for the session; ``None`` = the scenario's
+        typical tracker (its ``[tracker]`` section).
     seed: seeds the world (morsels, head sway), the user, gaze, tracker and keypoint noise.
     scenario: a :class:`Scenario`, a shipped scenario name or a TOML path.
     goal: the morsel wanted at the start; ``None`` draws one from the seed.
@@ -148,7 +154,7 @@ class TrialConfig:
     """
 
     user: UserParams = field(default_factory=UserParams)
-    tracker: TrackerParams = field(default_factory=TrackerParams)
+    tracker: TrackerParams | None = None
     seed: int = 0
     scenario: Scenario | str | Path = "default"
     goal: str | None = None
@@ -202,9 +208,14 @@ class TrialResult:
     joystick: joystick log (100 Hz); extras ``done``, ``mode_button``, ``phase``.
     robot: robot log (100 Hz); extras ``collision``, ``stuck``, ``manipulability``.
     ground_truth: per gaze sample ``timestamp_s, target, event, true_x_px, true_y_px,
-        fixation_id, offset_az_deg, offset_el_deg``.
+        fixation_id``; the tracker's systematic error ``offset_az_deg, offset_el_deg``
+        (all parts together), its parallax part ``parallax_az_deg, parallax_el_deg``, the
+        image-plane shift in force ``shift_x_px, shift_y_px`` (shift + drift), the
+        looked-at point's distance from the world camera ``depth_m`` and ``low_confidence``.
     fixations_truth: planned dwells ``fixation_id, target, start_s, end_s, reason, phase, mode``.
     info: trial summary (what ``trial.json`` holds).
+    goals: the candidate goals (the morsels' spearing poses), written as ``goals.json``.
+        ``None`` only for results built by hand without goals (then no file is written).
     """
 
     gaze: GazeSamples
@@ -215,6 +226,7 @@ class TrialResult:
     ground_truth: pd.DataFrame
     fixations_truth: pd.DataFrame
     info: dict
+    goals: GoalSet | None = None
 
     def save(self, folder: str | Path) -> Path:
         """Write the canonical files into ``folder`` (created); returns the folder."""
@@ -227,34 +239,34 @@ class TrialResult:
         write_robot(self.robot, folder / TRIAL_FILES["robot"])
         write_table(self.ground_truth, folder / TRIAL_FILES["ground_truth"])
         write_table(self.fixations_truth, folder / TRIAL_FILES["fixations_truth"])
-        (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=_json_default))
+        if self.goals is not None:
+            write_goals(self.goals, folder / TRIAL_FILES["goals"])
+        (folder / TRIAL_FILES["trial"]).write_text(json.dumps(self.info, indent=2, default=json_default))
         return folder
 
 
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
 def load_trial(folder: str | Path) -> TrialResult:
-    """Read a trial folder written by :meth:`TrialResult.save` back with the io readers."""
+    """Read a trial folder written by :meth:`TrialResult.save` back with the io readers.
+
+    Goals come from ``goals.json``. Folders written before goals.json existed still load:
+    their goals are rebuilt from ``trial.json`` (``morsels_m``, the goal positions, and the
+    scenario's goal orientation, one pose per morsel, as :meth:`EatingWorld.goal_set`
+    makes them) with a :class:`DataWarning` saying so; when that is impossible (no
+    ``morsels_m``, or a scenario that no longer loads) a :class:`GazeassistError` names
+    the missing file.
+    """
     folder = Path(folder)
     info_path = folder / TRIAL_FILES["trial"]
     if not info_path.exists():
         raise GazeassistError("not a trial folder (no trial.json)", file=info_path)
-    import warnings
-
-    from gazeassist.base.errors import DataWarning
 
     with warnings.catch_warnings():
         # lost samples are part of a simulated recording; trial.json counts them
         warnings.simplefilter("ignore", DataWarning)
         gaze = read_gaze(folder / TRIAL_FILES["gaze"])
+    info = json.loads(info_path.read_text())
+    goals_path = folder / TRIAL_FILES["goals"]
+    goals = read_goals(goals_path) if goals_path.exists() else _goals_from_info(info, goals_path)
     return TrialResult(
         gaze=gaze,
         keypoints=read_keypoints(folder / TRIAL_FILES["keypoints"]),
@@ -263,8 +275,70 @@ def load_trial(folder: str | Path) -> TrialResult:
         robot=read_robot(folder / TRIAL_FILES["robot"]),
         ground_truth=read_table(folder / TRIAL_FILES["ground_truth"], ("timestamp_s", "target", "event")),
         fixations_truth=read_table(folder / TRIAL_FILES["fixations_truth"], ("fixation_id", "target", "start_s", "end_s")),
-        info=json.loads(info_path.read_text()),
+        info=info,
+        goals=goals,
     )
+
+
+def _goals_from_info(info: dict, goals_path: Path) -> GoalSet:
+    """Goals of an old trial folder (no goals.json) from its trial.json; see :func:`load_trial`."""
+    import warnings
+
+    morsels = info.get("morsels_m")
+    if not isinstance(morsels, dict) or not morsels:
+        raise GazeassistError("no goals.json, and trial.json has no 'morsels_m' to rebuild the goals from", file=goals_path)
+    try:
+        rotation = load_scenario(info.get("scenario", "default")).goal_rotation()
+    except GazeassistError as exc:
+        raise GazeassistError(
+            f"no goals.json, and the goal orientation cannot be rebuilt: scenario '{info.get('scenario')}' does not load ({exc})",
+            file=goals_path,
+        ) from None
+    warnings.warn(
+        f"{goals_path}: no goals.json (a folder from an older gazeassist); goals rebuilt from trial.json "
+        f"({len(morsels)} morsels, scenario '{info.get('scenario')}' goal orientation)",
+        DataWarning,
+        stacklevel=3,
+    )
+    q = rotation.as_quat()
+    return GoalSet([Goal(name, np.asarray(p, dtype=float), q, keypoint=name) for name, p in morsels.items()], source=goals_path)
+
+
+#: How far along the fork, from its tip toward the hand, gaze on the fork lands, m: its
+#: working end (tines and the last few centimetres of shaft), where the morsel will be.
+FORK_LOOKED_AT_M = 0.05
+
+
+def gaze_scene(world: EatingWorld) -> GazeScene:
+    """Object sizes and surfaces for the gaze model, from the world's geometry.
+
+    Each keypoint's extent is the radius of its own part (:data:`KEYPOINT_PARTS`: the
+    link capsules at a joint, the hand, the morsel sphere, the obstacle box's mean
+    half-size); the fork tip extends :data:`FORK_LOOKED_AT_M` toward the hand with the
+    fork's radius.
+    """
+    import mujoco
+
+    m = world.model
+    sc = world.scenario
+
+    def radius(geom: str) -> float:
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, geom)
+        if g < 0:
+            return 0.0
+        size = m.geom_size[g]
+        if int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX):
+            return float(np.mean(size))
+        return float(size[0])
+
+    extents = {}
+    for name in world.keypoint_names:
+        if name == "fork_tip":
+            extents[name] = ObjectExtent(radius("fork"), FORK_LOOKED_AT_M, "end_effector")
+        else:
+            extents[name] = ObjectExtent(max(radius(g) for g in KEYPOINT_PARTS.get(name, ())) if name in KEYPOINT_PARTS else 0.0)
+    plate_top = np.asarray(sc.plate_center_m, dtype=float) + np.array([0.0, 0.0, sc.plate_height_m])
+    return GazeScene(extents, plate_top, float(sc.plate_radius_m), 0.0)
 
 
 def _scenario(s: Scenario | str | Path) -> Scenario:
@@ -299,9 +373,10 @@ def run_trial(
     if goal not in morsels:
         raise GazeassistError(f"goal '{goal}' is not a morsel of scenario '{scenario.name}' ({', '.join(morsels)})", column="goal")
     user = SimulatedUser(config.user, rng_user, goal, morsels)
-    gaze_model = GazeModel(config.user.gaze, rng_gaze, rate_hz=config.gaze_hz)
+    gaze_model = GazeModel(config.user.gaze, rng_gaze, rate_hz=config.gaze_hz, scene=gaze_scene(world))
     camera = world.camera
-    tracker = EyeTracker(camera, config.tracker, rng_tracker)
+    tracker_params = config.tracker if config.tracker is not None else scenario.tracker
+    tracker = EyeTracker(camera, tracker_params, rng_tracker)
     policy.reset(world, goal_names=morsels, rng=rng_policy)
     streams = TrialStreams()
 
@@ -310,10 +385,17 @@ def run_trial(
     next_kp_t = 0.0
     n_kp_dropped = 0
 
+    def obstacle_context() -> dict:
+        # what the user knows of the obstacle (its kind) and sees (the arm's clearance to it)
+        if world.obstacle_kind is None:
+            return {}
+        return {"obstacle_precarious": world.obstacle_kind == "precarious" and not world.knocked_over,
+                "obstacle_clearance_m": world.obstacle_clearance()}
+
     def context(t: float, stuck_joint: str | None) -> GazeContext:
         centre, _ = world.head_pose(t)
         return GazeContext(t, np.asarray(centre, dtype=float), world.keypoints_world(), user.phase, user.mode,
-                           user.goal, stuck_joint)
+                           user.goal, stuck_joint, **obstacle_context())
 
     t0 = world.time_s
     gaze_model.reset(context(t0, None), planning_s=config.user.planning_pause_s)
@@ -358,21 +440,23 @@ def run_trial(
     stuck_steps = 0
     last_stuck_joint: str | None = None
     gt = {k: [] for k in ("timestamp_s", "target", "event", "true_x_px", "true_y_px", "fixation_id",
-                          "offset_az_deg", "offset_el_deg", "low_confidence")}
+                          "offset_az_deg", "offset_el_deg", "parallax_az_deg", "parallax_el_deg",
+                          "shift_x_px", "shift_y_px", "depth_m", "low_confidence")}
 
     def gaze_chunk(stuck_joint: str | None) -> None:
         """Gaze samples up to the current time, measured by the tracker."""
         t_now = world.time_s
         centre, R = world.head_camera.pose_matrix(t_now)
         batch = gaze_model.advance(GazeContext(t_now, centre, world.keypoints_world(), user.phase, user.mode,
-                                               user.goal, stuck_joint))
+                                               user.goal, stuck_joint, **obstacle_context()))
         if not len(batch.timestamp_s):
             return
         # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
         # 80 ms of it is below the tracker's noise
         rays = (batch.point_m - centre) @ R
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        out = tracker.measure(batch.timestamp_s, rays)
+        depth = np.linalg.norm(rays, axis=1)
+        rays /= depth[:, None]
+        out = tracker.measure(batch.timestamp_s, rays, depth)
         streams.gaze_t.append(batch.timestamp_s)
         streams.gaze_x.append(out.x_px)
         streams.gaze_y.append(out.y_px)
@@ -385,6 +469,11 @@ def run_trial(
         gt["fixation_id"].append(batch.fixation_id)
         gt["offset_az_deg"].append(out.offset_deg[:, 0])
         gt["offset_el_deg"].append(out.offset_deg[:, 1])
+        gt["parallax_az_deg"].append(out.parallax_deg[:, 0])
+        gt["parallax_el_deg"].append(out.parallax_deg[:, 1])
+        gt["shift_x_px"].append(out.shift_px[:, 0])
+        gt["shift_y_px"].append(out.shift_px[:, 1])
+        gt["depth_m"].append(depth)
         gt["low_confidence"].append(out.low_confidence.astype(int))
 
     max_steps = int(np.ceil((config.user.patience_s + config.spear_s + 5.0) / dt))
@@ -458,7 +547,7 @@ def run_trial(
         "seed": int(config.seed),
         "policy": policy.name,
         "user": config.user.to_dict(),
-        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config.tracker).items()},
+        "tracker": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(tracker_params).items()},
         "goal": goal,
         "final_goal": user.goal,
         "goal_changes": [{"t_s": t, "goal": g} for t, g in user.goal_changes],
@@ -473,6 +562,11 @@ def run_trial(
         "done_pos_error_m": float(pos_err),
         "done_ang_error_rad": float(ang_err),
         "collision_steps": int(collisions),
+        "obstacle_kind": world.obstacle_kind,
+        "knocked_over": bool(world.knocked_over),
+        "knockover_time_s": world.knockover_time_s,
+        "min_obstacle_clearance_m": (float(world.min_obstacle_clearance_m)
+                                     if np.isfinite(world.min_obstacle_clearance_m) else None),
         "stuck_steps": int(stuck_steps),
         "n_gaze_samples": int(len(gaze)),
         "n_gaze_lost": int(gaze.lost.sum()),
@@ -480,4 +574,4 @@ def run_trial(
         "n_keypoints_dropped": int(n_kp_dropped),
         "rates_hz": {"control": config.control_hz, "keypoints": config.keypoint_hz, "gaze": config.gaze_hz},
     }
-    return TrialResult(gaze, keypoints, camera, joystick, robot, ground_truth, fixations_truth, info_d)
+    return TrialResult(gaze, keypoints, camera, joystick, robot, ground_truth, fixations_truth, info_d, goals=world.goal_set())

@@ -15,9 +15,12 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.io.canonical import write_events, write_fixations, write_table
+from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
 from gazeassist.sim.eyetracker import TrackerParams, sample_tracker
+from gazeassist.sim.scenario import load_scenario
 from gazeassist.sim.trial import TrialConfig, TrialResult, run_trial
 from gazeassist.sim.user import UserParams, sample_user
 from gazeassist.study.conditions import make_policy
@@ -37,11 +40,9 @@ class StudyConfig:
     scenario: shipped scenario name or TOML path.
     seed: master seed; users, sessions and trial seeds derive from it.
     analyse: run event detection and labeling on every trial.
-    detector, labeler: method names for the analysis. The labeler defaults to ``offset``
-        (Viterbi with a jointly estimated gaze offset): on simulated trials it labels
-        ~90 % of fixations right where plain Viterbi at its benchmark-chosen gamma 0.01
-        gets ~79-84 % (the simulated keypoints on the arm move together, so the velocity
-        feature cannot tell them apart and the small gamma all but drops position).
+    detector, labeler: method names for the analysis. The labeler defaults to the
+        library's default (:data:`gazeassist.labeling.DEFAULT_METHOD`, the HMM fitted by EM
+        on each trial; held-out accuracy in ``gazeassist bench labeling --task``).
     """
 
     n_users: int = 3
@@ -51,7 +52,7 @@ class StudyConfig:
     seed: int = 0
     analyse: bool = True
     detector: str = "ibmm"
-    labeler: str = "offset"
+    labeler: str = DEFAULT_LABELER
 
     def __post_init__(self) -> None:
         if self.n_users < 1:
@@ -107,27 +108,20 @@ class StudyResult:
             "wall_time_s": self.wall_time_s,
             "users": [u.to_dict() for u in self.users],
         }
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=json_default))
         return out
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 def study_plan(config: StudyConfig) -> list[tuple[int, UserParams, TrackerParams, int, int, str]]:
     """(user index, user, tracker session, trial index, trial seed, condition) for every trial."""
     root = np.random.SeedSequence(int(config.seed))
     user_seqs = root.spawn(config.n_users)
+    typical = load_scenario(config.scenario).tracker  # the scenario's [tracker] knobs
     plan = []
     for ui, seq in enumerate(user_seqs):
         rng = np.random.default_rng(seq)
         user = sample_user(rng, f"user_{ui}")
-        tracker = sample_tracker(rng)
+        tracker = sample_tracker(rng, typical)
         trial_seeds = rng.integers(0, 2**31 - 1, size=config.n_trials)
         for ti in range(config.n_trials):
             for cond in config.conditions:
