@@ -26,6 +26,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import GazeSamples
+from gazeassist.events.head import compensate_rays
 from gazeassist.events.postprocess import FIX, NOISE, SAC
 
 WORLD = "world"
@@ -67,14 +68,23 @@ def pixels_to_rays(camera: CameraModel, x_px: np.ndarray, y_px: np.ndarray) -> n
     return camera.pixels_to_rays(np.column_stack([x_px, y_px])) if len(x_px) else np.zeros((0, 3))
 
 
-def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> tuple[np.ndarray, np.ndarray]:
-    """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence."""
+def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float, head: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence.
+
+    ``head``: (n, 4) head quaternions (:mod:`gazeassist.events.head`); the rays are then
+    rotated into the scene-fixed frame (head-motion compensation).
+    """
     rays = pixels_to_rays(camera, gaze.x_px, gaze.y_px)
+    if head is not None:
+        rays = compensate_rays(rays, head, stacklevel=5)
     return rays, _valid(rays, gaze.confidence, min_confidence)
 
 
-def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per-eye (rays, valid) found by the column convention above; empty if monocular."""
+def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float, head: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per-eye (rays, valid) found by the column convention above; empty if monocular.
+
+    ``head`` as in :func:`world_stream` (the world stream's warning covers the eyes too).
+    """
     out = {}
     for e, name in enumerate(EYES):
         normal = [f"gaze_normal{e}_{c}" for c in "xyz"]
@@ -87,6 +97,8 @@ def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -
             rays = pixels_to_rays(camera, _column(gaze, pixels[0]), _column(gaze, pixels[1]))
         else:
             continue
+        if head is not None:
+            rays = compensate_rays(rays, head, warn=False)
         conf_col = f"eye{e}_confidence"
         conf = _column(gaze, conf_col) if conf_col in gaze.extra else gaze.confidence
         out[name] = (rays, _valid(rays, conf, min_confidence))

@@ -24,6 +24,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import Fixations, GazeSamples, SampleEvents
 from gazeassist.events.binocular import WORLD, eye_streams, fuse_votes, world_stream
+from gazeassist.events.head import head_quaternions
 from gazeassist.events.postprocess import EVENT_NAMES, NOISE, BatchFixations, PostProcessParams, postprocess
 
 #: Detectors by name, filled by :func:`register`.
@@ -190,6 +191,10 @@ class Detector:
         Also classify per-eye streams when the gaze has per-eye columns, and fuse by vote
         (:mod:`gazeassist.events.binocular`). Streaming does the same when its pushes
         carry ``eyes=`` (see :class:`~gazeassist.events.StreamingDetector`).
+    head_compensation : bool, default True
+        When the gaze has head-orientation columns (``head_qx, head_qy, head_qz, head_qw``,
+        :mod:`gazeassist.events.head`), detect on gaze relative to the scene: a head turn
+        with the eyes on one target (VOR) is then a fixation. Streaming: ``head=`` per push.
     """
 
     name: ClassVar[str] = ""
@@ -207,6 +212,7 @@ class Detector:
         min_duration_s: float = 0.1,
         max_duration_s: float = 1.0,
         binocular: bool = True,
+        head_compensation: bool = True,
     ) -> None:
         self.post = PostProcessParams(
             min_confidence=float(min_confidence),
@@ -218,6 +224,7 @@ class Detector:
             max_duration_s=float(max_duration_s),
         )
         self.binocular = bool(binocular)
+        self.head_compensation = bool(head_compensation)
         self.sample_period_s_: float | None = None
         # Per-call scratch (e.g. velocities) shared by fit and predict inside fit_predict.
         self._scratch: dict | None = None
@@ -237,6 +244,7 @@ class Detector:
     def get_params(self) -> dict:
         out = self.post.to_dict()
         out["binocular"] = self.binocular
+        out["head_compensation"] = self.head_compensation
         out.update(self._own_params())
         return out
 
@@ -249,9 +257,10 @@ class Detector:
         return self.sample_period_s_ is not None
 
     def _streams(self, gaze: GazeSamples, camera: CameraModel) -> dict:
-        streams = {WORLD: world_stream(gaze, camera, self.post.min_confidence)}
+        head = head_quaternions(gaze) if self.head_compensation else None
+        streams = {WORLD: world_stream(gaze, camera, self.post.min_confidence, head)}
         if self.binocular:
-            streams.update(eye_streams(gaze, camera, self.post.min_confidence))
+            streams.update(eye_streams(gaze, camera, self.post.min_confidence, head))
         return streams
 
     def fit(self, gaze: GazeSamples, camera: CameraModel) -> "Detector":

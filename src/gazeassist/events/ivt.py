@@ -9,12 +9,14 @@ that one setting means the same at 120 Hz and 500 Hz) and the one comparison
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.events.detector import Detector, register
-from gazeassist.events.postprocess import FIX, NOISE, SAC, label_pso
+from gazeassist.events.mainseq import MainSequenceParams, MainSequenceStream, pursuit_mask
+from gazeassist.events.postprocess import FIX, NOISE, PURSUIT, SAC, label_pso
 from gazeassist.events.velocity import (
     VelocityStream,
     _check_window,
@@ -40,24 +42,53 @@ def label_from_velocity(v: float, threshold_deg_s: float) -> int:
 
 
 class VelocityStreamClassifier:
-    """Velocity stream plus the threshold rule: ``push`` -> list of ``(index, label)``."""
+    """Velocity stream plus the threshold rule: ``push`` -> list of ``(index, label)``.
 
-    __slots__ = ("_vs", "_thr")
+    With ``main_sequence`` (:class:`~gazeassist.events.mainseq.MainSequenceParams`) the
+    labels then pass the main-sequence rule (:class:`~gazeassist.events.mainseq.MainSequenceStream`):
+    pursuit comes out as ``FIX``, and saccade labels wait for their run's end.
+    """
 
-    def __init__(self, savgol_window: int | None, max_gap_s: float, threshold_deg_s: float) -> None:
+    __slots__ = ("_vs", "_thr", "_ms", "_in", "_max_gap", "_last_t")
+
+    def __init__(self, savgol_window: int | None, max_gap_s: float, threshold_deg_s: float,
+                 main_sequence: MainSequenceParams | None = None, sample_period_s: float = 0.01) -> None:
         self._vs = VelocityStream(savgol_window, max_gap_s)
         self._thr = float(threshold_deg_s)
+        self._ms = None if main_sequence is None else MainSequenceStream(main_sequence, sample_period_s)
+        self._in: deque = deque()  # (rx, ry, rz, link) of samples awaiting their velocity
+        self._max_gap = float(max_gap_s)
+        self._last_t = -math.inf
 
     def push(self, t: float, rx: float, ry: float, rz: float, valid: bool) -> list:
+        ms = self._ms
+        if ms is not None:
+            self._in.append((rx, ry, rz, valid and t - self._last_t <= self._max_gap))
+            self._last_t = t
         r = self._vs.push(t, rx, ry, rz, valid)
         if not r:
             return r
         thr = self._thr
-        return [(i, label_from_velocity(v, thr)) for i, v in r]
+        if ms is None:
+            return [(i, label_from_velocity(v, thr)) for i, v in r]
+        return self._rule(r)
+
+    def _rule(self, r: list) -> list:
+        out: list = []
+        thr, ms, pend = self._thr, self._ms, self._in
+        for i, v in r:
+            rx, ry, rz, link = pend.popleft()
+            out.extend(ms.push(i, label_from_velocity(v, thr), rx, ry, rz, v, link))
+        return out
 
     def flush(self) -> list:
         thr = self._thr
-        return [(i, label_from_velocity(v, thr)) for i, v in self._vs.flush()]
+        r = self._vs.flush()
+        if self._ms is None:
+            return [(i, label_from_velocity(v, thr)) for i, v in r]
+        out = self._rule(r)
+        self._in.clear()
+        return out + self._ms.flush()
 
 
 class VelocityThresholdDetector(Detector):
@@ -72,12 +103,39 @@ class VelocityThresholdDetector(Detector):
         Per-sample events only: a saccade ends at the first velocity minimum after its
         peak below this fraction of the peak; the rest is labelled ``pso``
         (post-saccadic oscillation). None: no PSO labels. Fixations are unaffected.
+    main_sequence : bool, default True
+        Candidate saccades inconsistent with the saccadic main sequence (too long for
+        their amplitude, too low a peak, longer than ``max_saccade_s``) are ``pursuit``
+        and count as fixation (:mod:`gazeassist.events.mainseq`): VOR and smooth pursuit.
+    main_sequence_duration_factor : float, default 2.5
+        A saccade lasts at most this many times ``2.2 ms/deg * amplitude + 21 ms``.
+    main_sequence_peak_fraction : float, default 0.4
+        A saccade peaks at least at this fraction of ``500 (1 - exp(-amplitude / 14 deg))`` deg/s.
+    max_saccade_s : float, default 0.2
+        Longest saccade, seconds (also the most the main-sequence rule adds to the
+        streaming delay).
     **kwargs
         Shared parameters of :class:`~gazeassist.events.detector.Detector`.
     """
 
-    def __init__(self, *, savgol_window_s: float | None = None, pso_velocity_fraction: float | None = 0.3, **kwargs) -> None:
+    def __init__(
+        self,
+        *,
+        savgol_window_s: float | None = None,
+        pso_velocity_fraction: float | None = 0.3,
+        main_sequence: bool = True,
+        main_sequence_duration_factor: float = 2.5,
+        main_sequence_peak_fraction: float = 0.4,
+        max_saccade_s: float = 0.2,
+        **kwargs,
+    ) -> None:
         super().__init__(**kwargs)
+        self.main_sequence = bool(main_sequence)
+        self.main_sequence_params = MainSequenceParams(
+            duration_factor=float(main_sequence_duration_factor),
+            peak_fraction=float(main_sequence_peak_fraction),
+            max_saccade_s=float(max_saccade_s),
+        )
         if pso_velocity_fraction is not None and not (0.0 < pso_velocity_fraction < 1.0):
             raise GazeassistError(f"pso_velocity_fraction must be in (0, 1) or None, got {pso_velocity_fraction}", column="pso_velocity_fraction")
         self.pso_velocity_fraction = None if pso_velocity_fraction is None else float(pso_velocity_fraction)
@@ -86,15 +144,47 @@ class VelocityThresholdDetector(Detector):
         self.savgol_window_s = None if savgol_window_s is None else float(savgol_window_s)
 
     def _own_params(self) -> dict:
-        return {"savgol_window_s": self.savgol_window_s, "pso_velocity_fraction": self.pso_velocity_fraction}
+        m = self.main_sequence_params
+        return {
+            "savgol_window_s": self.savgol_window_s,
+            "pso_velocity_fraction": self.pso_velocity_fraction,
+            "main_sequence": self.main_sequence,
+            "main_sequence_duration_factor": m.duration_factor,
+            "main_sequence_peak_fraction": m.peak_fraction,
+            "max_saccade_s": m.max_saccade_s,
+        }
 
     def _finish_events(self, codes, sel, gaze, streams):
+        rays, valid = streams["world"]
+        if self.main_sequence:
+            # Fixation samples the rule made of candidate saccades are reported as pursuit.
+            pur = self.pursuit(rays, valid, gaze.timestamp_s)
+            pur = pur if len(sel) == len(pur) else pur[sel]
+            codes = np.where(pur & (codes == FIX), PURSUIT, codes).astype(np.int8)
         if self.pso_velocity_fraction is None:
             return codes
-        rays, valid = streams["world"]
         v = self.velocity(rays, valid, gaze.timestamp_s)
         v = v if len(sel) == len(v) else v[sel]
         return label_pso(codes, v, self.pso_velocity_fraction)
+
+    def pursuit(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray, stream: str = "world") -> np.ndarray:
+        """(n,) bool: samples at or above the threshold that the main-sequence rule calls pursuit.
+
+        Memoised per call by the stream's own arrays (each stream has its own rays).
+        """
+        return self._memo("pursuit", (rays, valid, timestamp_s), lambda: self._pursuit(rays, valid, timestamp_s, stream))
+
+    def _pursuit(self, rays, valid, timestamp_s, stream) -> np.ndarray:
+        v = self.velocity(rays, valid, timestamp_s)
+        out = np.zeros(len(rays), dtype=bool)
+        sel = np.flatnonzero(valid)
+        if len(sel):
+            # Over the usable samples only, as the velocity and the streaming detector.
+            lab = labels_from_velocity(v[sel], self.threshold_deg_s(stream))
+            rs = rays if len(sel) == len(rays) else self._compressed_rays(rays, valid, sel)
+            link = link_mask(np.ones(len(sel), dtype=bool), timestamp_s[sel], self.post.max_gap_s)
+            out[sel] = pursuit_mask(lab, rs, v[sel], link, self.sample_period_s_, self.main_sequence_params)
+        return out
 
     @property
     def savgol_window(self) -> int | None:
@@ -124,11 +214,15 @@ class VelocityThresholdDetector(Detector):
         return v
 
     def classify(self, stream, rays, valid, timestamp_s):
-        return labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))
+        labels = labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))
+        if self.main_sequence:
+            labels[self.pursuit(rays, valid, timestamp_s, stream)] = FIX
+        return labels
 
     def stream_classifier(self, stream: str = "world") -> VelocityStreamClassifier:
         self._require_fitted()
-        return VelocityStreamClassifier(self.savgol_window, self.post.max_gap_s, self.threshold_deg_s(stream))
+        ms = self.main_sequence_params if self.main_sequence else None
+        return VelocityStreamClassifier(self.savgol_window, self.post.max_gap_s, self.threshold_deg_s(stream), ms, self.sample_period_s_)
 
 
 @register("ivt")

@@ -58,9 +58,10 @@ import numpy as np
 
 from gazeassist.base.errors import GazeassistError
 
-#: Integer codes of the raw and final sample labels (PSO only ever in final labels).
-FIX, SAC, NOISE, PSO = 0, 1, 2, 3
-EVENT_NAMES = np.array(["fixation", "saccade", "noise", "pso"])
+#: Integer codes of the raw and final sample labels (PSO and PURSUIT only ever in final
+#: labels: pursuit is a fixation for every rule here, see :mod:`gazeassist.events.mainseq`).
+FIX, SAC, NOISE, PSO, PURSUIT = 0, 1, 2, 3, 4
+EVENT_NAMES = np.array(["fixation", "saccade", "noise", "pso", "pursuit"])
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import Fixations
 from gazeassist.events.binocular import EYES, fuse_vote
 from gazeassist.events.detector import Detector, warn_gap_below_period
+from gazeassist.events.head import compensate_ray
 from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream
 
 
@@ -121,6 +122,7 @@ class StreamingDetector:
         self._classifier = detector.stream_classifier()
         self._post = PostProcessStream(self.params, detector.sample_period_s_)
         self._min_conf = self.params.min_confidence
+        self._head = detector.head_compensation
         self._pending: deque = deque()  # (t, x, y, rx, ry, rz) of samples awaiting a label
         self._n = 0
         self._n_fix = 0
@@ -153,7 +155,7 @@ class StreamingDetector:
         r = self.camera.pixels_to_rays(np.array([x, y]))
         return float(r[0]), float(r[1]), float(r[2])
 
-    def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float, eyes=None) -> Fixations:
+    def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float, eyes=None, head=None) -> Fixations:
         """Add one gaze sample; return the fixations this sample closed (often none).
 
         Parameters
@@ -171,16 +173,23 @@ class StreamingDetector:
             ``gaze_normal{e}_*`` columns; confidence None = the row's. The eyes given at the
             first push are the streams; give ``eyes`` with every push from then on (an eye
             missing from a later push is lost in that row).
+        head : sequence of 4 floats, optional
+            The head (world camera) orientation as a quaternion (x, y, z, w), as the
+            ``head_qx .. head_qw`` columns (:mod:`gazeassist.events.head`): gaze is then
+            classified relative to the scene (detectors with ``head_compensation=True``).
+            Give it with every push (a push without it is classified uncompensated).
         """
         t = float(timestamp_s)
         if not t > self._last_t:
             raise GazeassistError(
                 f"streaming timestamps must increase strictly: {t!r} after {self._last_t!r}", row=self._n + 1, column="timestamp_s"
             )
+        if head is not None and not self._head:
+            head = None
         if (eyes is not None or self._eyes is not None) and self.detector.binocular:
-            return self._push_binocular(t, x_px, y_px, confidence, eyes)
+            return self._push_binocular(t, x_px, y_px, confidence, eyes, head)
         self._last_t = t
-        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence)
+        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence, head)
         row = self._n
         self._n += 1
         if not valid:
@@ -198,11 +207,13 @@ class StreamingDetector:
             return _EMPTY_FIX
         return self._emit(self._feed(done))
 
-    def _world_sample(self, x_px, y_px, confidence) -> tuple:
+    def _world_sample(self, x_px, y_px, confidence, head=None) -> tuple:
         """(x, y, rx, ry, rz, usable) of one world gaze sample, plain floats."""
         x, y = float(x_px), float(y_px)
         if x == x and y == y and float(confidence) >= self._min_conf:
             rx, ry, rz = self._ray(x, y)
+            if head is not None:
+                rx, ry, rz = compensate_ray(head, rx, ry, rz)
             return x, y, rx, ry, rz, math.isfinite(rx)
         return x, y, 0.0, 0.0, 0.0, False
 
@@ -257,11 +268,11 @@ class StreamingDetector:
             if name in eyes and self.detector.votes(name)
         }
 
-    def _push_binocular(self, t: float, x_px, y_px, confidence, eyes) -> Fixations:
+    def _push_binocular(self, t: float, x_px, y_px, confidence, eyes, head=None) -> Fixations:
         if self._eyes is None:
             self._start_binocular(eyes or {})
         self._last_t = t
-        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence)
+        x, y, rx, ry, rz, valid = self._world_sample(x_px, y_px, confidence, head)
         c = float(confidence)
         max_gap = self.params.max_gap_s
         min_conf = self._min_conf
@@ -288,6 +299,8 @@ class StreamingDetector:
             if e is not None:
                 nx, ny, nz, ec = float(e[0]), float(e[1]), float(e[2]), e[3]
                 ec = c if ec is None else float(ec)
+                if head is not None:
+                    nx, ny, nz = compensate_ray(head, nx, ny, nz)
                 norm = math.sqrt(nx * nx + ny * ny + nz * nz)
                 ok = math.isfinite(norm) and norm > 0 and ec >= min_conf
             if not ok:

@@ -113,3 +113,165 @@ def synthetic_gaze(
     inside = fs < duration_s
     gaze = GazeSamples(t, px[:, 0], px[:, 1], conf)
     return gaze, SyntheticTruth(labels, fs[inside], np.minimum(fe[inside], t[-1] if n else 0.0), amp[inside[: len(amp)]])
+
+
+# ---------------------------------------------------------------------------- head-free gaze
+#: Per-sample kinds of :func:`synthetic_head_free_gaze` (``HeadFreeTruth.kind``).
+KINDS = ("fixation", "saccade", "vor", "pursuit", "blink")
+
+
+@dataclass(frozen=True)
+class HeadFreeTruth:
+    """Ground truth of :func:`synthetic_head_free_gaze`.
+
+    Attributes
+    ----------
+    labels : (n,) codes: ``FIX``, ``SAC``, ``PURSUIT`` (VOR and pursuit), ``NOISE`` (blinks).
+    kind : (n,) int index into :data:`KINDS`.
+    episode_amplitude_deg, episode_duration_s, episode_peak_deg_s : per VOR/pursuit episode,
+        the gaze's sweep across the camera image.
+    saccade_amplitude_deg : per saccade.
+    """
+
+    labels: np.ndarray
+    kind: np.ndarray
+    episode_amplitude_deg: np.ndarray
+    episode_duration_s: np.ndarray
+    episode_peak_deg_s: np.ndarray
+    saccade_amplitude_deg: np.ndarray
+
+
+def _dir(az_deg: float, el_deg: float) -> np.ndarray:
+    """Unit camera-frame ray at azimuth/elevation (x right, y down, z forward)."""
+    v = np.array([np.tan(np.deg2rad(az_deg)), np.tan(np.deg2rad(el_deg)), 1.0])
+    return v / np.linalg.norm(v)
+
+
+def synthetic_head_free_gaze(
+    duration_s: float,
+    rate_hz: float,
+    camera: CameraModel,
+    *,
+    seed: int = 0,
+    noise_deg: float = 0.03,
+    fixation_s: tuple[float, float] = (0.15, 0.6),
+    field_deg: float = 25.0,
+    p_vor: float = 0.25,
+    p_pursuit: float = 0.15,
+    sweep_deg: tuple[float, float] = (14.0, 55.0),
+    sweep_s: tuple[float, float] = (0.3, 0.8),
+    sweep_peak_deg_s: tuple[float, float] = (60.0, 190.0),
+    blink_rate_hz: float = 0.0,
+    blink_s: tuple[float, float] = (0.1, 0.25),
+) -> tuple[GazeSamples, HeadFreeTruth]:
+    """Head-mounted-camera gaze with head turns (VOR), smooth pursuit and saccades, with truth.
+
+    After each fixation comes a saccade (main sequence, minimum-jerk profile, head still),
+    or with probability ``p_vor`` a head turn while the eyes hold the target (the gaze
+    sweeps across the camera image, still in the scene), or with ``p_pursuit`` a pursuit
+    of a moving object (head still, gaze sweeps in both frames). A sweep covers
+    ``sweep_deg`` in ``sweep_s`` with a peak velocity in ``sweep_peak_deg_s``, drawn
+    jointly; its velocity profile is a raised cosine (a head turn's bell), not the
+    saccade's minimum-jerk one, so the detector's main-sequence rule is not the generator's.
+
+    The gaze carries the head orientation as ``head_qx .. head_qw`` columns
+    (:mod:`gazeassist.events.head`): camera -> scene rotation (x, y, z, w).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from gazeassist.events.postprocess import PURSUIT
+
+    rng = np.random.default_rng([int(seed), 0x4EADF2EE])
+    n = int(round(duration_s * rate_hz))
+    t = np.arange(n) / rate_hz
+    cam = np.zeros((n, 3))
+    head = np.zeros((n, 4))
+    kind = np.zeros(n, dtype=np.int8)
+    H = Rotation.identity()
+    g = np.array([0.0, 0.0])  # camera-frame gaze az/el, degrees
+    amps, durs, peaks, sac_amps = [], [], [], []
+    clock = 0.0
+
+    def fill(t0: float, t1: float, rays: "callable", heads: "callable", k: int) -> None:
+        i0, i1 = np.searchsorted(t, [t0, t1])
+        if i1 <= i0:
+            return
+        tau = (t[i0:i1] - t0) / max(t1 - t0, 1e-12)
+        cam[i0:i1] = rays(tau)
+        head[i0:i1] = heads(tau)
+        kind[i0:i1] = k
+
+    while clock < duration_s:
+        d_fix = rng.uniform(*fixation_s)
+        c0 = _dir(*g)
+        fill(clock, clock + d_fix, lambda tau, c0=c0: np.tile(c0, (len(tau), 1)), lambda tau, q=H.as_quat(): np.tile(q, (len(tau), 1)), 0)
+        clock += d_fix
+        u = rng.uniform()
+        if u < p_vor + p_pursuit:
+            # Draw the sweep: end point in the field, amplitude, duration and peak consistent.
+            for _ in range(1000):
+                e = rng.uniform(-field_deg, field_deg, 2)
+                amp = float(np.linalg.norm(e - g))
+                dur = rng.uniform(*sweep_s)
+                peak = 2.0 * amp / dur  # raised-cosine velocity: peak = 2 x mean
+                if sweep_deg[0] <= amp <= sweep_deg[1] and sweep_peak_deg_s[0] <= peak <= sweep_peak_deg_s[1]:
+                    break
+            c1 = _dir(*e)
+            axis = np.cross(c0, c1)
+            ang = float(np.arctan2(np.linalg.norm(axis), np.dot(c0, c1)))
+            axis /= np.linalg.norm(axis)
+            # Raised-cosine velocity: position fraction s = tau - sin(2 pi tau) / (2 pi).
+            frac = lambda tau: tau - np.sin(2 * np.pi * tau) / (2 * np.pi)  # noqa: E731
+            rot = lambda tau: Rotation.from_rotvec(np.outer(frac(tau) * ang, axis))  # noqa: E731
+            cam_rays = lambda tau: rot(tau).apply(c0)  # noqa: E731
+            if u < p_vor:
+                # The head turns so that the scene direction H0 c0 stays put: H(t) = H0 R(t)^-1.
+                heads = lambda tau, H0=H: (H0 * rot(tau).inv()).as_quat()  # noqa: E731
+                H = H * Rotation.from_rotvec(ang * axis).inv()
+                k = 2
+            else:
+                heads = lambda tau, q=H.as_quat(): np.tile(q, (len(tau), 1))  # noqa: E731
+                k = 3
+            fill(clock, clock + dur, cam_rays, heads, k)
+            amps.append(np.degrees(ang))
+            durs.append(dur)
+            peaks.append(2.0 * np.degrees(ang) / dur)
+            clock += dur
+            g = e
+        else:
+            for _ in range(1000):
+                e = rng.uniform(-field_deg, field_deg, 2)
+                amp = float(np.linalg.norm(e - g))
+                if 2.0 <= amp <= 30.0:
+                    break
+            c1 = _dir(*e)
+            dur = float(main_sequence_duration_s(amp))
+            ms = lambda tau: tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)  # noqa: E731
+            cam_rays = lambda tau, c0=c0, c1=c1: (lambda v: v / np.linalg.norm(v, axis=1, keepdims=True))(  # noqa: E731
+                c0 + ms(tau)[:, None] * (c1 - c0))
+            fill(clock, clock + dur, cam_rays, lambda tau, q=H.as_quat(): np.tile(q, (len(tau), 1)), 1)
+            sac_amps.append(amp)
+            clock += dur
+            g = e
+    # Noise: small rotations of the camera-frame ray (degrees per axis).
+    noise = Rotation.from_rotvec(np.deg2rad(rng.normal(0.0, noise_deg, size=(n, 3))) * np.array([1.0, 1.0, 0.0]))
+    cam = noise.apply(cam)
+    px = camera.rays_to_pixels(cam)
+    conf = rng.uniform(0.85, 1.0, n)
+    labels = np.choose(np.minimum(kind, 3), [FIX, SAC, PURSUIT, PURSUIT]).astype(np.int8)
+    if blink_rate_hz > 0:
+        nb = rng.poisson(blink_rate_hz * duration_s)
+        starts = rng.uniform(0, duration_s, nb)
+        lens = rng.uniform(blink_s[0], blink_s[1], nb)
+        mark = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(mark, np.searchsorted(t, starts), 1)
+        np.add.at(mark, np.searchsorted(t, starts + lens), -1)
+        lost = np.cumsum(mark[:-1]) > 0
+        px[lost] = np.nan
+        conf[lost] = 0.0
+        labels[lost] = NOISE
+        kind[lost] = 4
+    extra = {c: head[:, j] for j, c in enumerate(("head_qx", "head_qy", "head_qz", "head_qw"))}
+    gaze = GazeSamples(t, px[:, 0], px[:, 1], conf, extra)
+    truth = HeadFreeTruth(labels, kind, np.array(amps), np.array(durs), np.array(peaks), np.array(sac_amps))
+    return gaze, truth
