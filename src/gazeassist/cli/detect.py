@@ -183,7 +183,7 @@ def detect_command(
         det.save(save_detector)
     ev = result.events.event
     n = max(len(ev), 1)
-    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "saccade", "pso", "noise"))
+    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "pursuit", "saccade", "pso", "noise"))
     console.print(f"{len(result.fixations)} fixations in {len(g)} samples of {what} ({share}) -> {out_path}", highlight=False)
     if samples_path is not None:
         console.print(f"per-sample events -> {samples_path}", highlight=False)
@@ -209,3 +209,40 @@ def bench_events_command(
     if hours <= 0 or pushes <= 0 or repeats <= 0:
         raise GazeassistError("--hours, --pushes and --repeats must be positive")
     run_events_benchmark(hours=hours, pushes=pushes, repeats=repeats, seed=seed, console=console)
+
+
+@bench_app.command("headfree")
+def bench_headfree_command(
+    seeds: int = typer.Option(5, min=1, help="Number of held-out seeds (100, 101, ...); the defaults were set on seeds 0-2."),
+    duration_s: float = typer.Option(120.0, "--duration-s", min=5.0, help="Length of each synthetic 120 Hz recording, seconds."),
+    method: Optional[list[str]] = typer.Option(None, "--method", "-m", help="Velocity detector to run (ivt, ibmm); repeat for several. Default: both."),
+) -> None:
+    """VOR and smooth pursuit on head-mounted gaze: the main-sequence rule and head compensation.
+
+    Synthetic gaze with head turns (eyes holding a target), pursuit of moving objects
+    (14-55 deg in 0.3-0.8 s, peaks 60-190 deg/s) and main-sequence saccades, detected four
+    ways in one run: plain (baseline), main-sequence rule, head compensation, both. Columns:
+    share of VOR/pursuit samples labelled fixation or pursuit (target >= 90 %), saccade
+    kappa on that data and on ordinary synthetic gaze, and the streaming detector's
+    largest delay. Mean over seeds with a 95 % interval.
+    """
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from gazeassist.bench.headfree import VARIANTS, run_headfree_benchmark
+
+    methods = tuple(method or ("ivt", "ibmm"))
+    bad = [m for m in methods if m not in ("ivt", "ibmm")]
+    if bad:
+        raise GazeassistError(f"--method {bad[0]}: the main-sequence rule is for the velocity detectors ivt, ibmm", column="--method")
+    with Progress(console=console, transient=True) as prog:
+        task = prog.add_task("detecting", total=len(methods) * len(VARIANTS) * seeds)
+        rows = run_headfree_benchmark(methods=methods, seeds=range(100, 100 + seeds), duration_s=duration_s,
+                                      progress=lambda: prog.advance(task))
+    table = Table(title=f"Head-free gaze: {seeds} held-out seeds x {duration_s:g} s at 120 Hz (mean ± 95 % CI)")
+    for col in ("detector", "variant", "VOR/pursuit as fix", "sacc. kappa head-free", "sacc. kappa no turns", "max delay s"):
+        table.add_column(col, no_wrap=True)
+    for r in rows:
+        f = lambda m: f"{m[0]:.3f} ± {m[1]:.3f}"  # noqa: E731
+        table.add_row(r.method, r.variant, f(r.share), f(r.kappa_headfree), f(r.kappa_plain), f"{r.delay_s:.3f}")
+    console.print(table)
