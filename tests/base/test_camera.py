@@ -256,3 +256,48 @@ def test_image_size_must_be_a_whole_number_of_pixels(width):
 def test_screen_geometry_that_is_not_a_number_is_a_user_error():
     with pytest.raises(GazeassistError, match="width_px must be a positive number, got 'wide'"):
         CameraModel.from_screen("wide", 768, 0.38, 0.30, 0.67)
+
+
+# ------------------------------------------------------------------ skew and the per-sample path
+SKEWED = CameraModel(1280, 720, [[900.0, 12.0, 640.0], [0.0, 880.0, 360.0], [0.0, 0.0, 1.0]], [-0.2, 0.05, 0.001, -0.001, 0.0])
+SKEWED_PINHOLE = CameraModel(1280, 720, [[900.0, 12.0, 640.0], [0.0, 880.0, 360.0], [0.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize("cam", [SKEWED, SKEWED_PINHOLE], ids=["distorted", "pinhole"])
+def test_skew_is_honoured_against_opencv(cam):
+    """p = K (x_d, y_d, 1) with the full K. OpenCV reads only fx, fy, cx, cy, so the same
+    rays come from cv2.undistortPoints on the de-skewed pixels with a skew-free K."""
+    px = image_grid(cam, margin=0.05)
+    K0 = cam.K.copy()
+    K0[0, 1] = 0.0
+    yd = (px[:, 1] - cam.K[1, 2]) / cam.K[1, 1]
+    deskewed = px.copy()
+    deskewed[:, 0] -= cam.K[0, 1] * yd
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    n = cv2.undistortPoints(deskewed.reshape(-1, 1, 2), K0, cam.dist, criteria=crit).reshape(-1, 2)
+    want = np.column_stack([n, np.ones(len(n))])
+    want /= np.linalg.norm(want, axis=1, keepdims=True)
+    np.testing.assert_allclose(cam.pixels_to_rays(px), want, atol=1e-9)
+    np.testing.assert_allclose(cam.rays_to_pixels(want), px, atol=1e-6)
+    # The skew matters: ignoring it moves rays by a visible angle at the image edge.
+    plain = CameraModel(cam.width, cam.height, K0, cam.dist)
+    assert np.degrees(np.arccos(np.clip(np.sum(plain.pixels_to_rays(px) * want, axis=1), -1, 1))).max() > 0.2
+
+
+@pytest.mark.parametrize("cam", CAMERAS + [pytest.param(SKEWED, id="skewed")])
+def test_per_sample_rays_equal_batch_rays(cam):
+    rays = cam.ray_function()
+    rng = np.random.default_rng(0)
+    px = np.column_stack([rng.uniform(-0.05, 1.05, 3000) * cam.width, rng.uniform(-0.05, 1.05, 3000) * cam.height])
+    px[:5] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        want = cam.pixels_to_rays(px)
+        got = np.array([rays(x, y) for x, y in px.tolist()])
+    np.testing.assert_array_equal(np.isnan(got[:, 0]), np.isnan(want[:, 0]))
+    ok = np.isfinite(want[:, 0])
+    # Chord (= angle for tiny angles): within 1e-8 rad of the batch rays, whose own
+    # acceptance is a re-distortion residual of 1e-9 (more in angle near a lens's fold) ...
+    assert np.linalg.norm(got[ok] - want[ok], axis=1).max() < 1e-8
+    # ... and the per-sample rays land back on their pixels.
+    assert np.abs(cam.rays_to_pixels(got[ok]) - px[ok]).max() < 1e-5

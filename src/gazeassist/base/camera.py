@@ -13,6 +13,7 @@ live in :mod:`gazeassist.io.camera_files`.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -33,24 +34,41 @@ _UNDISTORT_TOL = 1e-9
 _NEWTON_STEPS = 30
 
 
-def _distort_normalized(xy: np.ndarray, dist: np.ndarray, model: str) -> np.ndarray:
-    """Apply the distortion to (n, 2) normalised undistorted coordinates x/z, y/z (OpenCV's formulas)."""
-    x, y = xy[:, 0], xy[:, 1]
+def _distort_xy(x, y, k, model: str, sqrt=np.sqrt, atan=np.arctan):
+    """Distort normalised undistorted coordinates (OpenCV's formulas): one implementation for
+    arrays (numpy functions, the default) and plain floats (``sqrt=math.sqrt, atan=math.atan``).
+
+    ``k``: the 4 fisheye coefficients, or the 8 radial ones (OpenCV order, zero-padded).
+    """
     r2 = x * x + y * y
     if model == "fisheye":
-        r = np.sqrt(r2)
-        theta = np.arctan(r)
+        k1, k2, k3, k4 = k
+        r = sqrt(r2)
+        theta = atan(r)
         t2 = theta * theta
-        k1, k2, k3, k4 = dist
         theta_d = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
-        scale = np.where(r > 1e-12, theta_d / np.where(r > 1e-12, r, 1.0), 1.0)
-        return xy * scale[:, None]
-    k = np.zeros(8)
-    k[: dist.size] = dist
+        # theta_d / r -> 1 on the axis; r + (r == 0) avoids 0 / 0 for arrays and floats alike.
+        scale = theta_d / (r + (r == 0)) + (r == 0) * (1.0 - theta_d)
+        return x * scale, y * scale
     k1, k2, p1, p2, k3, k4, k5, k6 = k
     radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+def _coeffs(dist: np.ndarray, model: str) -> tuple[float, ...]:
+    """The coefficient tuple :func:`_distort_xy` takes (radial padded to 8)."""
+    if model == "fisheye":
+        return tuple(float(v) for v in dist)
+    k = np.zeros(8)
+    k[: dist.size] = dist
+    return tuple(float(v) for v in k)
+
+
+def _distort_normalized(xy: np.ndarray, dist: np.ndarray, model: str) -> np.ndarray:
+    """Apply the distortion to (n, 2) normalised undistorted coordinates x/z, y/z (OpenCV's formulas)."""
+    xd, yd = _distort_xy(xy[:, 0], xy[:, 1], _coeffs(dist, model), model)
     return np.column_stack([xd, yd])
 
 
@@ -126,7 +144,8 @@ class CameraModel:
     Attributes
     ----------
     width, height: image size, pixels.
-    K: (3, 3) camera matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], pixels.
+    K: (3, 3) camera matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]], pixels; the skew s is
+        honoured everywhere (p = K (x_d, y_d, 1)), though OpenCV's own functions ignore it.
     dist: distortion coefficients. ``radial``: OpenCV order (k1, k2, p1, p2[, k3[, k4, k5,
         k6]]), 0, 4, 5 or 8 values. ``fisheye``: (k1, k2, k3, k4).
     model: ``"radial"`` or ``"fisheye"``.
@@ -213,6 +232,22 @@ class CameraModel:
         return float(self.K[1, 1])
 
     # ------------------------------------------------------------------ projections
+    @property
+    def undistorted(self) -> bool:
+        """True for a plain pinhole camera (radial model without non-zero coefficients)."""
+        return self.model == "radial" and (self.dist.size == 0 or not np.any(self.dist))
+
+    def _normalize(self, x_px, y_px):
+        """Pixels -> normalised (distorted) coordinates through K^-1, skew K[0, 1] included.
+
+        Arrays or plain floats. The one place the pixel -> normalised step is written.
+        """
+        K = self.K
+        ny = (y_px - K[1, 2]) / K[1, 1]
+        if K[0, 1] != 0.0:
+            x_px = x_px - K[0, 1] * ny
+        return (x_px - K[0, 2]) / K[0, 0], ny
+
     def pixels_to_rays(self, xy_px: np.ndarray) -> np.ndarray:
         """Unit camera rays (x right, y down, z forward) through pixel positions.
 
@@ -231,20 +266,39 @@ class CameraModel:
         xy = np.atleast_2d(xy)
         if xy.shape[-1] != 2:
             raise ValueError(f"pixels_to_rays expects (n, 2) pixels, got shape {xy.shape}")
-        out = np.full((len(xy), 3), np.nan)
-        ok = np.all(np.isfinite(xy), axis=1)
-        if ok.any():
-            pts = np.ascontiguousarray(xy[ok].reshape(-1, 1, 2))
-            if self.dist.size == 0 or not np.any(self.dist):
-                norm = ((pts - self.K[:2, 2]) / np.array([self.fx, self.fy])).reshape(-1, 2)
-            else:
-                norm = self._undistort(pts)
-            rays = np.column_stack([norm, np.ones(len(norm))])
-            out[ok] = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+        out = self.pixel_columns_to_rays(xy[:, 0], xy[:, 1])
         return out[0] if single else out
 
-    def _undistort(self, pts: np.ndarray) -> np.ndarray:
-        """(n, 1, 2) distorted pixels -> (n, 2) normalised undistorted coordinates (NaN where none).
+    def pixel_columns_to_rays(self, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+        """:meth:`pixels_to_rays` on two (n,) pixel columns: (n, 3) unit rays (NaN: none).
+
+        The pinhole path works on whole columns without masking (NaN pixels give NaN rays
+        by themselves), which on hours of gaze is several times faster than the general path.
+        """
+        x = np.asarray(x_px, dtype=np.float64)
+        y = np.asarray(y_px, dtype=np.float64)
+        n = len(x)
+        if self.undistorted:
+            rays = np.empty((n, 3))
+            rays[:, 0], rays[:, 1] = self._normalize(x, y)
+            rays[:, 2] = 1.0
+            norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+            with np.errstate(invalid="ignore"):
+                rays /= norm[:, None]
+            inf = np.isinf(norm)  # an infinite pixel has no ray (NaN pixels give NaN already)
+            if inf.any():
+                rays[inf] = np.nan
+            return rays
+        out = np.full((n, 3), np.nan)
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.any():
+            norm = self._undistort(x[ok], y[ok])
+            rays = np.column_stack([norm, np.ones(len(norm))])
+            out[ok] = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+        return out
+
+    def _undistort(self, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
+        """Distorted pixels -> (n, 2) normalised undistorted coordinates (NaN where none).
 
         OpenCV's undistortion is a fixed-point iteration that diverges near the image
         corners of strongly distorted lenses (e.g. Pupil Core's default world camera) and
@@ -252,15 +306,21 @@ class CameraModel:
         Every result is therefore checked by distorting it again; points that miss are
         re-solved by Newton's method, and points no ray can reach (outside the region
         the calibration describes) become NaN and are counted in a DataWarning.
+
+        OpenCV reads only fx, fy, cx, cy of K (it ignores the skew K[0, 1]); the pixels
+        are therefore de-skewed first (:meth:`_normalize`) and handed to OpenCV with a
+        skew-free K, which is the full pinhole model p = K (x_d, y_d, 1).
         """
+        tx, ty = self._normalize(x_px, y_px)
+        target = np.column_stack([tx, ty])
+        K0 = self.K.copy()
+        K0[0, 1] = 0.0
+        pts = np.ascontiguousarray((target * [K0[0, 0], K0[1, 1]] + K0[:2, 2]).reshape(-1, 1, 2))
         if self.model == "fisheye":
-            norm = cv2.fisheye.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
+            norm = cv2.fisheye.undistortPoints(pts, K0, self.dist, criteria=_UNDISTORT_CRITERIA)
         else:
-            norm = cv2.undistortPoints(pts, self.K, self.dist, criteria=_UNDISTORT_CRITERIA)
+            norm = cv2.undistortPoints(pts, K0, self.dist, criteria=_UNDISTORT_CRITERIA)
         norm = norm.reshape(-1, 2)
-        target = (pts.reshape(-1, 2) - self.K[:2, 2]) / np.array([self.fx, self.fy])
-        # Skew (K[0, 1]) is folded into the target the way OpenCV does.
-        target[:, 0] -= self.K[0, 1] / self.fx * target[:, 1]
         fold = _fold_radius(tuple(self.dist.tolist()), self.model)
         miss = ~(np.linalg.norm(_distort_normalized(norm, self.dist, self.model) - target, axis=1) < _UNDISTORT_TOL)
         miss |= ~(np.linalg.norm(norm, axis=1) < fold)
@@ -273,9 +333,13 @@ class CameraModel:
                     f"{int((~good).sum())} of {len(norm)} pixel positions lie outside the region the camera's "
                     f"distortion model describes (no ray maps onto them); their rays are NaN",
                     DataWarning,
-                    stacklevel=3,
+                    stacklevel=4,
                 )
         return norm
+
+    def ray_function(self) -> "PixelRays":
+        """A per-sample pixel -> ray function on plain floats (see :class:`PixelRays`)."""
+        return PixelRays(self)
 
     def rays_to_pixels(self, rays: np.ndarray, *, strict: bool = False) -> np.ndarray:
         """Pixel positions of camera-frame directions or points (x right, y down, z forward).
@@ -309,14 +373,21 @@ class CameraModel:
         if ok.any():
             pts = np.ascontiguousarray(r[ok].reshape(-1, 1, 3))
             zero = np.zeros(3)
+            # OpenCV ignores the skew K[0, 1]: project with a skew-free K, then add
+            # skew * y_d (y_d = (v - cy) / fy), which is p = K (x_d, y_d, 1).
+            K0 = self.K.copy()
+            K0[0, 1] = 0.0
             if self.model == "fisheye":
-                px, _ = cv2.fisheye.projectPoints(pts, zero, zero, self.K, self.dist)
-            elif self.dist.size == 0 or not np.any(self.dist):
+                px, _ = cv2.fisheye.projectPoints(pts, zero, zero, K0, self.dist)
+            elif self.undistorted:
                 norm = r[ok, :2] / r[ok, 2:3]
                 px = norm * np.array([self.fx, self.fy]) + self.K[:2, 2]
             else:
-                px, _ = cv2.projectPoints(pts, zero, zero, self.K, self.dist)
-            out[ok] = np.asarray(px).reshape(-1, 2)
+                px, _ = cv2.projectPoints(pts, zero, zero, K0, self.dist)
+            px = np.asarray(px, dtype=np.float64).reshape(-1, 2)
+            if self.K[0, 1] != 0.0:
+                px[:, 0] += self.K[0, 1] * (px[:, 1] - self.K[1, 2]) / self.K[1, 1]
+            out[ok] = px
         return out[0] if single else out
 
     def in_image(self, xy_px: np.ndarray) -> np.ndarray:
@@ -333,3 +404,125 @@ class CameraModel:
             "dist": self.dist.tolist(),
             "model": self.model,
         }
+
+
+#: Residual (normalised units) below which the per-sample path accepts the point after one
+#: more Newton step: the map's interpolated Jacobian is good to ~1e-4 (median; 1e-3 p99,
+#: measured over the images of the Pupil, Neon and fisheye test cameras), so the step
+#: leaves ~1e-11, below the batch path's own acceptance (``_UNDISTORT_TOL``). Two
+#: distortion evaluations for most pixels, more near strongly distorted corners.
+_STEP_ACCEPT = 1e-8
+#: Grid step of the undistortion map of :class:`PixelRays`, pixels.
+MAP_STEP_PX = 8.0
+#: The map covers the image plus this fraction of its size on every side.
+MAP_MARGIN = 0.15
+
+
+class PixelRays:
+    """Pixel -> unit ray for one sample at a time, on plain Python floats (streaming).
+
+    The same model as :meth:`CameraModel.pixels_to_rays`, at a few microseconds per call:
+    a pinhole camera is K^-1 (skew included) and a normalisation. A distorted camera
+    would cost an OpenCV call and its checks per sample (65-80 us); instead a map of the
+    exact undistorted coordinates on an 8 px grid over the image (+15 % margin) is made
+    once, with the same checked undistortion as the batch path. A sample starts from the
+    bilinear interpolation of the map and takes Newton steps on the distortion formula
+    itself (:func:`_distort_xy`, plain floats), with the map's (interpolated) gradient as
+    the inverse Jacobian, until it is within about 1e-11 of the solution (normalised
+    units, ~1e-8 px; below the batch path's own acceptance): two evaluations of the
+    distortion for most pixels. Pixels in a cell none of whose
+    corners the model reaches are NaN at once; pixels outside the map, in a cell at the edge
+    of the reachable region, or that do not converge go through :meth:`CameraModel.pixels_to_rays`.
+
+    Call it: ``rx, ry, rz = rays(x_px, y_px)`` (NaN pixels give NaN).
+    """
+
+    def __init__(self, camera: CameraModel) -> None:
+        self.camera = camera
+        K = camera.K
+        self._fx, self._fy, self._s = float(K[0, 0]), float(K[1, 1]), float(K[0, 1])
+        self._cx, self._cy = float(K[0, 2]), float(K[1, 2])
+        self._pinhole = camera.undistorted
+        if self._pinhole:
+            return
+        self._k = _coeffs(camera.dist, camera.model)
+        self._model = camera.model
+        h = MAP_STEP_PX
+        mx, my = MAP_MARGIN * camera.width, MAP_MARGIN * camera.height
+        self._x0, self._y0 = -mx, -my
+        nx = int(np.ceil((camera.width + 2 * mx) / h)) + 1
+        ny = int(np.ceil((camera.height + 2 * my) / h)) + 1
+        gx = self._x0 + h * np.arange(nx)
+        gy = self._y0 + h * np.arange(ny)
+        X, Y = np.meshgrid(gx, gy)  # (ny, nx)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DataWarning)  # unreachable corners: NaN nodes, fallback
+            r = camera.pixel_columns_to_rays(X.ravel(), Y.ravel())
+        u = (r[:, 0] / r[:, 2]).reshape(ny, nx)
+        v = (r[:, 1] / r[:, 2]).reshape(ny, nx)
+        # Inverse Jacobian d(u, v)/d(x_n, y_n) in normalised distorted units, from the map.
+        tx, ty = camera._normalize(X, Y)
+        du_dy, du_dx = np.gradient(u, axis=(0, 1))
+        dv_dy, dv_dx = np.gradient(v, axis=(0, 1))
+        dtx_dy, dtx_dx = np.gradient(tx, axis=(0, 1))
+        dty_dy, dty_dx = np.gradient(ty, axis=(0, 1))
+        # chain rule: d(u)/d(t) = d(u)/d(pixel) . d(pixel)/d(t), with d(t)/d(pixel) constant (K^-1)
+        det_t = dtx_dx * dty_dy - dtx_dy * dty_dx
+        a = (du_dx * dty_dy - du_dy * dty_dx) / det_t
+        b = (-du_dx * dtx_dy + du_dy * dtx_dx) / det_t
+        c = (dv_dx * dty_dy - dv_dy * dty_dx) / det_t
+        d = (-dv_dx * dtx_dy + dv_dy * dtx_dx) / det_t
+        self._nx, self._ny = nx, ny
+        self._inv_h = 1.0 / h
+        # Flat Python lists: indexing them per sample is several times cheaper than numpy.
+        self._u = u.ravel().tolist()
+        self._v = v.ravel().tolist()
+        self._a, self._b = a.ravel().tolist(), b.ravel().tolist()
+        self._c, self._d = c.ravel().tolist(), d.ravel().tolist()
+
+    def __call__(self, x_px: float, y_px: float) -> tuple[float, float, float]:
+        ny_ = (y_px - self._cy) / self._fy
+        nx_ = (x_px - self._cx - self._s * ny_) / self._fx
+        if self._pinhole:
+            norm = math.sqrt(nx_ * nx_ + ny_ * ny_ + 1.0)
+            return nx_ / norm, ny_ / norm, 1.0 / norm
+        fx_ = (x_px - self._x0) * self._inv_h
+        fy_ = (y_px - self._y0) * self._inv_h
+        if not (0.0 <= fx_ < self._nx - 1 and 0.0 <= fy_ < self._ny - 1):  # also False for NaN
+            return self._exact(x_px, y_px)
+        i, j = int(fx_), int(fy_)
+        ax, ay = fx_ - i, fy_ - j
+        k0 = j * self._nx + i
+        k1 = k0 + self._nx
+        # Bilinear weights of the four nodes around the pixel.
+        w00, w01, w10, w11 = (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay
+        k01, k11 = k0 + 1, k1 + 1
+        U, V = self._u, self._v
+        u = U[k0] * w00 + U[k01] * w01 + U[k1] * w10 + U[k11] * w11
+        v = V[k0] * w00 + V[k01] * w01 + V[k1] * w10 + V[k11] * w11
+        if u != u or v != v:
+            # A cell with every corner beyond the model's reach: no ray reaches it (the
+            # reachable region is a smooth disk-like image, far larger than a cell).
+            if U[k0] != U[k0] and U[k01] != U[k01] and U[k1] != U[k1] and U[k11] != U[k11]:
+                return math.nan, math.nan, math.nan
+            return self._exact(x_px, y_px)
+        A, B, C, D = self._a, self._b, self._c, self._d
+        a = A[k0] * w00 + A[k01] * w01 + A[k1] * w10 + A[k11] * w11
+        b = B[k0] * w00 + B[k01] * w01 + B[k1] * w10 + B[k11] * w11
+        c = C[k0] * w00 + C[k01] * w01 + C[k1] * w10 + C[k11] * w11
+        d = D[k0] * w00 + D[k01] * w01 + D[k1] * w10 + D[k11] * w11
+        k, model = self._k, self._model
+        for _ in range(6):
+            xd, yd = _distort_xy(u, v, k, model, math.sqrt, math.atan)
+            ex, ey = xd - nx_, yd - ny_
+            u -= a * ex + b * ey
+            v -= c * ex + d * ey
+            # A step from a residual below _STEP_ACCEPT leaves ~1e-4 of it (see there).
+            if -_STEP_ACCEPT < ex < _STEP_ACCEPT and -_STEP_ACCEPT < ey < _STEP_ACCEPT:
+                norm = math.sqrt(u * u + v * v + 1.0)
+                return u / norm, v / norm, 1.0 / norm
+        return self._exact(x_px, y_px)
+
+    def _exact(self, x_px: float, y_px: float) -> tuple[float, float, float]:
+        r = self.camera.pixel_columns_to_rays(np.array([x_px], dtype=np.float64), np.array([y_px], dtype=np.float64))[0]
+        return float(r[0]), float(r[1]), float(r[2])

@@ -8,7 +8,9 @@ detector has to do, so the ratio says what classification and post-processing co
 
 Streaming: per-push latency of :class:`gazeassist.events.StreamingDetector` over many
 samples, beside the same loop calling a function that does nothing (the cost of the loop
-and the clock themselves).
+and the clock themselves). I-VT also runs on the same gaze seen through Pupil Core's two
+default (distorted) world cameras, reported as a ratio to the undistorted run, beside the
+per-sample OpenCV undistortion the streaming detector used before (on fewer pushes).
 
 A second, tuned numpy baseline (in place, chord angle) is printed too: it is the stricter
 yardstick, since the plain pass spends time in ``np.cross`` and temporaries.
@@ -29,6 +31,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gazeassist.base import CameraModel, DataWarning
+from gazeassist.io.pupil_export import PUPIL_CORE_DEFAULT_CAMERA, PUPIL_CORE_V3_DEFAULT_CAMERA
 from gazeassist.events import StreamingDetector, detect_fixations, make_detector
 from gazeassist.events.synthetic import synthetic_gaze
 
@@ -116,7 +119,7 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
     results: dict = {"batch": {}, "streaming": {}}
     methods = ("ivt", "ibmm", "idt")
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
-        task = progress.add_task("synthetic gaze", total=2 + len(methods) * (1 + repeats) + 2 * len(methods))
+        task = progress.add_task("synthetic gaze", total=3 + len(methods) * (1 + repeats) + 2 * len(methods))
         gaze, _ = synthetic_gaze(hours * 3600.0, RATE_HZ, CAMERA, seed=seed, blink_rate_hz=0.1)
         progress.advance(task)
         x, y, t = gaze.x_px, gaze.y_px, gaze.timestamp_s
@@ -166,6 +169,28 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
             results["streaming"][m] = {**_latency_stats_us(lat), "n_fixations": n_fix}
         results["streaming"]["loop"] = _latency_stats_us(base_lat)
 
+        # Distorted cameras: the same rays as pixels of Pupil Core's default cameras.
+        progress.update(task, description="streaming ivt, distorted cameras")
+        xy = np.column_stack([sgaze.x_px[sl], sgaze.y_px[sl]])
+        rays = CAMERA.pixels_to_rays(xy)
+        for tag, cam in (("pupil-3.x (8 coeff)", PUPIL_CORE_V3_DEFAULT_CAMERA), ("pupil-2.x (5 coeff)", PUPIL_CORE_DEFAULT_CAMERA)):
+            dxy = cam.rays_to_pixels(rays)
+            DX, DY = dxy[:, 0].tolist(), dxy[:, 1].tolist()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DataWarning)
+                dcal = synthetic_gaze(1.0, RATE_HZ, CAMERA, seed=seed)[0]
+                det = make_detector("ivt").fit(dcal, cam)
+                sd = StreamingDetector(det, cam)
+                lat = _latencies(sd.push, T, DX, DY, C)
+                results["streaming"][f"ivt {tag}"] = {**_latency_stats_us(lat), "n_fixations": sd._n_fix + len(sd.flush())}
+                # Before: one OpenCV undistortion (with its checks) per sample.
+                old = StreamingDetector(det, cam)
+                old._ray = lambda x, y, cam=cam: tuple(float(v) for v in cam.pixels_to_rays(np.array([x, y])))
+                m = min(len(T), 20_000)
+                lat = _latencies(old.push, T[:m], DX[:m], DY[:m], C[:m])
+                results["streaming"][f"ivt {tag}, per-sample OpenCV (before)"] = {**_latency_stats_us(lat), "n_fixations": old._n_fix + len(old.flush()), "pushes": m}
+        progress.advance(task)
+
     table = Table(title=f"Batch detection, {n_batch:,} samples of synthetic {RATE_HZ:.0f} Hz gaze ({hours:g} h), best of {repeats}")
     for col in ("run", "seconds", "M samples/s", "x baseline", "x tuned", "target", "fixations"):
         table.add_column(col, justify="right" if col != "run" else "left")
@@ -183,14 +208,19 @@ def run_events_benchmark(*, hours: float, pushes: int, repeats: int, seed: int, 
     console.print(table)
 
     st = Table(title=f"Streaming: latency per push over {pushes:,} pushes (120 Hz gaze, detector fitted on 5 min)")
-    for col in ("run", "p50 us", "p99 us", "p99.9 us", "max us", "mean us", "target p99", "fixations"):
+    for col in ("run", "p50 us", "p99 us", "p99.9 us", "max us", "mean us", "x undistorted (p50)", "target p99", "fixations"):
         st.add_column(col, justify="right" if col != "run" else "left")
     lp = results["streaming"]["loop"]
-    st.add_row("loop + clock baseline (no-op push)", f"{lp['p50_us']:.2f}", f"{lp['p99_us']:.2f}", f"{lp['p999_us']:.1f}", f"{lp['max_us']:.0f}", f"{lp['mean_us']:.2f}", "", "")
-    for m in methods:
+    st.add_row("loop + clock baseline (no-op push)", f"{lp['p50_us']:.2f}", f"{lp['p99_us']:.2f}", f"{lp['p999_us']:.1f}", f"{lp['max_us']:.0f}", f"{lp['mean_us']:.2f}", "", "", "")
+    # Medians: on a shared machine the means follow the load spikes (see max us).
+    ref = results["streaming"]["ivt"]["p50_us"]
+    for m in list(methods) + [k for k in results["streaming"] if k.startswith("ivt ")]:
         r = results["streaming"][m]
         ok = r["p99_us"] < TARGET_P99_US
         tcell = f"[green]< {TARGET_P99_US:g} met[/green]" if ok else f"[red]< {TARGET_P99_US:g} missed[/red]"
-        st.add_row(f"StreamingDetector({m})", f"{r['p50_us']:.2f}", f"{r['p99_us']:.2f}", f"{r['p999_us']:.1f}", f"{r['max_us']:.0f}", f"{r['mean_us']:.2f}", tcell, f"{r['n_fixations']:,}")
+        ratio = f"{r['p50_us'] / ref:.2f}" if m.startswith("ivt") else ""
+        r["ratio_undistorted"] = r["p50_us"] / ref
+        name = f"StreamingDetector({m})" if "pushes" not in r else f"StreamingDetector({m}; {r['pushes']:,} pushes)"
+        st.add_row(name, f"{r['p50_us']:.2f}", f"{r['p99_us']:.2f}", f"{r['p999_us']:.1f}", f"{r['max_us']:.0f}", f"{r['mean_us']:.2f}", ratio, tcell, f"{r['n_fixations']:,}")
     console.print(st)
     return results

@@ -47,25 +47,8 @@ def _valid(rays: np.ndarray, conf: np.ndarray, min_confidence: float) -> np.ndar
 
 
 def pixels_to_rays(camera: CameraModel, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
-    """``camera.pixels_to_rays`` with a fast path for undistorted cameras.
-
-    Same pinhole formula as the camera model, written for whole columns without the
-    masking and stacking a general (distorted) camera needs: on hours of gaze this is
-    several times faster. Distorted cameras go through ``camera.pixels_to_rays``.
-    """
-    if camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist)):
-        rays = np.empty((len(x_px), 3))
-        rays[:, 0] = x_px
-        rays[:, 0] -= camera.K[0, 2]
-        rays[:, 0] /= camera.fx
-        rays[:, 1] = y_px
-        rays[:, 1] -= camera.K[1, 2]
-        rays[:, 1] /= camera.fy
-        rays[:, 2] = 1.0
-        norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
-        rays /= norm[:, None]
-        return rays
-    return camera.pixels_to_rays(np.column_stack([x_px, y_px])) if len(x_px) else np.zeros((0, 3))
+    """(n, 3) rays of two pixel columns: :meth:`CameraModel.pixel_columns_to_rays`."""
+    return camera.pixel_columns_to_rays(x_px, y_px)
 
 
 def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float, head: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

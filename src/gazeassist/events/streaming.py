@@ -20,7 +20,8 @@ smoothing window + 1 sample, or one I-DT window) after the fixation's last sampl
 longer than ``max_duration_s`` is cut and returned piece by piece while it goes on.
 
 The per-sample path uses plain Python floats (no numpy arrays per sample) so a push costs
-microseconds; only distorted cameras call OpenCV per sample to undistort.
+microseconds, with distorted cameras too (:class:`~gazeassist.base.camera.PixelRays`: a
+precomputed undistortion map refined by Newton steps on the same distortion formula).
 """
 
 from __future__ import annotations
@@ -137,23 +138,12 @@ class StreamingDetector:
         self._by_row: dict = {}
         self._n_world = 0
         self._gap_pending = False
-        K = camera.K
-        self._pinhole = camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist))
-        self._fx, self._fy = float(K[0, 0]), float(K[1, 1])
-        self._cx, self._cy = float(K[0, 2]), float(K[1, 2])
+        # Pixel -> ray per sample: the camera's own float path (a map for distorted cameras).
+        self._ray = camera.ray_function()
 
     @property
     def n_pushed(self) -> int:
         return self._n
-
-    def _ray(self, x: float, y: float):
-        if self._pinhole:
-            nx = (x - self._cx) / self._fx
-            ny = (y - self._cy) / self._fy
-            norm = math.sqrt(nx * nx + ny * ny + 1.0)
-            return nx / norm, ny / norm, 1.0 / norm
-        r = self.camera.pixels_to_rays(np.array([x, y]))
-        return float(r[0]), float(r[1]), float(r[2])
 
     def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float, eyes=None, head=None) -> Fixations:
         """Add one gaze sample; return the fixations this sample closed (often none).
