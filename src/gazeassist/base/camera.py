@@ -18,7 +18,6 @@ import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import cv2
 import numpy as np
 
 from gazeassist.base.errors import DataWarning, GazeassistError
@@ -26,8 +25,17 @@ from gazeassist.base.errors import DataWarning, GazeassistError
 #: Distortion models understood, and the coefficient counts each accepts.
 RADIAL_COEFFS = (0, 4, 5, 8)
 FISHEYE_COEFFS = (4,)
-#: Stop criteria for the iterative undistortion: (type, max iterations, epsilon).
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+#: Stop criteria for the iterative undistortion: (type, max iterations, epsilon); the type is
+#: cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS (3), written out so that importing this
+#: module does not import OpenCV (only distorted cameras need it; see :func:`_cv2`).
+_UNDISTORT_CRITERIA = (3, 50, 1e-10)
+
+
+def _cv2():
+    """OpenCV, imported on first use (about 25 ms that pinhole-only work never pays)."""
+    import cv2
+
+    return cv2
 #: An undistorted point is accepted when it re-distorts to within this distance of the
 #: observed one, in normalised image coordinates (about 1e-6 px for f ~ 1000 px).
 _UNDISTORT_TOL = 1e-9
@@ -316,6 +324,7 @@ class CameraModel:
         K0 = self.K.copy()
         K0[0, 1] = 0.0
         pts = np.ascontiguousarray((target * [K0[0, 0], K0[1, 1]] + K0[:2, 2]).reshape(-1, 1, 2))
+        cv2 = _cv2()
         if self.model == "fisheye":
             norm = cv2.fisheye.undistortPoints(pts, K0, self.dist, criteria=_UNDISTORT_CRITERIA)
         else:
@@ -378,12 +387,12 @@ class CameraModel:
             K0 = self.K.copy()
             K0[0, 1] = 0.0
             if self.model == "fisheye":
-                px, _ = cv2.fisheye.projectPoints(pts, zero, zero, K0, self.dist)
+                px, _ = _cv2().fisheye.projectPoints(pts, zero, zero, K0, self.dist)
             elif self.undistorted:
                 norm = r[ok, :2] / r[ok, 2:3]
                 px = norm * np.array([self.fx, self.fy]) + self.K[:2, 2]
             else:
-                px, _ = cv2.projectPoints(pts, zero, zero, K0, self.dist)
+                px, _ = _cv2().projectPoints(pts, zero, zero, K0, self.dist)
             px = np.asarray(px, dtype=np.float64).reshape(-1, 2)
             if self.K[0, 1] != 0.0:
                 px[:, 0] += self.K[0, 1] * (px[:, 1] - self.K[1, 2]) / self.K[1, 1]
