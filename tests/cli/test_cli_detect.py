@@ -80,7 +80,7 @@ def test_detect_writes_fixations_and_per_sample_events(files, method):
     events = read_events(ev)
     assert len(events) == len(gaze)
     np.testing.assert_allclose(events.timestamp_s, gaze.timestamp_s)
-    assert set(events.event) <= {"fixation", "saccade", "noise", "pso"}
+    assert set(events.event) <= {"fixation", "pursuit", "saccade", "noise", "pso"}
     assert abs(len(fix) - len(truth.fixation_start_s)) <= 4
     for col in ("fixation_id", "duration_s", "n_samples", "start_index", "end_index"):
         assert col in fix.extra
@@ -187,3 +187,25 @@ def test_bench_events_runs_small_and_prints_both_tables():
     for needle in ("Batch detection", "Streaming", "p99", "baseline"):
         assert needle in out
     assert out.count("met") + out.count("missed") >= 5  # 2 batch targets + 3 streaming targets
+
+
+@pytest.mark.filterwarnings("ignore::gazeassist.base.errors.DataWarning")
+def test_detect_head_free_gaze_main_sequence_and_head_columns(tmp_path):
+    """Head turns sweep the gaze across the image: as pursuit by default, as saccades with
+    --no-main-sequence --no-head-compensation; the head columns alone make VOR fixation."""
+    from gazeassist.events.synthetic import synthetic_head_free_gaze
+
+    cam = CameraModel.pinhole(1280, 720, 900.0)
+    gaze, truth = synthetic_head_free_gaze(40.0, 120.0, cam, seed=11)
+    write_gaze(gaze, tmp_path / "gaze.csv")
+    (tmp_path / "camera.json").write_text(json.dumps(cam.to_dict()))
+    base = ("detect", str(tmp_path / "gaze.csv"), "--camera", str(tmp_path / "camera.json"), "--method", "ivt", "-o", str(tmp_path / "f.csv"))
+    share = {}
+    for tag, flags in (("default", ()), ("off", ("--no-main-sequence", "--no-head-compensation")), ("head", ("--no-main-sequence",))):
+        ev = tmp_path / f"ev_{tag}.csv"
+        proc = run_in_process(*base, *flags, "--samples-out", str(ev))
+        assert proc.returncode == 0, proc.stderr
+        e = np.asarray(read_events(ev).event)
+        share[tag] = np.isin(e[truth.kind == 2], ["fixation", "pursuit"]).mean()  # VOR samples
+    assert share["default"] > 0.9 and share["head"] > 0.9 and share["off"] < 0.6
+    user_error(run(*base, "--method", "idt", "--max-saccade-s", "0.1"), "--max-saccade-s", "idt")

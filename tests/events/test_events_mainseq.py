@@ -55,10 +55,11 @@ def test_rule_on_floats_and_arrays(duration_s, amplitude_deg, peak_deg_s, expect
 
 
 def test_bad_parameters_are_user_errors():
-    with pytest.raises(GazeassistError, match="peak_fraction"):
+    with pytest.raises(GazeassistError, match="main_sequence_peak_fraction=1.5: must be in"):
         MainSequenceParams(peak_fraction=1.5)
-    with pytest.raises(GazeassistError, match="main_sequence_duration_factor|duration_factor"):
+    with pytest.raises(GazeassistError, match="main_sequence_duration_factor=0.5") as e:
         make_detector("ivt", main_sequence_duration_factor=0.5)
+    assert e.value.column == "main_sequence_duration_factor"
 
 
 def test_stream_driver_equals_batch_driver_with_gaps_and_long_runs():

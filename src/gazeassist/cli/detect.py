@@ -23,6 +23,7 @@ def check_camera(g, cam, gaze_path: Path, camera_path: Path) -> None:
 
 #: Flags whose value the library checks too; library errors about them are re-named to the flag.
 _PARAM_FLAGS = {
+    "max_saccade_s": "--max-saccade-s",
     "velocity_threshold_deg_s": "--velocity-threshold-deg-s",
     "dispersion_threshold_deg": "--dispersion-threshold-deg",
     "savgol_window_s": "--savgol-window-s",
@@ -81,7 +82,7 @@ def detect_command(
     gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet; NaN position = lost sample), or any recording `gazeassist info` reads (Pupil, Neon, Tobii, HARMONIC, a canonical folder), which brings its own camera. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Needed for a canonical gaze file; overrides a recording's own camera."),
     output: str = typer.Option(..., "-o", "--out", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
-    samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, saccade, pso or noise."),
+    samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, pursuit, saccade, pso or noise."),
     gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help="Which gaze stream of a Pupil recording folder: auto (default: the mapping active in Player, else Capture's recorded gaze), recorded, offline, or an offline mapping's name (`gazeassist info` lists them)."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
     velocity_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
@@ -92,6 +93,9 @@ def detect_command(
     fit_window_s: Optional[float] = ranged_option(None, lo=0.0, lo_open=True, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
     min_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
     max_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Upper clip of the learned threshold, degrees per second (default 300)."),
+    main_sequence: Optional[bool] = typer.Option(None, "--main-sequence/--no-main-sequence", help="(ivt and ibmm) Candidate saccades that break the saccadic main sequence (too long for their amplitude, too low a peak, longer than --max-saccade-s) are pursuit/VOR and count as fixation (default on)."),
+    max_saccade_s: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, lo_open=True, help="(ivt and ibmm) Longest saccade, seconds (default 0.2); longer candidate saccades are pursuit."),
+    head_compensation: Optional[bool] = typer.Option(None, "--head-compensation/--no-head-compensation", help="Detect on gaze relative to the scene when the gaze has head-orientation columns head_qx, head_qy, head_qz, head_qw (camera -> scene rotation, x y z w); default on."),
     min_confidence: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, help="Samples with confidence below this (0..1) are noise (default 0.6)."),
     min_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=10.0, help="Shortest fixation kept, seconds; for idt also the window length (default 0.1)."),
     max_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=60.0, lo_open=True, help="Longer fixations are cut into pieces of at most this, seconds (default 1.0)."),
@@ -132,6 +136,9 @@ def detect_command(
         "max_hole_s": max_hole_s,
         "merge_angle_deg": merge_angle_deg,
         "merge_window_s": merge_window_s,
+        "main_sequence": main_sequence,
+        "max_saccade_s": max_saccade_s,
+        "head_compensation": head_compensation,
     }
     params = {k: v for k, v in given.items() if v is not None}
     if not binocular:

@@ -66,14 +66,15 @@ class MainSequenceParams:
     max_saccade_s: float = 0.2
 
     def __post_init__(self) -> None:
-        for name, ok in (
-            ("duration_factor", self.duration_factor >= 1.0),
-            ("peak_fraction", 0.0 <= self.peak_fraction < 1.0),
-            ("max_saccade_s", self.max_saccade_s > 0),
+        # Named as the detectors' parameters, which is what a user sets.
+        for name, param, ok, need in (
+            ("duration_factor", "main_sequence_duration_factor", self.duration_factor >= 1.0, ">= 1"),
+            ("peak_fraction", "main_sequence_peak_fraction", 0.0 <= self.peak_fraction < 1.0, "in [0, 1)"),
+            ("max_saccade_s", "max_saccade_s", self.max_saccade_s > 0, "> 0 s"),
         ):
             v = getattr(self, name)
             if not (ok and math.isfinite(v)):
-                raise GazeassistError(f"invalid main-sequence parameter {name}={v!r}", column=name)
+                raise GazeassistError(f"invalid main-sequence parameter {param}={v!r}: must be {need}", column=param)
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -16,8 +16,12 @@ gives the batch result with ``binocular=True`` on the same data.
 
 Delay: a fixation is returned by the push of a sample at most about
 ``max(max_gap_s, max_hole_s) + merge_window_s`` (plus the classifier's own delay: half a
-smoothing window + 1 sample, or one I-DT window) after the fixation's last sample; one
-longer than ``max_duration_s`` is cut and returned piece by piece while it goes on.
+smoothing window + 1 sample, or one I-DT window; and for the velocity detectors' main-
+sequence rule, which must see a candidate saccade end before it can call it a saccade or
+pursuit, up to ``max_saccade_s`` + 1 sample more) after the fixation's last sample; one
+longer than ``max_duration_s`` is cut and returned piece by piece while it goes on. With
+the defaults at 120 Hz: at most ~0.35 s (the largest delay measured on head-free synthetic
+gaze, ``gazeassist bench headfree``, is ~0.23 s, against ~0.13 s without the rule).
 
 The per-sample path uses plain Python floats (no numpy arrays per sample) so a push costs
 microseconds, with distorted cameras too (:class:`~gazeassist.base.camera.PixelRays`: a
