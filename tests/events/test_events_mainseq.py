@@ -154,3 +154,17 @@ def test_detector_parameters_round_trip(tmp_path, camera):
     back = make_detector("ivt").load(det.save(tmp_path / "d.json"))
     assert back.get_params() == det.get_params()
     assert back.main_sequence_params == MainSequenceParams(duration_factor=2.5, peak_fraction=0.3, max_saccade_s=0.15)
+
+
+@pytest.mark.slow
+def test_lund_saccade_kappa_holds_with_the_rule(lund_dir):
+    """Real human-labelled data (Lund 2013): I-BMM image saccade kappa stays >= .83 with the
+    rule on, and neither detector's saccade kappa drops against the rule off."""
+    from gazeassist.bench.headfree import lund_rows
+    from gazeassist.io.lund import read_lund
+
+    rows = {(r.method, r.main_sequence): r.kappa for r in lund_rows(read_lund(lund_dir))}
+    assert rows[("ibmm", True)][("saccade", "img")] >= 0.83
+    for m in ("ivt", "ibmm"):
+        for stim in ("img", "dots"):
+            assert rows[(m, True)][("saccade", stim)] >= rows[(m, False)][("saccade", stim)] - 0.005

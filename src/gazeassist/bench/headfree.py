@@ -110,3 +110,26 @@ def run_headfree_benchmark(*, methods=("ivt", "ibmm"), seeds=range(100, 105), du
                 delay = max_stream_delay_s(method, part, CAMERA, main_sequence=rule)
             rows.append(HeadFreeRow(method, label, mean_ci(share), mean_ci(kh), mean_ci(kp), delay, len(seeds)))
     return rows
+
+
+@dataclass(frozen=True)
+class LundRow:
+    """Sample-level kappa on Lund 2013 (images / dots) with the rule off and on."""
+
+    method: str
+    main_sequence: bool
+    kappa: dict  # (event type, stimulus) -> kappa
+
+
+def lund_rows(recordings, methods=("ivt", "ibmm")) -> list[LundRow]:
+    """Lund 2013 scored with the main-sequence rule off and on (same run, same files)."""
+    from gazeassist.bench.lund import PAPER_SETTINGS, run_lund_benchmark
+
+    rows = []
+    for method in methods:
+        for rule in (False, True):
+            p = {**PAPER_SETTINGS.get(method, {}), "main_sequence": rule}
+            res = run_lund_benchmark(recordings, [method], {method: p})
+            k = {(t, s.stimulus): v for s in res.scores if s.method == method for t, v in s.kappa.items()}
+            rows.append(LundRow(method, rule, k))
+    return rows

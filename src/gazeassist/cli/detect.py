@@ -223,6 +223,7 @@ def bench_headfree_command(
     seeds: int = typer.Option(5, min=1, help="Number of held-out seeds (100, 101, ...); the defaults were set on seeds 0-2."),
     duration_s: float = typer.Option(120.0, "--duration-s", min=5.0, help="Length of each synthetic 120 Hz recording, seconds."),
     method: Optional[list[str]] = typer.Option(None, "--method", "-m", help="Velocity detector to run (ivt, ibmm); repeat for several. Default: both."),
+    lund: bool = typer.Option(True, "--lund/--no-lund", help="Also score Lund 2013 (real, human-labelled; read in place from $GAZEASSIST_DATA/lund2013 or ../shared/data/lund2013) with the rule off and on."),
 ) -> None:
     """VOR and smooth pursuit on head-mounted gaze: the main-sequence rule and head compensation.
 
@@ -231,7 +232,8 @@ def bench_headfree_command(
     ways in one run: plain (baseline), main-sequence rule, head compensation, both. Columns:
     share of VOR/pursuit samples labelled fixation or pursuit (target >= 90 %), saccade
     kappa on that data and on ordinary synthetic gaze, and the streaming detector's
-    largest delay. Mean over seeds with a 95 % interval.
+    largest delay. Mean over seeds with a 95 % interval. With --lund, Lund 2013 kappa
+    (images / dots) with the rule off and on, in the same run.
     """
     from rich.progress import Progress
     from rich.table import Table
@@ -253,3 +255,15 @@ def bench_headfree_command(
         f = lambda m: f"{m[0]:.3f} ± {m[1]:.3f}"  # noqa: E731
         table.add_row(r.method, r.variant, f(r.share), f(r.kappa_headfree), f(r.kappa_plain), f"{r.delay_s:.3f}")
     console.print(table)
+    if lund:
+        from gazeassist.bench.headfree import lund_rows
+        from gazeassist.io.lund import lund_data_dir, read_lund
+
+        recordings = read_lund(lund_data_dir())
+        lt = Table(title=f"Lund 2013 sample-level kappa, images / dots ({len(recordings)} recordings), main-sequence rule off vs on")
+        for col in ("detector", "rule", "saccade", "fixation", "fix|purs", "pursuit"):
+            lt.add_column(col, no_wrap=True)
+        for r in lund_rows(recordings, methods):
+            cell = lambda t: f"{r.kappa.get((t, 'img'), float('nan')):.3f} / {r.kappa.get((t, 'dots'), float('nan')):.3f}"  # noqa: E731
+            lt.add_row(r.method, "on" if r.main_sequence else "off", cell("saccade"), cell("fixation"), cell("fixation_or_pursuit"), cell("pursuit"))
+        console.print(lt)
