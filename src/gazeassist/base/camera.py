@@ -287,8 +287,15 @@ class CameraModel:
         y = np.asarray(y_px, dtype=np.float64)
         n = len(x)
         if self.undistorted:
+            # K^-1 in place, column by column (the arithmetic of _normalize without temporaries).
+            K = self.K
             rays = np.empty((n, 3))
-            rays[:, 0], rays[:, 1] = self._normalize(x, y)
+            np.subtract(y, K[1, 2], out=rays[:, 1])
+            rays[:, 1] /= K[1, 1]
+            np.subtract(x, K[0, 2], out=rays[:, 0])
+            if K[0, 1] != 0.0:
+                rays[:, 0] -= K[0, 1] * rays[:, 1]
+            rays[:, 0] /= K[0, 0]
             rays[:, 2] = 1.0
             norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
             with np.errstate(invalid="ignore"):

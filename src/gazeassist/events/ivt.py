@@ -167,23 +167,29 @@ class VelocityThresholdDetector(Detector):
         v = v if len(sel) == len(v) else v[sel]
         return label_pso(codes, v, self.pso_velocity_fraction)
 
-    def pursuit(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray, stream: str = "world") -> np.ndarray:
+    def pursuit(self, rays: np.ndarray, valid: np.ndarray, timestamp_s: np.ndarray, stream: str = "world", labels=None) -> np.ndarray:
         """(n,) bool: samples at or above the threshold that the main-sequence rule calls pursuit.
 
-        Memoised per call by the stream's own arrays (each stream has its own rays).
+        Memoised per call by the stream's own arrays (each stream has its own rays);
+        ``labels``: the stream's threshold labels when the caller has them.
         """
-        return self._memo("pursuit", (rays, valid, timestamp_s), lambda: self._pursuit(rays, valid, timestamp_s, stream))
+        return self._memo("pursuit", (rays, valid, timestamp_s), lambda: self._pursuit(rays, valid, timestamp_s, stream, labels))
 
-    def _pursuit(self, rays, valid, timestamp_s, stream) -> np.ndarray:
+    def _pursuit(self, rays, valid, timestamp_s, stream, labels=None) -> np.ndarray:
         v = self.velocity(rays, valid, timestamp_s)
+        if labels is None:
+            labels = labels_from_velocity(v, self.threshold_deg_s(stream))
         out = np.zeros(len(rays), dtype=bool)
+        if not (labels == SAC).any():
+            return out
         sel = np.flatnonzero(valid)
-        if len(sel):
-            # Over the usable samples only, as the velocity and the streaming detector.
-            lab = labels_from_velocity(v[sel], self.threshold_deg_s(stream))
-            rs = rays if len(sel) == len(rays) else self._compressed_rays(rays, valid, sel)
+        # Over the usable samples only, as the velocity and the streaming detector.
+        if len(sel) == len(rays):
+            out[:] = pursuit_mask(labels, rays, v, link_mask(valid, timestamp_s, self.post.max_gap_s), self.sample_period_s_, self.main_sequence_params)
+        else:
+            rs = self._compressed_rays(rays, valid, sel)
             link = link_mask(np.ones(len(sel), dtype=bool), timestamp_s[sel], self.post.max_gap_s)
-            out[sel] = pursuit_mask(lab, rs, v[sel], link, self.sample_period_s_, self.main_sequence_params)
+            out[sel] = pursuit_mask(labels[sel], rs, v[sel], link, self.sample_period_s_, self.main_sequence_params)
         return out
 
     @property
@@ -216,7 +222,7 @@ class VelocityThresholdDetector(Detector):
     def classify(self, stream, rays, valid, timestamp_s):
         labels = labels_from_velocity(self.velocity(rays, valid, timestamp_s), self.threshold_deg_s(stream))
         if self.main_sequence:
-            labels[self.pursuit(rays, valid, timestamp_s, stream)] = FIX
+            labels[self.pursuit(rays, valid, timestamp_s, stream, labels)] = FIX
         return labels
 
     def stream_classifier(self, stream: str = "world") -> VelocityStreamClassifier:
