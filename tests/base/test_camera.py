@@ -301,3 +301,22 @@ def test_per_sample_rays_equal_batch_rays(cam):
     assert np.linalg.norm(got[ok] - want[ok], axis=1).max() < 1e-8
     # ... and the per-sample rays land back on their pixels.
     assert np.abs(cam.rays_to_pixels(got[ok]) - px[ok]).max() < 1e-5
+
+
+@pytest.mark.parametrize("cam", CAMERAS + [pytest.param(SKEWED, id="skewed")])
+def test_per_sample_rays_from_the_cached_start_equal_batch_rays(cam):
+    """Gaze that moves a fraction of a pixel per sample (fixations, pursuit) takes the
+    cached Newton start; it must land where the batch path does."""
+    rng = np.random.default_rng(1)
+    steps = rng.normal(0, 0.4, (4000, 2))
+    steps[::500] += rng.uniform(-300, 300, (8, 2))  # a few saccades
+    px = np.abs((np.cumsum(steps, axis=0) + [cam.width / 2, cam.height / 2]) % (2 * np.array([cam.width, cam.height])))
+    px = np.minimum(px, 2 * np.array([cam.width, cam.height]) - px)
+    rays = cam.ray_function()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        want = cam.pixels_to_rays(px)
+        got = np.array([rays(x, y) for x, y in px.tolist()])
+    ok = np.isfinite(want[:, 0])
+    np.testing.assert_array_equal(np.isnan(got[:, 0]), ~ok)
+    assert np.linalg.norm(got[ok] - want[ok], axis=1).max() < 1e-8

@@ -422,12 +422,16 @@ class CameraModel:
         }
 
 
-#: Residual (normalised units) below which the per-sample path accepts the point after one
-#: more Newton step: the map's interpolated Jacobian is good to ~1e-4 (median; 1e-3 p99,
-#: measured over the images of the Pupil, Neon and fisheye test cameras), so the step
-#: leaves ~1e-11, below the batch path's own acceptance (``_UNDISTORT_TOL``). Two
-#: distortion evaluations for most pixels, more near strongly distorted corners.
-_STEP_ACCEPT = 1e-8
+#: Error (normalised units) at which the per-sample path stops: 1e-11, 100x below the batch
+#: path's own acceptance (``_UNDISTORT_TOL``). The error after a Newton step with the map's
+#: Jacobian is estimated as q x the residual before it, q the step's contraction: measured
+#: when the sample took two steps (carried along with the cached start), else assumed
+#: _Q_UNKNOWN (p99 over the images of the Pupil, Neon and fisheye test cameras; median 1e-4).
+_STREAM_TOL = 1e-11
+_Q_UNKNOWN = 1e-3
+_Q_FLOOR = 1e-5
+#: Largest move (normalised units, ~2 px) from the last sample for the cached Newton start.
+_CACHE_STEP = 2e-3
 #: Grid step of the undistortion map of :class:`PixelRays`, pixels.
 MAP_STEP_PX = 8.0
 #: The map covers the image plus this fraction of its size on every side.
@@ -442,11 +446,13 @@ class PixelRays:
     would cost an OpenCV call and its checks per sample (65-80 us); instead a map of the
     exact undistorted coordinates on an 8 px grid over the image (+15 % margin) is made
     once, with the same checked undistortion as the batch path. A sample starts from the
-    bilinear interpolation of the map and takes Newton steps on the distortion formula
+    last sample's solution moved by the Jacobian when the gaze moved less than ~2 px (a
+    cached Newton start: most samples, outside saccades), else from the bilinear
+    interpolation of the map, and takes Newton steps on the distortion formula
     itself (:func:`_distort_xy`, plain floats), with the map's (interpolated) gradient as
-    the inverse Jacobian, until it is within about 1e-11 of the solution (normalised
-    units, ~1e-8 px; below the batch path's own acceptance): two evaluations of the
-    distortion for most pixels. Pixels in a cell none of whose
+    the inverse Jacobian, until its estimated error is below 1e-11 (normalised units, ~1e-8
+    px; 100x below the batch path's own acceptance): one evaluation of the distortion from
+    a cached start, two from the map (1.4 on average on synthetic 120 Hz gaze). Pixels in a cell none of whose
     corners the model reaches are NaN at once; pixels outside the map, in a cell at the edge
     of the reachable region, or that do not converge go through :meth:`CameraModel.pixels_to_rays`.
 
@@ -493,6 +499,7 @@ class PixelRays:
         # Flat Python lists: indexing them per sample is several times cheaper than numpy.
         self._u = u.ravel().tolist()
         self._v = v.ravel().tolist()
+        self._last = None  # (target x, y, solution u, v, Jacobian a, b, c, d) of the last sample
         self._a, self._b = a.ravel().tolist(), b.ravel().tolist()
         self._c, self._d = c.ravel().tolist(), d.ravel().tolist()
 
@@ -502,41 +509,59 @@ class PixelRays:
         if self._pinhole:
             norm = math.sqrt(nx_ * nx_ + ny_ * ny_ + 1.0)
             return nx_ / norm, ny_ / norm, 1.0 / norm
-        fx_ = (x_px - self._x0) * self._inv_h
-        fy_ = (y_px - self._y0) * self._inv_h
-        if not (0.0 <= fx_ < self._nx - 1 and 0.0 <= fy_ < self._ny - 1):  # also False for NaN
-            return self._exact(x_px, y_px)
-        i, j = int(fx_), int(fy_)
-        ax, ay = fx_ - i, fy_ - j
-        k0 = j * self._nx + i
-        k1 = k0 + self._nx
-        # Bilinear weights of the four nodes around the pixel.
-        w00, w01, w10, w11 = (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay
-        k01, k11 = k0 + 1, k1 + 1
-        U, V = self._u, self._v
-        u = U[k0] * w00 + U[k01] * w01 + U[k1] * w10 + U[k11] * w11
-        v = V[k0] * w00 + V[k01] * w01 + V[k1] * w10 + V[k11] * w11
-        if u != u or v != v:
-            # A cell with every corner beyond the model's reach: no ray reaches it (the
-            # reachable region is a smooth disk-like image, far larger than a cell).
-            if U[k0] != U[k0] and U[k01] != U[k01] and U[k1] != U[k1] and U[k11] != U[k11]:
-                return math.nan, math.nan, math.nan
-            return self._exact(x_px, y_px)
-        A, B, C, D = self._a, self._b, self._c, self._d
-        a = A[k0] * w00 + A[k01] * w01 + A[k1] * w10 + A[k11] * w11
-        b = B[k0] * w00 + B[k01] * w01 + B[k1] * w10 + B[k11] * w11
-        c = C[k0] * w00 + C[k01] * w01 + C[k1] * w10 + C[k11] * w11
-        d = D[k0] * w00 + D[k01] * w01 + D[k1] * w10 + D[k11] * w11
+        last = self._last
+        if last is not None and -_CACHE_STEP < nx_ - last[0] < _CACHE_STEP and -_CACHE_STEP < ny_ - last[1] < _CACHE_STEP:
+            # Cached Newton start: the previous sample's solution moved by the Jacobian. Gaze
+            # moves a pixel or less between samples outside saccades, so this start is ~1e-8
+            # off and one step finishes it.
+            tx, ty, u, v, a, b, c, d, q = last
+            ex, ey = nx_ - tx, ny_ - ty
+            u += a * ex + b * ey
+            v += c * ex + d * ey
+        else:
+            fx_ = (x_px - self._x0) * self._inv_h
+            fy_ = (y_px - self._y0) * self._inv_h
+            if not (0.0 <= fx_ < self._nx - 1 and 0.0 <= fy_ < self._ny - 1):  # also False for NaN
+                return self._exact(x_px, y_px)
+            i, j = int(fx_), int(fy_)
+            ax, ay = fx_ - i, fy_ - j
+            k0 = j * self._nx + i
+            k1 = k0 + self._nx
+            # Bilinear weights of the four nodes around the pixel.
+            w00, w01, w10, w11 = (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay
+            k01, k11 = k0 + 1, k1 + 1
+            U, V = self._u, self._v
+            u = U[k0] * w00 + U[k01] * w01 + U[k1] * w10 + U[k11] * w11
+            v = V[k0] * w00 + V[k01] * w01 + V[k1] * w10 + V[k11] * w11
+            if u != u or v != v:
+                # A cell with every corner beyond the model's reach: no ray reaches it (the
+                # reachable region is a smooth disk-like image, far larger than a cell).
+                if U[k0] != U[k0] and U[k01] != U[k01] and U[k1] != U[k1] and U[k11] != U[k11]:
+                    return math.nan, math.nan, math.nan
+                return self._exact(x_px, y_px)
+            A, B, C, D = self._a, self._b, self._c, self._d
+            a = A[k0] * w00 + A[k01] * w01 + A[k1] * w10 + A[k11] * w11
+            b = B[k0] * w00 + B[k01] * w01 + B[k1] * w10 + B[k11] * w11
+            c = C[k0] * w00 + C[k01] * w01 + C[k1] * w10 + C[k11] * w11
+            d = D[k0] * w00 + D[k01] * w01 + D[k1] * w10 + D[k11] * w11
+            q = _Q_UNKNOWN
         k, model = self._k, self._model
-        for _ in range(6):
+        e_prev = 0.0
+        for _ in range(8):
             xd, yd = _distort_xy(u, v, k, model, math.sqrt, math.atan)
             ex, ey = xd - nx_, yd - ny_
             u -= a * ex + b * ey
             v -= c * ex + d * ey
-            # A step from a residual below _STEP_ACCEPT leaves ~1e-4 of it (see there).
-            if -_STEP_ACCEPT < ex < _STEP_ACCEPT and -_STEP_ACCEPT < ey < _STEP_ACCEPT:
+            e = abs(ex) if abs(ex) > abs(ey) else abs(ey)
+            if e_prev > 0.0:
+                q = e / e_prev  # the contraction of a step here, measured
+            # The step just taken leaves about q of the residual e.
+            if e * q < _STREAM_TOL:
+                self._last = (nx_, ny_, u, v, a, b, c, d, q if q > _Q_FLOOR else _Q_FLOOR)
                 norm = math.sqrt(u * u + v * v + 1.0)
                 return u / norm, v / norm, 1.0 / norm
+            e_prev = e
+        self._last = None
         return self._exact(x_px, y_px)
 
     def _exact(self, x_px: float, y_px: float) -> tuple[float, float, float]:
