@@ -133,3 +133,13 @@ def test_bench_gaze_goal_tiny(tmp_path):
     rows = json.loads((tmp_path / "b.json").read_text())["rows"]
     assert {r["control"] for r in rows} == {"informative", "uninformative gaze", "goal-blind"}
     assert "uniform" in res.output and "goal-blind" in res.output
+
+
+def test_option_defaults_written_out_are_the_library_defaults():
+    """cli/intent.py spells the defaults out (so --help does not import intent/ and labeling/)."""
+    from gazeassist.cli import intent as cli_intent
+    from gazeassist.intent.gaze_features import DEFAULT_MODEL_KIND
+    from gazeassist.labeling import DEFAULT_METHOD
+
+    assert cli_intent.DEFAULT_MODEL_KIND == DEFAULT_MODEL_KIND
+    assert cli_intent.DEFAULT_LABELER == DEFAULT_METHOD

@@ -11,8 +11,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, bench_app, console
-from gazeassist.intent.gaze_features import DEFAULT_MODEL_KIND
-from gazeassist.labeling import DEFAULT_METHOD as DEFAULT_LABELER
+
+# The library defaults, written out so that ``gazeassist --help`` need not import intent/ and
+# labeling/ (numpy, scipy: ~0.4 s); tests/cli/test_cli_intent.py checks they are the library's.
+DEFAULT_MODEL_KIND = "hmm"  # gazeassist.intent.gaze_features.DEFAULT_MODEL_KIND
+DEFAULT_LABELER = "hmm"  # gazeassist.labeling.DEFAULT_METHOD
 
 _KINDS = ("hmm", "duration", "constant")
 

@@ -6,7 +6,6 @@ import math
 from pathlib import Path
 from typing import Any, Optional
 
-import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.console import Console
@@ -165,7 +164,7 @@ def _held_out(recordings, methods, params, wide: Console, csv: Optional[Path]) -
     from gazeassist.bench.lund import PAPER_SETTINGS, TUNING_GRIDS, TUNING_TYPES, run_held_out
 
     base = {m: {**PAPER_SETTINGS.get(m, {}), **params[m]} for m in methods}
-    n_runs = sum(int(np.prod([len(v) for v in TUNING_GRIDS[m].values()])) + 1 for m in methods if m in TUNING_GRIDS)
+    n_runs = sum(math.prod(len(v) for v in TUNING_GRIDS[m].values()) + 1 for m in methods if m in TUNING_GRIDS)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console, transient=True) as progress:
         task = progress.add_task("held-out protocol", total=n_runs)
