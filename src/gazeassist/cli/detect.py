@@ -23,6 +23,7 @@ def check_camera(g, cam, gaze_path: Path, camera_path: Path) -> None:
 
 #: Flags whose value the library checks too; library errors about them are re-named to the flag.
 _PARAM_FLAGS = {
+    "max_saccade_s": "--max-saccade-s",
     "velocity_threshold_deg_s": "--velocity-threshold-deg-s",
     "dispersion_threshold_deg": "--dispersion-threshold-deg",
     "savgol_window_s": "--savgol-window-s",
@@ -81,7 +82,7 @@ def detect_command(
     gaze: Path = typer.Argument(..., help="Canonical gaze file (timestamp_s, x_px, y_px, confidence; CSV or Parquet; NaN position = lost sample), or any recording `gazeassist info` reads (Pupil, Neon, Tobii, HARMONIC, a canonical folder), which brings its own camera. Per-eye columns (gaze_normal0_x.. or eye0_x_px..) are used for the binocular vote."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file the gaze pixels belong to: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Needed for a canonical gaze file; overrides a recording's own camera."),
     output: str = typer.Option(..., "-o", "--out", "--output", help="Fixations file to write (.csv or .parquet): start_s, end_s, x_px, y_px, fixation_id, duration_s, n_samples, start_index, end_index."),
-    samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, saccade, pso or noise."),
+    samples_out: Optional[str] = typer.Option(None, "--samples-out", help="Also write per-sample events (timestamp_s, event), one row per gaze sample in the same order; event is fixation, pursuit, saccade, pso or noise."),
     gaze_source: Optional[str] = typer.Option(None, "--gaze-source", help="Which gaze stream of a Pupil recording folder: auto (default: the mapping active in Player, else Capture's recorded gaze), recorded, offline, or an offline mapping's name (`gazeassist info` lists them)."),
     method: str = typer.Option("ibmm", "--method", help="Detector: ibmm (2-component Gaussian mixture over velocity, learned per recording), ivt (fixed velocity threshold), idt (dispersion threshold)."),
     velocity_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ivt only) Saccade velocity threshold, degrees per second (default 45)."),
@@ -92,6 +93,9 @@ def detect_command(
     fit_window_s: Optional[float] = ranged_option(None, lo=0.0, lo_open=True, help="(ibmm only) Fit the mixture on the first this-many seconds only (a calibration segment), seconds (default: all)."),
     min_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Lower clip of the learned threshold, degrees per second (default 30)."),
     max_threshold_deg_s: Optional[float] = ranged_option(None, lo=0.0, hi=1000.0, lo_open=True, help="(ibmm only) Upper clip of the learned threshold, degrees per second (default 300)."),
+    main_sequence: Optional[bool] = typer.Option(None, "--main-sequence/--no-main-sequence", help="(ivt and ibmm) Candidate saccades that break the saccadic main sequence (too long for their amplitude, too low a peak, longer than --max-saccade-s) are pursuit/VOR and count as fixation (default on)."),
+    max_saccade_s: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, lo_open=True, help="(ivt and ibmm) Longest saccade, seconds (default 0.2); longer candidate saccades are pursuit."),
+    head_compensation: Optional[bool] = typer.Option(None, "--head-compensation/--no-head-compensation", help="Detect on gaze relative to the scene when the gaze has head-orientation columns head_qx, head_qy, head_qz, head_qw (camera -> scene rotation, x y z w); default on."),
     min_confidence: Optional[float] = ranged_option(None, lo=0.0, hi=1.0, help="Samples with confidence below this (0..1) are noise (default 0.6)."),
     min_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=10.0, help="Shortest fixation kept, seconds; for idt also the window length (default 0.1)."),
     max_duration_s: Optional[float] = ranged_option(None, lo=0.0, hi=60.0, lo_open=True, help="Longer fixations are cut into pieces of at most this, seconds (default 1.0)."),
@@ -132,6 +136,9 @@ def detect_command(
         "max_hole_s": max_hole_s,
         "merge_angle_deg": merge_angle_deg,
         "merge_window_s": merge_window_s,
+        "main_sequence": main_sequence,
+        "max_saccade_s": max_saccade_s,
+        "head_compensation": head_compensation,
     }
     params = {k: v for k, v in given.items() if v is not None}
     if not binocular:
@@ -183,7 +190,7 @@ def detect_command(
         det.save(save_detector)
     ev = result.events.event
     n = max(len(ev), 1)
-    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "saccade", "pso", "noise"))
+    share = ", ".join(f"{name} {100.0 * (ev == name).sum() / n:.1f} %" for name in ("fixation", "pursuit", "saccade", "pso", "noise"))
     console.print(f"{len(result.fixations)} fixations in {len(g)} samples of {what} ({share}) -> {out_path}", highlight=False)
     if samples_path is not None:
         console.print(f"per-sample events -> {samples_path}", highlight=False)
@@ -209,3 +216,54 @@ def bench_events_command(
     if hours <= 0 or pushes <= 0 or repeats <= 0:
         raise GazeassistError("--hours, --pushes and --repeats must be positive")
     run_events_benchmark(hours=hours, pushes=pushes, repeats=repeats, seed=seed, console=console)
+
+
+@bench_app.command("headfree")
+def bench_headfree_command(
+    seeds: int = typer.Option(5, min=1, help="Number of held-out seeds (100, 101, ...); the defaults were set on seeds 0-2."),
+    duration_s: float = typer.Option(120.0, "--duration-s", min=5.0, help="Length of each synthetic 120 Hz recording, seconds."),
+    method: Optional[list[str]] = typer.Option(None, "--method", "-m", help="Velocity detector to run (ivt, ibmm); repeat for several. Default: both."),
+    lund: bool = typer.Option(True, "--lund/--no-lund", help="Also score Lund 2013 (real, human-labelled; read in place from $GAZEASSIST_DATA/lund2013 or ../shared/data/lund2013) with the rule off and on."),
+) -> None:
+    """VOR and smooth pursuit on head-mounted gaze: the main-sequence rule and head compensation.
+
+    Synthetic gaze with head turns (eyes holding a target), pursuit of moving objects
+    (14-55 deg in 0.3-0.8 s, peaks 60-190 deg/s) and main-sequence saccades, detected four
+    ways in one run: plain (baseline), main-sequence rule, head compensation, both. Columns:
+    share of VOR/pursuit samples labelled fixation or pursuit (target >= 90 %), saccade
+    kappa on that data and on ordinary synthetic gaze, and the streaming detector's
+    largest delay. Mean over seeds with a 95 % interval. With --lund, Lund 2013 kappa
+    (images / dots) with the rule off and on, in the same run.
+    """
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from gazeassist.bench.headfree import VARIANTS, run_headfree_benchmark
+
+    methods = tuple(method or ("ivt", "ibmm"))
+    bad = [m for m in methods if m not in ("ivt", "ibmm")]
+    if bad:
+        raise GazeassistError(f"--method {bad[0]}: the main-sequence rule is for the velocity detectors ivt, ibmm", column="--method")
+    with Progress(console=console, transient=True) as prog:
+        task = prog.add_task("detecting", total=len(methods) * len(VARIANTS) * seeds)
+        rows = run_headfree_benchmark(methods=methods, seeds=range(100, 100 + seeds), duration_s=duration_s,
+                                      progress=lambda: prog.advance(task))
+    table = Table(title=f"Head-free gaze: {seeds} held-out seeds x {duration_s:g} s at 120 Hz (mean ± 95 % CI)")
+    for col in ("detector", "variant", "VOR/pursuit as fix", "sacc. kappa head-free", "sacc. kappa no turns", "max delay s"):
+        table.add_column(col, no_wrap=True)
+    for r in rows:
+        f = lambda m: f"{m[0]:.3f} ± {m[1]:.3f}"  # noqa: E731
+        table.add_row(r.method, r.variant, f(r.share), f(r.kappa_headfree), f(r.kappa_plain), f"{r.delay_s:.3f}")
+    console.print(table)
+    if lund:
+        from gazeassist.bench.headfree import lund_rows
+        from gazeassist.io.lund import lund_data_dir, read_lund
+
+        recordings = read_lund(lund_data_dir())
+        lt = Table(title=f"Lund 2013 sample-level kappa, images / dots ({len(recordings)} recordings), main-sequence rule off vs on")
+        for col in ("detector", "rule", "saccade", "fixation", "fix|purs", "pursuit"):
+            lt.add_column(col, no_wrap=True)
+        for r in lund_rows(recordings, methods):
+            cell = lambda t: f"{r.kappa.get((t, 'img'), float('nan')):.3f} / {r.kappa.get((t, 'dots'), float('nan')):.3f}"  # noqa: E731
+            lt.add_row(r.method, "on" if r.main_sequence else "off", cell("saccade"), cell("fixation"), cell("fixation_or_pursuit"), cell("pursuit"))
+        console.print(lt)

@@ -26,6 +26,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import GazeSamples
+from gazeassist.events.head import compensate_rays
 from gazeassist.events.postprocess import FIX, NOISE, SAC
 
 WORLD = "world"
@@ -46,35 +47,27 @@ def _valid(rays: np.ndarray, conf: np.ndarray, min_confidence: float) -> np.ndar
 
 
 def pixels_to_rays(camera: CameraModel, x_px: np.ndarray, y_px: np.ndarray) -> np.ndarray:
-    """``camera.pixels_to_rays`` with a fast path for undistorted cameras.
+    """(n, 3) rays of two pixel columns: :meth:`CameraModel.pixel_columns_to_rays`."""
+    return camera.pixel_columns_to_rays(x_px, y_px)
 
-    Same pinhole formula as the camera model, written for whole columns without the
-    masking and stacking a general (distorted) camera needs: on hours of gaze this is
-    several times faster. Distorted cameras go through ``camera.pixels_to_rays``.
+
+def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float, head: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence.
+
+    ``head``: (n, 4) head quaternions (:mod:`gazeassist.events.head`); the rays are then
+    rotated into the scene-fixed frame (head-motion compensation).
     """
-    if camera.model == "radial" and (camera.dist.size == 0 or not np.any(camera.dist)):
-        rays = np.empty((len(x_px), 3))
-        rays[:, 0] = x_px
-        rays[:, 0] -= camera.K[0, 2]
-        rays[:, 0] /= camera.fx
-        rays[:, 1] = y_px
-        rays[:, 1] -= camera.K[1, 2]
-        rays[:, 1] /= camera.fy
-        rays[:, 2] = 1.0
-        norm = np.sqrt(np.einsum("ij,ij->i", rays, rays))
-        rays /= norm[:, None]
-        return rays
-    return camera.pixels_to_rays(np.column_stack([x_px, y_px])) if len(x_px) else np.zeros((0, 3))
-
-
-def world_stream(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> tuple[np.ndarray, np.ndarray]:
-    """(rays (n, 3), valid (n,)) of the world gaze: valid = has a position and confidence."""
     rays = pixels_to_rays(camera, gaze.x_px, gaze.y_px)
+    if head is not None:
+        rays = compensate_rays(rays, head, stacklevel=5)
     return rays, _valid(rays, gaze.confidence, min_confidence)
 
 
-def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per-eye (rays, valid) found by the column convention above; empty if monocular."""
+def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float, head: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per-eye (rays, valid) found by the column convention above; empty if monocular.
+
+    ``head`` as in :func:`world_stream` (the world stream's warning covers the eyes too).
+    """
     out = {}
     for e, name in enumerate(EYES):
         normal = [f"gaze_normal{e}_{c}" for c in "xyz"]
@@ -87,6 +80,8 @@ def eye_streams(gaze: GazeSamples, camera: CameraModel, min_confidence: float) -
             rays = pixels_to_rays(camera, _column(gaze, pixels[0]), _column(gaze, pixels[1]))
         else:
             continue
+        if head is not None:
+            rays = compensate_rays(rays, head, warn=False)
         conf_col = f"eye{e}_confidence"
         conf = _column(gaze, conf_col) if conf_col in gaze.extra else gaze.confidence
         out[name] = (rays, _valid(rays, conf, min_confidence))
