@@ -131,3 +131,56 @@ def test_bad_baseline_and_unfitted_model_are_errors(tmp_path):
     WindowShareConcern().save(tmp_path / "w.json")
     with pytest.raises(GazeassistError, match="not a 'learned'"):
         LearnedConcern.load(tmp_path / "w.json")
+
+
+def test_absence_of_evidence_is_not_less_than_usual():
+    # tool fixations only: with baseline 0.05 the usual user puts 0.05 * fixation time on the
+    # obstacle; below min_expected_s (0.25 s) of that, seeing none is no evidence (r = 0)
+    fx = _fix([(0, 2), (2, 4), (4, 8), (8, 9), (9, 10)], ["fork_tip", "fork_tip", "fork_tip", "obstacle", "fork_tip"])
+    m = WindowShareConcern(window_s=6.0, baseline_share=0.05, soft=False, min_expected_s=0.25)
+    r = m.predict(fx, np.array([2.0, 4.0, 8.0, 9.0, 10.0]))
+    # t=2: 2 s of fixation, 0.1 s expected < 0.25 -> 0; t=4: 4 s, 0.2 s expected -> 0
+    # t=8: window [2, 8] holds 6 s of tool, 0.3 s expected >= 0.25 -> share 0 counts: -1
+    # t=9: window [3, 9]: 1 s obstacle of 6 s -> (1/6)/0.05 - 1 = 7/3
+    # t=10: window [4, 10]: 1 s of 6 s -> the same positive score
+    assert r == pytest.approx([0.0, 0.0, -1.0, 7 / 3, 7 / 3])
+    # the plain rule (min_expected_s = 0) calls the empty start "less than usual"
+    r0 = WindowShareConcern(window_s=6.0, baseline_share=0.05, soft=False, min_expected_s=0.0).predict(fx, np.array([2.0, 4.0]))
+    assert r0 == pytest.approx([-1.0, -1.0])
+
+
+def test_a_glance_counts_before_the_window_is_full():
+    # 0.4 s of fixation, half on the obstacle: above the baseline at once (positive evidence
+    # needs no minimum), while the same short window without a glance gives 0
+    m = WindowShareConcern(window_s=3.0, baseline_share=0.1, soft=False, r_max=10.0)
+    fx = _fix([(0.0, 0.2), (0.2, 0.4), (0.4, 3.2)], ["fork_tip", "obstacle", "fork_tip"])
+    r = m.predict(fx, np.array([0.2, 0.4, 3.2]))
+    assert r[0] == 0.0
+    assert r[1] == pytest.approx(0.5 / 0.1 - 1.0)
+    assert r[2] == pytest.approx((0.2 / 3.0) / 0.1 - 1.0)  # 3 s window, 0.3 s expected: a low share counts
+
+
+def test_min_expected_must_be_non_negative():
+    with pytest.raises(GazeassistError, match="min_expected_s"):
+        WindowShareConcern(min_expected_s=-1.0)
+
+
+def test_max_concern_takes_the_larger_score_batch_equals_streaming():
+    from gazeassist.intent.concern import MaxConcern
+
+    fx = _fix([(0, 1), (1, 2), (2, 4)], ["fork_tip", "obstacle", "fork_tip"])
+    gaze = WindowShareConcern(window_s=2.0, baseline_share=0.25, soft=False)
+    dist = DistanceConcern(reference_m=0.1)
+    times = np.array([2.0, 3.0, 4.0])
+    d_m = np.array([0.30, 0.30, 0.02])
+    rg, rd = gaze.predict(fx, times), dist.predict(d_m)  # [1, 3, -1] and [-1, -1, 0.8]
+    s = MaxConcern(gaze, dist).stream()
+    out = []
+    pushed = 0
+    for t, d in zip(times, d_m):
+        while pushed < len(fx) and fx.end_s[pushed] <= t:
+            s.push_fixation(fx.start_s[pushed], fx.end_s[pushed], fx.extra["label"][pushed])
+            pushed += 1
+        out.append(s.score(t, d))
+    assert out == pytest.approx([1.0, 3.0, 0.8])
+    assert out == pytest.approx(np.maximum(rg, rd))

@@ -68,7 +68,7 @@ def study(
     obstacle: str = typer.Option("both", "--obstacle", help="Obstacle kind(s): safe, precarious or both (paired on the same seeds)."),
     users: int = typer.Option(6, "--users", help="Simulated users in the evaluation (training users are extra)."),
     trials: int = typer.Option(1, "--trials", help="Trials per user, condition and obstacle kind."),
-    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of none,fixed,distance,gaze,learned (default: the first four)."),
+    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of none,fixed,distance,gaze,learned,gaze+distance (default: the first four)."),
     gaze_link: str = typer.Option("linked", "--gaze-link", help="linked: worried glances only at a precarious obstacle; unrelated: glances depend on closeness only (the honesty check)."),
     workers: int = typer.Option(1, "--workers", help="Local worker processes."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (runs the trials there instead of locally)."),
@@ -80,7 +80,8 @@ def study(
 
     Conditions: none (teleoperation), fixed (goal assistance + fixed obstacle cost),
     distance (beta from the end-effector distance), gaze (beta from the gaze concern score),
-    learned (beta from the logistic concern score). Writes OUT/metrics.json with per-condition
+    learned (beta from the logistic concern score), gaze+distance (beta from the larger of
+    the gaze and distance scores: gaze adds to distance). Writes OUT/metrics.json with per-condition
     and per-kind knockovers, collisions, min_clearance_m_mean, completion_time_s_mean,
     success_rate, n_trials and the paired tests; OUT/trials.csv; OUT/concern/<trial>.csv
     (r and beta per control step); OUT/obstacle_study.png and OUT/beta_over_time.png.

@@ -9,11 +9,18 @@ batch and streaming are one implementation:
   ``r = share / baseline - 1`` clipped to ``[-1, r_max]``, so r > 0 means more looking
   than usual and r <= 0 less. The baseline is fixed (given, or learnt by :meth:`fit` as
   the population's time-weighted share) or ``"running"``: the user's own share so far in
-  the trial, shrunk toward a prior.
+  the trial, shrunk toward a prior. Absence of evidence is not "less than usual"
+  (:meth:`WindowShareConcern.score_window`): r < 0 needs a window that holds enough
+  fixation time for the baseline to have put at least ``min_expected_s`` of it on the
+  obstacle (``fixation time * baseline >= min_expected_s``); with less, a share below
+  the baseline gives r = 0 (no evidence), while any share above it still counts.
 - :class:`LearnedConcern`: logistic regression on windowed gaze features
   (:data:`WINDOW_FEATURES`) fitted on trials with known concern; ``r = 2 p - 1``.
 - :class:`DistanceConcern`: the gaze-independent baseline, a function of the
   end-effector–obstacle distance only: ``r = clip(1 - d / reference_m, -1, 1)``.
+- :class:`MaxConcern`: gaze adds to distance: ``r = max(r_gaze, r_distance)``, so a
+  worried glance can raise the margin before the arm is close, and gaze never lowers it
+  below what the distance alone asks for.
 
 A window holds the part of every fixation *ended by* t that lies in ``[t - window_s, t]``
 (causal: an open fixation is not known yet). With soft labels (``p_<obstacle>`` column)
@@ -180,10 +187,17 @@ class WindowShareConcern:
     r_max: upper clip of r (the lower is -1, "not looking at all").
     soft: use the labeler's ``p_<obstacle>`` probabilities when present.
     prior_share, prior_s: the running baseline's prior.
+    min_expected_s: evidence needed for r < 0, s: the window must hold enough fixation time
+        that the baseline share of it is at least this (about one short fixation, 0.25 s).
+        Why: with a 5 % baseline a 3 s window would hold 0.15 s on the obstacle, less than
+        one fixation, so seeing none there is what the usual user does too; calling it
+        "less than usual" (r = -1) dropped beta to its minimum right when motion starts.
+        0 restores the plain rule.
     """
 
     def __init__(self, *, obstacle: str = "obstacle", window_s: float = 3.0, baseline_share: float | str = 0.05,
-                 r_max: float = 3.0, soft: bool = True, prior_share: float = 0.05, prior_s: float = 10.0) -> None:
+                 r_max: float = 3.0, soft: bool = True, prior_share: float = 0.05, prior_s: float = 10.0,
+                 min_expected_s: float = 0.25) -> None:
         self.obstacle = obstacle
         self.window_s = _check_window(window_s)
         if baseline_share != "running" and not (isinstance(baseline_share, (int, float)) and 0 < baseline_share < 1):
@@ -193,6 +207,9 @@ class WindowShareConcern:
         self.soft = bool(soft)
         self.prior_share = float(prior_share)
         self.prior_s = float(prior_s)
+        if not (math.isfinite(float(min_expected_s)) and float(min_expected_s) >= 0):
+            raise GazeassistError(f"min_expected_s must be >= 0 s, got {min_expected_s}", column="min_expected_s")
+        self.min_expected_s = float(min_expected_s)
 
     # ---------------------------------------------------------------- learning
     def fit(self, trials: Sequence[Fixations]) -> "WindowShareConcern":
@@ -219,10 +236,23 @@ class WindowShareConcern:
             return (window.total_obstacle_s + self.prior_share * self.prior_s) / (window.total_fixation_s + self.prior_s)
         return float(self.baseline_share)
 
-    def _score(self, window: ObstacleWindow, feats: np.ndarray) -> float:
-        if feats[4] <= 0:
+    def score_window(self, share: float, fixation_s: float, baseline: float) -> float:
+        """r from a window's obstacle share, its fixation time (s) and the baseline share.
+
+        ``share / baseline - 1`` clipped to ``[-1, r_max]``; 0 without fixation time; and
+        a below-baseline share counts (r < 0) only when ``fixation_s * baseline >=
+        min_expected_s``, i.e. the usual user would have looked at the obstacle in a
+        window this full. Above-baseline shares count at once (a glance is evidence).
+        """
+        if fixation_s <= 0:
             return 0.0
-        return float(np.clip(feats[0] / self.baseline(window) - 1.0, -1.0, self.r_max))
+        r = float(np.clip(share / baseline - 1.0, -1.0, self.r_max))
+        if r < 0 and fixation_s * baseline < self.min_expected_s:
+            return 0.0
+        return r
+
+    def _score(self, window: ObstacleWindow, feats: np.ndarray) -> float:
+        return self.score_window(float(feats[0]), float(feats[4]), self.baseline(window))
 
     def stream(self) -> _GazeStream:
         """A streaming scorer (push closed fixations, read ``score(t_s)``)."""
@@ -242,7 +272,8 @@ class WindowShareConcern:
     # ---------------------------------------------------------------- persistence
     def get_params(self) -> dict:
         return {"obstacle": self.obstacle, "window_s": self.window_s, "baseline_share": self.baseline_share,
-                "r_max": self.r_max, "soft": self.soft, "prior_share": self.prior_share, "prior_s": self.prior_s}
+                "r_max": self.r_max, "soft": self.soft, "prior_share": self.prior_share, "prior_s": self.prior_s,
+                "min_expected_s": self.min_expected_s}
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps({"model": "window_share", **self.get_params()}, indent=2))
@@ -410,3 +441,41 @@ class _DistanceStream:
         if distance_m is None or not np.isfinite(distance_m):
             return 0.0
         return float(np.clip(1.0 - float(distance_m) / self.reference_m, -1.0, 1.0))
+
+
+class MaxConcern:
+    """Gaze adds to distance: ``r = max(r_gaze, r_distance)`` at every step.
+
+    A streaming combination of a gaze score (:class:`WindowShareConcern` or a fitted
+    :class:`LearnedConcern`) and :class:`DistanceConcern`: the distance keeps the margin
+    a gaze-blind robot would use, a worried glance can only raise it (users who never
+    look get the distance condition's behaviour, not a lowered margin).
+
+    Parameters
+    ----------
+    gaze: the gaze score.
+    distance: the distance score.
+    """
+
+    def __init__(self, gaze, distance: DistanceConcern) -> None:
+        self.gaze = gaze
+        self.distance = distance
+
+    def stream(self) -> "_MaxStream":
+        return _MaxStream(self.gaze.stream(), self.distance.stream())
+
+
+class _MaxStream:
+    def __init__(self, gaze_stream, distance_stream) -> None:
+        self.gaze_stream, self.distance_stream = gaze_stream, distance_stream
+
+    def reset(self) -> None:
+        self.gaze_stream.reset()
+        self.distance_stream.reset()
+
+    def push_fixation(self, start_s, end_s, label, p_obstacle=None) -> None:
+        self.gaze_stream.push_fixation(start_s, end_s, label, p_obstacle)
+
+    def score(self, t_s: float, distance_m: float | None = None) -> float:
+        """max of the gaze score at ``t_s`` and the distance score at ``distance_m`` (m)."""
+        return max(self.gaze_stream.score(t_s), self.distance_stream.score(t_s, distance_m))

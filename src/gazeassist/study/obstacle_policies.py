@@ -12,10 +12,13 @@ Conditions (:data:`OBSTACLE_CONDITIONS`):
    detector and labeler close during the trial (the goal study's
    :class:`~gazeassist.study.goal_beliefs.GoalBeliefTracker`, whose labeled fixations
    this policy reads as they appear);
-5. ``learned`` (optional) — the same with a fitted :class:`~gazeassist.intent.concern.LearnedConcern`.
+5. ``learned`` (optional) — the same with a fitted :class:`~gazeassist.intent.concern.LearnedConcern`;
+6. ``gaze+distance`` — gaze adds to distance: r = max(gaze r, distance r)
+   (:class:`~gazeassist.intent.concern.MaxConcern`), so a glance can raise the margin
+   early and a user who never looks gets the distance condition.
 
 All assisted conditions use the same goal belief (joystick only) and the same goal
-assistance, so conditions 2–5 differ only in how beta moves. The policies see what a robot
+assistance, so conditions 2–6 differ only in how beta moves. The policies see what a robot
 would: the joystick, the arm, the box of the obstacle (``world.obstacle_model()``), the
 camera streams. They never read the obstacle's kind or hidden margin.
 
@@ -34,10 +37,12 @@ from scipy.spatial.transform import Rotation
 from gazeassist.assist.modal import twist_from_input
 from gazeassist.assist.obstacle import MarginBeta, ObstacleCost, obstacle_twist
 from gazeassist.base.errors import GazeassistError
-from gazeassist.intent.concern import DistanceConcern, LearnedConcern, WindowShareConcern
+from gazeassist.intent.concern import DistanceConcern, LearnedConcern, MaxConcern, WindowShareConcern
 
 #: Condition names in the study's order.
-OBSTACLE_CONDITIONS = ("none", "fixed", "distance", "gaze", "learned")
+OBSTACLE_CONDITIONS = ("none", "fixed", "distance", "gaze", "learned", "gaze+distance")
+#: Conditions whose concern reads the gaze stream.
+GAZE_CONDITIONS = ("gaze", "learned", "gaze+distance")
 _IDENTITY = Rotation.identity()
 
 
@@ -55,6 +60,8 @@ class ObstacleAssistParams:
     gamma, beta_min, beta_max: the update ``beta <- clip(beta * gamma ** r)`` (once per control step).
     gain_m_s: push speed per unit beta, m/s.
     window_s, baseline_share: the gaze score's window and baseline (``"running"`` or a share).
+    min_expected_s: the gaze score's evidence rule for r < 0
+        (:class:`~gazeassist.intent.concern.WindowShareConcern`), s.
     soft_labels: the gaze score weights fixations by the labeler's ``p_obstacle`` (else the
         hard label): on the simulated task the soft mass the labeler spreads onto the
         obstacle from nearby tool fixations is the size of the baseline share itself.
@@ -72,6 +79,7 @@ class ObstacleAssistParams:
     gain_m_s: float = 0.2
     window_s: float = 3.0
     baseline_share: float | str = 0.05
+    min_expected_s: float = 0.25
     distance_reference_m: float = 0.15
     soft_labels: bool = False
     extra: dict = field(default_factory=dict)
@@ -114,15 +122,19 @@ class ObstaclePolicy:
         self.cost = (ObstacleCost(box, margin_m=p.margin_m, form=p.form, margin_exponent=p.margin_exponent,
                                   beta_ref=p.beta0, margin_range_m=tuple(p.margin_range_m)) if box is not None else None)
         self.beta = MarginBeta(beta0=p.beta0, gamma=p.gamma, beta_min=p.beta_min, beta_max=p.beta_max)
-        gaze_based = self.condition in ("gaze", "learned")
+        gaze_based = self.condition in GAZE_CONDITIONS
         self.tracker = None
         if self.condition != "none":
             goals = world.goal_set()
             self.assistance = HindsightAssistance(goals)
             self.tracker = GoalBeliefTracker(goals, world.camera, world.keypoint_names,
                                              sources=("joystick", "gaze") if gaze_based else ("joystick",))
+        window = WindowShareConcern(window_s=p.window_s, baseline_share=p.baseline_share, soft=p.soft_labels,
+                                    min_expected_s=p.min_expected_s)
         if self.condition == "gaze":
-            self.concern = WindowShareConcern(window_s=p.window_s, baseline_share=p.baseline_share, soft=p.soft_labels).stream()
+            self.concern = window.stream()
+        elif self.condition == "gaze+distance":
+            self.concern = MaxConcern(window, DistanceConcern(reference_m=p.distance_reference_m)).stream()
         elif self.condition == "learned":
             self.concern = self.learned_model.stream()
         else:
@@ -161,7 +173,7 @@ class ObstaclePolicy:
             beta = float("nan")
         else:
             quat = state.tool_rotation.as_quat()
-            if self.condition in ("gaze", "learned"):
+            if self.condition in GAZE_CONDITIONS:
                 self._feed_streams(streams)
             belief = self.tracker.step(state.t_s, pos, quat, u)["joystick"]
             fx = self.tracker.log.fixations

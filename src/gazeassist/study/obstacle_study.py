@@ -47,7 +47,7 @@ from gazeassist.sim.eyetracker import sample_tracker
 from gazeassist.sim.scenario import OBSTACLE_KINDS, load_scenario, with_obstacle_kind
 from gazeassist.sim.trial import TrialConfig, run_trial
 from gazeassist.sim.user import UserParams, sample_user
-from gazeassist.study.obstacle_policies import OBSTACLE_CONDITIONS, ObstacleAssistParams, ObstaclePolicy
+from gazeassist.study.obstacle_policies import GAZE_CONDITIONS, OBSTACLE_CONDITIONS, ObstacleAssistParams, ObstaclePolicy
 from gazeassist.study.stats import paired_comparison
 
 GAZE_LINKS = ("linked", "unrelated")
@@ -350,7 +350,7 @@ def paired_tests(table: pd.DataFrame, conditions, *, seed: int = 0) -> dict:
     gaze vs fixed, with the ratio of means (target: within 10 %).
     """
     tests: dict = {}
-    pairs = [(a, b) for a in ("gaze", "learned", "distance") for b in ("fixed", "distance", "none") if a != b]
+    pairs = [(a, b) for a in ("gaze", "learned", "gaze+distance", "distance") for b in ("fixed", "distance", "none") if a != b]
     for a, b in pairs:
         if a not in conditions or b not in conditions:
             continue
@@ -371,16 +371,20 @@ def paired_tests(table: pd.DataFrame, conditions, *, seed: int = 0) -> dict:
 
 
 def targets(summary: dict, tests: dict) -> dict:
-    """The issue's targets: gaze halves precarious knock-overs vs fixed and distance; safe time within 10 % of fixed."""
+    """The issue's targets for each gaze condition (``gaze``, ``gaze+distance``; keys prefixed by the
+    condition except for plain ``gaze``): halves precarious knock-overs vs fixed and distance; safe
+    time within 10 % of fixed."""
     out = {}
-    g = summary.get("gaze", {})
-    for b in ("fixed", "distance"):
-        if b in summary and "precarious" in g and "precarious" in summary[b]:
-            kg, kb = g["precarious"]["knockover_rate"], summary[b]["precarious"]["knockover_rate"]
-            out[f"halves_knockovers_vs_{b}"] = {"gaze": kg, b: kb, "holds": bool(kb > 0 and kg <= 0.5 * kb)}
-    t = tests.get("gaze_vs_fixed", {}).get("completion_time_safe")
-    if t:
-        out["safe_time_within_10pct_of_fixed"] = {"ratio": t["ratio_of_means"], "holds": bool(t["ratio_of_means"] <= 1.10)}
+    for a in ("gaze", "gaze+distance"):
+        g = summary.get(a, {})
+        pre = "" if a == "gaze" else f"{a}:"
+        for b in ("fixed", "distance"):
+            if b in summary and "precarious" in g and "precarious" in summary[b]:
+                kg, kb = g["precarious"]["knockover_rate"], summary[b]["precarious"]["knockover_rate"]
+                out[f"{pre}halves_knockovers_vs_{b}"] = {a: kg, b: kb, "holds": bool(kb > 0 and kg <= 0.5 * kb)}
+        t = tests.get(f"{a}_vs_fixed", {}).get("completion_time_safe")
+        if t:
+            out[f"{pre}safe_time_within_10pct_of_fixed"] = {"ratio": t["ratio_of_means"], "holds": bool(t["ratio_of_means"] <= 1.10)}
     return out
 
 
@@ -398,7 +402,7 @@ def concern_auc(tasks: list[dict], logs: dict[str, pd.DataFrame], params: Obstac
 
     dist = DistanceConcern(reference_m=params.distance_reference_m)
     out = {}
-    for cond in ("gaze", "learned"):
+    for cond in GAZE_CONDITIONS:
         r_all, d_all, y_all = [], [], []
         for t in tasks:
             if t["condition"] != cond:
@@ -435,7 +439,7 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     params = config.params
     notes: dict = {}
     learned = None
-    if any(c in config.conditions for c in ("gaze", "learned")):
+    if any(c in config.conditions for c in GAZE_CONDITIONS):
         baseline, learned, notes["training"] = fit_concern_models(config, workers=workers, dask_address=dask_address)
         params = dataclasses.replace(params, baseline_share=baseline)
     root = np.random.SeedSequence(int(config.seed))
@@ -529,7 +533,7 @@ def infer_concern(trial, *, score: str = "window", model_file: str | Path | None
         model = LearnedConcern.load(model_file) if d.get("model") == "learned" else WindowShareConcern.load(model_file)
     elif score == "window":
         model = WindowShareConcern(window_s=p.window_s, baseline_share=baseline_share if baseline_share is not None else p.baseline_share,
-                                   soft=p.soft_labels)
+                                   soft=p.soft_labels, min_expected_s=p.min_expected_s)
     elif score == "distance":
         model = DistanceConcern(reference_m=p.distance_reference_m)
     elif score == "learned":
