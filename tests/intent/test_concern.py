@@ -145,8 +145,8 @@ def test_absence_of_evidence_is_not_less_than_usual():
     # t=10: window [4, 10]: 1 s of 6 s -> the same positive score
     assert r == pytest.approx([0.0, 0.0, -1.0, 7 / 3, 7 / 3])
     # the plain rule (min_expected_s = 0) calls the empty start "less than usual"
-    r0 = WindowShareConcern(window_s=6.0, baseline_share=0.05, soft=False, min_expected_s=0.0).predict(fx, np.array([2.0, 4.0]))
-    assert r0 == pytest.approx([-1.0, -1.0])
+    r0 = WindowShareConcern(window_s=6.0, baseline_share=0.05, soft=False, min_expected_s=0.0).predict(fx, np.array([2.0, 4.0, 8.0]))
+    assert r0 == pytest.approx([-1.0, -1.0, -1.0])
 
 
 def test_a_glance_counts_before_the_window_is_full():
