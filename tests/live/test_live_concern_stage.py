@@ -51,7 +51,9 @@ def test_live_stage_equals_offline_concern_and_beta():
     ends = np.cumsum(d + 0.04)
     labels = rng.choice(["fork_tip", "obstacle"], 40, p=[0.8, 0.2])
     fx = Fixations(ends - d, ends, np.zeros(40), np.zeros(40), {"label": labels.astype(object)})
-    model = WindowShareConcern(window_s=2.0, baseline_share=0.1, soft=False)
+    # baseline 0.2: a full 2 s window then holds enough fixation time (0.4 s expected on the
+    # obstacle >= min_expected_s) for not looking to count as less than usual
+    model = WindowShareConcern(window_s=2.0, baseline_share=0.2, soft=False)
     stage = ConcernStage(model, MarginBeta(beta0=0.3, gamma=1.05), interval_s=0.05)
     pipe = Pipeline([_ReplayLabels(fx), stage])
     times = np.arange(0.0, ends[-1], 1 / 120)
