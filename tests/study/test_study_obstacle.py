@@ -139,3 +139,18 @@ def test_concern_auc_scores_an_informative_and_an_empty_signal():
     # distance cannot tell the safe trial's close steps from the precarious ones
     assert auc["auc_gaze_score"] > 0.9
     assert 0.5 < auc["auc_distance_score"] < auc["auc_gaze_score"]
+
+
+def test_gaze_plus_distance_never_asks_for_less_than_distance():
+    # closed loop: the combined score reads the gaze stream (fixations close during the
+    # trial) and is at every step at least the distance score of the same step
+    from gazeassist.intent.concern import DistanceConcern
+
+    p = ObstacleAssistParams()
+    pol = ObstaclePolicy("gaze+distance", p)
+    run_trial(TrialConfig(user=_short_user(), seed=1, scenario="precarious"), policy=pol)
+    lg = pol.log_frame()
+    r_dist = DistanceConcern(reference_m=p.distance_reference_m).predict(lg["tip_distance_m"].to_numpy())
+    assert np.all(lg["r"].to_numpy() >= r_dist - 1e-12)
+    assert lg["n_fixations"].iloc[-1] > 0
+    assert np.any(lg["r"].to_numpy() > r_dist + 1e-6)  # and gaze did raise it somewhere (this user glances)
