@@ -10,7 +10,6 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.cli._app import app, console
 
@@ -105,6 +104,8 @@ def score_command(
     if json_out is not None:
         doc = {"trials": [s.to_dict() for s in scores], "pooled": pooled.to_dict()}
         json_out.parent.mkdir(parents=True, exist_ok=True)
+        from gazeassist.base.jsonable import json_default  # numpy: not at CLI start-up
+
         json_out.write_text(json.dumps(doc, indent=2, default=json_default))
         console.print(f"wrote {json_out}")
 
