@@ -70,3 +70,47 @@ def test_detect_bad_gaze_file(tmp_path):
     proc = run("detect", str(gaze), "--camera", str(cam), "-o", str(tmp_path / "fix.csv"))
     assert_user_error(proc, str(gaze), "row 3", "timestamp_s")
     assert not (tmp_path / "fix.csv").exists()
+
+
+# ---- simulate / demo / study / label / score: parameters and outputs checked before any work ----
+
+def test_simulate_negative_seed_names_the_flag_as_typed(tmp_path):
+    assert_user_error(run("simulate", "--seed", "-1", "-o", str(tmp_path / "t")), "--seed -1", "0 <= x")
+    assert_user_error(run("simulate", "-n", "-1", "-o", str(tmp_path / "t")), "-n -1", "0 <= x")
+    assert not (tmp_path / "t").exists()
+
+
+@pytest.mark.parametrize("command", ["simulate", "demo", "study"])
+def test_output_folder_that_is_a_file(tmp_path, command):
+    target = tmp_path / "taken"
+    target.write_text("keep me\n")
+    proc = run(command, "-o", str(target))
+    assert_user_error(proc, str(target), "is a file")
+    assert target.read_text() == "keep me\n"
+    # refused before the simulation: nothing was simulated (the demo prints its trial count at the end)
+    assert "simulated" not in proc.stdout
+
+
+@pytest.mark.parametrize("args, needles", [
+    (("demo", "--users", "0"), ("--users 0", "1 <= x")),
+    (("demo", "--trials", "100000", "--users", "100000"), ("10,000,", "--no-trial-limit")),
+    (("study", "--gaze-informativeness", "2"), ("--gaze-informativeness 2", "0 <= x <= 1")),
+    (("study", "--workers", "-3"), ("--workers -3", "0 <= x")),
+    (("study", "--users", "100000", "--trials", "1000"), ("more than 100,000", "--no-trial-limit")),
+])
+def test_simulation_parameters_rejected_early(tmp_path, args, needles):
+    out = tmp_path / "o"
+    assert_user_error(run(*args, "-o", str(out)), *needles)
+    assert not out.exists()
+
+
+def test_label_parameter_ranges(tmp_path):
+    assert_user_error(run("label", str(tmp_path), "--gamma", "3"), "--gamma 3", "0 <= x <= 1")
+    assert_user_error(run("label", str(tmp_path), "--none-threshold-deg", "0"), "--none-threshold-deg 0", "0 < x <= 180")
+
+
+def test_score_missing_or_file_trial_dir(tmp_path):
+    assert_user_error(run("score", str(tmp_path / "nope")), str(tmp_path / "nope"), "not found")
+    f = tmp_path / "f.csv"
+    f.write_text("x\n")
+    assert_user_error(run("score", str(f)), str(f), "is a file")

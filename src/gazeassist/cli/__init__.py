@@ -8,6 +8,7 @@ import warnings
 from rich.markup import escape
 
 from gazeassist.base.errors import DataWarning, GazeassistError
+from gazeassist.cli import _app
 from gazeassist.cli._app import app, err_console
 
 # Each module registers its commands on ``app`` / ``bench_app`` when imported.
@@ -24,6 +25,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: runs the app; a :class:`GazeassistError` prints one line and exits 2."""
     warnings.showwarning = _show_warning
+    _app.ARGV = list(sys.argv[1:] if argv is None else argv)
     try:
         app(args=argv)
     except GazeassistError as exc:

@@ -70,19 +70,53 @@ def output_dir(path: str | Path, flag: str) -> Path:
     return p
 
 
+#: The command line being parsed (set by :func:`gazeassist.cli.main`; ``sys.argv`` otherwise),
+#: so an error can name a flag the way the user typed it (``-n`` or ``--seed``).
+ARGV: list[str] | None = None
+
+#: Most trials one demo/study/obstacle run starts without ``--no-trial-limit``: at ~0.5-2 s a
+#: trial this is already a day on this kind of machine; 10^10 is a typo, not a plan.
+MAX_TRIALS = 100_000
+
+
+def typed_flag(param) -> str:
+    """The spelling of ``param``'s flag on the command line (``-n`` or ``--seed``), else its longest."""
+    import sys
+
+    argv = ARGV if ARGV is not None else sys.argv[1:]
+    opts = list(getattr(param, "opts", ()) or ())
+    for arg in reversed(argv):  # the last occurrence wins in click, so name that one
+        for opt in opts:
+            if arg == opt or (opt.startswith("--") and arg.startswith(opt + "=")) or (
+                    not opt.startswith("--") and len(opt) == 2 and arg.startswith(opt) and not arg.startswith("--")):
+                return opt
+    return max(opts, key=len) if opts else f"--{str(param.name).replace('_', '-')}"
+
+
+def check_trial_count(total: int, *, allow: bool, what: str = "trials") -> None:
+    """Refuse a run of more than :data:`MAX_TRIALS` simulated trials unless ``allow`` (before any work)."""
+    if total > MAX_TRIALS and not allow:
+        raise GazeassistError(f"this run would simulate {total:,} {what}, more than {MAX_TRIALS:,}; "
+                              "lower --users/--trials, or pass --no-trial-limit if you mean it")
+
+
+def _num(v) -> str:
+    return str(v) if isinstance(v, int) else f"{v:g}"
+
+
 def _range_text(lo, hi, lo_open: bool, hi_open: bool) -> str:
-    left = "" if lo is None else f"{lo:g} {'<' if lo_open else '<='} "
-    right = "" if hi is None else f" {'<' if hi_open else '<='} {hi:g}"
+    left = "" if lo is None else f"{_num(lo)} {'<' if lo_open else '<='} "
+    right = "" if hi is None else f" {'<' if hi_open else '<='} {_num(hi)}"
     return f"{left}x{right}"
 
 
 def ranged_option(default, *decls: str, lo=None, hi=None, lo_open: bool = False, hi_open: bool = False, help: str = "", **kwargs):
-    """A float ``typer.Option`` that rejects values outside [lo, hi] (open ends as given).
+    """A number ``typer.Option`` (float or int) that rejects values outside [lo, hi] (open ends as given).
 
     Checked while the command line is parsed, before any work: a value outside the range
     (NaN and infinities included) is a :class:`GazeassistError` naming the flag and the
-    allowed range, e.g. ``error: --gap-s -1: not in the allowed range 0 < x <= 3600``
-    (exit 2). The range is appended to the help text.
+    allowed range as the user typed it, e.g. ``error: --gap-s -1: not in the allowed range
+    0 < x <= 3600`` (exit 2). The range is appended to the help text.
     """
     import math
 
@@ -97,8 +131,7 @@ def ranged_option(default, *decls: str, lo=None, hi=None, lo_open: bool = False,
         if ok and hi is not None:
             ok = value < hi if hi_open else value <= hi
         if not ok:
-            flag = max(param.opts, key=len) if param.opts else str(param.name)
-            raise GazeassistError(f"{flag} {value:g}: not in the allowed range {rng}")
+            raise GazeassistError(f"{typed_flag(param)} {_num(value)}: not in the allowed range {rng}")
         return value
 
     return typer.Option(default, *decls, callback=check, help=f"{help} [{rng}]".strip(), **kwargs)

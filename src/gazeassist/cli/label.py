@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console
+from gazeassist.cli._app import app, bench_app, console, output_dir, output_file, ranged_option
 
 _METHODS = ("hmm", "viterbi", "offset", "sequential", "position")
 
@@ -34,8 +34,8 @@ def label_command(
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Labeled fixations file to write (.csv or .parquet). Default FOLDER/labels.csv (the demo's own FOLDER/fixations_labeled.csv is left alone)."),
     fixations: Optional[Path] = typer.Option(None, "--fixations", help="Canonical fixations file; without it the default event detector runs first."),
     method: Optional[str] = typer.Option(None, "--method", help=f"Labeler: {', '.join(_METHODS)}. Default (the library's, gazeassist.labeling.DEFAULT_METHOD) hmm: position and velocity spreads, stickiness, the 'none' state and a calibration rotation fitted by EM on this recording (no labelled data)."),
-    gamma: Optional[float] = typer.Option(None, "--gamma", help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity) for viterbi, offset, sequential; default their benchmark-chosen value. Not for hmm (it fits its own)."),
-    none_threshold_deg: Optional[float] = typer.Option(None, "--none-threshold-deg", help="Force 'none' when the fixation is farther than this from every keypoint, degrees (default: off; hmm has 'none' as a state)."),
+    gamma: Optional[float] = ranged_option(None, "--gamma", lo=0.0, hi=1.0, help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity) for viterbi, offset, sequential; default their benchmark-chosen value. Not for hmm (it fits its own)."),
+    none_threshold_deg: Optional[float] = ranged_option(None, "--none-threshold-deg", lo=0.0, hi=180.0, lo_open=True, help="Force 'none' when the fixation is farther than this from every keypoint, degrees (default: off; hmm has 'none' as a state)."),
     glances: bool = typer.Option(False, "--glances", help="Fuse adjacent fixations with the same label into glances before writing."),
 ) -> None:
     """Label each fixation with the scene keypoint it looks at (or 'none').
@@ -57,6 +57,7 @@ def label_command(
         if folder is None:
             raise GazeassistError("give -o/--output (or a recording folder)", column="output")
         output = folder / "labels.csv"
+    output = output_file(output, "-o/--output")  # before any reading
     g = read_gaze(gaze)
     kp = read_keypoints(keypoints)
     cam = load_camera(camera)

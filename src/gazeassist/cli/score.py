@@ -12,7 +12,7 @@ from rich.table import Table
 
 from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, console
+from gazeassist.cli._app import app, console, output_file
 
 
 def _pct(v: float) -> str:
@@ -54,6 +54,12 @@ def score_command(
     time. Several folders are also pooled (the way `gazeassist demo` pools its trials).
     """
     from gazeassist.study.scoring import pool_scores, score_trial
+
+    if json_out is not None:
+        output_file(json_out, "--json")  # before any scoring
+    for d in trial_dirs:
+        if not d.is_dir():
+            raise GazeassistError("TRIAL_DIR " + ("not found" if not d.exists() else "is a file, not a trial folder"), file=d)
 
     if reference is not None and len(trial_dirs) > 1 and reference.is_absolute():
         raise GazeassistError("--reference as a path scores one TRIAL_DIR; give a file name inside each folder", column="--reference")

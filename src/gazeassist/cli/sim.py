@@ -12,7 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console
+from gazeassist.cli._app import app, bench_app, check_trial_count, console, output_dir, ranged_option
 
 #: Fallback start of the clock when the process start time is not available.
 _T_IMPORT = time.perf_counter()
@@ -39,17 +39,18 @@ def seconds_since_start() -> float:
 @app.command("demo")
 def demo(
     out: Path = typer.Option(Path("out"), "--out", "-o", help="Folder for metrics.json, CSVs, per-trial files and report.html."),
-    users: int = typer.Option(3, "--users", help="Number of simulated users."),
-    trials: int = typer.Option(2, "--trials", help="Trials per user and condition."),
-    seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trials derive from it."),
+    users: int = ranged_option(3, "--users", lo=1, help="Number of simulated users."),
+    trials: int = ranged_option(2, "--trials", lo=1, help="Trials per user and condition."),
+    seed: int = ranged_option(0, "--seed", lo=0, help="Master seed: users, sessions and trials derive from it."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
     condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one except the goal-assistance conditions (those run in the --goal part)."),
     detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
     labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
     goal: bool = typer.Option(True, "--goal/--no-goal", help="Also run a small paired goal-assistance study (teleoperation, joystick, joystick+gaze assistance) and add its section to the report."),
-    goal_users: int = typer.Option(2, "--goal-users", help="Simulated users of the goal-assistance part (one trial per condition each)."),
+    goal_users: int = ranged_option(2, "--goal-users", lo=1, help="Simulated users of the goal-assistance part (one trial per condition each)."),
     obstacle_pair: bool = typer.Option(True, "--obstacle-pair/--no-obstacle-pair", help="Also run one precarious-obstacle trial pair (fixed vs gaze-based avoidance) and plot beta over time (OUT/beta_over_time.png)."),
+    no_trial_limit: bool = typer.Option(False, "--no-trial-limit", help="Allow more than 100 000 simulated trials (otherwise refused before any work)."),
 ) -> None:
     """Run a small simulated study end to end and write an HTML report.
 
@@ -59,6 +60,8 @@ def demo(
     label accuracy, share of fixations on the tool, planning glances) go to
     OUT/metrics.json and OUT/trials.csv, the plots to OUT/report.html.
     """
+    # every check before any simulation: a bad -o must not cost the whole study
+    output_dir(out, "-o/--out")
     from gazeassist.report import write_report
     from gazeassist.study import CONDITIONS, StudyConfig, available_stages, run_study
 
@@ -68,6 +71,7 @@ def demo(
     conds = tuple(condition) if condition else tuple(c for c in CONDITIONS if c not in GOAL_CONDITIONS)
     cfg = StudyConfig(n_users=users, n_trials=trials, conditions=conds, scenario=scenario, seed=seed,
                       detector=detector, **({} if labeler is None else {"labeler": labeler}))
+    check_trial_count(users * trials * len(conds) + (goal_users * 3 if goal else 0), allow=no_trial_limit)
     for stage, why in available_stages().items():
         if why is not None:
             console.print(f"[yellow]note:[/yellow] {stage} stage skipped: {why}")
@@ -155,8 +159,8 @@ def demo(
 def simulate(
     out: Path = typer.Option(..., "--out", "-o", help="Folder for the trial's canonical files."),
     scenario: str = typer.Option("default", "--scenario", "-s", help="Shipped scenario name or a TOML path."),
-    user: int = typer.Option(0, "--user", "-u", help="Simulated user number (drawn from the population with --seed)."),
-    seed: int = typer.Option(0, "--seed", "-n", help="Seed of the population and the trial."),
+    user: int = ranged_option(0, "--user", "-u", lo=0, help="Simulated user number (drawn from the population with --seed)."),
+    seed: int = ranged_option(0, "--seed", "-n", lo=0, help="Seed of the population and the trial."),
     goal: Optional[str] = typer.Option(None, "--goal", help="Goal morsel (e.g. morsel_1); default drawn from the seed."),
 ) -> None:
     """Simulate one trial and write its canonical files.
@@ -165,6 +169,7 @@ def simulate(
     joystick.csv and robot.csv (100 Hz), ground_truth.csv (per gaze sample: object looked
     at and true event), fixations_truth.csv and trial.json into OUT.
     """
+    output_dir(out, "-o/--out")
     import numpy as np
 
     from gazeassist.sim.eyetracker import sample_tracker
@@ -172,8 +177,6 @@ def simulate(
     from gazeassist.sim.trial import TrialConfig, run_trial
     from gazeassist.sim.user import sample_user
 
-    if user < 0:
-        raise GazeassistError(f"--user must be >= 0, got {user}", column="--user")
     # the same derivation as a study: user k of seed S is the same person in both
     seqs = np.random.SeedSequence(int(seed)).spawn(user + 1)
     rng = np.random.default_rng(seqs[user])

@@ -10,7 +10,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, console
+from gazeassist.cli._app import app, check_trial_count, console, output_dir, ranged_option
 
 
 def _levels(text: str | None) -> list[float]:
@@ -35,21 +35,22 @@ def study_command(
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: metrics.json, trials.csv, report.html (and sweep.csv, trials/ when asked)."),
     design: str = typer.Option("goal", "--design", help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions; 'obstacle' = the obstacle-avoidance study (seed Sec. 5.4.3, see `gazeassist obstacle study --help`)."),
     obstacle: str = typer.Option("both", "--obstacle", help="--design obstacle only: obstacle kind(s), safe, precarious or both."),
-    users: int = typer.Option(6, "--users", help="Simulated users evaluated (each does every condition)."),
-    trials: int = typer.Option(2, "--trials", help="Trials per user and condition (same seeds in every condition)."),
+    users: int = ranged_option(6, "--users", lo=1, help="Simulated users evaluated (each does every condition)."),
+    trials: int = ranged_option(2, "--trials", lo=1, help="Trials per user and condition (same seeds in every condition)."),
     conditions: str = typer.Option("teleoperation,joystick,gaze,joystick+gaze,policy-blend", "--conditions",
                                    help="Comma-separated conditions: teleoperation, joystick, gaze, joystick+gaze, policy-blend."),
-    gaze_informativeness: float = typer.Option(1.0, "--gaze-informativeness", help="How much which morsel a glance goes to says about the goal: 1 = thesis level, 0 = uninformative (every morsel equally likely)."),
+    gaze_informativeness: float = ranged_option(1.0, "--gaze-informativeness", lo=0.0, hi=1.0, help="How much which morsel a glance goes to says about the goal: 1 = thesis level, 0 = uninformative (every morsel equally likely)."),
     control: bool = typer.Option(True, "--control/--no-control", help="Also run the same study with uninformative gaze (informativeness 0), the check that gaze gains are not rigged."),
     sweep: Optional[str] = typer.Option(None, "--sweep", help="Comma-separated informativeness levels for the sensitivity sweep (teleoperation trials, beliefs offline), e.g. 0,0.25,0.5,0.75,1."),
     gaze_model: str = typer.Option("constant", "--gaze-model", help="Gaze goal model: constant, hmm or duration; fitted on held-out simulated users."),
-    train_users: int = typer.Option(4, "--train-users", help="Simulated users (other people than the evaluated ones) whose teleoperation trials fit the gaze model."),
-    train_trials: int = typer.Option(2, "--train-trials", help="Training trials per training user."),
+    train_users: int = ranged_option(4, "--train-users", lo=1, help="Simulated users (other people than the evaluated ones) whose teleoperation trials fit the gaze model."),
+    train_trials: int = ranged_option(2, "--train-trials", lo=1, help="Training trials per training user."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name or a TOML path."),
-    seed: int = typer.Option(0, "--seed", help="Master seed: users, sessions and trial seeds derive from it (training users from seed + 10000)."),
-    workers: int = typer.Option(0, "--workers", help="Local worker processes (0 = one per available CPU, 1 = serial)."),
+    seed: int = ranged_option(0, "--seed", lo=0, help="Master seed: users, sessions and trial seeds derive from it (training users from seed + 10000)."),
+    workers: int = ranged_option(0, "--workers", lo=0, help="Local worker processes (0 = one per available CPU, 1 = serial)."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (e.g. tcp://host:8786): run the trials on that cluster instead of local processes."),
     trial_files: bool = typer.Option(False, "--trial-files", help="Write every trial's canonical files and belief tables under OUT/trials/."),
+    no_trial_limit: bool = typer.Option(False, "--no-trial-limit", help="Allow more than 100 000 simulated trials (otherwise refused before any work)."),
 ) -> None:
     """Run the simulated goal-assistance study and write metrics, per-trial table and report.
 
@@ -61,11 +62,14 @@ def study_command(
     one-sided Wilcoxon signed-rank across users, rank-biserial effect, bootstrap 95 %
     interval of the mean per-user difference).
     """
+    output_dir(out, "-o/--out")  # before any work
     from dataclasses import replace
 
     from gazeassist.report.goal_plots import write_goal_report
     from gazeassist.study.goal_study import GoalStudyConfig, default_workers, informativeness_sweep, run_goal_study
 
+    n_conds = len([c for c in conditions.split(",") if c.strip()])
+    check_trial_count((users * trials * n_conds + train_users * train_trials) * (2 if control else 1), allow=no_trial_limit)
     if design == "obstacle":
         from gazeassist.cli.obstacle import study_command as obstacle_study
 
@@ -82,8 +86,6 @@ def study_command(
     cfg = GoalStudyConfig(n_users=users, n_trials=trials, conditions=conds, gaze_informativeness=gaze_informativeness,
                           scenario=scenario, seed=seed, gaze_model=gaze_model, n_train_users=train_users,
                           n_train_trials=train_trials, trial_files=trial_files)
-    if workers < 0:
-        raise GazeassistError(f"--workers must be >= 0, got {workers}", column="workers")
     n_workers = default_workers() if workers == 0 else workers
     per = cfg.n_train_users * cfg.n_train_trials + cfg.n_users * cfg.n_trials * len(conds)
     total = per * (2 if control and gaze_informativeness > 0 else 1)
