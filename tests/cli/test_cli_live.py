@@ -87,7 +87,7 @@ def test_killed_live_process_loses_at_most_the_last_second(tmp_path):
 
 
 def test_bench_live_prints_table_with_baseline():
-    res = runner.invoke(app, ["bench", "live", "--seconds", "0.6", "--rounds", "1", "--server", "thread", "--no-labeler"])
+    res = runner.invoke(app, ["bench", "live", "--duration-s", "0.6", "--rounds", "1", "--server", "thread", "--no-labeler"])
     assert res.exit_code == 0, res.output
     assert "baseline" in res.output and "pipeline" in res.output and "p99" in res.output and "5 ms target" in res.output
 

@@ -46,7 +46,7 @@ def test_simulate_unknown_scenario_is_a_user_error(tmp_path):
 
 
 def test_bench_sim_prints_ratio_table():
-    res = runner.invoke(app, ["bench", "sim", "--duration", "3", "--repeats", "1"])
+    res = runner.invoke(app, ["bench", "sim", "--duration-s", "3", "--repeats", "1"])
     assert res.exit_code == 0, res.output
     assert "world.step (baseline)" in res.output and "full trial" in res.output
 

@@ -33,9 +33,29 @@ bench_app = typer.Typer(
 )
 app.add_typer(bench_app, name="bench")
 
+#: Width of the consoles when output goes to a file or pipe and COLUMNS is not set: rich
+#: would assume 80 columns there and squeeze tables into ellipsised columns ("teleope…");
+#: a file has no width, so tables keep their natural width up to this.
+PIPE_WIDTH = 240
+
+
+def _make_console(*, stderr: bool = False, **kwargs) -> Console:
+    """A rich console; wide (``PIPE_WIDTH``) when its stream is not a terminal and COLUMNS is unset."""
+    import sys
+
+    stream = sys.stderr if stderr else sys.stdout
+    try:
+        tty = stream.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty and not os.environ.get("COLUMNS"):
+        kwargs.setdefault("width", PIPE_WIDTH)
+    return Console(stderr=stderr, **kwargs)
+
+
 #: Output for people (progress, tables); errors go to ``err_console``.
-console = Console()
-err_console = Console(stderr=True, soft_wrap=True)
+console = _make_console()
+err_console = _make_console(stderr=True, soft_wrap=True)
 
 
 def output_file(path: str | Path, flag: str) -> Path:
@@ -135,3 +155,30 @@ def ranged_option(default, *decls: str, lo=None, hi=None, lo_open: bool = False,
         return value
 
     return typer.Option(default, *decls, callback=check, help=f"{help} [{rng}]".strip(), **kwargs)
+
+
+#: Labeling methods a command can apply to a recording (``oracle`` needs the true labels, so
+#: only ``gazeassist bench labeling`` runs it). Same names as ``gazeassist.labeling.LABELERS``
+#: (tests/cli check the two agree; importing the labeling here would slow every start-up).
+LABEL_METHODS = ("hmm", "viterbi", "offset", "sequential", "position")
+#: Event detectors (``gazeassist.events.METHODS``).
+DETECT_METHODS = ("ibmm", "ivt", "idt")
+
+
+def choice_option(default, *decls: str, choices: tuple[str, ...], help: str = "", **kwargs):
+    """A string ``typer.Option`` that accepts only ``choices``, listed in its help.
+
+    Checked while the command line is parsed (before any work): another value is a
+    :class:`GazeassistError` naming the flag as typed and every accepted value. (The help
+    says "One of: ..." in words: typer reads square brackets in help as rich markup.)
+    """
+
+    def check(param: typer.CallbackParam, value):
+        if value is None:
+            return value
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if v not in choices:
+                raise GazeassistError(f"{typed_flag(param)} '{v}': not one of {', '.join(choices)}")
+        return value
+
+    return typer.Option(default, *decls, callback=check, help=f"{help} One of: {', '.join(choices)}.".strip(), **kwargs)

@@ -21,7 +21,8 @@ def analyze(
     deadzone: float = typer.Option(0.05, "--deadzone", help="Joystick deflection (0-1) below which there is no input."),
     speed_m_s: float = typer.Option(0.01, "--speed-m-s", help="Tool speed above which the robot counts as moving, m/s."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Write the timeline (one per folder) and per-mode plots."),
-    kinematic_threshold: float = typer.Option(0.4, "--kinematic-threshold", help="Failure cue: seconds of recent joint fixation (leaky, 2 s memory) that flag a kinematic problem (default chosen by `gazeassist bench failure-cues` on simulated users)."),
+    kinematic_threshold_old: Optional[float] = typer.Option(None, "--kinematic-threshold", hidden=True, help="Old spelling of --kinematic-threshold-s."),
+    kinematic_threshold: float = typer.Option(0.4, "--kinematic-threshold-s", help="Failure cue: seconds of recent joint fixation (leaky, 2 s memory) that flag a kinematic problem (default chosen by `gazeassist bench failure-cues` on simulated users)."),
 ) -> None:
     """Planning and monitoring glances, per-mode statistics and object-group shares (seed Sec. 3.2.4).
 
@@ -34,6 +35,8 @@ def analyze(
     the goal is hidden when the folder has poses.csv from `gazeassist track --poses-out`)
     and their events to failure_events.csv.
     """
+    if kinematic_threshold_old is not None:
+        kinematic_threshold = kinematic_threshold_old
     import pandas as pd
 
     from gazeassist.analysis.glances import pool_summaries

@@ -10,7 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console
+from gazeassist.cli._app import DETECT_METHODS, LABEL_METHODS, app, bench_app, choice_option, console
 
 # The library defaults, written out so that ``gazeassist --help`` need not import intent/ and
 # labeling/ (numpy, scipy: ~0.4 s); tests/cli/test_cli_intent.py checks they are the library's.
@@ -43,7 +43,7 @@ def find_trial_folders(paths: list[Path]) -> list[tuple[int, Path]]:
 
 @app.command("train-gaze-model")
 def train_gaze_model(
-    output: Path = typer.Option(..., "-o", "--output", help="Model file to write (JSON)."),
+    output: Path = typer.Option(..., "-o", "--out", "--output", help="Model file to write (JSON)."),
     trials: Optional[list[Path]] = typer.Option(None, "--trials", help="Canonical trial folder, or a folder holding trial folders (e.g. a study's output); repeat for several. Each folder's fixations_labeled.csv is used when present, else detection and labeling run on its gaze."),
     model: str = typer.Option(DEFAULT_MODEL_KIND, "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
     n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="Hidden states of the HMM models. One value fixes it; several are the candidates of the leave-users-out cross-validation (default 1, 2, 3, 4)."),
@@ -56,8 +56,8 @@ def train_gaze_model(
     cap: int = typer.Option(5, "--cap", help="Label repetition: at most this many labels per fixation."),
     repeat: str = typer.Option("per_dtau", "--repeat", help="Label repetition N(d) for hmm and constant: per_dtau (floor(d/dtau), 1..cap) or one."),
     per_goal: bool = typer.Option(False, "--per-goal", help="One HMM per goal name instead of one shared by all goals (goal names must then match at prediction)."),
-    detector: str = typer.Option("ibmm", "--detector", help="Event detector for folders without labeled fixations."),
-    labeler: str = typer.Option(DEFAULT_LABELER, "--labeler", help="Gaze labeler for folders without labeled fixations."),
+    detector: str = choice_option("ibmm", "--detector", choices=DETECT_METHODS, help="Event detector for folders without labeled fixations."),
+    labeler: str = choice_option(DEFAULT_LABELER, "--labeler", choices=LABEL_METHODS, help="Gaze labeler for folders without labeled fixations (oracle needs the true labels: only in `gazeassist bench labeling`)."),
 ) -> None:
     """Train a gaze goal model on labeled trials and write it as JSON.
 

@@ -8,9 +8,9 @@ from typing import Optional
 import typer
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console, output_dir, output_file, ranged_option
+from gazeassist.cli._app import app, bench_app, choice_option, console, output_dir, output_file, ranged_option
 
-_METHODS = ("hmm", "viterbi", "offset", "sequential", "position")
+from gazeassist.cli._app import LABEL_METHODS as _METHODS  # noqa: E402
 
 
 def _trial_file(folder: Optional[Path], given: Optional[Path], name: str, option: str) -> Path:
@@ -31,9 +31,9 @@ def label_command(
     gaze: Optional[Path] = typer.Option(None, "--gaze", help="Canonical gaze file (timestamp_s, x_px, y_px, confidence), CSV or Parquet. Default FOLDER/gaze.csv."),
     keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file (timestamp_s, name, x_px, y_px). Default FOLDER/keypoints.csv."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="Camera file: canonical JSON, Pupil world.intrinsics or Neon scene_camera.json. Default FOLDER/camera.json."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Labeled fixations file to write (.csv or .parquet). Default FOLDER/labels.csv (the demo's own FOLDER/fixations_labeled.csv is left alone)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--out", "--output", help="Labeled fixations file to write (.csv or .parquet). Default FOLDER/labels.csv (the demo's own FOLDER/fixations_labeled.csv is left alone)."),
     fixations: Optional[Path] = typer.Option(None, "--fixations", help="Canonical fixations file; without it the default event detector runs first."),
-    method: Optional[str] = typer.Option(None, "--method", help=f"Labeler: {', '.join(_METHODS)}. Default (the library's, gazeassist.labeling.DEFAULT_METHOD) hmm: position and velocity spreads, stickiness, the 'none' state and a calibration rotation fitted by EM on this recording (no labelled data)."),
+    method: Optional[str] = choice_option(None, "--method", choices=_METHODS, help="Labeler (oracle needs the true labels: only in `gazeassist bench labeling`). Default (the library's, gazeassist.labeling.DEFAULT_METHOD) hmm: position and velocity spreads, stickiness, the 'none' state and a calibration rotation fitted by EM on this recording (no labelled data)."),
     gamma: Optional[float] = ranged_option(None, "--gamma", lo=0.0, hi=1.0, help="Position weight in [0, 1] (cost = gamma*position + (1-gamma)*velocity) for viterbi, offset, sequential; default their benchmark-chosen value. Not for hmm (it fits its own)."),
     none_threshold_deg: Optional[float] = ranged_option(None, "--none-threshold-deg", lo=0.0, hi=180.0, lo_open=True, help="Force 'none' when the fixation is farther than this from every keypoint, degrees (default: off; hmm has 'none' as a state)."),
     glances: bool = typer.Option(False, "--glances", help="Fuse adjacent fixations with the same label into glances before writing."),
@@ -83,7 +83,7 @@ def label_command(
 
 @bench_app.command("labeling")
 def bench_labeling_command(
-    out: Path = typer.Option(Path("bench_labeling"), "--out", help="Folder for the CSV tables and the PNG plot."),
+    out: Path = typer.Option(Path("bench_labeling"), "-o", "--out", help="Folder for the CSV tables and the PNG plot (default ./bench_labeling)."),
     trajectories: Optional[int] = typer.Option(None, "--trajectories", min=1, help="Synthetic trajectories per offset (default 200 of 1000 samples, as the seed; 40 with --quick)."),
     quick: bool = typer.Option(False, "--quick", help="Small run: 40 trajectories, 5° offset steps, 10 k fixations for the speed section."),
     speed_fixations: Optional[int] = typer.Option(None, "--speed-fixations", min=100, help="Fixations for the speed section (default 100 000; 10 000 with --quick)."),
@@ -104,6 +104,7 @@ def bench_labeling_command(
 
     With --task: the held-out protocol on the simulated eating task (see gazeassist.bench.labeling).
     """
+    output_dir(out, "-o/--out")  # before any work
     from gazeassist.bench.labeling import TASK_DESIGN_SEED, TASK_REPORT_SEED, run_labeling_benchmark, run_task_benchmark
 
     if task:

@@ -67,7 +67,7 @@ def format_status(d: dict, n_fixations: int) -> str:
 @app.command("live")
 def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
-    log: Path = typer.Option(..., "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
+    log: Path = typer.Option(..., "-o", "--out", "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="World camera file (JSON, world.intrinsics); default Pupil Core 1280x720."),
     method: str = typer.Option("ivt", "--method", help="Fixation detector: ivt, idt or ibmm."),
     calibration_s: float = typer.Option(2.0, "--calibration-s", help="Seconds of live gaze the detector is fitted on before streaming."),
@@ -181,7 +181,8 @@ def live_command(
 @bench_app.command("live")
 def bench_live_command(
     rate_hz: float = typer.Option(200.0, "--rate-hz", help="Gaze rate of the loopback server, Hz."),
-    seconds: float = typer.Option(6.0, "--seconds", help="Measured seconds per variant (split over rounds)."),
+    seconds: float = typer.Option(6.0, "--duration-s", help="Measured seconds per variant (split over rounds)."),
+    seconds_old: Optional[float] = typer.Option(None, "--seconds", hidden=True, help="Old spelling of --duration-s."),
     rounds: int = typer.Option(3, "--rounds", help="Alternating baseline/pipeline rounds."),
     method: str = typer.Option("ivt", "--method", help="Detector in the pipeline: ivt, idt or ibmm."),
     labeler: bool = typer.Option(True, "--labeler/--no-labeler", help="Include the streaming labeler stage."),
@@ -190,10 +191,12 @@ def bench_live_command(
     """End-to-end latency publish -> pipeline updated on loopback, against raw ZMQ (p50/p99)."""
     from gazeassist.bench.live import bench_live
 
+    if seconds_old is not None:
+        seconds = seconds_old
     if server not in ("process", "thread"):
         raise GazeassistError(f"--server must be 'process' or 'thread', got {server!r}", column="server")
     if rate_hz <= 0 or seconds <= 0 or rounds < 1:
-        raise GazeassistError("rate_hz and seconds must be positive and rounds at least 1", column="rate_hz")
+        raise GazeassistError("--rate-hz and --duration-s must be positive and --rounds at least 1", column="--rate-hz")
     with Progress(console=err_console, transient=True) as progress:
         task = progress.add_task("bench live", total=2 * rounds)
         res = bench_live(rate_hz=rate_hz, seconds=seconds, rounds=rounds, method=method, labeler=labeler, server=server, progress=lambda d, t: progress.update(task, completed=d))

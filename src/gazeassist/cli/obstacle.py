@@ -96,8 +96,8 @@ def infer(
     score: str = typer.Option("window", "--score", help="window (share vs baseline), learned (needs --model-file) or distance."),
     model_file: Optional[Path] = typer.Option(None, "--model-file", help="A saved concern model (JSON from WindowShareConcern/LearnedConcern.save)."),
     baseline_share: Optional[float] = typer.Option(None, "--baseline-share", help="Usual share of fixation time on the obstacle (window score)."),
-    obstacle_center: Optional[str] = typer.Option(None, "--obstacle-center", help="x,y,z of the obstacle box centre (m, base frame) when the trial's scenario has none."),
-    obstacle_size: Optional[str] = typer.Option(None, "--obstacle-size", help="x,y,z full size of the obstacle box (m)."),
+    obstacle_center: Optional[str] = typer.Option(None, "--obstacle-center-m", "--obstacle-center", help="x,y,z of the obstacle box centre (m, base frame) when the trial's scenario has none."),
+    obstacle_size: Optional[str] = typer.Option(None, "--obstacle-size-m", "--obstacle-size", help="x,y,z full size of the obstacle box (m)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the concern/beta-over-time plot (PNG)."),
 ) -> None:
     """Concern score and beta per control step of a recorded or simulated trial (offline, as the closed loop computes them)."""
@@ -115,7 +115,7 @@ def infer(
         return v
 
     df = infer_concern(trial_dir, score=score, model_file=model_file, baseline_share=baseline_share,
-                       obstacle_center_m=vec(obstacle_center, "obstacle-center"), obstacle_size_m=vec(obstacle_size, "obstacle-size"))
+                       obstacle_center_m=vec(obstacle_center, "--obstacle-center-m"), obstacle_size_m=vec(obstacle_size, "--obstacle-size-m"))
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(out, index=False)
     console.print(f"wrote {out} ({len(df)} control steps; beta {df['beta'].min():.3f}..{df['beta'].max():.3f})")

@@ -12,7 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, check_trial_count, console, output_dir, ranged_option
+from gazeassist.cli._app import DETECT_METHODS, LABEL_METHODS, app, bench_app, check_trial_count, choice_option, console, output_dir, ranged_option
 
 #: Fallback start of the clock when the process start time is not available.
 _T_IMPORT = time.perf_counter()
@@ -44,8 +44,8 @@ def demo(
     seed: int = ranged_option(0, "--seed", lo=0, help="Master seed: users, sessions and trials derive from it."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name (default, obstacle, ...) or a TOML path."),
     condition: Optional[list[str]] = typer.Option(None, "--condition", "-c", help="Control condition; repeat for several. Default: every registered one except the goal-assistance conditions (those run in the --goal part)."),
-    detector: str = typer.Option("ibmm", "--detector", help="Event detector (gazeassist.events method)."),
-    labeler: Optional[str] = typer.Option(None, "--labeler", help="Gaze labeler (gazeassist.labeling method: hmm, viterbi, offset, sequential, position). Default: the library's default, hmm (fitted by EM on each trial)."),
+    detector: str = choice_option("ibmm", "--detector", choices=DETECT_METHODS, help="Event detector (gazeassist.events method)."),
+    labeler: Optional[str] = choice_option(None, "--labeler", choices=LABEL_METHODS, help="Gaze labeler (gazeassist.labeling method). Default: the library's default, hmm (fitted by EM on each trial). The oracle labeler needs the true labels and runs only in `gazeassist bench labeling`."),
     no_trial_files: bool = typer.Option(False, "--no-trial-files", help="Do not write each trial's canonical files."),
     goal: bool = typer.Option(True, "--goal/--no-goal", help="Also run a small paired goal-assistance study (teleoperation, joystick, joystick+gaze assistance) and add its section to the report."),
     goal_users: int = ranged_option(2, "--goal-users", lo=1, help="Simulated users of the goal-assistance part (one trial per condition each)."),
@@ -197,15 +197,16 @@ def simulate(
 
 @bench_app.command("sim")
 def bench_sim_cmd(
-    duration: float = typer.Option(30.0, "--duration", help="Simulated task time, seconds."),
-    repeats: int = typer.Option(3, "--repeats", help="Repetitions; the best of each part is reported (the machine is shared)."),
-    seed: int = typer.Option(0, "--seed"),
+    duration_s: float = ranged_option(30.0, "--duration-s", lo=0.0, hi=3600.0, lo_open=True, help="Simulated task time, seconds."),
+    duration_old: Optional[float] = ranged_option(None, "--duration", lo=0.0, hi=3600.0, lo_open=True, hidden=True, help="Old spelling of --duration-s."),
+    repeats: int = ranged_option(3, "--repeats", lo=1, hi=100, help="Repetitions; the best of each part is reported (the machine is shared)."),
+    seed: int = ranged_option(0, "--seed", lo=0, help="Seed of the simulated user and trial."),
 ) -> None:
     """Simulated time / wall time of a ~30 s trial, beside its parts (world.step alone is the baseline)."""
     from gazeassist.bench.sim import bench_sim
 
     with console.status("timing..."):
-        rows = bench_sim(duration_s=duration, repeats=repeats, seed=seed)
+        rows = bench_sim(duration_s=duration_s if duration_old is None else duration_old, repeats=repeats, seed=seed)
     table = Table(title="Simulation speed: simulated s per wall s (full trial target >= 20x)",
                   caption="full trial = user + world + 30 Hz keypoints + 120 Hz gaze + logs")
     table.add_column("part", no_wrap=True)

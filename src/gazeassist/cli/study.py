@@ -10,7 +10,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, check_trial_count, console, output_dir, ranged_option
+from gazeassist.cli._app import app, check_trial_count, choice_option, console, output_dir, ranged_option
 
 
 def _levels(text: str | None) -> list[float]:
@@ -33,7 +33,7 @@ def _fmt_ci(c: dict) -> str:
 @app.command("study")
 def study_command(
     out: Path = typer.Option(..., "-o", "--out", help="Output folder: metrics.json, trials.csv, report.html (and sweep.csv, trials/ when asked)."),
-    design: str = typer.Option("goal", "--design", help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions; 'obstacle' = the obstacle-avoidance study (seed Sec. 5.4.3, see `gazeassist obstacle study --help`)."),
+    design: str = choice_option("goal", "--design", choices=("goal", "obstacle"), help="Study design; 'goal' = the goal-assistance study (seed Sec. 5.3.3): teleoperation and the assistance conditions; 'obstacle' = the obstacle-avoidance study (seed Sec. 5.4.3, see `gazeassist obstacle study --help`)."),
     obstacle: str = typer.Option("both", "--obstacle", help="--design obstacle only: obstacle kind(s), safe, precarious or both."),
     users: int = ranged_option(6, "--users", lo=1, help="Simulated users evaluated (each does every condition)."),
     trials: int = ranged_option(2, "--trials", lo=1, help="Trials per user and condition (same seeds in every condition)."),
@@ -42,7 +42,7 @@ def study_command(
     gaze_informativeness: float = ranged_option(1.0, "--gaze-informativeness", lo=0.0, hi=1.0, help="How much which morsel a glance goes to says about the goal: 1 = thesis level, 0 = uninformative (every morsel equally likely)."),
     control: bool = typer.Option(True, "--control/--no-control", help="Also run the same study with uninformative gaze (informativeness 0), the check that gaze gains are not rigged."),
     sweep: Optional[str] = typer.Option(None, "--sweep", help="Comma-separated informativeness levels for the sensitivity sweep (teleoperation trials, beliefs offline), e.g. 0,0.25,0.5,0.75,1."),
-    gaze_model: str = typer.Option("constant", "--gaze-model", help="Gaze goal model: constant, hmm or duration; fitted on held-out simulated users."),
+    gaze_model: str = choice_option("constant", "--gaze-model", choices=("constant", "hmm", "duration"), help="Gaze goal model, fitted on held-out simulated users."),
     train_users: int = ranged_option(4, "--train-users", lo=1, help="Simulated users (other people than the evaluated ones) whose teleoperation trials fit the gaze model."),
     train_trials: int = ranged_option(2, "--train-trials", lo=1, help="Training trials per training user."),
     scenario: str = typer.Option("default", "--scenario", help="Shipped scenario name or a TOML path."),

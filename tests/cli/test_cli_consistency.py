@@ -1,0 +1,108 @@
+"""One spelling per idea across commands: -o/--out, units in flag names, every accepted value in
+the help, and tables that stay readable when the output goes to a file or pipe."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from gazeassist.cli import app
+
+runner = CliRunner()
+
+
+def _commands(typer_app, prefix=()):
+    import typer.main
+
+    group = typer.main.get_command(typer_app)
+    stack = [(prefix, group)]
+    while stack:
+        path, cmd = stack.pop()
+        sub = getattr(cmd, "commands", None)
+        if sub:
+            stack.extend((path + (name,), c) for name, c in sub.items())
+        else:
+            yield path, cmd
+
+
+def test_every_main_output_takes_dash_o_and_out():
+    """A command with a main output (a file or folder it writes) spells it -o/--out; old spellings still parse."""
+    checked = 0
+    for path, cmd in _commands(app):
+        for p in cmd.params:
+            opts = set(getattr(p, "opts", ()))
+            if opts & {"-o", "--out", "--output", "--log"}:
+                assert {"-o", "--out"} <= opts, (path, sorted(opts))
+                checked += 1
+    # demo, simulate, study, detect, label, infer, intent train, live, analyze, convert, obstacle ..., bench labeling
+    assert checked >= 12
+
+
+def test_bench_labeling_takes_dash_o(tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("x")
+    res = runner.invoke(app, ["bench", "labeling", "-o", str(target), "--quick"])
+    assert res.exit_code != 0 and "is a file" in str(res.exception)
+
+
+def test_units_in_flag_names_old_spellings_hidden():
+    renamed = {("bench", "sim"): ("--duration-s", "--duration"), ("bench", "live"): ("--duration-s", "--seconds"),
+               ("analyze",): ("--kinematic-threshold-s", "--kinematic-threshold")}
+    cmds = dict(_commands(app))
+    for path, (new, old) in renamed.items():
+        params = {o: p for p in cmds[path].params for o in getattr(p, "opts", ())}
+        assert new in params and old in params, path
+        assert not params[new].hidden and params[old].hidden, path
+        res = runner.invoke(app, [*path, "--help"], env={"COLUMNS": "200"})
+        assert new in res.output and f"{old} " not in res.output.replace(new, "")
+
+
+def test_bench_sim_old_duration_spelling_still_runs():
+    res = runner.invoke(app, ["bench", "sim", "--duration", "1", "--repeats", "1"])
+    assert res.exit_code == 0, res.output
+    assert "full trial" in res.output
+
+
+def test_method_lists_match_the_library():
+    from gazeassist.cli._app import DETECT_METHODS, LABEL_METHODS
+    from gazeassist.events import METHODS
+    from gazeassist.labeling import LABELERS
+
+    assert set(DETECT_METHODS) == set(METHODS)
+    # oracle needs the true labels (bench labeling runs it); label_fixations refuses it
+    assert set(LABEL_METHODS) == set(LABELERS) - {"oracle"}
+
+
+@pytest.mark.parametrize("args, flag", [(["demo", "--labeler", "oracle"], "--labeler"), (["demo", "--detector", "nope"], "--detector"),
+                                        (["label", ".", "--method", "oracle"], "--method"),
+                                        (["study", "-o", "x", "--gaze-model", "nope"], "--gaze-model")])
+def test_choice_errors_list_every_accepted_value(args, flag):
+    res = runner.invoke(app, args)
+    assert res.exit_code != 0
+    msg = str(res.exception)
+    assert msg.startswith(f"{flag} '") and "not one of" in msg
+    help_text = runner.invoke(app, [args[0], "--help"], env={"COLUMNS": "400"}).output
+    help_text = " ".join(help_text.replace("│", " ").split())  # undo rich's boxes and wrapping
+    listed = msg.split("not one of ")[1]
+    assert listed in help_text  # the help lists exactly what the error accepts
+
+
+def test_tables_do_not_squeeze_when_piped(tmp_path):
+    """Output to a pipe (no TTY, no COLUMNS): tables keep their natural width, no ellipsised cells."""
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+    trial = tmp_path / "trial"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "gazeassist", *a], capture_output=True, text=True, env=env, timeout=300)
+    assert run("simulate", "-o", str(trial)).returncode == 0
+    assert run("detect", str(trial / "gaze.csv"), "--camera", str(trial / "camera.json"), "-o", str(trial / "fixations.csv"),
+               "--samples-out", str(trial / "events.csv")).returncode == 0
+    assert run("label", str(trial), "--fixations", str(trial / "fixations.csv"), "-o", str(trial / "fixations_labeled.csv")).returncode == 0
+    proc = run("score", str(trial), str(trial))  # two folders: the pooled row too
+    assert proc.returncode == 0, proc.stderr
+    assert "…" not in proc.stdout
+    header = next(line for line in proc.stdout.splitlines() if "accuracy" in line and "tool-merged" in line)
+    assert "tool share labels / ref" in header and "none P / R (n ref)" in header  # one line, not wrapped
+    assert max(len(line) for line in proc.stdout.splitlines()) > 80
