@@ -1,27 +1,75 @@
-"""Shared fixtures: where the real (read-only, not vendored) data lives."""
+"""Shared fixtures: where the real (read-only, not vendored) data lives.
+
+Tests that need the shared data skip when it is absent on a workstation, but FAIL under CI
+(``CI`` set to a true value): there the data is part of the setup, and a silent skip (e.g. an
+installed package looking in the wrong place) would hide every real-data check. Use the
+``shared_data`` / ``lund_dir`` fixtures, the ``shared_file`` fixture
+(``shared_file("pupil/x.json")``) or the marker ``@pytest.mark.shared_data("pupil/x")``.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
-from gazeassist.io.lund import shared_data_dir
+from gazeassist.base.data_dir import DATA_ENV, shared_data_dir
+
+
+def under_ci() -> bool:
+    """True when the ``CI`` environment variable says so (``true``, ``1``, ``yes``)."""
+    return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def missing_shared(path: Path, what: str = "shared data") -> None:
+    """Skip (workstation) or fail (CI) because ``path`` of the shared data is absent."""
+    msg = (f"{what} {path} not present (set {DATA_ENV} or put the shared data at ../shared/data "
+           f"beside the working directory)")
+    if under_ci():
+        pytest.fail(msg + f"; CI is set, so a missing data file is a failure, not a skip", pytrace=False)
+    pytest.skip(msg)
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line("markers", "shared_data(relpath): needs this file or folder of the shared data "
+                                       "(skipped when absent, a failure under CI)")
+
+
+def pytest_runtest_setup(item) -> None:
+    for mark in item.iter_markers(name="shared_data"):
+        for rel in mark.args:
+            path = shared_data_dir() / rel
+            if not path.exists():
+                missing_shared(path)
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """The shared data folder (``$GAZEASSIST_DATA`` or ``../shared/data``); skips if absent."""
+    """The shared data folder (``$GAZEASSIST_DATA`` or ``../shared/data``); skips if absent (fails under CI)."""
     path = shared_data_dir()
     if not path.is_dir():
-        pytest.skip(f"shared data folder {path} not present")
+        missing_shared(path, "shared data folder")
     return path
 
 
 @pytest.fixture(scope="session")
+def shared_file(shared_data: Path):
+    """``shared_file(relpath)``: that path inside the shared data; skips if absent (fails under CI)."""
+
+    def get(rel: str) -> Path:
+        path = shared_data / rel
+        if not path.exists():
+            missing_shared(path)
+        return path
+
+    return get
+
+
+@pytest.fixture(scope="session")
 def lund_dir(shared_data: Path) -> Path:
-    """The Lund 2013 folder; skips if absent."""
+    """The Lund 2013 folder; skips if absent (fails under CI)."""
     path = shared_data / "lund2013"
     if not path.is_dir():
-        pytest.skip(f"Lund 2013 data {path} not present")
+        missing_shared(path, "Lund 2013 data")
     return path

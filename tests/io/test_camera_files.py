@@ -98,10 +98,8 @@ def test_resolution_mismatch_is_an_error(tmp_path):
     assert exc.value.file == str(path)
 
 
-def test_neon_scene_camera(tmp_path, shared_data):
-    path = shared_data / "pupil" / "scene_camera_930013.json"
-    if not path.exists():
-        pytest.skip("Neon scene camera file not present")
+def test_neon_scene_camera(tmp_path, shared_file):
+    path = shared_file("pupil/scene_camera_930013.json")
     cam = load_camera(path)
     assert cam.resolution == NEON_SCENE_RESOLUTION == (1600, 1200)
     assert cam.model == "radial" and cam.dist.size == 8

@@ -95,7 +95,7 @@ def test_convert_round_trips_through_canonical_readers(recordings, tmp_path, tab
         assert doc["format"] == name and doc["summary"]["n_samples"] == len(rec.gaze)
 
 
-@pytest.mark.skipif(not REAL_EXPORT.is_dir(), reason="shared Pupil export not present")
+@pytest.mark.shared_data("pupil/player_export_binocular")
 def test_real_export_detect_and_summary():
     assert detect_format(REAL_EXPORT) == "pupil_export"
     s = summarize(read_recording(REAL_EXPORT, camera=PUPIL_CORE_DEFAULT_CAMERA))

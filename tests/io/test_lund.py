@@ -66,10 +66,36 @@ def test_data_dir_env_override(monkeypatch, tmp_path):
     assert lund_data_dir() == tmp_path / "lund2013"
 
 
-def test_data_dir_default_is_beside_the_repository(monkeypatch):
+def test_data_dir_default_is_beside_the_repository(monkeypatch, tmp_path):
     monkeypatch.delenv(DATA_ENV, raising=False)
     repo = Path(__file__).resolve().parents[2]
-    assert shared_data_dir() == (repo / ".." / "shared" / "data").resolve()
+    monkeypatch.chdir(tmp_path)  # no ../shared/data here: the source tree's
+    if not (tmp_path / ".." / "shared" / "data").is_dir():
+        assert shared_data_dir() == (repo / ".." / "shared" / "data").resolve()
+
+
+def test_data_dir_from_the_working_directory_first(monkeypatch, tmp_path):
+    """An installed package run from a checkout beside shared/ finds ../shared/data from the working directory."""
+    monkeypatch.delenv(DATA_ENV, raising=False)
+    (tmp_path / "shared" / "data").mkdir(parents=True)
+    (tmp_path / "repo").mkdir()
+    monkeypatch.chdir(tmp_path / "repo")
+    assert shared_data_dir() == (tmp_path / "shared" / "data").resolve()
+    monkeypatch.setenv(DATA_ENV, str(tmp_path / "elsewhere"))  # the variable wins
+    assert shared_data_dir() == tmp_path / "elsewhere"
+
+
+def test_installed_package_does_not_guess_inside_site_packages(monkeypatch, tmp_path):
+    """Outside a checkout (no pyproject.toml three levels up) only the working directory counts."""
+    import gazeassist.base.data_dir as dd
+
+    monkeypatch.delenv(DATA_ENV, raising=False)
+    monkeypatch.setattr(dd, "__file__", str(tmp_path / "site-packages" / "gazeassist" / "base" / "data_dir.py"))
+    (tmp_path / "site-packages" / ".." / "shared" / "data").resolve().mkdir(parents=True)  # a decoy beside site-packages
+    work = tmp_path / "w" / "x"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    assert dd.shared_data_dir() == (work / ".." / "shared" / "data").resolve()  # absent, but where a user would put it
 
 
 # ------------------------------------------------------------------ one file

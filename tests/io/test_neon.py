@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import warnings
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gazeassist.base.data_dir import shared_data_dir
 from gazeassist.base import DataWarning, GazeassistError
 from gazeassist.io.neon import read_neon_export
 
@@ -23,11 +23,8 @@ CAM_JSON = {
 }
 
 
-def _real_scene_camera() -> Path | None:
-    env = os.environ.get("GAZEASSIST_DATA")
-    root = Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
-    p = root / "pupil" / "scene_camera_930013.json"
-    return p if p.is_file() else None
+def _real_scene_camera() -> Path:
+    return shared_data_dir() / "pupil" / "scene_camera_930013.json"
 
 
 def write_neon(folder: Path, *, local: bool = False, n: int = 10, camera: bool = True) -> Path:
@@ -119,7 +116,7 @@ def test_missing_camera_warns_and_missing_column_raises(tmp_path):
     assert exc.value.column == "gaze y [px]"
 
 
-@pytest.mark.skipif(_real_scene_camera() is None, reason="shared Neon scene camera not present")
+@pytest.mark.shared_data("pupil/scene_camera_930013.json")
 def test_real_neon_scene_camera(tmp_path):
     folder = write_neon(tmp_path / "neon", camera=False)
     shutil.copy(_real_scene_camera(), folder / "scene_camera.json")  # a temporary copy, not vendored

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import warnings
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from gazeassist.base.data_dir import shared_data_dir
 from gazeassist.base import CameraModel, DataWarning, GazeassistError
 from gazeassist.io.pupil_export import (
     PUPIL_CORE_DEFAULT_CAMERA,
@@ -23,13 +23,8 @@ from gazeassist.io.pupil_export import (
 )
 
 
-def _data_root() -> Path | None:
-    env = os.environ.get("GAZEASSIST_DATA")
-    p = Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
-    return p if p.is_dir() else None
-
-
-REAL_EXPORT = (_data_root() or Path("/nonexistent")) / "pupil" / "player_export_binocular"
+#: The shared real Player export (tests that need it are marked: skipped when absent, failed under CI).
+REAL_EXPORT = shared_data_dir() / "pupil" / "player_export_binocular"
 
 GAZE_HEADER = (
     "gaze_timestamp,world_index,confidence,norm_pos_x,norm_pos_y,base_data,gaze_point_3d_x,gaze_point_3d_y,"
@@ -197,7 +192,7 @@ def test_missing_folder_and_empty_file(tmp_path):
         read_pupil_export(tmp_path, camera=PUPIL_CORE_DEFAULT_CAMERA)
 
 
-@pytest.mark.skipif(not REAL_EXPORT.is_dir(), reason="shared Pupil export not present")
+@pytest.mark.shared_data("pupil/player_export_binocular")
 def test_real_binocular_export_agrees_with_default_core_camera():
     with pytest.warns(DataWarning, match="Pupil Cam1 ID2"):
         rec = read_pupil_export(REAL_EXPORT)
@@ -219,7 +214,7 @@ def test_real_binocular_export_agrees_with_default_core_camera():
     assert len(rec.blinks) == 3
 
 
-@pytest.mark.skipif(not (REAL_EXPORT / "gaze_positions_tutorial01.csv").is_file(), reason="shared Pupil export not present")
+@pytest.mark.shared_data("pupil/player_export_binocular/gaze_positions_tutorial01.csv")
 def test_real_tutorial_gaze_file_agrees_with_default_core_camera():
     rec = read_pupil_export(REAL_EXPORT, camera=PUPIL_CORE_DEFAULT_CAMERA, gaze_file="gaze_positions_tutorial01.csv")
     g = rec.gaze
@@ -322,7 +317,7 @@ def test_core_default_by_recording_version(version, name):
     assert name in label and version in why
 
 
-@pytest.mark.skipif(not REAL_EXPORT.is_dir(), reason="shared Pupil export not present")
+@pytest.mark.shared_data("pupil/player_export_binocular")
 def test_real_export_residual_through_each_default_camera():
     """The shared export was mapped with the old default: 0 px there, ~35 px through the 3.x one (warned)."""
     with pytest.warns(DataWarning, match="reproduces gaze_point_3d best"):

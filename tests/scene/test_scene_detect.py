@@ -14,10 +14,8 @@ SHEET_NAME = "apriltags_tag36h11_0-23.png"
 
 
 @pytest.fixture(scope="module")
-def sheet(shared_data):
-    path = shared_data / "pupil" / SHEET_NAME
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+def sheet(shared_file):
+    path = shared_file("pupil/" + SHEET_NAME)
     return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
 
 

@@ -31,7 +31,6 @@ Choices made here, and why:
 
 from __future__ import annotations
 
-import os
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from gazeassist.base.camera import CameraModel
+from gazeassist.base.data_dir import DATA_ENV, shared_data_dir  # noqa: F401  (re-exported: io.lund was their home)
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.types import GazeSamples
 
@@ -49,24 +49,9 @@ LUND_LABELS: dict[int, str] = {1: "fixation", 2: "saccade", 3: "pso", 4: "pursui
 STIMULI = ("img", "dots", "video")
 #: The two human coders (Marcus Nyström, Richard Andersson).
 CODERS = ("MN", "RA")
-#: Environment variable that overrides where the shared data lives.
-DATA_ENV = "GAZEASSIST_DATA"
 
 _NAME = re.compile(r"^(?P<subject>[A-Za-z]+\d+)_(?P<trial>.+?)_labelled(?P<fixed>_FIX)?_(?P<coder>[A-Za-z]+)$")
 _FOLDER_STIMULUS = {"img": "img", "images": "img", "image": "img", "dots": "dots", "video": "video", "videos": "video"}
-
-
-def shared_data_dir() -> Path:
-    """The shared data folder: ``$GAZEASSIST_DATA`` if set, else ``../shared/data`` beside the repository.
-
-    The repository root is found from this file (``src/gazeassist/io/lund.py``), so the
-    default works from any working directory in a source checkout and in CI.
-    """
-    env = os.environ.get(DATA_ENV)
-    if env:
-        return Path(env).expanduser()
-    repo_root = Path(__file__).resolve().parents[3]
-    return (repo_root / ".." / "shared" / "data").resolve()
 
 
 def lund_data_dir() -> Path:

@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.io.canonical import read_keypoints, read_robot
-from gazeassist.io.lund import shared_data_dir
+from gazeassist.base.data_dir import shared_data_dir
 from gazeassist.scene.detect import TagDetector
 from gazeassist.scene.layout import TagLayout, write_scene_objects, write_tag_layout
 from gazeassist.scene.project import RobotKeypoints
