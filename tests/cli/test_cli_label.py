@@ -82,11 +82,11 @@ def test_label_user_errors_exit_2(files, tmp_path, capsys):
     root, _, _ = files
     base = ["label", "--gaze", str(root / "gaze.csv"), "--keypoints", str(root / "keypoints.parquet"), "--camera", str(root / "camera.json"), "--fixations", str(root / "fixations.csv"), "-o", str(tmp_path / "x.csv")]
     assert run(base + ["--method", "crf"]) == 2
-    assert "unknown --method 'crf'" in err(capsys)
+    assert "--method 'crf': not one of hmm, viterbi" in err(capsys)
     assert run(base + ["--gamma", "0.3"]) == 2  # the default fits its own weights
     assert "fits its own" in err(capsys)
     assert run(base + ["--method", "viterbi", "--gamma", "2"]) == 2
-    assert "gamma must be in [0, 1]" in err(capsys)
+    assert "--gamma 2: not in the allowed range 0 <= x <= 1" in err(capsys)
     # Keypoints on another clock: a clear error, not silent labels.
     kp = pd.read_parquet(root / "keypoints.parquet")
     kp["timestamp_s"] += 5000.0

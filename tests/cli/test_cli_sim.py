@@ -68,3 +68,9 @@ def test_seconds_since_start_counts_the_process_lifetime():
     b = seconds_since_start()
     assert a > 0
     assert b - a > 0.02  # the clock runs (its resolution is a 10 ms tick)
+
+
+def test_bench_sim_per_call_table():
+    res = runner.invoke(app, ["bench", "sim", "--duration-s", "1", "--repeats", "1", "--per-call", "--calls", "20"], env={"COLUMNS": "200"})
+    assert res.exit_code == 0, res.output
+    assert "full trial" in res.output and "mujoco floor" in res.output and "EatingWorld.project" in res.output

@@ -5,6 +5,13 @@ keypoints, 120 Hz gaze) is timed whole, and beside it, in the same run and on th
 machine state, the parts it is made of: ``world.step`` alone (the in-run baseline: the
 physics/kinematics floor no trial can beat), world step + keypoint projection, and
 gaze model + eye tracker alone. Each row reports simulated seconds per wall second.
+
+:func:`bench_world` (``gazeassist bench sim --per-call``) times the world's per-call
+operations (``step``, ``keypoints_image``, ``project``) beside the bare MuJoCo position
+stage a kinematic step cannot avoid (``mj_kinematics`` + ``mj_comPos`` + ``mj_collision`` on
+the same model). Ratios to these in-run baselines are what to compare across machines;
+absolute times depend on the machine and its load. (This was ``sim/world_bench.py``; one
+module now holds the simulator's speed measurements.)
 """
 
 from __future__ import annotations
@@ -33,6 +40,19 @@ class BenchRow:
     @property
     def ratio(self) -> float:
         return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class CallRow:
+    """One timed world operation: microseconds per call, and the ratio to the MuJoCo floor."""
+
+    operation: str
+    us_per_call: float
+    baseline_us: float
+
+    @property
+    def ratio(self) -> float:
+        return self.us_per_call / self.baseline_us
 
 
 def _wall(fn) -> float:
@@ -107,3 +127,65 @@ def bench_sim(*, duration_s: float = 30.0, seed: int = 0, repeats: int = 1, scen
         wall = _wall(trial)
         keep(BenchRow("full trial", holder["r"].info["duration_s"], wall))
     return list(rows.values())
+
+
+def _time_per_call(fn, n: int, repeats: int = 3) -> float:
+    """Best of ``repeats`` mean times of ``n`` calls, microseconds."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best * 1e6
+
+
+def bench_world(scenario: str = "default", n_calls: int = 2000, seed: int = 0) -> list[CallRow]:
+    """Time ``step``, ``keypoints_image`` and ``project`` against the MuJoCo floor.
+
+    Parameters
+    ----------
+    scenario: shipped scenario name or TOML path.
+    n_calls: calls per timing (best of three).
+    seed: world seed.
+    """
+    import mujoco
+
+    world = EatingWorld(load_scenario(scenario), seed=seed)
+    m, d = world.model, world.data
+
+    def floor() -> None:
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_collision(m, d)
+
+    base = _time_per_call(floor, n_calls)
+    rng = np.random.default_rng(seed)
+    twists = rng.normal(0.0, 0.03, size=(n_calls, 6))
+    i = [0]
+
+    def step() -> None:
+        world.step(twists[i[0] % n_calls], 0.01)
+        i[0] += 1
+        if i[0] % 500 == 0:  # stay in the workspace
+            world.reset()
+
+    t_kp = [0.0]
+
+    def keypoints() -> None:
+        t_kp[0] += 1 / 30  # a new head pose every frame, as in a trial
+        world.keypoints_image(t_kp[0])
+
+    pts = np.array(list(world.keypoints_world().values()))
+    t_pr = [0.0]
+
+    def project() -> None:
+        t_pr[0] += 1 / 120
+        world.project(pts, t_pr[0])
+
+    rows = [CallRow("mujoco floor (kinematics+comPos+collision)", base, base)]
+    world.reset()
+    rows.append(CallRow("EatingWorld.step (DLS + collision)", _time_per_call(step, n_calls), base))
+    rows.append(CallRow(f"EatingWorld.keypoints_image ({len(pts)} points, occlusion)", _time_per_call(keypoints, n_calls), base))
+    rows.append(CallRow(f"EatingWorld.project ({len(pts)} points, new head pose)", _time_per_call(project, n_calls), base))
+    return rows

@@ -201,9 +201,14 @@ def bench_sim_cmd(
     duration_old: Optional[float] = ranged_option(None, "--duration", lo=0.0, hi=3600.0, lo_open=True, hidden=True, help="Old spelling of --duration-s."),
     repeats: int = ranged_option(3, "--repeats", lo=1, hi=100, help="Repetitions; the best of each part is reported (the machine is shared)."),
     seed: int = ranged_option(0, "--seed", lo=0, help="Seed of the simulated user and trial."),
+    per_call: bool = typer.Option(False, "--per-call", help="Also time the world's single calls (step, keypoints_image, project) in microseconds beside the bare MuJoCo kinematics+collision floor."),
+    n_calls: int = ranged_option(2000, "--calls", lo=10, hi=1_000_000, help="--per-call: calls per timing (best of three)."),
 ) -> None:
-    """Simulated time / wall time of a ~30 s trial, beside its parts (world.step alone is the baseline)."""
-    from gazeassist.bench.sim import bench_sim
+    """Simulated time / wall time of a ~30 s trial, beside its parts (world.step alone is the baseline).
+
+    With --per-call also microseconds per world call against the MuJoCo floor in the same run.
+    """
+    from gazeassist.bench.sim import bench_sim, bench_world
 
     with console.status("timing..."):
         rows = bench_sim(duration_s=duration_s if duration_old is None else duration_old, repeats=repeats, seed=seed)
@@ -218,3 +223,13 @@ def bench_sim_cmd(
     for r in rows:
         table.add_row(r.name, f"{r.sim_s:.1f}", f"{r.wall_s:.2f}", f"{r.ratio:.1f}", f"{(r.wall_s / r.sim_s) / (base.wall_s / base.sim_s):.2f}")
     console.print(table)
+    if per_call:
+        with console.status("timing single calls..."):
+            calls = bench_world(n_calls=n_calls, seed=seed)
+        t = Table(title="World calls: microseconds per call beside the MuJoCo floor (same model, same run)")
+        t.add_column("operation", no_wrap=True)
+        t.add_column("us / call", justify="right")
+        t.add_column("x floor", justify="right")
+        for r in calls:
+            t.add_row(r.operation, f"{r.us_per_call:.1f}", f"{r.ratio:.2f}")
+        console.print(t)
