@@ -13,7 +13,7 @@ from rich.progress import Progress
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console, err_console
+from gazeassist.cli._app import DETECT_METHODS, app, bench_app, choice_option, console, err_console
 
 
 def _static_keypoints_from_file(path: Path) -> dict[str, tuple[float, float]]:
@@ -69,7 +69,7 @@ def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
     log: Path = typer.Option(..., "-o", "--out", "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="World camera file (JSON, world.intrinsics); default Pupil Core 1280x720."),
-    method: str = typer.Option("ivt", "--method", help="Fixation detector: ivt, idt or ibmm."),
+    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Fixation detector (fitted on --calibration-s of live gaze)."),
     calibration_s: float = typer.Option(2.0, "--calibration-s", help="Seconds of live gaze the detector is fitted on before streaming."),
     keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file; median positions become static targets for the streaming labeler."),
     duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Stop after this many seconds (default: until Ctrl-C)."),
@@ -184,7 +184,7 @@ def bench_live_command(
     seconds: float = typer.Option(6.0, "--duration-s", help="Measured seconds per variant (split over rounds)."),
     seconds_old: Optional[float] = typer.Option(None, "--seconds", hidden=True, help="Old spelling of --duration-s."),
     rounds: int = typer.Option(3, "--rounds", help="Alternating baseline/pipeline rounds."),
-    method: str = typer.Option("ivt", "--method", help="Detector in the pipeline: ivt, idt or ibmm."),
+    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Detector in the pipeline."),
     labeler: bool = typer.Option(True, "--labeler/--no-labeler", help="Include the streaming labeler stage."),
     server: str = typer.Option("process", "--server", help="Run the loopback Pupil server in its own 'process' (like Capture) or in a 'thread'."),
 ) -> None:
