@@ -114,3 +114,37 @@ def test_score_missing_or_file_trial_dir(tmp_path):
     f = tmp_path / "f.csv"
     f.write_text("x\n")
     assert_user_error(run("score", str(f)), str(f), "is a file")
+
+
+def _lund_file(path, seed: int) -> None:
+    """A small Lund-style file: 10-degree saccades between fixations at 500 Hz, labelled."""
+    from scipy.io import savemat
+
+    rng = np.random.default_rng(seed)
+    x, lab = [], []
+    pos = 300.0
+    for k in range(6):
+        x += list(pos + rng.normal(0, 0.2, 150))
+        lab += [1] * 150
+        step = (1 if k % 2 == 0 else -1) * 400.0
+        x += list(pos + step * (0.5 - 0.5 * np.cos(np.linspace(0, np.pi, 12)[1:-1])))
+        lab += [2] * 10
+        pos += step
+    n = len(x)
+    p = np.column_stack([np.arange(n) * 2000.0, np.ones(n), np.ones(n), x, np.full(n, 384.0), lab])
+    savemat(path, {"ETdata": {"pos": p, "screenDim": [0.38, 0.30], "screenRes": [1024, 768], "viewDist": 0.67, "sampFreq": 500}})
+
+
+def test_bench_lund_prints_every_stimulus_type_found(tmp_path):
+    """A video/ folder is counted in the title, printed in the table and gets its confusion matrix."""
+    for i, (sub, name) in enumerate([("img", "AB12_img_x"), ("dots", "CD34_trial1"), ("video", "EF56_video_x")]):
+        (tmp_path / sub).mkdir()
+        for coder in ("MN", "RA"):
+            _lund_file(tmp_path / sub / f"{name}_labelled_{coder}.mat", i)
+    proc = run("bench", "lund", str(tmp_path), "-m", "ivt", "--confusion")
+    assert proc.returncode == 0, proc.stderr
+    assert "img / dots / video (1 / 1 / 1 recordings" in proc.stdout
+    assert "kappa (img / dots / video)" in proc.stdout
+    assert "on video" in proc.stdout
+    row = next(line for line in proc.stdout.splitlines() if "I-VT" in line and "paper" not in line)
+    assert row.count("/") >= 8  # three values per event type

@@ -51,7 +51,12 @@ def parse_params(items: list[str], methods: list[str]) -> dict[str, dict[str, An
     return out
 
 
-def _fmt(pair: tuple[float, float]) -> str:
+def _nz(v) -> float:
+    """A seconds cell: NaN (no files of that stimulus) counts as 0."""
+    return 0.0 if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
+def _fmt(pair: tuple[float, ...]) -> str:
     return "/".join("–" if (v is None or (isinstance(v, float) and math.isnan(v))) else f"{v:.2f}" for v in pair)
 
 
@@ -108,19 +113,23 @@ def bench_lund(
     scores, warned = result.scores, result.data_warnings
 
     df = results_frame(scores)
-    n_img = sum(r.stimulus == "img" for r in recordings)
-    n_dots = sum(r.stimulus == "dots" for r in recordings)
+    from gazeassist.io.lund import STIMULI
+
+    # every stimulus type found (img and dots as the paper; a video/ folder too), in STIMULI order
+    found = [st for st in STIMULI if any(r.stimulus == st for r in recordings)]
+    found += sorted({r.stimulus for r in recordings} - set(found))
+    counts = " / ".join(str(sum(r.stimulus == st for r in recordings)) for st in found)
     table = Table(
-        title=f"Lund 2013: sample-level Cohen's kappa, images / dots ({n_img} / {n_dots} recordings; reference MN stacked on RA)",
-        caption="fix|purs: fixation-or-pursuit (the seed's fixation). Paper: Andersson et al. 2017.",
+        title=f"Lund 2013: sample-level Cohen's kappa, {' / '.join(found)} ({counts} recordings; reference MN stacked on RA)",
+        caption="fix|purs: fixation-or-pursuit (the seed's fixation). Paper: Andersson et al. 2017 (img / dots).",
     )
-    table.add_column("kappa (img / dots)", no_wrap=True)
+    table.add_column(f"kappa ({' / '.join(found)})", no_wrap=True)
     for t in ("fixation", "saccade", "fix|purs", "PSO"):
         table.add_column(t, justify="center", no_wrap=True)
     table.add_column("detect s", justify="right", no_wrap=True)
     for _, row in df.iterrows():
-        cells = [_fmt((row[f"{t}_img"], row[f"{t}_dots"])) for t in ("fixation", "saccade", "fixation_or_pursuit", "pso")]
-        secs = "" if row["source"] == "paper" or row["method"] == "human" else f"{row.get('seconds_img', 0) + row.get('seconds_dots', 0):.2f}"
+        cells = [_fmt(tuple(row.get(f"{t}_{st}", float("nan")) for st in found)) for t in ("fixation", "saccade", "fixation_or_pursuit", "pso")]
+        secs = "" if row["source"] == "paper" or row["method"] == "human" else f"{sum(_nz(row.get(f'seconds_{st}', 0)) for st in found):.2f}"
         style = "dim" if row["source"] == "paper" else None
         table.add_row(str(row["row"]), *cells, secs, style=style)
     # At least 100 columns, so the table stays whole when piped (rich assumes 80 then).
@@ -130,7 +139,7 @@ def bench_lund(
         from gazeassist.bench.lund import confusion_frame
 
         for m in methods:
-            for st in ("img", "dots"):
+            for st in found:
                 cf = confusion_frame(recordings, result.labels[m], stimulus=st)
                 if cf.empty:
                     continue
