@@ -13,7 +13,7 @@ from rich.progress import Progress
 from rich.table import Table
 
 from gazeassist.base.errors import GazeassistError
-from gazeassist.cli._app import app, bench_app, console, err_console
+from gazeassist.cli._app import DETECT_METHODS, app, bench_app, choice_option, console, err_console
 
 
 def _static_keypoints_from_file(path: Path) -> dict[str, tuple[float, float]]:
@@ -67,9 +67,9 @@ def format_status(d: dict, n_fixations: int) -> str:
 @app.command("live")
 def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
-    log: Path = typer.Option(..., "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
+    log: Path = typer.Option(..., "-o", "--out", "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="World camera file (JSON, world.intrinsics); default Pupil Core 1280x720."),
-    method: str = typer.Option("ivt", "--method", help="Fixation detector: ivt, idt or ibmm."),
+    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Fixation detector (fitted on --calibration-s of live gaze)."),
     calibration_s: float = typer.Option(2.0, "--calibration-s", help="Seconds of live gaze the detector is fitted on before streaming."),
     keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file; median positions become static targets for the streaming labeler."),
     duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Stop after this many seconds (default: until Ctrl-C)."),
@@ -181,19 +181,22 @@ def live_command(
 @bench_app.command("live")
 def bench_live_command(
     rate_hz: float = typer.Option(200.0, "--rate-hz", help="Gaze rate of the loopback server, Hz."),
-    seconds: float = typer.Option(6.0, "--seconds", help="Measured seconds per variant (split over rounds)."),
+    seconds: float = typer.Option(6.0, "--duration-s", help="Measured seconds per variant (split over rounds)."),
+    seconds_old: Optional[float] = typer.Option(None, "--seconds", hidden=True, help="Old spelling of --duration-s."),
     rounds: int = typer.Option(3, "--rounds", help="Alternating baseline/pipeline rounds."),
-    method: str = typer.Option("ivt", "--method", help="Detector in the pipeline: ivt, idt or ibmm."),
+    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Detector in the pipeline."),
     labeler: bool = typer.Option(True, "--labeler/--no-labeler", help="Include the streaming labeler stage."),
     server: str = typer.Option("process", "--server", help="Run the loopback Pupil server in its own 'process' (like Capture) or in a 'thread'."),
 ) -> None:
     """End-to-end latency publish -> pipeline updated on loopback, against raw ZMQ (p50/p99)."""
     from gazeassist.bench.live import bench_live
 
+    if seconds_old is not None:
+        seconds = seconds_old
     if server not in ("process", "thread"):
         raise GazeassistError(f"--server must be 'process' or 'thread', got {server!r}", column="server")
     if rate_hz <= 0 or seconds <= 0 or rounds < 1:
-        raise GazeassistError("rate_hz and seconds must be positive and rounds at least 1", column="rate_hz")
+        raise GazeassistError("--rate-hz and --duration-s must be positive and --rounds at least 1", column="--rate-hz")
     with Progress(console=err_console, transient=True) as progress:
         task = progress.add_task("bench live", total=2 * rounds)
         res = bench_live(rate_hz=rate_hz, seconds=seconds, rounds=rounds, method=method, labeler=labeler, server=server, progress=lambda d, t: progress.update(task, completed=d))
