@@ -552,6 +552,10 @@ def run_trial(
         "final_goal": user.goal,
         "goal_changes": [{"t_s": t, "goal": g} for t, g in user.goal_changes],
         "morsels_m": {n: np.asarray(world.goal_pose(n)[0]).tolist() for n in morsels},
+        # the scene's keypoint vocabulary (the labeler's candidates), also those never
+        # visible in this trial: keypoints.csv alone cannot tell it, and an offline
+        # labeler choosing among fewer keypoints than the live one gives other labels
+        "keypoint_names": list(world.keypoint_names),
         "success": bool(success),
         "gave_up": bool(user.gave_up),
         "completion_time_s": float(user.done_time_s - t0) if user.done_time_s is not None else None,

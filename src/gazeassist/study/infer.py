@@ -44,6 +44,32 @@ def _need(folder: Path, key: str, why: str) -> Path:
     return p
 
 
+def _scene_keypoints(folder: Path, seen: set[str]) -> list[str]:
+    """The labeler's candidate keypoints: ``trial.json``'s ``keypoint_names`` when it has them.
+
+    The scene's vocabulary includes keypoints never visible in this trial, which
+    ``keypoints.csv`` cannot show; labeling among fewer candidates than the live system
+    had gives other labels. Without it (a recording): the names seen, in arm order.
+    """
+    import json
+
+    p = folder / "trial.json"
+    if p.exists():
+        try:
+            listed = json.loads(p.read_text()).get("keypoint_names")
+        except (json.JSONDecodeError, AttributeError) as exc:
+            raise GazeassistError(f"trial.json is not a JSON object ({exc})", file=p) from None
+        if listed:
+            listed = [str(n) for n in listed]
+            extra = sorted(seen - set(listed))
+            if extra:
+                raise GazeassistError(f"keypoints.csv shows keypoint(s) {extra} that trial.json's keypoint_names does not list",
+                                      file=p, column="keypoint_names")
+            return listed
+    order = ["joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "end_effector", "fork_tip"]
+    return [n for n in order if n in seen] + sorted(n for n in seen if n not in order)
+
+
 def parse_sources(text: str) -> tuple[str, ...]:
     """``"joystick,gaze"`` -> ("joystick", "gaze"); anything else is an error."""
     items = tuple(s.strip() for s in str(text).split(",") if s.strip())
@@ -121,8 +147,7 @@ def infer_folder(folder: str | Path, *, sources: Sequence[str] = ("joystick", "g
                 raise GazeassistError(f"goal '{g.name}' names keypoint '{g.keypoint}', which {kp_path.name} never shows "
                                       f"(names there: {', '.join(sorted(seen))})", file=goals_path, column=f"{g.name}.keypoint")
         model = load_gaze_model(gaze_model, model_file, goals)
-        order = ["joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "end_effector", "fork_tip"]
-        names = [n for n in order if n in seen] + sorted(n for n in seen if n not in order)
+        names = _scene_keypoints(folder, seen)
         # a model whose tool keypoints this scene never shows would read every look as "none"
         model.check_vocabulary(goals, names)
     if joystick is None:
