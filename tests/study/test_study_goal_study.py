@@ -104,3 +104,35 @@ def test_uninformative_gaze_brings_no_gain():
                           gaze_informativeness=0.0, seed=11, n_train_users=3, n_train_trials=2)
     r = run_goal_study(cfg, workers=2)
     assert no_gain(r.hypotheses), r.hypotheses
+
+
+def test_replay_labels_among_keypoints_the_trial_never_showed(tmp_path):
+    """Regression (seed 7, user_1_trial0, gaze condition): joint_3 is never visible in this
+    trial, so keypoints.csv lacks it; the live labeler chose among the scene's keypoints and
+    the replay among the seen ones, and the beliefs differed by up to 0.0026. trial.json now
+    carries the scene's vocabulary and the replay (and ``infer``) use it: exact equality."""
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.study.goal_beliefs import replay_trial
+    from gazeassist.study.goal_policies import goal_policy_factory
+    from gazeassist.study.infer import infer_folder
+
+    cfg = GoalStudyConfig(n_users=2, n_trials=1, conditions=("gaze",), seed=7)
+    task = [t for t in goal_study_plan(cfg, gaze_model=MODEL) if t.trial_id == "user_1_trial0_gaze"][0]
+    assert task.seed == 1819271497
+    policy = goal_policy_factory("gaze", gaze_model=MODEL)()
+    result = run_trial(TrialConfig(user=task.user, tracker=task.tracker, seed=task.seed, trial_id=task.trial_id),
+                       policy=policy)
+    never_seen = set(result.info["keypoint_names"]) - {str(n) for n in result.keypoints.name}
+    assert never_seen, "the reproduction needs a keypoint the trial never shows"
+    online = policy.log
+    offline = replay_trial(result, gaze_model=MODEL)
+    assert len(online.fixations) == len(offline.fixations) > 3
+    for a, b in zip(online.fixations, offline.fixations):
+        assert (a["start_s"], a["end_s"], a["label"]) == (b["start_s"], b["end_s"], b["label"])
+        assert a["p"] == b["p"]
+    for name in ("joystick", "gaze", "fused"):
+        np.testing.assert_array_equal(np.asarray(online.beliefs[name]), np.asarray(offline.beliefs[name]))
+    # the saved folder keeps the vocabulary, so `gazeassist infer` labels among the same keypoints
+    folder = result.save(tmp_path / "trial")
+    table, _ = infer_folder(folder, sources=("joystick", "gaze"))
+    np.testing.assert_allclose(table.filter(regex="^p_").to_numpy(), np.asarray(offline.beliefs["fused"]), rtol=0, atol=1e-12)
