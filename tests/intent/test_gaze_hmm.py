@@ -89,13 +89,32 @@ def test_a_look_at_another_goal_is_split_among_the_other_goals(tmp_path):
     np.testing.assert_allclose(p, np.array([other, goal, other]) / (2 * other + goal))
 
 
-def test_label_repetition_repeats_the_forward_step(tmp_path):
-    m1, _ = fixed_model(tmp_path, repeat="one")
-    rows2 = [(0.0, 0.2, {"morsel_1": 1.0}), (0.2, 0.4, {"morsel_1": 1.0})]
-    expected = m1.predict_proba(fixations_from(rows2), goal_set(), [0.4])[0]
-    m2, _ = fixed_model(tmp_path, repeat="per_dtau", dtau_s=0.2, cap=5)
-    got = m2.predict_proba(fixations_from([(0.0, 0.4, {"morsel_1": 1.0})]), goal_set(), [0.4])[0]
-    np.testing.assert_allclose(got, expected, rtol=1e-12)
+def test_label_repetition_repeats_the_forward_step_of_one_look(tmp_path):
+    """A 0.4 s fixation (2 repeats per 0.2 s) is a run of 2 symbols of ONE keypoint: the soft
+    label mixes over which keypoint, outside the run, and a look at another goal pays the
+    1/(n_goals - 1) "which one" factor once, not once per repeat."""
+    m, _ = fixed_model(tmp_path, repeat="per_dtau", dtau_s=0.2, cap=5)
+    rows = [(0.0, 0.4, {"morsel_1": 0.7, "fork_tip": 0.3})]
+    got = m.predict_proba(fixations_from(rows), goal_set(), [0.4])[0]
+    fix = fixations_from(rows)
+    names, P = keypoint_probabilities(fix)
+    goals = goal_set()
+    Q = role_probabilities(names, P, goals.keypoints, GoalRoles())[0]  # (n_goals, roles)
+    w = Q / role_sizes(goals, GoalRoles())
+    pi, a, b = np.array(PI), np.array(A), np.array(B)
+    lik = []
+    for g in range(len(goals)):
+        total = 0.0
+        for k in range(b.shape[1]):  # which role the look had, then its run of 2
+            for s1, s2 in itertools.product(range(2), repeat=2):
+                total += w[g, k] * pi[s1] * b[s1, k] * a[s1, s2] * b[s2, k]
+        lik.append(total)
+    lik = np.array(lik)
+    np.testing.assert_allclose(got, lik / lik.sum(), rtol=1e-12)
+    # two separate 0.2 s looks at morsel 1 are two choices of "which other goal": more evidence
+    two = m.predict_proba(fixations_from([(0.0, 0.2, {"morsel_1": 1.0}), (0.2, 0.4, {"morsel_1": 1.0})]), goals, [0.4])[0]
+    one = m.predict_proba(fixations_from([(0.0, 0.4, {"morsel_1": 1.0})]), goals, [0.4])[0]
+    assert two[1] > one[1]
 
 
 @pytest.fixture(scope="module")
@@ -117,6 +136,18 @@ def test_fit_learns_goal_information_that_transfers_to_held_out_users(fitted, da
 def test_goal_blind_trials_give_no_gain(data):
     m = HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1).fit(permute_goals(data[0], seed=3))
     assert mean_log_loss(m, permute_goals(data[1], seed=4)) > np.log(3) - 0.03
+
+
+def test_goal_blind_training_chooses_no_evidence_and_the_prior(data):
+    """The one-standard-error rule: trained on goal-blind gaze, κ = 0 and the belief is the prior
+    (the plain CV minimum picked a noise-fitting κ > 0 on few users)."""
+    m = HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1).fit(permute_goals(data[0], seed=3))
+    assert m.evidence_weight_ == 0.0
+    tr = data[1][0]
+    p = m.predict_proba(tr.fixations, tr.goals, np.linspace(tr.start_s, tr.end_s, 7))
+    np.testing.assert_array_equal(p, np.full_like(p, 1.0 / len(tr.goals)))
+    # and the same users with their real goals keep evidence
+    assert HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1).fit(data[0]).evidence_weight_ > 0.1
 
 
 def test_cross_validation_needs_two_users(data):

@@ -10,11 +10,14 @@ each label repeated ``N(d) = ⌊d/Δτ⌋`` times (1..cap). An HMM λ_g (hmmlear
 computed causally by the forward recursion in log space. Two details make the per-goal
 likelihoods comparable:
 
-- "another goal" is one role but several keypoints: a look at one specific other goal
-  has probability B[s, other] / (n_goals − 1) (uniform among them), so looking at
-  morsel 1 is not "cheaper" evidence for morsel 0 than for morsel 2;
-- soft labels: the labeler's keypoint probabilities q enter as soft evidence,
-  e[g, s] = Σ_k q(k) p(k | s, g) (the labeler's own prior over keypoints is flat).
+- "another goal" is one role but several keypoints: a fixation on one specific other
+  goal has probability B[s, other] / (n_goals − 1) (uniform among them), so looking at
+  morsel 1 is not "cheaper" evidence for morsel 0 than for morsel 2. The factor is
+  applied once per *fixation*, not per repeated symbol: the N(d) repeats are the same
+  look, at the same morsel;
+- soft labels: the labeler's keypoint probabilities q enter as soft evidence, a mixture
+  over which keypoint the fixation was on, Σ_k q(k)/size(k) p(run of role(k, g) | λ_g)
+  (the labeler's own prior over keypoints is flat).
 
 Training uses the argmax role of each fixation (hmmlearn takes symbols, not
 distributions). ``tie_goals=True`` (default) shares one λ across goals: the simulated
@@ -28,7 +31,13 @@ sure of themselves (on held-out simulated users the untempered model scores wors
 the uniform prior once gaze is made goal-blind). The belief therefore uses a tempered
 likelihood, b_t(g) ∝ p(g) p(x_{≤t} | g)^κ, with the evidence weight κ chosen together
 with the hidden-state count by grouped cross-validation over users (the held-out users'
-mean goal log loss), unless fixed.
+mean goal log loss), unless fixed. The choice follows the one-standard-error rule: of the
+(κ, states) pairs whose cross-validated loss is within one standard error (over held-out
+users) of the best, the smallest κ, then the fewest states. Taking the plain minimum
+over the 4 x 18 grid on a few training users picked noise: with goal-blind gaze (the
+study's control) it chose κ ≈ 0.7 with 3 states on 4 users and the held-out gaze belief
+scored 1.28 nats against the uniform prior's 1.10; the rule chooses κ = 0 there (the
+prior, no harm) and loses nothing measurable where gaze is informative.
 """
 
 from __future__ import annotations
@@ -61,8 +70,10 @@ def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
 
 #: Hidden-state counts tried by cross-validation.
 DEFAULT_N_STATES_GRID = (1, 2, 3, 4)
-#: Evidence weights κ tried by cross-validation (the belief is ∝ p(g) p(x | g)^κ).
-EVIDENCE_WEIGHT_GRID = tuple(float(w) for w in np.round(np.geomspace(0.02, 1.5, 17), 4))
+#: Evidence weights κ tried by cross-validation (the belief is ∝ p(g) p(x | g)^κ); κ = 0 is
+#: "gaze ignored" (the prior), which the one-standard-error rule falls back to when no
+#: weight beats it by more than the cross-validation's own noise.
+EVIDENCE_WEIGHT_GRID = (0.0,) + tuple(float(w) for w in np.round(np.geomspace(0.02, 1.5, 17), 4))
 
 
 def _weighted_log_losses(model, trials, weights) -> list[list[float]]:
@@ -127,8 +138,8 @@ class HMMGazeGoalModel(GazeGoalModel):
             raise GazeassistError(f"n_states must be >= 1, got {n_states}", column="n_states")
         if not float(dtau_s) > 0 or int(cap) < 1:
             raise GazeassistError("need dtau_s > 0 and cap >= 1", column="dtau_s")
-        if evidence_weight is not None and not 0 < float(evidence_weight) <= 10:
-            raise GazeassistError(f"evidence_weight must be in (0, 10], got {evidence_weight}", column="evidence_weight")
+        if evidence_weight is not None and not 0 <= float(evidence_weight) <= 10:
+            raise GazeassistError(f"evidence_weight must be in [0, 10], got {evidence_weight}", column="evidence_weight")
         repeat_counts(np.zeros(1), mode=repeat, dtau_s=dtau_s, cap=cap)
         self.n_states = None if n_states is None else int(n_states)
         self.evidence_weight = None if evidence_weight is None else float(evidence_weight)
@@ -147,6 +158,7 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.evidence_weight_: float = 1.0 if evidence_weight is None else float(evidence_weight)
         self.cv_scores_: dict[int, float] = {}
         self.cv_table_: dict[int, dict[float, float]] = {}
+        self.cv_se_: dict[int, dict[float, float]] = {}
 
     def get_params(self) -> dict:
         """Constructor arguments (scikit-learn habit)."""
@@ -242,8 +254,10 @@ class HMMGazeGoalModel(GazeGoalModel):
         Unless both are fixed, the hidden-state count (from ``n_states_grid``) and the
         evidence weight κ (from :data:`EVIDENCE_WEIGHT_GRID`) are chosen together by
         cross-validation over users: each fold's HMMs are fitted on the other users and
-        scored (mean goal log loss) on the fold's users. The HMMs are then refitted on all
-        trials with the chosen count.
+        scored (mean goal log loss) on the fold's users; the pair is picked by the
+        one-standard-error rule (smallest κ, then fewest states, within one standard error
+        over users of the best; ``cv_table_`` and ``cv_se_`` hold the losses). The HMMs
+        are then refitted on all trials with the chosen count.
         """
         trials = list(trials)
         if not trials:
@@ -260,20 +274,31 @@ class HMMGazeGoalModel(GazeGoalModel):
             raise GazeassistError("cross-validation (of n_states or the evidence weight) needs trials of at least "
                                   "two users; give n_states and evidence_weight", column="n_states")
         folds = _group_folds(groups, n_splits)
+        users = sorted(set(groups))
+        g_arr = np.array(groups)
         table: dict[int, dict[float, float]] = {}
+        se: dict[int, dict[float, float]] = {}
         for n in candidates:
-            losses = []
+            per_trial = np.zeros((len(trials), len(weights)))
             for held in folds:
                 keep = np.setdiff1d(np.arange(len(trials)), held)
                 self._fit_states([trials[i] for i in keep], n)
                 self.evidence_weight_ = 1.0
-                losses.extend(_weighted_log_losses(self, [trials[i] for i in held], weights))
-            table[n] = dict(zip(weights, np.mean(losses, axis=0).tolist()))
+                per_trial[held] = _weighted_log_losses(self, [trials[i] for i in held], weights)
+            # users are the unit: a user's trials share their gaze habits
+            per_user = np.array([per_trial[g_arr == u].mean(axis=0) for u in users])
+            table[n] = dict(zip(weights, per_user.mean(axis=0).tolist()))
+            se[n] = dict(zip(weights, (per_user.std(axis=0, ddof=1) / np.sqrt(len(users))).tolist()))
         self.cv_table_ = table
+        self.cv_se_ = se
         self.cv_scores_ = {n: min(v.values()) for n, v in table.items()}
         best_n = min(self.cv_scores_, key=self.cv_scores_.get)
-        self._fit_states(trials, best_n)
-        self.evidence_weight_ = float(min(table[best_n], key=table[best_n].get))
+        best_w = min(table[best_n], key=table[best_n].get)
+        threshold = table[best_n][best_w] + se[best_n][best_w]
+        # one-standard-error rule: the least evidence (then the fewest states) within noise of the best
+        w_sel, n_sel = min((w, n) for n in candidates for w in weights if table[n][w] <= threshold)
+        self._fit_states(trials, n_sel)
+        self.evidence_weight_ = float(w_sel)
         return self
 
     def _check_fitted(self) -> None:
@@ -299,22 +324,35 @@ class HMMGazeGoalModel(GazeGoalModel):
                 "log_alpha": None}
 
     def _update(self, state: dict, q: np.ndarray, duration_s: float) -> dict:
+        # The N(d) repeats of one fixation are looks at ONE keypoint: the labeler's soft
+        # label is a mixture over which keypoint that was, so the mixture (and the
+        # 1/(n_goals - 1) "which other goal" factor inside w) is applied once per fixation,
+        # around the forward pass over the whole run. Mixing per repeat instead multiplied
+        # in 1/(n_goals - 1) N(d) times, so a long dwell on any morsel read as evidence
+        # for it by (n_goals - 1)^(N(d) - 1) even when gaze carries no goal information.
         w = self._symbol_weights(q, duration_s, state["sizes"])  # (n_goals, n_symbols)
-        # soft emission per goal and state: e[g, s] = Σ_k w[g, k] B[g, s, k]
-        e = np.einsum("gk,gsk->gs", w, state["B"])
+        log_Bt = state.get("log_Bt")
+        if log_Bt is None:
+            with np.errstate(divide="ignore"):
+                log_Bt = np.log(np.swapaxes(state["B"], 1, 2))  # (n_goals, n_symbols, S)
         with np.errstate(divide="ignore"):
-            log_e = np.log(e)
+            log_w = np.log(w)
         la = state["log_alpha"]
-        for _ in range(self._repeats(duration_s)):
-            if la is None:
-                la = state["log_pi"] + log_e
-            else:
-                la = logsumexp(la[:, :, None] + state["log_A"], axis=1) + log_e
-        return {**state, "log_alpha": la}
+        n = self._repeats(duration_s)
+        # a run of n copies of each symbol k, per goal: (n_goals, n_symbols, S)
+        if la is None:
+            run = state["log_pi"][:, None, :] + log_Bt
+        else:
+            run = logsumexp(la[:, :, None] + state["log_A"], axis=1)[:, None, :] + log_Bt
+        log_A = state["log_A"][:, None, :, :]
+        for _ in range(n - 1):
+            run = logsumexp(run[:, :, :, None] + log_A, axis=2) + log_Bt
+        la = logsumexp(log_w[:, :, None] + run, axis=1)
+        return {**state, "log_alpha": la, "log_Bt": log_Bt}
 
     def _loglik(self, state: dict) -> np.ndarray:
         la = state["log_alpha"]
-        if la is None:
+        if la is None or self.evidence_weight_ == 0:
             return np.zeros(state["log_pi"].shape[0])
         ll = self.evidence_weight_ * logsumexp(la, axis=1)
         if not np.any(np.isfinite(ll)):
@@ -344,6 +382,6 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.cv_scores_ = {int(k): float(v) for k, v in d.get("cv_scores", {}).items()}
         # files written before the evidence weight existed used the plain likelihood
         w = float(d.get("evidence_weight", 1.0))
-        if not 0 < w <= 10:
-            raise GazeassistError(f"evidence_weight must be in (0, 10], got {w}", column="evidence_weight")
+        if not 0 <= w <= 10:
+            raise GazeassistError(f"evidence_weight must be in [0, 10], got {w}", column="evidence_weight")
         self.evidence_weight_ = w

@@ -462,6 +462,9 @@ def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, wo
                 "params": gaze_model.get_params()}
         if config.gaze_model == "constant":
             info["alpha"] = float(gaze_model.alpha_)
+        else:
+            info["n_states"] = int(gaze_model.n_states_)
+            info["evidence_weight"] = float(gaze_model.evidence_weight_)
     else:
         info = {"kind": type(gaze_model).__name__, "trained_on": "given", "params": gaze_model.get_params()}
     tasks = goal_study_plan(config, gaze_model=gaze_model, out_dir=out)
