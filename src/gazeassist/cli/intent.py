@@ -47,7 +47,7 @@ def train_gaze_model(
     trials: Optional[list[Path]] = typer.Option(None, "--trials", help="Canonical trial folder, or a folder holding trial folders (e.g. a study's output); repeat for several. Each folder's fixations_labeled.csv is used when present, else detection and labeling run on its gaze."),
     model: str = typer.Option(DEFAULT_MODEL_KIND, "--model", help=f"Model: {', '.join(_KINDS)} (per-goal HMMs over goal-relative labels; HMMs over label x duration bins; constant goal emissions)."),
     n_states: Optional[list[int]] = typer.Option(None, "--n-states", help="Hidden states of the HMM models. One value fixes it; several are the candidates of the leave-users-out cross-validation (default 1, 2, 3, 4)."),
-    evidence_weight: Optional[float] = typer.Option(None, "--evidence-weight", help="HMM models: exponent κ of the per-goal likelihoods in the belief (the belief is ∝ prior x likelihood^κ); default: chosen with the state count by the cross-validation."),
+    evidence_weight: Optional[float] = typer.Option(None, "--evidence-weight", help="HMM models: exponent κ of the per-goal likelihoods in the belief (the belief is ∝ prior x likelihood^κ); default: chosen with the state count by the cross-validation (one-standard-error rule: the smallest κ within noise of the best; 0 = gaze ignored, the belief is the prior)."),
     simulate_users: Optional[int] = typer.Option(None, "--simulate-users", help="Without --trials: simulate this many users' teleoperation trials to train on."),
     trials_per_user: int = typer.Option(4, "--trials-per-user", help="With --simulate-users: trials per simulated user."),
     seed: int = typer.Option(0, "--seed", help="With --simulate-users: seed of the simulated users (use another seed than your evaluation's)."),
@@ -122,7 +122,10 @@ def train_gaze_model(
         if m.cv_scores_:
             cv = ", ".join(f"n={n}: {v:.3f}" for n, v in m.cv_scores_.items())
             console.print(f"leave-users-out CV goal log loss: {cv} -> n_states = {m.n_states_}, "
-                          f"evidence weight {m.evidence_weight_:.3g}")
+                          f"evidence weight {m.evidence_weight_:.3g} (one-standard-error rule)")
+            if m.evidence_weight_ == 0:
+                console.print("[yellow]no evidence weight beat the prior beyond the cross-validation's noise: "
+                              "this model's gaze belief is the prior[/yellow]")
         else:
             console.print(f"n_states = {m.n_states_}, evidence weight {m.evidence_weight_:.3g} (fixed)")
     console.print(f"Wrote {output}")
