@@ -78,3 +78,17 @@ def synthetic_trials(seed: int, n_users: int = 6, n_trials: int = 3, **kw) -> li
     rng = np.random.default_rng(seed)
     return [synthetic_trial(rng, goal=int(rng.integers(3)), user=f"s{seed}_u{u}", **kw)
             for u in range(n_users) for _ in range(n_trials)]
+
+
+def streamed_beliefs(model, trial: GazeGoalTrial, times_s) -> np.ndarray:
+    """(T, n_goals) beliefs of ``model.stream`` fed ``trial``'s fixations as they end, read at ``times_s``."""
+    s = model.stream(trial.goals)
+    fx = trial.fixations
+    keys = [k for k in fx.extra if k.startswith("p_")]
+    out, j = [], 0
+    for ti in times_s:
+        while j < len(fx) and fx.end_s[j] <= ti:
+            s.push(fx.start_s[j], fx.end_s[j], fx.extra["label"][j], {k[2:]: fx.extra[k][j] for k in keys})
+            j += 1
+        out.append(s.belief(ti))
+    return np.array(out)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from _gaze_synthetic import fixations_from, goal_set, synthetic_trials
+from _gaze_synthetic import fixations_from, goal_set, synthetic_trials, streamed_beliefs
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.gaze_constant import ConstantGazeGoalModel
@@ -59,17 +59,7 @@ def test_streaming_equals_batch():
     m = ConstantGazeGoalModel(alpha=2.5)
     for tr in trials:
         t = np.linspace(0, tr.end_s, 57)
-        batch = m.predict_proba(tr.fixations, tr.goals, t)
-        s = m.stream(tr.goals)
-        fx = tr.fixations
-        keys = [k for k in fx.extra if k.startswith("p_")]
-        out, j = [], 0
-        for ti in t:
-            while j < len(fx) and fx.end_s[j] <= ti:
-                s.push(fx.start_s[j], fx.end_s[j], fx.extra["label"][j], {k[2:]: fx.extra[k][j] for k in keys})
-                j += 1
-            out.append(s.belief(ti))
-        np.testing.assert_array_equal(np.array(out), batch)
+        np.testing.assert_array_equal(streamed_beliefs(m, tr, t), m.predict_proba(tr.fixations, tr.goals, t))
 
 
 def test_stream_rejects_fixations_out_of_order():

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from _gaze_synthetic import fixations_from, goal_set, synthetic_trials
+from _gaze_synthetic import fixations_from, goal_set, synthetic_trials, streamed_beliefs
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.gaze_duration import DurationGazeGoalModel
@@ -40,17 +40,7 @@ def test_streaming_equals_batch(duration_data):
     m = DurationGazeGoalModel(n_states=2, evidence_weight=0.7, n_restarts=1).fit(duration_data[0])
     for tr in duration_data[1][:3]:
         t = np.linspace(0, tr.end_s, 33)
-        batch = m.predict_proba(tr.fixations, tr.goals, t)
-        s = m.stream(tr.goals)
-        fx = tr.fixations
-        keys = [k for k in fx.extra if k.startswith("p_")]
-        out, j = [], 0
-        for ti in t:
-            while j < len(fx) and fx.end_s[j] <= ti:
-                s.push(fx.start_s[j], fx.end_s[j], fx.extra["label"][j], {k[2:]: fx.extra[k][j] for k in keys})
-                j += 1
-            out.append(s.belief(ti))
-        np.testing.assert_array_equal(np.array(out), batch)
+        np.testing.assert_array_equal(streamed_beliefs(m, tr, t), m.predict_proba(tr.fixations, tr.goals, t))
 
 
 def test_save_load_round_trip_and_bad_bins(duration_data, tmp_path):

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from _gaze_synthetic import fixations_from, goal_set, synthetic_trials
+from _gaze_synthetic import fixations_from, goal_set, synthetic_trials, streamed_beliefs
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.gaze_duration import DurationGazeGoalModel
@@ -161,17 +161,7 @@ def test_cross_validation_needs_two_users(data):
 def test_streaming_equals_batch(fitted, data):
     for tr in data[1][:3]:
         t = np.linspace(0, tr.end_s, 41)
-        batch = fitted.predict_proba(tr.fixations, tr.goals, t)
-        s = fitted.stream(tr.goals)
-        fx = tr.fixations
-        keys = [k for k in fx.extra if k.startswith("p_")]
-        out, j = [], 0
-        for ti in t:
-            while j < len(fx) and fx.end_s[j] <= ti:
-                s.push(fx.start_s[j], fx.end_s[j], fx.extra["label"][j], {k[2:]: fx.extra[k][j] for k in keys})
-                j += 1
-            out.append(s.belief(ti))
-        np.testing.assert_array_equal(np.array(out), batch)
+        np.testing.assert_array_equal(streamed_beliefs(fitted, tr, t), fitted.predict_proba(tr.fixations, tr.goals, t))
 
 
 def test_save_load_round_trip(fitted, data, tmp_path):
