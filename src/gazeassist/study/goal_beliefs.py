@@ -229,6 +229,8 @@ class GoalBeliefTracker:
         self._calib: list[tuple[float, float, float, float]] = []
         self._recent: list[tuple[float, float, float]] = []  # (t, x, y) kept to cut fixations from
         self.n_calibration_failures = 0
+        self._fed_chunks = 0  # gaze chunks and keypoint rows of a running trial's streams taken so far
+        self._fed_kp_rows = 0
 
     # ------------------------------------------------------------------ inputs
     def add_gaze(self, t_s, x_px, y_px, confidence) -> None:
@@ -244,6 +246,22 @@ class GoalBeliefTracker:
         """Keypoint detections as they arrive (long format rows, time order)."""
         if self._gaze_on:
             self._kp.add(t_s, name, x_px, y_px)
+
+    def feed(self, streams) -> None:
+        """Take what a running trial's :class:`~gazeassist.sim.trial.TrialStreams` gained since the last call.
+
+        The closed-loop policies call this every control step, so the tracker sees gaze
+        chunks and keypoint rows as they arrive and nothing before.
+        """
+        while self._fed_chunks < len(streams.gaze_t):
+            k = self._fed_chunks
+            self.add_gaze(streams.gaze_t[k], streams.gaze_x[k], streams.gaze_y[k], streams.gaze_conf[k])
+            self._fed_chunks += 1
+        n = len(streams.kp_t)
+        if n > self._fed_kp_rows:
+            a = self._fed_kp_rows
+            self.add_keypoints(streams.kp_t[a:n], streams.kp_name[a:n], streams.kp_x[a:n], streams.kp_y[a:n])
+            self._fed_kp_rows = n
 
     # ------------------------------------------------------------------ gaze pipeline
     def _fixations_closed(self, t: float, x: float, y: float, c: float) -> Fixations | None:

@@ -81,8 +81,6 @@ class GoalAssistPolicy:
         self.tracker = GoalBeliefTracker(goals, world.camera, world.keypoint_names, sources=("joystick", "gaze"),
                                          gaze_model=self.gaze_model, **self.tracker_params)
         self.assistance = make_assistance(self.arbitration, goals, **self.assistance_params)
-        self._n_chunks = 0
-        self._n_kp = 0
         self.twists = []
 
     @property
@@ -92,15 +90,7 @@ class GoalAssistPolicy:
 
     def twist(self, user_input, state, world, streams) -> np.ndarray:  # noqa: D102
         tr = self.tracker
-        while self._n_chunks < len(streams.gaze_t):
-            i = self._n_chunks
-            tr.add_gaze(streams.gaze_t[i], streams.gaze_x[i], streams.gaze_y[i], streams.gaze_conf[i])
-            self._n_chunks += 1
-        n_kp = len(streams.kp_t)
-        if n_kp > self._n_kp:
-            a = self._n_kp
-            tr.add_keypoints(streams.kp_t[a:n_kp], streams.kp_name[a:n_kp], streams.kp_x[a:n_kp], streams.kp_y[a:n_kp])
-            self._n_kp = n_kp
+        tr.feed(streams)
         quat = world.tool_quaternion_xyzw()
         pos = state.tool_pos_m
         u = user_twist(user_input.axes, user_input.mode, quat)

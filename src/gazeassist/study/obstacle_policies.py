@@ -139,24 +139,9 @@ class ObstaclePolicy:
             self.concern = self.learned_model.stream()
         else:
             self.concern = DistanceConcern(reference_m=p.distance_reference_m).stream()
-        self._gaze_chunks = 0
-        self._kp_rows = 0
         self._n_fix = 0
 
     # ------------------------------------------------------------------ per step
-    def _feed_streams(self, streams) -> None:
-        """Hand the tracker the gaze chunks and keypoint rows that arrived since the last step."""
-        tr = self.tracker
-        while self._gaze_chunks < len(streams.gaze_t):
-            k = self._gaze_chunks
-            tr.add_gaze(streams.gaze_t[k], streams.gaze_x[k], streams.gaze_y[k], streams.gaze_conf[k])
-            self._gaze_chunks += 1
-        n = len(streams.kp_t)
-        if n > self._kp_rows:
-            a = self._kp_rows
-            tr.add_keypoints(streams.kp_t[a:n], streams.kp_name[a:n], streams.kp_x[a:n], streams.kp_y[a:n])
-            self._kp_rows = n
-
     def twist(self, user_input, state, world, streams) -> np.ndarray:
         if np.any(user_input.axes):
             R = _IDENTITY if user_input.mode == 0 else state.ee_rotation
@@ -174,7 +159,7 @@ class ObstaclePolicy:
         else:
             quat = state.tool_rotation.as_quat()
             if self.condition in GAZE_CONDITIONS:
-                self._feed_streams(streams)
+                self.tracker.feed(streams)
             belief = self.tracker.step(state.t_s, pos, quat, u)["joystick"]
             fx = self.tracker.log.fixations
             while self._n_fix < len(fx):
