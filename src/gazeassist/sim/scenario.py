@@ -67,6 +67,9 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
         "sway_m": 0.01,
         "sway_deg": 1.5,
         "sway_timescale_s": 2.0,
+        # head turns away from the plate and back per second (VOR while the eyes hold a
+        # target; sim/scene_camera.py); 0 = none, so the shipped scenarios are unchanged
+        "turn_rate_hz": 0.0,
     },
     "camera": {
         "width_px": 1280,
@@ -123,6 +126,9 @@ class Scenario:
     head_sway_m, head_sway_deg: standard deviation of the smooth random head translation
         (per axis) and rotation (per axis).
     head_sway_timescale_s: correlation time of the sway.
+    head_turn_rate_hz: mean head turns away from the plate and back per second (``[head]
+        turn_rate_hz``, 0 = none); the trial then writes the head orientation as gaze
+        columns ``head_qx .. head_qw`` and the truth column ``head_turning``.
     camera_width_px, camera_height_px, camera_K, camera_dist: world-camera intrinsics.
     tracker: the eye tracker's typical errors ([tracker]: ``rotation_offset_deg``,
         ``shift_px``, ``eye_offset_m``, ``calibration_depth_m``, ``drift_deg_per_min``,
@@ -160,6 +166,7 @@ class Scenario:
     camera_K: np.ndarray
     camera_dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
     tracker: TrackerParams = field(default_factory=TrackerParams)
+    head_turn_rate_hz: float = 0.0
 
     def __post_init__(self) -> None:
         # Frozen means frozen: the arrays are read-only views, so a world cannot change the
@@ -419,6 +426,7 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         head_sway_m=num("head", "sway_m", nonneg=True),
         head_sway_deg=num("head", "sway_deg", nonneg=True),
         head_sway_timescale_s=num("head", "sway_timescale_s", positive=True),
+        head_turn_rate_hz=num("head", "turn_rate_hz", nonneg=True),
         camera_width_px=int(w),
         camera_height_px=int(h),
         camera_K=K,

@@ -34,6 +34,7 @@ from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import DataWarning, GazeassistError
 from gazeassist.base.goals import Goal, GoalSet
 from gazeassist.base.types import GazeSamples, JoystickLog, KeypointTracks, RobotLog
+from gazeassist.events.head import HEAD_COLUMNS
 from gazeassist.io.camera_files import load_camera, save_camera
 from gazeassist.io.goals import read_goals, write_goals
 from gazeassist.io.canonical import (
@@ -180,6 +181,9 @@ class TrialStreams:
         self.gaze_x: list[np.ndarray] = []
         self.gaze_y: list[np.ndarray] = []
         self.gaze_conf: list[np.ndarray] = []
+        # extra gaze columns per chunk (the head orientation ``head_qx .. head_qw`` when
+        # the scenario turns the head); empty otherwise
+        self.gaze_extra: dict[str, list[np.ndarray]] = {}
         self.kp_t: list[float] = []
         self.kp_name: list[str] = []
         self.kp_x: list[float] = []
@@ -188,7 +192,8 @@ class TrialStreams:
     def gaze(self) -> GazeSamples:
         """All gaze samples so far."""
         cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0))
-        return GazeSamples(cat(self.gaze_t), cat(self.gaze_x), cat(self.gaze_y), cat(self.gaze_conf))
+        extra = {k: cat(v) for k, v in self.gaze_extra.items()}
+        return GazeSamples(cat(self.gaze_t), cat(self.gaze_x), cat(self.gaze_y), cat(self.gaze_conf), extra)
 
     def keypoints(self) -> KeypointTracks:
         """All keypoint detections so far."""
@@ -211,7 +216,10 @@ class TrialResult:
         fixation_id``; the tracker's systematic error ``offset_az_deg, offset_el_deg``
         (all parts together), its parallax part ``parallax_az_deg, parallax_el_deg``, the
         image-plane shift in force ``shift_x_px, shift_y_px`` (shift + drift), the
-        looked-at point's distance from the world camera ``depth_m`` and ``low_confidence``.
+        looked-at point's distance from the world camera ``depth_m`` and ``low_confidence``;
+        with head turns (scenario ``[head] turn_rate_hz > 0``) also ``head_turning`` (1 while
+        the head turns: a fixation then is VOR), and the gaze has the head orientation
+        columns ``head_qx .. head_qw`` (camera -> base, x y z w; :mod:`gazeassist.events.head`).
     fixations_truth: planned dwells ``fixation_id, target, start_s, end_s, reason, phase, mode``.
     info: trial summary (what ``trial.json`` holds).
     goals: the candidate goals (the morsels' spearing poses), written as ``goals.json``.
@@ -442,6 +450,9 @@ def run_trial(
     gt = {k: [] for k in ("timestamp_s", "target", "event", "true_x_px", "true_y_px", "fixation_id",
                           "offset_az_deg", "offset_el_deg", "parallax_az_deg", "parallax_el_deg",
                           "shift_x_px", "shift_y_px", "depth_m", "low_confidence")}
+    head_turns = world.head_camera.turn_rate_hz > 0
+    if head_turns:
+        gt["head_turning"] = []
 
     def gaze_chunk(stuck_joint: str | None) -> None:
         """Gaze samples up to the current time, measured by the tracker."""
@@ -451,9 +462,18 @@ def run_trial(
                                                user.goal, stuck_joint, **obstacle_context()))
         if not len(batch.timestamp_s):
             return
-        # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
-        # 80 ms of it is below the tracker's noise
-        rays = (batch.point_m - centre) @ R
+        if head_turns:
+            # a head turn moves up to ~190 deg/s: every sample needs its own head pose
+            centres, rots = world.head_camera.poses(batch.timestamp_s)
+            rays = np.einsum("ni,nij->nj", batch.point_m - centres, rots.as_matrix())  # R^T (p - c)
+            quat = rots.as_quat()
+            for j, col in enumerate(HEAD_COLUMNS):
+                streams.gaze_extra.setdefault(col, []).append(quat[:, j])
+            gt["head_turning"].append(world.head_camera.turning(batch.timestamp_s).astype(int))
+        else:
+            # head pose at the chunk's end for all its samples: the sway moves ~1 deg/s, so
+            # 80 ms of it is below the tracker's noise
+            rays = (batch.point_m - centre) @ R
         depth = np.linalg.norm(rays, axis=1)
         rays /= depth[:, None]
         out = tracker.measure(batch.timestamp_s, rays, depth)

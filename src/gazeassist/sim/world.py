@@ -141,6 +141,7 @@ class EatingWorld:
             sway_deg=scenario.head_sway_deg,
             sway_timescale_s=scenario.head_sway_timescale_s,
             seed=seed,
+            turn_rate_hz=scenario.head_turn_rate_hz,
         )
         geometry = mico.SceneGeometry(
             table_size_m=tuple(scenario.table_size_m),
