@@ -33,6 +33,8 @@ def test_live_with_builtin_loopback_detects_fixations(tmp_path):
     outputs = [json.loads(line) for line in (log / "outputs.jsonl").read_text().splitlines()]
     kinds = [o["kind"] for o in outputs]
     assert kinds.count("calibrated") == 1 and kinds.count("fixation") >= 3
+    # live detects with the method detect/demo/study default to, fitted on live gaze
+    assert next(o for o in outputs if o["kind"] == "calibrated")["method"] == "ibmm"
 
 
 def test_live_against_a_tracker_with_keypoints_labels(tmp_path):

@@ -90,6 +90,29 @@ def test_flush_before_calibration_still_reports_fixations():
     assert sum(o.kind == "fixation" for o in outputs) == 3
 
 
+def test_ibmm_calibration_on_lost_gaze_retries_once_per_period_and_loses_no_fixation():
+    # the tracker has lost the eye for the first 2.5 s: I-BMM cannot fit a mixture on
+    # that, so the stage says so once and fits again a calibration period later, on
+    # everything buffered (the lost stretch and the fixations after it)
+    samples, order = synthetic_samples()
+    t0 = samples[0].timestamp_s - 2.5
+    lost = [LiveSample(t0 + i / 200.0, float("nan"), float("nan"), 0.0, "gaze.3d.01.", 0.0, 0.0, float("nan"), float("nan"))
+            for i in range(500)]
+    stage = DetectorStage(CAM, calibration_s=2.0)
+    outputs = run_pipeline(Pipeline([GazeStateStage(), stage]), lost + samples)
+    kinds = [o.kind for o in outputs]
+    assert kinds.count("calibration_retry") == 1 and stage.n_calibration_retries == 1
+    assert "error" not in kinds
+    retry = next(o.fields for o in outputs if o.kind == "calibration_retry")
+    assert "I-BMM" in retry["reason"]
+    calibrated = next(o.fields for o in outputs if o.kind == "calibrated")
+    assert calibrated["method"] == "ibmm" and calibrated["duration_s"] >= 4.0
+    fix = [o.fields for o in outputs if o.kind == "fixation"]
+    assert len(fix) == len(order)
+    for f, name in zip(fix, order):
+        assert np.hypot(f["x_px"] - TARGETS[name][0], f["y_px"] - TARGETS[name][1]) < 2.0
+
+
 def test_reset_keeps_the_fitted_detector():
     samples, order = synthetic_samples(n_fix=6)
     stage = DetectorStage(CAM, method="ivt", calibration_s=0.5)

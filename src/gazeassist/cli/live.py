@@ -69,7 +69,7 @@ def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
     log: Path = typer.Option(..., "-o", "--out", "--log", help="Folder for the append-only logs (samples.csv, outputs.jsonl, events.jsonl)."),
     camera: Optional[Path] = typer.Option(None, "--camera", help="World camera file (JSON, world.intrinsics); default Pupil Core 1280x720."),
-    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Fixation detector (fitted on --calibration-s of live gaze)."),
+    method: str = choice_option("ibmm", "--method", choices=DETECT_METHODS, help="Fixation detector, fitted on the first --calibration-s of live gaze (ibmm, the default as in detect/demo/study: its velocity threshold is learned there; if that gaze cannot be fitted on, e.g. the eye was lost, a calibration_retry record is logged and it fits again after another --calibration-s)."),
     calibration_s: float = typer.Option(2.0, "--calibration-s", help="Seconds of live gaze the detector is fitted on before streaming."),
     keypoints: Optional[Path] = typer.Option(None, "--keypoints", help="Canonical keypoints file; median positions become static targets for the streaming labeler."),
     duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Stop after this many seconds (default: until Ctrl-C)."),

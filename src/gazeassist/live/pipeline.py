@@ -180,14 +180,18 @@ class DetectorStage:
     """Streaming fixation detection (:class:`gazeassist.events.StreamingDetector`).
 
     The detector is fitted on the first ``calibration_s`` of live gaze (those samples are
-    then replayed through it, so none is lost), unless a fitted detector is given.
+    then replayed through it, so none is lost), unless a fitted detector is given. When
+    that gaze cannot be fitted on (I-BMM needs moving gaze: e.g. the tracker lost the eye
+    for the whole period) one ``calibration_retry`` record says why, and the stage fits
+    again on everything buffered once another ``calibration_s`` has arrived.
     Puts ``frame["fixations"]`` (closed by this sample) for later stages and outputs one
     ``fixation`` record per closed fixation.
 
     Parameters
     ----------
     camera: the world camera the pixels belong to.
-    method: detector name for :func:`gazeassist.events.make_detector` (``ivt``, ``idt``, ``ibmm``).
+    method: detector name for :func:`gazeassist.events.make_detector` (``ibmm``, the
+        default of every command, ``ivt``, ``idt``).
     detector: an already fitted detector (skips calibration).
     calibration_s: seconds of gaze to fit on.
     detector_params: keyword parameters of the detector.
@@ -195,7 +199,7 @@ class DetectorStage:
 
     name = "detector"
 
-    def __init__(self, camera: CameraModel, *, method: str = "ivt", detector=None, calibration_s: float = 2.0, **detector_params) -> None:
+    def __init__(self, camera: CameraModel, *, method: str = "ibmm", detector=None, calibration_s: float = 2.0, **detector_params) -> None:
         from gazeassist.events import StreamingDetector, make_detector
 
         self._StreamingDetector = StreamingDetector
@@ -206,6 +210,10 @@ class DetectorStage:
         self._buffer: list[tuple[float, float, float, float]] = []
         self._sd = StreamingDetector(detector, camera) if detector is not None else None
         self.n_fixations = 0
+        self.n_calibration_retries = 0
+        # time (gaze clock, s) before which a failed calibration is not tried again: a
+        # fit per sample would cost milliseconds each
+        self._retry_at_s: float | None = None
 
     def _emit(self, fix: Fixations, frame: dict | None) -> list[Output]:
         if frame is not None:
@@ -220,7 +228,14 @@ class DetectorStage:
             self._buffer.append(row)
             if self._buffer[-1][0] - self._buffer[0][0] < self.calibration_s:
                 return []
-            return self._calibrate(frame)
+            if self._retry_at_s is not None and row[0] < self._retry_at_s:
+                return []
+            try:
+                return self._calibrate(frame)
+            except GazeassistError as exc:  # too little or too poor gaze to fit on yet
+                self.n_calibration_retries += 1
+                self._retry_at_s = row[0] + self.calibration_s
+                return [("calibration_retry", {"n_samples": len(self._buffer), "retry_at_s": self._retry_at_s, "reason": str(exc)})]
         return self._emit(self._sd.push(*row), frame)
 
     def _calibrate(self, frame: dict | None) -> list[Output]:
@@ -228,7 +243,7 @@ class DetectorStage:
         gaze = GazeSamples(b[:, 0], b[:, 1], b[:, 2], b[:, 3])
         self.detector = self._make().fit(gaze, self.camera)
         self._sd = self._StreamingDetector(self.detector, self.camera)
-        out = [("calibrated", {"n_samples": len(b), "duration_s": float(b[-1, 0] - b[0, 0])})]
+        out = [("calibrated", {"n_samples": len(b), "duration_s": float(b[-1, 0] - b[0, 0]), "method": self.detector.name})]
         for row in self._buffer:
             out += self._emit(self._sd.push(*row), frame)
         self._buffer = []
