@@ -159,7 +159,7 @@ def _server(rate_hz: float, where: str):
             proc.join(5)
 
 
-def bench_live(*, rate_hz: float = 200.0, seconds: float = 6.0, rounds: int = 3, warmup_s: float = 1.5, method: str = "ivt", labeler: bool = True, server: str = "process", progress=None) -> dict:
+def bench_live(*, rate_hz: float = 200.0, seconds: float = 6.0, rounds: int = 3, warmup_s: float = 1.5, method: str = "ibmm", labeler: bool = True, server: str = "process", progress=None) -> dict:
     """Measure publish -> pipeline-updated latency against the raw ZMQ baseline.
 
     Parameters

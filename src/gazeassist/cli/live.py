@@ -184,7 +184,7 @@ def bench_live_command(
     seconds: float = typer.Option(6.0, "--duration-s", help="Measured seconds per variant (split over rounds)."),
     seconds_old: Optional[float] = typer.Option(None, "--seconds", hidden=True, help="Old spelling of --duration-s."),
     rounds: int = typer.Option(3, "--rounds", help="Alternating baseline/pipeline rounds."),
-    method: str = choice_option("ivt", "--method", choices=DETECT_METHODS, help="Detector in the pipeline."),
+    method: str = choice_option("ibmm", "--method", choices=DETECT_METHODS, help="Detector in the pipeline (ibmm, as in live; its one-off calibration fit is reported apart from the per-sample latency)."),
     labeler: bool = typer.Option(True, "--labeler/--no-labeler", help="Include the streaming labeler stage."),
     server: str = typer.Option("process", "--server", help="Run the loopback Pupil server in its own 'process' (like Capture) or in a 'thread'."),
 ) -> None:
