@@ -291,10 +291,30 @@ def viterbi(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray) -> np.nda
             best = int(np.argmin(delta))
             delta, back[t] = viterbi_step(delta, unary[t], zero)
             back[t] = best
-    path[-1] = int(np.argmin(delta))
+    return backtrack(back, int(np.argmin(delta)))
+
+
+def backtrack(back, last_state: int) -> np.ndarray:
+    """(m,) int states of the best path ending in ``last_state``, from back-pointers.
+
+    ``back[t][j]`` is the best state at ``t - 1`` given state ``j`` at ``t`` (``back[0]``
+    unused): a (m, n) array (batch) or a list of (n,) arrays (streaming).
+    """
+    m = len(back)
+    path = np.zeros(m, dtype=np.int64)
+    if m == 0:
+        return path
+    path[-1] = last_state
     for t in range(m - 1, 0, -1):
-        path[t - 1] = back[t, path[t]]
+        path[t - 1] = back[t][path[t]]
     return path
+
+
+def settled_state(back, t: int, state: int, lag: int) -> int:
+    """The state at ``t - lag`` on the best path that is in ``state`` at ``t`` (fixed-lag decoding)."""
+    for k in range(t, t - lag, -1):
+        state = int(back[k][state])
+    return state
 
 
 def forward_backward(unary: np.ndarray, pairwise: np.ndarray, link: np.ndarray, temperature: float) -> np.ndarray:

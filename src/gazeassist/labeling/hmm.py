@@ -79,7 +79,8 @@ from scipy.spatial.transform import Rotation
 
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL
-from gazeassist.labeling.decoding import forward_backward_log, log_forward_step, initial_log_alpha, log_transfer, viterbi, viterbi_step
+from gazeassist.labeling.decoding import (backtrack, forward_backward_log, initial_log_alpha, log_forward_step, log_transfer,
+                                          settled_state, viterbi, viterbi_step)
 from gazeassist.labeling.features import position_distance, velocity_distance
 from gazeassist.labeling.fixation_rays import FixationFeatures, FixationRays, features_from_rays
 from gazeassist.labeling.labelers import ChainLabeler, _check_optional_seconds, _none_mask
@@ -523,22 +524,16 @@ class HMMFilter:
         proba = np.exp(self._log_alpha[:n])
         settled_index = settled_label = None
         if self.lag > 0 and t >= self.lag:
-            s = end
-            for k in range(t, t - self.lag, -1):
-                s = int(self._back[k][s])
+            s = settled_state(self._back, t, end, self.lag)
             settled_index = t - self.lag
             settled_label = NONE_LABEL if s == n else self.names[s]
         return t, label, proba, settled_index, settled_label
 
     def best_path(self) -> np.ndarray:
         """(t,) str: the Viterbi labels of every fixation so far under the piecewise parameters."""
-        m = len(self._back)
-        if m == 0:
+        if not self._back:
             return np.zeros(0, dtype=str)
-        path = np.zeros(m, dtype=np.int64)
-        path[-1] = int(np.argmin(self._delta))
-        for t in range(m - 1, 0, -1):
-            path[t - 1] = self._back[t][path[t]]
+        path = backtrack(self._back, int(np.argmin(self._delta)))
         names = np.asarray(self.names + (NONE_LABEL,), dtype=object)
         return names[path].astype(str)
 

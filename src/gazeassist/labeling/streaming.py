@@ -51,7 +51,7 @@ import numpy as np
 from gazeassist.base.camera import CameraModel
 from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTracks
-from gazeassist.labeling.decoding import initial_log_alpha, log_forward_step, viterbi_step
+from gazeassist.labeling.decoding import backtrack, initial_log_alpha, log_forward_step, settled_state, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
 from gazeassist.labeling.hmm import HMMFilter, camera_field_sr
@@ -345,9 +345,7 @@ class StreamingLabeler:
             proba = np.exp(alpha)
         settled_index = settled_label = None
         if self.lag > 0 and t >= self.lag:
-            s = end
-            for k in range(t, t - self.lag, -1):
-                s = int(self._back[k][s])
+            s = settled_state(self._back, t, end, self.lag)
             settled_index = t - self.lag
             settled_label = NONE_LABEL if self._none[settled_index] else self.keypoint_names[s]
         return StreamingResult(t, label, proba, settled_index, settled_label)
@@ -356,13 +354,9 @@ class StreamingLabeler:
         """(t,) str: the Viterbi labels of every fixation pushed so far (equals batch)."""
         if self._hmm is not None:
             return self._hmm.best_path()
-        m = len(self._back)
-        if m == 0:
+        if not self._back:
             return np.zeros(0, dtype=str)
-        path = np.zeros(m, dtype=np.int64)
-        path[-1] = int(np.argmin(self._delta))
-        for t in range(m - 1, 0, -1):
-            path[t - 1] = self._back[t][path[t]]
+        path = backtrack(self._back, int(np.argmin(self._delta)))
         names = np.asarray(self.keypoint_names + (NONE_LABEL,), dtype=object)
         out = names[path].astype(object)
         out[np.asarray(self._none)] = NONE_LABEL
