@@ -58,6 +58,15 @@ console = _make_console()
 err_console = _make_console(stderr=True, soft_wrap=True)
 
 
+def _check_parent_folders(p: Path, flag: str) -> None:
+    """The nearest existing ancestor of ``p`` must be a folder (else no folder can be made there)."""
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise GazeassistError(f"{flag}: {parent} is a file, so no folder can be made there", file=p)
+            return
+
+
 def output_file(path: str | Path, flag: str) -> Path:
     """An output file path, checked before any work is done.
 
@@ -69,11 +78,7 @@ def output_file(path: str | Path, flag: str) -> Path:
     p = Path(text)
     if text.endswith(("/", os.sep)) or p.is_dir():
         raise GazeassistError(f"{flag} is a directory; give a file name inside it, e.g. {p / 'fixations.csv'}", file=p)
-    for parent in p.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise GazeassistError(f"{flag}: {parent} is a file, so no folder can be made there", file=p)
-            break
+    _check_parent_folders(p, flag)
     return p
 
 
@@ -82,11 +87,7 @@ def output_dir(path: str | Path, flag: str) -> Path:
     p = Path(str(path))
     if p.exists() and not p.is_dir():
         raise GazeassistError(f"{flag} is a file, not a folder; give a folder to write the files into", file=p)
-    for parent in p.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise GazeassistError(f"{flag}: {parent} is a file, so no folder can be made there", file=p)
-            break
+    _check_parent_folders(p, flag)
     return p
 
 
