@@ -81,7 +81,7 @@ from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import NONE_LABEL
 from gazeassist.labeling.decoding import (backtrack, forward_backward_log, initial_log_alpha, log_forward_step, log_transfer,
                                           settled_state, viterbi, viterbi_step)
-from gazeassist.labeling.features import position_distance, velocity_distance
+from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import FixationFeatures, FixationRays, features_from_rays
 from gazeassist.labeling.labelers import ChainLabeler, _check_optional_seconds, _none_mask
 from gazeassist.labeling.offset import _align
