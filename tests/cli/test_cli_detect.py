@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +14,7 @@ from gazeassist.base import CameraModel
 from gazeassist.events.synthetic import synthetic_gaze
 from gazeassist.io.canonical import read_events, read_fixations, write_gaze
 
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["COLUMNS"] = "400"
-    return subprocess.run([sys.executable, "-m", "gazeassist", *args], capture_output=True, text=True, timeout=120, env=env)
+from cli_testutil import run_gazeassist as run
 
 
 def run_in_process(*args: str):

@@ -2,28 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-
-def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["COLUMNS"] = "400"  # rich wraps long lines at the terminal width; keep one message on one line
-    return subprocess.run([sys.executable, "-m", "gazeassist", *args], capture_output=True, text=True, timeout=120, env=env, cwd=cwd)
-
-
-def assert_user_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
-    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1, proc.stderr
-    for needle in needles:
-        assert needle in errors[0], (needle, errors[0])
+from cli_testutil import assert_user_error
+from cli_testutil import run_gazeassist as run
 
 
 def test_bench_lund_missing_folder(tmp_path):

@@ -3,29 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 
 import pytest
 
 from gazeassist.io import read_table
 
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["COLUMNS"] = "400"  # one error message on one line
-    return subprocess.run([sys.executable, "-m", "gazeassist", *args], capture_output=True, text=True, timeout=300, env=env)
+from cli_testutil import assert_user_error, run_gazeassist
 
 
-def assert_user_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
-    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1, proc.stderr
-    for needle in needles:
-        assert needle in errors[0], (needle, errors[0])
+def run(*args: str):
+    return run_gazeassist(*args, timeout_s=300)  # infer and study simulate and analyse first
 
 
 @pytest.fixture(scope="module")

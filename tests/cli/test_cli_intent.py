@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
+from cli_testutil import run_gazeassist as run
 from typer.testing import CliRunner
 
 from gazeassist.base.errors import GazeassistError
@@ -51,12 +49,6 @@ def hmm_file(trial_dirs, tmp_path_factory):
     assert res.exit_code == 0, res.output
     assert "2 trial folder(s)" in res.output and "0 with fixations_labeled.csv" in res.output
     return out
-
-
-def run(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, COLUMNS="400")
-    return subprocess.run([sys.executable, "-m", "gazeassist", *args], capture_output=True, text=True, timeout=120,
-                          env=env)
 
 
 def test_trained_model_records_roles_and_cv(hmm_file):
