@@ -34,6 +34,18 @@ def main_sequence_duration_s(amplitude_deg: np.ndarray) -> np.ndarray:
     return 0.0022 * np.asarray(amplitude_deg) + 0.021
 
 
+def _blink_mask(rng: np.random.Generator, t: np.ndarray, duration_s: float, rate_hz: float,
+                blink_s: tuple[float, float]) -> np.ndarray:
+    """(n,) bool: samples at times ``t`` inside Poisson(``rate_hz``) blinks lasting U(``blink_s``) s."""
+    nb = rng.poisson(rate_hz * duration_s)
+    starts = rng.uniform(0, duration_s, nb)
+    lens = rng.uniform(blink_s[0], blink_s[1], nb)
+    mark = np.zeros(len(t) + 1, dtype=np.int64)
+    np.add.at(mark, np.searchsorted(t, starts), 1)
+    np.add.at(mark, np.searchsorted(t, starts + lens), -1)
+    return np.cumsum(mark[:-1]) > 0
+
+
 def synthetic_gaze(
     duration_s: float,
     rate_hz: float,
@@ -98,13 +110,7 @@ def synthetic_gaze(
     px = camera.rays_to_pixels(rays)
     conf = rng.uniform(0.85, 1.0, n)
     if blink_rate_hz > 0:
-        nb = rng.poisson(blink_rate_hz * duration_s)
-        starts = rng.uniform(0, duration_s, nb)
-        lens = rng.uniform(blink_s[0], blink_s[1], nb)
-        mark = np.zeros(n + 1, dtype=np.int64)
-        np.add.at(mark, np.searchsorted(t, starts), 1)
-        np.add.at(mark, np.searchsorted(t, starts + lens), -1)
-        lost = np.cumsum(mark[:-1]) > 0
+        lost = _blink_mask(rng, t, duration_s, blink_rate_hz, blink_s)
         px[lost] = np.nan
         conf[lost] = 0.0
         labels[lost] = NOISE
@@ -260,13 +266,7 @@ def synthetic_head_free_gaze(
     conf = rng.uniform(0.85, 1.0, n)
     labels = np.choose(np.minimum(kind, 3), [FIX, SAC, PURSUIT, PURSUIT]).astype(np.int8)
     if blink_rate_hz > 0:
-        nb = rng.poisson(blink_rate_hz * duration_s)
-        starts = rng.uniform(0, duration_s, nb)
-        lens = rng.uniform(blink_s[0], blink_s[1], nb)
-        mark = np.zeros(n + 1, dtype=np.int64)
-        np.add.at(mark, np.searchsorted(t, starts), 1)
-        np.add.at(mark, np.searchsorted(t, starts + lens), -1)
-        lost = np.cumsum(mark[:-1]) > 0
+        lost = _blink_mask(rng, t, duration_s, blink_rate_hz, blink_s)
         px[lost] = np.nan
         conf[lost] = 0.0
         labels[lost] = NOISE
