@@ -65,6 +65,17 @@ def test_method_lists_match_the_library():
     assert set(LABEL_METHODS) == set(LABELERS) - {"oracle"}
 
 
+def test_study_condition_lists_match_the_library():
+    """Every condition the study runs is accepted on the command line (the goal-agnostic baseline too)."""
+    from gazeassist.cli._app import GOAL_STUDY_CONDITIONS, OBSTACLE_STUDY_CONDITIONS
+    from gazeassist.study.agnostic_policy import AGNOSTIC_CONDITION
+    from gazeassist.study.goal_policies import GOAL_CONDITIONS
+    from gazeassist.study.obstacle_policies import OBSTACLE_CONDITIONS
+
+    assert set(GOAL_STUDY_CONDITIONS) == {"teleoperation", *GOAL_CONDITIONS, AGNOSTIC_CONDITION}
+    assert set(OBSTACLE_STUDY_CONDITIONS) == set(OBSTACLE_CONDITIONS)
+
+
 @pytest.mark.parametrize("args, flag", [(["demo", "--labeler", "oracle"], "--labeler"), (["demo", "--detector", "nope"], "--detector"),
                                         (["label", ".", "--method", "oracle"], "--method"),
                                         (["study", "-o", "x", "--gaze-model", "nope"], "--gaze-model")])

@@ -98,3 +98,15 @@ def test_tiny_protocol_runs_end_to_end_with_mismatch_and_calibration():
     assert len(m["trust"]["gaze_weight_per_user"]) == 2
     assert "fused_uncal_log_loss_integral_time" in m["conditions"]["teleoperation"]
     assert "calibrated" in m["mismatch"]["0"]["no_harm"]
+
+
+def test_trial_count_matches_the_trials_run_with_calibration_and_mismatch():
+    """The CLI's progress total: every trial of training, calibration, the study and each mismatch level once."""
+    from gazeassist.study.goal_study import goal_study_trial_count, run_goal_study
+
+    cfg = GoalStudyConfig(n_users=1, n_trials=1, conditions=("teleoperation",), n_train_users=1, n_train_trials=1,
+                          n_calibration_trials=1, mismatch=(0.0, 0.5), mismatch_conditions=("teleoperation",), seed=4)
+    calls = []
+    run_goal_study(cfg, workers=1, on_trial=lambda k, n, what: calls.append(what))
+    assert goal_study_trial_count(cfg) == 1 + (1 + 1) + 2 * (1 + 1) == len(calls)
+    assert goal_study_trial_count(cfg, trained=False) == len(calls) - 1

@@ -195,9 +195,10 @@ def ranged_option(default, *decls: str, lo=None, hi=None, lo_open: bool = False,
 LABEL_METHODS = ("hmm", "viterbi", "offset", "sequential", "position")
 #: Event detectors (``gazeassist.events.METHODS``).
 DETECT_METHODS = ("ibmm", "ivt", "idt")
-#: Conditions of the goal study (``study.conditions.CONDITIONS`` ∪ ``study.goal_policies.GOAL_CONDITIONS``)
+#: Conditions of the goal study (``study.conditions.CONDITIONS`` ∪ ``study.goal_policies.GOAL_CONDITIONS``
+#: ∪ the goal-agnostic baseline ``study.agnostic_policy.AGNOSTIC_CONDITION``, which only ``study`` runs)
 #: and of the obstacle study (``study.obstacle_policies.OBSTACLE_CONDITIONS``); spelled out, tested.
-GOAL_STUDY_CONDITIONS = ("teleoperation", "joystick", "gaze", "joystick+gaze", "policy-blend")
+GOAL_STUDY_CONDITIONS = ("teleoperation", "joystick", "gaze", "joystick+gaze", "policy-blend", "goal-agnostic")
 OBSTACLE_STUDY_CONDITIONS = ("none", "fixed", "distance", "gaze", "learned", "gaze+distance")
 
 

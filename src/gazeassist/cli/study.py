@@ -47,7 +47,7 @@ def study_command(
     trials: Optional[int] = ranged_option(None, "--trials", lo=1, help="Trials per user and condition (same seeds in every condition); default 2 (goal design), 1 (obstacle design, per obstacle kind)."),
     conditions: str = list_choice_option("teleoperation,joystick,gaze,joystick+gaze,policy-blend", "--conditions",
                                          choices=tuple(dict.fromkeys(GOAL_STUDY_CONDITIONS + OBSTACLE_STUDY_CONDITIONS)),
-                                         help="Conditions; goal design: teleoperation, joystick, gaze, joystick+gaze, policy-blend; obstacle design: none, fixed, distance, gaze, learned, gaze+distance."),
+                                         help="Conditions; goal design: teleoperation, joystick, gaze, joystick+gaze, policy-blend, goal-agnostic (the baseline without goal inference: turn to fork-down and descend); obstacle design: none, fixed, distance, gaze, learned, gaze+distance."),
     gaze_informativeness: float = ranged_option(1.0, "--gaze-informativeness", lo=0.0, hi=1.0, help="How much which morsel a glance goes to says about the goal: 1 = thesis level, 0 = uninformative (every morsel equally likely)."),
     control: bool = typer.Option(True, "--control/--no-control", help="Also run the same study with uninformative gaze (informativeness 0), the check that gaze gains are not rigged."),
     sweep: Optional[str] = number_list_option(None, "--sweep", lo=0.0, hi=1.0, help="Comma-separated informativeness levels for the sensitivity sweep (teleoperation trials, beliefs offline), e.g. 0,0.25,0.5,0.75,1."),
@@ -84,7 +84,7 @@ def study_command(
     from dataclasses import replace
 
     from gazeassist.report.html import write_goal_report
-    from gazeassist.study.goal_study import GoalStudyConfig, default_workers, informativeness_sweep, run_goal_study
+    from gazeassist.study.goal_study import GoalStudyConfig, default_workers, goal_study_trial_count, informativeness_sweep, run_goal_study
 
     if design == "obstacle":
         from gazeassist.cli.obstacle import DEFAULTS as OBSTACLE_DEFAULTS
@@ -124,32 +124,31 @@ def study_command(
 
     (out / "preregistration.json").write_text(_json.dumps(prereg, indent=2))
     n_workers = default_workers() if workers == 0 else workers
-    per = cfg.n_train_users * cfg.n_train_trials + cfg.n_users * cfg.n_trials * len(conds)
-    total = per * (2 if control and gaze_informativeness > 0 else 1)
-    total += len(levels) * (cfg.n_train_users * cfg.n_train_trials + cfg.n_users * cfg.n_trials)
+    ctrl_cfg = replace(cfg, gaze_informativeness=0.0, trial_files=False, mismatch=())
+    total = goal_study_trial_count(cfg) + (goal_study_trial_count(ctrl_cfg) if control and gaze_informativeness > 0 else 0)
+    total += sum(goal_study_trial_count(replace(cfg, gaze_informativeness=float(lam), conditions=("teleoperation",),
+                                                mismatch=())) for lam in levels)
     where = f"Dask at {dask}" if dask else f"{n_workers} local process(es)"
     console.print(f"goal study: {users} users x {trials} trials x {len(conds)} conditions, gaze informativeness "
                   f"{gaze_informativeness:g}{' + uninformative control' if control and gaze_informativeness > 0 else ''}"
                   f"{f' + sweep {levels}' if levels else ''}; {total} trials on {where}")
     claim.begin()
-    done_before = [0]
+    done = [0]  # every trial of every part (study, control, mismatch levels, sweep) counts once
     with progress_lines("study", TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         TimeRemainingColumn(), console=console) as progress:
         task = progress.add_task("starting", total=total)
 
         def tick(k: int, n: int, what: str) -> None:
-            progress.update(task, completed=done_before[0] + k, description=what[:70])
+            done[0] += 1
+            progress.update(task, completed=min(done[0], total), description=what[:70])
 
         main = run_goal_study(cfg, out=out, workers=n_workers, dask_address=dask, on_trial=tick)
-        done_before[0] += per
         ctrl = None
         if control and gaze_informativeness > 0:
-            ctrl = run_goal_study(replace(cfg, gaze_informativeness=0.0, trial_files=False, mismatch=()), workers=n_workers,
-                                  dask_address=dask, on_trial=tick)
-            done_before[0] += per
+            ctrl = run_goal_study(ctrl_cfg, workers=n_workers, dask_address=dask, on_trial=tick)
 
         def tick_sweep(k: int, n: int, what: str) -> None:
-            progress.update(task, completed=min(done_before[0] + k, total), description=("sweep: " + what)[:70])
+            tick(k, n, "sweep: " + what)
 
         sweep_df = None
         if levels:

@@ -539,6 +539,21 @@ def study_hypotheses(table: pd.DataFrame, *, seed: int = 0) -> dict:
     return out
 
 
+def goal_study_trial_count(config: GoalStudyConfig, *, trained: bool = True) -> int:
+    """How many simulated trials :func:`run_goal_study` runs for ``config`` (progress totals).
+
+    ``trained``: the gaze model is fitted here on the training users (False when one is given,
+    as the mismatch levels are). Counts training, calibration (calibrated trust), the study's
+    trials and every mismatch level's calibration and trials.
+    """
+    def one(cfg: GoalStudyConfig, conditions: Sequence[str]) -> int:
+        cal = cfg.n_users * cfg.n_calibration_trials if cfg.trust == "calibrated" else 0
+        return cal + cfg.n_users * cfg.n_trials * len(conditions)
+
+    n = (config.n_train_users * config.n_train_trials if trained else 0) + one(config, config.conditions)
+    return n + len(config.mismatch) * one(config, tuple(config.mismatch_conditions) or config.conditions)
+
+
 def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, workers: int = 1,
                    dask_address: str | None = None, gaze_model=None,
                    on_trial: Callable[[int, int, str], None] | None = None) -> GoalStudyResult:
