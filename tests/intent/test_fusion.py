@@ -249,3 +249,83 @@ def test_a_single_row_prior_or_gaze_belief_is_read_as_a_vector():
     fb.push_gaze(0.0, [[0.6, 0.4]])
     np.testing.assert_allclose(fb.gaze_term(0.1), [0.6, 0.4])
     np.testing.assert_allclose(fuse([0.6, 0.4], [0.5, 0.5], [[0.2, 0.8]]), fuse([0.6, 0.4], [0.5, 0.5], [0.2, 0.8]))
+
+
+def _joystick_stream(likelihoods, prior):
+    """Joystick posteriors from per-step likelihoods (T, n): a Bayesian filter without forgetting."""
+    p, out = np.asarray(prior, float), []
+    for lk in likelihoods:
+        p = p * lk
+        p = p / p.sum()
+        out.append(p)
+    return np.array(out)
+
+
+def test_joystick_check_weight_is_the_posterior_of_the_two_models_by_brute_force():
+    """π_T = π₀ Π s₁ / (π₀ Π s₁ + (1 − π₀) Π s₀): each model's predictive probability of every
+    joystick step, from the joystick's likelihoods themselves (no clamp reached here)."""
+    rng = np.random.default_rng(3)
+    n, T, pi0 = 3, 25, 0.4
+    prior = np.full(n, 1 / n)
+    lk = rng.uniform(0.5, 1.5, size=(T, n))
+    pj = _joystick_stream(lk, prior)
+    pg = np.tile([0.2, 0.5, 0.3], (T, 1))
+    fb = FusedGoalBelief(n, joystick_check=pi0)
+    plain = FusedGoalBelief(n)
+    log1 = log0 = 0.0
+    prev_f, prev_u = prior, prior
+    for t in range(T):
+        fb.push_gaze(0.1 * t, pg[t])
+        plain.push_gaze(0.1 * t, pg[t])
+        out = fb.update(0.1 * t, pj[t])
+        pf = plain.update(0.1 * t, pj[t])
+        log1 += np.log(prev_f @ lk[t])  # M1's predictive probability of step t's input (up to a shared constant)
+        log0 += np.log(prev_u @ lk[t])
+        prev_f, prev_u = pf, pj[t]
+        pi = pi0 * np.exp(log1) / (pi0 * np.exp(log1) + (1 - pi0) * np.exp(log0))
+        assert fb.gaze_trust == pytest.approx(pi, rel=1e-9)
+        np.testing.assert_allclose(out, pi * pf + (1 - pi) * pj[t], rtol=1e-9)
+
+
+def test_joystick_check_drops_gaze_that_points_away_and_keeps_gaze_that_anticipates():
+    n, T = 3, 120
+    prior = np.full(n, 1 / n)
+    lk = np.tile([1.06, 0.97, 0.97], (T, 1))  # the user steers, slowly, toward goal 0
+    pj = _joystick_stream(lk, prior)
+    t = 0.05 * np.arange(T)
+    last = t.copy()
+    for pg_row, should_rise in (([0.05, 0.9, 0.05], False), ([0.9, 0.05, 0.05], True)):
+        pg = np.tile(pg_row, (T, 1))
+        fb = FusedGoalBelief(n, joystick_check=0.5)
+        p = fb.run(t, pg, last, pj)
+        plain = FusedGoalBelief(n).run(t, pg, last, pj)
+        trust_end = FusedGoalBelief(n, joystick_check=0.5)
+        for k in range(T):
+            trust_end.push_gaze(t[k], pg[k])
+            trust_end.update(t[k], pj[k])
+        np.testing.assert_array_equal(p[-1], trust_end.belief)  # batch == stream, exactly
+        if should_rise:
+            assert trust_end.gaze_trust > 0.65  # from 0.5 (it rises while the joystick is still unsure)
+            assert p[-1, 0] > pj[-1, 0]  # anticipating gaze still helps
+        else:
+            assert trust_end.gaze_trust < 0.2  # (once both models agree on goal 0 the weight stops moving)
+            # the harm bound: −log p_out ≤ −log p_u − log(1 − π₀) at every step, and over the trial
+            # the check's harm against the joystick alone is under a third of the product rule's
+            assert np.all(-np.log(p[:, 0]) <= -np.log(pj[:, 0]) - np.log(0.5) + 1e-12)
+            harm = np.mean(np.log(pj[:, 0]) - np.log(p[:, 0]))
+            harm_plain = np.mean(np.log(pj[:, 0]) - np.log(plain[:, 0]))
+            assert 0 < harm < harm_plain / 3
+
+
+def test_joystick_check_resets_per_trial_and_refuses_a_weight_outside_the_open_interval():
+    fb = FusedGoalBelief(3, joystick_check=0.3)
+    fb.push_gaze(0.0, [0.8, 0.1, 0.1])
+    fb.update(0.0, [0.2, 0.4, 0.4])
+    fb.update(0.1, [0.1, 0.45, 0.45])
+    assert fb.gaze_trust != 0.3
+    fb.reset()
+    assert fb.gaze_trust == 0.3
+    assert FusedGoalBelief(3).gaze_trust == 1.0
+    for bad in (0.0, 1.0, -0.2, 1.5):
+        with pytest.raises(GazeassistError, match="joystick_check"):
+            FusedGoalBelief(3, joystick_check=bad)

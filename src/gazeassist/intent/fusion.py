@@ -21,6 +21,25 @@ When the gaze stream goes stale (tracker lost: no fixation for longer than
 so the fused belief slides to the joystick's own belief with time constant
 ``decay_tau_s`` instead of freezing on what gaze said before the loss. A fresh fixation
 restores the gaze term (the gaze model's belief is the evidence of all fixations so far).
+
+**The joystick check** (``joystick_check``, off by default). Conditional independence
+trusts the gaze model as much as it trusted itself in training; when the person looks at
+the goal less than the training users did, the product is confidently wrong (issue 19's
+mismatch control). With the check the output is a Bayesian model average of two
+explanations of what the joystick does next, the fused belief (gaze is informative, M₁)
+and the joystick belief alone (M₀):
+
+    p_out(g) = π p_fused(g) + (1 − π) p_u(g),
+
+where π starts at ``joystick_check`` and is updated each control step by how well each
+model *predicted the joystick's new evidence*, no goal label needed. The joystick
+posterior's step ratio L_t(g) = p_u,t(g) / p_u,t−1(g) is that step's likelihood of the
+input up to a constant, so
+
+    π ← π s₁ / (π s₁ + (1 − π) s₀),   s₁ = Σ_g p_fused,t−1(g) L_t(g),   s₀ = Σ_g p_u,t−1(g) L_t(g).
+
+Gaze that keeps pointing away from where the user then steers loses its weight; gaze that
+anticipates the stick gains it. The mixture bounds the harm: −log p_out ≤ −log p_u − log(1 − π).
 """
 
 from __future__ import annotations
@@ -33,6 +52,47 @@ from gazeassist.base.errors import GazeassistError
 
 #: Probabilities are floored here before the logarithm (a zero stays "practically impossible").
 _FLOOR = 1e-300
+#: The joystick check keeps its weight π inside [_PI_MIN, 1 − _PI_MIN], so neither model is
+#: ever ruled out for good (a user whose gaze turns informative later can win it back).
+_PI_MIN = 1e-4
+#: Step likelihood ratios of the joystick belief are floored here (a goal the joystick
+#: belief had ruled out and revives gives a large but finite ratio).
+_RATIO_FLOOR = 1e-12
+
+
+class JoystickCheck:
+    """The weight π of the gaze-informed model against the joystick alone (module docstring).
+
+    Parameters
+    ----------
+    prior_weight: π at the start of a trial, in (0, 1): the prior probability that gaze is
+        informative for this user.
+    prior: (n_goals,) the goal prior both beliefs start from.
+    """
+
+    def __init__(self, prior_weight: float, prior: np.ndarray) -> None:
+        if not 0.0 < float(prior_weight) < 1.0:
+            raise GazeassistError(f"joystick_check must be in (0, 1), got {prior_weight}", column="joystick_check")
+        self.prior_weight = float(prior_weight)
+        self.prior = np.asarray(prior, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start of a trial: π = the prior weight, both models at the goal prior."""
+        self.weight = self.prior_weight
+        self._prev_fused = self.prior.copy()
+        self._prev_joystick = self.prior.copy()
+
+    def step(self, p_fused: np.ndarray, p_joystick: np.ndarray) -> np.ndarray:
+        """Update π with this step's joystick evidence and return the mixture belief."""
+        ratio = np.maximum(p_joystick, _RATIO_FLOOR) / np.maximum(self._prev_joystick, _RATIO_FLOOR)
+        s1 = float(self._prev_fused @ ratio)
+        s0 = float(self._prev_joystick @ ratio)
+        a, b = self.weight * s1, (1.0 - self.weight) * s0
+        if a + b > 0 and math.isfinite(a + b):
+            self.weight = min(max(a / (a + b), _PI_MIN), 1.0 - _PI_MIN)
+        self._prev_fused, self._prev_joystick = p_fused, p_joystick
+        return self.weight * p_fused + (1.0 - self.weight) * p_joystick
 
 
 def _check_prob(p, name: str, n: int | None = None) -> np.ndarray:
@@ -100,13 +160,16 @@ class FusedGoalBelief:
         default 1.5 s is longer than the longest fixation plus a saccade (1.2 s + ~0.1 s),
         so a normal dwell never triggers it.
     decay_tau_s: time constant of the decay of a stale gaze term to the prior, seconds.
+    joystick_check: ``None`` (the product rule alone) or the starting weight π in (0, 1)
+        of the gaze-informed model in the joystick check (module docstring); the weight in
+        force is :attr:`gaze_trust`.
 
     Use :meth:`push_gaze` whenever the gaze model's belief changes (a fixation closed),
     :meth:`update` every control step with the joystick belief.
     """
 
     def __init__(self, n_goals: int, *, prior=None, weights=(1.0, 1.0), stale_after_s: float = 1.5,
-                 decay_tau_s: float = 2.0) -> None:
+                 decay_tau_s: float = 2.0, joystick_check: float | None = None) -> None:
         if int(n_goals) < 1:
             raise GazeassistError("need at least one goal", column="n_goals")
         if not float(stale_after_s) >= 0 or not float(decay_tau_s) > 0:
@@ -117,10 +180,18 @@ class FusedGoalBelief:
         self.weights = (float(weights[0]), float(weights[1]))
         self.stale_after_s = float(stale_after_s)
         self.decay_tau_s = float(decay_tau_s)
+        self.check = None if joystick_check is None else JoystickCheck(joystick_check, self.prior)
         self.reset()
+
+    @property
+    def gaze_trust(self) -> float:
+        """The joystick check's weight π of the gaze-informed model now (1.0 without the check)."""
+        return 1.0 if self.check is None else self.check.weight
 
     def reset(self) -> None:
         """Start of a trial: no gaze evidence, the belief is the prior."""
+        if self.check is not None:
+            self.check.reset()
         self._p_gaze = self.prior.copy()
         self._last_gaze_s = np.nan
         self._log_prior = np.log(self.prior)
@@ -152,7 +223,8 @@ class FusedGoalBelief:
         if pu.shape != (self.n_goals,) or not (pu.min() >= 0 and math.isfinite(pu.sum())):
             _check_prob(pu, "p_joystick", self.n_goals)
             raise GazeassistError(f"p_joystick must be ({self.n_goals},), got shape {pu.shape}", column="p_joystick")
-        self.belief = _fuse_logs(self._log_gaze, pu, self._log_prior, self._lambda(t_s), self.weights)
+        fused = _fuse_logs(self._log_gaze, pu, self._log_prior, self._lambda(t_s), self.weights)
+        self.belief = fused if self.check is None else self.check.step(fused, pu.copy())
         return self.belief.copy()
 
     def run(self, timestamp_s, p_gaze, gaze_last_s, p_joystick) -> np.ndarray:
@@ -172,7 +244,11 @@ class FusedGoalBelief:
         # the same scalar λ as the stream (math.exp, not numpy's vectorised exp, whose last
         # bit can differ), then the same row arithmetic broadcast over the rows
         lam = np.array([_stale_lambda(ti, li, self.stale_after_s, self.decay_tau_s) for ti, li in zip(t.tolist(), last.tolist())])
-        return _fuse_logs(np.log(np.maximum(pg, _FLOOR)), pu, self._log_prior, lam[:, None], self.weights)
+        fused = _fuse_logs(np.log(np.maximum(pg, _FLOOR)), pu, self._log_prior, lam[:, None], self.weights)
+        if self.check is None:
+            return fused
+        check = JoystickCheck(self.check.prior_weight, self.prior)  # a trial of its own: the stream's state stays
+        return np.array([check.step(f, u) for f, u in zip(fused, pu)]).reshape(fused.shape)
 
 
 def _stale_lambda(t_s: float, last_s: float, stale_after_s: float, decay_tau_s: float) -> float:
