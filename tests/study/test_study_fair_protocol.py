@@ -27,7 +27,7 @@ def test_config_refuses_bad_settings(kw, column):
 
 def test_config_defaults_record_the_generator():
     cfg = GoalStudyConfig(conditions=("teleoperation", "goal-agnostic"))
-    assert cfg.gaze_generator == "taskstate" and cfg.trust == "calibrated"
+    assert cfg.gaze_generator == "taskstate" and cfg.trust == "checked"
 
 
 def test_no_harm_compares_fused_and_joystick_per_user():
@@ -39,8 +39,8 @@ def test_no_harm_compares_fused_and_joystick_per_user():
     rows.append({"condition": "joystick+gaze", "user_id": "u0", "joystick_log_loss_integral_time": 0.0,
                  "fused_log_loss_integral_time": 9.0, "fused_uncal_log_loss_integral_time": 9.0})  # not teleoperation
     d = no_harm(pd.DataFrame(rows))
-    assert d["calibrated"]["holds"] and d["calibrated"]["n_users"] == 3
-    assert d["calibrated"]["fused_minus_joystick"] == pytest.approx((0.02 - 0.01 + 0.04) / 3)
+    assert d["trusted"]["holds"] and d["trusted"]["n_users"] == 3
+    assert d["trusted"]["fused_minus_joystick"] == pytest.approx((0.02 - 0.01 + 0.04) / 3)
     assert not d["uncalibrated"]["holds"] and d["uncalibrated"]["fused_minus_joystick"] > NO_HARM_NATS
 
 
@@ -97,7 +97,7 @@ def test_tiny_protocol_runs_end_to_end_with_mismatch_and_calibration():
     assert set(m["mismatch"]["0"]["conditions"]) == {"teleoperation", "joystick+gaze", "goal-agnostic"}
     assert len(m["trust"]["gaze_weight_per_user"]) == 2
     assert "fused_uncal_log_loss_integral_time" in m["conditions"]["teleoperation"]
-    assert "calibrated" in m["mismatch"]["0"]["no_harm"]
+    assert {"trusted", "weight_only", "uncalibrated"} <= set(m["mismatch"]["0"]["no_harm"])
 
 
 def test_trial_count_matches_the_trials_run_with_calibration_and_mismatch():

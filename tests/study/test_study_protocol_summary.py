@@ -19,13 +19,13 @@ def test_rows_from_metrics_files(tmp_path):
          "hypotheses": {"H1_teleoperation": {"p_value": 0.2, "holds": False},
                         "H3_joystick+gaze_vs_goal-agnostic": {"p_value": 0.03, "holds": True, "mean_diff": -2.0}},
          "control": {"gaze_brings_no_gain": True},
-         "mismatch": {"0": {"no_harm": {"calibrated": {"fused_minus_joystick": 0.01, "holds": True}}}}}
+         "mismatch": {"0": {"no_harm": {"trusted": {"fused_minus_joystick": 0.01, "holds": True}}}}}
     (tmp_path / "a").mkdir()
     (tmp_path / "a" / "metrics.json").write_text(json.dumps(m))
     t = protocol_rows([tmp_path / "a"])
     r = t.iloc[0]
     assert r["gaze_generator"] == "taskstate" and r["n_users"] == 6 and r["fused_LL"] == 0.6
-    assert r["H3_joystick+gaze_vs_goal-agnostic_holds"] and r["mismatch_0_calibrated_no_harm"]
+    assert r["H3_joystick+gaze_vs_goal-agnostic_holds"] and r["mismatch_0_trusted_no_harm"]
     assert r["time_teleoperation_s"] == 17.0 and r["control_no_gain"]
     with pytest.raises(GazeassistError):
         protocol_rows([tmp_path / "missing"])

@@ -8,8 +8,8 @@ Core layer: imports ``base`` (and earlier core layers) only, never io, sim or th
 * :mod:`gazeassist.intent.joystick` — :class:`JoystickGoalBelief`, the maximum-entropy IRL
   belief over goals from the user's twists (Javdani et al. 2015/2018, seed Sec. 5.2.2).
 * gaze goal models (``gaze_constant``, ``gaze_hmm``, ``gaze_duration``) and their fusion
-  with the joystick belief (``fusion``); trust in gaze calibrated on held-out trials
-  (``gaze_trust``: the gaze term's fusion weight).
+  with the joystick belief (``fusion``, with the optional online joystick check of gaze);
+  trust in gaze calibrated on held-out trials (``gaze_trust``: the gaze term's fusion weight).
 * :mod:`gazeassist.intent.concern` — concern about an obstacle, r_obs(t), from the labeled
   fixation stream (windowed share vs baseline, learned), and the distance-only baseline.
 """

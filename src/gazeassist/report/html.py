@@ -250,7 +250,8 @@ def goal_demo_note(result) -> str:
     its own closed-loop trials, which assistance makes shorter and different (DESIGN.md: the
     clean H1/H2 are the beliefs replayed on the same teleoperation trials); (2) the
     calibrated trust fits each user's gaze weight on a few calibration trials, and a weight
-    of 0 makes that user's fused belief the joystick belief.
+    of 0 makes that user's fused belief the joystick belief (the joystick check then only
+    ever mixes the joystick belief with itself).
     """
     t = result.table
     if "condition" not in t or "log_loss_integral_time" not in t:

@@ -30,9 +30,10 @@ from pathlib import Path
 
 #: Placeholders in names: what each stands for (shown on the page) and the regular expression it matches.
 PLACEHOLDERS: dict[str, tuple[str, str]] = {
-    "belief": ("a belief's prefix: `joystick_`, `gaze_`, `fused_` (calibrated fusion weight), `fused_uncal_` "
-               "(weight 1, the exact rule) or nothing (the condition's own belief, named in `belief`; "
-               "`uncal_` = its weight-1 variant)", r"(?:joystick_|gaze_|fused_uncal_|fused_|uncal_|)"),
+    "belief": ("a belief's prefix: `joystick_`, `gaze_`, `fused_` (the study's trust in gaze: calibrated weight and, "
+               "with trust = checked, the joystick check), `fused_nocheck_` (the calibrated weight without the check), "
+               "`fused_uncal_` (weight 1, the exact rule) or nothing (the condition's own belief, named in `belief`; "
+               "`uncal_` / `nocheck_` = its variants)", r"(?:joystick_|gaze_|fused_uncal_|fused_nocheck_|fused_|uncal_|nocheck_|)"),
     "pct": ("a progress level in percent: 10, 25, 50, 75", r"(?:10|25|50|75)"),
     "progress": ("`time` (fraction of the trial's time) or `distance` (fraction of the start-to-goal distance covered)",
                  r"(?:time|distance)"),
@@ -107,7 +108,7 @@ def attribute_docs(cls) -> dict[str, str]:
 #: Fields whose dataclass docstring has no line of their own yet (in modules this one may not
 #: edit); each names the class, so that the line can move into its docstring.
 DOCSTRING_GAPS: dict[tuple[str, str], str] = {
-    ("GoalStudyConfig", "n_calibration_trials"): "teleoperation trials per evaluated user that fit their gaze fusion weight (trust = calibrated)",
+    ("GoalStudyConfig", "n_calibration_trials"): "teleoperation trials per evaluated user that fit their gaze fusion weight (trust = checked or calibrated)",
     ("ObstacleAssistParams", "extra"): "further keyword settings passed to the obstacle term (empty by default)",
 }
 
@@ -181,6 +182,7 @@ GOAL_TRIALS = _COMMON_TRIAL + [
     Field("{belief}true_goal_leads_fraction", "`true_goal_leads_s` as a fraction of the trial's duration"),
     Field("{belief}true_goal_leads_at_end", "the final goal is the belief's top goal at done (bool)"),
     Field("gaze_weight", "the gaze exponent w1 of the fused belief (calibrated trust: fitted on the user's own calibration trials; 1 = the exact rule)"),
+    Field("trust_check_prior", "the joystick check's starting weight of the gaze-informed model (trust = checked; empty: no check)"),
     Field("belief", "the belief the condition's assistance acts on and that the un-prefixed columns repeat (`joystick`, `gaze` or `fused`; teleoperation: joystick)"),
     Field("user_index", "index of the simulated user (0-based)"),
     Field("order_index", "position of the condition in the user's counterbalanced order"),
@@ -316,14 +318,14 @@ def _goal_metrics() -> list[Field]:
         Field("gaze_model.{key}", "further facts about the gaze goal model's fit (e.g. alpha, training sizes)", True),
         Field("sweep", "informativeness sweep, one record per level, belief and metric (null when not run)"),
         Field("sweep[].{key}", "a sweep record's field (as the columns of sweep.csv)", True),
-        Field("trust.mode", "`calibrated` (per-user fusion weight fitted on calibration trials) or `none`"),
+        Field("trust.mode", "`checked` (calibrated weight and the online joystick check), `calibrated` (per-user fusion weight fitted on calibration trials) or `none`"),
         Field("trust.n_calibration_trials", "calibration trials per user"),
         Field("trust.gaze_weight_per_user", "each user's fitted gaze weight (0 = gaze ignored for that user)"),
         Field("trust.gaze_weight_mean", "mean fitted gaze weight"),
         Field("trust.{key}", "further facts about the trust calibration", True),
         Field("no_harm.threshold_nats", "the fused belief may be worse than the joystick belief by at most this, nats"),
         Field("no_harm.metric", "metric of the no-harm check"),
-        Field("no_harm.{key}.fused_minus_joystick", "mean fused − joystick difference on teleoperation trials, nats (`calibrated` or `uncalibrated` weight)"),
+        Field("no_harm.{key}.fused_minus_joystick", "mean fused − joystick difference on teleoperation trials, nats (`trusted`: the study's trust; `weight_only`: calibrated weight, no check; `uncalibrated`: weight 1)"),
         Field("no_harm.{key}.worst_user", "the worst user's fused − joystick difference, nats"),
         Field("no_harm.{key}.n_users", "users in the check"),
         Field("no_harm.{key}.holds", "no user is worse than the threshold (bool)"),

@@ -54,9 +54,21 @@ GOAL_STUDY_CONDITIONS = ("teleoperation", "joystick", "gaze", "joystick+gaze", "
 TRAIN_SEED_OFFSET = 10_000
 #: Each evaluated user's calibration trials (trust in gaze) are seeded from (seed, user, this).
 CALIBRATION_SEED_KEY = 0xCA1
-#: Trust in gaze: ``calibrated`` (the fusion weight of gaze fitted per user on their
-#: calibration trials, :mod:`gazeassist.intent.gaze_trust`) or ``none`` (weight 1).
-TRUST_MODES = ("calibrated", "none")
+#: Trust in gaze: ``checked`` (the calibrated weight and the online joystick check of
+#: :mod:`gazeassist.intent.fusion`), ``calibrated`` (the fusion weight of gaze fitted per
+#: user on their calibration trials, :mod:`gazeassist.intent.gaze_trust`) or ``none`` (weight 1).
+TRUST_MODES = ("checked", "calibrated", "none")
+#: Starting weight π of the gaze-informed model in the joystick check (``trust = checked``).
+#: Chosen on design data only (seeds 777 and 778 taskstate, 777 glance; 8 users x 4
+#: teleoperation trials each at informativeness 0, 0.25, 0.5 and 1, the model trained at 1,
+#: the weight calibrated on 2 trials and scored on the other 2; :mod:`gazeassist.study.trust_design`)
+#: by the rule fixed before
+#: looking: the largest prior whose worst mean harm (fused − joystick log-loss integral)
+#: stays within half the no-harm bound. Worst harm per prior 0.1/0.2/0.3/0.4/0.5: +0.009,
+#: +0.019, +0.030, +0.042, +0.054 nats; the gain at informativeness 1 grows with it (0.2:
+#: −0.07 to −0.12 nats). A prior fitted per user on the 2 calibration trials overfitted
+#: (harm up to +0.084).
+JOYSTICK_CHECK_PRIOR = 0.2
 #: The mismatch control's promise: fused is never worse than the joystick alone by more
 #: than this, in nats of log-loss integral (mean over users, teleoperation trials).
 NO_HARM_NATS = 0.05
@@ -83,10 +95,13 @@ class GoalStudyConfig:
     trial_files: write each trial's canonical files and belief tables (needs an output folder).
     gaze_generator: the simulated gaze generator of every user (training and evaluated;
         :mod:`gazeassist.sim.gaze_generators`); recorded as ``config.gaze_generator``.
-    trust: ``calibrated`` (each evaluated user's gaze fusion weight is fitted on
-        ``n_calibration_trials`` teleoperation trials of their own, seeded apart from the
-        study's) or ``none`` (the exact rule, weight 1). The fused belief with weight 1 is
-        reported beside it either way (``fused_uncal_*``).
+    trust: ``checked`` (default: the calibrated weight below, and the fused belief checked
+        online against the joystick's next evidence, :class:`~gazeassist.intent.fusion.JoystickCheck`
+        starting at :data:`JOYSTICK_CHECK_PRIOR`), ``calibrated`` (each evaluated user's gaze
+        fusion weight is fitted on ``n_calibration_trials`` teleoperation trials of their own,
+        seeded apart from the study's) or ``none`` (the exact rule, weight 1). The fused belief
+        with weight 1 is reported beside it either way (``fused_uncal_*``), and with
+        ``checked`` the calibrated weight without the check too (``fused_nocheck_*``).
     mismatch: informativeness levels of the mismatch control: the gaze model trained at
         ``gaze_informativeness`` is tested on users at each level (``mismatch.<level>``
         of metrics.json).
@@ -104,7 +119,7 @@ class GoalStudyConfig:
     n_train_trials: int = 2
     trial_files: bool = False
     gaze_generator: str = DEFAULT_GAZE_GENERATOR
-    trust: str = "calibrated"
+    trust: str = "checked"
     n_calibration_trials: int = 2
     mismatch: tuple[float, ...] = ()
     mismatch_conditions: tuple[str, ...] = ()
@@ -131,7 +146,7 @@ class GoalStudyConfig:
         check_gaze_generator(self.gaze_generator)
         if self.trust not in TRUST_MODES:
             raise GazeassistError(f"unknown trust '{self.trust}' (choose {', '.join(TRUST_MODES)})", column="trust")
-        if self.trust == "calibrated" and self.n_calibration_trials < 1:
+        if self.trust != "none" and self.n_calibration_trials < 1:
             raise GazeassistError("calibrated trust needs at least one calibration trial", column="calibration-trials")
         if any(not 0.0 <= float(x) <= 1.0 for x in self.mismatch):
             raise GazeassistError(f"mismatch levels must be in [0, 1], got {list(self.mismatch)}", column="mismatch")
@@ -154,7 +169,7 @@ class GoalTrialTask:
     gaze_model: object = None
     out_dir: str | None = None
     keep_fixations: bool = False
-    fusion_weights: tuple[float, float] | None = None  # gaze and joystick exponents (None: 1, 1)
+    fusion_params: dict | None = None  # the fused belief's FusedGoalBelief keywords (None: the exact rule)
     keep_beliefs: bool = False  # return the per-step beliefs (calibration trials)
 
 
@@ -183,9 +198,9 @@ def counterbalanced(conditions: Sequence[str], user_index: int) -> list[str]:
 
 
 def goal_study_plan(config: GoalStudyConfig, *, gaze_model=None, out_dir: str | Path | None = None,
-                    fusion_weights: dict[int, float] | None = None) -> list[GoalTrialTask]:
-    """Every trial of the study, in the order a real study would run them (``fusion_weights``:
-    user index -> calibrated gaze weight)."""
+                    fusion_params: dict[int, dict] | None = None) -> list[GoalTrialTask]:
+    """Every trial of the study, in the order a real study would run them (``fusion_params``:
+    user index -> the fused belief's keywords, i.e. the user's trust in gaze)."""
     from gazeassist.study.runner import StudyConfig, study_plan
 
     base = study_plan(StudyConfig(n_users=config.n_users, n_trials=config.n_trials, conditions=("teleoperation",),
@@ -203,7 +218,7 @@ def goal_study_plan(config: GoalStudyConfig, *, gaze_model=None, out_dir: str | 
                     seed=int(seed), scenario=config.scenario, condition=cond,
                     trial_id=f"{user.user_id}_trial{ti}_{cond}", user_index=ui, trial_index=ti, order_index=oi,
                     gaze_model=gaze_model, out_dir=str(out_dir) if out_dir is not None and config.trial_files else None,
-                    fusion_weights=None if fusion_weights is None else (float(fusion_weights[ui]), 1.0)))
+                    fusion_params=None if fusion_params is None else dict(fusion_params[ui])))
     return tasks
 
 
@@ -242,7 +257,7 @@ def training_plan(config: GoalStudyConfig) -> list[GoalTrialTask]:
 
 
 # ---------------------------------------------------------------------------- one trial
-def _policy(condition: str, gaze_model, fusion_weights=None):
+def _policy(condition: str, gaze_model, fusion_params=None):
     from gazeassist.sim.trial import TeleopPolicy
 
     if condition == "teleoperation":
@@ -251,7 +266,7 @@ def _policy(condition: str, gaze_model, fusion_weights=None):
         from gazeassist.study.agnostic_policy import GoalAgnosticPolicy
 
         return GoalAgnosticPolicy()
-    params = {} if fusion_weights is None else {"fusion_params": {"weights": tuple(fusion_weights)}}
+    params = {} if fusion_params is None else {"fusion_params": dict(fusion_params)}
     return goal_policy_factory(condition, gaze_model=gaze_model, **params)()
 
 
@@ -284,16 +299,18 @@ def _goal_glance_share(result) -> float:
 
 
 def trial_outcome(result, condition: str, *, gaze_model=None, online: TrackerLog | None = None,
-                  keep_fixations: bool = False, fusion_weights=None) -> tuple[dict, dict, TrackerLog]:
+                  keep_fixations: bool = False, fusion_params=None) -> tuple[dict, dict, TrackerLog]:
     """Metrics row and progress curves of one trial, from beliefs replayed on its logs.
 
-    ``fusion_weights`` (gaze, joystick) are the fused belief's (the calibrated trust);
-    the weight-1 fused belief is scored beside it as ``fused_uncal_*``.
+    ``fusion_params`` are the fused belief's :class:`~gazeassist.intent.fusion.FusedGoalBelief`
+    keywords (the study's trust: ``weights``, ``joystick_check``); the weight-1 fused belief
+    is scored beside it as ``fused_uncal_*``, and with a joystick check the same weights
+    without it as ``fused_nocheck_*``.
     """
     info = result.info
     from gazeassist.loop import LoopConfig
 
-    config = LoopConfig() if fusion_weights is None else LoopConfig(fusion_params={"weights": tuple(fusion_weights)})
+    config = LoopConfig() if fusion_params is None else LoopConfig(fusion_params=dict(fusion_params))
     log = replay_trial(result, sources=("joystick", "gaze"), gaze_model=gaze_model, config=config)
     rows = control_steps(result.joystick, result.robot)
     goals = result.goals
@@ -330,10 +347,16 @@ def trial_outcome(result, condition: str, *, gaze_model=None, online: TrackerLog
 
         pg = np.asarray(log.beliefs["gaze"], dtype=float).reshape(-1, len(goals))
         pj = np.asarray(log.beliefs["joystick"], dtype=float).reshape(-1, len(goals))
-        p_unc = FusedGoalBelief(len(goals)).run(t, pg, _gaze_last_s(log), pj)
-        scal, _ = prediction_metrics(t, p_unc, goals.names, wanted, pos, final_m)
-        row.update({f"fused_uncal_{k}": v for k, v in scal.items()})
-    row["gaze_weight"] = 1.0 if fusion_weights is None else float(fusion_weights[0])
+        beside = {"fused_uncal": {}}
+        if fusion_params and fusion_params.get("joystick_check") is not None:
+            beside["fused_nocheck"] = {k: v for k, v in fusion_params.items() if k != "joystick_check"}
+        for prefix, params in beside.items():
+            p_b = FusedGoalBelief(len(goals), **params).run(t, pg, _gaze_last_s(log), pj)
+            scal, _ = prediction_metrics(t, p_b, goals.names, wanted, pos, final_m)
+            row.update({f"{prefix}_{k}": v for k, v in scal.items()})
+    params = fusion_params or {}
+    row["gaze_weight"] = float(params.get("weights", (1.0, 1.0))[0])
+    row["trust_check_prior"] = params.get("joystick_check")
     own = OWN_BELIEF.get(condition, "joystick")
     row["belief"] = own
     for k in list(row):
@@ -354,14 +377,14 @@ def run_goal_trial(task: GoalTrialTask) -> GoalTrialOutcome:
     from gazeassist.base.errors import DataWarning
     from gazeassist.sim.trial import TrialConfig, run_trial
 
-    policy = _policy(task.condition, task.gaze_model, task.fusion_weights)
+    policy = _policy(task.condition, task.gaze_model, task.fusion_params)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DataWarning)
         result = run_trial(TrialConfig(user=task.user, tracker=task.tracker, seed=task.seed, scenario=task.scenario,
                                        trial_id=task.trial_id), policy=policy)
         online = policy.belief_log if hasattr(policy, "belief_log") else None
         row, curves, log = trial_outcome(result, task.condition, gaze_model=task.gaze_model, online=online,
-                                         fusion_weights=task.fusion_weights)
+                                         fusion_params=task.fusion_params)
     row.update({"user_index": task.user_index, "trial_index": task.trial_index, "order_index": task.order_index})
     if task.out_dir is not None:
         folder = result.save(Path(task.out_dir) / "trials" / task.trial_id)
@@ -461,14 +484,16 @@ class GoalStudyResult:
 
 def no_harm(table: pd.DataFrame, *, metric: str = "log_loss_integral_time") -> dict:
     """The do-no-harm check on teleoperation trials (offline beliefs, same trials for all):
-    mean over users of fused − joystick log-loss integral, calibrated and weight-1, against
-    :data:`NO_HARM_NATS`."""
+    mean over users of fused − joystick log-loss integral against :data:`NO_HARM_NATS`, for
+    the study's trust (``trusted``: the ``fused_`` belief), the calibrated weight without the
+    joystick check (``weight_only``, trust = checked) and the exact rule (``uncalibrated``)."""
     t = table[table["condition"] == "teleoperation"] if "condition" in table else table
     out: dict = {"threshold_nats": NO_HARM_NATS, "metric": metric}
     if not len(t) or f"joystick_{metric}" not in t:
         return out
     per_user = t.groupby("user_id")
-    for name, col in (("calibrated", f"fused_{metric}"), ("uncalibrated", f"fused_uncal_{metric}")):
+    for name, col in (("trusted", f"fused_{metric}"), ("weight_only", f"fused_nocheck_{metric}"),
+                      ("uncalibrated", f"fused_uncal_{metric}")):
         if col not in t:
             continue
         d = (per_user[col].mean() - per_user[f"joystick_{metric}"].mean()).to_numpy(dtype=float)
@@ -504,7 +529,7 @@ def summarize_goal_study(table: pd.DataFrame) -> dict:
                 d[col] = float(pd.to_numeric(g[col], errors="coerce").mean())
         if "gaze_weight" in g:
             d["gaze_weight_mean"] = float(g["gaze_weight"].mean())
-        for b in (*BELIEF_NAMES, "fused_uncal"):
+        for b in (*BELIEF_NAMES, "fused_nocheck", "fused_uncal"):
             for m in HYPOTHESIS_METRICS:
                 if f"{b}_{m}" in g:
                     d[f"{b}_{m}"] = float(g[f"{b}_{m}"].mean())
@@ -547,7 +572,7 @@ def goal_study_trial_count(config: GoalStudyConfig, *, trained: bool = True) -> 
     trials and every mismatch level's calibration and trials.
     """
     def one(cfg: GoalStudyConfig, conditions: Sequence[str]) -> int:
-        cal = cfg.n_users * cfg.n_calibration_trials if cfg.trust == "calibrated" else 0
+        cal = cfg.n_users * cfg.n_calibration_trials if cfg.trust != "none" else 0
         return cal + cfg.n_users * cfg.n_trials * len(conditions)
 
     n = (config.n_train_users * config.n_train_trials if trained else 0) + one(config, config.conditions)
@@ -572,7 +597,7 @@ def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, wo
     notes: list[str] = []
     train_tasks = [] if gaze_model is not None else training_plan(config)
     eval_tasks_n = config.n_users * config.n_trials * len(config.conditions)
-    total = len(train_tasks) + eval_tasks_n + (config.n_users * config.n_calibration_trials if config.trust == "calibrated" else 0)
+    total = len(train_tasks) + eval_tasks_n + (config.n_users * config.n_calibration_trials if config.trust != "none" else 0)
     done = [0]
 
     def tick(desc: str) -> Callable:
@@ -598,9 +623,9 @@ def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, wo
             info["evidence_weight"] = float(gaze_model.evidence_weight_)
     else:
         info = {"kind": type(gaze_model).__name__, "trained_on": "given", "params": gaze_model.get_params()}
-    weights = None
+    fusion_params = None
     trust_info: dict = {"mode": config.trust}
-    if config.trust == "calibrated":
+    if config.trust != "none":
         from gazeassist.intent.gaze_trust import fit_gaze_weight
 
         cal = run_tasks(run_goal_trial, calibration_plan(config, gaze_model=gaze_model), workers=workers,
@@ -617,7 +642,11 @@ def run_goal_study(config: GoalStudyConfig, *, out: str | Path | None = None, wo
         trust_info.update({"n_calibration_trials": config.n_calibration_trials,
                            "gaze_weight_per_user": [weights[u] for u in range(config.n_users)],
                            "gaze_weight_mean": float(np.mean(list(weights.values())))})
-    tasks = goal_study_plan(config, gaze_model=gaze_model, out_dir=out, fusion_weights=weights)
+        check = {"joystick_check": JOYSTICK_CHECK_PRIOR} if config.trust == "checked" else {}
+        if check:
+            trust_info["joystick_check_prior"] = JOYSTICK_CHECK_PRIOR
+        fusion_params = {ui: {"weights": (float(w), 1.0), **check} for ui, w in weights.items()}
+    tasks = goal_study_plan(config, gaze_model=gaze_model, out_dir=out, fusion_params=fusion_params)
     res = run_tasks(run_goal_trial, tasks, workers=workers, dask_address=dask_address, on_done=tick("study"))
     table = pd.DataFrame([o.row for o in res])
     diffs = table.get("online_offline_max_diff")

@@ -32,7 +32,8 @@ HYPOTHESES = {
                        "is significantly better than the joystick's",
     "C_mismatch": "model trained at the thesis level, users tested at informativeness 0, 0.25, 0.5: the fused "
                   "belief's log-loss integral is never worse than the joystick's by more than 0.05 nats "
-                  "(mean over users, teleoperation trials), with calibrated trust",
+                  "(mean over users, teleoperation trials), with the study's trust in gaze (trust = checked: calibrated weight "
+                  "and the online joystick check)",
 }
 METRICS = ("log_loss_integral_time", "log_loss_integral_distance", "completion_time_s", "success_rate",
            "n_mode_switches")

@@ -6,7 +6,7 @@ once per generator and fresh seed (``--gaze-generator G --seed S --mismatch 0,0.
 the report must say per run: the beliefs' log-loss integrals on teleoperation trials,
 H1/H2 (offline beliefs on teleoperation trials), H3 (goal inference vs goal-agnostic
 assistance), the uninformative control, and the mismatch control before (weight 1) and
-after calibrated trust.
+after the study's trust in gaze (the calibrated weight alone, and with the joystick check).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def protocol_row(metrics: dict) -> dict:
     row = {"gaze_generator": cfg.get("gaze_generator", "glance"), "seed": cfg.get("seed"), "n_users": tele.get("n_users"),
            "n_trials_per_condition": cfg.get("n_trials"), "gaze_model": cfg.get("gaze_model"),
            "trust_weight_mean": _get(metrics, "trust", "gaze_weight_mean")}
-    for b in ("joystick", "gaze", "fused", "fused_uncal"):
+    for b in ("joystick", "gaze", "fused", "fused_nocheck", "fused_uncal"):
         row[f"{b}_LL"] = tele.get(f"{b}_log_loss_integral_time", float("nan"))
     for h in ("H1_teleoperation", "H2_teleoperation"):
         row[f"{h}_p"] = _get(hyp, h, "p_value")
@@ -50,7 +50,7 @@ def protocol_row(metrics: dict) -> dict:
         row[f"success_{c}"] = d.get("success_rate")
     row["control_no_gain"] = _get(metrics, "control", "gaze_brings_no_gain", default=None)
     for lvl, m in (metrics.get("mismatch") or {}).items():
-        for kind in ("calibrated", "uncalibrated"):
+        for kind in ("trusted", "weight_only", "uncalibrated"):
             row[f"mismatch_{lvl}_{kind}_fused_minus_joy"] = _get(m, "no_harm", kind, "fused_minus_joystick")
             row[f"mismatch_{lvl}_{kind}_no_harm"] = _get(m, "no_harm", kind, "holds", default=None)
     return row
