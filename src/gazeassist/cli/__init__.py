@@ -12,7 +12,7 @@ from gazeassist.cli import _app
 from gazeassist.cli._app import app, err_console
 
 # Each module registers its commands on ``app`` / ``bench_app`` when imported.
-from gazeassist.cli import analyze, assist, console, detect, infer, interop, intent, label, live, lund, obstacle, quality, recordings, ros, schema, score, sim, startup, study, track, version  # noqa: E402,F401
+from gazeassist.cli import analyze, assist, console, detect, infer, interop, intent, label, live, lund, obstacle, protocol, quality, recordings, ros, schema, score, sim, startup, study, track, version  # noqa: E402,F401
 
 _app.tidy_metavars(app)  # plain help placeholders (PATH, N, TEXT) instead of <bool>, <list[Path]>, {gaze}
 
