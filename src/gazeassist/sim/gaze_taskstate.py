@@ -27,6 +27,20 @@ of eye–hand coordination in manipulation, and none of the gaze goal models ass
   away looked at (refixation of an object of interest), and dwell on the goal and tool
   grows with the difficulty of the moment (closeness to the goal, alignment; Johansson
   et al. 2001: fixations last until the hand reaches the landmark's precision zone).
+- **Obstacle glances** (:meth:`TaskStateGazeModel.obstacle_worry`), from their own random
+  stream so that a scene without an obstacle gives the same fixations as before they
+  existed. People fixate the obstacle a moving hand must clear, before the hand gets
+  there, and leave it once it is passed (Johansson et al. 2001: gaze goes to the
+  obstacle's tip on the way, "landmarks" where contact is to be avoided; Land & Hayhoe
+  2001: look-ahead to what the next part of the action depends on). Here a worry
+  ``w = obstacle_worry_weight x kind x proximity`` (kind: 1 for a precarious obstacle,
+  ``1 - obstacle_kind_link`` for a safe one; proximity 1 while the arm, or the fork's
+  path ahead, is within the user's ``obstacle_worry_clearance_m`` of the box, falling off
+  smoothly beyond) gives a look during planning with probability
+  ``w / (w + obstacle_plan_half)`` and, at every fixation that starts from the tool, a
+  check with probability ``w / (w + obstacle_check_half)``; worried looks last longer.
+  How much a user looks is therefore graded by their worry weight and how close the
+  arm comes, not switched on by a threshold.
 - **Per-user goal share.** How goal-directed a user's task glances are is drawn per user
   from a wide range (:func:`sample_taskstate_params`), not fixed near one number.
 
@@ -104,6 +118,17 @@ class TaskStateParams:
         :meth:`TaskStateGazeModel._leave_odds` keeps the trial's tool share the user's).
     goal_share_pause: factor on ``goal_share`` while the stick is idle (assumed: re-planning
         glances at the goal at a mode switch).
+    obstacle_plan_half: worry at which a planning look at the obstacle has probability 1/2
+        (assumed; [J01]: obstacles on the way are fixated before the hand moves past them,
+        [LH01]: look-ahead to what the action will depend on).
+    obstacle_check_half: worry at which a fixation starting from the tool goes to the
+        obstacle with probability 1/2 (assumed; with the study's worry weights 0.8–2.5 a
+        worried user checks every ~3rd–6th fixation while close).
+    obstacle_falloff_m: s.d. of the Gaussian fall-off of the proximity beyond the user's
+        worry clearance, m (assumed: a few cm, so looks fade rather than stop at a line).
+    obstacle_dwell_gain: worried looks last ``1 + gain · w / (w + obstacle_check_half)``
+        times a check's usual duration ([J01]: gaze stays on the landmark until the hand
+        has cleared it; the gain is assumed).
     """
 
     goal_share: float = 0.6
@@ -123,6 +148,10 @@ class TaskStateParams:
     leave_plan: float = 0.8
     leave_correct: float = 1.3
     goal_share_pause: float = 1.15
+    obstacle_plan_half: float = 1.0
+    obstacle_check_half: float = 4.0
+    obstacle_falloff_m: float = 0.03
+    obstacle_dwell_gain: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("goal_share", "p_lookahead", "p_lookahead_switch", "p_return"):
@@ -134,6 +163,11 @@ class TaskStateParams:
             raise ValueError(f"lookahead_lead_s must be (low, high) with 0 <= low < high, got {self.lookahead_lead_s}")
         if self.path_sigma_m <= 0 or self.align_distance_m <= 0:
             raise ValueError("path_sigma_m and align_distance_m must be > 0")
+        for name in ("obstacle_plan_half", "obstacle_check_half", "obstacle_falloff_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.obstacle_dwell_gain < 0:
+            raise ValueError(f"obstacle_dwell_gain must be >= 0, got {self.obstacle_dwell_gain}")
 
 
 def sample_taskstate_params(rng: np.random.Generator) -> TaskStateParams:
@@ -147,6 +181,11 @@ def sample_taskstate_params(rng: np.random.Generator) -> TaskStateParams:
         dwell_difficulty_gain=float(rng.uniform(0.3, 0.9)),
     )
 
+
+#: Key of the obstacle glances' random stream (appended to the gaze stream's spawn key).
+_OBSTACLE_STREAM_KEY = 0x0B57
+#: Half-width of the obstacle box when the scene gives no extent, m (the shipped box: 6 cm).
+_OBSTACLE_HALF_WIDTH_M = 0.03
 
 #: Strength of the pull of the running tool share toward the user's (per unit of share).
 _SHARE_PULL = 15.0
@@ -194,6 +233,75 @@ class TaskStateGazeModel(GazeModel):
             if n.startswith("morsel_"):
                 self._salience[n] = float(np.exp(self.rng.normal(0.0, self.taskstate.salience_sigma)))
         super().reset(context, planning_s=planning_s)
+        self._n_resets = getattr(self, "_n_resets", 0) + 1
+        self._obst_rng = self._obstacle_stream() if "obstacle" in context.points_m else None
+        if self._obst_rng is not None:
+            self._plan_obstacle_look(context)
+
+    # ------------------------------------------------------------------ obstacle glances
+    def _obstacle_stream(self) -> np.random.Generator:
+        """The obstacle glances' own random stream, a pure function of the gaze stream's seed
+        (no draw from ``self.rng``, no spawn that would change the trial's other children):
+        the goal-related fixations of a scene without an obstacle stay what they were."""
+        seq = getattr(self.rng.bit_generator, "seed_seq", None)
+        if isinstance(seq, np.random.SeedSequence):
+            key = tuple(seq.spawn_key) + (_OBSTACLE_STREAM_KEY, self._n_resets)
+            return np.random.default_rng(np.random.SeedSequence(seq.entropy, spawn_key=key))
+        return np.random.default_rng(int(self.rng.integers(2**63)))  # a generator without a seed sequence
+
+    def obstacle_worry(self, ctx: GazeContext) -> float:
+        """w = worry weight x kind x proximity (module docstring); 0 without an obstacle.
+
+        Proximity is 1 while the nearer of the arm's clearance (the context's, else the
+        tool's distance to the box) and the fork's path ahead (:meth:`_path_end`, less
+        the box's half-width) is within the user's worry clearance, and falls off as a
+        Gaussian of s.d. :attr:`TaskStateParams.obstacle_falloff_m` beyond it.
+        """
+        obst = ctx.points_m.get("obstacle")
+        tool = self._tool(ctx)
+        if obst is None or tool is None:
+            return 0.0
+        p, ts = self.params, self.taskstate
+        kind = 1.0 if ctx.obstacle_precarious else 1.0 - p.obstacle_kind_link
+        if p.obstacle_worry_weight <= 0 or kind <= 0:
+            return 0.0
+        ext = self._extent("obstacle")
+        half = ext.radius_m if ext is not None and ext.radius_m > 0 else _OBSTACLE_HALF_WIDTH_M
+        d = obst - tool
+        clearance = ctx.obstacle_clearance_m if ctx.obstacle_clearance_m is not None else max(math.sqrt(float(d @ d)) - half, 0.0)
+        end = self._path_end(ctx)
+        ahead = max(_segment_distance(obst, tool, end) - half, 0.0) if end is not None else math.inf
+        excess = max(min(clearance, ahead) - p.obstacle_worry_clearance_m, 0.0)
+        return p.obstacle_worry_weight * kind * math.exp(-0.5 * (excess / ts.obstacle_falloff_m) ** 2)
+
+    def _obstacle_duration(self, worry: float) -> float:
+        """A worried look's duration: a check's (0.8 x the user's median), longer with worry,
+        truncated to the user's range by redrawing (the obstacle stream's draws)."""
+        p, ts = self.params, self.taskstate
+        scale = 0.8 * (1.0 + ts.obstacle_dwell_gain * worry / (worry + ts.obstacle_check_half))
+        for _ in range(20):
+            d = p.fixation_median_s * scale * float(np.exp(self._obst_rng.normal(0.0, p.fixation_sigma)))
+            if p.min_fixation_s <= d <= p.max_fixation_s:
+                return d
+        return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))
+
+    def _plan_obstacle_look(self, ctx: GazeContext) -> None:
+        """During planning, a look at a worrying obstacle with probability w / (w + plan_half):
+        after the planning glance's goal fixation, else right after the first tool fixation."""
+        w = self.obstacle_worry(ctx)
+        if w <= 0 or self._obst_rng.random() >= w / (w + self.taskstate.obstacle_plan_half):
+            return
+        look = ("obstacle", "obstacle_plan", self._obstacle_duration(w))
+        self._queue.insert(1 if self._queue else 0, look)
+
+    def _obstacle_check(self, ctx: GazeContext) -> tuple[str, str, float] | None:
+        """From the tool, a check of a worrying obstacle with probability w / (w + check_half)."""
+        if self._obst_rng is None:
+            return None
+        w = self.obstacle_worry(ctx)
+        if w <= 0 or self._obst_rng.random() >= w / (w + self.taskstate.obstacle_check_half):
+            return None
+        return "obstacle", "obstacle", self._obstacle_duration(w)
 
     # ------------------------------------------------------------------ the task state
     def _tool(self, ctx: GazeContext) -> np.ndarray | None:
@@ -299,16 +407,9 @@ class TaskStateGazeModel(GazeModel):
         """What a glance away from the tool goes to: obstacle, stuck joint, off task, or a morsel."""
         p = self.params
         state = self._state
-        w_obst = 0.0
-        if "obstacle" in ctx.points_m:
-            if ctx.obstacle_clearance_m is not None:
-                close = ctx.obstacle_clearance_m < p.obstacle_worry_clearance_m
-            else:
-                tool = self._tool(ctx)
-                dd = ctx.points_m["obstacle"] - tool if tool is not None else None
-                close = dd is not None and math.sqrt(float(dd @ dd)) < p.obstacle_worry_distance_m
-            kind = 1.0 if ctx.obstacle_precarious else 1.0 - p.obstacle_kind_link
-            w_obst = max(p.obstacle_worry_weight * kind, p.obstacle_weight) if close else p.obstacle_weight
+        # a casual look at the obstacle, whatever its kind; worried looks are the obstacle
+        # stream's (:meth:`_obstacle_check`), drawn before the eyes decide to leave the tool
+        w_obst = p.obstacle_weight if "obstacle" in ctx.points_m else 0.0
         w_stuck = p.stuck_weight if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m else 0.0
         w_off = p.off_task_weight
         # a task glance carries the weight the glance generator gives all morsel glances together
@@ -370,6 +471,8 @@ class TaskStateGazeModel(GazeModel):
                                     self.params.max_fixation_s))
                 self._last_away = target
                 return target, "lookahead", dur
+        if current in TOOL_TARGETS and (look := self._obstacle_check(ctx)) is not None:
+            return look
         difficulty = self._difficulty(ctx)
         if current in TOOL_TARGETS and self.rng.random() < min(self._leave_odds(state), 0.95):
             target, reason = self._choose_off_tool(ctx)
