@@ -184,3 +184,69 @@ def test_max_concern_takes_the_larger_score_batch_equals_streaming():
         out.append(s.score(t, d))
     assert out == pytest.approx([1.0, 3.0, 0.8])
     assert out == pytest.approx(np.maximum(rg, rd))
+
+
+# ---------------------------------------------------------------------- the open fixation (issue 19)
+def _open_run(model, fx_closed, times, open_fix):
+    """Stream the closed fixations as they end and, while ``open_fix = (start, end, label)`` lasts
+    (end not yet reached), give it as the open fixation up to the current time."""
+    st = model.stream()
+    order = np.argsort(fx_closed.end_s)
+    j, out = 0, []
+    s0, e0, lab0 = open_fix
+    for t in times:
+        while j < len(order) and fx_closed.end_s[order[j]] <= t:
+            k = order[j]
+            st.push_fixation(fx_closed.start_s[k], fx_closed.end_s[k], fx_closed.extra["label"][k])
+            j += 1
+        st.set_open(s0, min(t, e0), lab0) if s0 <= t < e0 else st.set_open()
+        out.append(st.score(t))
+    return np.array(out)
+
+
+def test_concern_rises_during_a_long_look_and_equals_batch_once_it_closes():
+    """A 1.2 s look at the obstacle from 3.0 s: with the open fixation, r rises while it lasts
+    (the closed-only batch score cannot see it before 4.2 s); once closed, the two agree."""
+    fx = _fix([(0.0, 0.5), (0.55, 1.2), (1.25, 2.0), (2.05, 2.95), (3.0, 4.2), (4.25, 5.0), (5.05, 6.0)],
+              ["fork_tip", "end_effector", "fork_tip", "end_effector", "obstacle", "fork_tip", "end_effector"])
+    m = WindowShareConcern(window_s=3.0, baseline_share=0.05, soft=False)
+    times = np.arange(3.0, 6.0, 0.05)
+    batch = m.predict(fx, times)
+    stream = _open_run(m, fx, times, (3.0, 4.2, "obstacle"))
+    during = (times > 3.2) & (times < 4.2)
+    after = times >= 4.2
+    assert np.all(stream[during] > 0) and np.all(batch[during] <= 0)
+    assert stream[during][0] < stream[during][-1]  # rises with the dwell so far
+    np.testing.assert_array_equal(stream[after], batch[after])
+
+
+def test_an_open_look_elsewhere_is_not_obstacle_evidence_and_never_double_counts():
+    fx = _fix([(0.0, 1.0), (1.0, 2.0), (2.0, 3.0)], ["fork_tip", "obstacle", "fork_tip"])
+    m = WindowShareConcern(window_s=2.0, baseline_share=0.25, soft=False)
+    st = m.stream()
+    for k in range(3):
+        st.push_fixation(fx.start_s[k], fx.end_s[k], fx.extra["label"][k])
+    closed_only = st.score(3.5)
+    st.set_open(3.0, 3.5, "fork_tip")  # a look at the tool: more fixation time, no obstacle time
+    assert st.score(3.5) < closed_only
+    # an "open" fixation reaching back into closed time counts only its new part
+    st.set_open(1.5, 3.5, "obstacle")
+    w = st.window.features(3.5, st.open_fix)
+    assert w[4] == pytest.approx(2.0)  # fixation time in [1.5, 3.5]: 1.5-2 obstacle, 2-3 tool, 3-3.5 open
+    assert w[0] == pytest.approx(1.0 / 2.0)
+    # a closed fixation that reaches it replaces it
+    st.push_fixation(3.0, 3.6, "obstacle")
+    assert st.open_fix is None
+
+
+def test_learned_and_max_concern_streams_take_the_open_fixation():
+    from gazeassist.intent.concern import MaxConcern
+
+    fx = _fix([(0.0, 1.0), (1.0, 2.0)], ["fork_tip", "fork_tip"])
+    m = MaxConcern(WindowShareConcern(window_s=2.0, baseline_share=0.05, soft=False), DistanceConcern(reference_m=0.15))
+    st = m.stream()
+    for k in range(2):
+        st.push_fixation(fx.start_s[k], fx.end_s[k], "fork_tip")
+    before = st.score(2.6, 1.0)
+    st.set_open(2.05, 2.6, "obstacle")
+    assert st.score(2.6, 1.0) > before

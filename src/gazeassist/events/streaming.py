@@ -23,6 +23,13 @@ longer than ``max_duration_s`` is cut and returned piece by piece while it goes 
 the defaults at 120 Hz: at most ~0.35 s (the largest delay measured on head-free synthetic
 gaze, ``gazeassist bench headfree``, is ~0.23 s, against ~0.13 s without the rule).
 
+Open fixation: :attr:`StreamingDetector.open_fixation` is the fixation in progress (its
+start, its last sample so far, the dwell so far and the mean position), known before it
+closes: a consumer can act on a long look while it lasts (the obstacle concern does).
+It is the post-processing's current candidate, so once it closes the closed fixation has
+the same start; it can still grow by a merge, be cut at ``max_duration_s``, or, shorter
+than ``min_duration_s``, never be returned (it is not exposed until it is that long).
+
 The per-sample path uses plain Python floats (no numpy arrays per sample) so a push costs
 microseconds, with distorted cameras too (:class:`~gazeassist.base.camera.PixelRays`: a
 precomputed undistortion map refined by Newton steps on the same distortion formula).
@@ -32,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,7 +49,42 @@ from gazeassist.base.types import Fixations
 from gazeassist.events.binocular import EYES, fuse_vote
 from gazeassist.events.detector import Detector, warn_gap_below_period
 from gazeassist.events.head import compensate_ray
-from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream
+from gazeassist.events.postprocess import NOISE, PostProcessParams, PostProcessStream, long_enough
+
+
+@dataclass(frozen=True)
+class OpenFixation:
+    """The fixation in progress (:attr:`StreamingDetector.open_fixation`).
+
+    Attributes
+    ----------
+    start_s: its first sample, s (the closed fixation's ``start_s``).
+    end_s: its last sample so far, s (labelled by the classifier: a little behind the newest push).
+    dwell_s: ``end_s - start_s``, s.
+    x_px, y_px: mean gaze of its samples so far, pixels.
+    n_samples: its fixation samples so far.
+    """
+
+    start_s: float
+    end_s: float
+    dwell_s: float
+    x_px: float
+    y_px: float
+    n_samples: int
+
+
+def _open_candidate(post: PostProcessStream) -> OpenFixation | None:
+    """The post-processing's open candidate C = [c0, c1) as an :class:`OpenFixation`, if it is
+    already long enough to be returned (the same means :meth:`PostProcessStream._emit` takes)."""
+    if not post.has_c:
+        return None
+    s, e = post.c0, post.c1
+    ts, te = post._t(s), post._t(e - 1)
+    m = post._c(post.CN, e) - post._c(post.CN, s)
+    if m == 0 or not long_enough(te - ts, post.p):
+        return None
+    return OpenFixation(ts, te, te - ts, (post._c(post.CX, e) - post._c(post.CX, s)) / m,
+                        (post._c(post.CY, e) - post._c(post.CY, s)) / m, int(m))
 
 
 def _fixations(rows: list, first_id: int) -> Fixations:
@@ -148,6 +191,11 @@ class StreamingDetector:
     @property
     def n_pushed(self) -> int:
         return self._n
+
+    @property
+    def open_fixation(self) -> OpenFixation | None:
+        """The fixation in progress (module docstring), or None (a saccade, a loss, one too short yet)."""
+        return _open_candidate(self._post)
 
     def push(self, timestamp_s: float, x_px: float, y_px: float, confidence: float, eyes=None, head=None) -> Fixations:
         """Add one gaze sample; return the fixations this sample closed (often none).

@@ -23,7 +23,12 @@ batch and streaming are one implementation:
   below what the distance alone asks for.
 
 A window holds the part of every fixation *ended by* t that lies in ``[t - window_s, t]``
-(causal: an open fixation is not known yet). With soft labels (``p_<obstacle>`` column)
+(causal), and, in the streaming form, the fixation still in progress if the caller gives
+it (:meth:`_GazeStream.set_open`: the streaming detector's open fixation, labeled
+provisionally): a long look at the obstacle raises r while it lasts instead of only after
+the detector closes it, up to ~0.35 s later. The open fixation is evidence of the moment,
+not history: it is replaced at every step and forgotten once closed fixations take over,
+so once a fixation has closed the score equals the batch one (closed fixations only). With soft labels (``p_<obstacle>`` column)
 a fixation counts ``p`` of its time on the obstacle, otherwise 1 when its label is the
 obstacle. A window without any fixation time (tracker lost, a long saccade) gives r = 0:
 no evidence either way, so the margin update leaves beta unchanged.
@@ -112,9 +117,9 @@ class ObstacleWindow:
         if w >= 0.5:
             self._last_obstacle_end_s = max(self._last_obstacle_end_s, e)
 
-    def _sums(self, lo: float, hi: float) -> tuple[float, float, float]:
+    def _sums(self, lo: float, hi: float, open_fix: tuple | None = None) -> tuple[float, float, float]:
         tot = obs = n = 0.0
-        for s, e, w in self._fix:
+        for s, e, w in self._fix if open_fix is None else (*self._fix, open_fix):
             a, b = max(s, lo), min(e, hi)
             if b > a:
                 tot += b - a
@@ -122,14 +127,19 @@ class ObstacleWindow:
                 n += w
         return tot, obs, n
 
-    def features(self, t_s: float) -> np.ndarray:
-        """(len(WINDOW_FEATURES),) features of the window ending at ``t_s``."""
+    def features(self, t_s: float, open_fix: tuple | None = None) -> np.ndarray:
+        """(len(WINDOW_FEATURES),) features of the window ending at ``t_s``; ``open_fix``: the
+        fixation in progress as ``(start_s, end_s so far, obstacle weight)``, counted like a
+        closed one (never stored)."""
         t, w = float(t_s), self.window_s
         while self._fix and self._fix[0][1] < t - w:
             self._fix.popleft()
-        tot, obs, n = self._sums(t - w, t)
-        rtot, robs, _ = self._sums(t - w / 2, t)
-        since = min(t - self._last_obstacle_end_s, w)
+        tot, obs, n = self._sums(t - w, t, open_fix)
+        rtot, robs, _ = self._sums(t - w / 2, t, open_fix)
+        last = self._last_obstacle_end_s
+        if open_fix is not None and open_fix[2] >= 0.5:
+            last = max(last, min(float(open_fix[1]), t))
+        since = min(t - last, w)
         return np.array([obs / tot if tot > 0 else 0.0, robs / rtot if rtot > 0 else 0.0, n, since, tot])
 
 
@@ -140,21 +150,40 @@ class _GazeStream:
         self._owner = owner
         self.window = ObstacleWindow(owner.window_s)
 
+        self.open_fix: tuple | None = None
+
     def reset(self) -> None:
         self.window.reset()
+        self.open_fix = None
+
+    def _weight(self, label: str, p_obstacle: float | None) -> float:
+        o = self._owner
+        if o.soft and p_obstacle is not None and np.isfinite(p_obstacle):
+            return float(np.clip(p_obstacle, 0.0, 1.0))
+        return 1.0 if str(label) == o.obstacle else 0.0
 
     def push_fixation(self, start_s: float, end_s: float, label: str, p_obstacle: float | None = None) -> None:
         """One closed, labeled fixation (``p_obstacle``: its soft label for the obstacle, if any)."""
-        o = self._owner
-        if o.soft and p_obstacle is not None and np.isfinite(p_obstacle):
-            w = float(np.clip(p_obstacle, 0.0, 1.0))
-        else:
-            w = 1.0 if str(label) == o.obstacle else 0.0
-        self.window.push(start_s, end_s, w)
+        self.window.push(start_s, end_s, self._weight(label, p_obstacle))
+        # a closed fixation that overlaps the open one is (what became of) it: the closed one counts
+        if self.open_fix is not None and float(end_s) >= self.open_fix[0]:
+            self.open_fix = None
+
+    def set_open(self, start_s: float | None = None, end_s: float | None = None, label: str | None = None,
+                 p_obstacle: float | None = None) -> None:
+        """The fixation in progress (start and last sample so far, s; its provisional label), or
+        none (no arguments). It counts in :meth:`score` until it is replaced or a closed
+        fixation reaches it; it is never added to the window's history."""
+        if start_s is None or end_s is None or not float(end_s) >= float(start_s):
+            self.open_fix = None
+            return
+        last_closed = self.window._fix[-1][1] if self.window._fix else -math.inf
+        s = max(float(start_s), last_closed)  # never count time a closed fixation already holds
+        self.open_fix = (s, float(end_s), self._weight(label, p_obstacle)) if float(end_s) > s else None
 
     def score(self, t_s: float, distance_m: float | None = None) -> float:
-        """r_obs at ``t_s`` from the fixations pushed so far (``distance_m`` is not used)."""
-        return self._owner._score(self.window, self.window.features(t_s))
+        """r_obs at ``t_s`` from the fixations pushed so far and the open one (``distance_m`` is not used)."""
+        return self._owner._score(self.window, self.window.features(t_s, self.open_fix))
 
 
 def _run(stream, fixations: Fixations, times_s: np.ndarray, obstacle: str, soft: bool) -> np.ndarray:
@@ -397,7 +426,7 @@ class _FeatureStream(_GazeStream):
         self.rows: list[np.ndarray] = []
 
     def score(self, t_s: float, distance_m: float | None = None) -> float:
-        f = self.window.features(t_s)
+        f = self.window.features(t_s, self.open_fix)
         self.rows.append(f)
         return 0.0
 
@@ -435,6 +464,9 @@ class _DistanceStream:
         pass
 
     def push_fixation(self, start_s, end_s, label, p_obstacle=None) -> None:
+        """Ignored: this score does not use gaze."""
+
+    def set_open(self, *args, **kwargs) -> None:
         """Ignored: this score does not use gaze."""
 
     def score(self, t_s: float, distance_m: float | None = None) -> float:
@@ -476,6 +508,9 @@ class _MaxStream:
 
     def push_fixation(self, start_s, end_s, label, p_obstacle=None) -> None:
         self.gaze_stream.push_fixation(start_s, end_s, label, p_obstacle)
+
+    def set_open(self, *args, **kwargs) -> None:
+        self.gaze_stream.set_open(*args, **kwargs)
 
     def score(self, t_s: float, distance_m: float | None = None) -> float:
         """max of the gaze score at ``t_s`` and the distance score at ``distance_m`` (m)."""

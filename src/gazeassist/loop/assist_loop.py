@@ -173,6 +173,9 @@ class ObstacleConfig:
     gain_m_s: push speed per unit β, m/s.
     window_s, baseline_share, min_expected_s, soft_labels: the gaze concern's settings.
     distance_reference_m: the distance concern's r = 0 distance, m.
+    open_fixation: the window score (``gaze``, ``gaze+distance``) also counts the fixation in
+        progress (:meth:`~gazeassist.loop.gaze_pipeline.GazePipeline.open_fixation`), so
+        concern rises during a long look, not only after the detector closes it.
     """
 
     concern: str = "none"
@@ -190,6 +193,7 @@ class ObstacleConfig:
     min_expected_s: float = 0.25
     distance_reference_m: float = 0.15
     soft_labels: bool = False
+    open_fixation: bool = True
 
     def __post_init__(self) -> None:
         if self.concern not in CONCERNS:
@@ -620,10 +624,18 @@ class AssistLoop:
         oc = self.config.obstacle
         arm = self.arm.arm_samples() if self.arm is not None else None
         px, py, pz = float(pos[0]), float(pos[1]), float(pos[2])
+        # the fixation in progress (window scores only: the learned one was fitted on closed fixations)
+        use_open = oc.open_fixation and oc.concern in ("gaze", "gaze+distance") and self.gaze is not None
+        open_fx = self.gaze.open_fixation() if use_open else None
         for o in self._obs:
             box, stream = o["box"], o["stream"]
             for f in new:
                 stream.push_fixation(f["start_s"], f["end_s"], f["label"], f["p"].get(box.name))
+            if use_open:
+                if open_fx is None:
+                    stream.set_open()
+                else:
+                    stream.set_open(open_fx["start_s"], open_fx["end_s"], open_fx["label"], open_fx["p"].get(box.name))
             tip_d = _box_distance(px, py, pz, o["c"], o["h"])
             if oc.concern == "fixed":
                 r, beta = math.nan, o["beta"].beta

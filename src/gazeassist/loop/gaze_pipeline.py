@@ -292,6 +292,8 @@ class GazePipeline:
         self.n_fixation_stages = 0  # stages run so far (the bench's "fixation work" steps)
         self.last_sample_t_s: float | None = None  # tracker clock, newest sample received
         self.n_rejected_samples = 0
+        self._open_cache: tuple | None = None  # ((start_s, newest frame rows), label) of the open fixation
+        self._open_ray = None  # the camera's per-pixel ray function, made at first use
 
     # ------------------------------------------------------------------ inputs
     def add_gaze(self, t_s, x_px, y_px, confidence) -> None:
@@ -456,6 +458,53 @@ class GazePipeline:
             if f is not None:
                 self._pending.popleft()
                 out.append(f)
+
+    def open_fixation(self) -> dict | None:
+        """The fixation in progress (the detector's :attr:`~gazeassist.events.StreamingDetector.open_fixation`)
+        with a provisional label, or None.
+
+        A dict ``start_s, end_s`` (its last sample so far), ``dwell_s, x_px, y_px, label, p``.
+        The label is position-only: the keypoint nearest in angle (1 − cos) to its mean gaze
+        (the detector's mean pixel) in each keypoint's newest frame inside it (``none`` if
+        none is visible). The labeler itself is not asked: its filter step would take the
+        fixation into its history before it has closed. Once the fixation closes, its
+        labeled dict from :meth:`advance` replaces this. The label is computed on one ray
+        per keypoint, and only again when a new keypoint frame falls inside the fixation (the full record's rays at every step cost a third of a simulated
+        trial's time).
+        """
+        if self._sd is None or self._replay:
+            return None
+        o = self._sd.open_fixation
+        if o is None:
+            return None
+        store = self.keypoints
+        mid = 0.5 * (o.start_s + o.end_s)
+        frames = [store._frames(n, o.start_s, o.end_s, mid, o.end_s) for n in self.keypoint_names]
+        key = (o.start_s, tuple(f[1] for f in frames))
+        cached = self._open_cache
+        if cached is not None and cached[0] == key:
+            label = cached[1]  # no new keypoint frame since: the label stands (the mean moves little in a fixation)
+        else:
+            label = self._nearest_keypoint(o.x_px, o.y_px, frames)
+            self._open_cache = (key, label)
+        return {"start_s": o.start_s, "end_s": o.end_s, "dwell_s": o.dwell_s, "x_px": o.x_px, "y_px": o.y_px,
+                "label": label, "p": {n: float(n == label) for n in self.keypoint_names}}
+
+    def _nearest_keypoint(self, x_px: float, y_px: float, frames: list[tuple[int, int]]) -> str:
+        """The keypoint whose newest frame in ``frames`` (rows per name) is nearest in angle to the pixel."""
+        if self._open_ray is None:
+            self._open_ray = self.camera.ray_function()  # plain floats, as the detector's per-sample path
+        ray = self._open_ray
+        gx, gy, gz = ray(x_px, y_px)
+        label, best = "none", -math.inf
+        for n, (a, b) in zip(self.keypoint_names, frames):
+            if b > a:
+                xy = self.keypoints._xy[n]
+                kx, ky, kz = ray(xy[2 * b - 2], xy[2 * b - 1])
+                c = gx * kx + gy * ky + gz * kz  # unit rays: the largest cosine is the smallest 1 - cos
+                if c > best:  # NaN (a ray outside the calibrated field) never wins
+                    label, best = n, c
+        return label
 
     @property
     def n_pending_fixations(self) -> int:

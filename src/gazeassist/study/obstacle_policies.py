@@ -64,6 +64,8 @@ class ObstacleAssistParams:
         hard label): on the simulated task the soft mass the labeler spreads onto the
         obstacle from nearby tool fixations is the size of the baseline share itself.
     distance_reference_m: the distance score's r = 0 distance, m.
+    open_fixation: the window score counts the fixation in progress (the loop's
+        :attr:`~gazeassist.loop.ObstacleConfig.open_fixation`).
     """
 
     margin_m: float = 0.04
@@ -80,6 +82,7 @@ class ObstacleAssistParams:
     min_expected_s: float = 0.25
     distance_reference_m: float = 0.15
     soft_labels: bool = False
+    open_fixation: bool = True
     extra: dict = field(default_factory=dict)
 
 

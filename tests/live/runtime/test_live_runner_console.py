@@ -21,10 +21,11 @@ def test_runner_frames_carry_belief_concern_beta_and_safety(tmp_path):
     def frames_with_everything() -> bool:
         while pull.poll(0):
             got.append(msgpack.unpackb(pull.recv(), raw=False, strict_map_key=False))
-        return any(m["type"] == "frame" and "belief" in m and "concern" in m and m.get("gaze") for m in got)
+        return (any(m["type"] == "frame" and "belief" in m and "concern" in m and m.get("gaze") for m in got)
+                and any(m["type"] == "frame" and m.get("fixation") for m in got))
 
     try:
-        wait_for(frames_with_everything, "a frame with belief, concern and gaze")
+        wait_for(frames_with_everything, "a frame with belief, concern and gaze, and one with the ongoing fixation")
     finally:
         rig["finish"]()
         pull.close(linger=0)
@@ -35,3 +36,7 @@ def test_runner_frames_carry_belief_concern_beta_and_safety(tmp_path):
     assert set(f["belief"]) == set(goals) and abs(sum(f["belief"].values()) - 1) < 1e-9
     assert set(f["concern"]) == {"obstacle"} and f["concern"]["obstacle"]["beta"] > 0
     assert f["joystick"]["mode"] in (0, 1, 2) and "steps" in f["health"] and "twist_reasons" in f["health"]
+    # the ongoing fixation (issue 19): its start, dwell so far, mean position and provisional label
+    o = next(m["fixation"] for m in got if m["type"] == "frame" and m.get("fixation"))
+    assert o["dwell_s"] >= 0.05 and o["start_s"] <= next(m["t_s"] for m in got if m.get("fixation") is o)
+    assert o["label"] in set(rig["loop"].keypoint_names) | {"none"} and o["x_px"] is not None

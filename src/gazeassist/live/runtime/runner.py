@@ -301,6 +301,11 @@ class LiveRunner:
             fr.joystick = {"axes": rec["axes"], "mode": rec["mode"]}
             if self._keypoints:
                 fr.keypoints = dict(self._keypoints)
+            # the fixation in progress (the page draws it up to now), with its provisional label
+            gp = getattr(self.loop, "gaze", None)
+            of = gp.open_fixation() if gp is not None else None
+            fr.fixation = None if of is None else {"start_s": of["start_s"], "dwell_s": of["dwell_s"], "x_px": _finite(of["x_px"]),
+                                                   "y_px": _finite(of["y_px"]), "label": of["label"]}
             for f in out.fixations:
                 fr.add_event({"kind": "fixation", "start_s": f.get("start_s"), "end_s": f.get("end_s"), "x_px": _finite(f.get("x_px")),
                               "y_px": _finite(f.get("y_px")), "label": str(f.get("label")), "probs": {k: float(v) for k, v in dict(f.get("p", {})).items()}})
