@@ -1,4 +1,4 @@
-"""``gazeassist obstacle study|infer|plot``: the responsive obstacle-avoidance study and its offline scoring.
+"""``gazeassist obstacle study|sweep|infer``: the responsive obstacle-avoidance study, its sweep and its offline scoring.
 
 ``gazeassist obstacle study`` is what ``gazeassist study --design obstacle`` runs (the goal
 study's command can hand over to :func:`study_command`).
@@ -117,6 +117,120 @@ def study(
     """
     study_command(out, overwrite=overwrite, obstacle=obstacle, users=users, trials=trials, conditions=conditions, gaze_link=gaze_link,
                   workers=workers, dask=dask, seed=seed, scenario=scenario, train_users=train_users)
+
+
+def _seed_list(text: str, flag: str) -> list[int]:
+    """Comma-separated non-negative integer seeds; a clear error naming the flag otherwise."""
+    try:
+        seeds = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or any(s < 0 for s in seeds):
+        raise GazeassistError(f"{flag} takes comma-separated non-negative integers, got '{text}'", column=flag)
+    if len(set(seeds)) != len(seeds):
+        raise GazeassistError(f"{flag} repeats a seed: '{text}'", column=flag)
+    return seeds
+
+
+#: Sweep grids by name: ``default`` (:data:`~gazeassist.study.obstacle_sweep.DEFAULT_GRID`) and
+#: ``small`` (two fixed margins, one distance reference, one gamma: quick checks and tests).
+SWEEP_GRIDS = ("default", "small")
+
+
+def _grid(name: str) -> dict:
+    from gazeassist.study.obstacle_sweep import DEFAULT_GRID
+
+    if name == "small":
+        return {"fixed": [{"margin_m": 0.02}, {"margin_m": 0.06}], "distance": [{"distance_reference_m": 0.10}],
+                "gaze": [{"gamma": 1.05}]}
+    return DEFAULT_GRID
+
+
+@obstacle_app.command("sweep")
+def sweep(
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (trials.csv, points.csv, pareto.csv, matched_cost.csv, cost_harm.png, metrics.json)."),
+    design_seeds: str = typer.Option("100", "--design-seeds", help="Master seeds the settings are chosen on (comma-separated)."),
+    seeds: str = typer.Option("101,102,103", "--seeds", help="Fresh master seeds the chosen settings and the fronts are reported on (comma-separated, none of the design seeds)."),
+    users: int = ranged_option(DEFAULTS["users"], "--users", lo=1, help="Simulated users per seed (training users are extra)."),
+    trials: int = ranged_option(DEFAULTS["trials"], "--trials", lo=1, help="Trials per user, setting and obstacle kind."),
+    train_users: int = ranged_option(DEFAULTS["train_users"], "--train-users", lo=1, help="Held-out users per seed that fit the gaze baseline share."),
+    gaze_link: str = choice_option("linked", "--gaze-link", choices=("linked", "unrelated"), help="linked: worried glances only at a precarious obstacle; unrelated: closeness alone (the honesty control)."),
+    grid: str = choice_option("default", "--grid", choices=SWEEP_GRIDS, help="Settings swept: default (fixed margin 2-8 cm, distance reference 6-15 cm, gamma 1.02-1.1) or small."),
+    slack: float = ranged_option(1.2, "--slack", lo=1.0, help="A setting is affordable on the design seeds when its safe time is within this factor of the fastest assisted setting's."),
+    workers: int = ranged_option(DEFAULTS["workers"], "--workers", lo=0, help="Local worker processes (0 = one per available CPU, 1 = serial)."),
+    dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (runs the trials there instead of locally)."),
+    scenario: str = typer.Option(DEFAULTS["scenario"], "--scenario", help="Scene with an obstacle (shipped name or TOML); its box is made safe or precarious."),
+    overwrite: bool = overwrite_option(),
+) -> None:
+    """Sweep each condition's setting on design seeds, choose there, report on fresh seeds at matched cost.
+
+    Every setting of the grid (fixed: margin; distance: reference distance; gaze: gamma) and
+    no assistance run on the same users, trials, hidden margins and obstacle places (both
+    kinds, paired) on every seed. Each condition's setting is chosen on the design seeds
+    (fewest precarious knock-overs among the settings whose safe-obstacle time is within
+    --slack of the fastest assisted one); the report seeds give the held-out results of the
+    chosen settings (paired tests across users), each condition's Pareto front of safe time
+    (cost) against knock-over rate (harm), and the lowest knock-over rate each condition
+    reaches within time budgets (matched cost). Writes OUT/trials.csv (every trial, with
+    seed_set, master_seed, setting, hidden_margin_m, start_clearance_m), points.csv,
+    pareto.csv, matched_cost.csv, cost_harm.png, metrics.json and manifest.json.
+    """
+    import json
+
+    from gazeassist.base.atomic_files import write_text_atomic
+    from gazeassist.base.jsonable import json_default
+    from gazeassist.cli._outputs import claim_output_dir
+    from gazeassist.report.obstacle_plots import plot_cost_harm
+    from gazeassist.study.obstacle_study import ObstacleStudyConfig
+    from gazeassist.study.obstacle_sweep import run_obstacle_sweep, sweep_arms
+
+    claim = claim_output_dir(out, "-o/--out", command="obstacle sweep", overwrite=overwrite)
+    design, report = _seed_list(design_seeds, "--design-seeds"), _seed_list(seeds, "--seeds")
+    both = sorted(set(design) & set(report))
+    if both:
+        raise GazeassistError(f"--seeds must be fresh: {both} also in --design-seeds", column="--seeds")
+    the_grid = _grid(grid)
+    cfg = ObstacleStudyConfig(n_users=users, n_trials=trials, gaze_link=gaze_link, scenario=scenario, n_train_users=train_users,
+                              conditions=tuple(the_grid))
+    if workers == 0:
+        from gazeassist.study.goal_study import default_workers
+
+        workers = default_workers()
+    claim.begin()
+    with progress_lines("obstacle sweep", TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                        console=console, transient=True) as prog:
+        task = prog.add_task("obstacle sweep", total=None)
+
+        def on_done(done: int, total: int, desc: str) -> None:
+            prog.update(task, completed=done, total=total, description=desc)
+
+        res = run_obstacle_sweep(cfg, design, report, grid=the_grid, slack=slack, workers=workers, dask_address=dask, on_done=on_done)
+    out.mkdir(parents=True, exist_ok=True)
+    res["trials"].to_csv(out / "trials.csv", index=False)
+    as_json = lambda df: df.assign(setting_values=[json.dumps(v, sort_keys=True) for v in df["setting_values"]])  # noqa: E731
+    as_json(res["points"]).to_csv(out / "points.csv", index=False)
+    if len(res["pareto"]):
+        as_json(res["pareto"]).to_csv(out / "pareto.csv", index=False)
+    else:
+        (out / "pareto.csv").write_text("seed_set,condition,setting,safe_time_s,knockover_rate\n")
+    res["matched_cost"].to_csv(out / "matched_cost.csv", index=False)
+    plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png")
+    metrics = res["metrics"]
+    metrics["config"] = {"users": users, "trials": trials, "train_users": train_users, "gaze_link": gaze_link, "scenario": scenario,
+                         "grid": grid, "grid_settings": the_grid, "design_seeds": design, "report_seeds": report,
+                         "n_arms": len(sweep_arms(the_grid, cfg.params)), "workers": workers, "dask": dask}
+    write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=json_default))
+    claim.stamp_json("metrics.json", seeds={"design_seeds": design, "report_seeds": report})
+    tab = Table(title=f"obstacle sweep ({gaze_link} gaze): chosen on seeds {design}, held out on {report}")
+    for col in ("condition", "chosen setting", "knock-overs (precarious)", "safe time s"):
+        tab.add_column(col)
+    for cond, kinds_d in metrics["held_out"]["summary"].items():
+        pre, safe = kinds_d.get("precarious", {}), kinds_d.get("safe", {})
+        tab.add_row(cond, metrics["chosen_names"].get(cond, "-"), f"{pre.get('knockovers', 0)}/{pre.get('n_trials', 0)}",
+                    f"{safe.get('completion_time_s_mean', float('nan')):.2f}")
+    console.print(tab)
+    claim.finish(seeds={"design_seeds": design, "report_seeds": report})
+    console.print(f"wrote {out / 'metrics.json'} ({metrics['n_trials']} trials, {metrics['wall_time_s']:.0f} s); plot: {out / 'cost_harm.png'}")
 
 
 @obstacle_app.command("infer")

@@ -6,7 +6,10 @@
   precarious obstacle's hidden knock-over margin;
 - :func:`plot_concern_pair` — the same for several trials side by side (fixed vs gaze-based);
 - :func:`plot_study` — knock-over rate, minimum clearance and completion time per
-  condition and obstacle kind.
+  condition and obstacle kind;
+- :func:`plot_cost_harm` — the obstacle sweep: cost (safe-obstacle completion time)
+  against harm (precarious knock-over rate) of every condition and setting, each
+  condition's Pareto front and the setting chosen on the design seeds.
 """
 
 from __future__ import annotations
@@ -183,4 +186,47 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
     fig.suptitle("Obstacle study: conditions × obstacle kinds (paired: same users and seeds)")
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False, bbox_to_anchor=(0.5, -0.02))
     fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return save_figure(fig, path)
+
+
+#: Colours of the sweep's conditions (colour-blind safe, Okabe–Ito).
+SWEEP_COLORS = {"none": "#000000", "fixed": "#E69F00", "distance": "#56B4E9", "gaze": "#009E73",
+                "gaze+distance": "#CC79A7", "learned": "#D55E00"}
+
+
+def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str, str], path: str | Path) -> Path:
+    """Cost vs harm of the obstacle sweep, one panel per seed set (design, report).
+
+    Every (condition, setting) is a point at (mean completion time on the safe obstacle over
+    successful trials, s; precarious knock-over rate), pooled over the set's seeds; each
+    condition's Pareto front is a step line; the setting chosen on the design seeds is
+    ringed in both panels (on the report panel it is the held-out result). Lower left is
+    better.
+    """
+    pooled = points[points["seed"] == -1]
+    sets = [s for s in ("design", "report") if s in set(pooled["seed_set"])]
+    fig, axes = plt.subplots(1, len(sets), figsize=(6.2 * len(sets), 4.6), squeeze=False, sharey=True)
+    for ax, sset in zip(axes[0], sets):
+        p = pooled[pooled["seed_set"] == sset]
+        for cond, g in p.groupby("condition", sort=False):
+            col = SWEEP_COLORS.get(str(cond), "#777777")
+            ax.scatter(g["safe_time_s"], g["knockover_rate"], color=col, s=28, label=str(cond), zorder=3)
+            for _, r in g.iterrows():
+                if cond != "none":
+                    ax.annotate(str(r["setting"]).split("=")[-1], (r["safe_time_s"], r["knockover_rate"]), fontsize=7,
+                                xytext=(3, 3), textcoords="offset points", color=col)
+            pick = g[g["setting"] == chosen.get(str(cond))]
+            if len(pick):
+                ax.scatter(pick["safe_time_s"], pick["knockover_rate"], s=140, facecolors="none", edgecolors=col, lw=1.8, zorder=4)
+            if len(pareto):
+                f = pareto[(pareto["seed_set"] == sset) & (pareto["condition"] == cond)].sort_values("safe_time_s")
+                if len(f) > 1:
+                    ax.step(f["safe_time_s"], f["knockover_rate"], where="post", color=col, lw=1.2, alpha=0.8)
+        n = int(p["n_precarious"].max()) if len(p) else 0
+        ax.set_title(f"{sset} seeds (n = {n} precarious trials per point); ringed: chosen on design seeds", fontsize=9)
+        ax.set_xlabel("completion time with the safe obstacle, s (cost)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("precarious knock-over rate (harm)")
+    axes[0][-1].legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
     return save_figure(fig, path)

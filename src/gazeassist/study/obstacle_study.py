@@ -247,20 +247,8 @@ def _execute(tasks: list[dict], workers: int, dask_address: str | None, on_done:
 
 
 # ---------------------------------------------------------------------- training (held out)
-def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
-                       on_done=None) -> tuple[float, LearnedConcern | None, dict]:
-    """Fit the gaze score's baseline share and the learned score on held-out training users.
-
-    Training users (their own seeds) drive teleoperation trials on both kinds; their
-    labeled fixations come from the same streaming detector and labeler the closed loop
-    runs (:func:`~gazeassist.study.goal_beliefs.replay_trial`). Known concern at a time =
-    the obstacle is precarious and the arm is within that user's worry clearance (what the
-    simulated user's gaze reacts to).
-
-    Returns (baseline share, fitted LearnedConcern or None, notes).
-    """
-    from gazeassist.study.goal_beliefs import replay_trial
-
+def training_tasks(config: ObstacleStudyConfig) -> list[dict]:
+    """The held-out training trials of :func:`fit_concern_models` (teleoperation on both kinds, own seeds)."""
     root = np.random.SeedSequence([int(config.seed), 0x7EA1])
     users = _users(root, config.n_train_users, config.n_train_trials, config.gaze_link, "train_")
     tasks = []
@@ -270,7 +258,13 @@ def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
                 tasks.append(dict(scenario=config.scenario, kind=kind, condition="none", params=config.params, user=user,
                                   tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}", trial_index=ti,
                                   train=True))
-    outs = _execute(tasks, workers, dask_address, on_done)
+    return tasks
+
+
+def fit_from_training(config: ObstacleStudyConfig, tasks: list[dict], outs: list[dict]) -> tuple[float, LearnedConcern | None, dict]:
+    """The baseline share and the learned score from :func:`training_tasks` and their outputs (see :func:`fit_concern_models`)."""
+    from gazeassist.study.goal_beliefs import replay_trial
+
     fixes, triples = [], []
     p = config.params
     for task, out in zip(tasks, outs):
@@ -287,7 +281,7 @@ def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
             triples.append((fx, times[sel][::5], truth[sel][::5]))
     baseline = WindowShareConcern(window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
     learned = None
-    notes = {"train_users": [u.user_id for u, _, _ in users], "train_trials": len(tasks), "baseline_share": baseline}
+    notes = {"train_users": list(dict.fromkeys(t["user"].user_id for t in tasks)), "train_trials": len(tasks), "baseline_share": baseline}
     try:
         learned = LearnedConcern(window_s=p.window_s, soft=p.soft_labels).fit(triples)
         notes["learned_coef"] = dict(zip(("share", "recent_share", "n_glances", "since_last_s", "fixation_time_s"),
@@ -295,6 +289,50 @@ def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     except GazeassistError as exc:
         notes["learned_error"] = str(exc)
     return float(baseline), learned, notes
+
+
+def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
+                       on_done=None) -> tuple[float, LearnedConcern | None, dict]:
+    """Fit the gaze score's baseline share and the learned score on held-out training users.
+
+    Training users (their own seeds) drive teleoperation trials on both kinds; their
+    labeled fixations come from the same streaming detector and labeler the closed loop
+    runs (:func:`~gazeassist.study.goal_beliefs.replay_trial`). Known concern at a time =
+    the obstacle is precarious and the arm is within that user's worry clearance (what the
+    simulated user's gaze reacts to).
+
+    Returns (baseline share, fitted LearnedConcern or None, notes).
+    """
+    tasks = training_tasks(config)
+    outs = _execute(tasks, workers, dask_address, on_done)
+    return fit_from_training(config, tasks, outs)
+
+
+def study_tasks(config: ObstacleStudyConfig, arms: list[tuple[str, str, ObstacleAssistParams]], *,
+                learned: LearnedConcern | None = None, keep_pair: bool = False, id_prefix: str = "") -> list[dict]:
+    """Every evaluation trial of a study: users x trials x kinds x ``arms``.
+
+    ``arms``: (condition, setting name, params) — one per condition in a plain study
+    (setting ``""``), one per swept setting in :mod:`~gazeassist.study.obstacle_sweep`.
+    Each trial of a user has the same seed and hidden draws in every arm and kind (paired).
+    ``keep_pair``: keep the first obstacle-looking user's first precarious trial under
+    ``fixed`` and ``gaze`` (for the beta-over-time plot).
+    """
+    root = np.random.SeedSequence(int(config.seed))
+    users = _users(root, config.n_users, config.n_trials, config.gaze_link, "user_")
+    lookers = [ui for ui, (u, _, _) in enumerate(users) if u.gaze.obstacle_worry_weight > 0]
+    keep_user = lookers[0] if lookers else 0
+    tasks = []
+    for ui, (user, tracker, seeds) in enumerate(users):
+        for ti, s in enumerate(seeds):
+            for kind in config.kinds:
+                for cond, setting, params in arms:
+                    keep = keep_pair and ui == keep_user and ti == 0 and kind == "precarious" and cond in ("fixed", "gaze")
+                    tid = f"{id_prefix}{user.user_id}_trial{ti}_{kind}_{cond}" + (f"_{setting}" if setting else "")
+                    tasks.append(dict(scenario=config.scenario, kind=kind, condition=cond, setting=setting, params=params,
+                                      user=user, tracker=tracker, seed=s, trial_id=tid, trial_index=ti, keep=keep,
+                                      learned_model=learned if cond == "learned" else None, **hidden_draws(config, ui, ti)))
+    return tasks
 
 
 # ---------------------------------------------------------------------- the study
@@ -463,21 +501,8 @@ def run_obstacle_study(config: ObstacleStudyConfig, *, workers: int = 1, dask_ad
     if any(c in config.conditions for c in GAZE_CONDITIONS):
         baseline, learned, notes["training"] = fit_concern_models(config, workers=workers, dask_address=dask_address)
         params = dataclasses.replace(params, baseline_share=baseline)
-    root = np.random.SeedSequence(int(config.seed))
-    users = _users(root, config.n_users, config.n_trials, config.gaze_link, "user_")
-    tasks = []
-    # the pair kept for the beta-over-time plot: the first user who looks at the obstacle at all
-    lookers = [ui for ui, (u, _, _) in enumerate(users) if u.gaze.obstacle_worry_weight > 0]
-    keep_user = lookers[0] if lookers else 0
-    for ui, (user, tracker, seeds) in enumerate(users):
-        for ti, s in enumerate(seeds):
-            for kind in config.kinds:
-                for cond in config.conditions:
-                    keep = keep_pair and ui == keep_user and ti == 0 and kind == "precarious" and cond in ("fixed", "gaze")
-                    tasks.append(dict(scenario=config.scenario, kind=kind, condition=cond, params=params, user=user,
-                                      tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}_{cond}",
-                                      trial_index=ti, keep=keep, learned_model=learned if cond == "learned" else None,
-                                      **hidden_draws(config, ui, ti)))
+    tasks = study_tasks(config, [(c, "", params) for c in config.conditions], learned=learned, keep_pair=keep_pair)
+    users = _users(np.random.SeedSequence(int(config.seed)), config.n_users, config.n_trials, config.gaze_link, "user_")
     outs = _execute(tasks, workers, dask_address, on_done)
     table = pd.DataFrame([o["row"] for o in outs])
     logs = {t["trial_id"]: o["log"] for t, o in zip(tasks, outs)}

@@ -15,6 +15,7 @@ knock-over rate each condition reaches within a time budget), not at one setting
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Callable, Sequence
 
 import numpy as np
@@ -100,3 +101,178 @@ def obstacle_sweep(config, grid: dict[str, list[dict]] | None = None, *, workers
         return run_obstacle_study(cfg, workers=workers, dask_address=dask_address, keep_pair=False).table
 
     return sweep_points(run, grid, base=config.params)
+
+
+# ---------------------------------------------------------------------- the sweep as one run (design + report seeds)
+def setting_name(over: dict) -> str:
+    """A setting's short name for trial ids and tables, e.g. ``margin_m=0.04`` (``default`` for none)."""
+    return ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(over.items())) or "default"
+
+
+def sweep_arms(grid: dict[str, list[dict]] | None, base: ObstacleAssistParams) -> list[tuple[str, str, ObstacleAssistParams]]:
+    """(condition, setting name, params) for ``none`` (the time reference) and every grid setting."""
+    arms = [("none", "default", base)]
+    for cond, settings in (grid or DEFAULT_GRID).items():
+        for over in settings:
+            arms.append((cond, setting_name(over), dataclasses.replace(base, **over)))
+    return arms
+
+
+def points_table(trials: pd.DataFrame, grid: dict[str, list[dict]] | None = None) -> pd.DataFrame:
+    """One point per (seed set, seed, condition, setting) and per (seed set, condition, setting) pooled over
+    its seeds (``seed`` = -1): ``safe_time_s, knockover_rate, n_precarious, n_safe_ok``.
+
+    ``trials`` needs ``seed_set, master_seed, condition, setting`` beside the study's trial columns.
+    """
+    overs = {("none", "default"): {}}
+    for cond, settings in (grid or DEFAULT_GRID).items():
+        for over in settings:
+            overs[(cond, setting_name(over))] = dict(over)
+    rows = []
+    for (sset, cond, setting), g in trials.groupby(["seed_set", "condition", "setting"], sort=False):
+        pooled = {"seed_set": sset, "seed": -1, "condition": cond, "setting": setting,
+                  "setting_values": overs.get((cond, setting), {}), **cost_and_harm(g, cond)}
+        pooled["n_safe_ok"] = int(((g["kind"] == "safe") & g["success"].astype(bool)).sum())
+        rows.append(pooled)
+        for seed, gs in g.groupby("master_seed", sort=True):
+            r = {"seed_set": sset, "seed": int(seed), "condition": cond, "setting": setting,
+                 "setting_values": overs.get((cond, setting), {}), **cost_and_harm(gs, cond)}
+            r["n_safe_ok"] = int(((gs["kind"] == "safe") & gs["success"].astype(bool)).sum())
+            rows.append(r)
+    return pd.DataFrame(rows)
+
+
+def run_obstacle_sweep(config, design_seeds: Sequence[int], report_seeds: Sequence[int], *,
+                       grid: dict[str, list[dict]] | None = None, slack: float = 1.2,
+                       budgets: Sequence[float] = (1.0, 1.1, 1.2, 1.35, 1.5), workers: int = 1,
+                       dask_address: str | None = None, on_done: Callable[[int, int, str], None] | None = None) -> dict:
+    """The obstacle sweep (issue 19): every grid setting on design and report seeds, settings chosen on design seeds.
+
+    1. Held-out training users of every seed (teleoperation) fit each seed's gaze baseline share.
+    2. Every (condition, setting) of ``grid`` and ``none`` (the time reference) runs on every
+       seed's users, trials and both kinds: one batch of tasks (local processes or Dask).
+    3. On the design seeds (pooled), :func:`choose_on_design_seeds` picks each condition's
+       setting: fewest precarious knock-overs among those whose safe-obstacle time is within
+       ``slack`` times the reference, the fastest assisted setting's (no assistance is far
+       slower than any assisted condition: as the reference it would let any caution pass).
+    4. On the report seeds: the Pareto front per condition (:func:`pareto_front`),
+       knock-overs at matched cost (:func:`knockovers_at_cost`, budgets = ``budgets`` times
+       the reference there), and the chosen settings' held-out results with
+       paired tests across users (:func:`~gazeassist.study.obstacle_study.paired_tests`).
+
+    Parameters
+    ----------
+    config: an :class:`~gazeassist.study.obstacle_study.ObstacleStudyConfig` (users, trials,
+        kinds, gaze link, scenario, base params); its ``seed`` and ``conditions`` are replaced.
+    design_seeds, report_seeds: master seeds; they must not overlap.
+    on_done: progress ``(done, total, description)`` over training and study trials together.
+
+    Returns
+    -------
+    dict: ``trials`` (DataFrame: every trial, with ``seed_set, master_seed, setting``),
+    ``points``, ``pareto`` (DataFrames), ``matched_cost`` (DataFrame), ``chosen``
+    ({condition: setting values}), ``metrics`` (JSON-ready summary).
+    """
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.study.obstacle_study import (
+        _execute,
+        fit_from_training,
+        paired_tests,
+        study_tasks,
+        summarize_obstacle,
+        training_tasks,
+    )
+
+    design, report = [int(s) for s in design_seeds], [int(s) for s in report_seeds]
+    if not design or not report:
+        raise GazeassistError("the sweep needs at least one design seed and one report seed", column="seeds")
+    if set(design) & set(report):
+        raise GazeassistError(f"design and report seeds overlap: {sorted(set(design) & set(report))}", column="seeds")
+    grid = grid or DEFAULT_GRID
+    seeds = [("design", s) for s in design] + [("report", s) for s in report]
+    cfgs = {s: dataclasses.replace(config, seed=s, conditions=tuple(grid)) for _, s in seeds}
+    needs_gaze = any(c in ("gaze", "gaze+distance", "learned") for c in grid)
+    train = {s: training_tasks(cfgs[s]) for _, s in seeds} if needs_gaze else {}
+    train_all = [t for s in train for t in train[s]]
+    # trial ids are unique across seeds: the master seed leads
+    for s, ts in train.items():
+        for t in ts:
+            t["trial_id"] = f"seed{s}_{t['trial_id']}"
+    n_train = len(train_all)
+    n_study = len(seeds) * config.n_users * config.n_trials * len(config.kinds) * len(sweep_arms(grid, config.params))
+    total = n_train + n_study
+    done = [0]
+
+    def progress(k: int, n: int, desc: str) -> None:
+        done[0] += 1
+        if on_done is not None:
+            on_done(done[0], total, desc)
+
+    t0 = time.perf_counter()
+    notes: dict = {"baseline_share": {}}
+    base = {s: config.params for _, s in seeds}
+    if train_all:
+        outs = _execute(train_all, workers, dask_address, progress)
+        k = 0
+        for _, s in seeds:
+            n = len(train[s])
+            b, _, _ = fit_from_training(cfgs[s], train[s], outs[k:k + n])
+            k += n
+            base[s] = dataclasses.replace(config.params, baseline_share=b)
+            notes["baseline_share"][str(s)] = b
+    tasks = []
+    for sset, s in seeds:
+        for t in study_tasks(cfgs[s], sweep_arms(grid, base[s]), id_prefix=f"seed{s}_"):
+            t["seed_set"], t["master_seed"] = sset, s
+            tasks.append(t)
+    outs = _execute(tasks, workers, dask_address, progress)
+    rows = []
+    for t, o in zip(tasks, outs):
+        rows.append({"seed_set": t["seed_set"], "master_seed": t["master_seed"], "setting": t["setting"], **o["row"]})
+    trials = pd.DataFrame(rows)
+    wall = time.perf_counter() - t0
+    return summarize_sweep(trials, grid, slack=slack, budgets=budgets, seed=design[0], notes=notes, wall_time_s=wall,
+                           paired_tests=paired_tests, summarize=summarize_obstacle)
+
+
+def summarize_sweep(trials: pd.DataFrame, grid, *, slack: float, budgets: Sequence[float], seed: int, notes: dict,
+                    wall_time_s: float, paired_tests, summarize) -> dict:
+    """Points, fronts, the design-seed choice and its held-out results from the sweep's trials (see :func:`run_obstacle_sweep`)."""
+    pts = points_table(trials, grid)
+    pooled = pts[pts["seed"] == -1]
+    d_pts, r_pts = pooled[pooled["seed_set"] == "design"], pooled[pooled["seed_set"] == "report"]
+    # the time reference: the fastest assisted setting (goal assistance makes every assisted
+    # condition far faster than no assistance, so no assistance's time would let any caution pass)
+    ref_design = float(d_pts.loc[d_pts["condition"] != "none", "safe_time_s"].min())
+    ref_report = float(r_pts.loc[r_pts["condition"] != "none", "safe_time_s"].min())
+    d_assisted = d_pts[d_pts["condition"] != "none"].drop(columns="setting").rename(columns={"setting_values": "setting"})
+    chosen_values = choose_on_design_seeds(d_assisted, reference_time_s=ref_design, slack=slack)
+    chosen = {c: setting_name(v) for c, v in chosen_values.items()}
+    fronts = []
+    for sset, p in (("design", d_pts), ("report", r_pts)):
+        f = pareto_front(p)
+        if len(f):
+            fronts.append(f.assign(seed_set=sset))
+    pareto = pd.concat(fronts, ignore_index=True) if fronts else pd.DataFrame()
+    abs_budgets = [ref_report * b for b in budgets]
+    matched = knockovers_at_cost(r_pts[r_pts["condition"] != "none"], abs_budgets)
+    matched["budget_ratio"] = [b / ref_report for b in matched["budget_s"]]
+    # the chosen settings on the report seeds: a plain study table, paired across users
+    rep = trials[trials["seed_set"] == "report"]
+    pick = rep[(rep["condition"] == "none") | rep.apply(lambda r: chosen.get(r["condition"]) == r["setting"], axis=1)]
+    pick = pick.assign(user_id=pick["master_seed"].astype(str) + ":" + pick["user_id"].astype(str))
+    conds = ["none"] + list(chosen)
+    held_out = {"summary": summarize(pick), "tests": paired_tests(pick, conds, seed=seed)}
+    per_seed = {}
+    for s, g in pick.groupby("master_seed"):
+        per_seed[str(int(s))] = {c: {"knockover_rate": float(g[(g["condition"] == c) & (g["kind"] == "precarious")]["knockover"].mean()),
+                                     "safe_time_s": float(g[(g["condition"] == c) & (g["kind"] == "safe") & g["success"].astype(bool)]["completion_time_s"].mean())}
+                                 for c in conds}
+    held_out["per_seed"] = per_seed
+    metrics = {"design": "obstacle_sweep", "reference_safe_time_s": {"design": ref_design, "report": ref_report},
+               "slack": slack, "chosen": chosen_values, "chosen_names": chosen, "held_out": held_out,
+               "matched_cost": matched.to_dict(orient="records"),
+               "pareto": pareto.drop(columns=["setting_values"], errors="ignore").to_dict(orient="records"),
+               "n_trials": int(len(trials)), "notes": notes, "wall_time_s": wall_time_s}
+    return {"trials": trials, "points": pts, "pareto": pareto, "matched_cost": matched, "chosen": chosen_values,
+            "metrics": metrics}
