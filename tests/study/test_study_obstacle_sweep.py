@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 
 from gazeassist.study.obstacle_sweep import (
     DEFAULT_GRID,
@@ -56,3 +57,68 @@ def test_sweep_runs_every_setting_and_scores_cost_and_harm():
     assert list(fixed["safe_time_s"].round(6)) == [10.2, 10.4, 10.6, 10.8]
     assert cost_and_harm(pd.DataFrame(columns=["condition", "kind", "success", "completion_time_s", "knockover"]),
                          "fixed")["n_precarious"] == 0
+
+
+# ---------------------------------------------------------------------- the sweep's summary (constructed trials)
+def _sweep_trials(design_best: str, report_best: str):
+    """Trials of a 2-seed sweep: fixed at 2 and 6 cm margins on one design and one report seed,
+    2 users; the knock-overs make ``design_best`` best on the design seed and ``report_best`` on the report one."""
+    from gazeassist.study.obstacle_sweep import setting_name
+
+    rows = []
+    for sset, seed, best in (("design", 1, design_best), ("report", 2, report_best)):
+        for cond, setting, time_s in (("none", "default", 20.0), ("fixed", setting_name({"margin_m": 0.02}), 10.0),
+                                      ("fixed", setting_name({"margin_m": 0.06}), 11.0)):
+            for u in ("user_0", "user_1"):
+                ko = 0.0 if setting == best else 1.0
+                rows.append(dict(seed_set=sset, master_seed=seed, setting=setting, condition=cond, kind="safe", user_id=u,
+                                 success=True, completion_time_s=time_s, knockover=0.0, collision_steps=0, obstacle_contact=0.0,
+                                 min_clearance_m=0.05, path_length_m=0.5, disagreement_mean=0.1))
+                rows.append(dict(rows[-1], kind="precarious", knockover=ko if cond != "none" else 1.0))
+    return pd.DataFrame(rows)
+
+
+def _summary(trials, slack=1.2):
+    from gazeassist.study.obstacle_study import paired_tests, summarize_obstacle
+    from gazeassist.study.obstacle_sweep import summarize_sweep
+
+    grid = {"fixed": [{"margin_m": 0.02}, {"margin_m": 0.06}]}
+    return summarize_sweep(trials, grid, slack=slack, budgets=(1.0, 1.2), seed=0, notes={}, wall_time_s=0.0,
+                           paired_tests=paired_tests, summarize=summarize_obstacle)
+
+
+def test_the_setting_is_chosen_on_the_design_seeds_and_reported_on_the_others():
+    res = _summary(_sweep_trials(design_best="margin_m=0.06", report_best="margin_m=0.02"))
+    assert res["chosen"] == {"fixed": {"margin_m": 0.06}}
+    # held out: the chosen (6 cm) setting's report-seed result, not the report seed's best
+    held = res["metrics"]["held_out"]["summary"]["fixed"]["precarious"]
+    assert held["knockover_rate"] == 1.0 and held["n_trials"] == 2
+    # the time reference is the fastest assisted setting (10 s), not no assistance (20 s):
+    # with slack 1.05 the 11 s setting is unaffordable, so the fastest is taken
+    assert res["metrics"]["reference_safe_time_s"] == {"design": 10.0, "report": 10.0}
+    assert _summary(_sweep_trials(design_best="margin_m=0.06", report_best="margin_m=0.02"), slack=1.05)["chosen"] == \
+        {"fixed": {"margin_m": 0.02}}
+
+
+def test_points_fronts_and_matched_cost_of_the_sweep():
+    res = _summary(_sweep_trials(design_best="margin_m=0.06", report_best="margin_m=0.02"))
+    pts = res["points"]
+    pooled = pts[(pts["seed"] == -1) & (pts["seed_set"] == "report")].set_index("setting")
+    assert pooled.loc["margin_m=0.02", "knockover_rate"] == 0.0 and pooled.loc["margin_m=0.06", "knockover_rate"] == 1.0
+    assert set(pts["seed"]) == {-1, 1, 2}
+    front = res["pareto"]
+    rep = front[(front["seed_set"] == "report") & (front["condition"] == "fixed")]
+    assert list(rep["setting"]) == ["margin_m=0.02"]  # the 6 cm setting is slower and knocks over more: dominated
+    m = res["matched_cost"]
+    assert list(m["budget_ratio"]) == [1.0, 1.2] and list(m["knockover_rate"]) == [0.0, 0.0]
+
+
+def test_overlapping_or_missing_seeds_are_errors():
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.study.obstacle_study import ObstacleStudyConfig
+    from gazeassist.study.obstacle_sweep import run_obstacle_sweep
+
+    with pytest.raises(GazeassistError, match="overlap"):
+        run_obstacle_sweep(ObstacleStudyConfig(n_users=1), [1, 2], [2, 3])
+    with pytest.raises(GazeassistError, match="at least one design seed"):
+        run_obstacle_sweep(ObstacleStudyConfig(n_users=1), [], [3])
