@@ -71,7 +71,7 @@ def _sweep_trials(design_best: str, report_best: str):
                                       ("fixed", setting_name({"margin_m": 0.06}), 11.0)):
             for u in ("user_0", "user_1"):
                 ko = 0.0 if setting == best else 1.0
-                rows.append(dict(seed_set=sset, master_seed=seed, setting=setting, condition=cond, kind="safe", user_id=u,
+                rows.append(dict(seed_set=sset, master_seed=seed, setting=setting, condition=cond, kind="safe", user_id=u, trial_index=0,
                                  success=True, completion_time_s=time_s, knockover=0.0, collision_steps=0, obstacle_contact=0.0,
                                  min_clearance_m=0.05, path_length_m=0.5, disagreement_mean=0.1))
                 rows.append(dict(rows[-1], kind="precarious", knockover=ko if cond != "none" else 1.0))
@@ -79,12 +79,10 @@ def _sweep_trials(design_best: str, report_best: str):
 
 
 def _summary(trials, slack=1.2):
-    from gazeassist.study.obstacle_study import paired_tests, summarize_obstacle
     from gazeassist.study.obstacle_sweep import summarize_sweep
 
     grid = {"fixed": [{"margin_m": 0.02}, {"margin_m": 0.06}]}
-    return summarize_sweep(trials, grid, slack=slack, budgets=(1.0, 1.2), seed=0, notes={}, wall_time_s=0.0,
-                           paired_tests=paired_tests, summarize=summarize_obstacle)
+    return summarize_sweep(trials, grid, slack=slack, budgets=(1.0, 1.2), seed=0, notes={}, wall_time_s=0.0)
 
 
 def test_the_setting_is_chosen_on_the_design_seeds_and_reported_on_the_others():
@@ -122,3 +120,17 @@ def test_overlapping_or_missing_seeds_are_errors():
         run_obstacle_sweep(ObstacleStudyConfig(n_users=1), [1, 2], [2, 3])
     with pytest.raises(GazeassistError, match="at least one design seed"):
         run_obstacle_sweep(ObstacleStudyConfig(n_users=1), [], [3])
+
+
+def test_cost_is_the_safe_time_over_trials_every_setting_finished():
+    """A setting whose slowest user gave up must not look fast: the cost averages the common successes only."""
+    t = _sweep_trials(design_best="margin_m=0.06", report_best="margin_m=0.02")
+    slow = (t["seed_set"] == "report") & (t["user_id"] == "user_1") & (t["kind"] == "safe")
+    t.loc[slow & (t["setting"] == "margin_m=0.06"), "completion_time_s"] = 30.0  # user 1 is slow here ...
+    t.loc[slow & (t["setting"] == "margin_m=0.02"), ["success", "completion_time_s"]] = [False, float("nan")]  # ... gives up here
+    pts = _summary(t)["points"]
+    rep = pts[(pts["seed"] == -1) & (pts["seed_set"] == "report")].set_index("setting")
+    # only user 0 finished in every arm: both settings' cost is user 0's time
+    assert rep.loc["margin_m=0.02", "safe_time_s"] == 10.0 and rep.loc["margin_m=0.06", "safe_time_s"] == 11.0
+    assert rep.loc["margin_m=0.02", "n_safe_common"] == 1 and rep.loc["margin_m=0.02", "safe_success_rate"] == 0.5
+    assert rep.loc["margin_m=0.06", "safe_success_rate"] == 1.0

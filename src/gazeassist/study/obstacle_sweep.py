@@ -10,6 +10,18 @@ completion time on the safe obstacle, s: what caution costs when it is not neede
 against harm (precarious knock-over rate). Conditions are compared by their Pareto fronts
 (:func:`pareto_front`) and at matched cost (:func:`knockovers_at_cost`: the best
 knock-over rate each condition reaches within a time budget), not at one setting.
+
+:func:`run_obstacle_sweep` (``gazeassist obstacle sweep``) does all of it in one batch of
+trials: design seeds choose, fresh report seeds report. Its tables: ``trials.csv`` (the
+study's trial columns plus ``seed_set`` design/report, ``master_seed`` and ``setting``);
+``points.csv`` (one row per seed set, seed — ``-1`` pooled over the set's seeds —,
+condition and setting: ``safe_time_s``, ``knockover_rate``, ``n_precarious``,
+``n_safe_ok``, ``setting_values`` as JSON); ``pareto.csv`` (the pooled points on each
+condition's front, per seed set); ``matched_cost.csv`` (per condition and budget on the
+report seeds: ``budget_s``, ``budget_ratio`` to the reference, the lowest
+``knockover_rate`` within it). The obstacle scene is the study's: one box per trial, made
+safe or precarious on the same seed (paired), its place and hidden margin drawn per user
+and trial (:func:`~gazeassist.study.obstacle_study.hidden_draws`).
 """
 
 from __future__ import annotations
@@ -118,9 +130,35 @@ def sweep_arms(grid: dict[str, list[dict]] | None, base: ObstacleAssistParams) -
     return arms
 
 
+def common_safe_successes(trials: pd.DataFrame) -> pd.Series:
+    """Per trial row: True for a safe trial whose (seed, user, trial) succeeded in *every* arm of its seed set.
+
+    The cost of a setting is the mean safe-obstacle time over these only: a mean over each
+    arm's own successes compares different users (a setting whose slowest user gave up
+    would look fast). Failures are reported beside it (``safe_success_rate``).
+    """
+    key = ["seed_set", "master_seed", "user_id", "trial_index"]
+    safe = trials[trials["kind"] == "safe"]
+    n_arms = trials.groupby("seed_set")[["condition", "setting"]].apply(lambda g: len(g.drop_duplicates()))
+    ok = safe[safe["success"].astype(bool)].groupby(key).size()
+    full = {k for k, n in ok.items() if n == n_arms[k[0]]}
+    return pd.Series([(tuple(r) in full) for r in trials[key].itertuples(index=False, name=None)], index=trials.index) \
+        & (trials["kind"] == "safe")
+
+
+def _point(g: pd.DataFrame, cond: str) -> dict:
+    """Cost (safe time over the common successes), harm and counts of one (condition, setting) group."""
+    ch = cost_and_harm(g[(g["kind"] != "safe") | g["_common"]], cond)
+    safe = g[g["kind"] == "safe"]
+    ch["n_safe_common"] = int(g["_common"].sum())
+    ch["safe_success_rate"] = float(safe["success"].astype(bool).mean()) if len(safe) else float("nan")
+    return ch
+
+
 def points_table(trials: pd.DataFrame, grid: dict[str, list[dict]] | None = None) -> pd.DataFrame:
     """One point per (seed set, seed, condition, setting) and per (seed set, condition, setting) pooled over
-    its seeds (``seed`` = -1): ``safe_time_s, knockover_rate, n_precarious, n_safe_ok``.
+    its seeds (``seed`` = -1): ``safe_time_s`` (over :func:`common_safe_successes`),
+    ``knockover_rate``, ``n_precarious``, ``n_safe_common``, ``safe_success_rate``.
 
     ``trials`` needs ``seed_set, master_seed, condition, setting`` beside the study's trial columns.
     """
@@ -128,18 +166,15 @@ def points_table(trials: pd.DataFrame, grid: dict[str, list[dict]] | None = None
     for cond, settings in (grid or DEFAULT_GRID).items():
         for over in settings:
             overs[(cond, setting_name(over))] = dict(over)
+    trials = trials.assign(_common=common_safe_successes(trials))
     rows = []
     for (sset, cond, setting), g in trials.groupby(["seed_set", "condition", "setting"], sort=False):
-        pooled = {"seed_set": sset, "seed": -1, "condition": cond, "setting": setting,
-                  "setting_values": overs.get((cond, setting), {}), **cost_and_harm(g, cond)}
-        pooled["n_safe_ok"] = int(((g["kind"] == "safe") & g["success"].astype(bool)).sum())
-        rows.append(pooled)
+        head = {"seed_set": sset, "condition": cond, "setting": setting, "setting_values": overs.get((cond, setting), {})}
+        rows.append({**head, "seed": -1, **_point(g, cond)})
         for seed, gs in g.groupby("master_seed", sort=True):
-            r = {"seed_set": sset, "seed": int(seed), "condition": cond, "setting": setting,
-                 "setting_values": overs.get((cond, setting), {}), **cost_and_harm(gs, cond)}
-            r["n_safe_ok"] = int(((gs["kind"] == "safe") & gs["success"].astype(bool)).sum())
-            rows.append(r)
-    return pd.DataFrame(rows)
+            rows.append({**head, "seed": int(seed), **_point(gs, cond)})
+    cols = ["seed_set", "seed", "condition", "setting", "setting_values"]
+    return pd.DataFrame(rows)[cols + [c for c in rows[0] if c not in cols]] if rows else pd.DataFrame(columns=cols)
 
 
 def run_obstacle_sweep(config, design_seeds: Sequence[int], report_seeds: Sequence[int], *,
@@ -174,14 +209,7 @@ def run_obstacle_sweep(config, design_seeds: Sequence[int], report_seeds: Sequen
     ({condition: setting values}), ``metrics`` (JSON-ready summary).
     """
     from gazeassist.base.errors import GazeassistError
-    from gazeassist.study.obstacle_study import (
-        _execute,
-        fit_from_training,
-        paired_tests,
-        study_tasks,
-        summarize_obstacle,
-        training_tasks,
-    )
+    from gazeassist.study.obstacle_study import _execute, fit_from_training, study_tasks, training_tasks
 
     design, report = [int(s) for s in design_seeds], [int(s) for s in report_seeds]
     if not design or not report:
@@ -231,13 +259,14 @@ def run_obstacle_sweep(config, design_seeds: Sequence[int], report_seeds: Sequen
         rows.append({"seed_set": t["seed_set"], "master_seed": t["master_seed"], "setting": t["setting"], **o["row"]})
     trials = pd.DataFrame(rows)
     wall = time.perf_counter() - t0
-    return summarize_sweep(trials, grid, slack=slack, budgets=budgets, seed=design[0], notes=notes, wall_time_s=wall,
-                           paired_tests=paired_tests, summarize=summarize_obstacle)
+    return summarize_sweep(trials, grid, slack=slack, budgets=budgets, seed=design[0], notes=notes, wall_time_s=wall)
 
 
 def summarize_sweep(trials: pd.DataFrame, grid, *, slack: float, budgets: Sequence[float], seed: int, notes: dict,
-                    wall_time_s: float, paired_tests, summarize) -> dict:
+                    wall_time_s: float) -> dict:
     """Points, fronts, the design-seed choice and its held-out results from the sweep's trials (see :func:`run_obstacle_sweep`)."""
+    from gazeassist.study.obstacle_study import paired_tests, summarize_obstacle as summarize
+
     pts = points_table(trials, grid)
     pooled = pts[pts["seed"] == -1]
     d_pts, r_pts = pooled[pooled["seed_set"] == "design"], pooled[pooled["seed_set"] == "report"]
