@@ -712,3 +712,233 @@ def run_task_benchmark(out: Path, *, n_users: int = 8, n_trials: int = 3, scenar
                       f"tool share error {tg['tool_share_error_points']:+.1f} points: {'MET' if tg['tool_share_within_2_points'] else 'NOT MET'}")
     console.print(f"wrote {out / 'labeling_task.csv'}, {out / 'labeling_task_paired.csv'}")
     return {"rows": rows, "paired": paired, "targets": targets}
+
+
+# ---------------------------------------------------------------------------- offset sweep, crowded scenes
+#: Offset sweep on the eating task (``gazeassist bench labeling --offset-sweep``, issue 19
+#: "Labels under the new generator"): every trial is simulated with the default gaze
+#: generator (``taskstate``) and re-run at each tracker rotation offset of
+#: ``SWEEP_OFFSETS_DEG`` (the session's :class:`~gazeassist.sim.eyetracker.TrackerParams`
+#: with ``offset_deg`` replaced; its direction, the parallax, shift, drift and noise stay the
+#: session's own, so the offsets are paired on the same gaze). Scenarios: ``default`` and
+#: ``crowded`` (large morsels packed together, a box beside the plate, the user farther
+#: back, the tracker calibrated at 2.5 m: parallax that is not one rotation).
+#:
+#: Held out: anything chosen for the labelers is chosen on the design seed
+#: ``SWEEP_DESIGN_SEED`` only and reported on ``SWEEP_REPORT_SEEDS`` (study master seeds,
+#: fresh users and trials, never looked at while designing). Targets, on the report seeds
+#: pooled and per seed: the default (``hmm``) at least 93 % and not behind position-only,
+#: at every (scenario, offset).
+SWEEP_OFFSETS_DEG = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+SWEEP_SCENARIOS = ("default", "crowded")
+SWEEP_DESIGN_SEED = 0
+SWEEP_REPORT_SEEDS = (11, 12)
+SWEEP_METHODS = ("position", "viterbi", "offset", "hmm", "hmm_streaming")
+SWEEP_TARGET_PCT = 93.0
+
+
+def _sweep_labels(result, fix) -> dict[str, np.ndarray]:
+    """Labels of one trial's fixations by every method of :data:`SWEEP_METHODS`."""
+    labs: dict[str, np.ndarray] = {}
+    vit = make_labeler("viterbi")
+    feats = vit.features(fix, result.gaze, result.keypoints, result.camera)
+    for m in ("position", "viterbi", "offset"):
+        lab = make_labeler(m)
+        lab.classes_ = feats.names
+        labs[m] = lab.decode_features(feats)[0]
+    hmm = make_labeler("hmm")
+    hfeats = hmm.features(fix, result.gaze, result.keypoints, result.camera)
+    labs["hmm"] = hmm.decode_features(hfeats)[0]
+    labs["hmm_streaming"] = hmm.decode_causal(hfeats)[0]
+    return labs
+
+
+def sweep_trials(scenario: str, seed: int, n_users: int, n_trials: int, offsets_deg=SWEEP_OFFSETS_DEG, *,
+                 progress: Progress | None = None) -> list[dict]:
+    """Teleoperation trials of the study plan of master ``seed``, each at every tracker offset.
+
+    Returns one dict per (trial, offset): ``user``, ``trial``, ``offset_deg``, ``truth``
+    (the simulator's looked-at object per I-BMM fixation), ``labels`` (method -> labels).
+    """
+    import warnings
+    from dataclasses import replace
+
+    from gazeassist.base.errors import DataWarning
+    from gazeassist.events import detect_fixations
+    from gazeassist.sim.trial import TrialConfig, run_trial
+    from gazeassist.study.conditions import make_policy
+    from gazeassist.study.metrics import truth_labels_for_fixations
+    from gazeassist.study.runner import StudyConfig, study_plan
+
+    cfg = StudyConfig(n_users=n_users, n_trials=n_trials, scenario=scenario, seed=seed, conditions=("teleoperation",))
+    plan = study_plan(cfg)
+    task = progress.add_task(f"sweep {scenario}, seed {seed}", total=len(plan) * len(offsets_deg)) if progress else None
+    out = []
+    for ui, user, tracker, ti, trial_seed, cond in plan:
+        for off in offsets_deg:
+            tr = replace(tracker, offset_deg=float(off))
+            result = run_trial(TrialConfig(user=user, tracker=tr, seed=trial_seed, scenario=scenario, trial_id=f"{user.user_id}_trial{ti}"),
+                               policy=make_policy(cond))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DataWarning)
+                fix = detect_fixations(result.gaze, result.camera, method=cfg.detector).fixations
+                labels = _sweep_labels(result, fix)
+            out.append({"user": ui, "trial": ti, "offset_deg": float(off), "truth": truth_labels_for_fixations(fix, result.ground_truth),
+                        "labels": labels, "generator": result.info.get("gaze_generator", "")})
+            if progress:
+                progress.advance(task)
+    return out
+
+
+def score_sweep(records: list[dict], *, methods=SWEEP_METHODS) -> list[dict]:
+    """Accuracy rows (tool-merged %, 95 % bootstrap interval over users) per offset and method."""
+    from gazeassist.study.metrics import merge_tool
+
+    rows = []
+    for off in sorted({r["offset_deg"] for r in records}):
+        recs = [r for r in records if r["offset_deg"] == off]
+        users = sorted({r["user"] for r in recs})
+        n_user = np.zeros(len(users))
+        correct = {m: np.zeros(len(users)) for m in methods}
+        for r in recs:
+            u = users.index(r["user"])
+            truth = merge_tool(r["truth"])
+            n_user[u] += len(truth)
+            for m in methods:
+                correct[m][u] += np.sum(merge_tool(r["labels"][m]) == truth)
+        for m in methods:
+            lo, hi = _bootstrap_ci(correct[m], n_user)
+            rows.append({"offset_deg": off, "method": m, "accuracy_pct": 100.0 * correct[m].sum() / max(n_user.sum(), 1),
+                         "ci_low_pct": lo, "ci_high_pct": hi, "n_fixations": int(n_user.sum()), "n_users": len(users),
+                         "n_trials": len(recs)})
+    return rows
+
+
+def sweep_confusion(records: list[dict], method: str = "hmm") -> list[dict]:
+    """Off-diagonal counts (offset, truth, predicted, count), tool-merged, largest first."""
+    from gazeassist.study.metrics import merge_tool
+
+    counts: dict[tuple, int] = {}
+    for r in records:
+        for t, p in zip(merge_tool(r["truth"]), merge_tool(r["labels"][method])):
+            if t != p:
+                key = (r["offset_deg"], str(t), str(p))
+                counts[key] = counts.get(key, 0) + 1
+    return [{"method": method, "offset_deg": k[0], "truth": k[1], "predicted": k[2], "count": v}
+            for k, v in sorted(counts.items(), key=lambda kv: (kv[0][0], -kv[1]))]
+
+
+def offset_sweep_protocol(*, scenarios=SWEEP_SCENARIOS, offsets_deg=SWEEP_OFFSETS_DEG, n_users: int = 6, n_trials: int = 2,
+                          design_seed: int = SWEEP_DESIGN_SEED, report_seeds=SWEEP_REPORT_SEEDS,
+                          progress: Progress | None = None) -> tuple[list[dict], list[dict]]:
+    """(accuracy rows, confusion rows) of the sweep: one set per seed (design, then each report
+    seed) and the report seeds pooled (``set`` = ``report``, ``seed`` = -1)."""
+    rows, confusion = [], []
+    for scen in scenarios:
+        pooled = []
+        for set_name, seed in [("design", design_seed)] + [("report_seed", s) for s in report_seeds]:
+            recs = sweep_trials(scen, seed, n_users, n_trials, offsets_deg, progress=progress)
+            for r in recs:
+                r["user"] = (seed, r["user"])  # users of different seeds are different people
+            for row in score_sweep(recs):
+                rows.append({"scenario": scen, "set": set_name, "seed": seed, **row})
+            for m in ("hmm", "position"):
+                for c in sweep_confusion(recs, m):
+                    confusion.append({"scenario": scen, "set": set_name, "seed": seed, **c})
+            if set_name != "design":
+                pooled.extend(recs)
+        for row in score_sweep(pooled):
+            rows.append({"scenario": scen, "set": "report", "seed": -1, **row})
+    return rows, confusion
+
+
+def check_sweep_targets(rows: list[dict]) -> list[dict]:
+    """Per (scenario, offset, report set or seed): the default >= 93 % and >= position-only."""
+    out = []
+    keys = sorted({(r["scenario"], r["offset_deg"], r["set"], r["seed"]) for r in rows if r["set"] != "design"})
+    for scen, off, set_name, seed in keys:
+        by = {r["method"]: r["accuracy_pct"] for r in rows if (r["scenario"], r["offset_deg"], r["set"], r["seed"]) == (scen, off, set_name, seed)}
+        out.append({"scenario": scen, "offset_deg": off, "set": set_name, "seed": seed, "hmm_pct": by["hmm"], "position_pct": by["position"],
+                    "at_least_93": bool(by["hmm"] >= SWEEP_TARGET_PCT), "not_behind_position": bool(by["hmm"] >= by["position"])})
+    return out
+
+
+def plot_sweep(rows: list[dict], path: Path) -> Path:
+    """Accuracy (%) vs offset (log scale), one panel per scenario; report pooled solid, design dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scens = sorted({r["scenario"] for r in rows}, key=lambda s: (s != "default", s))
+    fig, axes = plt.subplots(1, len(scens), figsize=(6.2 * len(scens), 5.0), squeeze=False, sharey=True)
+    colors = {"position": "tab:gray", "viterbi": "tab:blue", "offset": "tab:green", "hmm": "tab:purple", "hmm_streaming": "tab:pink"}
+    for ax, scen in zip(axes[0], scens):
+        for m in SWEEP_METHODS:
+            for set_name, ls in (("report", "-"), ("design", ":")):
+                pts = sorted((r["offset_deg"], r["accuracy_pct"], r["ci_low_pct"], r["ci_high_pct"]) for r in rows
+                             if r["scenario"] == scen and r["set"] == set_name and r["method"] == m)
+                if not pts:
+                    continue
+                x, y, lo, hi = map(np.asarray, zip(*pts))
+                ax.plot(x, y, color=colors[m], linestyle=ls, marker="o" if set_name == "report" else None, markersize=4,
+                        label=f"{TASK_LABELS.get(m, m)} ({'held out' if set_name == 'report' else 'design'})")
+                if set_name == "report":
+                    ax.fill_between(x, lo, hi, color=colors[m], alpha=0.12, linewidth=0)
+        ax.axhline(SWEEP_TARGET_PCT, color="tab:red", linewidth=0.8, linestyle="-.", label="target 93 %")
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(sorted({r["offset_deg"] for r in rows}))
+        ax.get_xaxis().set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+        ax.set_xlabel("tracker rotation offset (degrees)")
+        ax.set_title(f"scenario '{scen}', taskstate gaze")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel("fixations labelled correctly (tool-merged %)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.16, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def run_sweep_benchmark(out: Path, *, scenarios=SWEEP_SCENARIOS, offsets_deg=SWEEP_OFFSETS_DEG, n_users: int = 6, n_trials: int = 2,
+                        design_seed: int = SWEEP_DESIGN_SEED, report_seeds=SWEEP_REPORT_SEEDS, console: Console | None = None) -> dict:
+    """Run :func:`offset_sweep_protocol`; print the table; write ``labeling_sweep.csv``,
+    ``labeling_sweep_confusion.csv``, ``labeling_sweep_targets.csv`` and ``labeling_sweep.png``."""
+    console = console or Console(width=170)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
+        rows, confusion = offset_sweep_protocol(scenarios=scenarios, offsets_deg=offsets_deg, n_users=n_users, n_trials=n_trials,
+                                                design_seed=design_seed, report_seeds=report_seeds, progress=progress)
+    targets = check_sweep_targets(rows)
+    _write_csv(rows, out / "labeling_sweep.csv")
+    if confusion:
+        _write_csv(confusion, out / "labeling_sweep_confusion.csv")
+    _write_csv(targets, out / "labeling_sweep_targets.csv")
+    png = plot_sweep(rows, out / "labeling_sweep.png")
+    for scen in scenarios:
+        t = Table(title=f"Labeling accuracy vs tracker offset, scenario '{scen}', taskstate gaze (tool-merged %, held out = report seeds "
+                        f"{', '.join(map(str, report_seeds))} pooled [95 % CI over users]; design = seed {design_seed}; "
+                        f"{n_users} users x {n_trials} trials per seed)")
+        t.add_column("offset (deg)", justify="right")
+        for m in SWEEP_METHODS:
+            t.add_column(f"{m}: held out", justify="right")
+            t.add_column("design", justify="right")
+        for off in offsets_deg:
+            cells = []
+            for m in SWEEP_METHODS:
+                for s in ("report", "design"):
+                    r = next(x for x in rows if x["scenario"] == scen and x["set"] == s and x["offset_deg"] == off and x["method"] == m)
+                    cells.append(f"{r['accuracy_pct']:.1f} [{r['ci_low_pct']:.0f}, {r['ci_high_pct']:.0f}]" if s == "report" else f"{r['accuracy_pct']:.1f}")
+            t.add_row(f"{off:g}", *cells)
+        console.print(t)
+    bad = [x for x in targets if not (x["at_least_93"] and x["not_behind_position"])]
+    pooled = [x for x in targets if x["set"] == "report"]
+    console.print(f"targets (held out, pooled): HMM >= 93 % at {sum(x['at_least_93'] for x in pooled)}/{len(pooled)} (scenario, offset) cells, "
+                  f"not behind position-only at {sum(x['not_behind_position'] for x in pooled)}/{len(pooled)}")
+    for x in bad:
+        console.print(f"  NOT MET: {x['scenario']} {x['offset_deg']:g}° {x['set'] if x['seed'] < 0 else 'seed ' + str(x['seed'])}: "
+                      f"HMM {x['hmm_pct']:.1f} %, position {x['position_pct']:.1f} %")
+    console.print(f"wrote {out / 'labeling_sweep.csv'}, {out / 'labeling_sweep_confusion.csv'}, {out / 'labeling_sweep_targets.csv'}, {png}")
+    return {"rows": rows, "confusion": confusion, "targets": targets}

@@ -99,6 +99,17 @@ def label_command(
     console.print(f"labeled {len(labeled)} {what} ({method}): {summary} -> {output}")
 
 
+def _csv_list(text: str, kind, option: str) -> tuple:
+    """A comma-separated option as a tuple of ``kind``; a bad item is a one-line error naming the option."""
+    try:
+        items = tuple(kind(x.strip()) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise GazeassistError(f"{option}: expected comma-separated values, got {text!r}", column=option) from None
+    if not items:
+        raise GazeassistError(f"{option}: give at least one value", column=option)
+    return items
+
+
 @bench_app.command("labeling")
 def bench_labeling_command(
     out: Path = typer.Option(Path("bench_labeling"), "-o", "--out", help="Folder for the CSV tables and the PNG plot (default ./bench_labeling)."),
@@ -113,6 +124,10 @@ def bench_labeling_command(
     trials: int = typer.Option(3, "--trials", min=1, help="--task: trials per user."),
     design_seed: Optional[int] = typer.Option(None, "--design-seed", help="--task: study master seed of the design set (default 0, the trials the default labeler was designed on)."),
     report_seed: Optional[int] = typer.Option(None, "--report-seed", help="--task: study master seed of the held-out set (default 1: fresh users and trials)."),
+    offset_sweep: bool = typer.Option(False, "--offset-sweep", help="Instead: accuracy vs tracker rotation offset on the eating task under the default (taskstate) gaze generator, in the default and the crowded scene (objects packed together, extent, parallax); design seed vs report seeds; table, CSVs (incl. confusions) and PNG."),
+    offsets: str = typer.Option("0.5,1,2,4,8,16", "--offsets", help="--offset-sweep: tracker rotation offsets, degrees, comma-separated."),
+    scenarios: str = typer.Option("default,crowded", "--scenarios", help="--offset-sweep: scenarios, comma-separated."),
+    report_seeds: str = typer.Option("11,12", "--report-seeds", help="--offset-sweep: study master seeds of the held-out sets, comma-separated (--design-seed: the design set, default 0)."),
 ) -> None:
     """Labeling accuracy vs gaze offset (seed Fig. 4.4) and labeling speed.
 
@@ -125,6 +140,13 @@ def bench_labeling_command(
     output_dir(out, "-o/--out")  # before any work
     from gazeassist.bench.labeling import TASK_DESIGN_SEED, TASK_REPORT_SEED, run_labeling_benchmark, run_task_benchmark
 
+    if offset_sweep:
+        from gazeassist.bench.labeling import SWEEP_DESIGN_SEED, run_sweep_benchmark
+
+        run_sweep_benchmark(out, scenarios=_csv_list(scenarios, str, "--scenarios"), offsets_deg=_csv_list(offsets, float, "--offsets"),
+                            n_users=users, n_trials=trials, design_seed=SWEEP_DESIGN_SEED if design_seed is None else design_seed,
+                            report_seeds=_csv_list(report_seeds, int, "--report-seeds"), console=console)
+        return
     if task:
         run_task_benchmark(out, n_users=users, n_trials=trials, design_seed=TASK_DESIGN_SEED if design_seed is None else design_seed,
                            report_seed=TASK_REPORT_SEED if report_seed is None else report_seed, console=console)
