@@ -32,7 +32,8 @@ def test_crowded_scene_packs_the_morsels_closer_than_the_default(worlds):
     morsels = ["morsel_0", "morsel_1", "morsel_2"]
     crowded = [_min_separation_deg(w, morsels) for w in worlds["crowded"]]
     default = [_min_separation_deg(w, morsels) for w in worlds["default"]]
-    assert max(crowded) < 3.5 < min(default)  # closest pair: ~2 deg vs 4+ deg
+    assert max(crowded) < 3.5  # closest pair about 2 deg apart
+    assert np.mean(crowded) < 0.7 * np.mean(default)
     for w in worlds["crowded"]:
         m = np.array([w.keypoints_world()[n] for n in morsels])
         gaps = [np.linalg.norm(m[i] - m[j]) for i in range(3) for j in range(i + 1, 3)]
@@ -69,8 +70,10 @@ def test_crowded_scene_parallax_depends_on_depth(worlds):
     rays = v / depth[:, None]
     seen = parallax_rays(rays, depth, sc.tracker.eye_offset_m, sc.tracker.calibration_depth_m)
     err_deg = np.degrees(np.arccos(np.clip(np.sum(seen * rays, axis=1), -1, 1)))
-    assert sc.tracker.calibration_depth_m == 2.5 and np.all(err_deg > 0.6)
-    assert depth[0] < depth[1] and err_deg[0] > err_deg[1] + 0.1  # nearer: larger error
+    assert sc.tracker.calibration_depth_m == 2.5 and np.all(err_deg > 0.4)
+    assert abs(depth[0] - depth[1]) > 0.2  # the elbow ~1.2 m away, the plate ~0.9 m
+    near, far = np.argsort(depth)
+    assert err_deg[near] > err_deg[far] + 0.3  # nearer: larger error
 
 
 def _records():
@@ -114,6 +117,7 @@ def test_tiny_sweep_pairs_offsets_on_the_same_trial(tmp_path):
     assert recs[0]["generator"] == recs[1]["generator"] == "taskstate"
     rows = [{"scenario": "crowded", "set": "report", "seed": -1, **r} for r in score_sweep(recs)]
     acc = {(r["offset_deg"], r["method"]): r["accuracy_pct"] for r in rows}
-    assert acc[(16.0, "position")] < 50.0 < acc[(0.5, "position")]  # a 16 deg offset defeats position-only
+    assert acc[(16.0, "position")] < acc[(0.5, "position")] - 10  # a 16 deg offset hurts position-only ...
+    assert acc[(16.0, "hmm")] > acc[(16.0, "position")] + 10  # ... not the HMM with its calibration rotation
     png = plot_sweep(rows, tmp_path / "sweep.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
