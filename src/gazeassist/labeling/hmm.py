@@ -45,7 +45,12 @@ Fitting (EM, :func:`fit_hmm`): E-step by forward-backward in log space (unary an
 pairwise posteriors γ, ξ); M-step in closed form: σ_p² = Σγ p / Σγ, σ_v² and ε from
 ξ-weighted responsibilities of the Gaussian vs the outlier part, s and π from the sticky
 and non-sticky shares of ξ, and R by a γ-weighted Wahba fit of keypoint rays onto gaze rays
-(the exact M-step of the position term). Weak conjugate priors (two pseudo-fixations at
+(the exact M-step of the position term). Per-keypoint biases b_j (where fixations on
+keypoint j land relative to it once R is applied: a 2-D mapper's parallax shifts near
+objects against far ones, which one rotation cannot take; DESIGN.md) are the γ-weighted
+mean residual of each keypoint, shrunk toward zero by :data:`KEYPOINT_BIAS_PSEUDO`
+pseudo-fixations and kept relative to their weighted mean (what they share is R's); the
+position term then measures the gaze against k_tj + b_j. Weak conjugate priors (two pseudo-fixations at
 1°; Beta/Dirichlet pseudo-counts) keep a short recording from collapsing a spread or a
 frequency to zero. EM starts twice, once position-led (σ_p = 1.5°) and once velocity-led
 (σ_p = 30°), and keeps the fit with the higher log likelihood, so a large offset (where
@@ -87,6 +92,22 @@ from gazeassist.labeling.labelers import ChainLabeler, _check_optional_seconds, 
 from gazeassist.labeling.offset import _align
 
 _DEG = math.pi / 180.0
+#: Per-keypoint biases (:attr:`HMMParams.keypoint_bias`): each keypoint's mean residual is
+#: shrunk toward zero as if this many more fixations had landed on its centre; None = no
+#: biases. Chosen on the offset sweep's design seed (``gazeassist bench labeling
+#: --offset-sweep``, seed 0: 5 and 10 tie, 20 is lower at 8°, off is 1 point lower in the
+#: default scene and 0.3–0.8 in the crowded one) and reported on other seeds.
+KEYPOINT_BIAS_PSEUDO: float | None = 10.0
+
+
+def _check_pseudo(value) -> float | None:
+    """None or a positive finite number of pseudo-fixations."""
+    if value is None:
+        return None
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise GazeassistError(f"keypoint_bias_pseudo must be a positive number of pseudo-fixations or None, got {value!r}", column="keypoint_bias_pseudo")
+    return v
 #: Field of view (tangent-plane area, sr) of a Pupil Core-like 1280x720 px, f = 830 px
 #: world camera; used when no camera is known.
 DEFAULT_FIELD_SR = 1280 * 720 / 830.0**2
@@ -111,6 +132,11 @@ class HMMParams:
     offset_rotvec_rad: (k, 3) calibration rotation R per chain (recording, or stretch between
         gaps) as rotation vectors, radians; the last row is the one in force for new data.
     field_sr: Ω, field of view, steradians (tangent-plane area).
+    keypoint_bias: (n, 3) b_j, where fixations on keypoint j land relative to its ray
+        after the calibration rotation (camera frame, unit-ray units ≈ radians), or None
+        (zero). A 2-D mapper's parallax depends on depth (DESIGN.md: not one rotation), so
+        objects nearer than the calibration depth are seen shifted against farther ones;
+        one rotation fits the tool (most fixations) and leaves the plate off.
     """
 
     sigma_position_rad: float
@@ -120,6 +146,7 @@ class HMMParams:
     frequency: np.ndarray
     offset_rotvec_rad: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
     field_sr: float = DEFAULT_FIELD_SR
+    keypoint_bias: np.ndarray | None = None
 
     @classmethod
     def start(cls, n: int, *, sigma_position_deg: float = 1.5, field_sr: float = DEFAULT_FIELD_SR) -> "HMMParams":
@@ -137,6 +164,7 @@ class HMMParams:
             "frequency": [float(x) for x in self.frequency],
             "offset_rotvec_deg": (np.atleast_2d(self.offset_rotvec_rad) / _DEG).tolist(),
             "field_sr": self.field_sr,
+            "keypoint_bias_deg": None if self.keypoint_bias is None else (np.asarray(self.keypoint_bias) / _DEG).tolist(),
         }
 
     @classmethod
@@ -145,6 +173,7 @@ class HMMParams:
             float(d["sigma_position_deg"]) * _DEG, float(d["sigma_velocity_deg"]) * _DEG, float(d["outlier_velocity"]),
             float(d["stay"]), np.asarray(d["frequency"], dtype=np.float64), np.atleast_2d(np.asarray(d["offset_rotvec_deg"], dtype=np.float64)) * _DEG,
             float(d["field_sr"]),
+            None if d.get("keypoint_bias_deg") is None else np.asarray(d["keypoint_bias_deg"], dtype=np.float64) * _DEG,
         )
 
     @property
@@ -183,10 +212,11 @@ def hmm_costs(position: np.ndarray, velocity: np.ndarray, link: np.ndarray, forc
     """
     m, n = position.shape
     s2 = params.sigma_position_rad**2
+    log_norm = math.log(2 * math.pi * s2)
     log_none = -math.log(params.field_sr)
     unary = np.empty((m, n + 1))
     with np.errstate(invalid="ignore"):
-        unary[:, :n] = position / s2 + math.log(2 * math.pi * s2)
+        unary[:, :n] = position / s2 + log_norm
     unary[:, :n][~np.isfinite(position)] = np.inf
     unary[:, n] = -log_none
     unary[forced_none, :n] = np.inf
@@ -238,12 +268,23 @@ def chain_ids(link: np.ndarray) -> np.ndarray:
     return np.cumsum(~lk) - 1
 
 
-def corrected_rays(rays: FixationRays, offset_rotvec_rad: np.ndarray) -> FixationRays:
-    """The rays with the gaze un-rotated by the calibration rotation(s).
+def biased_keypoints(keypoint_ray: np.ndarray, keypoint_bias: np.ndarray | None) -> np.ndarray:
+    """Keypoint rays (..., n, 3) moved by their biases (n, 3) and renormalised (NaN stays NaN)."""
+    if keypoint_bias is None or not np.any(keypoint_bias):
+        return keypoint_ray
+    k = keypoint_ray + np.asarray(keypoint_bias, dtype=np.float64)
+    return k / np.linalg.norm(k, axis=-1, keepdims=True)
+
+
+def corrected_rays(rays: FixationRays, offset_rotvec_rad: np.ndarray, keypoint_bias: np.ndarray | None = None) -> FixationRays:
+    """The rays with the gaze un-rotated by the calibration rotation(s) and the keypoints
+    moved by their biases (:attr:`HMMParams.keypoint_bias`, optional).
 
     ``offset_rotvec_rad`` is (k, 3), one rotation per chain; if ``rays`` has a different
     number of chains (another recording), the last row applies to every fixation.
     """
+    if keypoint_bias is not None and np.any(keypoint_bias):
+        rays = FixationRays(rays.names, rays.mid_s, rays.gaze_ray, biased_keypoints(rays.keypoint_ray, keypoint_bias), rays.link)
     rv = np.atleast_2d(np.asarray(offset_rotvec_rad, dtype=np.float64))
     if not np.any(rv):
         return rays
@@ -273,7 +314,8 @@ def _e_step(features, forced, params):
     return post, loglik, xi
 
 
-def _m_step(rays, features, forced, post, xi, params, *, estimate_offset: bool, fixed: tuple[str, ...] = ()) -> HMMParams:
+def _m_step(rays, features, forced, post, xi, params, *, estimate_offset: bool, fixed: tuple[str, ...] = (),
+            keypoint_bias_pseudo: float | None = None) -> HMMParams:
     m, n = features.position.shape
     link = features.link
     field_sr = params.field_sr
@@ -288,14 +330,31 @@ def _m_step(rays, features, forced, post, xi, params, *, estimate_offset: bool, 
         k_chains = int(chain[-1]) + 1 if len(chain) else 0
         offset = np.zeros((k_chains, 3)) if offset.shape != (k_chains, 3) else offset.copy()
         t_idx, j_idx = np.nonzero(w > 1e-6)
+        # the keypoints where fixations on them land (their biases), not their centres
+        kb = biased_keypoints(rays.keypoint_ray, params.keypoint_bias)
         bounds = np.searchsorted(chain[t_idx], np.arange(k_chains + 1))
         for c in range(k_chains):
             sel = slice(bounds[c], bounds[c + 1])
             wc = w[t_idx[sel], j_idx[sel]]
             # fewer than ~3 fixations' worth of weight: the rotation is not determined
             if wc.sum() > 3.0:
-                offset[c] = _align(rays.gaze_ray[t_idx[sel]], rays.keypoint_ray[t_idx[sel], j_idx[sel]], wc)
-        features = features_from_rays(corrected_rays(rays, offset))
+                offset[c] = _align(rays.gaze_ray[t_idx[sel]], kb[t_idx[sel], j_idx[sel]], wc)
+        features = features_from_rays(corrected_rays(rays, offset, params.keypoint_bias))
+    # ---- keypoint biases: the γ-weighted mean of (corrected gaze − keypoint), shrunk to 0 by
+    # ``keypoint_bias_pseudo`` pseudo-fixations (a keypoint seen a few times keeps a small
+    # bias; the rotation, shared by all, takes what they have in common)
+    bias = params.keypoint_bias
+    if keypoint_bias_pseudo is not None:
+        g = corrected_rays(rays, offset).gaze_ray
+        resid = g[:, None, :] - rays.keypoint_ray
+        ok = np.all(np.isfinite(resid), axis=-1)
+        wb = np.where(ok, kp, 0.0)
+        n_j = wb.sum(axis=0)
+        bias = np.einsum("tj,tjk->jk", wb, np.where(ok[..., None], resid, 0.0)) / (n_j + keypoint_bias_pseudo)[:, None]
+        # what the biases share is the rotation's: keep them relative to their weighted mean,
+        # or a large offset is split between the rotation and every bias
+        bias -= (n_j @ bias) / max(float(n_j.sum()), 1e-12)
+        features = features_from_rays(corrected_rays(rays, offset, bias))
     # ---- position spread
     p = features.position
     fin = np.isfinite(p)
@@ -331,21 +390,22 @@ def _m_step(rays, features, forced, post, xi, params, *, estimate_offset: bool, 
     pi_new = counts / counts.sum()
     return HMMParams(
         math.sqrt(sp2), math.sqrt(sv2_new), float(np.clip(eps_new, 1e-4, 0.5)), float(np.clip(s_new, 0.0, 0.99)),
-        pi_new, np.asarray(offset, dtype=np.float64), field_sr,
+        pi_new, np.asarray(offset, dtype=np.float64), field_sr, None if bias is None else np.asarray(bias, dtype=np.float64),
     )
 
 
-def _em(rays, start: HMMParams, *, none_threshold_deg, estimate_offset, max_iter, tol):
+def _em(rays, start: HMMParams, *, none_threshold_deg, estimate_offset, max_iter, tol, keypoint_bias_pseudo=None):
     params = start
-    features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad))
+    features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad, params.keypoint_bias))
     forced = forced_none_mask(features, none_threshold_deg)
     m = max(len(rays), 1)
     prev = -np.inf
     it = 0
     for it in range(1, max_iter + 1):
         post, loglik, xi = _e_step(features, forced, params)
-        params = _m_step(rays, features, forced, post, xi, params, estimate_offset=estimate_offset)
-        features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad))
+        params = _m_step(rays, features, forced, post, xi, params, estimate_offset=estimate_offset,
+                         keypoint_bias_pseudo=keypoint_bias_pseudo)
+        features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad, params.keypoint_bias))
         if abs(loglik - prev) < tol * m:
             break
         prev = loglik
@@ -363,6 +423,7 @@ def fit_hmm(
     max_iter: int = 40,
     tol: float = 1e-4,
     warm_start: HMMParams | None = None,
+    keypoint_bias_pseudo: float | None = KEYPOINT_BIAS_PSEUDO,
 ) -> tuple[HMMParams, FitReport]:
     """EM fit of :class:`HMMParams` on one recording's fixation rays (no labels).
 
@@ -377,6 +438,9 @@ def fit_hmm(
         by less than ``tol`` per fixation.
     warm_start: start from these parameters only (the streaming refits), instead of the
         ``start_sigmas_deg`` starts.
+    keypoint_bias_pseudo: shrinkage of the per-keypoint biases, pseudo-fixations (default
+        :data:`KEYPOINT_BIAS_PSEUDO`; None: no biases). The cold starts fit without them;
+        the winning fit is then refined with them (kept if its log likelihood is not lower).
 
     Returns
     -------
@@ -389,16 +453,27 @@ def fit_hmm(
     else:
         starts = [(f"{sd:g}", HMMParams.start(n, sigma_position_deg=sd, field_sr=field_sr)) for sd in start_sigmas_deg]
     for name, start in starts:
-        params, ll, it = _em(rays, start, none_threshold_deg=none_threshold_deg, estimate_offset=estimate_offset, max_iter=max_iter, tol=tol)
+        # Cold starts fit without the keypoint biases: early rounds have diffuse posteriors,
+        # and biases fitted to them lock EM into a wrong labeling; the biases then refine the
+        # winning fit (below). A warm start already has its biases.
+        bias_here = keypoint_bias_pseudo if name == "warm" else None
+        params, ll, it = _em(rays, start, none_threshold_deg=none_threshold_deg, estimate_offset=estimate_offset, max_iter=max_iter, tol=tol,
+                             keypoint_bias_pseudo=bias_here)
         per[f"start_{name}"] = {"log_likelihood": ll, "n_iter": it}
         if best is None or ll > best_ll + 1e-9:
             best, best_ll, best_it, best_start = params, ll, it, name
+    if keypoint_bias_pseudo is not None and warm_start is None:
+        params, ll, it = _em(rays, best, none_threshold_deg=none_threshold_deg, estimate_offset=estimate_offset, max_iter=max_iter, tol=tol,
+                             keypoint_bias_pseudo=keypoint_bias_pseudo)
+        per["bias_refinement"] = {"log_likelihood": ll, "n_iter": it}
+        if ll >= best_ll:
+            best, best_ll, best_it, best_start = params, ll, best_it + it, best_start + "+bias"
     return best, FitReport(best_ll, best_it, best_start, per)
 
 
 def decode_hmm(rays: FixationRays, params: HMMParams, *, none_threshold_deg: float | None = None):
     """(state index (m,), marginals (m, n+1)) of the fitted model: Viterbi path and forward-backward."""
-    features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad))
+    features = features_from_rays(corrected_rays(rays, params.offset_rotvec_rad, params.keypoint_bias))
     forced = forced_none_mask(features, none_threshold_deg)
     unary, pairwise = hmm_costs(features.position, features.velocity, features.link, forced, params)
     path = viterbi(unary, pairwise, features.link)
@@ -426,7 +501,8 @@ class HMMFilter:
 
     def __init__(self, names, *, field_sr: float = DEFAULT_FIELD_SR, calibration_fixations: int = 20, refit_every: int = 100,
                  window: int = 400, max_gap_s: float | None = None, none_threshold_deg: float | None = None,
-                 estimate_offset: bool = True, lag: int = 0, start: HMMParams | None = None, refit_executor=None) -> None:
+                 estimate_offset: bool = True, lag: int = 0, start: HMMParams | None = None, refit_executor=None,
+                 keypoint_bias_pseudo: float | None = KEYPOINT_BIAS_PSEUDO) -> None:
         self.names = tuple(names)
         # refit_executor (a concurrent.futures executor, or None): where refits run. None =
         # inline, in the push that is due (deterministic). Otherwise a due refit is
@@ -444,6 +520,7 @@ class HMMFilter:
         self.none_threshold_deg = none_threshold_deg
         self._none_limit = None if none_threshold_deg is None else 1.0 - math.cos(math.radians(none_threshold_deg))
         self.estimate_offset = bool(estimate_offset)
+        self.keypoint_bias_pseudo = _check_pseudo(keypoint_bias_pseudo)
         self.field_sr = float(field_sr)
         self.lag = int(lag)
         self.start = start if start is not None else HMMParams.start(n, field_sr=self.field_sr)
@@ -502,6 +579,7 @@ class HMMFilter:
         s2 = p.sigma_position_rad**2
         self._pos_s2 = s2
         self._pos_log = math.log(2 * math.pi * s2)
+        self._bias = p.keypoint_bias if p.keypoint_bias is not None and np.any(p.keypoint_bias) else None
         self._log_none = log_none = -math.log(p.field_sr)
         with np.errstate(divide="ignore"):
             self._log_pi = np.log(p.frequency)
@@ -585,7 +663,8 @@ class HMMFilter:
         # force (a few rounds), which bounds the cost of a refit on the window.
         warm = self.params if self.n_refits else None
         kw = dict(field_sr=self.field_sr, none_threshold_deg=self.none_threshold_deg, estimate_offset=self.estimate_offset,
-                  warm_start=warm, max_iter=10 if warm is not None else 40)
+                  warm_start=warm, max_iter=10 if warm is not None else 40,
+                  keypoint_bias_pseudo=self.keypoint_bias_pseudo)
         if self.refit_executor is None:
             self._swap_in(fit_hmm(rays, **kw)[0])
         else:
@@ -617,7 +696,8 @@ class HMMFilter:
             self._collect_refit()
         self._maybe_refit()
         g = self._correct(g_raw)
-        d = kp - g
+        kpb = kp if self._bias is None else biased_keypoints(kp, self._bias)
+        d = kpb - g
         position = 0.5 * np.einsum("ij,ij->i", d, d)
         position[position != position] = np.inf
         best = float(position.min())
@@ -634,7 +714,8 @@ class HMMFilter:
             unary[:n] = np.inf
             unary[n] = 0.0
         if linked:
-            v = velocity_distance(self._correct_prev(prev), g, prev[2], kp)
+            prev_kp = prev[2] if self._bias is None else biased_keypoints(prev[2], self._bias)
+            v = velocity_distance(self._correct_prev(prev), g, prev_kp, kpb)
             v[v != v] = 0.0
             log_g = self._vel_g0 - 2.0 * v / self._vel_s2 - self._vel_log
             pairwise = self._pair_base.copy()
@@ -705,10 +786,13 @@ class HMMLabeler(ChainLabeler):
     _tunes_gamma = False
 
     def __init__(self, *, adapt: bool = True, estimate_offset: bool = True, none_threshold: float | None = None,
-                 keypoint_names=None, frame_tolerance_s: float | None = None, max_gap_s: float | None = None) -> None:
+                 keypoint_names=None, frame_tolerance_s: float | None = None, max_gap_s: float | None = None,
+                 keypoint_bias_pseudo: float | None = KEYPOINT_BIAS_PSEUDO) -> None:
         super().__init__(none_threshold=none_threshold, keypoint_names=keypoint_names, frame_tolerance_s=frame_tolerance_s, max_gap_s=max_gap_s)
         self.adapt = bool(adapt)
         self.estimate_offset = bool(estimate_offset)
+        self.keypoint_bias_pseudo = _check_pseudo(keypoint_bias_pseudo)
+        self.keypoint_bias_pseudo = None if keypoint_bias_pseudo is None else float(keypoint_bias_pseudo)
         self.field_sr = DEFAULT_FIELD_SR
 
     @property
@@ -720,6 +804,7 @@ class HMMLabeler(ChainLabeler):
             "adapt": self.adapt, "estimate_offset": self.estimate_offset, "none_threshold": self.none_threshold,
             "keypoint_names": None if self.keypoint_names is None else list(self.keypoint_names),
             "frame_tolerance_s": self.frame_tolerance_s, "max_gap_s": self.max_gap_s,
+            "keypoint_bias_pseudo": self.keypoint_bias_pseudo,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -750,7 +835,7 @@ class HMMLabeler(ChainLabeler):
     def fit_features(self, features: FixationFeatures, truth=None) -> "HMMLabeler":
         self.classes_ = tuple(features.names)
         self.params_, self.fit_report_ = fit_hmm(features.rays, field_sr=self.field_sr, none_threshold_deg=self.none_threshold,
-                                                  estimate_offset=self.estimate_offset)
+                                                  estimate_offset=self.estimate_offset, keypoint_bias_pseudo=self.keypoint_bias_pseudo)
         return self
 
     def decode_features(self, features: FixationFeatures, *, gamma=None, temperature=None, true_labels=None):
@@ -767,6 +852,7 @@ class HMMLabeler(ChainLabeler):
 
         Returns (labels (m,) str, filtered keypoint probabilities (m, n), best path (m,) str).
         """
+        filter_options.setdefault("keypoint_bias_pseudo", self.keypoint_bias_pseudo)
         f = HMMFilter(features.names, field_sr=self.field_sr, max_gap_s=None, none_threshold_deg=self.none_threshold,
                       estimate_offset=self.estimate_offset, **filter_options)
         rays = features.rays
