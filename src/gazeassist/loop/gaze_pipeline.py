@@ -44,6 +44,7 @@ from __future__ import annotations
 import bisect
 import concurrent.futures as cf
 import math
+import os
 import warnings
 from array import array
 from collections import deque
@@ -217,6 +218,18 @@ def _calibration_thread() -> cf.ThreadPoolExecutor:
     if _CALIBRATION_POOL is None:
         _CALIBRATION_POOL = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="gazeassist-calibration")
     return _CALIBRATION_POOL
+
+
+def _forget_calibration_thread() -> None:
+    """In a forked child: drop the inherited pool. The child has the pool object but not its
+    thread (fork copies only the forking thread), so a fit submitted to it would never run and
+    the detector would never calibrate; the child starts its own thread on first use."""
+    global _CALIBRATION_POOL
+    _CALIBRATION_POOL = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_calibration_thread)
 
 
 def _warm_up(nice: int = 0) -> None:
