@@ -143,3 +143,204 @@ def test_obstacle_state_is_the_last_steps_tool_distance_and_clearance():
     # concern "none": no obstacle term and no state, whatever the boxes
     none = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC), obstacles=[box])
     assert none.obstacle_state() == {}
+
+
+def test_gaze_samples_as_objects_lists_and_scalars():
+    from gazeassist.loop import GazeSample
+
+    loop = _offset_loop()
+    try:
+        loop.push_gaze(GazeSample(10.0, 320.0, 240.0, 1.0), received_s=0.5)
+        assert loop.gaze.last_sample_t_s == 10.0 and loop.tracker_time(1.0) == pytest.approx(10.5, abs=1e-12)
+        loop.push_gaze([GazeSample(10.01, 321.0, 240.0, 1.0), GazeSample(10.02, 322.0, 241.0, 0.9)], received_s=0.5)
+        assert loop.gaze.last_sample_t_s == 10.02 and loop.tracker_time(1.0) == pytest.approx(10.52, abs=1e-12)
+        loop.push_gaze([], received_s=0.6)  # nothing arrived
+        loop.push_gaze(10.03, 323.0, 242.0, 1.0, received_s=0.4)  # one sample as plain floats
+        assert loop.gaze.last_sample_t_s == 10.03 and loop.tracker_time(1.0) == pytest.approx(1.0 + 10.03 - 0.4, abs=1e-12)
+        assert loop.counters["bad_gaze"] == 0
+    finally:
+        loop.close()
+
+
+def test_a_loop_without_a_camera_or_with_learned_concern_unfitted_is_refused():
+    from gazeassist.base.errors import GazeassistError
+
+    with pytest.raises(GazeassistError, match="need the world camera") as e:
+        AssistLoop(_goals(), None, NAMES, LoopConfig())
+    assert e.value.column == "camera"
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="gaze"))
+    with pytest.raises(GazeassistError, match="need the world camera"):  # a gaze concern needs it too
+        AssistLoop(_goals(), None, NAMES, cfg)
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="learned"))
+    with pytest.raises(GazeassistError, match="needs a fitted LearnedConcern") as e:
+        AssistLoop(_goals(), CAM, NAMES, cfg)
+    assert e.value.column == "concern"
+
+
+def _concern_loop(concern, **kw):
+    box = BoxObstacle("cup", np.array([0.1, -0.3, 0.1]), np.array([0.04, 0.06, 0.1]))
+    oc = ObstacleConfig(concern=concern, window_s=3.0, baseline_share=0.05, min_expected_s=0.25)
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=oc, safety=NOACC)
+    return AssistLoop(_goals(), CAM, NAMES + ["cup"], cfg, obstacles=[box], **kw)
+
+
+FIXATIONS = [(0.0, 1.0, "cup"), (1.0, 2.0, "g0"), (2.0, 3.0, "cup")]
+
+
+def _scores(stream, t_s=3.0, distance_m=0.5):
+    for s, e, lab in FIXATIONS:
+        stream.push_fixation(s, e, lab, None)
+    return stream.score(t_s, distance_m)
+
+
+def test_each_obstacles_concern_is_the_configured_one_on_its_own_box():
+    from gazeassist.intent.concern import DistanceConcern, LearnedConcern, MaxConcern, WindowShareConcern
+
+    window = WindowShareConcern(obstacle="cup", window_s=3.0, baseline_share=0.05, soft=False, min_expected_s=0.25)
+    r_gaze = _scores(window.stream())
+    assert r_gaze > 1.0  # 2 s of 3 on the cup against a 5 % baseline
+    # the loop's stream per obstacle (white box: the concern of one box is not an output of its own)
+    assert _scores(_concern_loop("gaze")._obs[0]["stream"]) == r_gaze
+    r_dist = _scores(DistanceConcern(reference_m=0.15).stream())
+    assert r_dist == -1.0 and _scores(_concern_loop("distance")._obs[0]["stream"]) == r_dist
+    both = _scores(MaxConcern(window, DistanceConcern(reference_m=0.15)).stream())
+    assert _scores(_concern_loop("gaze+distance")._obs[0]["stream"]) == both == r_gaze
+    # a fitted learned concern (looks at the cup: concerned) is the one the loop scores with
+    rng = np.random.default_rng(0)
+    trials = []
+    for _ in range(3):
+        t, s, e, lab = 0.0, [], [], []
+        while t < 40.0:
+            d = rng.uniform(0.2, 0.6)
+            on = (t % 20.0) > 12.0
+            lab.append("cup" if rng.random() < (0.6 if on else 0.03) else "g0")
+            s.append(t), e.append(t + d)
+            t += d + 0.03
+        from gazeassist.base.types import Fixations
+
+        fx = Fixations(np.array(s), np.array(e), np.zeros(len(s)), np.zeros(len(s)), {"label": np.array(lab, dtype=object)})
+        times = np.arange(3.0, 40.0, 0.5)
+        trials.append((fx, times, (times % 20.0) > 12.0))
+    learned = LearnedConcern(obstacle="cup", window_s=3.0, soft=False).fit(trials)
+    loop = _concern_loop("learned", learned_concern=learned)
+    assert loop.learned_concern is learned
+    assert _scores(loop._obs[0]["stream"]) == _scores(learned.stream())
+
+
+class _Gantry:
+    """A Cartesian (x, y, z) robot carrying a rigid bar: every sample moves with the tool, so
+    each point's Jacobian is the identity; the bar reaches from the tool along −y, sloping down
+    0.01 m per sample, its samples 0.05 m apart in y (index 0 at the tool)."""
+
+    def __init__(self, tool_m):
+        self.tool_m = np.asarray(tool_m, dtype=float)
+
+    def arm_samples(self):
+        from gazeassist.base.obstacles import ArmSamples
+
+        pts = self.tool_m + np.array([[0.0, -0.05 * i, -0.01 * i] for i in range(4)])
+        return ArmSamples(pts, np.full(4, 0.01))
+
+    def arm_sample_with_jacobian(self, index):
+        from gazeassist.base.obstacles import ArmSamples
+
+        s = self.arm_samples()
+        jt = np.vstack([np.eye(3), np.zeros((3, 3))])
+        return ArmSamples(s.points_m[index][None], s.radii_m[index:index + 1], np.eye(3)[None], jt)
+
+
+def test_the_obstacle_term_pushes_the_closest_arm_point_or_the_tool_away():
+    from gazeassist.assist.obstacle import obstacle_twist
+    from gazeassist.base.obstacles import ArmSamples
+
+    box = BoxObstacle("cup", np.array([0.0, -0.45, 0.1]), np.array([0.1, 0.1, 0.2]))  # top at z = 0.2
+    oc = ObstacleConfig(concern="fixed", margin_m=0.04, margin_exponent=0.0)
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", arbitration="none", obstacle=oc, obstacle_at_rest=True,
+                     safety=NOACC)
+    # the tool alone, 0.02 m above the box's top (inside the 0.04 m margin): pushed up, as obstacle_twist says
+    loop = AssistLoop(_goals(), None, (), cfg, obstacles=[box])
+    pos = np.array([0.0, -0.45, 0.22])
+    loop.push_robot(_robot(0.0, pos))
+    loop.push_joystick(JoystickInput(0.0, np.zeros(2), 0))
+    out = loop.step(0.0)
+    o = loop._obs[0]
+    want = obstacle_twist(o["cost"], ArmSamples.tip_only(pos), oc.beta0, gain_m_s=oc.gain_m_s)
+    assert want[2] > 0
+    np.testing.assert_array_equal(out.assisted_twist, want)
+    # with an arm: the tool is far (0.1 m off the box's edge), the bar's last sample is 0.03 m above its top
+    tool = np.array([0.0, -0.3, 0.26])
+    arm = _Gantry(tool)
+    loop = AssistLoop(_goals(), None, (), cfg, obstacles=[box], arm=arm)
+    loop.push_robot(_robot(0.0, tool))
+    loop.push_joystick(JoystickInput(0.0, np.zeros(2), 0))
+    out = loop.step(0.0)
+    clearance, k = loop._obs[0]["cost"].clearance(arm.arm_samples())
+    assert k == 3 and clearance == pytest.approx(0.02, abs=1e-12)
+    assert loop.obstacle_state()["cup"]["clearance_m"] == clearance
+    want = obstacle_twist(loop._obs[0]["cost"], arm.arm_sample_with_jacobian(3), oc.beta0, gain_m_s=oc.gain_m_s)
+    assert want[2] > 0
+    np.testing.assert_array_equal(out.assisted_twist, want)
+    # out of the margin: no push
+    far = _Gantry(tool + [0.0, 0.0, 0.2])
+    loop = AssistLoop(_goals(), None, (), cfg, obstacles=[box], arm=far)
+    loop.push_robot(_robot(0.0, tool + [0.0, 0.0, 0.2]))
+    loop.push_joystick(JoystickInput(0.0, np.zeros(2), 0))
+    assert not loop.step(0.0).assisted_twist.any()
+
+
+def test_teleoperation_gives_the_users_twist_with_no_assistance_scale():
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", arbitration="none", safety=NOACC)
+    loop = AssistLoop(_goals(), None, (), cfg)
+    for k in range(20):
+        t = 0.01 * k
+        loop.push_robot(_robot(t))
+        loop.push_joystick(JoystickInput(t, np.array([0.5, -0.2]), 0))
+        out = loop.step(t)
+        assert out.safety.assistance_scale == 0.0
+        np.testing.assert_array_equal(out.assisted_twist, out.user_twist)
+        np.testing.assert_allclose(out.twist, out.user_twist, atol=1e-15)
+    assert np.abs(out.user_twist).max() > 0
+    # a stick at rest with goal assistance that may not start a motion: nothing, and scale 0
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    loop.push_robot(_robot(0.0))
+    loop.push_joystick(JoystickInput(0.0, np.zeros(2), 0))
+    out = loop.step(0.0)
+    assert out.safety.assistance_scale == 0.0 and not out.assisted_twist.any()
+
+
+def _driven(confidence, **kw):
+    """A joystick loop driven toward g1 for 1.5 s: its belief is confident."""
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence=confidence, yield_to_user=False, safety=NOACC, **kw)
+    loop = AssistLoop(_goals(), None, (), cfg)
+    for k in range(150):
+        t = 0.01 * k
+        pos = np.array([0.1, -0.3 - 0.001 * k, 0.25])
+        loop.push_robot(_robot(t, pos))
+        loop.push_joystick(JoystickInput(t, np.array([0.9, -0.3]), 0))
+        out = loop.step(t)
+    return loop, out, pos
+
+
+def test_full_assistance_is_the_assistances_own_action_to_the_bit():
+    # confidence "none": the weight is 1, the twist is the arbitration's action itself (not u + 1 (a - u))
+    loop, out, pos = _driven("none")
+    full = loop.assistance.action(pos, Q, out.user_twist, out.beliefs["joystick"])
+    assert out.safety.assistance_scale == 1.0
+    np.testing.assert_array_equal(out.assisted_twist, full)
+    # agreement with a confidence_full below both agreements: both parts in full, to the bit
+    loop, out, pos = _driven("agreement", confidence_full=0.05)
+    full = loop.assistance.action(pos, Q, out.user_twist, out.beliefs["joystick"])
+    assert out.safety.assistance_scale == 1.0
+    np.testing.assert_array_equal(out.assisted_twist, full)
+
+
+def test_a_step_at_a_non_finite_time_is_zero_with_the_prior():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    loop.push_robot(_robot(0.0))
+    loop.push_joystick(JoystickInput(0.0, np.array([0.5, 0.0]), 0))
+    for t in (math.nan, math.inf):
+        out = loop.step(t)
+        assert not out.twist.any() and not out.assisted_twist.any()
+        for k in ("joystick", "gaze", "fused"):
+            np.testing.assert_array_equal(out.beliefs[k], loop.prior)
+        assert out.user_twist[0] != 0  # the stick is still read
