@@ -6,13 +6,16 @@
     python3 dev.py run ARGS...      # any gazeassist command inside the environment
     python3 dev.py mutate [MODULE...] [--jobs N] [--tests-rev REV] [--tests PATH[,PATH...]]
                           [--sample N --seed S [--match GLOB,...] [--exclude GLOB,...] [--label KEY]]
+    python3 dev.py mutate --rerun KEY [--tests PATH[,PATH...]] [--jobs N]
                                     # mutation testing (mutmut) of core modules (default: all of
                                     # CORE_MODULES; or a file, labeling/hmm.py) against their own
                                     # tests (or PATH; as of git REV: before/after); slow, not in CI;
                                     # report in mutation-report/. --sample: a uniformly random
                                     # sample of N of the target's mutants (names filtered by
                                     # --match / --exclude, fnmatch), scored with a 95 % Wilson
-                                    # interval and reported as a sample (<KEY>~sample<N>s<S>)
+                                    # interval and reported as a sample (<KEY>~sample<N>s<S>).
+                                    # --rerun: that sample again, after new tests: only its
+                                    # survivors run (the others stay killed), as <KEY>+after
 
 Needs only Python 3 (>= 3.10) on the machine. The environment lives in ``.venv``;
 it is (re)installed whenever ``pyproject.toml`` changes.
@@ -147,6 +150,21 @@ def sample_mutants(names, n: int, seed: int) -> list[str]:
     return sorted(random.Random(seed).sample(pool, min(n, len(pool))))
 
 
+def parse_sample_report(text: str) -> tuple[list[str], list[str]]:
+    """(the sampled mutants, the survivors) of a sampled run's report (``<key>.txt``: the
+    ``sampled:`` line and one ``## <name>`` heading per survivor)."""
+    sample: list[str] = []
+    survivors: list[str] = []
+    for line in text.splitlines():
+        if line.startswith("sampled: "):
+            sample = line.split()[1:]
+        elif line.startswith("## "):
+            survivors.append(line[3:].strip())
+    if not sample:
+        raise ValueError("not the report of a sampled run (no 'sampled:' line)")
+    return sample, survivors
+
+
 def sample_entry(statuses: dict[str, str], sample: list[str], population: int, seed: int) -> dict:
     """The summary.json entry of a sampled run: score over the sampled mutants only, with the
     95 % Wilson interval (percent), the sample size and the population it was drawn from."""
@@ -176,7 +194,7 @@ def _mutate(py: str, args: list[str]) -> int:
     import shutil
 
     opts = {"--jobs": "1", "--tests-rev": None, "--tests": None, "--sample": None, "--seed": "0",
-            "--match": None, "--exclude": None, "--label": None}
+            "--match": None, "--exclude": None, "--label": None, "--rerun": None}
     for flag in opts:
         if flag in args:
             i = args.index(flag)
@@ -187,6 +205,16 @@ def _mutate(py: str, args: list[str]) -> int:
     if n_sample is None and (opts["--match"] or opts["--exclude"]):
         print("error: --match/--exclude select the mutants to sample from; give --sample N", file=sys.stderr)
         return 2
+    rerun = opts["--rerun"]
+    if rerun:  # the sample of an earlier run, its target and (unless given) its tests
+        import json
+
+        prev = json.loads((MUTATION_REPORT / "summary.json").read_text()).get(rerun)
+        if not prev or not prev.get("sampled") or "target" not in prev:
+            print(f"error: {rerun} is not a sampled run in mutation-report/summary.json", file=sys.stderr)
+            return 2
+        args, n_sample, seed = [prev["target"]], prev["sample_size"], prev["seed"]
+        tests_sel = tests_sel or prev["tests"]
     modules = args or [m for m in CORE_MODULES if (ROOT / "src" / "gazeassist" / m).is_dir()]
     unknown = [m for m in modules if not (ROOT / "src" / "gazeassist" / m).exists() or not (ROOT / "tests" / m.split("/")[0]).is_dir()]
     if unknown:
@@ -202,7 +230,9 @@ def _mutate(py: str, args: list[str]) -> int:
     rc = 0
     for module in modules:
         key = (opts["--label"] or module.replace("/", ".").removesuffix(".py")) + (f"@{tests_rev}" if tests_rev else "")
-        if n_sample is not None:
+        if rerun:
+            key = f"{rerun}+after"
+        elif n_sample is not None:
             key += f"~sample{n_sample}s{seed}"
         work = MUTATION_WORK / key
         if work.exists():
@@ -228,14 +258,21 @@ def _mutate(py: str, args: list[str]) -> int:
             listed = subprocess.run([py, "-m", "mutmut", "results", "--all", "true"], cwd=work, env=env,
                                     capture_output=True, text=True).stdout
             pool = select_mutants(parse_mutmut_results(listed), opts["--match"], opts["--exclude"])
-            if not pool:
-                print(f"error: no mutant of {module} matches --match {opts['--match']} --exclude {opts['--exclude']}", file=sys.stderr)
-                return 2
-            sample = sample_mutants(pool, n_sample, seed)
-            print(f"sample: {len(sample)} of {len(pool)} mutants (seed {seed})", flush=True)
-            code = subprocess.call(run_cmd + sample, cwd=work, env=env)
+            if rerun:
+                sample, to_run = parse_sample_report((MUTATION_REPORT / f"{rerun}.txt").read_text())
+                pool = [None] * prev["population"]
+                print(f"rerun of {rerun}: its {len(to_run)} survivors of {len(sample)} sampled", flush=True)
+            else:
+                if not pool:
+                    print(f"error: no mutant of {module} matches --match {opts['--match']} --exclude {opts['--exclude']}", file=sys.stderr)
+                    return 2
+                sample = to_run = sample_mutants(pool, n_sample, seed)
+                print(f"sample: {len(sample)} of {len(pool)} mutants (seed {seed})", flush=True)
+            code = subprocess.call(run_cmd + to_run, cwd=work, env=env) if to_run else 0
         res = subprocess.run([py, "-m", "mutmut", "results", "--all", "true"], cwd=work, env=env, capture_output=True, text=True)
         statuses = parse_mutmut_results(res.stdout)
+        if rerun:  # the mutants killed in the earlier run stay killed (tests were only added)
+            statuses = {**{n: "killed" for n in sample}, **{n: statuses.get(n, "not checked") for n in to_run}}
         summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}  # another run may have written
         if n_sample is None:
             killed, tested, counts = mutation_score(statuses.values())
@@ -244,9 +281,12 @@ def _mutate(py: str, args: list[str]) -> int:
             summary[key] = {"score_pct": score, "killed": killed, "not_killed": tested - killed, "counts": counts, "mutmut_exit": code}
             lines = [f"{key}: {score} % killed ({killed} of {tested}); statuses {counts}", ""]
         else:
-            entry = summary[key] = {**sample_entry(statuses, sample, len(pool), seed), "match": opts["--match"],
-                                    "exclude": opts["--exclude"], "tests": tests_sel or f"tests/{module.split('/')[0]}",
-                                    "mutmut_exit": code}
+            entry = summary[key] = {**sample_entry(statuses, sample, len(pool), seed), "target": module,
+                                    "match": prev.get("match") if rerun else opts["--match"],
+                                    "exclude": prev.get("exclude") if rerun else opts["--exclude"],
+                                    "tests": tests_sel or f"tests/{module.split('/')[0]}", "mutmut_exit": code}
+            if rerun:
+                entry["rerun_of"] = rerun
             survivors = [n for n in sample if statuses.get(n) in NOT_KILLED_STATUSES]
             lo, hi = entry["interval_95_pct"]
             lines = [f"{key}: SAMPLE of {len(sample)} of {len(pool)} mutants (seed {seed}): {entry['score_pct']} % killed "

@@ -129,3 +129,13 @@ def test_config_selects_the_target_and_every_test_path():
     cfg = dev._mutmut_config("events")
     assert 'only_mutate = ["src/gazeassist/events/*"]' in cfg
     assert 'pytest_add_cli_args_test_selection = ["tests/events"]' in cfg
+
+
+def test_a_sampled_report_gives_back_its_sample_and_survivors():
+    text = ("x~sample3s1: SAMPLE of 3 of 10 mutants (seed 1): 66.7 % killed (2 of 3) ...\n\n"
+            "sampled: m.x_a__mutmut_1 m.x_b__mutmut_2 m.xǁCǁf__mutmut_3\n\n"
+            "## m.xǁCǁf__mutmut_3\n--- src/m.py\n+++ src/m.py\n@@ -1 +1 @@\n-a\n+b\n\n")
+    assert dev.parse_sample_report(text) == (["m.x_a__mutmut_1", "m.x_b__mutmut_2", "m.xǁCǁf__mutmut_3"],
+                                             ["m.xǁCǁf__mutmut_3"])
+    with pytest.raises(ValueError, match="not the report of a sampled run"):
+        dev.parse_sample_report("x: 90.0 % killed\n\n## m.x_a__mutmut_1\n")
