@@ -308,30 +308,45 @@ def test_teleoperation_gives_the_users_twist_with_no_assistance_scale():
     assert out.safety.assistance_scale == 0.0 and not out.assisted_twist.any()
 
 
-def _driven(confidence, **kw):
-    """A joystick loop driven toward g1 for 1.5 s: its belief is confident."""
+STICKS = [np.array(a) for a in ((0.9, -0.3), (0.2, 0.7), (-0.5, 0.1), (0.05, -0.9), (-0.7, -0.6))]
+
+
+def _driven_steps(confidence, **kw):
+    """A joystick loop driven 0.4 s per stick direction (:data:`STICKS`): yields, per step, the
+    loop, its output and the tool position the step saw."""
     cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence=confidence, yield_to_user=False, safety=NOACC, **kw)
     loop = AssistLoop(_goals(), None, (), cfg)
-    for k in range(150):
+    pos = np.array([0.1, -0.3, 0.25])
+    for k in range(40 * len(STICKS)):
         t = 0.01 * k
-        pos = np.array([0.1, -0.3 - 0.001 * k, 0.25])
+        pos = pos + 0.002 * np.array([STICKS[k // 40][0], STICKS[k // 40][1], 0.0])
         loop.push_robot(_robot(t, pos))
-        loop.push_joystick(JoystickInput(t, np.array([0.9, -0.3]), 0))
-        out = loop.step(t)
-    return loop, out, pos
+        loop.push_joystick(JoystickInput(t, STICKS[k // 40], 0))
+        yield loop, loop.step(t), pos.copy()
 
 
 def test_full_assistance_is_the_assistances_own_action_to_the_bit():
-    # confidence "none": the weight is 1, the twist is the arbitration's action itself (not u + 1 (a - u))
-    loop, out, pos = _driven("none")
-    full = loop.assistance.action(pos, Q, out.user_twist, out.beliefs["joystick"])
-    assert out.safety.assistance_scale == 1.0
-    np.testing.assert_array_equal(out.assisted_twist, full)
-    # agreement with a confidence_full below both agreements: both parts in full, to the bit
-    loop, out, pos = _driven("agreement", confidence_full=0.05)
-    full = loop.assistance.action(pos, Q, out.user_twist, out.beliefs["joystick"])
-    assert out.safety.assistance_scale == 1.0
-    np.testing.assert_array_equal(out.assisted_twist, full)
+    """At weight 1 the twist is the arbitration's action itself, to the bit (u + 1 (a − u) would
+    differ from it only by rounding, and only where a part of a is over twice u's)."""
+    from gazeassist.assist.shared_autonomy import action_agreement
+
+    for loop, out, pos in _driven_steps("none"):
+        u, b = out.user_twist, out.beliefs["joystick"]
+        full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+        assert out.safety.assistance_scale == 1.0
+        np.testing.assert_array_equal(out.assisted_twist, full)
+    # agreement: each part whose agreement reaches confidence_full is the action's own part
+    n_full = 0
+    for loop, out, pos in _driven_steps("agreement", confidence_full=0.3):
+        u, b = out.user_twist, out.beliefs["joystick"]
+        full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+        kt, kr = action_agreement(loop.assistance.policies.actions_t(pos, Q, u), b / b.sum())
+        if kt >= 0.3:
+            np.testing.assert_array_equal(out.assisted_twist[:3], full[:3])
+            n_full += 1
+        if kr >= 0.3:
+            np.testing.assert_array_equal(out.assisted_twist[3:], full[3:])
+    assert n_full > 100
 
 
 def test_a_step_at_a_non_finite_time_is_zero_with_the_prior():
