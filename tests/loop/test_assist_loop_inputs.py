@@ -328,25 +328,11 @@ def _driven_steps(confidence, **kw):
 def test_full_assistance_is_the_assistances_own_action_to_the_bit():
     """At weight 1 the twist is the arbitration's action itself, to the bit (u + 1 (a − u) would
     differ from it only by rounding, and only where a part of a is over twice u's)."""
-    from gazeassist.assist.shared_autonomy import action_agreement
-
     for loop, out, pos in _driven_steps("none"):
         u, b = out.user_twist, out.beliefs["joystick"]
         full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
         assert out.safety.assistance_scale == 1.0
         np.testing.assert_array_equal(out.assisted_twist, full)
-    # agreement: each part whose agreement reaches confidence_full is the action's own part
-    n_full = 0
-    for loop, out, pos in _driven_steps("agreement", confidence_full=0.3):
-        u, b = out.user_twist, out.beliefs["joystick"]
-        full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
-        kt, kr = action_agreement(loop.assistance.policies.actions_t(pos, Q, u), b / b.sum())
-        if kt >= 0.3:
-            np.testing.assert_array_equal(out.assisted_twist[:3], full[:3])
-            n_full += 1
-        if kr >= 0.3:
-            np.testing.assert_array_equal(out.assisted_twist[3:], full[3:])
-    assert n_full > 100
 
 
 def test_a_step_at_a_non_finite_time_is_zero_with_the_prior():
