@@ -164,3 +164,25 @@ def test_window_range_equals_brute_force():
         lo = np.arange(300 - w + 1)
         expect = [np.ptp(v[a : a + w]) for a in lo]
         np.testing.assert_allclose(window_range(v, lo, lo + w - 1), expect, rtol=0, atol=0)
+
+
+# ---------------------------------------------------------------------------- parameter checks (mutation round 2)
+@pytest.mark.parametrize("method", ["ivt", "ibmm"])
+@pytest.mark.parametrize("bad", [0.0, 1.0, 1.5, -0.1])
+def test_pso_fraction_must_lie_strictly_between_0_and_1(method, bad):
+    from gazeassist.base.errors import GazeassistError
+
+    with pytest.raises(GazeassistError, match="pso_velocity_fraction must be in") as e:
+        make_detector(method, pso_velocity_fraction=bad)
+    assert e.value.column == "pso_velocity_fraction"
+    assert make_detector(method, pso_velocity_fraction=0.99).pso_velocity_fraction == 0.99
+    assert make_detector(method, pso_velocity_fraction=None).pso_velocity_fraction is None
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0])
+def test_idt_dispersion_threshold_is_checked_by_name(bad):
+    from gazeassist.base.errors import GazeassistError
+
+    with pytest.raises(GazeassistError, match="dispersion_threshold_deg must be positive") as e:
+        make_detector("idt", dispersion_threshold_deg=bad)
+    assert e.value.column == "dispersion_threshold_deg"

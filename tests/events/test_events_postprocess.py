@@ -210,3 +210,21 @@ def test_pso_labels_do_not_change_fixations(gaze500, camera):
     assert "pso" not in set(b.events.event)
     changed = a.events.event != b.events.event
     assert set(a.events.event[changed]) <= {"pso"} and set(b.events.event[changed]) <= {"saccade"}
+
+
+def test_pso_starts_where_the_fallen_velocity_rises_strictly():
+    """The tail starts after the first sample past the peak that is below fraction x peak and
+    followed by a strictly higher one: a flat minimum is not yet the rise."""
+    from gazeassist.events.postprocess import PSO, label_pso
+
+    events = np.full(10, SAC)
+    events[[0, 9]] = FIX
+    v = np.array([5.0, 100.0, 400.0, 150.0, 30.0, 30.0, 80.0, 20.0, 10.0, 5.0])
+    out = label_pso(events, v, 0.2)  # 0.2 x 400 = 80: samples 4 and 5 are below, 5 -> 6 rises
+    np.testing.assert_array_equal(out, [FIX, SAC, SAC, SAC, SAC, SAC, PSO, PSO, PSO, FIX])
+    # a strict rise at once after the first sample below: the tail starts there
+    v2 = v.copy()
+    v2[5] = 60.0
+    np.testing.assert_array_equal(label_pso(events, v2, 0.2), [FIX, SAC, SAC, SAC, SAC, PSO, PSO, PSO, PSO, FIX])
+    # below the fraction only at the rise's foot: nothing before the peak counts
+    np.testing.assert_array_equal(label_pso(events, v, 0.05), events)
