@@ -33,3 +33,12 @@ def test_fuse_runs_with_duration_weighted_means():
 def test_fuse_needs_labels():
     with pytest.raises(GazeassistError, match="'label'"):
         fuse_glances(Fixations.empty())
+
+
+def test_no_fixations_fuse_to_no_glances_with_every_column():
+    empty = Fixations(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), {"label": np.zeros(0, dtype=str)})
+    g = fuse_glances(empty)
+    assert len(g) == 0
+    assert set(g.extra) >= {"label", "n_fixations", "duration_s", "first_fixation"}
+    assert g.extra["label"].dtype.kind == "U"  # strings, as for a non-empty input
+    assert g.extra["n_fixations"].dtype.kind == "i" and g.extra["first_fixation"].dtype.kind == "i"

@@ -280,3 +280,23 @@ def test_offset_fit_tunes_the_weight_of_its_final_pass(synth_offset):
     assert lab.gamma_corrected_ in (0.0, 1.0)
     again = type(lab).from_dict(json.loads(json.dumps(lab.to_dict())))
     assert again.gamma_corrected_ == lab.gamma_corrected_
+
+
+def test_true_labels_after_a_none_are_still_read_and_checked(synth_clean):
+    # a 'none' truth label is skipped, not the end of the truth: a bad name after it is still
+    # an error naming its row, and the oracle decodes every labelled fixation after it
+    d = synth_clean
+    labels = d.fixations.extra["label"].astype(object).copy()
+    labels[1] = "none"
+    labels[3] = "spoon"
+    with pytest.raises(GazeassistError, match="row 4.*'spoon'"):
+        make_labeler("viterbi").fit(d.fixations, d.gaze, d.keypoints, d.camera, labels)
+    labels[3] = d.fixations.extra["label"][3]
+    oracle = make_labeler("oracle").predict(d.fixations, d.gaze, d.keypoints, d.camera, true_labels=labels)
+    keep = np.flatnonzero(labels != "none")
+    assert (np.asarray(oracle)[keep[keep > 1]] == labels[keep[keep > 1]]).mean() > 0.9
+
+
+def test_chain_labeler_defaults():
+    lab = make_labeler("viterbi")
+    assert lab.n_folds == 5

@@ -76,3 +76,13 @@ def test_n_iter_must_be_a_non_negative_integer():
         with pytest.raises(GazeassistError, match="n_iter"):
             OffsetViterbiLabeler(n_iter=bad)
     assert OffsetViterbiLabeler(n_iter=0).n_iter == 0
+
+
+def test_n_iter_is_checked_by_name():
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.labeling import make_labeler
+
+    for bad in (-1, 1.5):
+        with pytest.raises(GazeassistError, match="n_iter must be a non-negative integer") as e:
+            make_labeler("offset", n_iter=bad)
+        assert e.value.column == "n_iter"

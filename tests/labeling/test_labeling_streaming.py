@@ -165,3 +165,16 @@ def test_one_transition_velocity_equals_batch_path():
         np.testing.assert_array_equal(np.isnan(one), np.isnan(many))
         np.testing.assert_allclose(one, many, rtol=0, atol=1e-12, equal_nan=True)
     assert np.isnan(velocity_distance(np.full(3, np.nan), g1, k0, k1)).all()
+
+
+@pytest.mark.parametrize("method", ["viterbi", "hmm"])
+def test_no_fixation_yet_and_a_fixation_with_no_gaze_position(method):
+    from gazeassist.base.camera import CameraModel
+
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    s = StreamingLabeler(cam, ["a", "b"], method=method)
+    empty = s.best_path()
+    assert empty.size == 0 and empty.dtype.kind == "U"  # labels are strings, even none of them
+    # every gaze sample lost and no mean position either: the fixation cannot be placed -> none
+    r = s.push_fixation(FixationRecord(0.0, 0.2, np.full((2, 2), np.nan), {"a": np.array([[300.0, 300.0]])}))
+    assert r.label == "none" and not r.probabilities.any()
