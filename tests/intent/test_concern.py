@@ -184,3 +184,41 @@ def test_max_concern_takes_the_larger_score_batch_equals_streaming():
         out.append(s.score(t, d))
     assert out == pytest.approx([1.0, 3.0, 0.8])
     assert out == pytest.approx(np.maximum(rg, rd))
+
+
+# ---------------------------------------------------------------------------- mutation round 2
+def test_window_features_by_hand():
+    from gazeassist.intent.concern import ObstacleWindow
+
+    w = ObstacleWindow(4.0)
+    w.push(0.0, 1.0, 1.0)  # on the obstacle, in the older half of the window at t = 4
+    w.push(1.0, 3.0, 0.0)
+    w.push(3.0, 4.0, 0.25)  # a quarter on it (soft), in the recent half
+    share, recent, n, since, tot = w.features(4.0)
+    assert share == pytest.approx((1.0 + 0.25) / 4.0)
+    assert recent == pytest.approx(0.25 / 2.0)  # the last w / 2 = 2 s: [2, 4]
+    assert n == pytest.approx(1.25) and tot == pytest.approx(4.0)
+    assert since == pytest.approx(3.0)  # the last fixation mostly on it ended at 1 s
+
+
+def test_window_share_round_trips_its_parameters(tmp_path):
+    m = WindowShareConcern(obstacle="cup", window_s=2.5, baseline_share=0.1, soft=False, min_expected_s=0.3)
+    m.save(tmp_path / "w.json")
+    back = WindowShareConcern.load(tmp_path / "w.json")
+    assert back.get_params() == m.get_params()
+    assert (back.obstacle, back.window_s, back.baseline_share, back.soft, back.min_expected_s) == ("cup", 2.5, 0.1, False, 0.3)
+
+
+def test_learned_concern_scores_in_minus_one_to_one_and_weighs_classes():
+    rng = np.random.default_rng(1)
+    train = [_concern_trial(rng, 0.5) for _ in range(3)]
+    assert LearnedConcern().class_weight == "balanced"
+    m = LearnedConcern(window_s=2.0, soft=False).fit(train)
+    fx, times, _ = _concern_trial(rng, 0.5)
+    r, p = m.predict(fx, times), m.predict_proba(fx, times)
+    assert r.min() >= -1.0 and r.max() <= 1.0 and r.min() < 0 < r.max()
+    np.testing.assert_allclose(r, 2.0 * p - 1.0, atol=1e-12)
+    # concern is rare in these trials: without balancing the classes the model predicts less of it
+    plain = LearnedConcern(window_s=2.0, soft=False, class_weight=None).fit(train)
+    assert plain.class_weight is None
+    assert plain.predict_proba(fx, times).mean() < p.mean()

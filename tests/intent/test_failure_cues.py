@@ -78,3 +78,26 @@ def test_robot_state_baseline_flags_limits_and_singularity():
     near[1] = JOINT_LIMITS_RAD[1, 0] + 0.05  # joint 2, 0.05 rad from its hard stop
     assert cue.push(near, 0.05) == pytest.approx(0.75)
     assert cue.push(q, 0.002) == pytest.approx(0.8)
+
+
+def test_occlusion_score_leaks_with_its_time_constant():
+    cue = OcclusionCue(speed_ref_deg_s=10.0, tau_s=0.5)
+    cue.push(0.0, 0.0, False)
+    s1 = cue.push(0.1, 30.0, False)  # 0.1 s at twice the reference above it: 0.1 * 20 / 10
+    assert s1 == pytest.approx(0.2)
+    s2 = cue.push(0.6, 30.0, True)  # goal visible: no new evidence, 0.5 s of leak
+    assert s2 == pytest.approx(0.2 * np.exp(-1.0))
+    assert cue.push(1.6, 5.0, False) == pytest.approx(s2 * np.exp(-2.0))  # below the reference: only the leak
+
+
+def test_robot_state_cue_wraps_joint_angles_and_ignores_an_unknown_manipulability():
+    cue = RobotStateCue(manipulability_ref=0.01, limit_ref_rad=0.2)
+    q = np.deg2rad([10.0, 180.0, 180.0, 0.0, 0.0, 0.0])  # far from every limit
+    assert cue.push(q, np.nan) == 0.0  # nothing known of the manipulability: no cue from it
+    assert cue.push(q, 0.005) == pytest.approx(0.5)
+    # Kinova angles are read modulo a full turn: 2 pi more (or less) is the same pose
+    near = np.deg2rad([0.0, 50.0, 180.0, 0.0, 0.0, 0.0])  # joint 2 at 3 deg from its 47 deg limit
+    base = cue.push(near, 1.0)
+    assert base == pytest.approx(1 - np.deg2rad(3.0) / 0.2)
+    for shift in (2 * np.pi, -2 * np.pi, 4 * np.pi):
+        assert cue.push(near + shift, 1.0) == pytest.approx(base)

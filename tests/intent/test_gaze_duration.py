@@ -63,3 +63,13 @@ def test_save_load_round_trip_and_bad_bins(duration_data, tmp_path):
 def test_duration_model_emits_once_per_fixation():
     with pytest.raises(GazeassistError, match="one symbol per fixation"):
         DurationGazeGoalModel(repeat="per_dtau")
+
+
+def test_n_bins_is_checked_by_name():
+    with pytest.raises(GazeassistError, match="n_bins must be >= 1") as e:
+        DurationGazeGoalModel(n_bins=0)
+    assert e.value.column == "n_bins"
+
+
+def test_mean_log_loss_of_no_trials_is_nan():
+    assert np.isnan(mean_log_loss(DurationGazeGoalModel(), []))

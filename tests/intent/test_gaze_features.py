@@ -124,3 +124,17 @@ def test_model_files_that_are_not_models_are_user_errors(tmp_path):
         load_gaze_goal_model(other)
     with pytest.raises(GazeassistError, match="cannot read"):
         load_gaze_goal_model(tmp_path / "missing.json")
+
+
+def test_an_unreadable_model_file_is_named(tmp_path):
+    from gazeassist.intent.gaze_features import read_model_json
+
+    missing = tmp_path / "no_such_model.json"
+    with pytest.raises(GazeassistError, match="cannot read model file") as e:
+        read_model_json(missing)
+    assert e.value.file == str(missing)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(GazeassistError, match="not JSON") as e:
+        read_model_json(bad)
+    assert e.value.file == str(bad)

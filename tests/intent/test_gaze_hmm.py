@@ -213,3 +213,37 @@ def test_vocabulary_check_names_the_model_file(fitted, tmp_path):
     assert str(path) in str(exc.value)
     with pytest.raises(GazeassistError, match="goal keypoint"):
         m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0"])
+
+
+# ---------------------------------------------------------------------------- mutation round 2
+def test_bad_model_parameters_and_files_are_named(fitted, tmp_path):
+    with pytest.raises(GazeassistError, match="n_states must be >= 1") as e:
+        HMMGazeGoalModel(n_states=0)
+    assert e.value.column == "n_states"
+    m = HMMGazeGoalModel(n_states=2)
+    assert m.cv_scores_ == {} and m.cv_table_ == {} and m.cv_se_ == {}  # nothing cross-validated yet
+    path = tmp_path / "hmm.json"
+    fitted.save(path)
+    d = json.loads(path.read_text())
+
+    def first_hmm(obj):  # the first dict holding a "transmat"
+        if isinstance(obj, dict):
+            if "transmat" in obj:
+                return obj
+            for v in obj.values():
+                r = first_hmm(v)
+                if r is not None:
+                    return r
+        elif isinstance(obj, list):
+            for v in obj:
+                r = first_hmm(v)
+                if r is not None:
+                    return r
+        return None
+
+    h = first_hmm(d)
+    h["transmat"] = [row + [0.0] for row in h["transmat"]]  # one column too many
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match="has shapes") as e:
+        HMMGazeGoalModel.load(path)
+    assert e.value.column == "hmms" and str(path) in str(e.value)

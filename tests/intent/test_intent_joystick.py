@@ -142,3 +142,13 @@ def test_bad_parameters():
         JoystickGoalBelief(g, clip_max=0.3)
     with pytest.raises(ValueError, match="equal lengths"):
         JoystickGoalBelief(g).run(np.zeros(3), np.zeros((2, 3)), np.zeros((3, 4)), np.zeros((3, 6)))
+
+
+def test_reset_forgets_the_last_step_time():
+    goals = GoalSet([Goal(f"g{i}", np.array([0.1 * i, -0.4, 0.1]), np.array([0.0, 0.0, 0.0, 1.0]), keypoint=f"g{i}") for i in range(2)])
+    b = JoystickGoalBelief(goals)
+    assert b.last_t_s is None
+    b.update(0.5, np.array([0.0, -0.3, 0.2]), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(6))
+    assert b.last_t_s == 0.5
+    b.reset()
+    assert b.last_t_s is None
