@@ -235,16 +235,24 @@ def _mutate(py: str, args: list[str]) -> int:
         elif n_sample is not None:
             key += f"~sample{n_sample}s{seed}"
         work = MUTATION_WORK / key
-        if work.exists():
-            shutil.rmtree(work)
-        work.mkdir(parents=True)
-        (work / "pyproject.toml").write_text((ROOT / "pyproject.toml").read_text() + _mutmut_config(module, tests_sel))
-        (work / "src").symlink_to(ROOT / "src")
-        if tests_rev:  # the tests as they were at that commit (a before/after comparison on today's source)
-            archive = subprocess.run(["git", "archive", tests_rev, "tests"], cwd=ROOT, capture_output=True, check=True).stdout
-            subprocess.run(["tar", "-x", "-C", str(work)], input=archive, check=True)
+        if rerun and (MUTATION_WORK / rerun / "mutants").is_dir() and not tests_rev:
+            # the earlier run's folder: mutmut keeps its mutants and test statistics and collects
+            # statistics only for new or changed tests (minutes less per rerun)
+            work = MUTATION_WORK / rerun
+            (work / "pyproject.toml").write_text((ROOT / "pyproject.toml").read_text() + _mutmut_config(module, tests_sel))
         else:
-            (work / "tests").symlink_to(ROOT / "tests")
+            if work.exists():
+                shutil.rmtree(work)
+            work.mkdir(parents=True)
+            (work / "pyproject.toml").write_text((ROOT / "pyproject.toml").read_text() + _mutmut_config(module, tests_sel))
+        if not (work / "src").exists():
+            (work / "src").symlink_to(ROOT / "src")
+        if not ((work / "tests").exists() or (work / "tests").is_symlink()):  # a reused folder has them
+            if tests_rev:  # the tests as they were at that commit (a before/after comparison on today's source)
+                archive = subprocess.run(["git", "archive", tests_rev, "tests"], cwd=ROOT, capture_output=True, check=True).stdout
+                subprocess.run(["tar", "-x", "-C", str(work)], input=archive, check=True)
+            else:
+                (work / "tests").symlink_to(ROOT / "tests")
         print(f"mutmut: src/gazeassist/{module} against {tests_sel or 'tests/' + module.split('/')[0]}"
               f"{' at ' + tests_rev if tests_rev else ''} ({jobs} job(s)); work folder {work}", flush=True)
         run_cmd = [py, "-m", "mutmut", "run", "--max-children", str(jobs)]
