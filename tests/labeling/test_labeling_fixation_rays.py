@@ -52,17 +52,18 @@ def test_nearest_frame_fallback_skips_frames_without_position():
 
 
 def test_fixations_without_gaze_are_counted_by_cause():
-    # one fixation after the gaze ends (outside its time range), one inside it over lost samples
+    # one fixation after the gaze ends (outside its time range), two inside it over lost samples
     fix, gaze, kp = _recording(np.full(90, 600.0))
     x = gaze.x_px.copy()
+    x[gaze.timestamp_s <= 0.5] = np.nan
     x[(gaze.timestamp_s >= 1.0) & (gaze.timestamp_s <= 1.5)] = np.nan
     lost = GazeSamples(gaze.timestamp_s, x, gaze.y_px, gaze.confidence)
     short = GazeSamples(lost.timestamp_s[:200], lost.x_px[:200], lost.y_px[:200], lost.confidence[:200])  # ends at 1.99 s
-    with pytest.warns(DataWarning, match=r"2 of 3 fixations have no gaze samples \(1 lie outside the gaze time range, "
-                                         r"1 contain no gaze sample with a position\)"):
+    with pytest.warns(DataWarning, match=r"3 of 3 fixations have no gaze samples \(1 lie outside the gaze time range, "
+                                         r"2 contain no gaze sample with a position\)"):
         rays = fixation_rays(fix, short, kp, CAM)
     own = CAM.pixels_to_rays(np.array([[600.0, 300.0]]))[0]
-    np.testing.assert_allclose(rays.gaze_ray[1:], np.tile(own, (2, 1)), atol=1e-12)
+    np.testing.assert_allclose(rays.gaze_ray, np.tile(own, (3, 1)), atol=1e-12)
 
 
 def test_a_partial_sample_index_is_ignored():
