@@ -123,3 +123,35 @@ def test_background_fit_worker_runs_at_lower_priority():
     finally:
         ex.shutdown()
     assert got == min(os.nice(0) + 5, 19)
+
+
+def test_two_fixations_closed_at_once_are_staged_one_stage_per_step():
+    """Exactly two pending fixations (not a burst of more): one stage per step, so the first
+    comes out two steps after closing and the second two steps after it."""
+    inline, _ = _run(False)
+    old, goals, camera, gaze, kp, js, rb = _inputs()
+    names = [str(n) for n in old["keypoint_names"]]
+    from gazeassist.loop.assist_loop import default_gaze_model
+
+    pipe = GazePipeline(goals, camera, names, default_gaze_model(), stage_fixations=True)
+    pipe.add_gaze(gaze.timestamp_s, gaze.x_px, gaze.y_px, gaze.confidence)
+    pipe.keypoints.add(kp.timestamp_s, kp.name, kp.x_px, kp.y_px)
+    t0 = float(gaze.timestamp_s[0])
+    got = []
+    for t in np.arange(t0, t0 + 4.0, 0.01):  # past the start-up burst
+        got += pipe.advance(float(t))
+    for _ in range(5):  # drain what is pending
+        got += pipe.advance(float(t))
+    assert pipe.n_pending_fixations == 0
+    n0 = len(got)
+    # the next two fixations the detector closes (found on the inline run, same 0.01 s grid):
+    # advance in one jump to the step that closed the second of them
+    closed_before = pipe.n_fixation_stages
+    closing = [k for k, _ in inline]
+    assert closing[n0 + 2] > closing[n0 + 1]  # the third closes later: exactly two in the jump
+    t_jump = t0 + 0.01 * closing[n0 + 1]
+    out = pipe.advance(float(t_jump))
+    assert out == [] and pipe.n_pending_fixations == 2
+    seq = [len(pipe.advance(float(t_jump))) for _ in range(4)]
+    assert seq == [0, 1, 0, 1]
+    assert pipe.n_fixation_stages == closed_before + 6
