@@ -28,6 +28,17 @@ ON_PATH[2] = 0.02
 FAR = np.array([-0.12, -0.60, 0.02])
 
 
+def drive(model, ctx, *, duration_s: float, planning_s: float):
+    """Run a gaze model on ``ctx(t)`` every 0.08 s from 0 to ``duration_s`` s; its fixation records."""
+    model.reset(ctx(0.0), planning_s=planning_s)
+    t = 0.0
+    while t < duration_s:
+        t += 0.08
+        model.advance(ctx(t))
+    model.finish(t)
+    return model.fixations
+
+
 def scripted_trial(model, *, informativeness_goal="morsel_0", duration_s=9.0, planning_s=1.6,
                    switches=((4.0, 0.7), (6.5, 0.7))):
     """Drive a gaze model through a scripted trial; returns its fixation records."""
@@ -46,13 +57,7 @@ def scripted_trial(model, *, informativeness_goal="morsel_0", duration_s=9.0, pl
                "morsel_0": GOAL, "morsel_1": ON_PATH, "morsel_2": FAR}
         return GazeContext(t, EYE, pts, phase, mode, informativeness_goal, resume_at_s=resume)
 
-    model.reset(ctx(0.0), planning_s=planning_s)
-    t = 0.0
-    while t < duration_s:
-        t += 0.08
-        model.advance(ctx(t))
-    model.finish(t)
-    return model.fixations
+    return drive(model, ctx, duration_s=duration_s, planning_s=planning_s)
 
 
 def morsel_glances(kind: str, n_trials: int, seed: int = 0, **ts_params):

@@ -22,7 +22,7 @@ from gazeassist.sim.gaze_model import GazeContext, GazeParams
 from gazeassist.sim.gaze_taskstate import TaskStateGazeModel, TaskStateParams, sample_taskstate_params
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_sim_gaze_taskstate import EYE, FAR, GOAL, ON_PATH, START, scripted_trial  # noqa: E402
+from test_sim_gaze_taskstate import EYE, FAR, GOAL, ON_PATH, START, drive, scripted_trial  # noqa: E402
 
 #: The box: beside the straight way from START to GOAL (5 cm off it, in the plane), 6 cm wide.
 _MID = START + 0.5 * (GOAL - START)
@@ -43,13 +43,7 @@ def obstacle_trial(model, *, precarious: bool, duration_s: float = 9.0, planning
         return GazeContext(t, EYE, pts, phase, 0, "morsel_0", obstacle_precarious=precarious,
                            obstacle_clearance_m=clearance, resume_at_s=resume)
 
-    model.reset(ctx(0.0), planning_s=planning_s)
-    t = 0.0
-    while t < duration_s:
-        t += 0.08
-        model.advance(ctx(t))
-    model.finish(t)
-    return model.fixations
+    return drive(model, ctx, duration_s=duration_s, planning_s=planning_s)
 
 
 def study_like_user(k: int, *, link: float = 1.0) -> tuple[GazeParams, TaskStateParams]:

@@ -170,6 +170,21 @@ def check_targets(rows: list[dict], segmentation: str = "true") -> dict:
     }
 
 
+def _save_with_shared_legend(fig, axes, path: Path, *, legend_height: float, fontsize: float) -> Path:
+    """One legend for every panel (the first panel's lines) below the grid, then save and close.
+
+    ``legend_height``: the figure fraction (0-1) kept free at the bottom for the legend.
+    """
+    import matplotlib.pyplot as plt
+
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=fontsize, frameon=False)
+    fig.tight_layout(rect=(0, legend_height, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def plot_accuracy(rows: list[dict], path: Path, subtitle: str | None = None) -> Path:
     """Accuracy (%) vs offset (degrees), one panel per segmentation."""
     import matplotlib
@@ -204,12 +219,7 @@ def plot_accuracy(rows: list[dict], path: Path, subtitle: str | None = None) -> 
     axes[0][0].set_ylabel("fixations labelled correctly (%)")
     if subtitle:
         fig.suptitle(subtitle, fontsize=10, color="0.3")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, frameon=False)
-    fig.tight_layout(rect=(0, 0.11, 1, 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save_with_shared_legend(fig, axes, path, legend_height=0.11, fontsize=9)
 
 
 def _write_csv(rows: list[dict], path: Path) -> Path:
@@ -893,12 +903,7 @@ def plot_sweep(rows: list[dict], path: Path) -> Path:
         ax.set_title(f"scenario '{scen}', taskstate gaze")
         ax.grid(True, alpha=0.3)
     axes[0][0].set_ylabel("fixations labelled correctly (tool-merged %)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.16, 1, 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save_with_shared_legend(fig, axes, path, legend_height=0.16, fontsize=8)
 
 
 def run_sweep_benchmark(out: Path, *, scenarios=SWEEP_SCENARIOS, offsets_deg=SWEEP_OFFSETS_DEG, n_users: int = 6, n_trials: int = 2,

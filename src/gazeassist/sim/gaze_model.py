@@ -423,12 +423,14 @@ class GazeModel:
             self._start_fixation(first_tool, "tool", context.t_s, self._draw_duration(), context)
 
     # ------------------------------------------------------------------ choices
-    def _draw_duration(self, scale: float = 1.0) -> float:
+    def _draw_duration(self, scale: float = 1.0, rng: np.random.Generator | None = None) -> float:
         """A fixation duration from a log-normal truncated to [min, max] (redrawn, not
-        clipped, so the range ends carry no spike of durations)."""
+        clipped, so the range ends carry no spike of durations), seconds; drawn from ``rng``
+        (default: the model's own stream)."""
         p = self.params
+        rng = self.rng if rng is None else rng
         for _ in range(20):
-            d = p.fixation_median_s * scale * float(np.exp(self.rng.normal(0.0, p.fixation_sigma)))
+            d = p.fixation_median_s * scale * float(np.exp(rng.normal(0.0, p.fixation_sigma)))
             if p.min_fixation_s <= d <= p.max_fixation_s:
                 return d
         return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))

@@ -277,13 +277,9 @@ class TaskStateGazeModel(GazeModel):
     def _obstacle_duration(self, worry: float) -> float:
         """A worried look's duration: a check's (0.8 x the user's median), longer with worry,
         truncated to the user's range by redrawing (the obstacle stream's draws)."""
-        p, ts = self.params, self.taskstate
+        ts = self.taskstate
         scale = 0.8 * (1.0 + ts.obstacle_dwell_gain * worry / (worry + ts.obstacle_check_half))
-        for _ in range(20):
-            d = p.fixation_median_s * scale * float(np.exp(self._obst_rng.normal(0.0, p.fixation_sigma)))
-            if p.min_fixation_s <= d <= p.max_fixation_s:
-                return d
-        return float(np.clip(d, p.min_fixation_s, p.max_fixation_s))
+        return self._draw_duration(scale, rng=self._obst_rng)
 
     def _plan_obstacle_look(self, ctx: GazeContext) -> None:
         """During planning, a look at a worrying obstacle with probability w / (w + plan_half):
