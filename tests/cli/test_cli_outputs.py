@@ -35,11 +35,12 @@ FILE_OUTPUTS = [
     (("bench", "loop"), (), "--csv"),
     (("bench", "startup"), (), "--json"),
     (("schema",), (), "-o"),
+    (("study-protocol",), ("run",), "-o"),
 ]
 #: Commands whose -o/--out is a folder (checked by output_dir: there a trailing slash is what is meant).
 FOLDER_OUTPUTS = {("demo",), ("simulate",), ("study",), ("convert",), ("analyze",), ("live",), ("render-video",),
                   ("obstacle", "study"), ("bench", "labeling"), ("bench", "failure-cues"), ("bench", "track"), ("bench", "startup"),
-                  ("export-bids",), ("robot-sim",)}
+                  ("export-bids",), ("robot-sim",), ("obstacle", "sweep")}
 
 
 @pytest.mark.parametrize("command, before, flag", FILE_OUTPUTS, ids=[" ".join((*c, f)) for c, _, f in FILE_OUTPUTS])

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from gazeassist.cli._app import app, console
+from gazeassist.cli._app import app, console, file_option
 
 
 def _fmt(v, spec: str = ".3f") -> str:
@@ -29,7 +29,7 @@ def _holds(v) -> str:
 @app.command("study-protocol")
 def study_protocol_command(
     folders: list[Path] = typer.Argument(..., help="Output folders of `gazeassist study` runs (one per generator and seed), each with a metrics.json."),
-    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Also write the rows as CSV (one row per run, every summary column)."),
+    out: Optional[Path] = file_option(None, "-o", "--out", example="rows.csv", help="Also write the rows as CSV (one row per run, every summary column)."),
 ) -> None:
     """The registered goal protocol across seeds (issue 19): per run, the beliefs' log-loss integrals on
     teleoperation trials, H1/H2/H3, the uninformative control and the mismatch control (fused − joystick,
@@ -73,6 +73,7 @@ def study_protocol_command(
         agg.add_row(str(gen), *[f"{int(g[k].fillna(False).astype(bool).sum())}/{len(g)}" for k in keys])
     console.print(agg)
     if out is not None:
+        out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
         df.to_csv(out, index=False)
         console.print(f"rows: {out}")

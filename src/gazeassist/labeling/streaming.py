@@ -54,7 +54,7 @@ from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTr
 from gazeassist.labeling.decoding import backtrack, initial_log_alpha, log_forward_step, settled_state, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
-from gazeassist.labeling.hmm import HMMFilter, camera_field_sr
+from gazeassist.labeling.hmm import KEYPOINT_BIAS_PSEUDO, HMMFilter, camera_field_sr
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
 
 
@@ -143,6 +143,8 @@ class StreamingLabeler:
     lag: fixed-lag decisions for fixation t − lag (0: off).
     refit_executor: ``"hmm"`` only: run the refits there (a ``concurrent.futures``
         executor) instead of inline (:class:`~gazeassist.labeling.hmm.HMMFilter`).
+    keypoint_bias_pseudo: ``"hmm"`` only: shrinkage of the per-keypoint biases in
+        pseudo-fixations (:data:`~gazeassist.labeling.hmm.KEYPOINT_BIAS_PSEUDO`); None: no biases.
     """
 
     def __init__(
@@ -160,6 +162,7 @@ class StreamingLabeler:
         refit_every: int = 100,
         window: int = 400,
         refit_executor=None,
+        keypoint_bias_pseudo: float | None = KEYPOINT_BIAS_PSEUDO,
     ) -> None:
         if method is None:
             method = "viterbi" if (gamma is not None or temperature is not None) else "hmm"
@@ -195,7 +198,8 @@ class StreamingLabeler:
         if method == "hmm":
             self._hmm = HMMFilter(self.keypoint_names, field_sr=camera_field_sr(camera), calibration_fixations=calibration_fixations,
                                   refit_every=refit_every, window=window, max_gap_s=self.max_gap_s,
-                                  none_threshold_deg=self.none_threshold, lag=self.lag, refit_executor=refit_executor)
+                                  none_threshold_deg=self.none_threshold, lag=self.lag, refit_executor=refit_executor,
+                                  keypoint_bias_pseudo=keypoint_bias_pseudo)
         self.reset()
 
     @property
