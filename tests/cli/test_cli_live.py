@@ -109,6 +109,16 @@ def test_live_neon_without_the_optional_package_exits_2(tmp_path, capsys, monkey
     assert exc.value.code == 2 and "pupil-labs-realtime-api" in capsys.readouterr().err
 
 
+def test_a_neon_address_is_host_and_port_with_8080_by_default():
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.cli.live import _neon_address
+
+    assert _neon_address("192.168.1.20") == ("192.168.1.20", 8080)
+    assert _neon_address("neon.local:9090") == ("neon.local", 9090)
+    with pytest.raises(GazeassistError, match="bad Neon address 'neon.local:x'"):
+        _neon_address("neon.local:x")
+
+
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs POSIX FIFOs")
 def test_live_logs_a_joystick(tmp_path):
     import threading

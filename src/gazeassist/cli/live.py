@@ -66,6 +66,15 @@ def format_status(d: dict, n_fixations: int) -> str:
     )
 
 
+def _neon_address(neon: str) -> tuple[str, int]:
+    """``HOST[:PORT]`` of a Neon companion (port 8080 when not given) as (host, port)."""
+    host, _, port = neon.partition(":")
+    try:
+        return host, int(port) if port else 8080
+    except ValueError:
+        raise GazeassistError(f"bad Neon address {neon!r}: HOST[:PORT]", column="neon") from None
+
+
 @app.command("live")
 def live_command(
     pupil: str = typer.Option("127.0.0.1:50020", "--pupil", help="Pupil Remote address HOST:PORT of Pupil Capture."),
@@ -161,12 +170,7 @@ def live_command(
     if neon is not None:
         from gazeassist.live.sources.neon import NeonBridge
 
-        nhost, _, nport = neon.partition(":")
-        try:
-            bridge_port = int(nport) if nport else 8080
-        except ValueError:
-            raise GazeassistError(f"bad Neon address {neon!r}: HOST[:PORT]", column="neon") from None
-        server = NeonBridge(nhost, bridge_port).start()
+        server = NeonBridge(*_neon_address(neon)).start()
         host, port = "127.0.0.1", server.remote_port
         err_console.print(f"Neon {neon} bridged to a local Pupil Remote on 127.0.0.1:{port}")
     elif loopback:
@@ -398,12 +402,7 @@ def _live_assisted(*, robot, pupil, out, camera, keypoints, duration_s, stale_af
     if neon is not None:
         from gazeassist.live.sources.neon import NeonBridge
 
-        nhost, _, nport = neon.partition(":")
-        try:
-            bridge_port = int(nport) if nport else 8080
-        except ValueError:
-            raise GazeassistError(f"bad Neon address {neon!r}: HOST[:PORT]", column="neon") from None
-        server = NeonBridge(nhost, bridge_port)
+        server = NeonBridge(*_neon_address(neon))
     elif loopback and server is None:
         server = LoopbackPupilServer(rate_hz=200.0, world_hz=10.0 if world_frames else None, world_size=cam.resolution)
     if server is not None:

@@ -46,6 +46,7 @@ from typing import Callable
 import numpy as np
 
 from gazeassist.loop.interfaces import JoystickInput, RobotState, SafetyStatus
+from gazeassist.loop.lockstep import LockstepStateMixin
 from gazeassist.loop.replay import robot_state
 from gazeassist.sim.trial import TrialConfig, TrialResult, run_trial
 from gazeassist.sim.user import UserInput
@@ -85,7 +86,7 @@ class _LinkPolicy:
         return self.link._exchange(user_input, state, world, streams)
 
 
-class SimRobotLink:
+class SimRobotLink(LockstepStateMixin):
     """A simulated trial as a robot link (module docstring).
 
     Parameters
@@ -116,12 +117,8 @@ class SimRobotLink:
         self.scene = scene
         self.joystick = joystick
         self.command_timeout_s = float(command_timeout_s)
-        self._cv = threading.Condition()
-        self._state: RobotState | None = None
-        self._seq = 0  # states published
-        self._cmd_seq = 0  # the state the newest twist answers
+        self._init_lockstep()
         self._cmd = np.zeros(6)
-        self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._world = None
         self._fed_chunks = 0
@@ -206,35 +203,18 @@ class SimRobotLink:
         if not self.lockstep:
             with self._cv:
                 if not self._hold:
-                    self._state = rs
-                    self._seq += 1
-                    self._cv.notify_all()
+                    self._publish(rs)
                 fresh = (float(self.clock()) - self._cmd_t) <= self.command_timeout_s
                 if not fresh:
                     self.n_missed_commands += 1
                 return self._cmd.copy() if fresh else np.zeros(6)
+        if not self._publish_and_wait(rs, self.command_timeout_s):
+            self.n_missed_commands += 1
+            return np.zeros(6)
         with self._cv:
-            self._state = rs
-            self._seq += 1
-            seq = self._seq
-            self._cv.notify_all()
-            answered = self._cv.wait_for(lambda: self._cmd_seq >= seq or self._stop.is_set(), timeout=self.command_timeout_s)
-            if not answered or self._cmd_seq < seq:
-                self.n_missed_commands += 1
-                return np.zeros(6)
             return self._cmd.copy()
 
     # ------------------------------------------------------------------ RobotLink (runner thread)
-    def wait_state(self, after_seq: int, timeout_s: float) -> tuple[RobotState | None, int]:
-        """The newest state once it is newer than ``after_seq`` (or at the timeout / trial end)."""
-        with self._cv:
-            self._cv.wait_for(lambda: self._seq > after_seq or not self.alive or self._stop.is_set(), timeout=timeout_s)
-            return self._state, self._seq
-
-    def read(self) -> RobotState | None:
-        with self._cv:
-            return self._state
-
     def send(self, twist: np.ndarray, status: SafetyStatus) -> None:
         """The twist for the newest state (answers the step waiting for it)."""
         tw = np.asarray(twist, dtype=float).reshape(6)
@@ -243,10 +223,9 @@ class SimRobotLink:
         with self._cv:
             self._cmd = tw.copy()
             self._cmd_t = float(self.clock())
-            self._cmd_seq = self._seq
             self.last_status = status
             self.n_sent += 1
-            self._cv.notify_all()
+            self._answered()
 
     def hold_states(self, hold: bool = True) -> None:
         """Stop (or resume) reporting robot states while the arm goes on (a stale robot state)."""

@@ -27,11 +27,12 @@ from typing import Callable
 import numpy as np
 
 from gazeassist.base.types import GazeSamples, JoystickLog, KeypointTracks, RobotLog
-from gazeassist.loop.interfaces import JoystickInput, RobotState, SafetyStatus
+from gazeassist.loop.interfaces import JoystickInput, SafetyStatus
+from gazeassist.loop.lockstep import LockstepStateMixin
 from gazeassist.loop.replay import control_steps, robot_state
 
 
-class ReplayRobotLink:
+class ReplayRobotLink(LockstepStateMixin):
     """A trial's logs as a lockstep robot link (module docstring)."""
 
     lockstep = True
@@ -49,11 +50,7 @@ class ReplayRobotLink:
         self.joystick = joystick
         self.pace = float(pace)
         self.command_timeout_s = float(command_timeout_s)
-        self._cv = threading.Condition()
-        self._state: RobotState | None = None
-        self._seq = 0
-        self._cmd_seq = 0
-        self._stop = threading.Event()
+        self._init_lockstep()
         self._thread: threading.Thread | None = None
         self.twists: list[np.ndarray] = []
         self.statuses: list[SafetyStatus] = []
@@ -100,34 +97,19 @@ class ReplayRobotLink:
                 if self.joystick is not None:
                     self.joystick.push(JoystickInput(t, np.array([js.axis_0[k], js.axis_1[k]], dtype=float), int(js.mode[k])))
                 rs = robot_state(t, rb.ee_pos_m[k], rb.ee_quat_xyzw[k], rb.q_rad[k])
-                with self._cv:
-                    self._state = rs
-                    self._seq += 1
-                    seq = self._seq
-                    self._cv.notify_all()
-                    if not self._cv.wait_for(lambda: self._cmd_seq >= seq or self._stop.is_set(), timeout=self.command_timeout_s):
-                        self.n_missed_commands += 1
+                if not self._publish_and_wait(rs, self.command_timeout_s) and not self._stop.is_set():
+                    self.n_missed_commands += 1
         finally:
             if self.joystick is not None:
                 self.joystick.finish()
             with self._cv:
                 self._cv.notify_all()
 
-    def wait_state(self, after_seq: int, timeout_s: float) -> tuple[RobotState | None, int]:
-        with self._cv:
-            self._cv.wait_for(lambda: self._seq > after_seq or not self.alive or self._stop.is_set(), timeout=timeout_s)
-            return self._state, self._seq
-
-    def read(self) -> RobotState | None:
-        with self._cv:
-            return self._state
-
     def send(self, twist: np.ndarray, status: SafetyStatus) -> None:
         with self._cv:
             self.twists.append(np.asarray(twist, dtype=float).copy())
             self.statuses.append(status)
-            self._cmd_seq = self._seq
-            self._cv.notify_all()
+            self._answered()
 
     def close(self, timeout_s: float = 10.0) -> None:
         self._stop.set()
