@@ -247,3 +247,40 @@ def test_bad_model_parameters_and_files_are_named(fitted, tmp_path):
     with pytest.raises(GazeassistError, match="has shapes") as e:
         HMMGazeGoalModel.load(path)
     assert e.value.column == "hmms" and str(path) in str(e.value)
+
+
+def test_the_one_standard_error_rule_compares_pairs_on_the_same_users():
+    """Users differ far more from each other than two models differ on one user: the rule
+    must judge a model by its per-user difference to the best (paired), not by the spread of
+    users' losses. Here κ = 0.5 is 0.05 nats better than κ = 0.2 for every one of 8 users
+    whose losses spread over 0.6 nats; 0.2 is within one unpaired standard error of the best
+    (0.06) but far outside the paired one (0)."""
+    from gazeassist.intent.gaze_hmm import one_standard_error_choice
+
+    base = np.linspace(0.5, 1.1, 8)[:, None]
+    weights = [0.0, 0.2, 0.5]
+    losses = {1: base + np.array([[0.3, 0.05, 0.0]]), 2: base + np.array([[0.3, 0.2, 0.1]])}
+    (w, n), diff_se = one_standard_error_choice(losses, weights)
+    assert (w, n) == (0.5, 1)
+    assert diff_se[1][0.5] == 0.0 and diff_se[1][0.2] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_one_standard_error_rule_takes_the_least_evidence_within_noise():
+    """Differences that change sign between users are noise: the smallest κ within one
+    paired standard error wins, then the fewest states."""
+    from gazeassist.intent.gaze_hmm import one_standard_error_choice
+
+    rng = np.random.default_rng(3)
+    base = rng.uniform(0.5, 1.1, (10, 1))
+    noise = rng.normal(0.0, 0.05, (10, 3))
+    weights = [0.0, 0.3, 0.6]
+    # κ 0.3 is 0.01 nats worse on average than 0.6 (well within noise); κ 0 is 0.4 worse
+    losses = {1: base + np.array([[0.4, 0.01, 0.0]]) + noise, 3: base + np.array([[0.4, 0.01, 0.0]]) + noise}
+    losses[1][:, 1] -= losses[1][:, 1].mean() - (losses[1][:, 2].mean() + 0.01)
+    losses[3] = losses[1].copy()
+    (w, n), diff_se = one_standard_error_choice(losses, weights)
+    assert (w, n) == (0.3, 1)
+    assert diff_se[1][0.3] > 0.01
+    # with one state count much worse, its pairs are never chosen even at small κ
+    losses[1] = losses[1] + 1.0
+    assert one_standard_error_choice(losses, weights)[0] == (0.3, 3)
