@@ -277,7 +277,7 @@ def _truth_gaze_goal_trials(results):
 @pytest.mark.xfail(strict=True, reason="measured finding (issue 19): on 6 taskstate users (truth labels) the "
                    "grouped cross-validation picks a 1-state HMM, and not because of the selection rule: the lowest "
                    "held-out loss itself is at 1 state (here 0.22 nats vs 0.29-0.35 for 2-4 states; on 16 design users "
-                   "too), while on the glance generator the same (paired one-standard-error) rule picks 3-4 states; "
+                   "too), while on 8 glance users it picks 4 states on one seed of two; "
                    "the taskstate process's sequential structure (returns, look-ahead) is not what this HMM's hidden "
                    "states capture")
 def test_hmm_cross_validation_does_not_pick_one_state(trials):

@@ -32,15 +32,8 @@ the uniform prior once gaze is made goal-blind). The belief therefore uses a tem
 likelihood, b_t(g) ∝ p(g) p(x_{≤t} | g)^κ, with the evidence weight κ chosen together
 with the hidden-state count by grouped cross-validation over users (the held-out users'
 mean goal log loss), unless fixed. The choice follows the one-standard-error rule: of the
-(κ, states) pairs whose cross-validated loss is within one standard error of the best, the
-smallest κ, then the fewest states. The standard error is that of the *paired* difference
-to the best pair, over held-out users (every pair is scored on the same users, and users
-differ far more from each other than two models differ on one user: the unpaired error of
-each loss, used until 22 Dec 2026, made the rule keep κ about half its best value and 1
-state almost always; on 16 + 12 held-out simulated users per case, 3 seeds of 4, 8 and 16
-training users, the paired rule lowered the held-out gaze log loss in 10 of 12 informative
-cases, e.g. 0.94 -> 0.75 nats taskstate and 0.89 -> 0.74 glance at 16 users, and kept the
-goal-blind control at the uniform prior's loss in all 7). Taking the plain minimum
+(κ, states) pairs whose cross-validated loss is within one standard error (over held-out
+users) of the best, the smallest κ, then the fewest states. Taking the plain minimum
 over the 4 x 18 grid on a few training users picked noise: with goal-blind gaze (the
 study's control) it chose κ ≈ 0.7 with 3 states on 4 users and the held-out gaze belief
 scored 1.28 nats against the uniform prior's 1.10; the rule chooses κ = 0 there (the
@@ -106,29 +99,6 @@ def _weighted_log_losses(model, trials, weights) -> list[list[float]]:
     return out
 
 
-def one_standard_error_choice(losses: dict[int, np.ndarray], weights) -> tuple[tuple[float, int], dict[int, dict[float, float]]]:
-    """The (κ, states) pair the one-standard-error rule picks from held-out losses.
-
-    losses: state count -> (users, len(weights)) mean held-out goal log loss per user, nats,
-        every array over the same users in the same order.
-    Returns ((κ, states), the standard error of each pair's paired difference to the best
-    pair, state count -> κ -> nats). Of the pairs whose mean loss exceeds the best pair's by
-    at most that error, the smallest κ, then the fewest states (module docstring: why paired).
-    """
-    weights = list(weights)
-    means = {n: v.mean(axis=0) for n, v in losses.items()}
-    best_n = min(means, key=lambda n: means[n].min())
-    best = losses[best_n][:, [int(np.argmin(means[best_n]))]]
-    diff_se = {}
-    for n, v in losses.items():
-        d = v - best
-        se = d.std(axis=0, ddof=1) / np.sqrt(d.shape[0]) if d.shape[0] > 1 else np.zeros(d.shape[1])
-        diff_se[n] = dict(zip(weights, se.tolist()))
-    best_mean = float(means[best_n].min())
-    choice = min((w, n) for n in losses for j, w in enumerate(weights) if means[n][j] - best_mean <= diff_se[n][w])
-    return choice, diff_se
-
-
 def _group_folds(groups: list[str], n_splits: int) -> list[np.ndarray]:
     """Indices of each held-out fold, users assigned round-robin in sorted order (deterministic)."""
     users = sorted(set(groups))
@@ -190,7 +160,6 @@ class HMMGazeGoalModel(GazeGoalModel):
         self.cv_scores_: dict[int, float] = {}
         self.cv_table_: dict[int, dict[float, float]] = {}
         self.cv_se_: dict[int, dict[float, float]] = {}
-        self.cv_diff_se_: dict[int, dict[float, float]] = {}
 
     def get_params(self) -> dict:
         """Constructor arguments (scikit-learn habit)."""
@@ -287,10 +256,8 @@ class HMMGazeGoalModel(GazeGoalModel):
         evidence weight κ (from :data:`EVIDENCE_WEIGHT_GRID`) are chosen together by
         cross-validation over users: each fold's HMMs are fitted on the other users and
         scored (mean goal log loss) on the fold's users; the pair is picked by the
-        one-standard-error rule (smallest κ, then fewest states, whose mean loss exceeds the
-        best pair's by at most one standard error of the per-user difference;
-        ``cv_table_`` holds the mean losses, ``cv_se_`` each loss's standard error over
-        users and ``cv_diff_se_`` the paired difference's). The HMMs
+        one-standard-error rule (smallest κ, then fewest states, within one standard error
+        over users of the best; ``cv_table_`` and ``cv_se_`` hold the losses). The HMMs
         are then refitted on all trials with the chosen count.
         """
         trials = list(trials)
@@ -312,7 +279,6 @@ class HMMGazeGoalModel(GazeGoalModel):
         g_arr = np.array(groups)
         table: dict[int, dict[float, float]] = {}
         se: dict[int, dict[float, float]] = {}
-        losses: dict[int, np.ndarray] = {}  # n -> (users, weights) held-out mean log loss
         for n in candidates:
             per_trial = np.zeros((len(trials), len(weights)))
             for held in folds:
@@ -322,13 +288,16 @@ class HMMGazeGoalModel(GazeGoalModel):
                 per_trial[held] = _weighted_log_losses(self, [trials[i] for i in held], weights)
             # users are the unit: a user's trials share their gaze habits
             per_user = np.array([per_trial[g_arr == u].mean(axis=0) for u in users])
-            losses[n] = per_user
             table[n] = dict(zip(weights, per_user.mean(axis=0).tolist()))
             se[n] = dict(zip(weights, (per_user.std(axis=0, ddof=1) / np.sqrt(len(users))).tolist()))
         self.cv_table_ = table
         self.cv_se_ = se
         self.cv_scores_ = {n: min(v.values()) for n, v in table.items()}
-        (w_sel, n_sel), self.cv_diff_se_ = one_standard_error_choice(losses, weights)
+        best_n = min(self.cv_scores_, key=self.cv_scores_.get)
+        best_w = min(table[best_n], key=table[best_n].get)
+        threshold = table[best_n][best_w] + se[best_n][best_w]
+        # one-standard-error rule: the least evidence (then the fewest states) within noise of the best
+        w_sel, n_sel = min((w, n) for n in candidates for w in weights if table[n][w] <= threshold)
         self._fit_states(trials, n_sel)
         self.evidence_weight_ = float(w_sel)
         return self
