@@ -43,8 +43,10 @@ def test_loop_replay_equals_the_old_tracker():
                               keypoint_names=[str(n) for n in old["keypoint_names"]], config=config,
                               gaze_model=ConstantGazeGoalModel(alpha=3.0))
 
-    # the old tracker's labeler had no per-keypoint biases (labeling.hmm, added later): off here
-    loop = replay(LoopConfig(labeler_params={"keypoint_bias_pseudo": None}))
+    # the old tracker's labeler had no per-keypoint biases and first fitted at 20 fixations
+    # (labeling.hmm's KEYPOINT_BIAS_PSEUDO and CALIBRATION_FIXATIONS came later): so here
+    old_labeler = {"keypoint_bias_pseudo": None, "calibration_fixations": 20}
+    loop = replay(LoopConfig(labeler_params=old_labeler))
     np.testing.assert_array_equal(np.asarray(loop.log.times_s), old["times_s"])
     assert len(loop.log.fixations) == len(old["fix_end_s"]) > 3
     np.testing.assert_array_equal([f["end_s"] for f in loop.log.fixations], old["fix_end_s"])
@@ -53,6 +55,6 @@ def test_loop_replay_equals_the_old_tracker():
     # the trial is informative: gaze moved the fused belief away from the joystick's
     assert np.max(np.abs(old["b_fused"] - old["b_joystick"])) > 0.05
     # with the biases (the default) the same fixations get labels a hair apart: beliefs within 1e-9
-    biased = replay(LoopConfig())
+    biased = replay(LoopConfig(labeler_params={"calibration_fixations": 20}))
     for name in ("gaze", "fused"):
         np.testing.assert_allclose(np.asarray(biased.log.beliefs[name]), old["b_" + name], rtol=0, atol=1e-9)

@@ -62,8 +62,8 @@ Decoding: the Viterbi path of the fitted model gives the labels, forward-backwar
 Streaming (:class:`HMMFilter`, used by :class:`~gazeassist.labeling.StreamingLabeler`):
 labels each fixation as it closes with the parameters in force (Viterbi end state and the
 filtered marginals). Before ``calibration_fixations`` fixations it uses the generic start
-parameters; at ``calibration_fixations`` it runs the same EM (both starts) on the
-fixations seen so far and switches; it refits at 2×, 4×, … that count and then every
+parameters; at ``calibration_fixations`` (:data:`CALIBRATION_FIXATIONS`) it runs the same
+EM (both starts) on the fixations seen so far and switches; it refits at 2×, 4×, … that count and then every
 ``refit_every`` fixations on the last ``window`` fixations, each refit a few EM rounds
 warm-started from the parameters in force, so a drifting calibration is followed. A
 refit on the 400-fixation window blocks for tens to a few hundred milliseconds (10
@@ -98,6 +98,20 @@ _DEG = math.pi / 180.0
 #: --offset-sweep``, seed 0: 5 and 10 tie, 20 is lower at 8°, off is 1 point lower in the
 #: default scene and 0.3–0.8 in the crowded one) and reported on other seeds.
 KEYPOINT_BIAS_PSEUDO: float | None = 10.0
+
+#: Fixations the streaming filter labels with the generic start values before its first EM
+#: fit. A simulated trial has about 30 fixations, so with 20 two thirds of a trial went by
+#: on generic values, which are only right when the tracker's offset is small. Chosen on
+#: design seed 0 (default scene, 6 users x 2 teleoperation trials, offsets 0.5-16 deg; the
+#: largest mean accuracy over offsets of 4, 6, 8, 12, 20): 8, at 95.2 / 94.2 / 90.4 / 75.8
+#: / 53.1 % (tool-merged) for 0.5 / 2 / 4 / 8 / 16 deg against 20's 96.5 / 94.0 / 81.9 /
+#: 43.1 / 39.3. Held out: report seed 11 (default scene, 6 users x 3 trials) at 2 / 4 / 8 /
+#: 16 deg, 95.6 / 92.4 / 72.5 / 60.4 % against 94.9 / 88.1 / 37.3 / 39.0; report seed 12
+#: (crowded scene, 6 users x 2) at 0.5 / 2 / 4 / 8 / 16 deg, 96.1 / 94.5 / 92.7 / 75.5 / 73.6 %
+#: against 95.6 / 93.2 / 85.9 / 40.2 / 41.0. Still short of the batch fit (95-97 % at every
+#: offset) beyond 4 deg. Carrying the fit into a session's next trial does not help here:
+#: the simulated tracker's offset direction is drawn per trial (a recalibration per trial).
+CALIBRATION_FIXATIONS = 8
 
 
 def _check_pseudo(value) -> float | None:
@@ -499,7 +513,7 @@ class HMMFilter:
     lag: fixed-lag decisions for fixation t − lag (0: off).
     """
 
-    def __init__(self, names, *, field_sr: float = DEFAULT_FIELD_SR, calibration_fixations: int = 20, refit_every: int = 100,
+    def __init__(self, names, *, field_sr: float = DEFAULT_FIELD_SR, calibration_fixations: int = CALIBRATION_FIXATIONS, refit_every: int = 100,
                  window: int = 400, max_gap_s: float | None = None, none_threshold_deg: float | None = None,
                  estimate_offset: bool = True, lag: int = 0, start: HMMParams | None = None, refit_executor=None,
                  keypoint_bias_pseudo: float | None = KEYPOINT_BIAS_PSEUDO) -> None:

@@ -54,7 +54,7 @@ from gazeassist.base.types import NONE_LABEL, Fixations, GazeSamples, KeypointTr
 from gazeassist.labeling.decoding import backtrack, initial_log_alpha, log_forward_step, settled_state, viterbi_step
 from gazeassist.labeling.features import velocity_distance
 from gazeassist.labeling.fixation_rays import _gaze_index_shortcut, keypoint_groups
-from gazeassist.labeling.hmm import KEYPOINT_BIAS_PSEUDO, HMMFilter, camera_field_sr
+from gazeassist.labeling.hmm import CALIBRATION_FIXATIONS, KEYPOINT_BIAS_PSEUDO, HMMFilter, camera_field_sr
 from gazeassist.labeling.labelers import DEFAULT_GAMMA, DEFAULT_TEMPERATURE, _check_gamma, _check_optional_seconds, _check_positive
 
 
@@ -158,7 +158,7 @@ class StreamingLabeler:
         max_gap_s: float | None = None,
         lag: int = 0,
         method: str | None = None,
-        calibration_fixations: int = 20,
+        calibration_fixations: int = CALIBRATION_FIXATIONS,
         refit_every: int = 100,
         window: int = 400,
         refit_executor=None,
