@@ -15,7 +15,10 @@ from gazeassist.cli._app import app
 
 @pytest.fixture(scope="module")
 def live_trial(tmp_path_factory):
-    """One short assisted trial (cut at 3 s of wall time at 4x pace) with goals from a goals.json."""
+    """One whole assisted trial (at 8x pace; it ends when the simulated user is done) with goals from a goals.json.
+
+    Not cut by wall time, and the arm waits for every twist (a generous --command-timeout-s):
+    what the trial contains must not depend on how busy the machine is."""
     from gazeassist.io.goals import write_goals
     from gazeassist.sim.live_link import SimRobotLink, user_trial_config
 
@@ -24,7 +27,7 @@ def live_trial(tmp_path_factory):
     write_goals(goals, tmp / "goals.json")
     out = tmp / "run"
     res = CliRunner().invoke(app, ["live", "--loopback", "--robot", "sim", "--user", "1", "--goals", str(tmp / "goals.json"),
-                                   "--pace", "4", "--duration-s", "3", "--fits", "inline", "-o", str(out)])
+                                   "--pace", "8", "--command-timeout-s", "60", "--fits", "inline", "-o", str(out)])
     assert res.exit_code == 0, res.output
     return out, goals, res.output
 

@@ -43,8 +43,25 @@ def test_a_published_state_is_answered_by_the_runner_that_waited_for_it():
     assert link.read().t_s == 1.5
 
 
+def test_a_runner_that_attaches_late_still_gets_the_first_state():
+    """The arm's short wait for a twist starts only once a runner has asked for a state: a
+    runner that starts late (a loaded machine) must not find state 1 answered by nobody."""
+    import time
+
+    link = _Link()
+    out = []
+    arm = threading.Thread(target=lambda: out.append(link._publish_and_wait(_state(0.0), timeout_s=0.01)))
+    arm.start()
+    time.sleep(0.2)  # the runner starts well after the arm's 0.01 s: the outcome must not depend on it
+    rs, seq = link.wait_state(0, timeout_s=30.0)
+    link.send()
+    arm.join(30.0)
+    assert (rs.t_s, seq) == (0.0, 1) and out == [True]
+
+
 def test_an_unanswered_state_times_out_and_an_old_twist_does_not_answer_a_new_state():
     link = _Link()
+    link.wait_state(0, timeout_s=0.0)  # a runner attached (and found no state yet)
     assert link._publish_and_wait(_state(0.0), timeout_s=0.01) is False  # nobody answers
     link.send()  # answers state 1, late
     assert link._publish_and_wait(_state(0.1), timeout_s=0.01) is False  # state 2 is still unanswered

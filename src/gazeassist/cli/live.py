@@ -104,6 +104,7 @@ def live_command(
     user: int = typer.Option(0, "--user", help="--robot sim: simulated user number (drawn from the population with --seed, as in simulate)."),
     seed: int = typer.Option(0, "--seed", help="--robot sim: seed of the population and the trial."),
     pace: float = typer.Option(1.0, "--pace", help="--robot sim: simulated seconds per wall second (1 = real time)."),
+    command_timeout_s: float = ranged_option(0.5, "--command-timeout-s", lo=0.0, lo_open=True, help="--robot sim: wall seconds the simulated (or replayed) arm waits at each control step for the loop's twist before it moves on with a zero twist (a missed command, counted). The wait starts once the loop has asked for a first state. Raise it for deterministic replays on a loaded machine."),
     replay: Optional[Path] = typer.Option(None, "--replay", help="--robot sim --loopback: replay this trial folder's logs (robot, joystick, keypoints; its gaze through the loopback tracker) instead of simulating a user."),
     condition: Optional[str] = typer.Option(None, "--condition", help="--robot: the loop as one of the goal study's conditions (joystick, gaze, joystick+gaze, policy-blend); default: the loop's defaults (fused belief, hindsight assistance scaled by confidence, no assistance while the stick is at rest)."),
     loop_config: Optional[Path] = typer.Option(None, "--loop-config", help="--robot: a TOML file with a [loop] table (gazeassist.loop.LoopConfig; its [loop.safety] names a safety-limits TOML)."),
@@ -133,6 +134,7 @@ def live_command(
             reconnect_after_s=reconnect_after_s, loopback=loopback, joystick=joystick, neon=neon, log_backlog_mb=log_backlog_mb,
             console_on=console_on, console_port=console_port, console_host=console_host, console_rate_hz=console_rate_hz,
             world_frames=world_frames, goals=goals, scenario=scenario, user=user, seed=seed, pace=pace, replay=replay,
+            command_timeout_s=command_timeout_s,
             condition=condition, loop_config=loop_config, fits=fits, joystick_timeout_s=joystick_timeout_s, layout=layout,
             scene_file=scene_file, console_keys=console_keys, method=method, calibration_s=calibration_s,
             robot_options={"robot_type": robot_type, "output": ros_output, "joy_topic": joy_topic, "bag": bag})
@@ -321,7 +323,7 @@ def _loop_config(*, condition, loop_config, fits, joystick_timeout_s, tracker_cl
 def _live_assisted(*, robot, pupil, out, camera, keypoints, duration_s, stale_after_s, reconnect_after_s, loopback, joystick, neon,
                    log_backlog_mb, console_on, console_port, console_host, console_rate_hz, world_frames, goals, scenario, user, seed,
                    pace, replay, condition, loop_config, fits, joystick_timeout_s, layout, scene_file, console_keys, method,
-                   calibration_s, robot_options=None) -> None:
+                   calibration_s, command_timeout_s=0.5, robot_options=None) -> None:
     """``gazeassist live --robot ...``: adapters -> AssistLoop -> robot link, every step logged (live/runtime/runner)."""
     from dataclasses import replace
 
@@ -364,6 +366,7 @@ def _live_assisted(*, robot, pupil, out, camera, keypoints, duration_s, stale_af
         server = LoopbackPupilServer(rate_hz=None)
         feed = LoopbackGazeFeed(server, (1, 1))  # resolution set below, before anything is published
     options = {"scenario": scenario, "user": user, "seed": seed, "pace": pace, "replay": replay, "joystick_timeout_s": joystick_timeout_s,
+               "command_timeout_s": command_timeout_s,
                "goals": goals, "camera": camera, **(robot_options or {})}
     setup = make_robot(robot, RobotContext(options=options, gaze_out=feed.publish if feed is not None else None))
     link = setup.link

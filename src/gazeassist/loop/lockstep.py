@@ -7,6 +7,11 @@ waits for a state newer than the one it last answered (:meth:`LockstepStateMixin
 Both sides meet on one condition variable; the sequence numbers say which state a twist
 answers, so a twist that arrives late never answers a newer state.
 
+The arm's wall-clock wait for a twist (``timeout_s``) guards against a runner that stopped
+answering; it starts only once a runner has asked for a state. Before that the arm waits
+for a runner to attach, up to :data:`ATTACH_TIMEOUT_S`: a runner that starts late on a
+loaded machine must not find the first states gone (answered by nobody, with zero twists).
+
 :class:`LockstepStateMixin` holds that hand-over once for every such link. A class using it
 calls :meth:`_init_lockstep` in its constructor, defines ``alive`` (its arm thread is
 running), and marks each twist as the answer to the newest state with :meth:`_answered`
@@ -19,6 +24,10 @@ import threading
 
 from gazeassist.loop.interfaces import RobotState
 
+#: Wall seconds a lockstep arm waits for a runner's first ``wait_state`` before it steps on
+#: without one (missed commands, zero twists).
+ATTACH_TIMEOUT_S = 60.0
+
 
 class LockstepStateMixin:
     """The newest published state, its sequence number, and the state the newest twist answers."""
@@ -29,6 +38,7 @@ class LockstepStateMixin:
         self._seq = 0  # states published
         self._cmd_seq = 0  # the state the newest twist answers
         self._stop = threading.Event()
+        self._attached = False  # a runner has asked for a state (wait_state)
 
     def _publish(self, state: RobotState) -> int:
         """Make ``state`` the newest (arm thread; caller holds ``self._cv``); its sequence number."""
@@ -44,6 +54,8 @@ class LockstepStateMixin:
         thread then counts a missed command and holds still)."""
         with self._cv:
             seq = self._publish(state)
+            if not self._attached:
+                self._cv.wait_for(lambda: self._attached or self._stop.is_set(), timeout=ATTACH_TIMEOUT_S)
             self._cv.wait_for(lambda: self._cmd_seq >= seq or self._stop.is_set(), timeout=timeout_s)
             return self._cmd_seq >= seq
 
@@ -56,6 +68,9 @@ class LockstepStateMixin:
         """The newest state and its number once it is newer than ``after_seq``, or at the
         timeout (``timeout_s`` wall seconds), the arm thread's end or ``close()``."""
         with self._cv:
+            if not self._attached:
+                self._attached = True
+                self._cv.notify_all()
             self._cv.wait_for(lambda: self._seq > after_seq or not self.alive or self._stop.is_set(), timeout=timeout_s)
             return self._state, self._seq
 

@@ -88,7 +88,7 @@ def test_study_closed_loop_live_runner_and_infer_agree_step_for_step(closed_loop
     # (b) gazeassist live on the loopback tracker with the replayed logs as the robot's sources
     out = tmp_path / "live"
     r = cli.invoke(app, ["live", "--loopback", "--robot", "sim", "--replay", str(folder), "--condition", CONDITION,
-                         "--fits", "inline", "--pace", "20", "-o", str(out)])
+                         "--fits", "inline", "--pace", "20", "--command-timeout-s", "60", "-o", str(out)])
     assert r.exit_code == 0, r.output
     steps = _live_steps(out)
     assert len(steps) == len(online), (len(steps), len(online))
