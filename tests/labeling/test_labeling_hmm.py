@@ -124,3 +124,33 @@ def test_streaming_method_options_are_checked(small):
     assert StreamingLabeler(small.camera, small.names, gamma=0.3).method == "viterbi"
     with pytest.raises(GazeassistError, match="calibration_fixations"):
         StreamingLabeler(small.camera, small.names, calibration_fixations=0)
+
+
+def _ray(deg_x: float, deg_y: float = 0.0) -> np.ndarray:
+    v = np.array([np.tan(np.radians(deg_x)), np.tan(np.radians(deg_y)), 1.0])
+    return v / np.linalg.norm(v)
+
+
+def test_streaming_filter_applies_the_hard_none_threshold():
+    """With the generic start parameters (σ_p 1.5°) a fixation 3° from the nearest keypoint
+    is that keypoint's; a 2° hard threshold makes it `none` (and 4° leaves it)."""
+    from gazeassist.labeling.hmm import HMMFilter
+
+    kp = np.stack([_ray(0.0), _ray(20.0)])
+    for threshold, expect in ((None, "a"), (4.0, "a"), (2.0, "none")):
+        f = HMMFilter(("a", "b"), none_threshold_deg=threshold, calibration_fixations=50)
+        _, label, proba, _, _ = f.push(0.0, 0.3, _ray(3.0), kp)
+        assert label == expect
+        if expect == "none":
+            np.testing.assert_array_equal(proba, 0.0)
+        else:
+            assert proba[0] > 0.9
+        # a fixation on the keypoint is the keypoint's at every threshold
+        _, label, _, _, _ = f.push(0.5, 0.8, _ray(0.5), kp)
+        assert label == "a"
+
+
+def test_a_labeler_from_a_dict_without_params_has_the_defaults():
+    lab = HMMLabeler.from_dict({"method": "hmm"})
+    assert lab.get_params() == HMMLabeler().get_params()
+    assert not hasattr(lab, "params_")

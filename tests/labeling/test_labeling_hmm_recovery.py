@@ -166,7 +166,116 @@ def test_e_step_equals_brute_force_over_label_sequences(seed, breaks):
     np.testing.assert_allclose(new.frequency, counts / counts.sum(), atol=1e-10)
     n_links = int(link[1:].sum())
     assert new.stay == pytest.approx((sticky.sum() + 1.0) / (n_links + 2.0), abs=1e-10)
+    # ...the position spread: the γ-weighted mean of θ²/2 over keypoint states, with two
+    # pseudo-fixations at 1° (module docstring), from the brute-force γ
+    gam = np.array([[w[P[:, t] == k].sum() for k in range(n + 1)] for t in range(6)])
+    theta2 = 2.0 * feats.position
+    sp2 = (np.sum(gam[:, :n] * theta2 / 2.0) + 2.0 * math.radians(1.0) ** 2) / (gam[:, :n].sum() + 2.0)
+    assert new.sigma_position_rad == pytest.approx(math.sqrt(sp2), rel=1e-9)
+    # ...the velocity spread and the outlier share: each keypoint pair's transition, weighted
+    # by its brute-force ξ, split into the Gaussian part (responsibility r) and the outlier
+    # part (1 − r); σ_v² = Σ ξ r φ²/2 / Σ ξ r (+ 2 pseudo-moves at 1°), ε with a Beta(1, 19) prior
+    sv2, eps, omega = params.sigma_velocity_rad**2, params.outlier_velocity, params.field_sr
+    num = den = out = tot = 0.0
+    for t in np.flatnonzero(link):
+        for i in range(n):
+            for j in range(n):
+                pij = w[(P[:, t - 1] == i) & (P[:, t] == j)].sum()
+                phi2 = 4.0 * feats.velocity[t, i, j]
+                g = (1 - eps) * math.exp(-phi2 / (2 * sv2)) / (2 * math.pi * sv2)
+                r = g / (g + eps / omega)
+                num += pij * r * phi2 / 2.0
+                den += pij * r
+                out += pij * (1 - r)
+                tot += pij
+    sv2_new = (num + 2.0 * math.radians(1.0) ** 2) / (den + 2.0)
+    assert new.sigma_velocity_rad == pytest.approx(math.sqrt(sv2_new), rel=1e-9)
+    assert new.outlier_velocity == pytest.approx(float(np.clip((out + 1.0) / (tot + 20.0), 1e-4, 0.5)), rel=1e-9)
+    assert new.field_sr == params.field_sr
+    assert new.keypoint_bias is None
+    np.testing.assert_array_equal(new.offset_rotvec_rad, params.offset_rotvec_rad)
 
 
 def _unit_sum(x):
     return np.asarray(x) / np.sum(x)
+
+
+# ---------------------------------------------------------------------------- parameters and fit options
+def test_start_parameters_are_the_documented_generic_ones():
+    p = HMMParams.start(4, sigma_position_deg=2.0, field_sr=1.7)
+    assert math.degrees(p.sigma_position_rad) == pytest.approx(2.0)
+    assert math.degrees(p.sigma_velocity_rad) == pytest.approx(1.5)
+    assert (p.outlier_velocity, p.stay, p.field_sr) == (0.05, 0.3, 1.7)
+    np.testing.assert_allclose(p.frequency, [0.2375] * 4 + [0.05])
+    np.testing.assert_array_equal(p.offset_rotvec_rad, np.zeros((1, 3)))
+    assert p.keypoint_bias is None
+    d = HMMParams.start(2)
+    assert math.degrees(d.sigma_position_rad) == pytest.approx(1.5)
+    assert d.field_sr == pytest.approx(1280 * 720 / 830.0**2)
+
+
+def test_parameters_round_trip_through_a_dict_in_degrees():
+    p = HMMParams(math.radians(0.7), math.radians(2.5), 0.08, 0.45, np.array([0.5, 0.3, 0.2]),
+                  np.radians([[1.0, -2.0, 0.5], [0.0, 3.0, 0.0]]), 1.25, np.radians([[0.2, 0.0, -0.1], [-0.2, 0.0, 0.1]]))
+    d = p.to_dict()
+    assert d["sigma_position_deg"] == pytest.approx(0.7) and d["sigma_velocity_deg"] == pytest.approx(2.5)
+    np.testing.assert_allclose(d["offset_rotvec_deg"], [[1.0, -2.0, 0.5], [0.0, 3.0, 0.0]])
+    np.testing.assert_allclose(d["keypoint_bias_deg"], [[0.2, 0.0, -0.1], [-0.2, 0.0, 0.1]])
+    q = HMMParams.from_dict(d)
+    for name in ("sigma_position_rad", "sigma_velocity_rad", "outlier_velocity", "stay", "field_sr"):
+        assert getattr(q, name) == pytest.approx(getattr(p, name), rel=1e-12)
+    np.testing.assert_allclose(q.frequency, p.frequency)
+    np.testing.assert_allclose(q.offset_rotvec_rad, p.offset_rotvec_rad)
+    np.testing.assert_allclose(q.keypoint_bias, p.keypoint_bias)
+    no_bias = HMMParams.from_dict({k: v for k, v in d.items() if k != "keypoint_bias_deg"})
+    assert no_bias.keypoint_bias is None
+
+
+def test_the_field_of_view_reaches_the_fit():
+    rays, _ = sample_recording(7, m=200, sigma_position_deg=0.8, stay=0.5, frequency=(0.4, 0.3, 0.2, 0.1), chain_len=50)
+    for omega in (0.5, 3.0):
+        p, _ = fit_hmm(rays, field_sr=omega, estimate_offset=False, max_iter=3)
+        assert p.field_sr == omega
+        w, _ = fit_hmm(rays, field_sr=omega, estimate_offset=False, max_iter=2, warm_start=HMMParams.start(3))
+        assert w.field_sr == omega
+    # a wider field makes `none` less likely (its density 1/Ω is lower)
+    wide, _ = fit_hmm(rays, field_sr=30.0, estimate_offset=False)
+    narrow, _ = fit_hmm(rays, field_sr=0.05, estimate_offset=False)
+    assert wide.frequency[-1] < narrow.frequency[-1]
+
+
+@pytest.mark.parametrize("offset_deg", [0.0, 25.0])
+def test_the_fit_with_the_higher_likelihood_is_kept(offset_deg):
+    """After two EM rounds the starts differ; the report's start is the better one."""
+    from scipy.spatial.transform import Rotation
+
+    rays, _ = sample_recording(8, m=300, sigma_position_deg=0.6, stay=0.5, frequency=(0.4, 0.3, 0.2, 0.1), chain_len=300)
+    R = Rotation.from_rotvec([0.0, math.radians(offset_deg), 0.0])
+    rays = FixationRays(rays.names, rays.mid_s, R.apply(rays.gaze_ray), rays.keypoint_ray, rays.link)
+    p, rep = fit_hmm(rays, field_sr=FIELD_SR, max_iter=2, keypoint_bias_pseudo=None)
+    lls = {k.removeprefix("start_"): v["log_likelihood"] for k, v in rep.per_start.items()}
+    assert set(lls) == {"1.5", "30"}
+    assert abs(lls["1.5"] - lls["30"]) > 1e-3
+    assert rep.start == max(lls, key=lls.get)
+    assert rep.log_likelihood == lls[rep.start]
+    # the same start alone gives the same parameters
+    alone, _ = fit_hmm(rays, field_sr=FIELD_SR, max_iter=2, keypoint_bias_pseudo=None, start_sigmas_deg=(float(rep.start),))
+    assert alone.sigma_position_rad == p.sigma_position_rad
+
+
+def test_one_rotation_per_chain_even_when_the_last_chain_is_one_fixation():
+    from scipy.spatial.transform import Rotation
+
+    rays, _ = sample_recording(9, m=241, sigma_position_deg=0.5, stay=0.5, frequency=(0.4, 0.3, 0.2, 0.1), chain_len=120)
+    assert (~rays.link).sum() == 3  # chains of 120, 120 and 1 fixation
+    rot = np.zeros((241, 3))
+    rot[:120, 1] = math.radians(6.0)
+    rot[120:, 0] = math.radians(-4.0)
+    g = Rotation.from_rotvec(rot).apply(rays.gaze_ray)
+    rays = FixationRays(rays.names, rays.mid_s, g, rays.keypoint_ray, rays.link)
+    p, _ = fit_hmm(rays, field_sr=FIELD_SR, keypoint_bias_pseudo=None)
+    assert p.offset_rotvec_rad.shape == (3, 3)
+    np.testing.assert_allclose(np.degrees(p.offset_rotvec_rad[0]), [0.0, 6.0, 0.0], atol=0.3)
+    np.testing.assert_allclose(np.degrees(p.offset_rotvec_rad[1]), [-4.0, 0.0, 0.0], atol=0.3)
+    # one fixation cannot determine a rotation: the last chain keeps none
+    np.testing.assert_array_equal(p.offset_rotvec_rad[2], 0.0)
