@@ -288,3 +288,30 @@ def test_learned_concern_scores_in_minus_one_to_one_and_weighs_classes():
     plain = LearnedConcern(window_s=2.0, soft=False, class_weight=None).fit(train)
     assert plain.class_weight is None
     assert plain.predict_proba(fx, times).mean() < p.mean()
+
+
+def test_a_learned_model_fitted_on_other_features_is_refused_by_name(tmp_path):
+    import json
+
+    rng = np.random.default_rng(3)
+    m = LearnedConcern(window_s=2.0, soft=False).fit([_concern_trial(rng, 0.5) for _ in range(3)])
+    path = tmp_path / "c.json"
+    m.save(path)
+    d = json.loads(path.read_text())
+    assert _set_features(d, ["share", "count"])
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match=": the model was fitted on other features$") as e:
+        LearnedConcern.load(path)
+    assert e.value.column == "features" and str(path) in str(e.value)
+
+
+def _set_features(d, value) -> bool:
+    """Replace every ``features`` entry of a saved model's JSON; whether there was one."""
+    found = False
+    if isinstance(d, dict):
+        if "features" in d:
+            d["features"] = value
+            found = True
+        for v in d.values():
+            found = _set_features(v, value) or found
+    return found

@@ -78,8 +78,9 @@ def test_repeat_counts(mode, expected):
 
 
 def test_repeat_mode_must_be_known():
-    with pytest.raises(GazeassistError, match="repeat mode"):
+    with pytest.raises(GazeassistError, match="unknown repeat mode 'twice'") as e:
         repeat_counts([1.0], mode="twice", dtau_s=0.2, cap=5)
+    assert e.value.column == "repeat"
 
 
 def test_goal_roles_validate_and_round_trip(tmp_path):
@@ -103,8 +104,9 @@ def test_goal_trial_follows_goal_changes_and_sorts_fixations():
     assert list(tr.fixations.extra["label"]) == ["morsel_1", "morsel_0"]
     np.testing.assert_array_equal(tr.goal_index_at([0.0, 2.9, 3.0, 4.0]), [1, 1, 2, 2])
     assert tr.end_s == 5.0
-    with pytest.raises(GazeassistError, match="not in the trial's goal set"):
+    with pytest.raises(GazeassistError, match="not in the trial's goal set") as e:
         GazeGoalTrial(fix, goal_set(), "morsel_7")
+    assert e.value.column == "goal"
 
 
 def test_top_goal_hit_shares_credit_in_ties():

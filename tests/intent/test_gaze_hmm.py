@@ -247,3 +247,53 @@ def test_bad_model_parameters_and_files_are_named(fitted, tmp_path):
     with pytest.raises(GazeassistError, match="has shapes") as e:
         HMMGazeGoalModel.load(path)
     assert e.value.column == "hmms" and str(path) in str(e.value)
+
+
+def test_cross_validation_losses_are_the_tempered_models_losses(data):
+    """The CV's per-trial loss at evidence weight w (from the κ = 1 model) equals the mean
+    goal log loss of the same HMMs with κ = w, over the progress grid."""
+    from gazeassist.intent.gaze_features import DEFAULT_FRACTIONS, goal_log_loss, progress_times
+    from gazeassist.intent.gaze_hmm import _weighted_log_losses
+
+    trials = data[1]
+    base = HMMGazeGoalModel(n_states=2, evidence_weight=1.0, n_restarts=1).fit(data[0])
+    weights = [0.0, 0.5, 1.0, 2.0]
+    got = np.array(_weighted_log_losses(base, trials, weights))
+    for j, w in enumerate(weights):
+        base.evidence_weight_ = w
+        for i, tr in enumerate(trials):
+            t = progress_times(tr, DEFAULT_FRACTIONS)
+            want = goal_log_loss(base.predict_proba(tr.fixations, tr.goals, t), tr.goal_index_at(t)).mean()
+            assert got[i, j] == pytest.approx(want, rel=1e-12)
+    base.evidence_weight_ = 1.0
+    # ...and the first fixation counts as soon as it has ended (a trial whose only fixation
+    # ends early: every later progress time carries its evidence)
+    tr = trials[0]
+    one = type(tr)(fixations_from([(0.0, 0.3, {"morsel_1": 1.0})]), tr.goals, tr.goal, [], duration_s=2.0)
+    loss = _weighted_log_losses(base, [one], [1.0])[0][0]
+    t = progress_times(one, DEFAULT_FRACTIONS)
+    assert loss == pytest.approx(goal_log_loss(base.predict_proba(one.fixations, one.goals, t), one.goal_index_at(t)).mean(), rel=1e-12)
+    assert loss != pytest.approx(np.log(3))
+
+
+def test_predict_proba_refuses_fixations_out_of_end_order_and_takes_a_scalar_time(tmp_path):
+    m, _ = fixed_model(tmp_path)
+    goals = goal_set()
+    rows = [(1.0, 1.4, {"morsel_0": 1.0}), (0.0, 0.3, {"morsel_1": 1.0})]
+    fix = fixations_from(rows)
+    with pytest.raises(GazeassistError, match="sorted by end time") as e:
+        m.predict_proba(fix, goals, [2.0])
+    assert e.value.column == "end_s"
+    ok = fixations_from(ROWS)
+    np.testing.assert_array_equal(m.predict_proba(ok, goals, 1.5), m.predict_proba(ok, goals, [1.5]))
+    np.testing.assert_array_equal(m.predict_proba(ok, goals, [[0.5, 1.5]]), m.predict_proba(ok, goals, [0.5, 1.5]))
+
+
+def test_a_negative_probability_is_refused_even_if_its_row_sums_to_one(tmp_path):
+    _, path = fixed_model(tmp_path)
+    d = json.loads(path.read_text())
+    d["fitted"]["hmms"]["*"]["transmat"] = [[1.2, -0.2], [0.4, 0.6]]
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match="transmat rows are not probability distributions") as e:
+        HMMGazeGoalModel.load(path)
+    assert e.value.column == "hmms"

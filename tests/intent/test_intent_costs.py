@@ -196,3 +196,24 @@ def test_q_difference_matches_step(k):
     np.testing.assert_allclose(gc.q_difference(p, q, u, reference="value"), s.q_user - s.value, rtol=1e-10, atol=1e-15)
     with pytest.raises(ValueError, match="reference"):
         gc.q_difference(p, q, u, reference="other")
+
+
+def test_pose_table_angles_at_the_goals_own_rotations_are_zero_not_nan():
+    """|q · q| of a unit quaternion with itself rounds above 1 for about one in five
+    quaternions; the clamp keeps arccos finite (angle ~ 0, arccos's resolution)."""
+    from gazeassist.intent.costs import PoseTable
+
+    q = Rotation.random(400, random_state=1).as_quat()
+    p = np.random.default_rng(2).normal(size=(400, 3))
+    assert np.any(np.abs(np.einsum("ij,ij->i", q, q)) > 1.0)  # the case the clamp is for
+    table = PoseTable(p, q)
+    d = table.distances(p, q)
+    assert np.all(np.isfinite(d))
+    np.testing.assert_allclose(np.diag(d[0]), 0.0, atol=1e-7)
+    np.testing.assert_allclose(np.diag(d[1]), 0.0, atol=1e-7)
+    rows = np.column_stack([p, np.einsum("ij,ij->i", p, p), q, np.ones(400)])
+    r = table.distances_rows(rows)
+    assert np.all(np.isfinite(r))
+    np.testing.assert_allclose(np.diag(r[1]), 0.0, atol=1e-7)
+    # and q, -q are the same rotation
+    np.testing.assert_allclose(table.distances(p, -q)[1], d[1], atol=1e-12)

@@ -152,3 +152,16 @@ def test_reset_forgets_the_last_step_time():
     assert b.last_t_s == 0.5
     b.reset()
     assert b.last_t_s is None
+
+
+def test_clip_max_above_one_is_refused_and_one_is_allowed():
+    g = _two_goals()
+    for bad in (1.5, 2.0):
+        with pytest.raises(ValueError, match=r"clip_max must be in \(1/n_goals, 1\]"):
+            JoystickGoalBelief(g, clip_max=bad)
+    assert JoystickGoalBelief(g, clip_max=1.0).clip_max == 1.0
+
+
+@pytest.mark.parametrize("normalisation", ["seed", "javdani"])
+def test_the_normalisation_is_kept(normalisation):
+    assert JoystickGoalBelief(_two_goals(), normalisation=normalisation).normalisation == normalisation
