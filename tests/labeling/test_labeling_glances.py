@@ -42,3 +42,19 @@ def test_no_fixations_fuse_to_no_glances_with_every_column():
     assert set(g.extra) >= {"label", "n_fixations", "duration_s", "first_fixation"}
     assert g.extra["label"].dtype.kind == "U"  # strings, as for a non-empty input
     assert g.extra["n_fixations"].dtype.kind == "i" and g.extra["first_fixation"].dtype.kind == "i"
+
+
+def test_zero_duration_runs_take_the_plain_mean():
+    """All durations zero in a run: x, y and p_ are the plain means of its fixations."""
+    f = Fixations(
+        np.array([0.0, 1.0, 1.0, 2.0]),
+        np.array([0.0, 1.0, 1.0, 2.5]),
+        np.array([10.0, 20.0, 50.0, 70.0]),
+        np.array([1.0, 2.0, 6.0, 5.0]),
+        {"label": np.array(["a", "b", "b", "a"]), "p_b": np.array([0.0, 0.4, 0.8, 0.0])},
+    )
+    g = fuse_glances(f)
+    assert g.extra["label"].tolist() == ["a", "b", "a"]
+    np.testing.assert_allclose(g.x_px, [10.0, 35.0, 70.0])
+    np.testing.assert_allclose(g.y_px, [1.0, 4.0, 5.0])
+    np.testing.assert_allclose(g.extra["p_b"], [0.0, 0.6, 0.0])

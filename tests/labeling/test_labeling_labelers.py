@@ -181,8 +181,10 @@ def test_none_threshold_marks_off_task_glances():
 def test_duplicate_keypoint_rows_are_an_error():
     fx, gaze, kp, cam = scene()
     dup = KeypointTracks(np.r_[kp.timestamp_s, kp.timestamp_s[:1]], np.r_[kp.name, kp.name[:1]], np.r_[kp.x_px, kp.x_px[:1]], np.r_[kp.y_px, kp.y_px[:1]])
-    with pytest.raises(GazeassistError, match="duplicate keypoint rows.*'a'.*1 duplicate"):
+    with pytest.raises(GazeassistError, match="duplicate keypoint rows.*'a'.*1 duplicate") as e:
         label_fixations(fx, gaze, dup, cam)
+    # the later of the two rows, 1-based: the appended copy is data row len(kp) + 1
+    assert e.value.row == len(kp) + 1 and e.value.column == "name"
 
 
 def test_keypoints_on_another_clock_are_an_error():
@@ -300,3 +302,26 @@ def test_true_labels_after_a_none_are_still_read_and_checked(synth_clean):
 def test_chain_labeler_defaults():
     lab = make_labeler("viterbi")
     assert lab.n_folds == 5
+
+
+def test_no_keypoint_rows_is_an_error_by_name():
+    fx, gaze, kp, cam = scene()
+    none = KeypointTracks(np.zeros(0), np.zeros(0, dtype=str), np.zeros(0), np.zeros(0))
+    with pytest.raises(GazeassistError, match="no keypoint rows: nothing to label fixations with") as e:
+        label_fixations(fx, gaze, none, cam)
+    assert e.value.column == "name"
+
+
+def test_fixations_out_of_time_order_are_an_error_naming_the_row():
+    fx, gaze, kp, cam = scene()
+    swapped = Fixations(fx.start_s[[0, 2, 1]], fx.end_s[[0, 2, 1]], fx.x_px, fx.y_px)
+    for method in ("viterbi", "hmm"):
+        with pytest.raises(GazeassistError, match="fixations must be in time order") as e:
+            make_labeler(method).features(swapped, gaze, kp, cam)
+        assert e.value.row == 3 and e.value.column == "start_s"
+
+
+def test_truth_indices_name_their_classes_and_minus_one_is_none():
+    lab = make_labeler("oracle")
+    lab.classes_ = ("a", "b")
+    assert lab._names_of(np.array([0, 1, -1, 0])).tolist() == ["a", "b", "none", "a"]

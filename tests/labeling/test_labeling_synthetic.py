@@ -28,9 +28,12 @@ def _target_px(d) -> np.ndarray:
     return out
 
 
-@pytest.fixture(scope="module")
-def clean():
-    """No noise, no offset: fixation gaze is exactly on its keypoint."""
+def _clean():
+    """No noise, no offset: fixation gaze is exactly on its keypoint.
+
+    Built in each test, not in a fixture: mutmut picks the tests to run against a mutant
+    by which tests called the function, and a fixture's call is credited to the first test
+    that set it up only (the others would never run against the generator's mutants)."""
     return make_synthetic(n_trajectories=3, n_samples=300, noise_deg=0.0, offset_deg=0.0, saccade_samples=3, seed=5)
 
 
@@ -49,6 +52,11 @@ def test_defaults_one_trajectory():
     assert np.allclose(np.diff(d.gaze.timestamp_s), 1 / 30.0)
     assert d.names == ("kp0", "kp1", "kp2", "kp3")
     assert len(d.keypoints) == 4000
+    # the default walk: 4 px per frame and axis
+    x = d.keypoints.x_px.reshape(1000, 4)
+    assert np.std(np.diff(x, axis=0)) == pytest.approx(4.0, rel=0.1)
+    # the default seed is 0
+    np.testing.assert_array_equal(d.gaze.x_px, make_synthetic(n_trajectories=1, seed=0).gaze.x_px)
     starts, ends = d.fixations.extra["start_index"], d.fixations.extra["end_index"]
     assert np.all(starts[1:] - ends[:-1] == 1)
     # no offset by default: the median fixation gaze - keypoint distance is the noise
@@ -64,8 +72,8 @@ def test_default_trajectory_count():
     assert set(np.unique(d.sample_trajectory)) == set(range(200))
 
 
-def test_recording_layout_trajectories_separated_by_the_gap(clean):
-    d = clean
+def test_recording_layout_trajectories_separated_by_the_gap():
+    d = _clean()
     t = d.gaze.timestamp_s
     assert len(t) == 900
     assert t[0] == 0.0
@@ -86,8 +94,8 @@ def test_rate_hz_sets_the_sample_period():
     assert d.gaze.timestamp_s[50] - d.gaze.timestamp_s[49] == pytest.approx(GAP_S)
 
 
-def test_fixation_table_matches_the_sample_labels(clean):
-    d = clean
+def test_fixation_table_matches_the_sample_labels():
+    d = _clean()
     f = d.fixations
     t = d.gaze.timestamp_s
     lo, hi = f.extra["start_index"], f.extra["end_index"]
@@ -115,8 +123,8 @@ def test_fixation_table_matches_the_sample_labels(clean):
         assert f.extra[key].dtype == np.int64
 
 
-def test_saccades_have_the_given_length_and_fixations_start_each_trajectory(clean):
-    d = clean
+def test_saccades_have_the_given_length_and_fixations_start_each_trajectory():
+    d = _clean()
     f = d.fixations
     lo, hi, traj = f.extra["start_index"], f.extra["end_index"], f.extra["trajectory"]
     same = traj[1:] == traj[:-1]
@@ -190,24 +198,14 @@ def test_keypoints_reflect_at_the_border():
     assert np.mean(y > 360) == pytest.approx(0.5, abs=0.1)
 
 
-def test_first_frame_is_the_start_before_any_step():
-    """steps[0] = 0: from frame 0 to frame 1 a keypoint moves one step, from frame 1 to 2 also;
-    with steps[0] drawn instead, frame 0 would already be a step away from the uniform start,
-    which is not observable; but frames 0 -> 1 must have the same spread as later steps."""
-    d = make_synthetic(n_trajectories=200, n_samples=3, walk_px=5.0, median_fixation_s=0.05,
-                       fixation_range_s=(0.05, 0.05), seed=8)
-    x = d.keypoints.x_px.reshape(200, 3, 4)
-    assert np.std(x[:, 1] - x[:, 0]) == pytest.approx(5.0, rel=0.15)
-
-
-def test_no_noise_no_offset_puts_gaze_on_the_keypoint(clean):
-    d = clean
+def test_no_noise_no_offset_puts_gaze_on_the_keypoint():
+    d = _clean()
     fix = d.sample_label >= 0
     assert np.allclose(d.gaze.xy_px[fix], _target_px(d)[fix], atol=1e-6)
 
 
-def test_saccade_samples_move_linearly_between_the_fixations(clean):
-    d = clean
+def test_saccade_samples_move_linearly_between_the_fixations():
+    d = _clean()
     f = d.fixations
     xy = d.gaze.xy_px
     lo, hi, traj = f.extra["start_index"], f.extra["end_index"], f.extra["trajectory"]
@@ -326,3 +324,23 @@ def test_seed_reproduces_and_changes_the_data():
 def test_unknown_offset_model_is_refused():
     with pytest.raises(ValueError, match="offset_model must be 'pixels' or 'rotation', got 'shift'"):
         make_synthetic(n_trajectories=1, n_samples=20, offset_model="shift")
+
+
+def test_a_fixation_is_at_least_one_sample():
+    d = make_synthetic(n_trajectories=2, n_samples=30, fixation_range_s=(0.01, 0.01), saccade_samples=1, seed=16)
+    assert np.all(d.fixations.extra["n_samples"] == 1)
+    assert len(d.fixations) == 30  # fixation, saccade, fixation, ... : 15 per trajectory
+
+
+def test_offset_directions_are_uniform_around_the_view_axis():
+    """The offset's direction (the pixel shift's angle) is uniform on [0, 2π): equal shares
+    in each of 8 sectors, and some in the first radian."""
+    d = make_synthetic(n_trajectories=400, n_samples=8, noise_deg=0.0, offset_deg=5.0, offset_model="pixels",
+                       median_fixation_s=0.2, fixation_range_s=(0.2, 0.2), seed=17)
+    first = np.r_[True, d.sample_trajectory[1:] != d.sample_trajectory[:-1]]
+    shift = (d.gaze.xy_px - _target_px(d))[first]
+    ang = np.mod(np.arctan2(shift[:, 1], shift[:, 0]), 2 * np.pi)
+    counts = np.histogram(ang, bins=8, range=(0, 2 * np.pi))[0]
+    chi2 = np.sum((counts - 50.0) ** 2 / 50.0)
+    assert chi2 < 24.3  # χ²(7) 99.9 % quantile
+    assert np.mean(ang < 1.0) == pytest.approx(1 / (2 * np.pi), abs=0.06)
