@@ -35,6 +35,27 @@ def test_fit_offsets_per_chain_and_windowed():
     np.testing.assert_allclose(est_w[37], r2.as_rotvec(), atol=1e-9)
 
 
+@pytest.mark.parametrize("t0", [-1000.0, -20.0, 0.0, 50.0])
+def test_windowed_offsets_do_not_depend_on_the_clock_origin(t0):
+    """Only time differences matter: the same chain at another clock origin (negative
+    timestamps included) gives the same offsets, windowed (drift followed) or not."""
+    rng = np.random.default_rng(1)
+    k = rng.normal(size=(40, 3)) * 0.3
+    k[:, 2] = 1.0
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    r1 = Rotation.from_rotvec([0.0, 0.2, 0.0])
+    r2 = Rotation.from_rotvec([0.1, 0.0, 0.05])
+    g = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    chain = np.zeros(40, int)
+    ref = fit_offsets(np.arange(40.0), chain, g, k, np.ones(40), 4.0)
+    got = fit_offsets(t0 + np.arange(40.0), chain, g, k, np.ones(40), 4.0)
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+    np.testing.assert_allclose(got[2], r1.as_rotvec(), atol=1e-9)
+    # a chain shorter than the window has one rotation (the window spans it)
+    short = fit_offsets(t0 + np.arange(5.0) * 0.5, np.zeros(5, int), g[:5], k[:5], np.ones(5), 4.0)
+    np.testing.assert_allclose(short, np.tile(r1.as_rotvec(), (5, 1)), atol=1e-9)
+
+
 def test_estimate_offset_recovers_a_known_rotation_and_correction_undoes_it():
     d = make_synthetic(n_trajectories=1, n_samples=600, offset_deg=0.0, noise_deg=0.0, seed=5)
     lab = make_labeler("offset")

@@ -157,8 +157,22 @@ def test_packed_keypoints_label_like_the_mapping_form():
 def test_packed_keypoints_with_wrong_counts_is_an_error():
     lab = StreamingLabeler(CameraModel.pinhole(1280, 720, 800.0), ["a", "b"])
     bad = PackedKeypoints(np.zeros((3, 2)), (0, 1), (1, 1))
-    with pytest.raises(GazeassistError, match="PackedKeypoints"):
+    with pytest.raises(GazeassistError, match=r"PackedKeypoints: 3 rows but counts \[1, 1\] for columns \[0, 1\]") as e:
         lab.push_fixation(FixationRecord(0.0, 0.2, np.zeros((2, 2)), bad))
+    assert e.value.column == "keypoint_xy_px"
+    # a column with no rows, and more owners than counts, are refused the same way
+    for bad in (PackedKeypoints(np.zeros((1, 2)), (0, 1), (1, 0)), PackedKeypoints(np.zeros((1, 2)), (0, 1), (1,))):
+        with pytest.raises(GazeassistError, match="PackedKeypoints") as e:
+            lab.push_fixation(FixationRecord(0.0, 0.2, np.zeros((2, 2)), bad))
+        assert e.value.column == "keypoint_xy_px"
+
+
+def test_hmm_streaming_refuses_gamma_and_temperature_by_name():
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    for kw in ({"gamma": 0.3}, {"temperature": 0.5}):
+        with pytest.raises(GazeassistError, match="sets its own weights; gamma and temperature are for method='viterbi'") as e:
+            StreamingLabeler(cam, ["a", "b"], method="hmm", **kw)
+        assert e.value.column == "gamma"
 
 
 def test_rays_then_push_rays_is_push_fixation():
