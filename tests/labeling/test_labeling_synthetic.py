@@ -344,3 +344,13 @@ def test_offset_directions_are_uniform_around_the_view_axis():
     chi2 = np.sum((counts - 50.0) ** 2 / 50.0)
     assert chi2 < 24.3  # χ²(7) 99.9 % quantile
     assert np.mean(ang < 1.0) == pytest.approx(1 / (2 * np.pi), abs=0.06)
+
+
+def test_every_frame_after_the_first_is_one_walk_step_on():
+    """steps[0] = 0 (frame 0 is the start); every later frame, the second included, is one
+    Gaussian step from the one before."""
+    d = make_synthetic(n_trajectories=200, n_samples=3, walk_px=5.0, median_fixation_s=0.05,
+                       fixation_range_s=(0.05, 0.05), seed=8)
+    x = d.keypoints.x_px.reshape(200, 3, 4)
+    assert np.std(x[:, 1] - x[:, 0]) == pytest.approx(5.0, rel=0.15)
+    assert np.std(x[:, 2] - x[:, 1]) == pytest.approx(5.0, rel=0.15)
