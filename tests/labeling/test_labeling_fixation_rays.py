@@ -75,3 +75,45 @@ def test_a_partial_sample_index_is_ignored():
     both = Fixations(fix.start_s, fix.end_s, fix.x_px, fix.y_px,
                      {"start_index": np.array([0, 100, 200]), "end_index": np.array([51, 151, 251])})
     np.testing.assert_allclose(fixation_rays(both, gaze, kp, CAM).gaze_ray, want, atol=1e-12)
+
+
+def _moving_gaze_recording():
+    """Gaze moving 100 px/s (so which samples a fixation takes changes its mean ray)."""
+    fix, gaze, kp = _recording(np.full(90, 600.0))
+    moving = GazeSamples(gaze.timestamp_s, 600.0 + 100.0 * gaze.timestamp_s, gaze.y_px, gaze.confidence)
+    return fix, moving, kp
+
+
+@pytest.mark.parametrize("start_index, end_index", [
+    ([0, 100, 200], [51, 151, 251]),   # consistent: the shortcut is taken
+    ([0, 90, 200], [51, 151, 251]),    # fixation 2 starts before its start_s: refused
+    ([0, 100, 200], [51, 160, 251]),   # fixation 2 ends after its end_s: refused
+])
+def test_the_sample_index_is_used_only_when_both_ends_agree_with_the_times(start_index, end_index):
+    fix, gaze, kp = _moving_gaze_recording()
+    want = fixation_rays(fix, gaze, kp, CAM).gaze_ray
+    indexed = Fixations(fix.start_s, fix.end_s, fix.x_px, fix.y_px,
+                        {"start_index": np.array(start_index), "end_index": np.array(end_index)})
+    np.testing.assert_allclose(fixation_rays(indexed, gaze, kp, CAM).gaze_ray, want, atol=1e-12)
+
+
+def test_no_gaze_at_all_uses_each_fixations_own_position():
+    fix, gaze, kp = _recording(np.full(90, 600.0))
+    empty = GazeSamples(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
+    with pytest.warns(DataWarning, match=r"3 of 3 fixations have no gaze samples \(3 lie outside the gaze time range\)"):
+        rays = fixation_rays(fix, empty, kp, CAM)
+    np.testing.assert_allclose(rays.gaze_ray, np.tile(CAM.pixels_to_rays(np.array([[600.0, 300.0]]))[0], (3, 1)), atol=1e-12)
+
+
+@pytest.mark.parametrize("mid, want_frame", [(1.25, 1), (1.75, 2), (0.2, 0), (2.9, 3), (1.5, 1)])
+def test_a_fixation_between_frames_takes_the_nearest_one(mid, want_frame):
+    """Keypoint frames at 0, 1, 2, 3 s at x = 100, 200, 300, 400 px; a short fixation with no
+    frame inside takes the nearest frame (the earlier one on a tie)."""
+    t = np.arange(0.0, 3.0, 0.01)
+    gaze = GazeSamples(t, np.full(len(t), 600.0), np.full(len(t), 300.0), np.ones(len(t)))
+    kt = np.array([0.0, 1.0, 2.0, 3.0])
+    kp = KeypointTracks(kt, np.array(["a"] * 4), np.array([100.0, 200.0, 300.0, 400.0]), np.full(4, 300.0))
+    fix = Fixations(np.array([mid - 0.01]), np.array([mid + 0.01]), np.array([600.0]), np.array([300.0]))
+    rays = fixation_rays(fix, gaze, kp, CAM, frame_tolerance_s=1.0)
+    want = CAM.pixels_to_rays(np.array([[100.0 + 100.0 * want_frame, 300.0]]))[0]
+    np.testing.assert_allclose(rays.keypoint_ray[0, 0], want, atol=1e-12)

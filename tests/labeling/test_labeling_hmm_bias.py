@@ -133,5 +133,18 @@ def test_biases_round_trip_through_saved_parameters():
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
 def test_bias_shrinkage_is_checked(bad):
-    with pytest.raises(GazeassistError, match="keypoint_bias_pseudo"):
+    with pytest.raises(GazeassistError, match="keypoint_bias_pseudo must be a positive number") as e:
         HMMLabeler(keypoint_bias_pseudo=bad)
+    assert e.value.column == "keypoint_bias_pseudo"
+
+
+@pytest.mark.parametrize("seed", [4, 9])
+def test_the_position_spread_is_measured_after_the_biases(seed):
+    """With biases the gaze's spread around each keypoint is the generated noise (0.45°);
+    without them the morsels' parallax shift adds to it."""
+    rays, _ = _recording(seed, m=400)
+    with_b, _ = fit_hmm(rays)
+    without, _ = fit_hmm(rays, keypoint_bias_pseudo=None)
+    s_with, s_without = math.degrees(with_b.sigma_position_rad), math.degrees(without.sigma_position_rad)
+    assert s_with == pytest.approx(0.45, abs=0.04)
+    assert s_with < s_without - 0.03

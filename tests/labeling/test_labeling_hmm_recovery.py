@@ -279,3 +279,48 @@ def test_one_rotation_per_chain_even_when_the_last_chain_is_one_fixation():
     np.testing.assert_allclose(np.degrees(p.offset_rotvec_rad[1]), [-4.0, 0.0, 0.0], atol=0.3)
     # one fixation cannot determine a rotation: the last chain keeps none
     np.testing.assert_array_equal(p.offset_rotvec_rad[2], 0.0)
+
+
+@pytest.mark.parametrize("breaks", [(), (3,)], ids=["one-chain", "one-break"])
+@pytest.mark.parametrize("seed", range(3))
+def test_decoding_is_the_brute_force_map_path_and_posteriors(seed, breaks):
+    from gazeassist.labeling.hmm import decode_hmm
+
+    n = 2
+    rng = np.random.default_rng(10 + seed)
+    rays, _ = sample_recording(seed, m=6, sigma_position_deg=2.0, stay=0.5, frequency=(0.4, 0.3, 0.1, 0.2), chain_len=100)
+    link = np.ones(6, dtype=bool)
+    link[0] = False
+    link[list(breaks)] = False
+    rays = FixationRays(NAMES[:n], rays.mid_s, rays.gaze_ray, rays.keypoint_ray[:, :n], link)
+    params = HMMParams(math.radians(rng.uniform(1.5, 4.0)), math.radians(rng.uniform(1.0, 5.0)), 0.1, rng.uniform(0.5, 0.9),
+                       _unit_sum(rng.uniform(0.2, 1.0, n + 1)), np.zeros((1, 3)), FIELD_SR)
+    path, post = decode_hmm(rays, params)
+    feats = features_from_rays(rays)
+    paths = list(itertools.product(range(n + 1), repeat=6))
+    logw = np.array([_model_log_joint(p, feats, params, n) for p in paths])
+    assert tuple(path) == paths[int(np.argmax(logw))]
+    w = np.exp(logw - logsumexp(logw))
+    P = np.array(paths)
+    for t in range(6):
+        np.testing.assert_allclose(post[t], [w[P[:, t] == k].sum() for k in range(n + 1)], atol=1e-10)
+
+
+def test_a_chain_too_short_for_a_rotation_keeps_the_one_it_had():
+    """A warm-started fit re-estimates each chain's rotation from its own fixations; a chain
+    with too little weight to determine one keeps the rotation it started with."""
+    from scipy.spatial.transform import Rotation
+
+    rays, _ = sample_recording(12, m=122, sigma_position_deg=0.5, stay=0.5, frequency=(0.4, 0.3, 0.2, 0.1), chain_len=120)
+    assert (~rays.link).sum() == 2  # chains of 120 and 2 fixations
+    rot = np.zeros((122, 3))
+    rot[:, 1] = math.radians(5.0)
+    rays = FixationRays(rays.names, rays.mid_s, Rotation.from_rotvec(rot).apply(rays.gaze_ray), rays.keypoint_ray, rays.link)
+    start = HMMParams.start(3, field_sr=FIELD_SR)
+    kept = np.radians([[0.0, 4.0, 0.0], [1.0, 2.0, 3.0]])
+    warm = HMMParams(start.sigma_position_rad, start.sigma_velocity_rad, start.outlier_velocity, start.stay,
+                     start.frequency, kept, FIELD_SR)
+    p, _ = fit_hmm(rays, field_sr=FIELD_SR, warm_start=warm, max_iter=5, keypoint_bias_pseudo=None)
+    assert p.offset_rotvec_rad.shape == (2, 3)
+    np.testing.assert_allclose(np.degrees(p.offset_rotvec_rad[0]), [0.0, 5.0, 0.0], atol=0.3)
+    np.testing.assert_allclose(p.offset_rotvec_rad[1], kept[1], atol=1e-12)

@@ -82,8 +82,9 @@ def test_make_labeler_rejects_unknown_method_and_params():
         make_labeler("crf")
     with pytest.raises(GazeassistError, match="bandwidth_s"):
         make_labeler("viterbi", bandwidth_s=3.0)
-    with pytest.raises(GazeassistError, match="gamma must be in"):
+    with pytest.raises(GazeassistError, match=r"gamma must be in \[0, 1\], got 1.5") as e:
         make_labeler("viterbi", gamma=1.5)
+    assert e.value.column == "gamma"
 
 
 def test_label_fixations_output_columns(synth_clean):
@@ -271,6 +272,12 @@ def test_fit_scores_the_choice_on_held_out_folds(synth_offset):
     assert all(f["gamma"] == 0.02 for f in lab.cv_folds_)
     assert lab.cv_heldout_accuracy_ > 0.9
     assert lab.cv_heldout_accuracy_ == pytest.approx(np.mean([f["heldout_accuracy"] for f in lab.cv_folds_]))
+    # the folds are contiguous blocks that partition the fixations: every labelled one is
+    # held out exactly once, in blocks of about m / 4
+    n_labelled = int(np.sum(d.fixations.extra["label"] != "none"))
+    held = [f["n_heldout"] for f in lab.cv_folds_]
+    assert sum(held) == n_labelled
+    assert max(held) - min(held) <= 2
 
 
 def test_offset_fit_tunes_the_weight_of_its_final_pass(synth_offset):
@@ -325,3 +332,13 @@ def test_truth_indices_name_their_classes_and_minus_one_is_none():
     lab = make_labeler("oracle")
     lab.classes_ = ("a", "b")
     assert lab._names_of(np.array([0, 1, -1, 0])).tolist() == ["a", "b", "none", "a"]
+
+
+def test_the_oracle_uses_the_chain_term_with_the_true_previous_label(synth_offset):
+    """Under a 20° offset position alone is poor; the oracle, given the true previous label,
+    is near perfect through the velocity term (so it must read the chain links)."""
+    d = synth_offset
+    acc_oracle = accuracy(make_labeler("oracle", max_gap_s=GAP_S / 2), d)
+    acc_position = accuracy(make_labeler("position", max_gap_s=GAP_S / 2), d)
+    assert acc_position < 0.7
+    assert acc_oracle > 0.95

@@ -107,3 +107,24 @@ def test_n_iter_is_checked_by_name():
         with pytest.raises(GazeassistError, match="n_iter must be a non-negative integer") as e:
             make_labeler("offset", n_iter=bad)
         assert e.value.column == "n_iter"
+
+
+def test_corrected_features_keep_names_times_links_and_keypoints():
+    rng = np.random.default_rng(2)
+    k = rng.normal(size=(6, 2, 3)) * 0.2
+    k[..., 2] = 1.0
+    k /= np.linalg.norm(k, axis=-1, keepdims=True)
+    r = Rotation.from_rotvec([0.0, 0.1, 0.0])
+    g = r.apply(k[:, 0])
+    g[3] = np.nan  # a fixation without gaze stays without
+    link = np.array([False, True, True, False, True, True])
+    feats = features_from_rays(FixationRays(("a", "b"), np.arange(6.0), g, k, link))
+    out = OffsetViterbiLabeler.corrected(feats, np.tile(r.as_rotvec(), (6, 1)))
+    assert tuple(out.names) == ("a", "b")
+    np.testing.assert_array_equal(out.rays.mid_s, np.arange(6.0))
+    np.testing.assert_array_equal(out.rays.link, link)
+    np.testing.assert_array_equal(out.rays.keypoint_ray, k)
+    ok = np.arange(6) != 3
+    np.testing.assert_allclose(out.rays.gaze_ray[ok], k[ok, 0], atol=1e-12)
+    assert np.all(np.isnan(out.rays.gaze_ray[3]))
+    np.testing.assert_allclose(out.position[ok, 0], 0.0, atol=1e-12)

@@ -178,3 +178,45 @@ def test_no_fixation_yet_and_a_fixation_with_no_gaze_position(method):
     # every gaze sample lost and no mean position either: the fixation cannot be placed -> none
     r = s.push_fixation(FixationRecord(0.0, 0.2, np.full((2, 2), np.nan), {"a": np.array([[300.0, 300.0]])}))
     assert r.label == "none" and not r.probabilities.any()
+
+
+def _sparse_recording():
+    """Gaze at 100 Hz moving 100 px/s; keypoints 'a', 'b' in frames every 0.5 s (x grows
+    10 px per frame); fixations of 0.1 s between frames and one spanning a frame."""
+    from gazeassist.base.types import GazeSamples, KeypointTracks
+
+    t = np.arange(0.0, 3.0, 0.01)
+    gaze = GazeSamples(t, 500.0 + 100.0 * t, np.full(len(t), 300.0), np.ones(len(t)))
+    kt = np.arange(0.0, 3.01, 0.5)
+    kp = KeypointTracks(np.repeat(kt, 2), np.tile(["a", "b"], len(kt)), np.repeat(400.0 + 20.0 * kt, 2) + np.tile([0.0, 300.0], len(kt)),
+                        np.full(2 * len(kt), 300.0))
+    fix = Fixations(np.array([0.1, 0.62, 1.45]), np.array([0.2, 0.72, 1.55]), np.array([510.0, 567.0, 650.0]), np.full(3, 300.0))
+    return fix, gaze, kp
+
+
+def test_records_take_the_nearest_frame_within_the_median_interval_by_default():
+    fix, gaze, kp = _sparse_recording()
+    recs = list(records_from_recording(fix, gaze, kp))
+    # fixation 0 (mid 0.15 s) has no frame inside: the nearest (0 s) is 0.15 s away, within 0.5 s
+    np.testing.assert_allclose(recs[0].keypoint_xy_px, [[[400.0, 300.0], [700.0, 300.0]]])
+    np.testing.assert_allclose(recs[1].keypoint_xy_px, [[[410.0, 300.0], [710.0, 300.0]]])  # 0.5 s frame
+    np.testing.assert_allclose(recs[2].keypoint_xy_px, [[[430.0, 300.0], [730.0, 300.0]]])  # the frame inside (1.5 s)
+    tight = list(records_from_recording(fix, gaze, kp, frame_tolerance_s=0.1))
+    assert tight[0].keypoint_xy_px.shape == (0, 2, 2) and tight[1].keypoint_xy_px.shape == (0, 2, 2)
+    np.testing.assert_allclose(tight[2].keypoint_xy_px, recs[2].keypoint_xy_px)
+
+
+def test_records_select_the_same_samples_with_or_without_the_sample_index():
+    fix, gaze, kp = _sparse_recording()
+    lo = np.searchsorted(gaze.timestamp_s, fix.start_s - 1e-12, side="left")
+    hi = np.searchsorted(gaze.timestamp_s, fix.end_s + 1e-12, side="right")
+    indexed = Fixations(fix.start_s, fix.end_s, fix.x_px, fix.y_px, {"start_index": lo, "end_index": hi})
+    plain = list(records_from_recording(fix, gaze, kp))
+    fast = list(records_from_recording(indexed, gaze, kp))
+    for a, b in zip(plain, fast):
+        assert len(a.gaze_xy_px) >= 10
+        np.testing.assert_array_equal(a.gaze_xy_px, b.gaze_xy_px)
+        np.testing.assert_array_equal(a.keypoint_xy_px, b.keypoint_xy_px)
+        assert (a.x_px, a.y_px, a.start_s, a.end_s) == (b.x_px, b.y_px, b.start_s, b.end_s)
+    # ...and they are the samples inside each fixation
+    np.testing.assert_allclose(plain[0].gaze_xy_px[:, 0], 500.0 + 100.0 * gaze.timestamp_s[(gaze.timestamp_s >= 0.1) & (gaze.timestamp_s <= 0.2)])

@@ -221,3 +221,80 @@ def test_refit_window_is_the_last_fixations_pushed():
             assert got.link.tolist() == [False] + [w[3] for w in want[1:]]
             filt._refit_future = None  # "done" without a result: the next due refit is submitted
     assert len(ex.rays) > 40  # well past the buffers' growth and their compaction (2 x window)
+
+
+def _clean_rays(rng, m: int, n: int):
+    """m fixations, each 0.5° from one of n fixed keypoints 5° apart (no holes)."""
+    az = np.radians(5.0 * np.arange(n))
+    kp = np.stack([np.sin(az), np.zeros(n), np.cos(az)], axis=1)
+    out = []
+    for i in range(m):
+        target = int(rng.integers(n))
+        g = kp[target] + rng.normal(0, 0.005, 3)
+        out.append((0.4 * i, 0.4 * i + 0.3, g / np.linalg.norm(g), kp.copy(), target))
+    return out
+
+
+class _Failing:
+    """An executor whose every job has failed (what a refit that raises looks like)."""
+
+    def __init__(self):
+        self.n_submitted = 0
+
+    def submit(self, fn, *args, **kw):
+        from concurrent.futures import Future
+
+        self.n_submitted += 1
+        fut = Future()
+        fut.set_exception(RuntimeError("refit failed"))
+        return fut
+
+
+def test_a_failed_background_refit_is_counted_once_and_keeps_the_parameters():
+    from gazeassist.labeling.hmm import HMMFilter
+
+    ex = _Failing()
+    f = HMMFilter(("a", "b", "c"), calibration_fixations=3, window=50, refit_executor=ex)
+    seq = _clean_rays(np.random.default_rng(3), 7, 3)
+    for s, e, g, kp, _ in seq[:4]:
+        f.push(s, e, g, kp)
+    assert ex.n_submitted == 1 and f.n_refit_errors == 1 and f.n_refits == 0
+    assert f.params is f.start and not f.refit_pending
+    for s, e, g, kp, _ in seq[4:]:
+        f.push(s, e, g, kp)
+    assert ex.n_submitted == 2 and f.n_refit_errors == 2 and f.n_refits == 0
+
+
+def test_a_finished_background_refit_is_swapped_in_at_the_next_push():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from gazeassist.labeling.hmm import HMMFilter
+
+    seq = _clean_rays(np.random.default_rng(4), 12, 3)
+    with ThreadPoolExecutor(1) as ex:
+        f = HMMFilter(("a", "b", "c"), calibration_fixations=10, window=50, refit_executor=ex)
+        for s, e, g, kp, _ in seq[:10]:
+            f.push(s, e, g, kp)
+        assert f.refit_pending
+        fitted = f._refit_future.result()[0]  # wait for the fit itself (no clock involved)
+        assert f.n_refits == 0 and f.params is f.start
+        s, e, g, kp, _ = seq[10]
+        f.push(s, e, g, kp)
+    assert f.n_refits == 1 and f.params is fitted and not f.refit_pending
+
+
+def test_the_best_path_ends_in_the_last_fixations_best_state():
+    from gazeassist.labeling.hmm import HMMFilter
+
+    names = ("a", "b", "c")
+    for target in range(3):
+        f = HMMFilter(names, calibration_fixations=1000)
+        seq = _clean_rays(np.random.default_rng(5), 6, 3)
+        for s, e, g, kp, _ in seq:
+            f.push(s, e, g, kp)
+        az = np.radians(5.0 * target)
+        _, label, _, _, _ = f.push(3.0, 3.3, np.array([np.sin(az), 0.0, np.cos(az)]), seq[0][3])
+        assert label == names[target]
+        path = f.best_path()
+        assert len(path) == 7 and path[-1] == names[target]
+        assert path[:6].tolist() == [names[x[4]] for x in seq]
