@@ -117,3 +117,12 @@ def test_a_fixation_between_frames_takes_the_nearest_one(mid, want_frame):
     rays = fixation_rays(fix, gaze, kp, CAM, frame_tolerance_s=1.0)
     want = CAM.pixels_to_rays(np.array([[100.0 + 100.0 * want_frame, 300.0]]))[0]
     np.testing.assert_allclose(rays.keypoint_ray[0, 0], want, atol=1e-12)
+
+
+def test_a_sample_index_read_as_floats_is_used_like_integers():
+    """Index columns read from a table as floats (51.0) select the same samples."""
+    fix, gaze, kp = _moving_gaze_recording()
+    want = fixation_rays(fix, gaze, kp, CAM).gaze_ray
+    as_float = Fixations(fix.start_s, fix.end_s, fix.x_px, fix.y_px,
+                         {"start_index": np.array([0.0, 100.0, 200.0]), "end_index": np.array([51.0, 151.0, 251.0])})
+    np.testing.assert_allclose(fixation_rays(as_float, gaze, kp, CAM).gaze_ray, want, atol=1e-12)
