@@ -342,3 +342,15 @@ def test_the_oracle_uses_the_chain_term_with_the_true_previous_label(synth_offse
     acc_position = accuracy(make_labeler("position", max_gap_s=GAP_S / 2), d)
     assert acc_position < 0.7
     assert acc_oracle > 0.95
+
+
+def test_temperature_losses_stay_finite_when_a_true_keypoint_is_invisible():
+    """A fixation labelled with a keypoint that is not visible in it has probability 0 for
+    its true label; its loss is floored (−ln 1e-300), so every temperature keeps a finite
+    score and the choice still compares them."""
+    fx, gaze, kp, cam = scene(hidden={"b": (0.3, 0.5)})
+    lab = make_labeler("viterbi", temperature_grid=(0.5, 1.0))
+    lab.fit(fx, gaze, kp, cam, np.array(["a", "b", "a"]))
+    assert set(lab.nll_results_) == {0.5, 1.0}
+    assert all(np.isfinite(v) for v in lab.nll_results_.values())
+    assert max(lab.nll_results_.values()) >= -np.log(1e-300) / 3 - 1e-9
