@@ -315,3 +315,20 @@ def _set_features(d, value) -> bool:
         for v in d.values():
             found = _set_features(v, value) or found
     return found
+
+
+def test_distance_concern_is_one_in_contact_or_penetration():
+    s = DistanceConcern(reference_m=0.1).stream()
+    assert s.score(0.0, 0.0) == 1.0
+    assert s.score(0.0, -0.05) == 1.0  # inside the obstacle: still the maximum
+    assert s.score(0.0, 0.05) == pytest.approx(0.5)
+    assert s.score(0.0, 1.0) == -1.0
+    np.testing.assert_array_equal(DistanceConcern(reference_m=0.1).predict(np.array([-0.05, 0.0, 1.0])), [1.0, 1.0, -1.0])
+
+
+def test_a_concern_score_needs_labeled_fixations():
+    fx = Fixations(np.array([0.0]), np.array([0.5]), np.zeros(1), np.zeros(1))
+    m = WindowShareConcern(window_s=2.0)
+    with pytest.raises(GazeassistError, match="fixations need a 'label' column \\(labeled fixations\\) for a concern score") as e:
+        m.predict(fx, np.array([1.0, 5.0]))
+    assert e.value.column == "label"

@@ -101,3 +101,24 @@ def test_robot_state_cue_wraps_joint_angles_and_ignores_an_unknown_manipulabilit
     assert base == pytest.approx(1 - np.deg2rad(3.0) / 0.2)
     for shift in (2 * np.pi, -2 * np.pi, 4 * np.pi):
         assert cue.push(near + shift, 1.0) == pytest.approx(base)
+
+
+def test_the_kinematic_score_never_grows_when_asked_about_an_earlier_time():
+    cue = KinematicCue(tau_s=2.0)
+    cue.push_fixation(0.0, 1.0, "joint_2")
+    s3, joint = cue.score(3.0)
+    assert s3 == pytest.approx(1.0 * np.exp(-1.0)) and joint == "joint_2"
+    assert cue.score(2.0)[0] == pytest.approx(s3)  # time does not run back
+    assert cue.score(3.0)[0] == pytest.approx(s3)
+    cue.push_fixation(2.5, 2.8, "joint_2")  # closes "before" the time already seen
+    assert cue.score(3.0)[0] == pytest.approx(s3 + 0.3)
+
+
+def test_robot_state_run_is_push_per_row():
+    q = np.deg2rad(np.array([[10.0, 180.0, 180.0, 0.0, 0.0, 0.0], [0.0, 50.0, 180.0, 0.0, 0.0, 0.0],
+                             [10.0, 180.0, 180.0, 0.0, 0.0, 0.0]]))
+    m = np.array([0.05, 1.0, 0.002])
+    batch = RobotStateCue(manipulability_ref=0.01, limit_ref_rad=0.2).run(q, m)
+    live = RobotStateCue(manipulability_ref=0.01, limit_ref_rad=0.2)
+    np.testing.assert_array_equal(batch, [live.push(qi, mi) for qi, mi in zip(q, m)])
+    assert batch[0] == 0.0 and batch[1] > 0.0 and batch[2] == pytest.approx(0.8)

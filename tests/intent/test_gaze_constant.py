@@ -96,8 +96,12 @@ def test_save_load_round_trip_and_wrong_type(tmp_path):
     with pytest.raises(GazeassistError, match="not a HMMGazeGoalModel") as exc:
         HMMGazeGoalModel.load(path)
     assert str(path) in str(exc.value)
-    with pytest.raises(GazeassistError, match="not a hmm model"):
+    with pytest.raises(GazeassistError, match="not a hmm model") as exc:
         load_gaze_goal_model(path, kind="hmm")
+    assert exc.value.column == "model" and str(path) in str(exc.value)
+    with pytest.raises(GazeassistError, match=r"unknown model kind 'neural' \(have \['constant', 'duration', 'hmm'\]\)") as exc:
+        load_gaze_goal_model(path, kind="neural")
+    assert exc.value.column == "model"
 
 
 # ---------------------------------------------------------------- written from the mutation run

@@ -210,9 +210,10 @@ def test_vocabulary_check_names_the_model_file(fitted, tmp_path):
     m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0", "morsel_1", "morsel_2"])
     with pytest.raises(GazeassistError, match="tool keypoints") as exc:
         m.check_vocabulary(goal_set(), ["gripper", "morsel_0", "morsel_1", "morsel_2"])
-    assert str(path) in str(exc.value)
-    with pytest.raises(GazeassistError, match="goal keypoint"):
+    assert str(path) in str(exc.value) and exc.value.column == "roles"
+    with pytest.raises(GazeassistError, match="goal keypoint") as exc:
         m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0"])
+    assert exc.value.column == "goals"
 
 
 # ---------------------------------------------------------------------------- mutation round 2
@@ -297,3 +298,29 @@ def test_a_negative_probability_is_refused_even_if_its_row_sums_to_one(tmp_path)
     with pytest.raises(GazeassistError, match="transmat rows are not probability distributions") as e:
         HMMGazeGoalModel.load(path)
     assert e.value.column == "hmms"
+
+
+def test_cross_validation_tables_every_candidate_and_picks_within_one_standard_error(data):
+    """cv_table_ / cv_se_ hold the mean and standard error over users of every (states,
+    weight) pair; cv_scores_ is each count's best; the pick is the smallest weight (then
+    fewest states) within one standard error of the best."""
+    from gazeassist.intent.gaze_hmm import EVIDENCE_WEIGHT_GRID
+
+    trials = data[0][:12]
+    m = HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1, n_iter=20).fit(trials)
+    assert set(m.cv_table_) == set(m.cv_se_) == {1, 2}
+    for n in (1, 2):
+        assert list(m.cv_table_[n]) == list(EVIDENCE_WEIGHT_GRID)
+        assert m.cv_scores_[n] == min(m.cv_table_[n].values())
+        assert all(v >= 0 for v in m.cv_se_[n].values())
+    best_n = min(m.cv_scores_, key=m.cv_scores_.get)
+    best_w = min(m.cv_table_[best_n], key=m.cv_table_[best_n].get)
+    limit = m.cv_table_[best_n][best_w] + m.cv_se_[best_n][best_w]
+    ok = sorted((w, n) for n in (1, 2) for w in EVIDENCE_WEIGHT_GRID if m.cv_table_[n][w] <= limit)
+    assert (m.evidence_weight_, m.n_states_) == ok[0]
+
+
+def test_no_training_trials_is_an_error_naming_them():
+    with pytest.raises(GazeassistError, match="no training trials") as e:
+        HMMGazeGoalModel(n_states=1, evidence_weight=1.0).fit([])
+    assert e.value.column == "trials"

@@ -53,3 +53,25 @@ def test_ties_keep_the_more_cautious_weight():
 def test_needs_data():
     with pytest.raises(GazeassistError, match="at least one trial"):
         fit_gaze_weight([])
+
+
+def test_the_loss_reads_how_stale_the_gaze_is():
+    """The same gaze belief counts less once its last fixation is old: with the fixations
+    ending early (and gaze wrong), a stale gaze hurts less than a fresh one would."""
+    from gazeassist.intent.fusion import FusedGoalBelief
+
+    s = _sample(False)
+    stale_last = np.where(np.isnan(s.gaze_last_s), np.nan, s.timestamp_s[20])  # no fixation after step 20
+    stale = TrustSample(s.timestamp_s, s.p_gaze, stale_last, s.p_joystick, s.wanted)
+    fb = FusedGoalBelief(3, weights=(1.0, 1.0))
+    p = fb.run(stale.timestamp_s, stale.p_gaze, stale.gaze_last_s, stale.p_joystick)
+    want = float(np.mean(-np.log(np.maximum(p[:, 0], 1e-12))))
+    assert fused_log_loss(stale, 1.0) == pytest.approx(want, rel=1e-12)
+    assert fused_log_loss(stale, 1.0) < fused_log_loss(s, 1.0) - 0.1
+
+
+def test_needs_data_names_the_calibration():
+    empty = TrustSample(np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=int))
+    with pytest.raises(GazeassistError, match="calibrating trust in gaze needs at least one trial with control steps") as e:
+        fit_gaze_weight([empty])
+    assert e.value.column == "calibration"

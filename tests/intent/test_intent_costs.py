@@ -217,3 +217,32 @@ def test_pose_table_angles_at_the_goals_own_rotations_are_zero_not_nan():
     np.testing.assert_allclose(np.diag(r[1]), 0.0, atol=1e-7)
     # and q, -q are the same rotation
     np.testing.assert_allclose(table.distances(p, -q)[1], d[1], atol=1e-12)
+
+
+def test_huber_weight_defaults_to_one():
+    c = DistanceCost.huber(2.0, 0.1, 0.5)
+    assert c.weight == 1.0
+    assert c.far_rate == pytest.approx(2.0 + 0.5)
+    assert DistanceCost.huber(2.0, 0.1, 0.5, weight=3.0).far_rate == pytest.approx(3.0 * 2.5)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.5])
+def test_unequal_pose_counts_pick_each_goals_best_pose(tau):
+    """Goals of 3, 1 and 2 poses: the best pose's gradient and distances are each goal's
+    lowest-value pose (not its first); at τ = 0 the value gradient is that pose's."""
+    rng = np.random.default_rng(7)
+    goals = GoalSet([Goal("a", rng.normal(scale=0.3, size=(3, 3)), Rotation.random(3, random_state=1).as_quat(), "a"),
+                     Goal("b", [0.1, 0.0, 0.0], [0, 0, 0, 1], "b"),
+                     Goal("c", rng.normal(scale=0.3, size=(2, 3)), Rotation.random(2, random_state=2).as_quat(), "c")])
+    gc = GoalCosts(goals, "huber", pose_temperature=tau)
+    for seed in range(5):
+        p, q = rng.normal(scale=0.2, size=3), Rotation.random(random_state=10 + seed).as_quat()
+        v, g, dist = gc.pose_value_gradients(p, q)
+        best = np.array([0 + np.argmin(v[:3]), 3, 4 + np.argmin(v[4:])])
+        grad_best, dist_best = gc.best_pose_gradients(p, q)
+        np.testing.assert_allclose(dist_best, dist[:, best], rtol=1e-12)
+        np.testing.assert_allclose(grad_best, g[best], rtol=1e-12)
+        if tau == 0.0:
+            vals, grads = gc.value_gradients(p, q)
+            np.testing.assert_allclose(vals, v[best], rtol=1e-12)
+            np.testing.assert_allclose(grads, g[best], rtol=1e-12)
