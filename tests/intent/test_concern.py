@@ -329,6 +329,6 @@ def test_distance_concern_is_one_in_contact_or_penetration():
 def test_a_concern_score_needs_labeled_fixations():
     fx = Fixations(np.array([0.0]), np.array([0.5]), np.zeros(1), np.zeros(1))
     m = WindowShareConcern(window_s=2.0)
-    with pytest.raises(GazeassistError, match="fixations need a 'label' column \\(labeled fixations\\) for a concern score") as e:
+    with pytest.raises(GazeassistError, match="fixations need a 'label' column \\(labeled fixations\\) for a concern score$") as e:
         m.predict(fx, np.array([1.0, 5.0]))
     assert e.value.column == "label"

@@ -99,7 +99,7 @@ def test_save_load_round_trip_and_wrong_type(tmp_path):
     with pytest.raises(GazeassistError, match="not a hmm model") as exc:
         load_gaze_goal_model(path, kind="hmm")
     assert exc.value.column == "model" and str(path) in str(exc.value)
-    with pytest.raises(GazeassistError, match=r"unknown model kind 'neural' \(have \['constant', 'duration', 'hmm'\]\)") as exc:
+    with pytest.raises(GazeassistError, match=r"unknown model kind 'neural' \(have \['constant', 'duration', 'hmm'\]\)$") as exc:
         load_gaze_goal_model(path, kind="neural")
     assert exc.value.column == "model"
 

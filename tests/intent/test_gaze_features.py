@@ -78,7 +78,7 @@ def test_repeat_counts(mode, expected):
 
 
 def test_repeat_mode_must_be_known():
-    with pytest.raises(GazeassistError, match="unknown repeat mode 'twice'") as e:
+    with pytest.raises(GazeassistError, match=r"unknown repeat mode 'twice' \(one, per_dtau\)$") as e:
         repeat_counts([1.0], mode="twice", dtau_s=0.2, cap=5)
     assert e.value.column == "repeat"
 

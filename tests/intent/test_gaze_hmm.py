@@ -295,7 +295,7 @@ def test_a_negative_probability_is_refused_even_if_its_row_sums_to_one(tmp_path)
     d = json.loads(path.read_text())
     d["fitted"]["hmms"]["*"]["transmat"] = [[1.2, -0.2], [0.4, 0.6]]
     path.write_text(json.dumps(d))
-    with pytest.raises(GazeassistError, match="transmat rows are not probability distributions") as e:
+    with pytest.raises(GazeassistError, match="transmat rows are not probability distributions$") as e:
         HMMGazeGoalModel.load(path)
     assert e.value.column == "hmms"
 

@@ -72,6 +72,6 @@ def test_the_loss_reads_how_stale_the_gaze_is():
 
 def test_needs_data_names_the_calibration():
     empty = TrustSample(np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=int))
-    with pytest.raises(GazeassistError, match="calibrating trust in gaze needs at least one trial with control steps") as e:
+    with pytest.raises(GazeassistError, match="calibrating trust in gaze needs at least one trial with control steps$") as e:
         fit_gaze_weight([empty])
     assert e.value.column == "calibration"

@@ -58,3 +58,13 @@ def test_zero_duration_runs_take_the_plain_mean():
     np.testing.assert_allclose(g.x_px, [10.0, 35.0, 70.0])
     np.testing.assert_allclose(g.y_px, [1.0, 4.0, 5.0])
     np.testing.assert_allclose(g.extra["p_b"], [0.0, 0.6, 0.0])
+
+
+def test_short_unequal_durations_are_weighted():
+    """Weights are the durations however short: 0.2 s and 0.6 s (total under 1 s)."""
+    f = Fixations(np.array([0.0, 0.3]), np.array([0.2, 0.9]), np.array([10.0, 50.0]), np.array([0.0, 4.0]),
+                  {"label": np.array(["a", "a"]), "p_a": np.array([1.0, 0.6])})
+    g = fuse_glances(f)
+    np.testing.assert_allclose(g.x_px, [(0.2 * 10.0 + 0.6 * 50.0) / 0.8])
+    np.testing.assert_allclose(g.y_px, [3.0])
+    np.testing.assert_allclose(g.extra["p_a"], [(0.2 * 1.0 + 0.6 * 0.6) / 0.8])

@@ -154,3 +154,26 @@ def test_a_labeler_from_a_dict_without_params_has_the_defaults():
     lab = HMMLabeler.from_dict({"method": "hmm"})
     assert lab.get_params() == HMMLabeler().get_params()
     assert not hasattr(lab, "params_")
+
+
+def test_biased_keypoints_are_unit_rays_and_corrected_rays_keep_the_rest():
+    from gazeassist.labeling.hmm import biased_keypoints, corrected_rays
+
+    rng = np.random.default_rng(3)
+    k = rng.normal(size=(5, 2, 3)) * 0.2
+    k[..., 2] = 1.0
+    k /= np.linalg.norm(k, axis=-1, keepdims=True)
+    bias = np.array([[0.02, -0.01, 0.0], [0.0, 0.03, 0.01]])
+    kb = biased_keypoints(k, bias)
+    np.testing.assert_allclose(np.linalg.norm(kb, axis=-1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(kb, (k + bias) / np.linalg.norm(k + bias, axis=-1, keepdims=True), atol=1e-15)
+    assert biased_keypoints(k, None) is k and biased_keypoints(k, np.zeros((2, 3))) is k
+    g = k[:, 0]
+    link = np.array([False, True, True, True, True])
+    rays = FixationRays(("a", "b"), np.arange(5.0), g, k, link)
+    out = corrected_rays(rays, np.zeros((1, 3)), bias)
+    assert out.names == ("a", "b")
+    np.testing.assert_array_equal(out.mid_s, rays.mid_s)
+    np.testing.assert_array_equal(out.link, link)
+    np.testing.assert_array_equal(out.gaze_ray, g)
+    np.testing.assert_allclose(out.keypoint_ray, kb)

@@ -133,7 +133,7 @@ def test_biases_round_trip_through_saved_parameters():
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
 def test_bias_shrinkage_is_checked(bad):
-    with pytest.raises(GazeassistError, match="keypoint_bias_pseudo must be a positive number") as e:
+    with pytest.raises(GazeassistError, match="keypoint_bias_pseudo must be a positive number of pseudo-fixations or None, got [^X]*$") as e:
         HMMLabeler(keypoint_bias_pseudo=bad)
     assert e.value.column == "keypoint_bias_pseudo"
 

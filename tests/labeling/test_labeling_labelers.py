@@ -82,7 +82,7 @@ def test_make_labeler_rejects_unknown_method_and_params():
         make_labeler("crf")
     with pytest.raises(GazeassistError, match="bandwidth_s"):
         make_labeler("viterbi", bandwidth_s=3.0)
-    with pytest.raises(GazeassistError, match=r"gamma must be in \[0, 1\], got 1.5") as e:
+    with pytest.raises(GazeassistError, match=r"gamma must be in \[0, 1\], got 1.5$") as e:
         make_labeler("viterbi", gamma=1.5)
     assert e.value.column == "gamma"
 
@@ -314,7 +314,7 @@ def test_chain_labeler_defaults():
 def test_no_keypoint_rows_is_an_error_by_name():
     fx, gaze, kp, cam = scene()
     none = KeypointTracks(np.zeros(0), np.zeros(0, dtype=str), np.zeros(0), np.zeros(0))
-    with pytest.raises(GazeassistError, match="no keypoint rows: nothing to label fixations with") as e:
+    with pytest.raises(GazeassistError, match="no keypoint rows: nothing to label fixations with$") as e:
         label_fixations(fx, gaze, none, cam)
     assert e.value.column == "name"
 
@@ -323,7 +323,7 @@ def test_fixations_out_of_time_order_are_an_error_naming_the_row():
     fx, gaze, kp, cam = scene()
     swapped = Fixations(fx.start_s[[0, 2, 1]], fx.end_s[[0, 2, 1]], fx.x_px, fx.y_px)
     for method in ("viterbi", "hmm"):
-        with pytest.raises(GazeassistError, match="fixations must be in time order") as e:
+        with pytest.raises(GazeassistError, match="fixations must be in time order$") as e:
             make_labeler(method).features(swapped, gaze, kp, cam)
         assert e.value.row == 3 and e.value.column == "start_s"
 
@@ -354,3 +354,58 @@ def test_temperature_losses_stay_finite_when_a_true_keypoint_is_invisible():
     assert set(lab.nll_results_) == {0.5, 1.0}
     assert all(np.isfinite(v) for v in lab.nll_results_.values())
     assert max(lab.nll_results_.values()) >= -np.log(1e-300) / 3 - 1e-9
+
+
+def test_input_errors_name_their_column():
+    fx, gaze, kp, cam = scene()
+    with pytest.raises(GazeassistError, match="unknown labeling method 'crf'") as e:
+        make_labeler("crf")
+    assert e.value.column == "method"
+    with pytest.raises(GazeassistError, match=r"\['fork'\] never appear") as e:
+        make_labeler("viterbi", keypoint_names=["a", "fork"]).predict(fx, gaze, kp, cam)
+    assert e.value.column == "name"
+    with pytest.raises(GazeassistError, match="label 'fork' is not a keypoint name") as e:
+        make_labeler("viterbi").fit(fx, gaze, kp, cam, np.array(["a", "fork", "a"]))
+    assert e.value.row == 2 and e.value.column == "label"
+    with pytest.raises(GazeassistError, match="n_folds must be at least 2, got 1") as e:
+        make_labeler("viterbi", n_folds=1)
+    assert e.value.column == "n_folds"
+    assert make_labeler("viterbi", n_folds=2).n_folds == 2
+
+
+def test_one_keypoint_frame_gives_no_numpy_warning():
+    """A single keypoint frame has no frame interval (the default tolerance is 0), not the
+    median of nothing."""
+    fx, gaze, kp, cam = scene()
+    first = kp.timestamp_s == kp.timestamp_s[0]
+    one = KeypointTracks(kp.timestamp_s[first], kp.name[first], kp.x_px[first], kp.y_px[first])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        warnings.simplefilter("ignore", DataWarning)
+        out = label_fixations(fx, gaze, one, cam, method="viterbi")
+    assert out.extra["label"][0] == "a"
+
+
+def test_an_adapting_hmm_labeler_refits_on_every_recording(synth_clean, synth_offset):
+    from gazeassist.labeling import HMMLabeler
+
+    lab = HMMLabeler(max_gap_s=GAP_S / 2)
+    assert lab.get_params()["adapt"] is True and not lab.is_fitted
+    lab.label(synth_offset.fixations, synth_offset.gaze, synth_offset.keypoints, synth_offset.camera)
+    lab.label(synth_clean.fixations, synth_clean.gaze, synth_clean.keypoints, synth_clean.camera)
+    alone = HMMLabeler(max_gap_s=GAP_S / 2)
+    alone.label(synth_clean.fixations, synth_clean.gaze, synth_clean.keypoints, synth_clean.camera)
+    assert lab.params_.sigma_position_rad == alone.params_.sigma_position_rad
+    np.testing.assert_array_equal(lab.params_.offset_rotvec_rad, alone.params_.offset_rotvec_rad)
+
+
+def test_the_hmm_fit_uses_the_cameras_field_of_view(synth_clean):
+    from gazeassist.base.camera import CameraModel
+    from gazeassist.labeling import HMMLabeler
+    from gazeassist.labeling.hmm import camera_field_sr
+
+    d = synth_clean
+    wide = CameraModel.pinhole(1280, 720, 500.0)  # same pixels, a wider field than the default camera
+    lab = HMMLabeler(max_gap_s=GAP_S / 2).fit(d.fixations, d.gaze, d.keypoints, wide)
+    assert lab.params_.field_sr == pytest.approx(camera_field_sr(wide))
+    assert lab.field_sr == pytest.approx(camera_field_sr(wide))

@@ -157,7 +157,7 @@ def test_packed_keypoints_label_like_the_mapping_form():
 def test_packed_keypoints_with_wrong_counts_is_an_error():
     lab = StreamingLabeler(CameraModel.pinhole(1280, 720, 800.0), ["a", "b"])
     bad = PackedKeypoints(np.zeros((3, 2)), (0, 1), (1, 1))
-    with pytest.raises(GazeassistError, match=r"PackedKeypoints: 3 rows but counts \[1, 1\] for columns \[0, 1\]") as e:
+    with pytest.raises(GazeassistError, match=r"PackedKeypoints: 3 rows but counts \[1, 1\] for columns \[0, 1\]$") as e:
         lab.push_fixation(FixationRecord(0.0, 0.2, np.zeros((2, 2)), bad))
     assert e.value.column == "keypoint_xy_px"
     # a column with no rows, and more owners than counts, are refused the same way
@@ -170,7 +170,7 @@ def test_packed_keypoints_with_wrong_counts_is_an_error():
 def test_hmm_streaming_refuses_gamma_and_temperature_by_name():
     cam = CameraModel.pinhole(1280, 720, 800.0)
     for kw in ({"gamma": 0.3}, {"temperature": 0.5}):
-        with pytest.raises(GazeassistError, match="sets its own weights; gamma and temperature are for method='viterbi'") as e:
+        with pytest.raises(GazeassistError, match="sets its own weights; gamma and temperature are for method='viterbi'$") as e:
             StreamingLabeler(cam, ["a", "b"], method="hmm", **kw)
         assert e.value.column == "gamma"
 
@@ -298,3 +298,22 @@ def test_the_best_path_ends_in_the_last_fixations_best_state():
         path = f.best_path()
         assert len(path) == 7 and path[-1] == names[target]
         assert path[:6].tolist() == [names[x[4]] for x in seq]
+
+
+def test_streaming_option_errors_name_their_column():
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    with pytest.raises(GazeassistError, match="max_gap_s") as e:
+        StreamingLabeler(cam, ["a", "b"], max_gap_s=-1.0)
+    assert e.value.column == "max_gap_s"
+
+
+def test_flat_keypoint_pixel_arrays_are_read_as_rows_of_two():
+    cam = CameraModel.pinhole(1280, 720, 800.0)
+    one, two = StreamingLabeler(cam, ["a", "b"]), StreamingLabeler(cam, ["a", "b"])
+    gaze = np.array([[610.0, 300.0]])
+    flat = FixationRecord(0.0, 0.2, gaze, {"a": np.array([600.0, 300.0, 604.0, 300.0]), "b": np.array([900.0, 300.0])})
+    rows = FixationRecord(0.0, 0.2, gaze, {"a": np.array([[600.0, 300.0], [604.0, 300.0]]), "b": np.array([[900.0, 300.0]])})
+    ra, rb = one.push_fixation(flat), two.push_fixation(rows)
+    assert ra.label == rb.label == "a"
+    np.testing.assert_array_equal(ra.probabilities, rb.probabilities)
+    np.testing.assert_array_equal(one.rays(flat)[1], two.rays(rows)[1])
