@@ -147,3 +147,12 @@ def test_minimal_rotation_quat_matches_scipy():
         np.testing.assert_allclose(minimal_rotation_quat(a[i], b[i]), q[i], atol=1e-15)
     # NaN rays (a fixation without gaze) give NaN, not an exception.
     assert np.all(np.isnan(minimal_rotation_quat(np.full(3, np.nan), b[0])))
+
+
+def test_several_antiparallel_pairs_are_half_turns_about_orthogonal_axes():
+    a = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8], [0.6, 0.0, 0.8]])
+    r = rotation_between(a, -a)
+    np.testing.assert_allclose(r.magnitude(), np.pi, atol=1e-12)
+    np.testing.assert_allclose(r.apply(a), -a, atol=1e-12)
+    axes = r.as_rotvec() / np.pi
+    np.testing.assert_allclose(np.einsum("ij,ij->i", axes, a), 0.0, atol=1e-12)

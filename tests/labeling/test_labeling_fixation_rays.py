@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gazeassist.base import CameraModel, DataWarning, GazeSamples, KeypointTracks
+from gazeassist.base.errors import GazeassistError
 from gazeassist.base.types import Fixations
 from gazeassist.labeling.fixation_rays import fixation_rays
 
@@ -126,3 +127,19 @@ def test_a_sample_index_read_as_floats_is_used_like_integers():
     as_float = Fixations(fix.start_s, fix.end_s, fix.x_px, fix.y_px,
                          {"start_index": np.array([0.0, 100.0, 200.0]), "end_index": np.array([51.0, 151.0, 251.0])})
     np.testing.assert_allclose(fixation_rays(as_float, gaze, kp, CAM).gaze_ray, want, atol=1e-12)
+
+
+def test_two_keypoint_frames_give_their_interval_as_the_default_tolerance():
+    t = np.arange(0.0, 3.0, 0.01)
+    gaze = GazeSamples(t, np.full(len(t), 600.0), np.full(len(t), 300.0), np.ones(len(t)))
+    kp = KeypointTracks(np.array([0.0, 2.0]), np.array(["a", "a"]), np.array([100.0, 300.0]), np.full(2, 300.0))
+    fix = Fixations(np.array([0.5]), np.array([0.7]), np.array([600.0]), np.array([300.0]))  # mid 0.6 s, 0.6 s from frame 0
+    rays = fixation_rays(fix, gaze, kp, CAM)
+    np.testing.assert_allclose(rays.keypoint_ray[0, 0], CAM.pixels_to_rays(np.array([[100.0, 300.0]]))[0], atol=1e-12)
+
+
+def test_repeated_keypoint_names_are_an_error():
+    fix, gaze, kp = _recording(np.full(90, 600.0))
+    with pytest.raises(GazeassistError, match=r"keypoint names repeat: \['a', 'b', 'a'\]$") as e:
+        fixation_rays(fix, gaze, kp, CAM, keypoint_names=["a", "b", "a"])
+    assert e.value.column == "name"

@@ -177,3 +177,58 @@ def test_biased_keypoints_are_unit_rays_and_corrected_rays_keep_the_rest():
     np.testing.assert_array_equal(out.link, link)
     np.testing.assert_array_equal(out.gaze_ray, g)
     np.testing.assert_allclose(out.keypoint_ray, kb)
+
+
+def test_filter_options_are_checked_by_name_and_estimate_the_offset_by_default():
+    from gazeassist.labeling.hmm import HMMFilter
+
+    for name, kw in (("refit_every", {"refit_every": 0}), ("window", {"window": 1.5}), ("calibration_fixations", {"calibration_fixations": -1})):
+        with pytest.raises(GazeassistError, match=f"{name} must be a positive integer") as e:
+            HMMFilter(("a", "b"), **kw)
+        assert e.value.column == name
+    with pytest.raises(GazeassistError, match="max_gap_s") as e:
+        HMMFilter(("a", "b"), max_gap_s=-1.0)
+    assert e.value.column == "max_gap_s"
+    assert HMMFilter(("a", "b")).estimate_offset is True
+
+
+def test_the_streaming_calibration_fit_finds_the_offset(small):
+    d = small  # a 15° offset
+    lab = make_labeler("hmm", max_gap_s=GAP_S / 2)
+    feats = lab.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    from gazeassist.labeling.hmm import HMMFilter
+
+    f = HMMFilter(feats.names, field_sr=lab.field_sr, calibration_fixations=30)
+    rays = feats.rays
+    for t in range(31):
+        f.push(rays.mid_s[t], rays.mid_s[t], rays.gaze_ray[t], rays.keypoint_ray[t], linked=bool(rays.link[t]))
+    assert f.n_refits == 1
+    assert np.degrees(np.linalg.norm(f.params.offset_rotvec_rad[-1])) == pytest.approx(15.0, abs=1.5)
+
+
+def test_streaming_reads_the_cameras_field_of_view():
+    """Another camera (f = 500 px: a wider field): the streaming labeler equals the batch
+    causal decoding, which takes Ω from the camera."""
+    from gazeassist.base.camera import CameraModel
+
+    cam = CameraModel.pinhole(1280, 720, 500.0)
+    d = make_synthetic(n_trajectories=1, n_samples=300, offset_deg=3.0, camera=cam, seed=12)
+    opts = dict(calibration_fixations=1000)
+    batch = make_labeler("hmm")
+    feats = batch.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    labels, proba, _ = batch.decode_causal(feats, **opts)
+    stream = StreamingLabeler(d.camera, d.names, **opts)
+    results = [stream.push_fixation(r) for r in records_from_recording(d.fixations, d.gaze, d.keypoints)]
+    np.testing.assert_allclose(np.array([r.probabilities for r in results]), proba, atol=1e-8)
+
+
+def test_the_report_names_a_kept_bias_refinement(small):
+    lab = HMMLabeler(max_gap_s=GAP_S / 2).fit(small.fixations, small.gaze, small.keypoints, small.camera)
+    rep = lab.fit_report_
+    assert "bias_refinement" in rep.per_start
+    refined = rep.per_start["bias_refinement"]["log_likelihood"]
+    best_cold = max(v["log_likelihood"] for k, v in rep.per_start.items() if k.startswith("start_"))
+    # here the refinement raises the likelihood (15° offset: the velocity-led start wins)
+    assert refined > best_cold
+    assert rep.start == "30+bias" and rep.log_likelihood == refined
+    assert rep.n_iter == rep.per_start["start_30"]["n_iter"] + rep.per_start["bias_refinement"]["n_iter"]

@@ -128,3 +128,22 @@ def test_corrected_features_keep_names_times_links_and_keypoints():
     np.testing.assert_allclose(out.rays.gaze_ray[ok], k[ok, 0], atol=1e-12)
     assert np.all(np.isnan(out.rays.gaze_ray[3]))
     np.testing.assert_allclose(out.position[ok, 0], 0.0, atol=1e-12)
+
+
+def test_zero_weight_rows_are_ignored_even_without_rays():
+    rng = np.random.default_rng(3)
+    k = rng.normal(size=(10, 3)) * 0.3
+    k[:, 2] = 1.0
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    r = Rotation.from_rotvec([0.05, -0.1, 0.0])
+    g = r.apply(k)
+    w = np.ones(10)
+    g[[2, 7]] = np.nan  # rows without a gaze ray carry weight 0
+    w[[2, 7]] = 0.0
+    est = fit_offsets(np.arange(10.0), np.zeros(10, int), g, k, w, None)
+    np.testing.assert_allclose(est, np.tile(r.as_rotvec(), (10, 1)), atol=1e-9)
+    # one weighted pair: the minimal rotation of that pair
+    w1 = np.zeros(10)
+    w1[4] = 1.0
+    one = fit_offsets(np.arange(10.0), np.zeros(10, int), g, k, w1, None)[0]
+    np.testing.assert_allclose(Rotation.from_rotvec(one).apply(k[4]), g[4], atol=1e-12)
