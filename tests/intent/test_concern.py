@@ -332,3 +332,30 @@ def test_a_concern_score_needs_labeled_fixations():
     with pytest.raises(GazeassistError, match="fixations need a 'label' column \\(labeled fixations\\) for a concern score$") as e:
         m.predict(fx, np.array([1.0, 5.0]))
     assert e.value.column == "label"
+
+
+def test_the_trial_span_starts_at_the_first_time_or_fixation_not_at_zero():
+    """Times and fixations 100 s into a recording: a 3 s window over 2 s of data is refused."""
+    fx = Fixations(np.array([100.0]), np.array([100.5]), np.zeros(1), np.zeros(1), {"label": np.array(["obstacle"])})
+    m = WindowShareConcern(window_s=3.0)
+    with pytest.raises(GazeassistError, match="longer than the trial") as e:
+        m.predict(fx, np.array([100.2, 101.0, 102.0]))
+    assert e.value.column == "window_s"
+    assert len(m.predict(fx, np.array([100.2, 102.0, 103.5]))) == 3
+
+
+def test_an_open_fixation_ending_before_it_starts_is_no_open_fixation():
+    m = WindowShareConcern(window_s=2.0, baseline_share=0.05)
+    a, b = m.stream(), m.stream()
+    a.push_fixation(0.0, 0.5, "fork_tip")
+    b.push_fixation(0.0, 0.5, "fork_tip")
+    a.set_open(1.5, 1.0, "obstacle")  # end before start: ignored
+    assert a.open_fix is None
+    assert a.score(2.0) == b.score(2.0)
+
+
+def test_an_unreadable_concern_model_is_named(tmp_path):
+    p = tmp_path / "missing.json"
+    with pytest.raises(GazeassistError, match="cannot read concern model: ") as e:
+        WindowShareConcern.load(p)
+    assert str(p) in str(e.value)

@@ -122,3 +122,18 @@ def test_robot_state_run_is_push_per_row():
     live = RobotStateCue(manipulability_ref=0.01, limit_ref_rad=0.2)
     np.testing.assert_array_equal(batch, [live.push(qi, mi) for qi, mi in zip(q, m)])
     assert batch[0] == 0.0 and batch[1] > 0.0 and batch[2] == pytest.approx(0.8)
+
+
+def test_the_kinematic_memory_defaults_to_two_seconds():
+    cue = KinematicCue()
+    cue.push_fixation(0.0, 1.0, "joint_1")
+    assert cue.score(3.0)[0] == pytest.approx(np.exp(-1.0))
+
+
+def test_head_speed_is_zero_across_a_repeated_timestamp():
+    t = np.array([0.0, 0.1, 0.1, 0.2])
+    q = Rotation.from_rotvec(np.array([[0, 0, 0], [0, 0, 0.01], [0, 0, 0.02], [0, 0, 0.03]])).as_quat()
+    s = head_speed_deg_s(t, q)
+    assert np.all(np.isfinite(s))
+    assert s[2] == 0.0
+    assert s[1] == pytest.approx(np.rad2deg(0.1))

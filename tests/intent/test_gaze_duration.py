@@ -55,14 +55,15 @@ def test_save_load_round_trip_and_bad_bins(duration_data, tmp_path):
     d = json.loads(path.read_text())
     d["fitted"]["bin_edges_s"] = [0.5]
     path.write_text(json.dumps(d))
-    with pytest.raises(GazeassistError, match="bin_edges_s") as exc:
+    with pytest.raises(GazeassistError, match="bin_edges_s must be 2 increasing durations$") as exc:
         DurationGazeGoalModel.load(path)
-    assert str(path) in str(exc.value)
+    assert str(path) in str(exc.value) and exc.value.column == "bin_edges_s"
 
 
 def test_duration_model_emits_once_per_fixation():
-    with pytest.raises(GazeassistError, match="one symbol per fixation"):
+    with pytest.raises(GazeassistError, match=r"one symbol per fixation \(repeat='one'\)$") as e:
         DurationGazeGoalModel(repeat="per_dtau")
+    assert e.value.column == "repeat"
 
 
 def test_n_bins_is_checked_by_name():

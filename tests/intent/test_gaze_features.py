@@ -140,3 +140,22 @@ def test_an_unreadable_model_file_is_named(tmp_path):
     with pytest.raises(GazeassistError, match="not JSON") as e:
         read_model_json(bad)
     assert e.value.file == str(bad)
+
+
+def test_role_sizes_with_two_goals_have_one_other_goal():
+    from gazeassist.intent.gaze_features import GoalRoles
+
+    roles = GoalRoles()
+    np.testing.assert_array_equal(role_sizes(goal_set(2), roles)[:2], [1.0, 1.0])
+    np.testing.assert_array_equal(role_sizes(goal_set(1), roles)[:2], [1.0, 1.0])  # no other goal: at least 1
+    np.testing.assert_array_equal(role_sizes(goal_set(4), roles)[:2], [1.0, 3.0])
+
+
+def test_a_json_file_that_is_not_a_model_says_so(tmp_path):
+    from gazeassist.intent.gaze_features import read_model_json
+
+    p = tmp_path / "x.json"
+    p.write_text(json.dumps({"model": "HMMGazeGoalModel"}))
+    with pytest.raises(GazeassistError, match=r"not a gaze goal model file \(no format_version 1\)$") as e:
+        read_model_json(p)
+    assert str(p) in str(e.value)

@@ -180,7 +180,7 @@ def test_loading_for_another_role_set_or_type_names_the_file(fitted, tmp_path):
     fitted.save(path)
     with pytest.raises(GazeassistError, match="trained for tool") as exc:
         HMMGazeGoalModel.load(path, roles=GoalRoles(tool_keypoints=("gripper",)))
-    assert str(path) in str(exc.value)
+    assert str(path) in str(exc.value) and exc.value.column == "roles"
     with pytest.raises(GazeassistError, match="not a DurationGazeGoalModel"):
         DurationGazeGoalModel.load(path)
     d = json.loads(path.read_text())
@@ -324,3 +324,29 @@ def test_no_training_trials_is_an_error_naming_them():
     with pytest.raises(GazeassistError, match="no training trials") as e:
         HMMGazeGoalModel(n_states=1, evidence_weight=1.0).fit([])
     assert e.value.column == "trials"
+
+
+def test_per_goal_hmms_train_each_goal_on_the_fixations_while_it_was_wanted(data):
+    """A trial whose goal changes feeds its fixations before the change to the first goal's
+    HMM and after it to the second's: the same fit as the trial cut in two at the change."""
+    from gazeassist.intent.gaze_features import GazeGoalTrial
+
+    base = data[0][:6]
+    tr = base[0]
+    f = tr.fixations
+    cut = 0.5 * (f.end_s[5] + f.end_s[6])
+    other = next(g for g in tr.goals.names if g != tr.goal)
+    changed = GazeGoalTrial(f, tr.goals, tr.goal, [(cut, other)], duration_s=tr.duration_s, trial_id="c", user_id=tr.user_id)
+    before = np.flatnonzero(f.end_s < cut)
+    after = np.flatnonzero(f.end_s >= cut)
+
+    def part(idx, goal):
+        sub = type(f)(f.start_s[idx], f.end_s[idx], f.x_px[idx], f.y_px[idx], {k: np.asarray(v)[idx] for k, v in f.extra.items()})
+        return GazeGoalTrial(sub, tr.goals, goal, duration_s=tr.duration_s, trial_id="p", user_id=tr.user_id)
+
+    kw = dict(n_states=1, evidence_weight=1.0, tie_goals=False, n_restarts=1)
+    a = HMMGazeGoalModel(**kw).fit([changed, *base[1:]])
+    b = HMMGazeGoalModel(**kw).fit([part(before, tr.goal), part(after, other), *base[1:]])
+    assert set(a.params_) == set(b.params_) >= {tr.goal, other}
+    for key in a.params_:
+        np.testing.assert_allclose(a.params_[key]["emissionprob"], b.params_[key]["emissionprob"], atol=1e-9)
