@@ -359,3 +359,23 @@ def test_an_unreadable_concern_model_is_named(tmp_path):
     with pytest.raises(GazeassistError, match="cannot read concern model: ") as e:
         WindowShareConcern.load(p)
     assert str(p) in str(e.value)
+
+
+def test_concern_defaults_and_checks():
+    assert DistanceConcern().reference_m == 0.15
+    assert DistanceConcern().predict(np.array([0.075]))[0] == pytest.approx(0.5)
+    with pytest.raises(GazeassistError, match="reference_m must be positive, got 0$") as e:
+        DistanceConcern(reference_m=0)
+    assert e.value.column == "reference_m"
+    assert LearnedConcern().window_s == 3.0
+
+
+def test_a_nan_obstacle_probability_counts_as_no_look():
+    """p_obstacle NaN (the labeler had no position) is zero evidence, like a 0."""
+    nan = Fixations(np.array([0.0, 1.0]), np.array([0.8, 1.8]), np.zeros(2), np.zeros(2),
+                    {"label": np.array(["obstacle", "obstacle"]), "p_obstacle": np.array([np.nan, 0.0])})
+    zero = Fixations(nan.start_s, nan.end_s, nan.x_px, nan.y_px,
+                     {"label": nan.extra["label"], "p_obstacle": np.array([0.0, 0.0])})
+    m = WindowShareConcern(window_s=2.0)
+    t = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(m.predict(nan, t), m.predict(zero, t))

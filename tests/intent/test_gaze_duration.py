@@ -74,3 +74,9 @@ def test_n_bins_is_checked_by_name():
 
 def test_mean_log_loss_of_no_trials_is_nan():
     assert np.isnan(mean_log_loss(DurationGazeGoalModel(), []))
+
+
+def test_the_duration_model_keeps_its_fit_options():
+    m = DurationGazeGoalModel(n_restarts=4, n_iter=7, cv_folds=2, random_state=3)
+    assert (m.n_restarts, m.n_iter, m.cv_folds, m.random_state) == (4, 7, 2, 3)
+    assert m.get_params()["n_restarts"] == 4

@@ -159,3 +159,17 @@ def test_a_json_file_that_is_not_a_model_says_so(tmp_path):
     with pytest.raises(GazeassistError, match=r"not a gaze goal model file \(no format_version 1\)$") as e:
         read_model_json(p)
     assert str(p) in str(e.value)
+
+
+def test_goal_roles_normalise_and_name_a_bad_vocabulary():
+    from gazeassist.intent.gaze_features import GoalRoles
+
+    r = GoalRoles(tool_keypoints=["fork_tip"], body_keypoints=["mouth"])
+    assert r.tool_keypoints == ("fork_tip",) and r.body_keypoints == ("mouth",)
+    assert r == GoalRoles(("fork_tip",), ("mouth",))
+    with pytest.raises(GazeassistError, match="model emits over roles") as e:
+        GoalRoles.from_dict({"roles": ["goal", "tool"], "tool_keypoints": [], "body_keypoints": []}, source="m.json")
+    assert e.value.column == "roles"
+    with pytest.raises(GazeassistError, match="role vocabulary incomplete") as e:
+        GoalRoles.from_dict({"roles": []}, source="m.json")
+    assert e.value.column == "roles"

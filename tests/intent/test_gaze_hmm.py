@@ -350,3 +350,14 @@ def test_per_goal_hmms_train_each_goal_on_the_fixations_while_it_was_wanted(data
     assert set(a.params_) == set(b.params_) >= {tr.goal, other}
     for key in a.params_:
         np.testing.assert_allclose(a.params_[key]["emissionprob"], b.params_[key]["emissionprob"], atol=1e-9)
+
+
+def test_trials_without_fixations_cannot_train():
+    from gazeassist.base.types import Fixations
+    from gazeassist.intent.gaze_features import GazeGoalTrial
+
+    empty = Fixations(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), {"label": np.zeros(0, dtype=str)})
+    tr = GazeGoalTrial(empty, goal_set(), "morsel_0", duration_s=2.0)
+    with pytest.raises(GazeassistError, match="no fixations in the training trials$") as e:
+        HMMGazeGoalModel(n_states=1, evidence_weight=1.0).fit([tr])
+    assert e.value.column == "trials"

@@ -246,3 +246,11 @@ def test_unequal_pose_counts_pick_each_goals_best_pose(tau):
             vals, grads = gc.value_gradients(p, q)
             np.testing.assert_allclose(vals, v[best], rtol=1e-12)
             np.testing.assert_allclose(grads, g[best], rtol=1e-12)
+
+
+def test_rotvec_to_quat_takes_one_vector_or_many():
+    phi = np.array([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0], [1e-9, 0.0, 0.0]])
+    q = rotvec_to_quat(phi)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", q, Rotation.from_rotvec(phi).as_quat())), 1.0, atol=1e-12)
+    for row in range(3):
+        np.testing.assert_allclose(rotvec_to_quat(phi[row]), q[row], atol=1e-15)

@@ -409,3 +409,18 @@ def test_the_hmm_fit_uses_the_cameras_field_of_view(synth_clean):
     lab = HMMLabeler(max_gap_s=GAP_S / 2).fit(d.fixations, d.gaze, d.keypoints, wide)
     assert lab.params_.field_sr == pytest.approx(camera_field_sr(wide))
     assert lab.field_sr == pytest.approx(camera_field_sr(wide))
+
+
+def test_the_labelers_frame_tolerance_reaches_the_features():
+    """Keypoint frames every 0.5 s and short fixations between them: the default tolerance
+    (the median frame interval) places the keypoints, a tolerance of 0.01 s does not."""
+    fx, gaze, kp, cam = scene()
+    keep = np.isin(np.round(kp.timestamp_s, 6), np.round([0.0, 0.5, 1.0 - 1 / 30], 6))
+    sparse = KeypointTracks(kp.timestamp_s[keep], kp.name[keep], kp.x_px[keep], kp.y_px[keep])
+    short = Fixations(np.array([0.2, 0.7]), np.array([0.25, 0.75]), np.zeros(2), np.zeros(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        loose = make_labeler("viterbi").features(short, gaze, sparse, cam)
+        tight = make_labeler("viterbi", frame_tolerance_s=0.01).features(short, gaze, sparse, cam)
+    assert loose.rays.visible.all()
+    assert not tight.rays.visible.any()

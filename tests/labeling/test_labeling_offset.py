@@ -147,3 +147,11 @@ def test_zero_weight_rows_are_ignored_even_without_rays():
     w1[4] = 1.0
     one = fit_offsets(np.arange(10.0), np.zeros(10, int), g, k, w1, None)[0]
     np.testing.assert_allclose(Rotation.from_rotvec(one).apply(k[4]), g[4], atol=1e-12)
+
+
+def test_the_offset_labelers_options_round_trip():
+    lab = make_labeler("offset", bandwidth_s=12.0, n_iter=3, max_gap_s=GAP_S / 2)
+    params = lab.get_params()
+    assert params["bandwidth_s"] == 12.0 and params["n_iter"] == 3
+    back = type(lab).from_dict(lab.to_dict())
+    assert back.bandwidth_s == 12.0 and back.n_iter == 3 and back.max_gap_s == GAP_S / 2
