@@ -288,3 +288,94 @@ def test_learned_concern_scores_in_minus_one_to_one_and_weighs_classes():
     plain = LearnedConcern(window_s=2.0, soft=False, class_weight=None).fit(train)
     assert plain.class_weight is None
     assert plain.predict_proba(fx, times).mean() < p.mean()
+
+
+def test_a_learned_model_fitted_on_other_features_is_refused_by_name(tmp_path):
+    import json
+
+    rng = np.random.default_rng(3)
+    m = LearnedConcern(window_s=2.0, soft=False).fit([_concern_trial(rng, 0.5) for _ in range(3)])
+    path = tmp_path / "c.json"
+    m.save(path)
+    d = json.loads(path.read_text())
+    assert _set_features(d, ["share", "count"])
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match=": the model was fitted on other features$") as e:
+        LearnedConcern.load(path)
+    assert e.value.column == "features" and str(path) in str(e.value)
+
+
+def _set_features(d, value) -> bool:
+    """Replace every ``features`` entry of a saved model's JSON; whether there was one."""
+    found = False
+    if isinstance(d, dict):
+        if "features" in d:
+            d["features"] = value
+            found = True
+        for v in d.values():
+            found = _set_features(v, value) or found
+    return found
+
+
+def test_distance_concern_is_one_in_contact_or_penetration():
+    s = DistanceConcern(reference_m=0.1).stream()
+    assert s.score(0.0, 0.0) == 1.0
+    assert s.score(0.0, -0.05) == 1.0  # inside the obstacle: still the maximum
+    assert s.score(0.0, 0.05) == pytest.approx(0.5)
+    assert s.score(0.0, 1.0) == -1.0
+    np.testing.assert_array_equal(DistanceConcern(reference_m=0.1).predict(np.array([-0.05, 0.0, 1.0])), [1.0, 1.0, -1.0])
+
+
+def test_a_concern_score_needs_labeled_fixations():
+    fx = Fixations(np.array([0.0]), np.array([0.5]), np.zeros(1), np.zeros(1))
+    m = WindowShareConcern(window_s=2.0)
+    with pytest.raises(GazeassistError, match="fixations need a 'label' column \\(labeled fixations\\) for a concern score$") as e:
+        m.predict(fx, np.array([1.0, 5.0]))
+    assert e.value.column == "label"
+
+
+def test_the_trial_span_starts_at_the_first_time_or_fixation_not_at_zero():
+    """Times and fixations 100 s into a recording: a 3 s window over 2 s of data is refused."""
+    fx = Fixations(np.array([100.0]), np.array([100.5]), np.zeros(1), np.zeros(1), {"label": np.array(["obstacle"])})
+    m = WindowShareConcern(window_s=3.0)
+    with pytest.raises(GazeassistError, match="longer than the trial") as e:
+        m.predict(fx, np.array([100.2, 101.0, 102.0]))
+    assert e.value.column == "window_s"
+    assert len(m.predict(fx, np.array([100.2, 102.0, 103.5]))) == 3
+
+
+def test_an_open_fixation_ending_before_it_starts_is_no_open_fixation():
+    m = WindowShareConcern(window_s=2.0, baseline_share=0.05)
+    a, b = m.stream(), m.stream()
+    a.push_fixation(0.0, 0.5, "fork_tip")
+    b.push_fixation(0.0, 0.5, "fork_tip")
+    a.set_open(1.5, 1.0, "obstacle")  # end before start: ignored
+    assert a.open_fix is None
+    assert a.score(2.0) == b.score(2.0)
+
+
+def test_an_unreadable_concern_model_is_named(tmp_path):
+    p = tmp_path / "missing.json"
+    with pytest.raises(GazeassistError, match="cannot read concern model: ") as e:
+        WindowShareConcern.load(p)
+    assert str(p) in str(e.value)
+
+
+def test_concern_defaults_and_checks():
+    assert DistanceConcern().reference_m == 0.15
+    assert DistanceConcern().predict(np.array([0.075]))[0] == pytest.approx(0.5)
+    with pytest.raises(GazeassistError, match="reference_m must be positive, got 0$") as e:
+        DistanceConcern(reference_m=0)
+    assert e.value.column == "reference_m"
+    assert LearnedConcern().window_s == 3.0
+
+
+def test_a_nan_obstacle_probability_counts_as_no_look():
+    """p_obstacle NaN (the labeler had no position) is zero evidence, like a 0."""
+    nan = Fixations(np.array([0.0, 1.0]), np.array([0.8, 1.8]), np.zeros(2), np.zeros(2),
+                    {"label": np.array(["obstacle", "obstacle"]), "p_obstacle": np.array([np.nan, 0.0])})
+    zero = Fixations(nan.start_s, nan.end_s, nan.x_px, nan.y_px,
+                     {"label": nan.extra["label"], "p_obstacle": np.array([0.0, 0.0])})
+    m = WindowShareConcern(window_s=2.0)
+    t = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(m.predict(nan, t), m.predict(zero, t))

@@ -78,8 +78,9 @@ def test_repeat_counts(mode, expected):
 
 
 def test_repeat_mode_must_be_known():
-    with pytest.raises(GazeassistError, match="repeat mode"):
+    with pytest.raises(GazeassistError, match=r"unknown repeat mode 'twice' \(one, per_dtau\)$") as e:
         repeat_counts([1.0], mode="twice", dtau_s=0.2, cap=5)
+    assert e.value.column == "repeat"
 
 
 def test_goal_roles_validate_and_round_trip(tmp_path):
@@ -103,8 +104,9 @@ def test_goal_trial_follows_goal_changes_and_sorts_fixations():
     assert list(tr.fixations.extra["label"]) == ["morsel_1", "morsel_0"]
     np.testing.assert_array_equal(tr.goal_index_at([0.0, 2.9, 3.0, 4.0]), [1, 1, 2, 2])
     assert tr.end_s == 5.0
-    with pytest.raises(GazeassistError, match="not in the trial's goal set"):
+    with pytest.raises(GazeassistError, match="not in the trial's goal set") as e:
         GazeGoalTrial(fix, goal_set(), "morsel_7")
+    assert e.value.column == "goal"
 
 
 def test_top_goal_hit_shares_credit_in_ties():
@@ -138,3 +140,36 @@ def test_an_unreadable_model_file_is_named(tmp_path):
     with pytest.raises(GazeassistError, match="not JSON") as e:
         read_model_json(bad)
     assert e.value.file == str(bad)
+
+
+def test_role_sizes_with_two_goals_have_one_other_goal():
+    from gazeassist.intent.gaze_features import GoalRoles
+
+    roles = GoalRoles()
+    np.testing.assert_array_equal(role_sizes(goal_set(2), roles)[:2], [1.0, 1.0])
+    np.testing.assert_array_equal(role_sizes(goal_set(1), roles)[:2], [1.0, 1.0])  # no other goal: at least 1
+    np.testing.assert_array_equal(role_sizes(goal_set(4), roles)[:2], [1.0, 3.0])
+
+
+def test_a_json_file_that_is_not_a_model_says_so(tmp_path):
+    from gazeassist.intent.gaze_features import read_model_json
+
+    p = tmp_path / "x.json"
+    p.write_text(json.dumps({"model": "HMMGazeGoalModel"}))
+    with pytest.raises(GazeassistError, match=r"not a gaze goal model file \(no format_version 1\)$") as e:
+        read_model_json(p)
+    assert str(p) in str(e.value)
+
+
+def test_goal_roles_normalise_and_name_a_bad_vocabulary():
+    from gazeassist.intent.gaze_features import GoalRoles
+
+    r = GoalRoles(tool_keypoints=["fork_tip"], body_keypoints=["mouth"])
+    assert r.tool_keypoints == ("fork_tip",) and r.body_keypoints == ("mouth",)
+    assert r == GoalRoles(("fork_tip",), ("mouth",))
+    with pytest.raises(GazeassistError, match="model emits over roles") as e:
+        GoalRoles.from_dict({"roles": ["goal", "tool"], "tool_keypoints": [], "body_keypoints": []}, source="m.json")
+    assert e.value.column == "roles"
+    with pytest.raises(GazeassistError, match="role vocabulary incomplete") as e:
+        GoalRoles.from_dict({"roles": []}, source="m.json")
+    assert e.value.column == "roles"

@@ -180,7 +180,7 @@ def test_loading_for_another_role_set_or_type_names_the_file(fitted, tmp_path):
     fitted.save(path)
     with pytest.raises(GazeassistError, match="trained for tool") as exc:
         HMMGazeGoalModel.load(path, roles=GoalRoles(tool_keypoints=("gripper",)))
-    assert str(path) in str(exc.value)
+    assert str(path) in str(exc.value) and exc.value.column == "roles"
     with pytest.raises(GazeassistError, match="not a DurationGazeGoalModel"):
         DurationGazeGoalModel.load(path)
     d = json.loads(path.read_text())
@@ -210,9 +210,10 @@ def test_vocabulary_check_names_the_model_file(fitted, tmp_path):
     m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0", "morsel_1", "morsel_2"])
     with pytest.raises(GazeassistError, match="tool keypoints") as exc:
         m.check_vocabulary(goal_set(), ["gripper", "morsel_0", "morsel_1", "morsel_2"])
-    assert str(path) in str(exc.value)
-    with pytest.raises(GazeassistError, match="goal keypoint"):
+    assert str(path) in str(exc.value) and exc.value.column == "roles"
+    with pytest.raises(GazeassistError, match="goal keypoint") as exc:
         m.check_vocabulary(goal_set(), ["fork_tip", "morsel_0"])
+    assert exc.value.column == "goals"
 
 
 # ---------------------------------------------------------------------------- mutation round 2
@@ -247,3 +248,116 @@ def test_bad_model_parameters_and_files_are_named(fitted, tmp_path):
     with pytest.raises(GazeassistError, match="has shapes") as e:
         HMMGazeGoalModel.load(path)
     assert e.value.column == "hmms" and str(path) in str(e.value)
+
+
+def test_cross_validation_losses_are_the_tempered_models_losses(data):
+    """The CV's per-trial loss at evidence weight w (from the κ = 1 model) equals the mean
+    goal log loss of the same HMMs with κ = w, over the progress grid."""
+    from gazeassist.intent.gaze_features import DEFAULT_FRACTIONS, goal_log_loss, progress_times
+    from gazeassist.intent.gaze_hmm import _weighted_log_losses
+
+    trials = data[1]
+    base = HMMGazeGoalModel(n_states=2, evidence_weight=1.0, n_restarts=1).fit(data[0])
+    weights = [0.0, 0.5, 1.0, 2.0]
+    got = np.array(_weighted_log_losses(base, trials, weights))
+    for j, w in enumerate(weights):
+        base.evidence_weight_ = w
+        for i, tr in enumerate(trials):
+            t = progress_times(tr, DEFAULT_FRACTIONS)
+            want = goal_log_loss(base.predict_proba(tr.fixations, tr.goals, t), tr.goal_index_at(t)).mean()
+            assert got[i, j] == pytest.approx(want, rel=1e-12)
+    base.evidence_weight_ = 1.0
+    # ...and the first fixation counts as soon as it has ended (a trial whose only fixation
+    # ends early: every later progress time carries its evidence)
+    tr = trials[0]
+    one = type(tr)(fixations_from([(0.0, 0.3, {"morsel_1": 1.0})]), tr.goals, tr.goal, [], duration_s=2.0)
+    loss = _weighted_log_losses(base, [one], [1.0])[0][0]
+    t = progress_times(one, DEFAULT_FRACTIONS)
+    assert loss == pytest.approx(goal_log_loss(base.predict_proba(one.fixations, one.goals, t), one.goal_index_at(t)).mean(), rel=1e-12)
+    assert loss != pytest.approx(np.log(3))
+
+
+def test_predict_proba_refuses_fixations_out_of_end_order_and_takes_a_scalar_time(tmp_path):
+    m, _ = fixed_model(tmp_path)
+    goals = goal_set()
+    rows = [(1.0, 1.4, {"morsel_0": 1.0}), (0.0, 0.3, {"morsel_1": 1.0})]
+    fix = fixations_from(rows)
+    with pytest.raises(GazeassistError, match="sorted by end time") as e:
+        m.predict_proba(fix, goals, [2.0])
+    assert e.value.column == "end_s"
+    ok = fixations_from(ROWS)
+    np.testing.assert_array_equal(m.predict_proba(ok, goals, 1.5), m.predict_proba(ok, goals, [1.5]))
+    np.testing.assert_array_equal(m.predict_proba(ok, goals, [[0.5, 1.5]]), m.predict_proba(ok, goals, [0.5, 1.5]))
+
+
+def test_a_negative_probability_is_refused_even_if_its_row_sums_to_one(tmp_path):
+    _, path = fixed_model(tmp_path)
+    d = json.loads(path.read_text())
+    d["fitted"]["hmms"]["*"]["transmat"] = [[1.2, -0.2], [0.4, 0.6]]
+    path.write_text(json.dumps(d))
+    with pytest.raises(GazeassistError, match="transmat rows are not probability distributions$") as e:
+        HMMGazeGoalModel.load(path)
+    assert e.value.column == "hmms"
+
+
+def test_cross_validation_tables_every_candidate_and_picks_within_one_standard_error(data):
+    """cv_table_ / cv_se_ hold the mean and standard error over users of every (states,
+    weight) pair; cv_scores_ is each count's best; the pick is the smallest weight (then
+    fewest states) within one standard error of the best."""
+    from gazeassist.intent.gaze_hmm import EVIDENCE_WEIGHT_GRID
+
+    trials = data[0][:12]
+    m = HMMGazeGoalModel(n_states_grid=(1, 2), n_restarts=1, n_iter=20).fit(trials)
+    assert set(m.cv_table_) == set(m.cv_se_) == {1, 2}
+    for n in (1, 2):
+        assert list(m.cv_table_[n]) == list(EVIDENCE_WEIGHT_GRID)
+        assert m.cv_scores_[n] == min(m.cv_table_[n].values())
+        assert all(v >= 0 for v in m.cv_se_[n].values())
+    best_n = min(m.cv_scores_, key=m.cv_scores_.get)
+    best_w = min(m.cv_table_[best_n], key=m.cv_table_[best_n].get)
+    limit = m.cv_table_[best_n][best_w] + m.cv_se_[best_n][best_w]
+    ok = sorted((w, n) for n in (1, 2) for w in EVIDENCE_WEIGHT_GRID if m.cv_table_[n][w] <= limit)
+    assert (m.evidence_weight_, m.n_states_) == ok[0]
+
+
+def test_no_training_trials_is_an_error_naming_them():
+    with pytest.raises(GazeassistError, match="no training trials") as e:
+        HMMGazeGoalModel(n_states=1, evidence_weight=1.0).fit([])
+    assert e.value.column == "trials"
+
+
+def test_per_goal_hmms_train_each_goal_on_the_fixations_while_it_was_wanted(data):
+    """A trial whose goal changes feeds its fixations before the change to the first goal's
+    HMM and after it to the second's: the same fit as the trial cut in two at the change."""
+    from gazeassist.intent.gaze_features import GazeGoalTrial
+
+    base = data[0][:6]
+    tr = base[0]
+    f = tr.fixations
+    cut = 0.5 * (f.end_s[5] + f.end_s[6])
+    other = next(g for g in tr.goals.names if g != tr.goal)
+    changed = GazeGoalTrial(f, tr.goals, tr.goal, [(cut, other)], duration_s=tr.duration_s, trial_id="c", user_id=tr.user_id)
+    before = np.flatnonzero(f.end_s < cut)
+    after = np.flatnonzero(f.end_s >= cut)
+
+    def part(idx, goal):
+        sub = type(f)(f.start_s[idx], f.end_s[idx], f.x_px[idx], f.y_px[idx], {k: np.asarray(v)[idx] for k, v in f.extra.items()})
+        return GazeGoalTrial(sub, tr.goals, goal, duration_s=tr.duration_s, trial_id="p", user_id=tr.user_id)
+
+    kw = dict(n_states=1, evidence_weight=1.0, tie_goals=False, n_restarts=1)
+    a = HMMGazeGoalModel(**kw).fit([changed, *base[1:]])
+    b = HMMGazeGoalModel(**kw).fit([part(before, tr.goal), part(after, other), *base[1:]])
+    assert set(a.params_) == set(b.params_) >= {tr.goal, other}
+    for key in a.params_:
+        np.testing.assert_allclose(a.params_[key]["emissionprob"], b.params_[key]["emissionprob"], atol=1e-9)
+
+
+def test_trials_without_fixations_cannot_train():
+    from gazeassist.base.types import Fixations
+    from gazeassist.intent.gaze_features import GazeGoalTrial
+
+    empty = Fixations(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), {"label": np.zeros(0, dtype=str)})
+    tr = GazeGoalTrial(empty, goal_set(), "morsel_0", duration_s=2.0)
+    with pytest.raises(GazeassistError, match="no fixations in the training trials$") as e:
+        HMMGazeGoalModel(n_states=1, evidence_weight=1.0).fit([tr])
+    assert e.value.column == "trials"

@@ -124,3 +124,111 @@ def test_streaming_method_options_are_checked(small):
     assert StreamingLabeler(small.camera, small.names, gamma=0.3).method == "viterbi"
     with pytest.raises(GazeassistError, match="calibration_fixations"):
         StreamingLabeler(small.camera, small.names, calibration_fixations=0)
+
+
+def _ray(deg_x: float, deg_y: float = 0.0) -> np.ndarray:
+    v = np.array([np.tan(np.radians(deg_x)), np.tan(np.radians(deg_y)), 1.0])
+    return v / np.linalg.norm(v)
+
+
+def test_streaming_filter_applies_the_hard_none_threshold():
+    """With the generic start parameters (σ_p 1.5°) a fixation 3° from the nearest keypoint
+    is that keypoint's; a 2° hard threshold makes it `none` (and 4° leaves it)."""
+    from gazeassist.labeling.hmm import HMMFilter
+
+    kp = np.stack([_ray(0.0), _ray(20.0)])
+    for threshold, expect in ((None, "a"), (4.0, "a"), (2.0, "none")):
+        f = HMMFilter(("a", "b"), none_threshold_deg=threshold, calibration_fixations=50)
+        _, label, proba, _, _ = f.push(0.0, 0.3, _ray(3.0), kp)
+        assert label == expect
+        if expect == "none":
+            np.testing.assert_array_equal(proba, 0.0)
+        else:
+            assert proba[0] > 0.9
+        # a fixation on the keypoint is the keypoint's at every threshold
+        _, label, _, _, _ = f.push(0.5, 0.8, _ray(0.5), kp)
+        assert label == "a"
+
+
+def test_a_labeler_from_a_dict_without_params_has_the_defaults():
+    lab = HMMLabeler.from_dict({"method": "hmm"})
+    assert lab.get_params() == HMMLabeler().get_params()
+    assert not hasattr(lab, "params_")
+
+
+def test_biased_keypoints_are_unit_rays_and_corrected_rays_keep_the_rest():
+    from gazeassist.labeling.hmm import biased_keypoints, corrected_rays
+
+    rng = np.random.default_rng(3)
+    k = rng.normal(size=(5, 2, 3)) * 0.2
+    k[..., 2] = 1.0
+    k /= np.linalg.norm(k, axis=-1, keepdims=True)
+    bias = np.array([[0.02, -0.01, 0.0], [0.0, 0.03, 0.01]])
+    kb = biased_keypoints(k, bias)
+    np.testing.assert_allclose(np.linalg.norm(kb, axis=-1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(kb, (k + bias) / np.linalg.norm(k + bias, axis=-1, keepdims=True), atol=1e-15)
+    assert biased_keypoints(k, None) is k and biased_keypoints(k, np.zeros((2, 3))) is k
+    g = k[:, 0]
+    link = np.array([False, True, True, True, True])
+    rays = FixationRays(("a", "b"), np.arange(5.0), g, k, link)
+    out = corrected_rays(rays, np.zeros((1, 3)), bias)
+    assert out.names == ("a", "b")
+    np.testing.assert_array_equal(out.mid_s, rays.mid_s)
+    np.testing.assert_array_equal(out.link, link)
+    np.testing.assert_array_equal(out.gaze_ray, g)
+    np.testing.assert_allclose(out.keypoint_ray, kb)
+
+
+def test_filter_options_are_checked_by_name_and_estimate_the_offset_by_default():
+    from gazeassist.labeling.hmm import HMMFilter
+
+    for name, kw in (("refit_every", {"refit_every": 0}), ("window", {"window": 1.5}), ("calibration_fixations", {"calibration_fixations": -1})):
+        with pytest.raises(GazeassistError, match=f"{name} must be a positive integer") as e:
+            HMMFilter(("a", "b"), **kw)
+        assert e.value.column == name
+    with pytest.raises(GazeassistError, match="max_gap_s") as e:
+        HMMFilter(("a", "b"), max_gap_s=-1.0)
+    assert e.value.column == "max_gap_s"
+    assert HMMFilter(("a", "b")).estimate_offset is True
+
+
+def test_the_streaming_calibration_fit_finds_the_offset(small):
+    d = small  # a 15° offset
+    lab = make_labeler("hmm", max_gap_s=GAP_S / 2)
+    feats = lab.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    from gazeassist.labeling.hmm import HMMFilter
+
+    f = HMMFilter(feats.names, field_sr=lab.field_sr, calibration_fixations=30)
+    rays = feats.rays
+    for t in range(31):
+        f.push(rays.mid_s[t], rays.mid_s[t], rays.gaze_ray[t], rays.keypoint_ray[t], linked=bool(rays.link[t]))
+    assert f.n_refits == 1
+    assert np.degrees(np.linalg.norm(f.params.offset_rotvec_rad[-1])) == pytest.approx(15.0, abs=1.5)
+
+
+def test_streaming_reads_the_cameras_field_of_view():
+    """Another camera (f = 500 px: a wider field): the streaming labeler equals the batch
+    causal decoding, which takes Ω from the camera."""
+    from gazeassist.base.camera import CameraModel
+
+    cam = CameraModel.pinhole(1280, 720, 500.0)
+    d = make_synthetic(n_trajectories=1, n_samples=300, offset_deg=3.0, camera=cam, seed=12)
+    opts = dict(calibration_fixations=1000)
+    batch = make_labeler("hmm")
+    feats = batch.features(d.fixations, d.gaze, d.keypoints, d.camera)
+    labels, proba, _ = batch.decode_causal(feats, **opts)
+    stream = StreamingLabeler(d.camera, d.names, **opts)
+    results = [stream.push_fixation(r) for r in records_from_recording(d.fixations, d.gaze, d.keypoints)]
+    np.testing.assert_allclose(np.array([r.probabilities for r in results]), proba, atol=1e-8)
+
+
+def test_the_report_names_a_kept_bias_refinement(small):
+    lab = HMMLabeler(max_gap_s=GAP_S / 2).fit(small.fixations, small.gaze, small.keypoints, small.camera)
+    rep = lab.fit_report_
+    assert "bias_refinement" in rep.per_start
+    refined = rep.per_start["bias_refinement"]["log_likelihood"]
+    best_cold = max(v["log_likelihood"] for k, v in rep.per_start.items() if k.startswith("start_"))
+    # here the refinement raises the likelihood (15° offset: the velocity-led start wins)
+    assert refined > best_cold
+    assert rep.start == "30+bias" and rep.log_likelihood == refined
+    assert rep.n_iter == rep.per_start["start_30"]["n_iter"] + rep.per_start["bias_refinement"]["n_iter"]

@@ -82,8 +82,9 @@ def test_make_labeler_rejects_unknown_method_and_params():
         make_labeler("crf")
     with pytest.raises(GazeassistError, match="bandwidth_s"):
         make_labeler("viterbi", bandwidth_s=3.0)
-    with pytest.raises(GazeassistError, match="gamma must be in"):
+    with pytest.raises(GazeassistError, match=r"gamma must be in \[0, 1\], got 1.5$") as e:
         make_labeler("viterbi", gamma=1.5)
+    assert e.value.column == "gamma"
 
 
 def test_label_fixations_output_columns(synth_clean):
@@ -181,8 +182,10 @@ def test_none_threshold_marks_off_task_glances():
 def test_duplicate_keypoint_rows_are_an_error():
     fx, gaze, kp, cam = scene()
     dup = KeypointTracks(np.r_[kp.timestamp_s, kp.timestamp_s[:1]], np.r_[kp.name, kp.name[:1]], np.r_[kp.x_px, kp.x_px[:1]], np.r_[kp.y_px, kp.y_px[:1]])
-    with pytest.raises(GazeassistError, match="duplicate keypoint rows.*'a'.*1 duplicate"):
+    with pytest.raises(GazeassistError, match="duplicate keypoint rows.*'a'.*1 duplicate") as e:
         label_fixations(fx, gaze, dup, cam)
+    # the later of the two rows, 1-based: the appended copy is data row len(kp) + 1
+    assert e.value.row == len(kp) + 1 and e.value.column == "name"
 
 
 def test_keypoints_on_another_clock_are_an_error():
@@ -269,6 +272,12 @@ def test_fit_scores_the_choice_on_held_out_folds(synth_offset):
     assert all(f["gamma"] == 0.02 for f in lab.cv_folds_)
     assert lab.cv_heldout_accuracy_ > 0.9
     assert lab.cv_heldout_accuracy_ == pytest.approx(np.mean([f["heldout_accuracy"] for f in lab.cv_folds_]))
+    # the folds are contiguous blocks that partition the fixations: every labelled one is
+    # held out exactly once, in blocks of about m / 4
+    n_labelled = int(np.sum(d.fixations.extra["label"] != "none"))
+    held = [f["n_heldout"] for f in lab.cv_folds_]
+    assert sum(held) == n_labelled
+    assert max(held) - min(held) <= 2
 
 
 def test_offset_fit_tunes_the_weight_of_its_final_pass(synth_offset):
@@ -300,3 +309,118 @@ def test_true_labels_after_a_none_are_still_read_and_checked(synth_clean):
 def test_chain_labeler_defaults():
     lab = make_labeler("viterbi")
     assert lab.n_folds == 5
+
+
+def test_no_keypoint_rows_is_an_error_by_name():
+    fx, gaze, kp, cam = scene()
+    none = KeypointTracks(np.zeros(0), np.zeros(0, dtype=str), np.zeros(0), np.zeros(0))
+    with pytest.raises(GazeassistError, match="no keypoint rows: nothing to label fixations with$") as e:
+        label_fixations(fx, gaze, none, cam)
+    assert e.value.column == "name"
+
+
+def test_fixations_out_of_time_order_are_an_error_naming_the_row():
+    fx, gaze, kp, cam = scene()
+    swapped = Fixations(fx.start_s[[0, 2, 1]], fx.end_s[[0, 2, 1]], fx.x_px, fx.y_px)
+    for method in ("viterbi", "hmm"):
+        with pytest.raises(GazeassistError, match="fixations must be in time order$") as e:
+            make_labeler(method).features(swapped, gaze, kp, cam)
+        assert e.value.row == 3 and e.value.column == "start_s"
+
+
+def test_truth_indices_name_their_classes_and_minus_one_is_none():
+    lab = make_labeler("oracle")
+    lab.classes_ = ("a", "b")
+    assert lab._names_of(np.array([0, 1, -1, 0])).tolist() == ["a", "b", "none", "a"]
+
+
+def test_the_oracle_uses_the_chain_term_with_the_true_previous_label(synth_offset):
+    """Under a 20° offset position alone is poor; the oracle, given the true previous label,
+    is near perfect through the velocity term (so it must read the chain links)."""
+    d = synth_offset
+    acc_oracle = accuracy(make_labeler("oracle", max_gap_s=GAP_S / 2), d)
+    acc_position = accuracy(make_labeler("position", max_gap_s=GAP_S / 2), d)
+    assert acc_position < 0.7
+    assert acc_oracle > 0.95
+
+
+def test_temperature_losses_stay_finite_when_a_true_keypoint_is_invisible():
+    """A fixation labelled with a keypoint that is not visible in it has probability 0 for
+    its true label; its loss is floored (−ln 1e-300), so every temperature keeps a finite
+    score and the choice still compares them."""
+    fx, gaze, kp, cam = scene(hidden={"b": (0.3, 0.5)})
+    lab = make_labeler("viterbi", temperature_grid=(0.5, 1.0))
+    lab.fit(fx, gaze, kp, cam, np.array(["a", "b", "a"]))
+    assert set(lab.nll_results_) == {0.5, 1.0}
+    assert all(np.isfinite(v) for v in lab.nll_results_.values())
+    assert max(lab.nll_results_.values()) >= -np.log(1e-300) / 3 - 1e-9
+
+
+def test_input_errors_name_their_column():
+    fx, gaze, kp, cam = scene()
+    with pytest.raises(GazeassistError, match="unknown labeling method 'crf'") as e:
+        make_labeler("crf")
+    assert e.value.column == "method"
+    with pytest.raises(GazeassistError, match=r"\['fork'\] never appear") as e:
+        make_labeler("viterbi", keypoint_names=["a", "fork"]).predict(fx, gaze, kp, cam)
+    assert e.value.column == "name"
+    with pytest.raises(GazeassistError, match="label 'fork' is not a keypoint name") as e:
+        make_labeler("viterbi").fit(fx, gaze, kp, cam, np.array(["a", "fork", "a"]))
+    assert e.value.row == 2 and e.value.column == "label"
+    with pytest.raises(GazeassistError, match="n_folds must be at least 2, got 1") as e:
+        make_labeler("viterbi", n_folds=1)
+    assert e.value.column == "n_folds"
+    assert make_labeler("viterbi", n_folds=2).n_folds == 2
+
+
+def test_one_keypoint_frame_gives_no_numpy_warning():
+    """A single keypoint frame has no frame interval (the default tolerance is 0), not the
+    median of nothing."""
+    fx, gaze, kp, cam = scene()
+    first = kp.timestamp_s == kp.timestamp_s[0]
+    one = KeypointTracks(kp.timestamp_s[first], kp.name[first], kp.x_px[first], kp.y_px[first])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        warnings.simplefilter("ignore", DataWarning)
+        out = label_fixations(fx, gaze, one, cam, method="viterbi")
+    assert out.extra["label"][0] == "a"
+
+
+def test_an_adapting_hmm_labeler_refits_on_every_recording(synth_clean, synth_offset):
+    from gazeassist.labeling import HMMLabeler
+
+    lab = HMMLabeler(max_gap_s=GAP_S / 2)
+    assert lab.get_params()["adapt"] is True and not lab.is_fitted
+    lab.label(synth_offset.fixations, synth_offset.gaze, synth_offset.keypoints, synth_offset.camera)
+    lab.label(synth_clean.fixations, synth_clean.gaze, synth_clean.keypoints, synth_clean.camera)
+    alone = HMMLabeler(max_gap_s=GAP_S / 2)
+    alone.label(synth_clean.fixations, synth_clean.gaze, synth_clean.keypoints, synth_clean.camera)
+    assert lab.params_.sigma_position_rad == alone.params_.sigma_position_rad
+    np.testing.assert_array_equal(lab.params_.offset_rotvec_rad, alone.params_.offset_rotvec_rad)
+
+
+def test_the_hmm_fit_uses_the_cameras_field_of_view(synth_clean):
+    from gazeassist.base.camera import CameraModel
+    from gazeassist.labeling import HMMLabeler
+    from gazeassist.labeling.hmm import camera_field_sr
+
+    d = synth_clean
+    wide = CameraModel.pinhole(1280, 720, 500.0)  # same pixels, a wider field than the default camera
+    lab = HMMLabeler(max_gap_s=GAP_S / 2).fit(d.fixations, d.gaze, d.keypoints, wide)
+    assert lab.params_.field_sr == pytest.approx(camera_field_sr(wide))
+    assert lab.field_sr == pytest.approx(camera_field_sr(wide))
+
+
+def test_the_labelers_frame_tolerance_reaches_the_features():
+    """Keypoint frames every 0.5 s and short fixations between them: the default tolerance
+    (the median frame interval) places the keypoints, a tolerance of 0.01 s does not."""
+    fx, gaze, kp, cam = scene()
+    keep = np.isin(np.round(kp.timestamp_s, 6), np.round([0.0, 0.5, 1.0 - 1 / 30], 6))
+    sparse = KeypointTracks(kp.timestamp_s[keep], kp.name[keep], kp.x_px[keep], kp.y_px[keep])
+    short = Fixations(np.array([0.2, 0.7]), np.array([0.25, 0.75]), np.zeros(2), np.zeros(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        loose = make_labeler("viterbi").features(short, gaze, sparse, cam)
+        tight = make_labeler("viterbi", frame_tolerance_s=0.01).features(short, gaze, sparse, cam)
+    assert loose.rays.visible.all()
+    assert not tight.rays.visible.any()

@@ -35,6 +35,27 @@ def test_fit_offsets_per_chain_and_windowed():
     np.testing.assert_allclose(est_w[37], r2.as_rotvec(), atol=1e-9)
 
 
+@pytest.mark.parametrize("t0", [-1000.0, -20.0, 0.0, 50.0])
+def test_windowed_offsets_do_not_depend_on_the_clock_origin(t0):
+    """Only time differences matter: the same chain at another clock origin (negative
+    timestamps included) gives the same offsets, windowed (drift followed) or not."""
+    rng = np.random.default_rng(1)
+    k = rng.normal(size=(40, 3)) * 0.3
+    k[:, 2] = 1.0
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    r1 = Rotation.from_rotvec([0.0, 0.2, 0.0])
+    r2 = Rotation.from_rotvec([0.1, 0.0, 0.05])
+    g = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    chain = np.zeros(40, int)
+    ref = fit_offsets(np.arange(40.0), chain, g, k, np.ones(40), 4.0)
+    got = fit_offsets(t0 + np.arange(40.0), chain, g, k, np.ones(40), 4.0)
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+    np.testing.assert_allclose(got[2], r1.as_rotvec(), atol=1e-9)
+    # a chain shorter than the window has one rotation (the window spans it)
+    short = fit_offsets(t0 + np.arange(5.0) * 0.5, np.zeros(5, int), g[:5], k[:5], np.ones(5), 4.0)
+    np.testing.assert_allclose(short, np.tile(r1.as_rotvec(), (5, 1)), atol=1e-9)
+
+
 def test_estimate_offset_recovers_a_known_rotation_and_correction_undoes_it():
     d = make_synthetic(n_trajectories=1, n_samples=600, offset_deg=0.0, noise_deg=0.0, seed=5)
     lab = make_labeler("offset")
@@ -86,3 +107,51 @@ def test_n_iter_is_checked_by_name():
         with pytest.raises(GazeassistError, match="n_iter must be a non-negative integer") as e:
             make_labeler("offset", n_iter=bad)
         assert e.value.column == "n_iter"
+
+
+def test_corrected_features_keep_names_times_links_and_keypoints():
+    rng = np.random.default_rng(2)
+    k = rng.normal(size=(6, 2, 3)) * 0.2
+    k[..., 2] = 1.0
+    k /= np.linalg.norm(k, axis=-1, keepdims=True)
+    r = Rotation.from_rotvec([0.0, 0.1, 0.0])
+    g = r.apply(k[:, 0])
+    g[3] = np.nan  # a fixation without gaze stays without
+    link = np.array([False, True, True, False, True, True])
+    feats = features_from_rays(FixationRays(("a", "b"), np.arange(6.0), g, k, link))
+    out = OffsetViterbiLabeler.corrected(feats, np.tile(r.as_rotvec(), (6, 1)))
+    assert tuple(out.names) == ("a", "b")
+    np.testing.assert_array_equal(out.rays.mid_s, np.arange(6.0))
+    np.testing.assert_array_equal(out.rays.link, link)
+    np.testing.assert_array_equal(out.rays.keypoint_ray, k)
+    ok = np.arange(6) != 3
+    np.testing.assert_allclose(out.rays.gaze_ray[ok], k[ok, 0], atol=1e-12)
+    assert np.all(np.isnan(out.rays.gaze_ray[3]))
+    np.testing.assert_allclose(out.position[ok, 0], 0.0, atol=1e-12)
+
+
+def test_zero_weight_rows_are_ignored_even_without_rays():
+    rng = np.random.default_rng(3)
+    k = rng.normal(size=(10, 3)) * 0.3
+    k[:, 2] = 1.0
+    k /= np.linalg.norm(k, axis=1, keepdims=True)
+    r = Rotation.from_rotvec([0.05, -0.1, 0.0])
+    g = r.apply(k)
+    w = np.ones(10)
+    g[[2, 7]] = np.nan  # rows without a gaze ray carry weight 0
+    w[[2, 7]] = 0.0
+    est = fit_offsets(np.arange(10.0), np.zeros(10, int), g, k, w, None)
+    np.testing.assert_allclose(est, np.tile(r.as_rotvec(), (10, 1)), atol=1e-9)
+    # one weighted pair: the minimal rotation of that pair
+    w1 = np.zeros(10)
+    w1[4] = 1.0
+    one = fit_offsets(np.arange(10.0), np.zeros(10, int), g, k, w1, None)[0]
+    np.testing.assert_allclose(Rotation.from_rotvec(one).apply(k[4]), g[4], atol=1e-12)
+
+
+def test_the_offset_labelers_options_round_trip():
+    lab = make_labeler("offset", bandwidth_s=12.0, n_iter=3, max_gap_s=GAP_S / 2)
+    params = lab.get_params()
+    assert params["bandwidth_s"] == 12.0 and params["n_iter"] == 3
+    back = type(lab).from_dict(lab.to_dict())
+    assert back.bandwidth_s == 12.0 and back.n_iter == 3 and back.max_gap_s == GAP_S / 2
