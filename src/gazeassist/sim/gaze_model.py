@@ -252,6 +252,9 @@ class GazeContext:
     obstacle_precarious: the user knows the obstacle is precarious.
     obstacle_clearance_m: the arm's clearance to the obstacle, m, or ``None`` (then the
         tool's distance to the obstacle's centre decides closeness).
+    obstacles: a scene with several boxes: ``(name, precarious, clearance_m or None)`` per
+        box (the user knows which is precarious); empty: the one box ``obstacle`` with the
+        two fields above (:func:`obstacle_views`).
     resume_at_s: while the user is still (planning, a pause, a mode switch), the time they
         will move the stick again, seconds (the same person's plan: the ``taskstate``
         generator looks ahead before it); ``None`` while moving or unknown.
@@ -267,6 +270,20 @@ class GazeContext:
     obstacle_precarious: bool = False
     obstacle_clearance_m: float | None = None
     resume_at_s: float | None = None
+    obstacles: tuple = ()
+
+
+def obstacle_views(ctx: "GazeContext") -> tuple:
+    """Every obstacle box the user sees: ``(name, precarious, clearance_m or None)``, in scene order.
+
+    ``ctx.obstacles`` when given, else the one box ``obstacle`` (when it is a keypoint) with
+    ``ctx.obstacle_precarious`` and ``ctx.obstacle_clearance_m``.
+    """
+    if ctx.obstacles:
+        return tuple(o for o in ctx.obstacles if o[0] in ctx.points_m)
+    if "obstacle" in ctx.points_m:
+        return (("obstacle", bool(ctx.obstacle_precarious), ctx.obstacle_clearance_m),)
+    return ()
 
 
 @dataclass(frozen=True)
@@ -469,17 +486,17 @@ class GazeModel:
         options.append((ctx.goal, "goal_check", goal_w))
         for n in others:
             options.append((n, "other_morsel", other_w))
-        if "obstacle" in ctx.points_m:
-            if ctx.obstacle_clearance_m is not None:
-                close = ctx.obstacle_clearance_m < p.obstacle_worry_clearance_m
+        for name, precarious, clearance in obstacle_views(ctx):
+            if clearance is not None:
+                close = clearance < p.obstacle_worry_clearance_m
             else:
                 tool = ctx.points_m.get("fork_tip", ctx.points_m.get("end_effector"))
-                dist = _norm(ctx.points_m["obstacle"] - tool) if tool is not None else np.inf
+                dist = _norm(ctx.points_m[name] - tool) if tool is not None else np.inf
                 close = dist < p.obstacle_worry_distance_m
-            kind = 1.0 if ctx.obstacle_precarious else 1.0 - p.obstacle_kind_link
+            kind = 1.0 if precarious else 1.0 - p.obstacle_kind_link
             # worry replaces the casual weight when close, scaled by how much the kind matters
             w = max(p.obstacle_worry_weight * kind, p.obstacle_weight) if close else p.obstacle_weight
-            options.append(("obstacle", "obstacle", w))
+            options.append((name, "obstacle", w))
         if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m:
             options.append((ctx.stuck_joint, "stuck", p.stuck_weight))
         options.append((NONE_TARGET, "off_task", p.off_task_weight))

@@ -70,7 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gazeassist.sim.gaze_model import NONE_TARGET, TOOL_TARGETS, GazeContext, GazeModel, GazeParams, GazeScene
+from gazeassist.sim.gaze_model import NONE_TARGET, TOOL_TARGETS, GazeContext, GazeModel, GazeParams, GazeScene, obstacle_views
 
 
 @dataclass(frozen=True)
@@ -234,7 +234,7 @@ class TaskStateGazeModel(GazeModel):
                 self._salience[n] = float(np.exp(self.rng.normal(0.0, self.taskstate.salience_sigma)))
         super().reset(context, planning_s=planning_s)
         self._n_resets = getattr(self, "_n_resets", 0) + 1
-        self._obst_rng = self._obstacle_stream() if "obstacle" in context.points_m else None
+        self._obst_rng = self._obstacle_stream() if obstacle_views(context) else None
         if self._obst_rng is not None:
             self._plan_obstacle_look(context)
 
@@ -249,30 +249,56 @@ class TaskStateGazeModel(GazeModel):
             return np.random.default_rng(np.random.SeedSequence(seq.entropy, spawn_key=key))
         return np.random.default_rng(int(self.rng.integers(2**63)))  # a generator without a seed sequence
 
-    def obstacle_worry(self, ctx: GazeContext) -> float:
-        """w = worry weight x kind x proximity (module docstring); 0 without an obstacle.
+    def obstacle_worry(self, ctx: GazeContext, name: str | None = None) -> float:
+        """w = worry weight x kind x proximity (module docstring) of box ``name`` (default: the
+        first box); 0 without an obstacle.
 
         Proximity is 1 while the nearer of the arm's clearance (the context's, else the
         tool's distance to the box) and the fork's path ahead (:meth:`_path_end`, less
         the box's half-width) is within the user's worry clearance, and falls off as a
         Gaussian of s.d. :attr:`TaskStateParams.obstacle_falloff_m` beyond it.
         """
-        obst = ctx.points_m.get("obstacle")
+        views = obstacle_views(ctx)
+        view = next((v for v in views if name is None or v[0] == name), None)
+        return 0.0 if view is None else self._worry(ctx, *view)
+
+    def obstacle_worries(self, ctx: GazeContext) -> dict[str, float]:
+        """:meth:`obstacle_worry` of every box (name -> w)."""
+        return {v[0]: self._worry(ctx, *v) for v in obstacle_views(ctx)}
+
+    def _worry(self, ctx: GazeContext, name: str, precarious: bool, clearance_m: float | None) -> float:
+        obst = ctx.points_m.get(name)
         tool = self._tool(ctx)
         if obst is None or tool is None:
             return 0.0
         p, ts = self.params, self.taskstate
-        kind = 1.0 if ctx.obstacle_precarious else 1.0 - p.obstacle_kind_link
+        kind = 1.0 if precarious else 1.0 - p.obstacle_kind_link
         if p.obstacle_worry_weight <= 0 or kind <= 0:
             return 0.0
-        ext = self._extent("obstacle")
-        half = ext.radius_m if ext is not None and ext.radius_m > 0 else _OBSTACLE_HALF_WIDTH_M
+        half = self._box_half(name)
         d = obst - tool
-        clearance = ctx.obstacle_clearance_m if ctx.obstacle_clearance_m is not None else max(math.sqrt(float(d @ d)) - half, 0.0)
-        end = self._path_end(ctx)
-        ahead = max(_segment_distance(obst, tool, end) - half, 0.0) if end is not None else math.inf
-        excess = max(min(clearance, ahead) - p.obstacle_worry_clearance_m, 0.0)
+        clearance = clearance_m if clearance_m is not None else max(math.sqrt(float(d @ d)) - half, 0.0)
+        excess = max(min(clearance, self._path_gap(ctx, obst, half)) - p.obstacle_worry_clearance_m, 0.0)
         return p.obstacle_worry_weight * kind * math.exp(-0.5 * (excess / ts.obstacle_falloff_m) ** 2)
+
+    def _box_half(self, name: str) -> float:
+        ext = self._extent(name)
+        return ext.radius_m if ext is not None and ext.radius_m > 0 else _OBSTACLE_HALF_WIDTH_M
+
+    def _path_gap(self, ctx: GazeContext, point: np.ndarray, half: float) -> float:
+        """Distance from the fork's path ahead (tool to :meth:`_path_end`) to a box of half-width ``half``, m."""
+        tool, end = self._tool(ctx), self._path_end(ctx)
+        if tool is None or end is None:
+            return math.inf
+        return max(_segment_distance(point, tool, end) - half, 0.0)
+
+    def _pick_worried(self, worries: dict[str, float]) -> str:
+        """The box a worried look goes to: the only worrying one, else by worry (the obstacle stream's draw)."""
+        names = [n for n, w in worries.items() if w > 0]
+        if len(names) == 1:
+            return names[0]
+        w = np.array([worries[n] for n in names])
+        return names[int(self._obst_rng.choice(len(names), p=w / w.sum()))]
 
     def _obstacle_duration(self, worry: float) -> float:
         """A worried look's duration: a check's (0.8 x the user's median), longer with worry,
@@ -282,22 +308,42 @@ class TaskStateGazeModel(GazeModel):
         return self._draw_duration(scale, rng=self._obst_rng)
 
     def _plan_obstacle_look(self, ctx: GazeContext) -> None:
-        """During planning, a look at a worrying obstacle with probability w / (w + plan_half):
-        after the planning glance's goal fixation, else right after the first tool fixation."""
-        w = self.obstacle_worry(ctx)
+        """During planning, a look at a worrying obstacle with probability w / (w + plan_half)
+        (w summed over the boxes; the look goes to one box by its worry): after the planning
+        glance's goal fixation, else right after the first tool fixation."""
+        worries = self.obstacle_worries(ctx)
+        w = sum(worries.values())
         if w <= 0 or self._obst_rng.random() >= w / (w + self.taskstate.obstacle_plan_half):
             return
-        look = ("obstacle", "obstacle_plan", self._obstacle_duration(w))
+        name = self._pick_worried(worries)
+        look = (name, "obstacle_plan", self._obstacle_duration(worries[name]))
         self._queue.insert(1 if self._queue else 0, look)
 
     def _obstacle_check(self, ctx: GazeContext) -> tuple[str, str, float] | None:
-        """From the tool, a check of a worrying obstacle with probability w / (w + check_half)."""
+        """From the tool, a check of a worrying obstacle with probability w / (w + check_half)
+        (w summed over the boxes; the check goes to one box by its worry)."""
         if self._obst_rng is None:
             return None
-        w = self.obstacle_worry(ctx)
+        worries = self.obstacle_worries(ctx)
+        w = sum(worries.values())
         if w <= 0 or self._obst_rng.random() >= w / (w + self.taskstate.obstacle_check_half):
             return None
-        return "obstacle", "obstacle", self._obstacle_duration(w)
+        name = self._pick_worried(worries)
+        return name, "obstacle", self._obstacle_duration(worries[name])
+
+    def _casual_box(self, ctx: GazeContext, views: tuple) -> str:
+        """The box a casual look goes to: the only one, else by proximity to the fork's path
+        (the morsel distractors' rule, :attr:`TaskStateParams.path_weight` and ``path_sigma_m``),
+        whatever the boxes' kinds: looking at a box is not by itself concern."""
+        if len(views) == 1:
+            return views[0][0]
+        ts = self.taskstate
+        w = []
+        for name, _, _ in views:
+            gap = self._path_gap(ctx, ctx.points_m[name], self._box_half(name))
+            w.append(1.0 + ts.path_weight * (math.exp(-0.5 * (gap / ts.path_sigma_m) ** 2) if math.isfinite(gap) else 0.0))
+        w = np.asarray(w)
+        return views[int(self.rng.choice(len(views), p=w / w.sum()))][0]
 
     # ------------------------------------------------------------------ the task state
     def _tool(self, ctx: GazeContext) -> np.ndarray | None:
@@ -403,9 +449,11 @@ class TaskStateGazeModel(GazeModel):
         """What a glance away from the tool goes to: obstacle, stuck joint, off task, or a morsel."""
         p = self.params
         state = self._state
-        # a casual look at the obstacle, whatever its kind; worried looks are the obstacle
-        # stream's (:meth:`_obstacle_check`), drawn before the eyes decide to leave the tool
-        w_obst = p.obstacle_weight if "obstacle" in ctx.points_m else 0.0
+        # a casual look at an obstacle, whatever its kind (each box its own weight); worried
+        # looks are the obstacle stream's (:meth:`_obstacle_check`), drawn before the eyes
+        # decide to leave the tool
+        views = obstacle_views(ctx)
+        w_obst = p.obstacle_weight * len(views)
         w_stuck = p.stuck_weight if ctx.stuck_joint is not None and ctx.stuck_joint in ctx.points_m else 0.0
         w_off = p.off_task_weight
         # a task glance carries the weight the glance generator gives all morsel glances together
@@ -415,7 +463,7 @@ class TaskStateGazeModel(GazeModel):
         w = np.array([w_obst, w_stuck, w_off, w_task])
         k = int(self.rng.choice(4, p=w / w.sum()))
         if k == 0:
-            return "obstacle", "obstacle"
+            return self._casual_box(ctx, views), "obstacle"
         if k == 1:
             return str(ctx.stuck_joint), "stuck"
         if k == 2:

@@ -72,6 +72,7 @@ class SceneGeometry:
     morsel_radius_m: morsel sphere radius (morsel positions are their centres).
     morsel_positions_m: (3, 3) initial morsel centres (moved at run time through mocap).
     obstacle_center_m, obstacle_size_m: box centre and full size, or ``None``.
+    extra_obstacles: further boxes ``(name, centre, size)`` (a scene with several obstacles).
     head_position_m: (3,) nominal head (camera) position, for drawing the user's head.
     head_rotation: (3, 3) nominal camera->base rotation (camera x right, y down, z forward),
         or ``None``. With it and ``camera_fovy_deg`` the model gets a MuJoCo camera
@@ -92,6 +93,9 @@ class SceneGeometry:
     head_position_m: tuple[float, float, float]
     head_rotation: tuple[tuple[float, float, float], ...] | None = None
     camera_fovy_deg: float | None = None
+    #: further obstacle boxes ((name, centre (3,), full size (3,)), ...): geoms of their own
+    #: names (``obstacle_2``, ...), beside ``obstacle``
+    extra_obstacles: tuple = ()
 
 
 def _fmt(v) -> str:
@@ -221,6 +225,12 @@ def build_mjcf(scene: SceneGeometry, *, self_collision_excludes: tuple[tuple[int
         world.append(
             f'<geom name="obstacle" type="box" size="{sx / 2:.9g} {sy / 2:.9g} {sz / 2:.9g}" '
             f'pos="{_fmt(scene.obstacle_center_m)}" {env} rgba="0.8 0.2 0.2 1"/>'
+        )
+    for name, centre, size in scene.extra_obstacles:
+        sx, sy, sz = size
+        world.append(
+            f'<geom name="{name}" type="box" size="{sx / 2:.9g} {sy / 2:.9g} {sz / 2:.9g}" '
+            f'pos="{_fmt(centre)}" {env} rgba="0.8 0.2 0.2 1"/>'
         )
     # The user's head: visual only (the arm should never get there in this task).
     eyes = np.asarray(scene.head_position_m, dtype=np.float64)

@@ -44,6 +44,9 @@ _GOAL_CLEARANCE_M = 0.005
 #: Height of the table top above the floor, m (the seed's setup).
 TABLE_HEIGHT_M = 0.75
 
+#: Keys of one ``[[obstacles]]`` table (a scene with several boxes) and their defaults.
+_BOX_DEFAULTS: dict[str, Any] = {"center_m": None, "size_m": [0.06, 0.06, 0.12], "kind": "safe", "hidden_margin_m": 0.0}
+
 # Defaults, section -> key -> value. A file may override any of them and nothing else.
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "scenario": {"name": "default", "description": ""},
@@ -97,6 +100,37 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
+def obstacle_name(index: int) -> str:
+    """Keypoint and geom name of a scene's ``index``-th obstacle (0-based): ``obstacle``, ``obstacle_2``, ..."""
+    return "obstacle" if index == 0 else f"obstacle_{index + 1}"
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleBox:
+    """One obstacle of a scene (base frame, metres).
+
+    Attributes
+    ----------
+    name: keypoint and geom name (:func:`obstacle_name`: ``obstacle``, ``obstacle_2``, ...).
+    center_m, size_m: (3,) box centre and full size.
+    kind: ``safe`` or ``precarious`` (known to the simulated user, not to assistance).
+    hidden_margin_m: a precarious box's knock-over clearance, m (0 for safe).
+    """
+
+    name: str
+    center_m: np.ndarray
+    size_m: np.ndarray
+    kind: str
+    hidden_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for key in ("center_m", "size_m"):
+            a = np.array(getattr(self, key), dtype=np.float64)
+            a.flags.writeable = False
+            object.__setattr__(self, key, a)
+        object.__setattr__(self, "hidden_margin_m", float(self.hidden_margin_m))
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """One eating-task scene (base frame, metres; angles as named).
@@ -126,6 +160,10 @@ class Scenario:
         obstacle is the box alone; the kind and the hidden margin are known to the
         simulated user, not to assistance.
     obstacle_hidden_margin_m: the knock-over clearance of a precarious obstacle, m (0 for safe).
+    extra_obstacles: further boxes beside the first (named ``obstacle_2``, ...), each with
+        its own kind and hidden margin; :attr:`obstacles` lists every box. A TOML file
+        declares several boxes as ``[[obstacles]]`` tables (``center_m``, ``size_m``,
+        ``kind``, ``hidden_margin_m``) instead of one ``[obstacle]``.
     start_q_deg: (6,) start ("ready") joint angles of a trial, Kinova angles, degrees.
     head_position_m: (3,) nominal world-camera centre (the user's eyes).
     head_look_at_m: (3,) point the camera looks at in the nominal pose.
@@ -174,6 +212,7 @@ class Scenario:
     tracker: TrackerParams = field(default_factory=TrackerParams)
     head_turn_rate_hz: float = 0.0
     goal_yaw_offsets_deg: tuple[float, ...] = ()
+    extra_obstacles: tuple[ObstacleBox, ...] = ()
 
     def __post_init__(self) -> None:
         # Frozen means frozen: the arrays are read-only views, so a world cannot change the
@@ -187,6 +226,15 @@ class Scenario:
     @property
     def has_obstacle(self) -> bool:
         return self.obstacle_center_m is not None
+
+    @property
+    def obstacles(self) -> list[ObstacleBox]:
+        """Every obstacle box, the first (``obstacle``, the ``obstacle_*`` fields) first; empty without one."""
+        if not self.has_obstacle:
+            return []
+        first = ObstacleBox("obstacle", self.obstacle_center_m, self.obstacle_size_m, str(self.obstacle_kind),
+                            self.obstacle_hidden_margin_m)
+        return [first, *self.extra_obstacles]
 
     @property
     def start_q_rad(self) -> np.ndarray:
@@ -246,6 +294,10 @@ def load_scenario(name_or_path: str | Path = "default") -> Scenario:
 def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Scenario:
     """Build and check a :class:`Scenario` from parsed TOML (see :func:`load_scenario`)."""
     cfg = {sec: dict(vals) for sec, vals in _DEFAULTS.items()}
+    raw = dict(raw)
+    boxes_raw = raw.pop("obstacles", None)
+    if boxes_raw is not None and "obstacle" in raw:
+        raise GazeassistError("give either one [obstacle] or several [[obstacles]], not both", file=source, column="obstacles")
     for sec, vals in raw.items():
         if sec not in _DEFAULTS:
             raise GazeassistError(
@@ -336,38 +388,16 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
     morsel_z = plate_h + morsel_r
     nominal = np.column_stack([nominal_xy, np.full(3, morsel_z)])
 
-    obstacle_c = obstacle_s = obstacle_kind = None
-    hidden_margin = 0.0
-    if flag("obstacle", "enabled"):
-        obstacle_kind = text("obstacle", "kind")
-        if obstacle_kind not in OBSTACLE_KINDS:
-            raise GazeassistError(f"must be one of {', '.join(OBSTACLE_KINDS)}, got '{obstacle_kind}'",
-                                  file=source, column="obstacle.kind")
-        hidden_margin = num("obstacle", "hidden_margin_m", nonneg=True)
-        if obstacle_kind == "safe" and hidden_margin > 0:
-            raise GazeassistError("a safe obstacle has no hidden margin (set kind = \"precarious\")",
-                                  file=source, column="obstacle.hidden_margin_m")
-        if obstacle_kind == "precarious" and hidden_margin <= 0:
-            raise GazeassistError("a precarious obstacle needs hidden_margin_m > 0 (its knock-over clearance)",
-                                  file=source, column="obstacle.hidden_margin_m")
-        obstacle_c = vec("obstacle", "center_m", (3,))
-        obstacle_s = vec("obstacle", "size_m", (3,))
-        if np.any(obstacle_s <= 0):
-            raise GazeassistError("obstacle sizes must be positive", file=source, column="obstacle.size_m")
-        bottom = obstacle_c[2] - obstacle_s[2] / 2
-        if bottom < -1e-9:
-            raise GazeassistError(
-                f"obstacle reaches {bottom:.3f} m below the table top (z = 0): it is inside the table",
-                file=source,
-                column="obstacle.center_m",
-            )
-        if np.any(np.abs(obstacle_c[:2] - table_c) > half):
-            raise GazeassistError("obstacle centre is off the table", file=source, column="obstacle.center_m")
-        # The obstacle stands on the table beside the plate, never on it: its footprint
-        # must not overlap the plate's circle (closest point of the box to the centre).
-        closest = np.clip(plate_xy, obstacle_c[:2] - obstacle_s[:2] / 2, obstacle_c[:2] + obstacle_s[:2] / 2)
-        if np.linalg.norm(closest - plate_xy) < plate_r:
-            raise GazeassistError("obstacle overlaps the plate", file=source, column="obstacle.center_m")
+    if boxes_raw is not None:
+        box_cfgs = _box_tables(boxes_raw, source)
+    elif flag("obstacle", "enabled"):
+        box_cfgs = [("obstacle", {k: cfg["obstacle"][k] for k in _BOX_DEFAULTS})]
+    else:
+        box_cfgs = []
+    boxes = [_check_box(obstacle_name(i), key, vals, source, table_c=table_c, half=half, plate_xy=plate_xy, plate_r=plate_r)
+             for i, (key, vals) in enumerate(box_cfgs)]
+    _check_boxes_apart(boxes, [key for key, _ in box_cfgs], source)
+    first = boxes[0] if boxes else None
 
     start_q = vec("robot", "start_q_deg", (6,))
     lim = np.rad2deg(mico.JOINT_LIMITS_RAD)
@@ -428,10 +458,11 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         goal_height_m=num("morsels", "goal_height_m", positive=True),
         goal_yaw_deg=num("morsels", "goal_yaw_deg"),
         goal_yaw_offsets_deg=_yaw_offsets(cfg["morsels"]["goal_yaw_offsets_deg"], len(nominal), source),
-        obstacle_center_m=obstacle_c,
-        obstacle_size_m=obstacle_s,
-        obstacle_kind=obstacle_kind,
-        obstacle_hidden_margin_m=hidden_margin,
+        obstacle_center_m=None if first is None else first.center_m.copy(),
+        obstacle_size_m=None if first is None else first.size_m.copy(),
+        obstacle_kind=None if first is None else first.kind,
+        obstacle_hidden_margin_m=0.0 if first is None else first.hidden_margin_m,
+        extra_obstacles=tuple(boxes[1:]),
         start_q_deg=start_q,
         head_position_m=head_p,
         head_look_at_m=look,
@@ -448,6 +479,94 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
     _check_reach(sc, source)
     _check_obstacle_clear_of_goals(sc, source)
     return sc
+
+
+def _box_tables(boxes_raw, source: Path | None) -> list[tuple[str, dict]]:
+    """The ``[[obstacles]]`` tables, checked for shape and unknown keys: (key prefix, values with defaults)."""
+    if not isinstance(boxes_raw, list) or not boxes_raw or not all(isinstance(b, dict) for b in boxes_raw):
+        raise GazeassistError("[[obstacles]] must be one or more tables of keys", file=source, column="obstacles")
+    out = []
+    for i, b in enumerate(boxes_raw):
+        key = f"obstacles[{i}]"
+        for k in b:
+            if k not in _BOX_DEFAULTS:
+                raise GazeassistError(f"unknown key '{k}' in [[obstacles]] (known: {', '.join(_BOX_DEFAULTS)})",
+                                      file=source, column=f"{key}.{k}")
+        if "center_m" not in b:
+            raise GazeassistError("an obstacle needs center_m", file=source, column=f"{key}.center_m")
+        out.append((key, {**_BOX_DEFAULTS, **b}))
+    return out
+
+
+def _check_box(name: str, key: str, vals: dict, source: Path | None, *, table_c: np.ndarray, half: np.ndarray,
+               plate_xy: np.ndarray, plate_r: float) -> ObstacleBox:
+    """One obstacle's values checked (kind, hidden margin, box on the table beside the plate); errors name ``key.field``."""
+    def err(msg: str, field_: str) -> GazeassistError:
+        return GazeassistError(msg, file=source, column=f"{key}.{field_}")
+
+    kind = vals["kind"]
+    if not isinstance(kind, str) or kind not in OBSTACLE_KINDS:
+        raise err(f"must be one of {', '.join(OBSTACLE_KINDS)}, got {kind!r}", "kind")
+    margin = vals["hidden_margin_m"]
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not np.isfinite(margin):
+        raise err(f"must be a number, got {margin!r}", "hidden_margin_m")
+    if margin < 0:
+        raise err(f"must not be negative, got {margin}", "hidden_margin_m")
+    if kind == "safe" and margin > 0:
+        raise err("a safe obstacle has no hidden margin (set kind = \"precarious\")", "hidden_margin_m")
+    if kind == "precarious" and margin <= 0:
+        raise err("a precarious obstacle needs hidden_margin_m > 0 (its knock-over clearance)", "hidden_margin_m")
+    arrays = {}
+    for f in ("center_m", "size_m"):
+        try:
+            a = np.asarray(vals[f], dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise err(f"must be 3 numbers, got {vals[f]!r}", f)
+        arrays[f] = a
+    c, size = arrays["center_m"], arrays["size_m"]
+    if np.any(size <= 0):
+        raise err("obstacle sizes must be positive", "size_m")
+    bottom = c[2] - size[2] / 2
+    if bottom < -1e-9:
+        raise err(f"obstacle reaches {bottom:.3f} m below the table top (z = 0): it is inside the table", "center_m")
+    if np.any(np.abs(c[:2] - table_c) > half):
+        raise err("obstacle centre is off the table", "center_m")
+    # The obstacle stands on the table beside the plate, never on it: its footprint
+    # must not overlap the plate's circle (closest point of the box to the centre).
+    closest = np.clip(plate_xy, c[:2] - size[:2] / 2, c[:2] + size[:2] / 2)
+    if np.linalg.norm(closest - plate_xy) < plate_r:
+        raise err("obstacle overlaps the plate", "center_m")
+    return ObstacleBox(name, c, size, kind, float(margin))
+
+
+def _check_boxes_apart(boxes: list[ObstacleBox], keys: list[str], source: Path | None) -> None:
+    """No two obstacle boxes may overlap (each is its own object on the table)."""
+    for i in range(len(boxes)):
+        for j in range(i):
+            a, b = boxes[i], boxes[j]
+            if np.all(np.abs(a.center_m - b.center_m) < (a.size_m + b.size_m) / 2):
+                raise GazeassistError(f"obstacle overlaps {keys[j]}", file=source, column=f"{keys[i]}.center_m")
+
+
+def with_obstacles(sc: Scenario, boxes: list[ObstacleBox]) -> Scenario:
+    """The same scene with ``boxes`` as its obstacles (renamed in order: ``obstacle``, ``obstacle_2``, ...).
+
+    Checked as a scenario file's would be (boxes apart, goals clear of every box grown by
+    its hidden margin). An empty list removes every obstacle.
+    """
+    import dataclasses
+
+    boxes = [dataclasses.replace(b, name=obstacle_name(i)) for i, b in enumerate(boxes)]
+    first = boxes[0] if boxes else None
+    out = dataclasses.replace(
+        sc, obstacle_center_m=None if first is None else first.center_m.copy(),
+        obstacle_size_m=None if first is None else first.size_m.copy(), obstacle_kind=None if first is None else first.kind,
+        obstacle_hidden_margin_m=0.0 if first is None else first.hidden_margin_m, extra_obstacles=tuple(boxes[1:]))
+    _check_boxes_apart(boxes, [b.name for b in boxes], sc.source)
+    _check_obstacle_clear_of_goals(out, sc.source)
+    return out
 
 
 def with_obstacle_kind(sc: Scenario, kind: str, hidden_margin_m: float | None = None) -> Scenario:
@@ -477,19 +596,19 @@ def _check_obstacle_clear_of_goals(sc: Scenario, source: Path | None) -> None:
     The fork tip must reach a goal with room for the tines and hand, so the box grown by
     the hidden margin plus :data:`_GOAL_CLEARANCE_M` must not contain any goal position.
     """
-    if not sc.has_obstacle:
-        return
-    lo = sc.obstacle_center_m - sc.obstacle_size_m / 2 - sc.obstacle_hidden_margin_m - _GOAL_CLEARANCE_M
-    hi = sc.obstacle_center_m + sc.obstacle_size_m / 2 + sc.obstacle_hidden_margin_m + _GOAL_CLEARANCE_M
-    for key, p in reach_check_points(sc):
-        goal = sc.goal_position(p)
-        if np.all(goal >= lo) and np.all(goal <= hi):
-            raise GazeassistError(
-                f"the obstacle (grown by its {sc.obstacle_hidden_margin_m:g} m hidden margin) overlaps the goal "
-                f"above the morsel at {np.round(p[:2], 3).tolist()} m",
-                file=source,
-                column="obstacle.center_m",
-            )
+    boxes = sc.obstacles
+    for i, box in enumerate(boxes):
+        lo = box.center_m - box.size_m / 2 - box.hidden_margin_m - _GOAL_CLEARANCE_M
+        hi = box.center_m + box.size_m / 2 + box.hidden_margin_m + _GOAL_CLEARANCE_M
+        for key, p in reach_check_points(sc):
+            goal = sc.goal_position(p)
+            if np.all(goal >= lo) and np.all(goal <= hi):
+                raise GazeassistError(
+                    f"the obstacle{'' if len(boxes) == 1 else ' ' + box.name} (grown by its {box.hidden_margin_m:g} m "
+                    f"hidden margin) overlaps the goal above the morsel at {np.round(p[:2], 3).tolist()} m",
+                    file=source,
+                    column="obstacle.center_m" if not sc.extra_obstacles else f"obstacles[{i}].center_m",
+                )
 
 
 def reach_check_points(sc: Scenario) -> list[tuple[str, np.ndarray]]:

@@ -55,7 +55,7 @@ from gazeassist.sim.gaze_generators import make_gaze_model
 from gazeassist.sim.gaze_model import GazeContext, GazeScene, ObjectExtent
 from gazeassist.sim.scenario import Scenario, load_scenario
 from gazeassist.sim.user import SimulatedUser, UserInput, UserParams
-from gazeassist.sim.world import KEYPOINT_PARTS, EatingWorld
+from gazeassist.sim.world import EatingWorld, keypoint_parts
 
 _IDENTITY = Rotation.identity()
 
@@ -336,7 +336,8 @@ def gaze_scene(world: EatingWorld) -> GazeScene:
         if name == "fork_tip":
             extents[name] = ObjectExtent(radius("fork"), FORK_LOOKED_AT_M, "end_effector")
         else:
-            extents[name] = ObjectExtent(max(radius(g) for g in KEYPOINT_PARTS.get(name, ())) if name in KEYPOINT_PARTS else 0.0)
+            parts = keypoint_parts(name)
+            extents[name] = ObjectExtent(max(radius(g) for g in parts) if parts else 0.0)
     plate_top = np.asarray(sc.plate_center_m, dtype=float) + np.array([0.0, 0.0, sc.plate_height_m])
     return GazeScene(extents, plate_top, float(sc.plate_radius_m), 0.0)
 
@@ -396,8 +397,13 @@ def run_trial(
         # what the user knows of the obstacle (its kind) and sees (the arm's clearance to it)
         if world.obstacle_kind is None:
             return {}
-        return {"obstacle_precarious": world.obstacle_kind == "precarious" and not world.knocked_over,
-                "obstacle_clearance_m": world.obstacle_clearance()}
+        if len(world.obstacle_names) == 1:
+            return {"obstacle_precarious": world.obstacle_kind == "precarious" and not world.knocked_over,
+                    "obstacle_clearance_m": world.obstacle_clearance()}
+        # several boxes: the user knows which one is precarious (until it falls)
+        near, kinds = world.obstacle_clearances(), world.obstacle_kinds
+        return {"obstacles": tuple((n, kinds[n] == "precarious" and not world.knocked_over_by[n], near[n])
+                                   for n in world.obstacle_names)}
 
     def context(t: float, stuck_joint: str | None) -> GazeContext:
         centre, _ = world.head_pose(t)
@@ -610,6 +616,13 @@ def run_trial(
         "n_keypoints_dropped": int(n_kp_dropped),
         "rates_hz": {"control": config.control_hz, "keypoints": config.keypoint_hz, "gaze": config.gaze_hz},
     }
+    if len(world.obstacle_names) > 1:
+        # a scene with several boxes: per box kind, knocked over, its time, smallest clearance
+        info_d["obstacles"] = [{"name": n, "kind": world.obstacle_kinds[n], "knocked_over": bool(world.knocked_over_by[n]),
+                                "knockover_time_s": world.knockover_times_s[n],
+                                "min_clearance_m": (float(world.min_obstacle_clearances_m[n])
+                                                    if np.isfinite(world.min_obstacle_clearances_m[n]) else None)}
+                               for n in world.obstacle_names]
     if input_override is not None:
         # the simulated user's own completion does not describe an overridden trial
         info_d["input_override"] = True

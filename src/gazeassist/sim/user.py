@@ -218,12 +218,23 @@ def avoid_obstacle(desired: np.ndarray, world, params: UserParams) -> np.ndarray
     """
     if getattr(world, "obstacle_kind", None) is None or params.obstacle_care <= 0:
         return desired
-    d, n, _ = world.obstacle_nearest()
-    keep = world.obstacle_hidden_margin_m + params.obstacle_buffer_m
+    # every box the user sees, each with the clearance they keep from it (a scene with
+    # several: bent around each in turn, the nearest first)
+    near = world.obstacles_nearest() if hasattr(world, "obstacles_nearest") else {"obstacle": world.obstacle_nearest()}
+    margins = world.obstacle_hidden_margins_m if hasattr(world, "obstacle_hidden_margins_m") else {"obstacle": world.obstacle_hidden_margin_m}
+    out = np.array(desired, dtype=float)
+    for name in sorted(near, key=lambda k: near[k][0]):
+        d, n, _ = near[name]
+        out = _bend_around(out, d, n, margins[name] + params.obstacle_buffer_m, params)
+    return out
+
+
+def _bend_around(out: np.ndarray, d: float, n: np.ndarray, keep: float, params: UserParams) -> np.ndarray:
+    """:func:`avoid_obstacle` for one box at clearance ``d`` (m) with outward normal ``n``, keeping ``keep`` (m)."""
     look = max(params.obstacle_lookahead_m, 1e-3)
     if not d < keep + look:
-        return desired
-    out = np.array(desired, dtype=float)
+        return out
+    out = np.array(out, dtype=float)
     v = out[:3]
     approach = float(v @ n)
     share = params.obstacle_care * float(np.clip((keep + look - d) / look, 0.0, 1.0))

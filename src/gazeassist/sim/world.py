@@ -82,6 +82,14 @@ KEYPOINT_PARTS: dict[str, tuple[str, ...]] = {
 }
 
 
+def keypoint_parts(name: str) -> tuple[str, ...]:
+    """The geoms of a keypoint's own part (:data:`KEYPOINT_PARTS`; a further obstacle box
+    ``obstacle_k`` is its own geom of the same name); ``()`` for an unknown name."""
+    if name in KEYPOINT_PARTS:
+        return KEYPOINT_PARTS[name]
+    return (name,) if name.startswith("obstacle_") else ()
+
+
 @dataclass(frozen=True)
 class StepInfo:
     """What happened in one :meth:`EatingWorld.step`.
@@ -153,6 +161,7 @@ class EatingWorld:
             morsel_positions_m=tuple(tuple(p) for p in scenario.morsel_nominal_m),
             obstacle_center_m=None if scenario.obstacle_center_m is None else tuple(scenario.obstacle_center_m),
             obstacle_size_m=None if scenario.obstacle_size_m is None else tuple(scenario.obstacle_size_m),
+            extra_obstacles=tuple((b.name, tuple(b.center_m), tuple(b.size_m)) for b in scenario.extra_obstacles),
             head_position_m=tuple(scenario.head_position_m),
             head_rotation=tuple(map(tuple, self._head.nominal_rotation.as_matrix())),
             camera_fovy_deg=float(np.rad2deg(2 * np.arctan(scenario.camera_height_px / 2 / scenario.camera_K[1, 1]))),
@@ -181,7 +190,7 @@ class EatingWorld:
         self._own = np.zeros((len(names) + 1, m.ngeom), dtype=bool)  # last row: no part
         self._own_entry_geom = np.full(len(names) + 1, -1)
         for k, name in enumerate(names):
-            for g_name in KEYPOINT_PARTS[name]:
+            for g_name in keypoint_parts(name):
                 g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g_name)
                 if g < 0:  # pragma: no cover - the MJCF and the table above go together
                     raise RuntimeError(f"keypoint part '{g_name}' of '{name}' is not in the model")
@@ -206,6 +215,10 @@ class EatingWorld:
         self._seed = int(seed)
         self._morsels = scenario.morsel_nominal_m.copy()
         self._setup_arm_samples()
+        #: every obstacle box of the scene (name, centre, size, kind, hidden margin), first = ``obstacle``
+        self._boxes = scenario.obstacles
+        #: the robot's model of each box (no kind, no margin), built once: the scene does not move
+        self._box_models = [BoxObstacle(b.name, np.array(b.center_m), np.array(b.size_m)) for b in self._boxes]
         self._obstacle_gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
         self.reset(seed)
         contacts = self._contacts()
@@ -216,11 +229,13 @@ class EatingWorld:
                 column="robot.start_q_deg",
             )
         if self.knocked_over:
+            name = next(n for n, k in self.knocked_over_by.items() if k)
+            i = self.obstacle_names.index(name)
             raise GazeassistError(
-                f"the start pose passes within the precarious obstacle's hidden margin "
-                f"({scenario.obstacle_hidden_margin_m:g} m; clearance {self.min_obstacle_clearance_m:.3f} m)",
+                f"the start pose passes within the precarious obstacle{'' if i == 0 else ' ' + name}'s hidden margin "
+                f"({self._boxes[i].hidden_margin_m:g} m; clearance {self.min_obstacle_clearances_m[name]:.3f} m)",
                 file=scenario.source,
-                column="obstacle.hidden_margin_m",
+                column="obstacle.hidden_margin_m" if not scenario.extra_obstacles else f"obstacles[{i}].hidden_margin_m",
             )
 
     # ------------------------------------------------------------------ state
@@ -233,9 +248,7 @@ class EatingWorld:
             for j, mid in enumerate(self._mocap):
                 self.data.mocap_pos[mid] = self._morsels[j]
         # keypoints that do not move with the arm: the morsels, then the obstacle
-        fixed = [self._morsels]
-        if self.scenario.obstacle_center_m is not None:
-            fixed.append(np.asarray(self.scenario.obstacle_center_m, dtype=np.float64)[None])
+        fixed = [self._morsels] + [np.asarray(b.center_m, dtype=np.float64)[None] for b in self._boxes]
         self._fixed_keypoints = np.concatenate(fixed)
         self.time_s = 0.0
         self.data.qpos[:] = self.scenario.start_q_rad
@@ -243,12 +256,16 @@ class EatingWorld:
         self._update_kinematics()
         self._last_qdot = np.zeros(6)
         self._depth = self._contacts()[2]  # penetration of the current configuration, m
-        #: a precarious obstacle was knocked over (contact or within its hidden margin)
+        #: a precarious obstacle was knocked over (contact or within its hidden margin); any box
         self.knocked_over = False
-        #: time of the knock-over, s (``None`` while standing)
+        #: time of the (first) knock-over, s (``None`` while standing)
         self.knockover_time_s: float | None = None
-        #: smallest arm-obstacle clearance since the reset, m (inf without an obstacle)
+        #: smallest arm-obstacle clearance since the reset, m, over every box (inf without an obstacle)
         self.min_obstacle_clearance_m = float("inf")
+        #: per box (name): knocked over, time of the knock-over (s), smallest clearance since the reset (m)
+        self.knocked_over_by: dict[str, bool] = {b.name: False for b in self._boxes}
+        self.knockover_times_s: dict[str, float | None] = {b.name: None for b in self._boxes}
+        self.min_obstacle_clearances_m: dict[str, float] = {b.name: float("inf") for b in self._boxes}
         self._track_obstacle()
 
     @property
@@ -347,7 +364,7 @@ class EatingWorld:
 
         Parameters
         ----------
-        target: ``obstacle``, ``table`` or ``plate``.
+        target: ``obstacle`` (or another box's name, ``obstacle_2`` ...), ``table`` or ``plate``.
         max_m: distances beyond this are reported as ``max_m``.
 
         Returns
@@ -358,10 +375,11 @@ class EatingWorld:
         """
         m, d = self.model, self.data
         gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, target)
-        if gid < 0 or target not in ("obstacle", "table", "plate"):
-            if target in ("obstacle", "table", "plate"):
+        known = ("obstacle", "table", "plate", *self.obstacle_names)
+        if gid < 0 or target not in known:
+            if target in known:
                 return float("inf"), None
-            raise KeyError(f"clearance target must be obstacle, table or plate, got '{target}'")
+            raise KeyError(f"clearance target must be {', '.join(dict.fromkeys(known))}, got '{target}'")
         best, where = float(max_m), None
         fromto = np.zeros(6)
         # Link 1 stands on the table by construction (its contacts are excluded too).
@@ -378,20 +396,36 @@ class EatingWorld:
     # ------------------------------------------------------------------ obstacle
     @property
     def obstacle_kind(self) -> str | None:
-        """``safe``, ``precarious`` or ``None`` (no obstacle). Known to the simulated user, not to assistance."""
+        """The first box's ``safe``, ``precarious`` or ``None`` (no obstacle). Known to the simulated user, not to assistance."""
         return self.scenario.obstacle_kind
 
     @property
     def obstacle_hidden_margin_m(self) -> float:
-        """A precarious obstacle's knock-over clearance, m (0 when safe). Hidden from assistance."""
+        """The first box's knock-over clearance, m (0 when safe). Hidden from assistance."""
         return float(self.scenario.obstacle_hidden_margin_m) if self.scenario.has_obstacle else 0.0
 
+    @property
+    def obstacle_names(self) -> list[str]:
+        """Names of every obstacle box (keypoints and geoms): ``obstacle``, ``obstacle_2``, ...; empty without one."""
+        return [b.name for b in self._boxes]
+
+    @property
+    def obstacle_kinds(self) -> dict[str, str]:
+        """Each box's kind (name -> ``safe`` / ``precarious``). Known to the simulated user, not to assistance."""
+        return {b.name: b.kind for b in self._boxes}
+
+    @property
+    def obstacle_hidden_margins_m(self) -> dict[str, float]:
+        """Each box's knock-over clearance, m (0 when safe). Hidden from assistance."""
+        return {b.name: float(b.hidden_margin_m) for b in self._boxes}
+
     def obstacle_model(self) -> BoxObstacle | None:
-        """What the robot knows about the obstacle: its box (no kind, no hidden margin)."""
-        sc = self.scenario
-        if not sc.has_obstacle:
-            return None
-        return BoxObstacle("obstacle", np.array(sc.obstacle_center_m), np.array(sc.obstacle_size_m))
+        """What the robot knows about the (first) obstacle: its box (no kind, no hidden margin)."""
+        return self._box_models[0] if self._box_models else None
+
+    def obstacle_models(self) -> list[BoxObstacle]:
+        """What the robot knows about every obstacle: their boxes (no kind, no hidden margin), in :attr:`obstacle_names` order."""
+        return list(self._box_models)
 
     def _setup_arm_samples(self) -> None:
         """Sample points along every arm capsule (not link 1, which stands on the table):
@@ -428,36 +462,57 @@ class EatingWorld:
         mujoco.mj_jac(self.model, self.data, jacp, None, p, int(self._sample_bodies[index]))
         return ArmSamples(p[None], samples.radii_m[index:index + 1], jacp[None, :, :6], self.jacobian())
 
-    def obstacle_clearance(self) -> float:
-        """Arm-obstacle clearance (m) from the arm samples and the box (inf without an obstacle)."""
-        return self.obstacle_nearest()[0]
+    def obstacle_clearance(self, name: str = "obstacle") -> float:
+        """Arm-obstacle clearance (m) from the arm samples and box ``name`` (inf without that box)."""
+        return self.obstacle_nearest(name)[0]
 
-    def obstacle_nearest(self) -> tuple[float, np.ndarray, np.ndarray]:
+    def obstacle_clearances(self) -> dict[str, float]:
+        """Every box's arm clearance (name -> m), from one set of arm samples."""
+        return {n: v[0] for n, v in self.obstacles_nearest().items()}
+
+    def obstacle_nearest(self, name: str = "obstacle") -> tuple[float, np.ndarray, np.ndarray]:
         """(clearance m, outward unit normal (3,) of the box at the closest arm sample, that
-        sample (3,)); ``(inf, 0, nan)`` without an obstacle. From the arm samples and the box."""
-        box = self.obstacle_model()
+        sample (3,)) for box ``name``; ``(inf, 0, nan)`` without it. From the arm samples and the box."""
+        box = next((b for b in self._box_models if b.name == name), None)
         if box is None:
             return float("inf"), np.zeros(3), np.full(3, np.nan)
+        return self._nearest(box, self.arm_samples())
+
+    def obstacles_nearest(self) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+        """:meth:`obstacle_nearest` of every box (name -> tuple), from one set of arm samples."""
+        if not self._box_models:
+            return {}
         arm = self.arm_samples()
+        return {b.name: self._nearest(b, arm) for b in self._box_models}
+
+    @staticmethod
+    def _nearest(box: BoxObstacle, arm: ArmSamples) -> tuple[float, np.ndarray, np.ndarray]:
         dist, grad = box.signed_distance(arm.points_m)
         dist = dist - arm.radii_m
         k = int(np.argmin(dist))
         return float(dist[k]), grad[k], arm.points_m[k]
 
-    def _track_obstacle(self, *, contact: bool = False) -> None:
-        """Minimum clearance and the knock-over of a precarious obstacle, after a step."""
-        if self._obstacle_gid < 0:
+    def _track_obstacle(self, *, contact_with: tuple[str, ...] = ()) -> None:
+        """Minimum clearance and the knock-over of each precarious obstacle, after a step
+        (``contact_with``: what a refused step touched; a touched box has clearance 0)."""
+        if not self._boxes:
             return
-        d = self.obstacle_clearance()
-        hidden = self.obstacle_hidden_margin_m
-        if contact:
-            d = min(d, 0.0)
-        elif d < max(hidden, 0.0) + _EXACT_CLEARANCE_BAND_M:
-            d = min(d, self.clearance("obstacle", max_m=1.0)[0])
-        self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, d)
-        if self.obstacle_kind == "precarious" and not self.knocked_over and d < hidden:
-            self.knocked_over = True
-            self.knockover_time_s = self.time_s
+        near = self.obstacle_clearances()
+        for b in self._boxes:
+            d = near[b.name]
+            hidden = b.hidden_margin_m
+            if b.name in contact_with:
+                d = min(d, 0.0)
+            elif d < max(hidden, 0.0) + _EXACT_CLEARANCE_BAND_M:
+                d = min(d, self.clearance(b.name, max_m=1.0)[0])
+            self.min_obstacle_clearances_m[b.name] = min(self.min_obstacle_clearances_m[b.name], d)
+            self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, d)
+            if b.kind == "precarious" and not self.knocked_over_by[b.name] and d < hidden:
+                self.knocked_over_by[b.name] = True
+                self.knockover_times_s[b.name] = self.time_s
+                if not self.knocked_over:
+                    self.knocked_over = True
+                    self.knockover_time_s = self.time_s
 
     # ------------------------------------------------------------------ stepping
     def step(self, twist: np.ndarray, dt_s: float) -> StepInfo:
@@ -502,8 +557,8 @@ class EatingWorld:
         self.time_s += dt_s
         if not collision:
             self._track_obstacle()
-        elif "obstacle" in names:
-            self._track_obstacle(contact=True)
+        elif any(n in names for n in self.obstacle_names):
+            self._track_obstacle(contact_with=names)
 
         stuck = bool(commanded and (collision or progress < _STUCK_PROGRESS))
         stuck_joint = None
@@ -608,7 +663,7 @@ class EatingWorld:
         on each joint's axis (joint 1: top of the base; 2: shoulder; 3: elbow; 4, 5, 6:
         the wrist actuators); ``end_effector``: the hand centre (DH frame 6 origin);
         ``fork_tip``; ``morsel_0`` .. ``morsel_2`` (centres); ``obstacle`` (box centre),
-        only when the scenario has one.
+        only when the scenario has one (further boxes: ``obstacle_2``, ...).
         """
         d = self.data
         out = {mico.JOINT_NAMES[i]: d.site_xpos[self._site_kp[i]].copy() for i in range(6)}
@@ -616,13 +671,13 @@ class EatingWorld:
         out["fork_tip"] = d.site_xpos[self._site_tip].copy()
         for j, name in enumerate(self.morsel_names):
             out[name] = self._morsels[j].copy()
-        if self.scenario.obstacle_center_m is not None:
-            out["obstacle"] = np.asarray(self.scenario.obstacle_center_m, dtype=np.float64).copy()
+        for b in self._boxes:
+            out[b.name] = np.asarray(b.center_m, dtype=np.float64).copy()
         return out
 
     def _all_keypoint_names(self) -> list[str]:
         names = [*mico.JOINT_NAMES, "end_effector", "fork_tip", *(f"morsel_{j}" for j in range(3))]
-        return names + (["obstacle"] if self.scenario.obstacle_center_m is not None else [])
+        return names + [b.name for b in self.scenario.obstacles]
 
     @property
     def keypoint_names(self) -> list[str]:
