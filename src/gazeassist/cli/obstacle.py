@@ -25,13 +25,36 @@ app.add_typer(obstacle_app, name="obstacle")
 
 
 #: The obstacle design's defaults, the same whether it is started as `study --design obstacle` or `obstacle study`.
-DEFAULTS = {"users": 6, "trials": 1, "workers": 0, "train_users": 3, "scenario": "precarious"}
+DEFAULTS = {"users": 6, "trials": 1, "workers": 0, "train_users": 3, "scenario": "precarious", "scene": "single"}
+#: Help of ``--scene`` (study and sweep).
+SCENE_HELP = ("single: one box per trial, made safe or precarious on paired seeds; pair: a safe and a precarious box "
+              "both beside the fork's path in every trial (which is which drawn per trial): distance cannot tell them apart.")
+
+
+def run_with_progress(claim, label: str, workers: int, run):
+    """The shared body of ``obstacle study`` and ``sweep``: resolve ``workers`` (0 = one per
+    available CPU), start the claimed output folder, and call ``run(workers, on_done)`` under a
+    progress bar that ``on_done(done, total, description)`` moves. Returns what ``run`` returns."""
+    if workers == 0:
+        from gazeassist.study.goal_study import default_workers
+
+        workers = default_workers()
+    claim.begin()
+    with progress_lines(label, TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                        console=console, transient=True) as prog:
+        task = prog.add_task(label, total=None)
+
+        def on_done(done: int, total: int, desc: str) -> None:
+            prog.update(task, completed=done, total=total, description=desc)
+
+        return run(workers, on_done)
 
 
 def study_command(out: Path, *, claim=None, overwrite: bool = False, obstacle: str = "both", users: int = DEFAULTS["users"],
                   trials: int = DEFAULTS["trials"], conditions: str | None = None, gaze_link: str = "linked",
                   workers: int = DEFAULTS["workers"], dask: str | None = None, seed: int = 0,
-                  scenario: str = DEFAULTS["scenario"], train_users: int = DEFAULTS["train_users"]) -> None:
+                  scenario: str = DEFAULTS["scenario"], train_users: int = DEFAULTS["train_users"],
+                  scene: str = DEFAULTS["scene"]) -> None:
     """The one obstacle-study entry point (``study --design obstacle`` and its alias ``obstacle study``).
 
     Writes OUT/metrics.json, trials.csv, concern logs, plots, report.html and manifest.json.
@@ -48,21 +71,12 @@ def study_command(out: Path, *, claim=None, overwrite: bool = False, obstacle: s
     from gazeassist.study.obstacle_study import DEFAULT_CONDITIONS, ObstacleStudyConfig, run_obstacle_study
 
     conds = tuple(c.strip() for c in conditions.split(",") if c.strip()) if conditions else DEFAULT_CONDITIONS
+    if scene == "pair" and obstacle != "both":
+        raise GazeassistError("--scene pair has both kinds in every trial: leave --obstacle at both", column="--obstacle")
     cfg = ObstacleStudyConfig(n_users=users, n_trials=trials, conditions=conds, kinds=kinds, gaze_link=gaze_link,
-                              scenario=scenario, seed=seed, n_train_users=train_users)
-    if workers == 0:
-        from gazeassist.study.goal_study import default_workers
-
-        workers = default_workers()
-    claim.begin()
-    with progress_lines("obstacle study", TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                        console=console, transient=True) as prog:
-        task = prog.add_task("obstacle study", total=None)
-
-        def on_done(done: int, total: int, desc: str) -> None:
-            prog.update(task, completed=done, total=total, description=desc)
-
-        res = run_obstacle_study(cfg, workers=workers, dask_address=dask, on_done=on_done)
+                              scenario=scenario, seed=seed, n_train_users=train_users, scene=scene)
+    res = run_with_progress(claim, "obstacle study", workers,
+                            lambda w, on_done: run_obstacle_study(cfg, workers=w, dask_address=dask, on_done=on_done))
     res.save(out)
     plot_study(res.table, out / "obstacle_study.png")
     pair = [t for t in res.kept if t.endswith("_fixed") or t.endswith("_gaze")]
@@ -103,6 +117,7 @@ def study(
     seed: int = ranged_option(0, "--seed", lo=0, help="Master seed (users, sessions, trials)."),
     scenario: str = typer.Option(DEFAULTS["scenario"], "--scenario", help="Scene with an obstacle (shipped name or TOML); its box is made safe or precarious."),
     train_users: int = ranged_option(DEFAULTS["train_users"], "--train-users", lo=1, help="Held-out users that fit the gaze baseline and the learned score."),
+    scene: str = choice_option(DEFAULTS["scene"], "--scene", choices=("single", "pair"), help=SCENE_HELP),
     overwrite: bool = overwrite_option(),
 ) -> None:
     """Run the obstacle study: conditions x obstacle kinds x simulated users, paired statistics.
@@ -116,7 +131,7 @@ def study(
     (r and beta per control step); OUT/obstacle_study.png and OUT/beta_over_time.png.
     """
     study_command(out, overwrite=overwrite, obstacle=obstacle, users=users, trials=trials, conditions=conditions, gaze_link=gaze_link,
-                  workers=workers, dask=dask, seed=seed, scenario=scenario, train_users=train_users)
+                  workers=workers, dask=dask, seed=seed, scenario=scenario, train_users=train_users, scene=scene)
 
 
 def _seed_list(text: str, flag: str) -> list[int]:
@@ -160,6 +175,7 @@ def sweep(
     workers: int = ranged_option(DEFAULTS["workers"], "--workers", lo=0, help="Local worker processes (0 = one per available CPU, 1 = serial)."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler address (runs the trials there instead of locally)."),
     scenario: str = typer.Option(DEFAULTS["scenario"], "--scenario", help="Scene with an obstacle (shipped name or TOML); its box is made safe or precarious."),
+    scene: str = choice_option(DEFAULTS["scene"], "--scene", choices=("single", "pair"), help=SCENE_HELP),
     overwrite: bool = overwrite_option(),
 ) -> None:
     """Sweep each condition's setting on design seeds, choose there, report on fresh seeds at matched cost.
@@ -191,20 +207,10 @@ def sweep(
         raise GazeassistError(f"--seeds must be fresh: {both} also in --design-seeds", column="--seeds")
     the_grid = _grid(grid)
     cfg = ObstacleStudyConfig(n_users=users, n_trials=trials, gaze_link=gaze_link, scenario=scenario, n_train_users=train_users,
-                              conditions=tuple(the_grid))
-    if workers == 0:
-        from gazeassist.study.goal_study import default_workers
-
-        workers = default_workers()
-    claim.begin()
-    with progress_lines("obstacle sweep", TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                        console=console, transient=True) as prog:
-        task = prog.add_task("obstacle sweep", total=None)
-
-        def on_done(done: int, total: int, desc: str) -> None:
-            prog.update(task, completed=done, total=total, description=desc)
-
-        res = run_obstacle_sweep(cfg, design, report, grid=the_grid, slack=slack, workers=workers, dask_address=dask, on_done=on_done)
+                              conditions=tuple(the_grid), scene=scene)
+    res = run_with_progress(claim, "obstacle sweep", workers,
+                            lambda w, on_done: run_obstacle_sweep(cfg, design, report, grid=the_grid, slack=slack, workers=w,
+                                                                  dask_address=dask, on_done=on_done))
     out.mkdir(parents=True, exist_ok=True)
     res["trials"].to_csv(out / "trials.csv", index=False)
     as_json = lambda df: df.assign(setting_values=[json.dumps(v, sort_keys=True) for v in df["setting_values"]])  # noqa: E731
@@ -217,6 +223,7 @@ def sweep(
     plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png")
     metrics = res["metrics"]
     metrics["config"] = {"users": users, "trials": trials, "train_users": train_users, "gaze_link": gaze_link, "scenario": scenario,
+                         "scene": scene,
                          "grid": grid, "grid_settings": the_grid, "design_seeds": design, "report_seeds": report,
                          "n_arms": len(sweep_arms(the_grid, cfg.params)), "workers": workers, "dask": dask}
     write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=json_default))
@@ -225,7 +232,8 @@ def sweep(
     for col in ("condition", "chosen setting", "knock-overs (precarious)", "safe time s"):
         tab.add_column(col)
     for cond, kinds_d in metrics["held_out"]["summary"].items():
-        pre, safe = kinds_d.get("precarious", {}), kinds_d.get("safe", {})
+        # the pair scene has both boxes in every trial: its knock-overs and its time are the same trials'
+        pre, safe = kinds_d.get("precarious", kinds_d.get("pair", {})), kinds_d.get("safe", kinds_d.get("pair", {}))
         tab.add_row(cond, metrics["chosen_names"].get(cond, "-"), f"{pre.get('knockovers', 0)}/{pre.get('n_trials', 0)}",
                     f"{safe.get('completion_time_s_mean', float('nan')):.2f}")
     console.print(tab)

@@ -137,11 +137,13 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
     from matplotlib.patches import Patch
 
     conds = list(dict.fromkeys(table["condition"]))
-    kinds = [k for k in ("safe", "precarious") if k in set(table["kind"])]
+    # "pair": the two-box scene (a safe and a precarious box in every trial; knock-overs and
+    # clearance are the precarious box's)
+    kinds = [k for k in ("safe", "precarious", "pair") if k in set(table["kind"])]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
     x = np.arange(len(conds))
     w = 0.8 / max(len(kinds), 1)
-    colors = {"safe": "#2ca02c", "precarious": "#d62728"}
+    colors = {"safe": "#2ca02c", "precarious": "#d62728", "pair": "#9467bd"}
     rng = np.random.default_rng(0)
     for i, kind in enumerate(kinds):
         sel = table[table["kind"] == kind]
@@ -161,9 +163,10 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
             for xi, d in enumerate(data):  # the trials themselves: with few users a box is a line
                 ax.scatter(np.full(len(d), xi + off) + rng.uniform(-w / 5, w / 5, len(d)), d, s=16, color=colors[kind],
                            edgecolor="black", lw=0.4, zorder=3)
-    handles = [Patch(color=colors[k], label=f"{k} obstacle") for k in kinds]
-    if "precarious" in kinds and "hidden_margin_m" in table:
-        hm = table.loc[table["kind"] == "precarious", "hidden_margin_m"].dropna().to_numpy() * 100
+    handles = [Patch(color=colors[k], label="safe + precarious box (precarious box's outcomes)" if k == "pair" else f"{k} obstacle")
+               for k in kinds]
+    if ("precarious" in kinds or "pair" in kinds) and "hidden_margin_m" in table:
+        hm = table.loc[table["kind"].isin(("precarious", "pair")), "hidden_margin_m"].dropna().to_numpy() * 100
         if len(hm):
             lo, hi = float(hm.min()), float(hm.max())
             if hi - lo < 0.05:

@@ -143,8 +143,7 @@ class SimRobotLink:
 
         sc = self.config.scenario
         world = EatingWorld(sc if not isinstance(sc, (str, Path)) else load_scenario(sc), seed=int(self.config.seed))
-        box = world.obstacle_model()
-        return world.goal_set(), world.camera, list(world.keypoint_names), ([box] if box is not None else [])
+        return world.goal_set(), world.camera, list(world.keypoint_names), world.obstacle_models()
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> "SimRobotLink":

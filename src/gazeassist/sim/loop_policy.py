@@ -25,6 +25,9 @@ from gazeassist.loop.replay import robot_state
 
 #: Columns of the per-step obstacle log (``concern.csv``).
 OBSTACLE_LOG = ("t_s", "r", "beta", "clearance_m", "tip_distance_m", "u_norm", "assist_norm", "disagreement", "n_fixations")
+#: With several obstacle boxes these columns are logged per box as well, ``<column>_<box name>``
+#: (e.g. ``beta_obstacle_2``); the plain columns are the first box's.
+PER_BOX_LOG = ("r", "beta", "clearance_m", "tip_distance_m")
 
 
 class SimRobotView:
@@ -35,8 +38,7 @@ class SimRobotView:
         self.goals = world.goal_set()
         self.camera = world.camera
         self.keypoint_names = list(world.keypoint_names)
-        box = world.obstacle_model()
-        self.obstacles = [box] if box is not None else []
+        self.obstacles = world.obstacle_models()
 
     def tool_quaternion_xyzw(self) -> np.ndarray:
         return self._world.tool_quaternion_xyzw()
@@ -77,6 +79,11 @@ class LoopPolicy:
         self.box = view.obstacles[0] if view.obstacles else None
         self._cost = ObstacleCost(self.box) if self.box is not None else None
         self.log: dict[str, list] = {k: [] for k in OBSTACLE_LOG}
+        if len(view.obstacles) > 1:
+            # several boxes: r, beta, clearance and tip distance of every box, by name
+            for b in view.obstacles:
+                for k in PER_BOX_LOG:
+                    self.log[f"{k}_{b.name}"] = []
         self._fed_chunks = 0
         self._fed_kp = 0
         self.twists = []
@@ -133,6 +140,19 @@ class LoopPolicy:
         lg["assist_norm"].append(float(np.linalg.norm((a - u)[:3])))
         lg["disagreement"].append(_disagreement(u, a))
         lg["n_fixations"].append(len(self.loop.log.fixations))
+        if len(self.view.obstacles) > 1:
+            states = self.loop.obstacle_state()
+            arm = None
+            for b in self.view.obstacles:
+                st = states.get(b.name)
+                if st is None:
+                    arm = arm if arm is not None else self.view.arm_samples()
+                    st = {"clearance_m": ObstacleCost(b).clearance(arm)[0],
+                          "tip_distance_m": float(b.signed_distance(state.tool_pos_m)[0][0])}
+                lg[f"r_{b.name}"].append(float(out.concern.get(b.name, float("nan"))))
+                lg[f"beta_{b.name}"].append(float(out.beta.get(b.name, float("nan"))))
+                lg[f"clearance_m_{b.name}"].append(float(st["clearance_m"]))
+                lg[f"tip_distance_m_{b.name}"].append(float(st["tip_distance_m"]))
 
     def log_frame(self) -> pd.DataFrame:
         """The per-step obstacle log as a table (``concern.csv``)."""

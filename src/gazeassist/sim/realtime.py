@@ -320,7 +320,7 @@ class _Run:
 
         box = world.obstacle_model()
         hello = {"source": "sim", "resolution": [int(v) for v in world.camera.resolution], "keypoints": list(world.keypoint_names),
-                 "goals": list(world.goal_set().names), "obstacles": [box.name] if box is not None else [], "modes": N_MODES,
+                 "goals": list(world.goal_set().names), "obstacles": [b.name for b in world.obstacle_models()], "modes": N_MODES,
                  "drivable": self.driver.driver != "sim", "policy": policy.name, "pace": self.pace}
         self.frames = ConsoleFrames(self.feed, hello, rate_hz=self.rate_hz)
         loop = getattr(policy, "loop", None)

@@ -52,6 +52,16 @@ from gazeassist.study.obstacle_policies import GAZE_CONDITIONS, OBSTACLE_CONDITI
 from gazeassist.study.stats import paired_comparison
 
 GAZE_LINKS = ("linked", "unrelated")
+#: Scenes: ``single`` (one box per trial, made safe or precarious on paired seeds) or ``pair``
+#: (a safe and a precarious box both near the fork's path in every trial; which is which drawn per trial).
+SCENES = ("single", "pair")
+#: The ``kind`` of every trial of the pair scene (both kinds in one trial).
+PAIR_KIND = "pair"
+#: Pair scene: a box's inner edge lies this far (U(low, high), m) to one side of the fork's
+#: start (x = 0), one box on each side; the gap between them is the sum of the two.
+PAIR_EDGE_RANGE_M = (0.0, 0.07)
+#: Pair scene: the arm within this clearance of the *safe* box counts as time spent near it, m.
+SAFE_NEAR_M = 0.08
 #: Conditions run by default (``learned`` is added when asked for).
 DEFAULT_CONDITIONS = ("none", "fixed", "distance", "gaze")
 #: Share of the population that never looks at the obstacle.
@@ -109,6 +119,10 @@ class ObstacleStudyConfig:
         trial), m, so the start clearance varies (about 0.12 m at -0.08 to 0.2 m at +0.16:
         some starts lie outside the 15 cm distance reference) and so does the box's place
         relative to the fork's path; ``None``: none.
+    scene: ``single`` (one box per trial, ``kinds`` on paired seeds) or ``pair`` (every
+        trial has the scenario's box twice, one on each side of the fork's start, inner
+        edges :data:`PAIR_EDGE_RANGE_M` from it, drawn per (user, trial) with which one is
+        precarious; ``kinds`` is then ``("pair",)``): distance cannot tell which box matters.
     """
 
     n_users: int = 6
@@ -123,8 +137,14 @@ class ObstacleStudyConfig:
     params: ObstacleAssistParams = field(default_factory=ObstacleAssistParams)
     hidden_margin_range_m: tuple[float, float] | None = (0.015, 0.06)
     obstacle_shift_range_m: tuple[float, float] | None = (-0.08, 0.16)
+    scene: str = "single"
 
     def __post_init__(self) -> None:
+        if self.scene not in SCENES:
+            raise GazeassistError(f"scene must be one of {', '.join(SCENES)}, got '{self.scene}'", column="scene")
+        if self.scene == "pair":
+            # every pair trial holds both kinds
+            object.__setattr__(self, "kinds", (PAIR_KIND,))
         for name in ("hidden_margin_range_m", "obstacle_shift_range_m"):
             r = getattr(self, name)
             if r is not None and not (len(r) == 2 and float(r[0]) <= float(r[1])):
@@ -136,7 +156,7 @@ class ObstacleStudyConfig:
         bad = [c for c in self.conditions if c not in OBSTACLE_CONDITIONS]
         if bad or not self.conditions:
             raise GazeassistError(f"unknown condition(s) {bad} (known: {', '.join(OBSTACLE_CONDITIONS)})", column="conditions")
-        badk = [k for k in self.kinds if k not in OBSTACLE_KINDS]
+        badk = [k for k in self.kinds if k not in (OBSTACLE_KINDS if self.scene == "single" else (PAIR_KIND,))]
         if badk or not self.kinds:
             raise GazeassistError(f"unknown obstacle kind(s) {badk} (known: {', '.join(OBSTACLE_KINDS)})", column="obstacle")
         if self.gaze_link not in GAZE_LINKS:
@@ -159,20 +179,90 @@ HIDDEN_DRAW_KEY = 0x0B5
 
 
 def hidden_draws(config: "ObstacleStudyConfig", user_index: int, trial_index: int) -> dict:
-    """The trial's hidden knock-over margin (m) and obstacle shift (m): the same for every condition and kind."""
+    """The trial's hidden knock-over margin (m) and obstacle shift (m): the same for every condition and kind.
+
+    Pair scene (``config.scene == "pair"``), drawn after those (so the single scene's draws
+    are unchanged): ``pair_edges_m`` (the inner edges' distances from x = 0 of the box on
+    the -x and the +x side, m, :data:`PAIR_EDGE_RANGE_M`) and ``precarious_side``
+    (``-x`` or ``+x``, a fair coin); the shift is not used there.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([int(config.seed), int(user_index), int(trial_index), HIDDEN_DRAW_KEY]))
     margin = None if config.hidden_margin_range_m is None else float(rng.uniform(*config.hidden_margin_range_m))
     shift = 0.0 if config.obstacle_shift_range_m is None else float(rng.uniform(*config.obstacle_shift_range_m))
-    return {"hidden_margin_m": margin, "obstacle_shift_m": shift}
+    out = {"hidden_margin_m": margin, "obstacle_shift_m": shift}
+    if getattr(config, "scene", "single") == "pair":
+        edges = rng.uniform(*PAIR_EDGE_RANGE_M, size=2)
+        out = {"hidden_margin_m": margin, "obstacle_shift_m": 0.0, "pair_edges_m": [float(edges[0]), float(edges[1])],
+               "precarious_side": "-x" if rng.random() < 0.5 else "+x"}
+    return out
 
 
 def trial_scenario(task: dict):
-    """The scenario of one obstacle task: the kind, the drawn hidden margin and the shifted box."""
+    """The scenario of one obstacle task: the kind, the drawn hidden margin and the shifted box
+    (pair scene: :func:`pair_scenario`)."""
     sc = load_scenario(task["scenario"])
+    if task["kind"] == PAIR_KIND:
+        return pair_scenario(sc, task["pair_edges_m"], task["precarious_side"], task.get("hidden_margin_m"))
     shift = float(task.get("obstacle_shift_m") or 0.0)
     if shift:
         sc = dataclasses.replace(sc, obstacle_center_m=np.asarray(sc.obstacle_center_m) + np.array([shift, 0.0, 0.0]))
     return with_obstacle_kind(sc, task["kind"], task.get("hidden_margin_m"))
+
+
+def pair_scenario(sc, edges_m, precarious_side: str, hidden_margin_m: float | None):
+    """The two-box scene: the scenario's box twice, on the -x side (named ``obstacle``) and the +x
+    side (``obstacle_2``) of the fork's start (x = 0), inner edges ``edges_m`` (m) from it; the box on
+    ``precarious_side`` (``-x`` / ``+x``) is precarious with ``hidden_margin_m``, the other safe."""
+    from gazeassist.sim.scenario import DEFAULT_HIDDEN_MARGIN_M, ObstacleBox, with_obstacles
+
+    if not sc.has_obstacle:
+        raise GazeassistError(f"scenario '{sc.name}' has no obstacle to make a pair of", file=sc.source, column="obstacle")
+    if precarious_side not in ("-x", "+x"):
+        raise GazeassistError(f"precarious_side must be -x or +x, got '{precarious_side}'", column="precarious_side")
+    size = np.asarray(sc.obstacle_size_m, float)
+    c = np.asarray(sc.obstacle_center_m, float)
+    margin = float(hidden_margin_m if hidden_margin_m is not None else (sc.obstacle_hidden_margin_m or DEFAULT_HIDDEN_MARGIN_M))
+    boxes = []
+    for side, edge in (("-x", edges_m[0]), ("+x", edges_m[1])):
+        sign = -1.0 if side == "-x" else 1.0
+        centre = np.array([sign * (float(edge) + size[0] / 2), c[1], c[2]])
+        prec = side == precarious_side
+        boxes.append(ObstacleBox("", centre, size, "precarious" if prec else "safe", margin if prec else 0.0))
+    return with_obstacles(sc, boxes)
+
+
+def _pair_boxes(sc) -> tuple[str, str]:
+    """(precarious box name, safe box name) of a pair scene."""
+    kinds = {b.name: b.kind for b in sc.obstacles}
+    return next(n for n, k in kinds.items() if k == "precarious"), next(n for n, k in kinds.items() if k == "safe")
+
+
+def pair_trial_metrics(result, log: pd.DataFrame, sc) -> dict:
+    """The pair scene's own columns: the precarious box's knock-over and clearance, the safe box's
+    clearance, time the arm spent within :data:`SAFE_NEAR_M` of it and its largest beta."""
+    prec, safe = _pair_boxes(sc)
+    per = {o["name"]: o for o in result.info.get("obstacles", [])}
+    t = log["t_s"].to_numpy() if len(log) else np.zeros(0)
+    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2] if len(t) > 1 else 0.0)) if len(t) else np.zeros(0)
+
+    def col(name: str) -> np.ndarray:
+        return log[name].to_numpy() if name in log else np.full(len(log), np.nan)
+
+    def nanmax(a: np.ndarray) -> float:
+        return float(np.nanmax(a)) if np.isfinite(a).any() else float("nan")
+
+    return {
+        "precarious_box": prec,
+        "knockover": float(bool(per.get(prec, {}).get("knocked_over"))),
+        "knockover_time_s": per.get(prec, {}).get("knockover_time_s"),
+        "min_clearance_m": float(per[prec]["min_clearance_m"]) if per.get(prec, {}).get("min_clearance_m") is not None else float("nan"),
+        "min_clearance_safe_m": float(per[safe]["min_clearance_m"]) if per.get(safe, {}).get("min_clearance_m") is not None else float("nan"),
+        "time_near_safe_s": float(dt[col(f"clearance_m_{safe}") < SAFE_NEAR_M].sum()),
+        "beta_max": nanmax(col(f"beta_{prec}")),
+        "beta_max_safe": nanmax(col(f"beta_{safe}")),
+        "n_precarious_glances_truth": int((result.fixations_truth["target"] == prec).sum()) if len(result.fixations_truth) else 0,
+        "n_safe_glances_truth": int((result.fixations_truth["target"] == safe).sum()) if len(result.fixations_truth) else 0,
+    }
 
 
 def path_length_m(positions_m: np.ndarray) -> float:
@@ -220,11 +310,22 @@ def _run_task(task: dict) -> dict:
     result = run_trial(cfg, policy=policy)
     log = policy.log_frame()
     # the hidden quantities, recorded (the policies never see them)
-    start_clearance = float(EatingWorld(sc, seed=int(task["seed"])).obstacle_clearance())
-    hidden = {"hidden_margin_m": float(sc.obstacle_hidden_margin_m) if task["kind"] == "precarious" else 0.0,
-              "start_clearance_m": start_clearance, "obstacle_shift_m": float(task.get("obstacle_shift_m") or 0.0)}
-    out = {"trial_id": task["trial_id"], "row": {"trial_index": task["trial_index"], **obstacle_trial_metrics(result, log),
-                                                 **hidden}, "log": log}
+    row = {"trial_index": task["trial_index"], **obstacle_trial_metrics(result, log)}
+    if task["kind"] == PAIR_KIND:
+        prec, safe = _pair_boxes(sc)
+        start = EatingWorld(sc, seed=int(task["seed"])).obstacle_clearances()
+        margins = {b.name: b.hidden_margin_m for b in sc.obstacles}
+        centres = {b.name: b.center_m for b in sc.obstacles}
+        row.update(pair_trial_metrics(result, log, sc))
+        row.update({"kind": PAIR_KIND, "hidden_margin_m": float(margins[prec]), "start_clearance_m": float(start[prec]),
+                    "start_clearance_safe_m": float(start[safe]), "precarious_side": task["precarious_side"],
+                    "precarious_x_m": float(centres[prec][0]), "safe_x_m": float(centres[safe][0]),
+                    "obstacle_shift_m": 0.0})
+    else:
+        start_clearance = float(EatingWorld(sc, seed=int(task["seed"])).obstacle_clearance())
+        row.update({"hidden_margin_m": float(sc.obstacle_hidden_margin_m) if task["kind"] == "precarious" else 0.0,
+                    "start_clearance_m": start_clearance, "obstacle_shift_m": float(task.get("obstacle_shift_m") or 0.0)})
+    out = {"trial_id": task["trial_id"], "row": row, "log": log}
     if task.get("keep"):
         out["result"] = result
         fx = policy.loop.log.labeled_fixations(world_keypoints(result)) if policy.loop is not None and policy.loop.log.fixations else None
@@ -252,21 +353,30 @@ def training_tasks(config: ObstacleStudyConfig) -> list[dict]:
     root = np.random.SeedSequence([int(config.seed), 0x7EA1])
     users = _users(root, config.n_train_users, config.n_train_trials, config.gaze_link, "train_")
     tasks = []
-    for user, tracker, seeds in users:
+    kinds = OBSTACLE_KINDS if config.scene == "single" else (PAIR_KIND,)
+    for ui, (user, tracker, seeds) in enumerate(users):
         for ti, s in enumerate(seeds):
-            for kind in OBSTACLE_KINDS:
+            # the pair scene's boxes are drawn for training users too (their own draws)
+            draws = hidden_draws(config, _TRAIN_DRAW_OFFSET + ui, ti) if config.scene == "pair" else {}
+            for kind in kinds:
                 tasks.append(dict(scenario=config.scenario, kind=kind, condition="none", params=config.params, user=user,
                                   tracker=tracker, seed=s, trial_id=f"{user.user_id}_trial{ti}_{kind}", trial_index=ti,
-                                  train=True))
+                                  train=True, **draws))
     return tasks
+
+
+#: Training users' index offset in :func:`hidden_draws` (their boxes differ from the study users').
+_TRAIN_DRAW_OFFSET = 10_000
 
 
 def fit_from_training(config: ObstacleStudyConfig, tasks: list[dict], outs: list[dict]) -> tuple[float, LearnedConcern | None, dict]:
     """The baseline share and the learned score from :func:`training_tasks` and their outputs (see :func:`fit_concern_models`)."""
     from gazeassist.study.goal_beliefs import replay_trial
 
-    fixes, triples = [], []
     p = config.params
+    if config.scene == "pair":
+        return _fit_pair_baseline(config, tasks, outs)
+    fixes, triples = [], []
     for task, out in zip(tasks, outs):
         res = out["result"]
         log = replay_trial(res, sources=("gaze",))
@@ -289,6 +399,21 @@ def fit_from_training(config: ObstacleStudyConfig, tasks: list[dict], outs: list
     except GazeassistError as exc:
         notes["learned_error"] = str(exc)
     return float(baseline), learned, notes
+
+
+def _fit_pair_baseline(config: ObstacleStudyConfig, tasks: list[dict], outs: list[dict]) -> tuple[float, None, dict]:
+    """Pair scene: the baseline share per box, averaged over the two boxes (each is precarious in
+    about half the training trials); no learned score (its truth is one box's)."""
+    from gazeassist.study.goal_beliefs import replay_trial
+
+    p = config.params
+    fixes = [replay_trial(o["result"], sources=("gaze",)).labeled_fixations(world_keypoints(o["result"])) for o in outs]
+    shares = {name: WindowShareConcern(obstacle=name, window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
+              for name in ("obstacle", "obstacle_2")}
+    baseline = float(np.mean(list(shares.values())))
+    notes = {"train_users": list(dict.fromkeys(t["user"].user_id for t in tasks)), "train_trials": len(tasks),
+             "baseline_share": baseline, "baseline_share_per_box": shares, "learned_error": "not fitted in the pair scene"}
+    return baseline, None, notes
 
 
 def fit_concern_models(config: ObstacleStudyConfig, *, workers: int = 1, dask_address: str | None = None,
@@ -393,6 +518,16 @@ def summarize_obstacle(table: pd.DataFrame) -> dict:
             "path_length_m_mean": float(g["path_length_m"].mean()),
             "disagreement_mean": float(g["disagreement_mean"].mean()) if g["disagreement_mean"].notna().any() else float("nan"),
         }
+        if kind == PAIR_KIND:
+            # the pair scene's cost of caution around the safe box, and where gaze went
+            out[str(cond)][str(kind)].update({
+                "time_near_safe_s_mean": float(g["time_near_safe_s"].mean()),
+                "min_clearance_safe_m_mean": float(g["min_clearance_safe_m"].mean()),
+                "beta_max_mean": float(g["beta_max"].mean()),
+                "beta_max_safe_mean": float(g["beta_max_safe"].mean()),
+                "precarious_glances_mean": float(g["n_precarious_glances_truth"].mean()),
+                "safe_glances_mean": float(g["n_safe_glances_truth"].mean()),
+            })
     return out
 
 
@@ -425,6 +560,14 @@ def paired_tests(table: pd.DataFrame, conditions, *, seed: int = 0) -> dict:
             c = paired_comparison(ta, tb, seed=seed)
             c["ratio_of_means"] = float(c["mean_a"] / c["mean_b"]) if c["n"] and c["mean_b"] else float("nan")
             t["completion_time_safe"] = c
+        if PAIR_KIND in set(table["kind"]):
+            # the pair scene: knock-overs of the precarious box, time, time spent near the safe box
+            t["knockover_rate_pair"] = paired_comparison(_per_user(table, "knockover", a, PAIR_KIND),
+                                                         _per_user(table, "knockover", b, PAIR_KIND), seed=seed)
+            for metric in ("completion_time_s", "time_near_safe_s"):
+                c = paired_comparison(_per_user(table, metric, a, PAIR_KIND), _per_user(table, metric, b, PAIR_KIND), seed=seed)
+                c["ratio_of_means"] = float(c["mean_a"] / c["mean_b"]) if c["n"] and c["mean_b"] else float("nan")
+                t[f"{metric.removesuffix('_s')}_pair"] = c
         tests[key] = t
     return tests
 
@@ -467,7 +610,18 @@ def concern_auc(tasks: list[dict], logs: dict[str, pd.DataFrame], params: Obstac
             if t["condition"] != cond:
                 continue
             lg = logs[t["trial_id"]]
-            y = (t["kind"] == "precarious") & (lg["clearance_m"].to_numpy() < t["user"].gaze.obstacle_worry_clearance_m)
+            worry = t["user"].gaze.obstacle_worry_clearance_m
+            if t["kind"] == PAIR_KIND:
+                # each box's own score at each step; truth: that box is the precarious one and close
+                prec = "obstacle" if t["precarious_side"] == "-x" else "obstacle_2"
+                for name in ("obstacle", "obstacle_2"):
+                    if f"r_{name}" not in lg:
+                        continue
+                    y_all.append((name == prec) & (lg[f"clearance_m_{name}"].to_numpy() < worry))
+                    r_all.append(lg[f"r_{name}"].to_numpy())
+                    d_all.append(dist.predict(lg[f"tip_distance_m_{name}"].to_numpy()))
+                continue
+            y = (t["kind"] == "precarious") & (lg["clearance_m"].to_numpy() < worry)
             r_all.append(lg["r"].to_numpy())
             d_all.append(dist.predict(lg["tip_distance_m"].to_numpy()))
             y_all.append(y)

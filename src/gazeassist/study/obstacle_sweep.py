@@ -21,7 +21,10 @@ condition's front, per seed set); ``matched_cost.csv`` (per condition and budget
 report seeds: ``budget_s``, ``budget_ratio`` to the reference, the lowest
 ``knockover_rate`` within it). The obstacle scene is the study's: one box per trial, made
 safe or precarious on the same seed (paired), its place and hidden margin drawn per user
-and trial (:func:`~gazeassist.study.obstacle_study.hidden_draws`).
+and trial (:func:`~gazeassist.study.obstacle_study.hidden_draws`); or, with
+``config.scene = "pair"``, a safe and a precarious box both beside the fork's path in every
+trial: there the cost (``safe_time_s``) is the pair trials' completion time and the harm the
+precarious box's knock-over rate.
 """
 
 from __future__ import annotations
@@ -34,6 +37,12 @@ import numpy as np
 import pandas as pd
 
 from gazeassist.study.obstacle_policies import ObstacleAssistParams
+
+#: Trial kinds whose completion time is the cost: the safe box (single scene) and every pair-scene
+#: trial (a safe and a precarious box: caution around the safe one costs time there).
+COST_KINDS = ("safe", "pair")
+#: Trial kinds whose knock-overs are the harm: the precarious box (single scene) and every pair-scene trial.
+HARM_KINDS = ("precarious", "pair")
 
 #: condition -> list of parameter overrides swept (the other settings stay the defaults).
 DEFAULT_GRID: dict[str, list[dict]] = {
@@ -57,10 +66,13 @@ def sweep_points(run: Callable[[str, ObstacleAssistParams], pd.DataFrame], grid:
 
 
 def cost_and_harm(table: pd.DataFrame, condition: str) -> dict:
-    """(mean completion time over successful safe-obstacle trials, s; precarious knock-over rate) of a condition."""
+    """(mean completion time over successful safe-obstacle trials, s; precarious knock-over rate) of a condition.
+
+    In the pair scene every trial has both boxes: the cost is its completion time, the harm
+    the precarious box's knock-over (:data:`COST_KINDS`, :data:`HARM_KINDS`)."""
     t = table[table["condition"] == condition]
-    safe = t[(t["kind"] == "safe") & t["success"].astype(bool)]
-    prec = t[t["kind"] == "precarious"]
+    safe = t[t["kind"].isin(COST_KINDS) & t["success"].astype(bool)]
+    prec = t[t["kind"].isin(HARM_KINDS)]
     return {"safe_time_s": float(safe["completion_time_s"].mean()) if len(safe) else float("nan"),
             "knockover_rate": float(prec["knockover"].mean()) if len(prec) else float("nan"),
             "n_precarious": int(len(prec))}
@@ -138,18 +150,18 @@ def common_safe_successes(trials: pd.DataFrame) -> pd.Series:
     would look fast). Failures are reported beside it (``safe_success_rate``).
     """
     key = ["seed_set", "master_seed", "user_id", "trial_index"]
-    safe = trials[trials["kind"] == "safe"]
+    safe = trials[trials["kind"].isin(COST_KINDS)]
     n_arms = trials.groupby("seed_set")[["condition", "setting"]].apply(lambda g: len(g.drop_duplicates()))
     ok = safe[safe["success"].astype(bool)].groupby(key).size()
     full = {k for k, n in ok.items() if n == n_arms[k[0]]}
     return pd.Series([(tuple(r) in full) for r in trials[key].itertuples(index=False, name=None)], index=trials.index) \
-        & (trials["kind"] == "safe")
+        & trials["kind"].isin(COST_KINDS)
 
 
 def _point(g: pd.DataFrame, cond: str) -> dict:
     """Cost (safe time over the common successes), harm and counts of one (condition, setting) group."""
-    ch = cost_and_harm(g[(g["kind"] != "safe") | g["_common"]], cond)
-    safe = g[g["kind"] == "safe"]
+    ch = cost_and_harm(g[~g["kind"].isin(COST_KINDS) | g["_common"]], cond)
+    safe = g[g["kind"].isin(COST_KINDS)]
     ch["n_safe_common"] = int(g["_common"].sum())
     ch["safe_success_rate"] = float(safe["success"].astype(bool).mean()) if len(safe) else float("nan")
     return ch
@@ -294,8 +306,8 @@ def summarize_sweep(trials: pd.DataFrame, grid, *, slack: float, budgets: Sequen
     held_out = {"summary": summarize(pick), "tests": paired_tests(pick, conds, seed=seed)}
     per_seed = {}
     for s, g in pick.groupby("master_seed"):
-        per_seed[str(int(s))] = {c: {"knockover_rate": float(g[(g["condition"] == c) & (g["kind"] == "precarious")]["knockover"].mean()),
-                                     "safe_time_s": float(g[(g["condition"] == c) & (g["kind"] == "safe") & g["success"].astype(bool)]["completion_time_s"].mean())}
+        per_seed[str(int(s))] = {c: {"knockover_rate": float(g[(g["condition"] == c) & g["kind"].isin(HARM_KINDS)]["knockover"].mean()),
+                                     "safe_time_s": float(g[(g["condition"] == c) & g["kind"].isin(COST_KINDS) & g["success"].astype(bool)]["completion_time_s"].mean())}
                                  for c in conds}
     held_out["per_seed"] = per_seed
     metrics = {"design": "obstacle_sweep", "reference_safe_time_s": {"design": ref_design, "report": ref_report},

@@ -32,12 +32,12 @@ def make_sim_robot(ctx: RobotContext) -> RobotSetup:
 
         res = load_trial(Path(o["replay"]))
         names = list(res.info.get("keypoint_names") or sorted({str(n) for n in res.keypoints.name}))
-        box = _trial_obstacle(res.info)
+        boxes = _trial_obstacles(res.info)
         scene = QueueScene(res.goals, res.camera, names)
         joystick = QueueJoystickSource(timeout_s=timeout_s)
         link = ReplayRobotLink(res.robot, res.joystick, gaze=res.gaze, keypoints=res.keypoints, gaze_out=ctx.gaze_out,
                                scene=scene, joystick=joystick, pace=pace, command_timeout_s=command_timeout_s)
-        return RobotSetup(link, goals=res.goals, camera=res.camera, keypoint_names=names, obstacles=[] if box is None else [box],
+        return RobotSetup(link, goals=res.goals, camera=res.camera, keypoint_names=names, obstacles=boxes,
                           joystick=joystick, scene=scene, info={"replay": str(o["replay"]), "trial_id": res.info.get("trial_id")})
     from gazeassist.sim.live_link import SimRobotLink, user_trial_config
 
@@ -56,15 +56,15 @@ def make_sim_robot(ctx: RobotContext) -> RobotSetup:
                       finish=finish, info={"trial_id": cfg.trial_id, "scenario": str(o.get("scenario") or "default")})
 
 
-def _trial_obstacle(info: dict):
-    """The obstacle box of a simulated trial's world (its scenario and seed), or None."""
+def _trial_obstacles(info: dict) -> list:
+    """The obstacle boxes of a simulated trial's world (its scenario and seed); empty without one."""
     from gazeassist.base.errors import GazeassistError
     from gazeassist.sim.scenario import load_scenario
     from gazeassist.sim.world import EatingWorld
 
     if not info.get("obstacle_kind"):
-        return None
+        return []
     try:
-        return EatingWorld(load_scenario(info.get("scenario", "default")), seed=int(info.get("seed", 0))).obstacle_model()
+        return EatingWorld(load_scenario(info.get("scenario", "default")), seed=int(info.get("seed", 0))).obstacle_models()
     except GazeassistError:
-        return None
+        return []
