@@ -60,6 +60,10 @@ PAIR_KIND = "pair"
 #: Pair scene: a box's inner edge lies this far (U(low, high), m) to one side of the fork's
 #: start (x = 0), one box on each side; the gap between them is the sum of the two.
 PAIR_EDGE_RANGE_M = (0.0, 0.07)
+#: Pair scene: each box's height, U(low, high) m (the shipped box: 0.14): a lower box lies
+#: farther below the fork's start, so start clearances run from about 12 to 18 cm, some
+#: outside the largest distance reference (15 cm).
+PAIR_HEIGHT_RANGE_M = (0.08, 0.14)
 #: Pair scene: the arm within this clearance of the *safe* box counts as time spent near it, m.
 SAFE_NEAR_M = 0.08
 #: Conditions run by default (``learned`` is added when asked for).
@@ -184,7 +188,8 @@ def hidden_draws(config: "ObstacleStudyConfig", user_index: int, trial_index: in
     Pair scene (``config.scene == "pair"``), drawn after those (so the single scene's draws
     are unchanged): ``pair_edges_m`` (the inner edges' distances from x = 0 of the box on
     the -x and the +x side, m, :data:`PAIR_EDGE_RANGE_M`) and ``precarious_side``
-    (``-x`` or ``+x``, a fair coin); the shift is not used there.
+    (``-x`` or ``+x``, a fair coin) and ``pair_heights_m`` (each box's height, m,
+    :data:`PAIR_HEIGHT_RANGE_M`); the shift is not used there.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(config.seed), int(user_index), int(trial_index), HIDDEN_DRAW_KEY]))
     margin = None if config.hidden_margin_range_m is None else float(rng.uniform(*config.hidden_margin_range_m))
@@ -192,8 +197,10 @@ def hidden_draws(config: "ObstacleStudyConfig", user_index: int, trial_index: in
     out = {"hidden_margin_m": margin, "obstacle_shift_m": shift}
     if getattr(config, "scene", "single") == "pair":
         edges = rng.uniform(*PAIR_EDGE_RANGE_M, size=2)
+        side = "-x" if rng.random() < 0.5 else "+x"
+        heights = rng.uniform(*PAIR_HEIGHT_RANGE_M, size=2)
         out = {"hidden_margin_m": margin, "obstacle_shift_m": 0.0, "pair_edges_m": [float(edges[0]), float(edges[1])],
-               "precarious_side": "-x" if rng.random() < 0.5 else "+x"}
+               "precarious_side": side, "pair_heights_m": [float(heights[0]), float(heights[1])]}
     return out
 
 
@@ -202,16 +209,18 @@ def trial_scenario(task: dict):
     (pair scene: :func:`pair_scenario`)."""
     sc = load_scenario(task["scenario"])
     if task["kind"] == PAIR_KIND:
-        return pair_scenario(sc, task["pair_edges_m"], task["precarious_side"], task.get("hidden_margin_m"))
+        return pair_scenario(sc, task["pair_edges_m"], task["precarious_side"], task.get("hidden_margin_m"),
+                             heights_m=task.get("pair_heights_m"))
     shift = float(task.get("obstacle_shift_m") or 0.0)
     if shift:
         sc = dataclasses.replace(sc, obstacle_center_m=np.asarray(sc.obstacle_center_m) + np.array([shift, 0.0, 0.0]))
     return with_obstacle_kind(sc, task["kind"], task.get("hidden_margin_m"))
 
 
-def pair_scenario(sc, edges_m, precarious_side: str, hidden_margin_m: float | None):
+def pair_scenario(sc, edges_m, precarious_side: str, hidden_margin_m: float | None, *, heights_m=None):
     """The two-box scene: the scenario's box twice, on the -x side (named ``obstacle``) and the +x
-    side (``obstacle_2``) of the fork's start (x = 0), inner edges ``edges_m`` (m) from it; the box on
+    side (``obstacle_2``) of the fork's start (x = 0), inner edges ``edges_m`` (m) from it, standing
+    on the table with heights ``heights_m`` (m; ``None``: the scenario's); the box on
     ``precarious_side`` (``-x`` / ``+x``) is precarious with ``hidden_margin_m``, the other safe."""
     from gazeassist.sim.scenario import DEFAULT_HIDDEN_MARGIN_M, ObstacleBox, with_obstacles
 
@@ -223,11 +232,15 @@ def pair_scenario(sc, edges_m, precarious_side: str, hidden_margin_m: float | No
     c = np.asarray(sc.obstacle_center_m, float)
     margin = float(hidden_margin_m if hidden_margin_m is not None else (sc.obstacle_hidden_margin_m or DEFAULT_HIDDEN_MARGIN_M))
     boxes = []
-    for side, edge in (("-x", edges_m[0]), ("+x", edges_m[1])):
+    heights = heights_m if heights_m is not None else (size[2], size[2])
+    for side, edge, h in (("-x", edges_m[0], heights[0]), ("+x", edges_m[1], heights[1])):
         sign = -1.0 if side == "-x" else 1.0
-        centre = np.array([sign * (float(edge) + size[0] / 2), c[1], c[2]])
+        box_size = np.array([size[0], size[1], float(h)])
+        # on the table (the scenario's box may float a little: its bottom stays where it is)
+        bottom = c[2] - size[2] / 2
+        centre = np.array([sign * (float(edge) + size[0] / 2), c[1], bottom + float(h) / 2])
         prec = side == precarious_side
-        boxes.append(ObstacleBox("", centre, size, "precarious" if prec else "safe", margin if prec else 0.0))
+        boxes.append(ObstacleBox("", centre, box_size, "precarious" if prec else "safe", margin if prec else 0.0))
     return with_obstacles(sc, boxes)
 
 
@@ -316,10 +329,12 @@ def _run_task(task: dict) -> dict:
         start = EatingWorld(sc, seed=int(task["seed"])).obstacle_clearances()
         margins = {b.name: b.hidden_margin_m for b in sc.obstacles}
         centres = {b.name: b.center_m for b in sc.obstacles}
+        sizes = {b.name: b.size_m for b in sc.obstacles}
         row.update(pair_trial_metrics(result, log, sc))
         row.update({"kind": PAIR_KIND, "hidden_margin_m": float(margins[prec]), "start_clearance_m": float(start[prec]),
                     "start_clearance_safe_m": float(start[safe]), "precarious_side": task["precarious_side"],
                     "precarious_x_m": float(centres[prec][0]), "safe_x_m": float(centres[safe][0]),
+                    "precarious_height_m": float(sizes[prec][2]), "safe_height_m": float(sizes[safe][2]),
                     "obstacle_shift_m": 0.0})
     else:
         start_clearance = float(EatingWorld(sc, seed=int(task["seed"])).obstacle_clearance())
@@ -408,8 +423,15 @@ def _fit_pair_baseline(config: ObstacleStudyConfig, tasks: list[dict], outs: lis
 
     p = config.params
     fixes = [replay_trial(o["result"], sources=("gaze",)).labeled_fixations(world_keypoints(o["result"])) for o in outs]
-    shares = {name: WindowShareConcern(obstacle=name, window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
-              for name in ("obstacle", "obstacle_2")}
+    shares = {}
+    for name in ("obstacle", "obstacle_2"):
+        try:
+            shares[name] = WindowShareConcern(obstacle=name, window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
+        except GazeassistError:
+            shares[name] = 0.0  # never looked at in training: this box's usual share is nil
+    if sum(shares.values()) <= 0:
+        raise GazeassistError("no fixation time on either obstacle in the training trials: cannot fit a baseline "
+                              "(more --train-users)", column="baseline_share")
     baseline = float(np.mean(list(shares.values())))
     notes = {"train_users": list(dict.fromkeys(t["user"].user_id for t in tasks)), "train_trials": len(tasks),
              "baseline_share": baseline, "baseline_share_per_box": shares, "learned_error": "not fitted in the pair scene"}
