@@ -160,7 +160,11 @@ def common_safe_successes(trials: pd.DataFrame) -> pd.Series:
 
 def _point(g: pd.DataFrame, cond: str) -> dict:
     """Cost (safe time over the common successes), harm and counts of one (condition, setting) group."""
-    ch = cost_and_harm(g[~g["kind"].isin(COST_KINDS) | g["_common"]], cond)
+    # cost over the common successes only; harm over every trial (in the pair scene the same
+    # trials carry both, and a trial some arm did not finish still counts its knock-over)
+    ch = cost_and_harm(g[g["_common"]], cond)
+    harm = cost_and_harm(g, cond)
+    ch["knockover_rate"], ch["n_precarious"] = harm["knockover_rate"], harm["n_precarious"]
     safe = g[g["kind"].isin(COST_KINDS)]
     ch["n_safe_common"] = int(g["_common"].sum())
     ch["safe_success_rate"] = float(safe["success"].astype(bool).mean()) if len(safe) else float("nan")
