@@ -196,7 +196,6 @@ def sweep(
     from gazeassist.base.atomic_files import write_text_atomic
     from gazeassist.base.jsonable import json_default
     from gazeassist.cli._outputs import claim_output_dir
-    from gazeassist.report.obstacle_plots import plot_cost_harm
     from gazeassist.study.obstacle_study import ObstacleStudyConfig
     from gazeassist.study.obstacle_sweep import run_obstacle_sweep, sweep_arms
 
@@ -211,16 +210,7 @@ def sweep(
     res = run_with_progress(claim, "obstacle sweep", workers,
                             lambda w, on_done: run_obstacle_sweep(cfg, design, report, grid=the_grid, slack=slack, workers=w,
                                                                   dask_address=dask, on_done=on_done))
-    out.mkdir(parents=True, exist_ok=True)
-    res["trials"].to_csv(out / "trials.csv", index=False)
-    as_json = lambda df: df.assign(setting_values=[json.dumps(v, sort_keys=True) for v in df["setting_values"]])  # noqa: E731
-    as_json(res["points"]).to_csv(out / "points.csv", index=False)
-    if len(res["pareto"]):
-        as_json(res["pareto"]).to_csv(out / "pareto.csv", index=False)
-    else:
-        (out / "pareto.csv").write_text("seed_set,condition,setting,safe_time_s,knockover_rate\n")
-    res["matched_cost"].to_csv(out / "matched_cost.csv", index=False)
-    plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png")
+    write_sweep_tables(out, res)
     metrics = res["metrics"]
     metrics["config"] = {"users": users, "trials": trials, "train_users": train_users, "gaze_link": gaze_link, "scenario": scenario,
                          "scene": scene,
@@ -239,6 +229,26 @@ def sweep(
     console.print(tab)
     claim.finish(seeds={"design_seeds": design, "report_seeds": report})
     console.print(f"wrote {out / 'metrics.json'} ({metrics['n_trials']} trials, {metrics['wall_time_s']:.0f} s); plot: {out / 'cost_harm.png'}")
+
+
+def write_sweep_tables(out: Path, res: dict) -> None:
+    """A sweep's tables and plot (:func:`~gazeassist.study.obstacle_sweep.run_obstacle_sweep`'s or
+    :func:`~gazeassist.study.obstacle_sweep.summarize_sweep`'s result): trials.csv, points.csv,
+    pareto.csv, matched_cost.csv and cost_harm.png in ``out``."""
+    import json
+
+    from gazeassist.report.obstacle_plots import plot_cost_harm
+
+    out.mkdir(parents=True, exist_ok=True)
+    res["trials"].to_csv(out / "trials.csv", index=False)
+    as_json = lambda df: df.assign(setting_values=[json.dumps(v, sort_keys=True) for v in df["setting_values"]])  # noqa: E731
+    as_json(res["points"]).to_csv(out / "points.csv", index=False)
+    if len(res["pareto"]):
+        as_json(res["pareto"]).to_csv(out / "pareto.csv", index=False)
+    else:
+        (out / "pareto.csv").write_text("seed_set,condition,setting,safe_time_s,knockover_rate\n")
+    res["matched_cost"].to_csv(out / "matched_cost.csv", index=False)
+    plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png")
 
 
 @obstacle_app.command("infer")
