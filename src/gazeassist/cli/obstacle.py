@@ -248,7 +248,8 @@ def write_sweep_tables(out: Path, res: dict) -> None:
     else:
         (out / "pareto.csv").write_text("seed_set,condition,setting,safe_time_s,knockover_rate\n")
     res["matched_cost"].to_csv(out / "matched_cost.csv", index=False)
-    plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png")
+    scene = "pair" if "pair" in set(res["trials"]["kind"]) else "single"
+    plot_cost_harm(res["points"], res["pareto"], res["metrics"]["chosen_names"], out / "cost_harm.png", scene=scene)
 
 
 @obstacle_app.command("infer")

@@ -197,14 +197,15 @@ SWEEP_COLORS = {"none": "#000000", "fixed": "#E69F00", "distance": "#56B4E9", "g
                 "gaze+distance": "#CC79A7", "learned": "#D55E00"}
 
 
-def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str, str], path: str | Path) -> Path:
+def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str, str], path: str | Path, *,
+                   scene: str = "single") -> Path:
     """Cost vs harm of the obstacle sweep, one panel per seed set (design, report).
 
     Every (condition, setting) is a point at (mean completion time on the safe obstacle over
     successful trials, s; precarious knock-over rate), pooled over the set's seeds; each
     condition's Pareto front is a step line; the setting chosen on the design seeds is
     ringed in both panels (on the report panel it is the held-out result). Lower left is
-    better.
+    better. ``scene="pair"``: the two-box scene, whose cost is the pair trials' completion time.
     """
     pooled = points[points["seed"] == -1]
     sets = [s for s in ("design", "report") if s in set(pooled["seed_set"])]
@@ -227,7 +228,8 @@ def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str,
                     ax.step(f["safe_time_s"], f["knockover_rate"], where="post", color=col, lw=1.2, alpha=0.8)
         n = int(p["n_precarious"].max()) if len(p) else 0
         ax.set_title(f"{sset} seeds (n = {n} precarious trials per point); ringed: chosen on design seeds", fontsize=9)
-        ax.set_xlabel("completion time with the safe obstacle, s (cost)")
+        ax.set_xlabel("completion time with a safe and a precarious box, s (cost)" if scene == "pair"
+                      else "completion time with the safe obstacle, s (cost)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("precarious knock-over rate (harm)")
     axes[0][-1].legend(fontsize=8, loc="upper right")
