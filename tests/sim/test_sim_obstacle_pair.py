@@ -189,3 +189,18 @@ def test_the_one_box_scenes_are_unchanged():
         assert w.obstacle_names == ["obstacle"] and len(w.obstacle_models()) == 1
         assert w.keypoint_names[-1] == "obstacle" and "obstacle_2" not in w.keypoint_names
         assert w.obstacle_clearance() == pytest.approx(w.obstacle_clearances()["obstacle"])
+
+
+def test_a_trial_in_the_shipped_two_box_scene_records_each_box():
+    """``scenarios/pair.toml``: the trial's info gives every box's kind, knock-over and closest approach,
+    the world camera sees both boxes as keypoints, and the closest approach is the world's own."""
+    from gazeassist.sim import TrialConfig, run_trial
+
+    res = run_trial(TrialConfig(seed=3, scenario="pair"))
+    boxes = {o["name"]: o for o in res.info["obstacles"]}
+    assert {n: o["kind"] for n, o in boxes.items()} == {"obstacle": "safe", "obstacle_2": "precarious"}
+    assert res.info["knocked_over"] == any(o["knocked_over"] for o in boxes.values())
+    assert not boxes["obstacle"]["knocked_over"]  # a safe box never falls
+    assert boxes["obstacle_2"]["knocked_over"] == (boxes["obstacle_2"]["min_clearance_m"] < 0.03)
+    assert res.info["min_obstacle_clearance_m"] == pytest.approx(min(o["min_clearance_m"] for o in boxes.values()))
+    assert {"obstacle", "obstacle_2"} <= set(res.keypoints.name) and res.info["keypoint_names"][-2:] == ["obstacle", "obstacle_2"]
