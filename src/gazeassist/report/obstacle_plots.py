@@ -137,11 +137,13 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
     from matplotlib.patches import Patch
 
     conds = list(dict.fromkeys(table["condition"]))
-    kinds = [k for k in ("safe", "precarious") if k in set(table["kind"])]
+    # "pair": the two-box scene (a safe and a precarious box in every trial; knock-overs and
+    # clearance are the precarious box's)
+    kinds = [k for k in ("safe", "precarious", "pair") if k in set(table["kind"])]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
     x = np.arange(len(conds))
     w = 0.8 / max(len(kinds), 1)
-    colors = {"safe": "#2ca02c", "precarious": "#d62728"}
+    colors = {"safe": "#2ca02c", "precarious": "#d62728", "pair": "#9467bd"}
     rng = np.random.default_rng(0)
     for i, kind in enumerate(kinds):
         sel = table[table["kind"] == kind]
@@ -161,9 +163,10 @@ def plot_study(table: pd.DataFrame, path: str | Path) -> Path:
             for xi, d in enumerate(data):  # the trials themselves: with few users a box is a line
                 ax.scatter(np.full(len(d), xi + off) + rng.uniform(-w / 5, w / 5, len(d)), d, s=16, color=colors[kind],
                            edgecolor="black", lw=0.4, zorder=3)
-    handles = [Patch(color=colors[k], label=f"{k} obstacle") for k in kinds]
-    if "precarious" in kinds and "hidden_margin_m" in table:
-        hm = table.loc[table["kind"] == "precarious", "hidden_margin_m"].dropna().to_numpy() * 100
+    handles = [Patch(color=colors[k], label="safe + precarious box (precarious box's outcomes)" if k == "pair" else f"{k} obstacle")
+               for k in kinds]
+    if ("precarious" in kinds or "pair" in kinds) and "hidden_margin_m" in table:
+        hm = table.loc[table["kind"].isin(("precarious", "pair")), "hidden_margin_m"].dropna().to_numpy() * 100
         if len(hm):
             lo, hi = float(hm.min()), float(hm.max())
             if hi - lo < 0.05:
@@ -194,14 +197,15 @@ SWEEP_COLORS = {"none": "#000000", "fixed": "#E69F00", "distance": "#56B4E9", "g
                 "gaze+distance": "#CC79A7", "learned": "#D55E00"}
 
 
-def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str, str], path: str | Path) -> Path:
+def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str, str], path: str | Path, *,
+                   scene: str = "single") -> Path:
     """Cost vs harm of the obstacle sweep, one panel per seed set (design, report).
 
     Every (condition, setting) is a point at (mean completion time on the safe obstacle over
     successful trials, s; precarious knock-over rate), pooled over the set's seeds; each
     condition's Pareto front is a step line; the setting chosen on the design seeds is
     ringed in both panels (on the report panel it is the held-out result). Lower left is
-    better.
+    better. ``scene="pair"``: the two-box scene, whose cost is the pair trials' completion time.
     """
     pooled = points[points["seed"] == -1]
     sets = [s for s in ("design", "report") if s in set(pooled["seed_set"])]
@@ -224,7 +228,8 @@ def plot_cost_harm(points: pd.DataFrame, pareto: pd.DataFrame, chosen: dict[str,
                     ax.step(f["safe_time_s"], f["knockover_rate"], where="post", color=col, lw=1.2, alpha=0.8)
         n = int(p["n_precarious"].max()) if len(p) else 0
         ax.set_title(f"{sset} seeds (n = {n} precarious trials per point); ringed: chosen on design seeds", fontsize=9)
-        ax.set_xlabel("completion time with the safe obstacle, s (cost)")
+        ax.set_xlabel("completion time with a safe and a precarious box, s (cost)" if scene == "pair"
+                      else "completion time with the safe obstacle, s (cost)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("precarious knock-over rate (harm)")
     axes[0][-1].legend(fontsize=8, loc="upper right")
