@@ -345,3 +345,112 @@ def test_a_step_at_a_non_finite_time_is_zero_with_the_prior():
         for k in ("joystick", "gaze", "fused"):
             np.testing.assert_array_equal(out.beliefs[k], loop.prior)
         assert out.user_twist[0] != 0  # the stick is still read
+
+
+# ---------------------------------------------------------------------------- mutation round 3
+def test_missing_goal_keypoints_are_named_with_the_scene_keypoints():
+    from gazeassist.base.errors import GazeassistError
+
+    with pytest.raises(GazeassistError) as e:
+        AssistLoop(_goals(), CAM, ["g0", "cup"], LoopConfig())
+    assert str(e.value) == "column 'keypoint': goal keypoint(s) ['g1', 'g2'] are not among the scene keypoints (g0, cup)"
+    # without the gaze source the goals' keypoints are not needed (a gaze concern alone)
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="gaze"))
+    assert AssistLoop(_goals(), CAM, ["cup"], cfg).gaze is not None
+
+
+def test_malformed_robot_states_are_dropped_and_counted():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    good = _robot(0.0)
+    loop.push_robot(good)
+    bad = [RobotState(0.1, np.zeros(2), Q, Q),  # position of 2
+           RobotState(0.1, np.zeros(3), Q[:3], Q),  # rotation of 3
+           RobotState(0.1, np.zeros(3), Q, Q[:3]),  # end-effector rotation of 3
+           RobotState(math.nan, np.zeros(3), Q, Q),  # no time
+           RobotState(0.1, np.zeros(2), Q[:3], Q)]  # both wrong, the frame right
+    for s in bad:
+        loop.push_robot(s)
+    assert loop.counters["bad_robot"] == len(bad) and loop._robot is good
+
+
+def _trial(shift_s=0.0, clock="shared", n_steps=700, gaze_until_s=4.5):
+    """The old tracker's trial through a loop with a gaze concern on one morsel (times rounded
+    to 1/1024 s so that a tracker clock ``shift_s`` ahead is exact; the tracker stops at
+    ``gaze_until_s``, so the gaze evidence goes stale before the end): per step the output
+    and the open fixation the step saw."""
+    from test_loop_equals_old_tracker import _inputs
+
+    old, goals, camera, gaze, kp, js, rb = _inputs()
+    names = [str(n) for n in old["keypoint_names"]]
+    box = BoxObstacle("morsel_1", goals.by_name("morsel_1").positions_m[0], np.array([0.03, 0.03, 0.03]))
+    cfg = LoopConfig(tracker_clock=clock, obstacle=ObstacleConfig(concern="gaze", window_s=2.0), safety=NOACC)
+    loop = AssistLoop(goals, camera, names, cfg, obstacles=[box])
+    g = lambda t: np.round(np.asarray(t, dtype=float) * 1024.0) / 1024.0  # noqa: E731
+    keep = gaze.timestamp_s < gaze_until_s
+    gt = g(gaze.timestamp_s[keep])
+    loop.push_gaze(gt + shift_s, gaze.x_px[keep], gaze.y_px[keep], gaze.confidence[keep], received_s=float(gt[-1]))
+    loop.push_keypoint_rows(g(kp.timestamp_s) + shift_s, kp.name, kp.x_px, kp.y_px)
+    steps = []
+    for k in range(n_steps):
+        t = float(g(rb.timestamp_s[k]))
+        loop.push_joystick(JoystickInput(t, np.array([js.axis_0[k], js.axis_1[k]]), int(js.mode[k])))
+        loop.push_robot(RobotState(t, rb.ee_pos_m[k], rb.ee_quat_xyzw[k], rb.ee_quat_xyzw[k]))
+        out = loop.step(t)
+        steps.append((t, out, loop.gaze.open_fixation(), loop.obstacle_state()["morsel_1"]["tip_distance_m"]))
+    return loop, steps
+
+
+@pytest.fixture(scope="module")
+def shared_trial():
+    return _trial()
+
+
+def test_the_gaze_concern_is_the_window_stream_of_the_closed_and_the_open_fixations(shared_trial):
+    from gazeassist.intent.concern import WindowShareConcern
+
+    loop, steps = shared_trial
+    oc = loop.config.obstacle
+    ref = WindowShareConcern(obstacle="morsel_1", window_s=oc.window_s, baseline_share=oc.baseline_share,
+                             soft=oc.soft_labels, min_expected_s=oc.min_expected_s).stream()
+    n_open_on_box = 0
+    for t, out, o, tip_d in steps:
+        for f in out.fixations:
+            ref.push_fixation(f["start_s"], f["end_s"], f["label"], f["p"].get("morsel_1"))
+        if o is None:
+            ref.set_open()
+        else:
+            ref.set_open(o["start_s"], o["end_s"], o["label"], o["p"].get("morsel_1"))
+            n_open_on_box += o["label"] == "morsel_1"
+        assert out.concern["morsel_1"] == ref.score(t, tip_d)
+    assert n_open_on_box > 20 and max(out.concern["morsel_1"] for _, out, _, _ in steps) > 0.5
+    # the log keeps the labeled fixations without the gaze stream's belief, as the outputs do
+    logged = loop.log.fixations
+    assert len(logged) > 3 and logged == [f for _, out, _, _ in steps for f in out.fixations]
+    assert all(set(f) == {"start_s", "end_s", "x_px", "y_px", "label", "p"} for f in logged)
+    assert all(out.goal_names == loop.goal_names == tuple(loop.goals.names) for _, out, _, _ in steps)
+
+
+def test_a_tracker_clock_ahead_by_a_learned_offset_gives_the_shared_clocks_beliefs_and_concern(shared_trial):
+    _, shared = shared_trial
+    loop, ahead = _trial(shift_s=1024.0, clock="offset")
+    assert loop.tracker_time(0.0) == 1024.0
+    for (t, a, _, _), (_, b, _, _) in zip(shared, ahead):
+        for k in ("joystick", "gaze", "fused"):
+            np.testing.assert_allclose(b.beliefs[k], a.beliefs[k], rtol=0, atol=1e-12)
+        assert b.concern["morsel_1"] == pytest.approx(a.concern["morsel_1"], abs=1e-12)
+    assert max(abs(a.beliefs["fused"] - a.beliefs["joystick"]).max() for _, a, _, _ in shared) > 0.05
+
+
+def test_the_margin_range_reaches_every_obstacles_cost():
+    box = BoxObstacle("cup", np.array([0.1, -0.3, 0.1]), np.array([0.04, 0.06, 0.1]))
+    for rng_m in ((0.02, 0.09), (0.01, 0.3)):
+        oc = ObstacleConfig(concern="fixed", margin_range_m=rng_m, margin_exponent=0.5)
+        loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", obstacle=oc), obstacles=[box])
+        from gazeassist.assist.obstacle import ObstacleCost
+
+        want = ObstacleCost(box, margin_m=oc.margin_m, form=oc.form, margin_exponent=oc.margin_exponent,
+                            beta_ref=oc.beta0, margin_range_m=rng_m)
+        for beta in (0.01, 0.1, 1.5):
+            assert loop._obs[0]["cost"].margin_at(beta) == want.margin_at(beta)
+    assert ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.01, 0.3)).margin_at(1.5) != \
+        ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.02, 0.09)).margin_at(1.5)

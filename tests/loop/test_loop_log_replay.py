@@ -104,3 +104,38 @@ def test_unknown_fits_are_named():
         make_executor("magic")
     assert e.value.column == "fits"
     assert make_executor("inline") is None
+
+
+def test_belief_frame_by_hand():
+    log = LoopLog(["g0", "g1"])
+    log.times_s = [0.0, 0.01]
+    log.beliefs["fused"] = [np.array([0.5, 0.5]), np.array([0.7, 0.3])]
+    f = log.frame("fused")
+    assert list(f.columns) == ["timestamp_s", "p_g0", "p_g1"]
+    np.testing.assert_array_equal(f.to_numpy(), [[0.0, 0.5, 0.5], [0.01, 0.7, 0.3]])
+
+
+def test_replay_checks_name_their_column_and_pass_the_obstacles_on():
+    from gazeassist.base.obstacles import BoxObstacle
+    from gazeassist.loop import LoopConfig, ObstacleConfig
+
+    with pytest.raises(GazeassistError, match="the gaze belief needs") as e:
+        replay_beliefs(_goals(), joystick=None, robot=None, config=LoopConfig(sources=("gaze",), belief="gaze"))
+    assert e.value.column == "gaze"
+    js, rb = _logs(5)
+    box = BoxObstacle("cup", np.array([0.0, -0.3, 0.2]), np.array([0.04, 0.04, 0.04]))
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="distance"))
+    loop = replay_beliefs(_goals(), joystick=js, robot=rb, config=cfg, obstacles=[box], keep_outputs=True)
+    assert loop.obstacles == [box]
+    # the tool at (0, -0.3, 0.25): 0.03 m above the box, concern 1 - 0.03 / 0.15
+    assert [o.concern for o in loop.outputs] == [{"cup": pytest.approx(0.8, abs=1e-12)}] * 4
+
+
+def test_robot_state_keeps_the_joint_angles():
+    from gazeassist.loop.replay import robot_state
+
+    q = np.arange(6, dtype=float)
+    s = robot_state(1.5, [0.0, -0.3, 0.25], [0.0, 0.0, 0.0, 1.0], q)
+    assert s.t_s == 1.5 and s.q_rad is q
+    np.testing.assert_array_equal(s.position_m, [0.0, -0.3, 0.25])
+    assert robot_state(0.0, [0, 0, 0], [0, 0, 0, 1]).q_rad is None

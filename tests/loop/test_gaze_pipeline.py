@@ -1,0 +1,104 @@
+"""The gaze pipeline's helpers and guards (mutation round 3): the nearest-frame search against
+``argmin``, the fit workers, the calibration window on a tracker clock that does not start at
+zero, the sample-time bound, unknown keypoint rows, and the open fixation's one-hot label."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+
+import numpy as np
+import pytest
+from test_loop_equals_old_tracker import _inputs
+
+from gazeassist.base.errors import GazeassistError
+from gazeassist.loop.assist_loop import default_gaze_model
+from gazeassist.loop.gaze_pipeline import GazePipeline, KeypointStore, _nearest, make_executor
+
+
+def test_nearest_is_the_first_argmin_of_the_distance():
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        n = int(rng.integers(1, 7))
+        # few distinct times: repeats at the start, the end and in between
+        t = sorted(float(v) for v in rng.choice([0.0, 0.25, 0.5, 1.0], n))
+        mid = float(rng.choice([-0.5, 0.0, 0.125, 0.25, 0.4, 0.75, 1.0, 2.0]))
+        assert _nearest(t, mid) == int(np.argmin(np.abs(np.asarray(t) - mid))), (t, mid)
+    # by hand: two equal times before the middle, the first of them
+    assert _nearest([0.0, 0.0, 1.0], 0.4) == 0
+
+
+def test_each_fit_mode_gets_its_worker():
+    assert make_executor("inline") is None
+    th = make_executor("thread")
+    try:
+        assert isinstance(th, cf.ThreadPoolExecutor) and th.submit(os.getpid).result() == os.getpid()
+    finally:
+        th.shutdown()
+    # one spawned process (the test of its niceness cannot tell a thread from a process when
+    # the tests themselves run at niceness 19: both then report 19)
+    pr = make_executor("background")
+    try:
+        assert isinstance(pr, cf.ProcessPoolExecutor) and pr._max_workers == 1
+        assert pr.submit(os.getpid).result(timeout=300) != os.getpid()
+    finally:
+        pr.shutdown()
+
+
+def test_unknown_fits_message_lists_the_choices():
+    with pytest.raises(GazeassistError) as e:
+        make_executor("magic")
+    assert str(e.value) == "column 'fits': fits must be one of inline, background, thread, got 'magic'"
+
+
+def _pipeline(shift_s: float = 0.0):
+    old, goals, camera, gaze, kp, js, rb = _inputs()
+    names = [str(n) for n in old["keypoint_names"]]
+    pipe = GazePipeline(goals, camera, names, default_gaze_model())
+    pipe.add_gaze(gaze.timestamp_s + shift_s, gaze.x_px, gaze.y_px, gaze.confidence)
+    pipe.keypoints.add(kp.timestamp_s + shift_s, kp.name, kp.x_px, kp.y_px)
+    return pipe, gaze, camera, kp, names
+
+
+def test_calibration_waits_for_its_window_on_a_tracker_clock_far_from_zero():
+    shift = 1000.0
+    pipe, gaze, *_ = _pipeline(shift)
+    t0 = float(gaze.timestamp_s[0]) + shift
+    pipe.advance(t0 + 0.5 * pipe.calibration_s)
+    assert not pipe.calibrated and pipe.n_calibration_failures == 0
+    pipe.advance(t0 + pipe.calibration_s + 0.1)
+    assert pipe.calibrated and pipe.n_calibration_failures == 0
+
+
+def test_sample_times_from_1e12_on_are_rejected():
+    pipe, *_ = _pipeline()
+    n0 = pipe.n_rejected_samples
+    pipe.add_gaze([1e12], [100.0], [100.0], [1.0])
+    assert pipe.n_rejected_samples == n0 + 1
+    fresh = GazePipeline(*_inputs()[1:3], ["a"], default_gaze_model())
+    fresh.add_gaze([-1e12, 1e12, 1e12 - 1.0], [1.0] * 3, [1.0] * 3, [1.0] * 3)
+    assert fresh.n_rejected_samples == 2 and fresh.last_sample_t_s == 1e12 - 1.0
+
+
+def test_rows_of_unknown_keypoints_and_lost_detections_are_ignored_not_rejected():
+    store = KeypointStore(["a"])
+    store.add([0.0, 0.1, 0.2], ["zz", "a", "a"], [5.0, float("nan"), 7.0], [5.0, 6.0, float("nan")])
+    assert store.n_rejected == 0 and store.during(-1.0, 1.0, 1.0) == {}
+    store.add([0.3], ["a"], [8.0], [9.0])
+    np.testing.assert_array_equal(store.during(-1.0, 1.0, 1.0)["a"], [[8.0, 9.0]])
+
+
+def test_the_open_fixation_is_labeled_one_hot_by_the_nearest_keypoint_ray():
+    pipe, gaze, camera, kp, names = _pipeline()
+    seen = 0
+    for t in np.arange(float(gaze.timestamp_s[0]), float(gaze.timestamp_s[-1]), 0.05):
+        pipe.advance(float(t))
+        o = pipe.open_fixation()
+        if o is None:
+            continue
+        p = o["p"]
+        assert set(p) == set(names)
+        assert p == {n: (1.0 if n == o["label"] else 0.0) for n in names}
+        if o["label"] != "none":
+            seen += 1
+    assert seen > 10
