@@ -186,3 +186,48 @@ def test_idt_dispersion_threshold_is_checked_by_name(bad):
     with pytest.raises(GazeassistError, match="dispersion_threshold_deg must be positive") as e:
         make_detector("idt", dispersion_threshold_deg=bad)
     assert e.value.column == "dispersion_threshold_deg"
+
+
+def test_gaze_a_detector_cannot_use_is_refused_naming_row_and_column():
+    from gazeassist.base.errors import GazeassistError
+    from gazeassist.events.detector import check_gaze
+
+    def g(t, x=None, c=None):
+        n = len(t)
+        return GazeSamples(np.asarray(t, dtype=float), np.full(n, 100.0) if x is None else np.asarray(x, dtype=float),
+                           np.full(n, 100.0), np.ones(n) if c is None else np.asarray(c, dtype=float))
+
+    cases = [
+        (g([0.0, np.nan, np.inf]), "timestamp is not finite (2 such rows)", 2, "timestamp_s"),
+        (g([0.0, 0.1, 0.1]), "timestamps must be strictly increasing: 0.1 after 0.1", 3, "timestamp_s"),
+        (g([0.0, 0.1], c=[1.0, 1.5]), "confidence must be in [0, 1], got 1.5", 2, "confidence"),
+        (g([0.0, 0.1, 0.2], x=[1.0, np.nan, -np.inf]), "gaze position is infinite (use NaN for a lost sample)", 3, "x_px"),
+    ]
+    for gaze, msg, row, column in cases:
+        with pytest.raises(GazeassistError) as e:
+            check_gaze(gaze)
+        assert (e.value.row, e.value.column) == (row, column)
+        assert msg in str(e.value)
+    check_gaze(g([0.0, 0.1], x=[np.nan, 1.0]))  # NaN is a lost sample, not an error
+
+
+def test_idt_stream_window_exactly_at_the_threshold_is_a_fixation():
+    """The dispersion is "at most" the threshold: a window whose dispersion equals it (computed
+    as the classifier does) passes, one a little over it does not."""
+    import math
+
+    from gazeassist.events.idt import DispersionStreamClassifier
+
+    az = np.deg2rad([0.0, 0.3, 0.7])
+    rays = np.column_stack([np.sin(az), np.full(3, 0.01), np.cos(az)])
+    t = [0.0, 0.05, 0.1]
+    a = [math.atan2(r[0], r[2]) * 180.0 / math.pi for r in rays]
+    e = [math.atan2(r[1], r[2]) * 180.0 / math.pi for r in rays]
+    disp = max(a) - min(a) + max(e) - min(e)
+    for thr, want in ((disp, FIX), (disp * (1 - 1e-12), SAC)):
+        clf = DispersionStreamClassifier(0.1, thr, 1.0)
+        out = []
+        for ti, r in zip(t, rays):
+            out += clf.push(ti, *map(float, r), True)
+        out += clf.flush()
+        assert sorted(out) == [(0, want), (1, want), (2, want)], thr

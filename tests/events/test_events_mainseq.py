@@ -204,3 +204,14 @@ def test_after_merge_check_on_a_joined_saccade_run():
     link = np.ones(8, bool)
     link[4] = False  # a time gap cuts the second run in two
     np.testing.assert_array_equal(short_runs(mask, link, 1 / 120, MIN_SACCADE_S), [0, 1, 0, 1, 0, 0, 0, 0])
+
+
+def test_each_bad_parameter_is_named_as_the_detector_parameter():
+    for kw, param in ((dict(duration_factor=0.5), "main_sequence_duration_factor"),
+                      (dict(peak_fraction=1.0), "main_sequence_peak_fraction"),
+                      (dict(max_saccade_s=0.0), "max_saccade_s"),
+                      (dict(max_saccade_s=math.inf), "max_saccade_s")):
+        with pytest.raises(GazeassistError) as e:
+            MainSequenceParams(**kw)
+        v = next(iter(kw.values()))
+        assert e.value.column == param and f"invalid main-sequence parameter {param}={v!r}: must be" in str(e.value)

@@ -228,3 +228,13 @@ def test_pso_starts_where_the_fallen_velocity_rises_strictly():
     np.testing.assert_array_equal(label_pso(events, v2, 0.2), [FIX, SAC, SAC, SAC, SAC, PSO, PSO, PSO, PSO, FIX])
     # below the fraction only at the rise's foot: nothing before the peak counts
     np.testing.assert_array_equal(label_pso(events, v, 0.05), events)
+
+
+def test_a_fixation_of_exactly_max_duration_is_not_cut():
+    """Binary-exact times (1/128 s): the last sample is exactly ``max_duration_s`` after the
+    first, which is not longer than the maximum (batch and streaming alike)."""
+    p = PostProcessParams(max_duration_s=1.0)
+    for n, pieces in ((129, 1), (257, 2)):
+        labels, t, x, y, rays = build([(FIX, n)], period=1 / 128)
+        ev, fb = run_both(labels, t, x, y, rays, p, period=1 / 128)
+        assert len(fb.start_index) == pieces and fb.start_index[0] == 0 and fb.end_index[-1] == n

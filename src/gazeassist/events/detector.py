@@ -102,13 +102,13 @@ def check_gaze(gaze: GazeSamples) -> None:
         if (d <= 0).any():
             i = int(np.flatnonzero(d <= 0)[0])
             raise GazeassistError(
-                f"timestamps must be strictly increasing: {t[i + 1]!r} after {t[i]!r}", row=i + 2, column="timestamp_s"
+                f"timestamps must be strictly increasing: {float(t[i + 1])!r} after {float(t[i])!r}", row=i + 2, column="timestamp_s"
             )
     c = gaze.confidence
     bad = ~(np.isfinite(c) & (c >= 0) & (c <= 1))
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise GazeassistError(f"confidence must be in [0, 1], got {c[i]!r}", row=i + 1, column="confidence")
+        raise GazeassistError(f"confidence must be in [0, 1], got {float(c[i])!r}", row=i + 1, column="confidence")
     inf = np.isinf(gaze.x_px) | np.isinf(gaze.y_px)
     if inf.any():
         i = int(np.flatnonzero(inf)[0])
