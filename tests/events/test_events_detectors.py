@@ -231,3 +231,100 @@ def test_idt_stream_window_exactly_at_the_threshold_is_a_fixation():
             out += clf.push(ti, *map(float, r), True)
         out += clf.flush()
         assert sorted(out) == [(0, want), (1, want), (2, want)], thr
+
+
+# ------------------------------------------------------------- I-DT: batch and streaming (round 3)
+def _stream_idt(t, rays, valid, min_duration_s, threshold_deg, max_gap_s):
+    """Labels of the streaming classifier, in push order, each sample once."""
+    from gazeassist.events.idt import DispersionStreamClassifier
+
+    clf = DispersionStreamClassifier(min_duration_s, threshold_deg, max_gap_s)
+    out = []
+    for ti, r, v in zip(t, rays, valid):
+        out += clf.push(float(ti), *map(float, r), bool(v))
+    out += clf.flush()
+    assert [i for i, _ in out] == list(range(len(t)))  # every sample labelled once, in order
+    return np.array([lab for _, lab in out], dtype=np.int8)
+
+
+def _batch_idt(t, rays, valid, min_duration_s, threshold_deg, max_gap_s):
+    """The batch labels (windows over the valid samples, broken at gaps), NOISE where invalid."""
+    from gazeassist.events.idt import dispersion_labels
+    from gazeassist.events.velocity import link_mask
+
+    t = np.asarray(t, dtype=float)
+    out = np.full(len(t), NOISE, dtype=np.int8)
+    sel = np.flatnonzero(valid)
+    # the stream breaks runs at invalid samples too: link only valid neighbours
+    link = link_mask(np.ones(len(sel), dtype=bool), t[sel], max_gap_s) & np.r_[False, np.diff(sel) == 1]
+    out[sel] = dispersion_labels(rays[sel], t[sel], link, min_duration_s, threshold_deg)
+    return out
+
+
+def _rays(az_deg, el_deg):
+    a, e = np.deg2rad(az_deg), np.deg2rad(el_deg)
+    r = np.column_stack([np.tan(a), np.tan(e), np.ones(len(a))])
+    return r / np.linalg.norm(r, axis=1, keepdims=True)
+
+
+def test_idt_stream_equals_batch_on_random_gaze_with_gaps_losses_and_exact_steps():
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        n = int(rng.integers(1, 14))
+        step = float(rng.choice([0.03125, 0.0625, 0.125, 0.25]))  # binary-exact
+        dt = rng.choice([step, step, step, 2 * step, 0.5], n)  # some steps exactly max_gap, some over it
+        t = np.cumsum(dt) - dt[0]
+        rays = _rays(np.cumsum(rng.choice([0.0, 0.1, 0.4], n)), rng.normal(0, 0.05, n))
+        valid = rng.random(n) > 0.15
+        mind = float(rng.choice([0.0, step, 2 * step, 0.1]))
+        thr = float(rng.choice([0.2, 0.5, 1.0]))
+        gap = 0.25
+        got = _stream_idt(t, rays, valid, mind, thr, gap)
+        want = _batch_idt(t, rays, valid, mind, thr, gap)
+        np.testing.assert_array_equal(got, want, err_msg=f"trial {trial}: t={t.tolist()} valid={valid.tolist()} min={mind}")
+
+
+def test_idt_window_exactly_at_its_duration_minus_the_tolerance_is_complete():
+    from gazeassist.events.idt import TIME_TOL_S
+
+    t = np.array([0.0, 0.1 - TIME_TOL_S])  # the window's end exactly at min_duration_s - tolerance
+    rays = _rays(np.zeros(2), np.zeros(2))
+    ok = np.ones(2, dtype=bool)
+    assert _batch_idt(t, rays, ok, 0.1, 1.0, 1.0).tolist() == [FIX, FIX]
+    assert _stream_idt(t, rays, ok, 0.1, 1.0, 1.0).tolist() == [FIX, FIX]
+
+
+def test_idt_batch_window_at_the_threshold_passes_and_two_samples_make_a_window():
+    from gazeassist.events.idt import dispersion_labels, gaze_angles_deg, window_ends
+
+    rays = _rays(np.array([0.0, 0.3, 0.7]), np.array([0.0, 0.01, 0.2]))
+    az, el = gaze_angles_deg(rays)
+    disp = np.ptp(az) + np.ptp(el)
+    link = np.array([False, True, True])
+    t = np.array([0.0, 0.05, 0.1])
+    assert dispersion_labels(rays, t, link, 0.1, disp).tolist() == [FIX] * 3
+    assert dispersion_labels(rays, t, link, 0.1, disp * (1 - 1e-12)).tolist() == [SAC] * 3
+    # two samples lasting the window are a fixation; one sample is not
+    assert dispersion_labels(rays[:2], np.array([0.0, 0.1]), link[:2], 0.1, 1.0).tolist() == [FIX, FIX]
+    assert dispersion_labels(rays[:1], t[:1], link[:1], 0.1, 1.0).tolist() == [SAC]
+    # a window has at least two samples, even of zero duration
+    assert window_ends(np.array([0.0, 0.1, 0.2]), 0.0).tolist() == [1, 2, 3]
+
+
+def test_idt_windows_do_not_reach_across_a_gap(camera):
+    # two steady bursts of 60 ms, 0.3 s apart (> max_gap_s 0.075): no complete 100 ms window
+    t = np.r_[np.arange(8) / 120, 0.36 + np.arange(8) / 120]
+    g = GazeSamples(t, np.full(16, 640.0), np.full(16, 360.0), np.ones(16))
+    det = make_detector("idt").fit(g, camera)
+    lab, _ = det.raw_labels(g, camera)
+    assert (lab == SAC).all()
+    g1 = GazeSamples(np.r_[t[:8], t[8:] - 0.3], g.x_px, g.y_px, g.confidence)  # the gap closed: one fixation
+    assert (det.raw_labels(g1, camera)[0] == FIX).all()
+
+
+def test_idt_passes_its_own_and_the_shared_parameters_on():
+    det = make_detector("idt", min_duration_s=0.2, pursuit_speed_deg_s=3.0, dispersion_threshold_deg=0.7)
+    assert det.post.min_duration_s == 0.2 and det.pursuit_speed_deg_s == 3.0
+    p = det.get_params()
+    assert p["dispersion_threshold_deg"] == 0.7 and p["min_duration_s"] == 0.2 and p["pursuit_speed_deg_s"] == 3.0
+    assert make_detector("idt").pursuit_speed_deg_s is None  # the slow-pursuit split is off by default for I-DT
