@@ -88,17 +88,74 @@ def test_rows_of_unknown_keypoints_and_lost_detections_are_ignored_not_rejected(
     np.testing.assert_array_equal(store.during(-1.0, 1.0, 1.0)["a"], [[8.0, 9.0]])
 
 
-def test_the_open_fixation_is_labeled_one_hot_by_the_nearest_keypoint_ray():
+def _brute_open_label(pipe, o, names):
+    """The keypoint whose newest frame inside the fixation (else the nearest frame to its
+    middle within tolerance) is nearest in angle to the fixation's mean pixel; ``none`` if no
+    keypoint has such a frame."""
+    ray = pipe.camera.ray_function()
+    g = np.array(ray(o["x_px"], o["y_px"]))
+    frames = pipe.keypoints.during(o["start_s"], o["end_s"], o["end_s"])
+    best, label = -np.inf, "none"
+    for n in names:
+        if n in frames:
+            k = np.array(ray(*frames[n][-1]))
+            if g @ k > best:
+                best, label = g @ k, n
+    return label
+
+
+def test_the_open_fixation_is_the_detectors_labeled_one_hot_by_the_nearest_keypoint_ray():
     pipe, gaze, camera, kp, names = _pipeline()
-    seen = 0
-    for t in np.arange(float(gaze.timestamp_s[0]), float(gaze.timestamp_s[-1]), 0.05):
+    seen, labels = 0, set()
+    for t in np.arange(float(gaze.timestamp_s[0]), float(gaze.timestamp_s[-1]), 0.02):
         pipe.advance(float(t))
         o = pipe.open_fixation()
         if o is None:
             continue
-        p = o["p"]
-        assert set(p) == set(names)
-        assert p == {n: (1.0 if n == o["label"] else 0.0) for n in names}
-        if o["label"] != "none":
-            seen += 1
-    assert seen > 10
+        d = pipe._sd.open_fixation
+        assert o == {"start_s": d.start_s, "end_s": d.end_s, "dwell_s": d.dwell_s, "x_px": d.x_px, "y_px": d.y_px,
+                     "label": o["label"], "p": o["p"]}
+        assert o["label"] == _brute_open_label(pipe, o, names)
+        assert o["p"] == {n: (1.0 if n == o["label"] else 0.0) for n in names}
+        seen += o["label"] != "none"
+        labels.add(o["label"])
+    assert seen > 10 and len(labels) >= 3
+
+
+def test_gaze_rows_out_of_order_repeated_or_absurd_are_dropped_and_counted():
+    pipe = GazePipeline(*_inputs()[1:3], ["a"], default_gaze_model())
+    nan = float("nan")
+    # one call: a repeat, a step back, a NaN time (which must not block what follows)
+    pipe.add_gaze([0.0, 0.1, 0.1, 0.05, nan, 0.2], [1.0] * 6, [2.0] * 6, [0.5, -0.5, 1.0, 1.0, 1.0, 1.5])
+    assert pipe.n_rejected_samples == 3 and pipe.last_sample_t_s == 0.2
+    np.testing.assert_array_equal(pipe._g_t[-1], [0.0, 0.1, 0.2])
+    np.testing.assert_array_equal(pipe._g_c[-1], [0.5, 0.0, 1.0])  # confidence clipped into [0, 1]
+    # the next call: before or at the last sample is dropped; the count adds up
+    pipe.add_gaze([0.15, 0.2, 0.3], [1e7, 5.0, 1e7 - 1], [5.0, 1e7, 6.0], [nan, 0.3, np.inf])
+    assert pipe.n_rejected_samples == 5 and pipe.last_sample_t_s == 0.3
+    np.testing.assert_array_equal(pipe._g_t[-1], [0.3])
+    assert pipe._g_x[-1].tolist() == [1e7 - 1] and pipe._g_c[-1].tolist() == [0.0]  # inf confidence: 0
+    # one sample as scalars (a GazeSample); |x| or |y| of 1e7 is a lost position
+    pipe.add_gaze(0.4, 1e7, 3.0, 0.7)
+    pipe.add_gaze(0.5, 3.0, -1e7, float("nan"))
+    assert np.isnan(pipe._g_x[-2][0]) and np.isnan(pipe._g_y[-1][0]) and pipe._g_c[-2].tolist() == [0.7]
+    assert pipe._g_c[-1].tolist() == [0.0] and pipe.last_sample_t_s == 0.5 and pipe.n_rejected_samples == 5
+
+
+def test_keypoint_frames_at_the_tolerance_and_at_now_count_and_pruning_waits_a_second():
+    store = KeypointStore(["a"], frame_tolerance_s=0.03125)  # binary-exact times
+    store.add([0.53125], ["a"], [1.0], [2.0])
+    np.testing.assert_array_equal(store.during(0.5, 0.5, 0.53125)["a"], [[1.0, 2.0]])  # |t - mid| = tolerance, t = now
+    assert store.during(0.5, 0.5, 0.53125 - 2 ** -20) == {}  # not yet seen
+    assert store.during(0.49, 0.49, 1.0) == {}  # just over the tolerance
+    store.add([1e12, 2.0], ["a", "a"], [1.0, 1.0], [1.0, 1.0])
+    assert store.n_rejected == 1 and store.during(1.9, 2.1, 3.0)["a"].shape == (1, 2)
+    ts = np.arange(0, 40, 0.25)
+    big = KeypointStore(["a"])
+    big.add(ts, ["a"] * len(ts), ts, ts)
+    big.prune(30.0)
+    assert big._t["a"][0] == 30.0
+    big.prune(30.75)  # less than a second past the last prune: nothing yet
+    assert big._t["a"][0] == 30.0
+    big.prune(31.0)  # a second past it: pruned
+    assert big._t["a"][0] == 31.0

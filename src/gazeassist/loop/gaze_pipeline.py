@@ -322,8 +322,10 @@ class GazePipeline:
         # a sample at or before the previous one (a clock jump backwards, a resent packet)
         # cannot be pushed through a streaming detector: dropped
         if last is not None or not np.all(np.diff(t[ok]) > 0):
-            running = np.maximum.accumulate(np.where(ok, t, -np.inf))
-            prev = np.concatenate([[last if last is not None else -np.inf], running[:-1]])
+            # the newest time before each sample: the last one pushed before this call included
+            # (a late sample after an earlier late one in the same call is still late)
+            start = last if last is not None else -np.inf
+            prev = np.maximum.accumulate(np.concatenate([[start], np.where(ok, t, -np.inf)]))[:-1]
             ok &= t > prev
         # absurd pixels become lost samples rather than poisoning velocities
         bad_xy = ~(np.abs(x) < 1e7) | ~(np.abs(y) < 1e7)
