@@ -383,7 +383,9 @@ def _trial(shift_s=0.0, clock="shared", n_steps=700, gaze_until_s=4.5):
     old, goals, camera, gaze, kp, js, rb = _inputs()
     names = [str(n) for n in old["keypoint_names"]]
     box = BoxObstacle("morsel_1", goals.by_name("morsel_1").positions_m[0], np.array([0.03, 0.03, 0.03]))
-    cfg = LoopConfig(tracker_clock=clock, obstacle=ObstacleConfig(concern="gaze", window_s=2.0), safety=NOACC)
+    # soft labels (the labeler's probability of the box counts) and non-default window settings
+    oc = ObstacleConfig(concern="gaze", window_s=2.0, soft_labels=True, min_expected_s=0.1, baseline_share=0.1)
+    cfg = LoopConfig(tracker_clock=clock, obstacle=oc, safety=NOACC)
     loop = AssistLoop(goals, camera, names, cfg, obstacles=[box])
     g = lambda t: np.round(np.asarray(t, dtype=float) * 1024.0) / 1024.0  # noqa: E731
     keep = gaze.timestamp_s < gaze_until_s
@@ -454,3 +456,104 @@ def test_the_margin_range_reaches_every_obstacles_cost():
             assert loop._obs[0]["cost"].margin_at(beta) == want.margin_at(beta)
     assert ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.01, 0.3)).margin_at(1.5) != \
         ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.02, 0.09)).margin_at(1.5)
+
+
+def test_the_log_keeps_each_steps_beliefs_and_the_goal_names():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    outs = []
+    for k in range(30):
+        t = 0.01 * k
+        loop.push_robot(_robot(t, (0.1, -0.3 - 0.002 * k, 0.25)))
+        loop.push_joystick(JoystickInput(t, np.array([0.5, -0.5]), 0))
+        outs.append(loop.step(t))
+    for k in ("joystick", "gaze", "fused"):
+        f = loop.log.frame(k)
+        assert list(f.columns) == ["timestamp_s", "p_g0", "p_g1", "p_g2"]
+        np.testing.assert_array_equal(f[["p_g0", "p_g1", "p_g2"]].to_numpy(), [o.beliefs[k] for o in outs])
+    assert loop.log.times_s == [o.t_s for o in outs]
+    assert outs[-1].beliefs["joystick"].max() > 0.4  # the stick moved the belief
+
+
+def test_the_control_period_and_the_fit_worker_reach_the_envelope_and_the_pipeline():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", control_hz=50.0))
+    assert loop.period_s == loop.safety.period_s == 0.02
+    assert loop.gaze is None and loop.gaze_model is None  # no gaze: no pipeline, no model
+    th = AssistLoop(_goals(), CAM, NAMES, LoopConfig(fits="thread"))
+    try:
+        assert th.gaze.executor is th._executor is not None and th.gaze.staged
+    finally:
+        th.close()
+
+
+def test_a_stick_beyond_its_range_is_clipped_and_bad_inputs_all_count():
+    def user(axes, mode=0):
+        loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+        loop.push_robot(_robot(0.0))
+        loop.push_joystick(JoystickInput(0.0, np.array(axes, dtype=float), mode))
+        return loop, loop.step(0.0).user_twist
+
+    np.testing.assert_array_equal(user([1.5, -3.0])[1], user([1.0, -1.0])[1])
+    np.testing.assert_array_equal(user([1.5, 0.5])[1], user([1.0, 0.5])[1])
+    # a rotation mode turns in the hand's frame: the twist is a rotation
+    _, u1 = user([0.5, 0.0], 1)
+    assert not u1[:3].any() and u1[3:].any()
+    loop, _ = user([0.0, 0.0])
+    for bad in (JoystickInput(0.1, np.array([np.nan, 0.0]), 0), JoystickInput(0.2, np.zeros(2), 7),
+                JoystickInput(0.3, np.zeros(3), 0)):
+        loop.push_joystick(bad)
+    assert loop.counters["bad_joystick"] == 3
+
+
+def test_before_any_robot_state_the_loop_assumes_the_origin_at_rest_orientation():
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence="none", yield_to_user=False, safety=NOACC)
+    a, b = AssistLoop(_goals(), None, (), cfg), AssistLoop(_goals(), None, (), cfg)
+    b.push_robot(RobotState(0.0, np.zeros(3), Q, Q))
+    for k in range(10):
+        t = 0.01 * k
+        for loop in (a, b):
+            loop.push_joystick(JoystickInput(t, np.array([0.4, 0.3]), 0))
+        oa, ob = a.step(t), b.step(t)
+        np.testing.assert_array_equal(oa.assisted_twist, ob.assisted_twist)
+        for k2 in ("joystick", "fused"):
+            np.testing.assert_array_equal(oa.beliefs[k2], ob.beliefs[k2])
+    assert not oa.twist.any() and np.abs(oa.assisted_twist).max() > 0  # no robot state: nothing leaves the loop
+
+
+def test_partial_confidence_blends_the_users_twist_toward_the_assistance():
+    n_partial = 0
+    for loop, out, pos in _driven_steps("entropy"):
+        u, b, s = out.user_twist, out.beliefs["joystick"], out.safety.assistance_scale
+        full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+        if 0.0 < s < 1.0:
+            n_partial += 1
+            np.testing.assert_allclose(out.assisted_twist, u + s * (full - u), rtol=0, atol=1e-12)
+    assert n_partial > 50
+
+
+def test_agreement_weights_over_confidence_full_blend_each_part():
+    from gazeassist.assist.shared_autonomy import action_agreement
+
+    # goals in different places and orientations: neither part agrees in full
+    rots = [np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.7071067811865476, 0.7071067811865476])]
+    goals = GoalSet([Goal(f"g{i}", np.array([0.1 * i - 0.1, -0.45, 0.08]), rots[i], keypoint=f"g{i}") for i in range(3)])
+    for cf in (0.5, 1.0):
+        cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence="agreement", confidence_full=cf,
+                         yield_to_user=False, safety=NOACC)
+        loop = AssistLoop(goals, None, (), cfg)
+        pos = np.array([0.1, -0.3, 0.25])
+        seen = set()
+        for k in range(120):
+            t = 0.01 * k
+            loop.push_robot(_robot(t, pos))
+            loop.push_joystick(JoystickInput(t, 0.3 * STICKS[(k // 20) % len(STICKS)], (k // 20) % 3))
+            out = loop.step(t)
+            u, b = out.user_twist, out.beliefs["joystick"]
+            full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+            kt, kr = action_agreement(loop.assistance.policies.actions_t(pos, Q, u), b / b.sum())
+            wt, wr = min(kt / cf, 1.0), min(kr / cf, 1.0)
+            np.testing.assert_allclose(out.assisted_twist[:3], u[:3] + wt * (full[:3] - u[:3]), rtol=0, atol=1e-9)
+            np.testing.assert_allclose(out.assisted_twist[3:], u[3:] + wr * (full[3:] - u[3:]), rtol=0, atol=1e-9)
+            assert out.safety.assistance_scale == pytest.approx(max(wt, wr), abs=1e-12)
+            seen.add((wr < 1.0 and bool(u[3:].any()), cf < kr < 1.0))
+        # a partial rotation weight on a rotating stick (cf 1); a weight clipped at 1 (cf 0.5)
+        assert (True, False) in seen if cf == 1.0 else any(s[1] for s in seen)
