@@ -159,3 +159,12 @@ def test_keypoint_frames_at_the_tolerance_and_at_now_count_and_pruning_waits_a_s
     assert big._t["a"][0] == 30.0
     big.prune(31.0)  # a second past it: pruned
     assert big._t["a"][0] == 31.0
+
+
+def test_a_failed_calibration_waits_one_more_second_each_time():
+    pipe = GazePipeline(*_inputs()[1:3], ["a"], default_gaze_model())
+    t = np.arange(0.0, 3.6, 1 / 120)
+    pipe.add_gaze(t, np.full(len(t), np.nan), np.full(len(t), np.nan), np.zeros(len(t)))  # the tracker sees nothing
+    pipe.advance(10.0)
+    # tried at 1.5 s, 2.5 s and 3.5 s of gaze; not at every sample after the first failure
+    assert pipe.n_calibration_failures == 3 and pipe.calibration_s == 4.5 and not pipe.calibrated

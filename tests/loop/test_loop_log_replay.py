@@ -139,3 +139,16 @@ def test_robot_state_keeps_the_joint_angles():
     assert s.t_s == 1.5 and s.q_rad is q
     np.testing.assert_array_equal(s.position_m, [0.0, -0.3, 0.25])
     assert robot_state(0.0, [0, 0, 0], [0, 0, 0, 1]).q_rad is None
+
+
+def test_a_joystick_replay_with_a_gaze_concern_and_no_gaze_log_has_no_concern():
+    from gazeassist.base.obstacles import BoxObstacle
+    from gazeassist.loop import LoopConfig, ObstacleConfig
+
+    js, rb = _logs(5)
+    box = BoxObstacle("cup", np.array([0.0, -0.3, 0.2]), np.array([0.04, 0.04, 0.04]))
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="gaze"))
+    loop = replay_beliefs(_goals(), joystick=js, robot=rb, camera=CAM, keypoint_names=["g0", "g1", "g2", "cup"], config=cfg,
+                          obstacles=[box], keep_outputs=True)
+    assert loop.gaze is not None and loop.gaze.last_sample_t_s is None  # no gaze was pushed
+    assert [o.concern for o in loop.outputs] == [{"cup": 0.0}] * 4  # no fixations: no concern
