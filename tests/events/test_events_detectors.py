@@ -328,3 +328,16 @@ def test_idt_passes_its_own_and_the_shared_parameters_on():
     p = det.get_params()
     assert p["dispersion_threshold_deg"] == 0.7 and p["min_duration_s"] == 0.2 and p["pursuit_speed_deg_s"] == 3.0
     assert make_detector("idt").pursuit_speed_deg_s is None  # the slow-pursuit split is off by default for I-DT
+
+
+def test_detector_parameter_checks_name_the_parameter():
+    from gazeassist.base.errors import GazeassistError
+
+    for kw, column, msg in ((dict(velocity_threshold_deg_s=-1.0), "velocity_threshold_deg_s", "velocity_threshold_deg_s must be positive, got -1.0"),
+                            (dict(savgol_window_s=-0.1), "savgol_window_s", "savgol_window_s must be a non-negative number of seconds, got -0.1"),
+                            (dict(pursuit_speed_deg_s=0.0), "pursuit_speed_deg_s", "pursuit_speed_deg_s must be > 0 (or None: off), got 0.0")):
+        with pytest.raises(GazeassistError) as e:
+            make_detector("ivt", **kw)
+        assert e.value.column == column and msg in str(e.value)
+    # any positive pursuit speed is allowed, below 1 deg/s too
+    assert make_detector("ivt", pursuit_speed_deg_s=0.5).pursuit_speed_deg_s == 0.5

@@ -227,7 +227,8 @@ def test_binocular_streaming_needs_eyes_from_the_start(gaze120, camera):
     det = make_detector("ivt").fit(gaze, camera)
     sd = StreamingDetector(det, camera)
     sd.push(0.0, 600.0, 300.0, 1.0)
-    with pytest.raises(GazeassistError, match="first push"):
+    with pytest.raises(GazeassistError, match="first push") as e:
         sd.push(0.01, 600.0, 300.0, 1.0, eyes={"eye0": (0.0, 0.0, 1.0, 1.0)})
+    assert (e.value.row, e.value.column) == (2, "eyes")  # the second push
     with pytest.raises(GazeassistError, match="unknown eye"):
         StreamingDetector(det, camera).push(0.0, 600.0, 300.0, 1.0, eyes={"left": (0.0, 0.0, 1.0, 1.0)})
