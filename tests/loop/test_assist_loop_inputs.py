@@ -557,3 +557,30 @@ def test_agreement_weights_over_confidence_full_blend_each_part():
             seen.add((wr < 1.0 and bool(u[3:].any()), cf < kr < 1.0))
         # a partial rotation weight on a rotating stick (cf 1); a weight clipped at 1 (cf 0.5)
         assert (True, False) in seen if cf == 1.0 else any(s[1] for s in seen)
+
+
+def test_the_tool_position_reaches_the_workspace_rule_and_the_hand_frame_turns_rotation_modes():
+    from scipy.spatial.transform import Rotation
+
+    from gazeassist.assist.modal import twist_from_input
+
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", arbitration="none", safety=NOACC)
+    loop = AssistLoop(_goals(), None, (), cfg)
+    loop.push_robot(_robot(0.0, (0.9, -0.3, 0.25)))  # outside the workspace (x max 0.75)
+    loop.push_joystick(JoystickInput(0.0, np.array([1.0, 0.0]), 0))  # further out along +x
+    out = loop.step(0.0)
+    assert "workspace" in out.safety.reasons and out.twist[0] <= 0.0
+    # modes 1 and 2 turn in the hand's frame (the robot's end-effector rotation)
+    ee = Rotation.from_euler("xy", [90, 30], degrees=True)
+    for mode in (1, 2):
+        loop = AssistLoop(_goals(), None, (), cfg)
+        loop.push_robot(RobotState(0.0, np.array([0.0, -0.3, 0.25]), Q, ee.as_quat()))
+        loop.push_joystick(JoystickInput(0.0, np.array([0.6, -0.2]), mode))
+        np.testing.assert_allclose(loop.step(0.0).user_twist, twist_from_input(np.array([0.6, -0.2]), mode, ee), atol=1e-15)
+        assert not np.allclose(twist_from_input(np.array([0.6, -0.2]), mode, ee),
+                               twist_from_input(np.array([0.6, -0.2]), mode, Rotation.identity()))
+
+
+def test_the_calibration_window_and_detector_reach_the_pipeline():
+    loop = AssistLoop(_goals(), CAM, NAMES, LoopConfig(calibration_s=0.9, detector="ivt"))
+    assert (loop.gaze.calibration_s, loop.gaze.detector_name) == (0.9, "ivt")
