@@ -168,3 +168,16 @@ def test_a_failed_calibration_waits_one_more_second_each_time():
     pipe.advance(10.0)
     # tried at 1.5 s, 2.5 s and 3.5 s of gaze; not at every sample after the first failure
     assert pipe.n_calibration_failures == 3 and pipe.calibration_s == 4.5 and not pipe.calibrated
+
+
+def test_an_open_fixation_with_no_keypoint_in_view_is_none():
+    pipe, gaze, camera, kp, names = _pipeline()
+    pipe.keypoints = KeypointStore(names)  # the scene camera found no keypoint at all
+    nones = 0
+    for t in np.arange(float(gaze.timestamp_s[0]), float(gaze.timestamp_s[0]) + 6.0, 0.05):
+        pipe.advance(float(t))
+        o = pipe.open_fixation()
+        if o is not None:
+            assert o["label"] == "none" and set(o["p"].values()) == {0.0}
+            nones += 1
+    assert nones > 5

@@ -119,6 +119,9 @@ def test_replay_checks_name_their_column_and_pass_the_obstacles_on():
     from gazeassist.base.obstacles import BoxObstacle
     from gazeassist.loop import LoopConfig, ObstacleConfig
 
+    with pytest.raises(GazeassistError, match="the joystick belief needs the joystick and robot logs") as e:
+        replay_beliefs(_goals(), joystick=None, robot=None, config=LoopConfig(sources=("joystick",), belief="joystick"))
+    assert e.value.column == "joystick"
     with pytest.raises(GazeassistError, match="the gaze belief needs") as e:
         replay_beliefs(_goals(), joystick=None, robot=None, config=LoopConfig(sources=("gaze",), belief="gaze"))
     assert e.value.column == "gaze"
