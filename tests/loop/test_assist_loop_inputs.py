@@ -345,3 +345,242 @@ def test_a_step_at_a_non_finite_time_is_zero_with_the_prior():
         for k in ("joystick", "gaze", "fused"):
             np.testing.assert_array_equal(out.beliefs[k], loop.prior)
         assert out.user_twist[0] != 0  # the stick is still read
+
+
+# ---------------------------------------------------------------------------- mutation round 3
+def test_missing_goal_keypoints_are_named_with_the_scene_keypoints():
+    from gazeassist.base.errors import GazeassistError
+
+    with pytest.raises(GazeassistError) as e:
+        AssistLoop(_goals(), CAM, ["g0", "cup"], LoopConfig())
+    assert str(e.value) == "column 'keypoint': goal keypoint(s) ['g1', 'g2'] are not among the scene keypoints (g0, cup)"
+    # without the gaze source the goals' keypoints are not needed (a gaze concern alone)
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", obstacle=ObstacleConfig(concern="gaze"))
+    assert AssistLoop(_goals(), CAM, ["cup"], cfg).gaze is not None
+
+
+def test_malformed_robot_states_are_dropped_and_counted():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    good = _robot(0.0)
+    loop.push_robot(good)
+    bad = [RobotState(0.1, np.zeros(2), Q, Q),  # position of 2
+           RobotState(0.1, np.zeros(3), Q[:3], Q),  # rotation of 3
+           RobotState(0.1, np.zeros(3), Q, Q[:3]),  # end-effector rotation of 3
+           RobotState(math.nan, np.zeros(3), Q, Q),  # no time
+           RobotState(0.1, np.zeros(2), Q[:3], Q)]  # both wrong, the frame right
+    for s in bad:
+        loop.push_robot(s)
+    assert loop.counters["bad_robot"] == len(bad) and loop._robot is good
+
+
+def _trial(shift_s=0.0, clock="shared", n_steps=700, gaze_until_s=4.5):
+    """The old tracker's trial through a loop with a gaze concern on one morsel (times rounded
+    to 1/1024 s so that a tracker clock ``shift_s`` ahead is exact; the tracker stops at
+    ``gaze_until_s``, so the gaze evidence goes stale before the end): per step the output
+    and the open fixation the step saw."""
+    from test_loop_equals_old_tracker import _inputs
+
+    old, goals, camera, gaze, kp, js, rb = _inputs()
+    names = [str(n) for n in old["keypoint_names"]]
+    box = BoxObstacle("morsel_1", goals.by_name("morsel_1").positions_m[0], np.array([0.03, 0.03, 0.03]))
+    # soft labels (the labeler's probability of the box counts) and non-default window settings
+    oc = ObstacleConfig(concern="gaze", window_s=2.0, soft_labels=True, min_expected_s=0.1, baseline_share=0.1)
+    cfg = LoopConfig(tracker_clock=clock, obstacle=oc, safety=NOACC)
+    loop = AssistLoop(goals, camera, names, cfg, obstacles=[box])
+    g = lambda t: np.round(np.asarray(t, dtype=float) * 1024.0) / 1024.0  # noqa: E731
+    keep = gaze.timestamp_s < gaze_until_s
+    gt = g(gaze.timestamp_s[keep])
+    loop.push_gaze(gt + shift_s, gaze.x_px[keep], gaze.y_px[keep], gaze.confidence[keep], received_s=float(gt[-1]))
+    loop.push_keypoint_rows(g(kp.timestamp_s) + shift_s, kp.name, kp.x_px, kp.y_px)
+    steps = []
+    for k in range(n_steps):
+        t = float(g(rb.timestamp_s[k]))
+        loop.push_joystick(JoystickInput(t, np.array([js.axis_0[k], js.axis_1[k]]), int(js.mode[k])))
+        loop.push_robot(RobotState(t, rb.ee_pos_m[k], rb.ee_quat_xyzw[k], rb.ee_quat_xyzw[k]))
+        out = loop.step(t)
+        steps.append((t, out, loop.gaze.open_fixation(), loop.obstacle_state()["morsel_1"]["tip_distance_m"]))
+    return loop, steps
+
+
+@pytest.fixture(scope="module")
+def shared_trial():
+    return _trial()
+
+
+def test_the_gaze_concern_is_the_window_stream_of_the_closed_and_the_open_fixations(shared_trial):
+    from gazeassist.intent.concern import WindowShareConcern
+
+    loop, steps = shared_trial
+    oc = loop.config.obstacle
+    ref = WindowShareConcern(obstacle="morsel_1", window_s=oc.window_s, baseline_share=oc.baseline_share,
+                             soft=oc.soft_labels, min_expected_s=oc.min_expected_s).stream()
+    n_open_on_box = 0
+    for t, out, o, tip_d in steps:
+        for f in out.fixations:
+            ref.push_fixation(f["start_s"], f["end_s"], f["label"], f["p"].get("morsel_1"))
+        if o is None:
+            ref.set_open()
+        else:
+            ref.set_open(o["start_s"], o["end_s"], o["label"], o["p"].get("morsel_1"))
+            n_open_on_box += o["label"] == "morsel_1"
+        assert out.concern["morsel_1"] == ref.score(t, tip_d)
+    assert n_open_on_box > 20 and max(out.concern["morsel_1"] for _, out, _, _ in steps) > 0.5
+    # the log keeps the labeled fixations without the gaze stream's belief, as the outputs do
+    logged = loop.log.fixations
+    assert len(logged) > 3 and logged == [f for _, out, _, _ in steps for f in out.fixations]
+    assert all(set(f) == {"start_s", "end_s", "x_px", "y_px", "label", "p"} for f in logged)
+    assert all(out.goal_names == loop.goal_names == tuple(loop.goals.names) for _, out, _, _ in steps)
+
+
+def test_a_tracker_clock_ahead_by_a_learned_offset_gives_the_shared_clocks_beliefs_and_concern(shared_trial):
+    _, shared = shared_trial
+    loop, ahead = _trial(shift_s=1024.0, clock="offset")
+    assert loop.tracker_time(0.0) == 1024.0
+    for (t, a, _, _), (_, b, _, _) in zip(shared, ahead):
+        for k in ("joystick", "gaze", "fused"):
+            np.testing.assert_allclose(b.beliefs[k], a.beliefs[k], rtol=0, atol=1e-12)
+        assert b.concern["morsel_1"] == pytest.approx(a.concern["morsel_1"], abs=1e-12)
+    assert max(abs(a.beliefs["fused"] - a.beliefs["joystick"]).max() for _, a, _, _ in shared) > 0.05
+
+
+def test_the_margin_range_reaches_every_obstacles_cost():
+    box = BoxObstacle("cup", np.array([0.1, -0.3, 0.1]), np.array([0.04, 0.06, 0.1]))
+    for rng_m in ((0.02, 0.09), (0.01, 0.3)):
+        oc = ObstacleConfig(concern="fixed", margin_range_m=rng_m, margin_exponent=0.5)
+        loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", obstacle=oc), obstacles=[box])
+        from gazeassist.assist.obstacle import ObstacleCost
+
+        want = ObstacleCost(box, margin_m=oc.margin_m, form=oc.form, margin_exponent=oc.margin_exponent,
+                            beta_ref=oc.beta0, margin_range_m=rng_m)
+        for beta in (0.01, 0.1, 1.5):
+            assert loop._obs[0]["cost"].margin_at(beta) == want.margin_at(beta)
+    assert ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.01, 0.3)).margin_at(1.5) != \
+        ObstacleCost(box, margin_exponent=0.5, beta_ref=0.1, margin_range_m=(0.02, 0.09)).margin_at(1.5)
+
+
+def test_the_log_keeps_each_steps_beliefs_and_the_goal_names():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+    outs = []
+    for k in range(30):
+        t = 0.01 * k
+        loop.push_robot(_robot(t, (0.1, -0.3 - 0.002 * k, 0.25)))
+        loop.push_joystick(JoystickInput(t, np.array([0.5, -0.5]), 0))
+        outs.append(loop.step(t))
+    for k in ("joystick", "gaze", "fused"):
+        f = loop.log.frame(k)
+        assert list(f.columns) == ["timestamp_s", "p_g0", "p_g1", "p_g2"]
+        np.testing.assert_array_equal(f[["p_g0", "p_g1", "p_g2"]].to_numpy(), [o.beliefs[k] for o in outs])
+    assert loop.log.times_s == [o.t_s for o in outs]
+    assert outs[-1].beliefs["joystick"].max() > 0.4  # the stick moved the belief
+
+
+def test_the_control_period_and_the_fit_worker_reach_the_envelope_and_the_pipeline():
+    loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", control_hz=50.0))
+    assert loop.period_s == loop.safety.period_s == 0.02
+    assert loop.gaze is None and loop.gaze_model is None  # no gaze: no pipeline, no model
+    th = AssistLoop(_goals(), CAM, NAMES, LoopConfig(fits="thread"))
+    try:
+        assert th.gaze.executor is th._executor is not None and th.gaze.staged
+    finally:
+        th.close()
+
+
+def test_a_stick_beyond_its_range_is_clipped_and_bad_inputs_all_count():
+    def user(axes, mode=0):
+        loop = AssistLoop(_goals(), None, (), LoopConfig(sources=("joystick",), belief="joystick", safety=NOACC))
+        loop.push_robot(_robot(0.0))
+        loop.push_joystick(JoystickInput(0.0, np.array(axes, dtype=float), mode))
+        return loop, loop.step(0.0).user_twist
+
+    np.testing.assert_array_equal(user([1.5, -3.0])[1], user([1.0, -1.0])[1])
+    np.testing.assert_array_equal(user([1.5, 0.5])[1], user([1.0, 0.5])[1])
+    # a rotation mode turns in the hand's frame: the twist is a rotation
+    _, u1 = user([0.5, 0.0], 1)
+    assert not u1[:3].any() and u1[3:].any()
+    loop, _ = user([0.0, 0.0])
+    for bad in (JoystickInput(0.1, np.array([np.nan, 0.0]), 0), JoystickInput(0.2, np.zeros(2), 7),
+                JoystickInput(0.3, np.zeros(3), 0)):
+        loop.push_joystick(bad)
+    assert loop.counters["bad_joystick"] == 3
+
+
+def test_before_any_robot_state_the_loop_assumes_the_origin_at_rest_orientation():
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence="none", yield_to_user=False, safety=NOACC)
+    a, b = AssistLoop(_goals(), None, (), cfg), AssistLoop(_goals(), None, (), cfg)
+    b.push_robot(RobotState(0.0, np.zeros(3), Q, Q))
+    for k in range(10):
+        t = 0.01 * k
+        for loop in (a, b):
+            loop.push_joystick(JoystickInput(t, np.array([0.4, 0.3]), 0))
+        oa, ob = a.step(t), b.step(t)
+        np.testing.assert_array_equal(oa.assisted_twist, ob.assisted_twist)
+        for k2 in ("joystick", "fused"):
+            np.testing.assert_array_equal(oa.beliefs[k2], ob.beliefs[k2])
+    assert not oa.twist.any() and np.abs(oa.assisted_twist).max() > 0  # no robot state: nothing leaves the loop
+
+
+def test_partial_confidence_blends_the_users_twist_toward_the_assistance():
+    n_partial = 0
+    for loop, out, pos in _driven_steps("entropy"):
+        u, b, s = out.user_twist, out.beliefs["joystick"], out.safety.assistance_scale
+        full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+        if 0.0 < s < 1.0:
+            n_partial += 1
+            np.testing.assert_allclose(out.assisted_twist, u + s * (full - u), rtol=0, atol=1e-12)
+    assert n_partial > 50
+
+
+def test_agreement_weights_over_confidence_full_blend_each_part():
+    from gazeassist.assist.shared_autonomy import action_agreement
+
+    # goals in different places and orientations: neither part agrees in full
+    rots = [np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.7071067811865476, 0.7071067811865476])]
+    goals = GoalSet([Goal(f"g{i}", np.array([0.1 * i - 0.1, -0.45, 0.08]), rots[i], keypoint=f"g{i}") for i in range(3)])
+    for cf in (0.5, 1.0):
+        cfg = LoopConfig(sources=("joystick",), belief="joystick", confidence="agreement", confidence_full=cf,
+                         yield_to_user=False, safety=NOACC)
+        loop = AssistLoop(goals, None, (), cfg)
+        pos = np.array([0.1, -0.3, 0.25])
+        seen = set()
+        for k in range(120):
+            t = 0.01 * k
+            loop.push_robot(_robot(t, pos))
+            loop.push_joystick(JoystickInput(t, 0.3 * STICKS[(k // 20) % len(STICKS)], (k // 20) % 3))
+            out = loop.step(t)
+            u, b = out.user_twist, out.beliefs["joystick"]
+            full = np.asarray(loop.assistance.action(pos, Q, u, b), dtype=float)
+            kt, kr = action_agreement(loop.assistance.policies.actions_t(pos, Q, u), b / b.sum())
+            wt, wr = min(kt / cf, 1.0), min(kr / cf, 1.0)
+            np.testing.assert_allclose(out.assisted_twist[:3], u[:3] + wt * (full[:3] - u[:3]), rtol=0, atol=1e-9)
+            np.testing.assert_allclose(out.assisted_twist[3:], u[3:] + wr * (full[3:] - u[3:]), rtol=0, atol=1e-9)
+            assert out.safety.assistance_scale == pytest.approx(max(wt, wr), abs=1e-12)
+            seen.add((wr < 1.0 and bool(u[3:].any()), cf < kr < 1.0))
+        # a partial rotation weight on a rotating stick (cf 1); a weight clipped at 1 (cf 0.5)
+        assert (True, False) in seen if cf == 1.0 else any(s[1] for s in seen)
+
+
+def test_the_tool_position_reaches_the_workspace_rule_and_the_hand_frame_turns_rotation_modes():
+    from scipy.spatial.transform import Rotation
+
+    from gazeassist.assist.modal import twist_from_input
+
+    cfg = LoopConfig(sources=("joystick",), belief="joystick", arbitration="none", safety=NOACC)
+    loop = AssistLoop(_goals(), None, (), cfg)
+    loop.push_robot(_robot(0.0, (0.9, -0.3, 0.25)))  # outside the workspace (x max 0.75)
+    loop.push_joystick(JoystickInput(0.0, np.array([1.0, 0.0]), 0))  # further out along +x
+    out = loop.step(0.0)
+    assert "workspace" in out.safety.reasons and out.twist[0] <= 0.0
+    # modes 1 and 2 turn in the hand's frame (the robot's end-effector rotation)
+    ee = Rotation.from_euler("xy", [90, 30], degrees=True)
+    for mode in (1, 2):
+        loop = AssistLoop(_goals(), None, (), cfg)
+        loop.push_robot(RobotState(0.0, np.array([0.0, -0.3, 0.25]), Q, ee.as_quat()))
+        loop.push_joystick(JoystickInput(0.0, np.array([0.6, -0.2]), mode))
+        np.testing.assert_allclose(loop.step(0.0).user_twist, twist_from_input(np.array([0.6, -0.2]), mode, ee), atol=1e-15)
+        assert not np.allclose(twist_from_input(np.array([0.6, -0.2]), mode, ee),
+                               twist_from_input(np.array([0.6, -0.2]), mode, Rotation.identity()))
+
+
+def test_the_calibration_window_and_detector_reach_the_pipeline():
+    loop = AssistLoop(_goals(), CAM, NAMES, LoopConfig(calibration_s=0.9, detector="ivt"))
+    assert (loop.gaze.calibration_s, loop.gaze.detector_name) == (0.9, "ivt")
