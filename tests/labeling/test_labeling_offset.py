@@ -12,14 +12,19 @@ from gazeassist.labeling.offset import OffsetViterbiLabeler, fit_offsets
 from gazeassist.labeling.synthetic import GAP_S, make_synthetic
 
 
-def test_fit_offsets_per_chain_and_windowed():
-    rng = np.random.default_rng(0)
+def _two_rotations(seed: int):
+    """40 keypoint rays around the view axis, and gaze rays rotated by r1 (first 20) then r2."""
+    rng = np.random.default_rng(seed)
     k = rng.normal(size=(40, 3)) * 0.3
     k[:, 2] = 1.0
     k /= np.linalg.norm(k, axis=1, keepdims=True)
     r1 = Rotation.from_rotvec([0.0, 0.2, 0.0])
     r2 = Rotation.from_rotvec([0.1, 0.0, 0.05])
-    g = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    return k, r1, r2, np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+
+
+def test_fit_offsets_per_chain_and_windowed():
+    k, r1, r2, g = _two_rotations(0)
     mid = np.r_[np.arange(20.0), 100 + np.arange(20.0)]
     chain = np.r_[np.zeros(20, int), np.ones(20, int)]
     est = fit_offsets(mid, chain, g, k, np.ones(40), None)
@@ -39,13 +44,7 @@ def test_fit_offsets_per_chain_and_windowed():
 def test_windowed_offsets_do_not_depend_on_the_clock_origin(t0):
     """Only time differences matter: the same chain at another clock origin (negative
     timestamps included) gives the same offsets, windowed (drift followed) or not."""
-    rng = np.random.default_rng(1)
-    k = rng.normal(size=(40, 3)) * 0.3
-    k[:, 2] = 1.0
-    k /= np.linalg.norm(k, axis=1, keepdims=True)
-    r1 = Rotation.from_rotvec([0.0, 0.2, 0.0])
-    r2 = Rotation.from_rotvec([0.1, 0.0, 0.05])
-    g = np.r_[r1.apply(k[:20]), r2.apply(k[20:])]
+    k, r1, r2, g = _two_rotations(1)
     chain = np.zeros(40, int)
     ref = fit_offsets(np.arange(40.0), chain, g, k, np.ones(40), 4.0)
     got = fit_offsets(t0 + np.arange(40.0), chain, g, k, np.ones(40), 4.0)
