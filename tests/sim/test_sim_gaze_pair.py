@@ -21,8 +21,8 @@ from gazeassist.sim.gaze_model import GazeContext, GazeModel, GazeParams
 from gazeassist.sim.gaze_taskstate import TaskStateGazeModel
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_sim_gaze_taskstate import EYE, FAR, GOAL, ON_PATH, START, drive  # noqa: E402
-from test_sim_gaze_taskstate_obstacle import HALF_M, study_like_user  # noqa: E402
+from test_sim_gaze_taskstate import EYE, GOAL, START, drive  # noqa: E402
+from test_sim_gaze_taskstate_obstacle import HALF_M, scripted_pose, study_like_user  # noqa: E402
 
 _MID = START + 0.5 * (GOAL - START)
 _SIDE = np.array([GOAL[1] - START[1], -(GOAL[0] - START[0]), 0.0])
@@ -35,11 +35,8 @@ BOXES = {"obstacle": np.array([*(_MID[:2] + (0.05 + HALF_M) * _SIDE[:2]), 0.07])
 def pair_trial(model, *, precarious: str, duration_s: float = 9.0, planning_s: float = 1.6):
     """The scripted trial with both boxes; ``precarious`` names the one the user knows is precarious."""
     def ctx(t):
-        s = min(1.0, max(0.0, t - planning_s) / (duration_s - planning_s - 0.5))
-        tool = START + s * (GOAL + np.array([0, 0, 0.04]) - START)
-        phase, resume = ("planning", planning_s) if t < planning_s else ("moving", None)
-        pts = {"end_effector": tool + np.array([0.0, 0.0, 0.12]), "fork_tip": tool, "morsel_0": GOAL,
-               "morsel_1": ON_PATH, "morsel_2": FAR, **BOXES}
+        tool, phase, resume, pts = scripted_pose(t, duration_s, planning_s)
+        pts.update(BOXES)
         boxes = tuple((n, n == precarious, max(float(np.linalg.norm(tool - c)) - HALF_M, 0.0)) for n, c in BOXES.items())
         return GazeContext(t, EYE, pts, phase, 0, "morsel_0", resume_at_s=resume, obstacles=boxes)
 

@@ -31,14 +31,21 @@ BOX = np.array([*(_MID[:2] + 0.05 * _SIDE[:2] / np.linalg.norm(_SIDE[:2])), 0.07
 HALF_M = 0.03
 
 
+def scripted_pose(t: float, duration_s: float, planning_s: float):
+    """The scripted trial's fork tip at ``t`` (s), its phase and resume time, and the tool and morsel keypoints."""
+    s = min(1.0, max(0.0, t - planning_s) / (duration_s - planning_s - 0.5))
+    tool = START + s * (GOAL + np.array([0, 0, 0.04]) - START)
+    phase, resume = ("planning", planning_s) if t < planning_s else ("moving", None)
+    pts = {"end_effector": tool + np.array([0.0, 0.0, 0.12]), "fork_tip": tool, "morsel_0": GOAL,
+           "morsel_1": ON_PATH, "morsel_2": FAR}
+    return tool, phase, resume, pts
+
+
 def obstacle_trial(model, *, precarious: bool, duration_s: float = 9.0, planning_s: float = 1.6):
     """The scripted trial of ``test_sim_gaze_taskstate`` with the box in the scene."""
     def ctx(t):
-        s = min(1.0, max(0.0, t - planning_s) / (duration_s - planning_s - 0.5))
-        tool = START + s * (GOAL + np.array([0, 0, 0.04]) - START)
-        phase, resume = ("planning", planning_s) if t < planning_s else ("moving", None)
-        pts = {"end_effector": tool + np.array([0.0, 0.0, 0.12]), "fork_tip": tool, "morsel_0": GOAL,
-               "morsel_1": ON_PATH, "morsel_2": FAR, "obstacle": BOX}
+        tool, phase, resume, pts = scripted_pose(t, duration_s, planning_s)
+        pts["obstacle"] = BOX
         clearance = max(float(np.linalg.norm(tool - BOX)) - HALF_M, 0.0)
         return GazeContext(t, EYE, pts, phase, 0, "morsel_0", obstacle_precarious=precarious,
                            obstacle_clearance_m=clearance, resume_at_s=resume)

@@ -397,7 +397,6 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
     boxes = [_check_box(obstacle_name(i), key, vals, source, table_c=table_c, half=half, plate_xy=plate_xy, plate_r=plate_r)
              for i, (key, vals) in enumerate(box_cfgs)]
     _check_boxes_apart(boxes, [key for key, _ in box_cfgs], source)
-    first = boxes[0] if boxes else None
 
     start_q = vec("robot", "start_q_deg", (6,))
     lim = np.rad2deg(mico.JOINT_LIMITS_RAD)
@@ -458,11 +457,7 @@ def scenario_from_dict(raw: dict[str, Any], *, source: Path | None = None) -> Sc
         goal_height_m=num("morsels", "goal_height_m", positive=True),
         goal_yaw_deg=num("morsels", "goal_yaw_deg"),
         goal_yaw_offsets_deg=_yaw_offsets(cfg["morsels"]["goal_yaw_offsets_deg"], len(nominal), source),
-        obstacle_center_m=None if first is None else first.center_m.copy(),
-        obstacle_size_m=None if first is None else first.size_m.copy(),
-        obstacle_kind=None if first is None else first.kind,
-        obstacle_hidden_margin_m=0.0 if first is None else first.hidden_margin_m,
-        extra_obstacles=tuple(boxes[1:]),
+        **_obstacle_fields(boxes),
         start_q_deg=start_q,
         head_position_m=head_p,
         head_look_at_m=look,
@@ -550,6 +545,17 @@ def _check_boxes_apart(boxes: list[ObstacleBox], keys: list[str], source: Path |
                 raise GazeassistError(f"obstacle overlaps {keys[j]}", file=source, column=f"{keys[i]}.center_m")
 
 
+def _obstacle_fields(boxes: list[ObstacleBox]) -> dict[str, Any]:
+    """The :class:`Scenario` fields that hold ``boxes``: the first in the ``obstacle_*`` fields
+    (``None`` / 0 without a box), the others in ``extra_obstacles``."""
+    first = boxes[0] if boxes else None
+    return {"obstacle_center_m": None if first is None else first.center_m.copy(),
+            "obstacle_size_m": None if first is None else first.size_m.copy(),
+            "obstacle_kind": None if first is None else first.kind,
+            "obstacle_hidden_margin_m": 0.0 if first is None else first.hidden_margin_m,
+            "extra_obstacles": tuple(boxes[1:])}
+
+
 def with_obstacles(sc: Scenario, boxes: list[ObstacleBox]) -> Scenario:
     """The same scene with ``boxes`` as its obstacles (renamed in order: ``obstacle``, ``obstacle_2``, ...).
 
@@ -559,11 +565,7 @@ def with_obstacles(sc: Scenario, boxes: list[ObstacleBox]) -> Scenario:
     import dataclasses
 
     boxes = [dataclasses.replace(b, name=obstacle_name(i)) for i, b in enumerate(boxes)]
-    first = boxes[0] if boxes else None
-    out = dataclasses.replace(
-        sc, obstacle_center_m=None if first is None else first.center_m.copy(),
-        obstacle_size_m=None if first is None else first.size_m.copy(), obstacle_kind=None if first is None else first.kind,
-        obstacle_hidden_margin_m=0.0 if first is None else first.hidden_margin_m, extra_obstacles=tuple(boxes[1:]))
+    out = dataclasses.replace(sc, **_obstacle_fields(boxes))
     _check_boxes_apart(boxes, [b.name for b in boxes], sc.source)
     _check_obstacle_clear_of_goals(out, sc.source)
     return out

@@ -220,8 +220,8 @@ def avoid_obstacle(desired: np.ndarray, world, params: UserParams) -> np.ndarray
         return desired
     # every box the user sees, each with the clearance they keep from it (a scene with
     # several: bent around each in turn, the nearest first)
-    near = world.obstacles_nearest() if hasattr(world, "obstacles_nearest") else {"obstacle": world.obstacle_nearest()}
-    margins = world.obstacle_hidden_margins_m if hasattr(world, "obstacle_hidden_margins_m") else {"obstacle": world.obstacle_hidden_margin_m}
+    near = world.obstacles_nearest()
+    margins = world.obstacle_hidden_margins_m
     out = np.array(desired, dtype=float)
     for name in sorted(near, key=lambda k: near[k][0]):
         d, n, _ = near[name]

@@ -219,7 +219,6 @@ class EatingWorld:
         self._boxes = scenario.obstacles
         #: the robot's model of each box (no kind, no margin), built once: the scene does not move
         self._box_models = [BoxObstacle(b.name, np.array(b.center_m), np.array(b.size_m)) for b in self._boxes]
-        self._obstacle_gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle")
         self.reset(seed)
         contacts = self._contacts()
         if contacts[0]:
