@@ -44,7 +44,7 @@ from gazeassist.base.jsonable import json_default
 from gazeassist.base.errors import GazeassistError
 from gazeassist.intent.concern import LearnedConcern, WindowShareConcern
 from gazeassist.sim.eyetracker import sample_tracker
-from gazeassist.sim.scenario import OBSTACLE_KINDS, load_scenario, with_obstacle_kind
+from gazeassist.sim.scenario import OBSTACLE_KINDS, load_scenario, obstacle_name, with_obstacle_kind
 from gazeassist.sim.trial import TrialConfig, run_trial
 from gazeassist.sim.user import UserParams, sample_user
 from gazeassist.study.execution import run_tasks
@@ -66,6 +66,8 @@ PAIR_EDGE_RANGE_M = (0.0, 0.07)
 PAIR_HEIGHT_RANGE_M = (0.08, 0.14)
 #: Pair scene: the arm within this clearance of the *safe* box counts as time spent near it, m.
 SAFE_NEAR_M = 0.08
+#: Pair scene: the box on each side of the fork's start (:func:`pair_scenario` lists -x first).
+PAIR_SIDE_BOX = {"-x": obstacle_name(0), "+x": obstacle_name(1)}
 #: Conditions run by default (``learned`` is added when asked for).
 DEFAULT_CONDITIONS = ("none", "fixed", "distance", "gaze")
 #: Share of the population that never looks at the obstacle.
@@ -195,7 +197,7 @@ def hidden_draws(config: "ObstacleStudyConfig", user_index: int, trial_index: in
     margin = None if config.hidden_margin_range_m is None else float(rng.uniform(*config.hidden_margin_range_m))
     shift = 0.0 if config.obstacle_shift_range_m is None else float(rng.uniform(*config.obstacle_shift_range_m))
     out = {"hidden_margin_m": margin, "obstacle_shift_m": shift}
-    if getattr(config, "scene", "single") == "pair":
+    if config.scene == "pair":
         edges = rng.uniform(*PAIR_EDGE_RANGE_M, size=2)
         side = "-x" if rng.random() < 0.5 else "+x"
         heights = rng.uniform(*PAIR_HEIGHT_RANGE_M, size=2)
@@ -226,14 +228,14 @@ def pair_scenario(sc, edges_m, precarious_side: str, hidden_margin_m: float | No
 
     if not sc.has_obstacle:
         raise GazeassistError(f"scenario '{sc.name}' has no obstacle to make a pair of", file=sc.source, column="obstacle")
-    if precarious_side not in ("-x", "+x"):
+    if precarious_side not in PAIR_SIDE_BOX:
         raise GazeassistError(f"precarious_side must be -x or +x, got '{precarious_side}'", column="precarious_side")
     size = np.asarray(sc.obstacle_size_m, float)
     c = np.asarray(sc.obstacle_center_m, float)
     margin = float(hidden_margin_m if hidden_margin_m is not None else (sc.obstacle_hidden_margin_m or DEFAULT_HIDDEN_MARGIN_M))
     boxes = []
     heights = heights_m if heights_m is not None else (size[2], size[2])
-    for side, edge, h in (("-x", edges_m[0], heights[0]), ("+x", edges_m[1], heights[1])):
+    for side, edge, h in zip(PAIR_SIDE_BOX, edges_m, heights):  # -x first: named obstacle, then obstacle_2
         sign = -1.0 if side == "-x" else 1.0
         box_size = np.array([size[0], size[1], float(h)])
         # on the table (the scenario's box may float a little: its bottom stays where it is)
@@ -424,7 +426,7 @@ def _fit_pair_baseline(config: ObstacleStudyConfig, tasks: list[dict], outs: lis
     p = config.params
     fixes = [replay_trial(o["result"], sources=("gaze",)).labeled_fixations(world_keypoints(o["result"])) for o in outs]
     shares = {}
-    for name in ("obstacle", "obstacle_2"):
+    for name in PAIR_SIDE_BOX.values():
         try:
             shares[name] = WindowShareConcern(obstacle=name, window_s=p.window_s, soft=p.soft_labels).fit(fixes).baseline_share
         except GazeassistError:
@@ -635,8 +637,8 @@ def concern_auc(tasks: list[dict], logs: dict[str, pd.DataFrame], params: Obstac
             worry = t["user"].gaze.obstacle_worry_clearance_m
             if t["kind"] == PAIR_KIND:
                 # each box's own score at each step; truth: that box is the precarious one and close
-                prec = "obstacle" if t["precarious_side"] == "-x" else "obstacle_2"
-                for name in ("obstacle", "obstacle_2"):
+                prec = PAIR_SIDE_BOX[t["precarious_side"]]
+                for name in PAIR_SIDE_BOX.values():
                     if f"r_{name}" not in lg:
                         continue
                     y_all.append((name == prec) & (lg[f"clearance_m_{name}"].to_numpy() < worry))
